@@ -1,0 +1,129 @@
+"""The thesis' Euler–Lagrange model of the 2-DOF helicopter, batched.
+
+Equations (3.12)–(3.13) with the errata applied (``../shared/reference/errata.md``)::
+
+    (Jp + m·l²)·θ̈       = τθ − Bp·θ̇ − m·g·l·cos θ − m·l²·sin θ·cos θ·φ̇² − dθ
+    (Jy + m·l²·cos²θ)·φ̈ = τφ − By·φ̇ + 2·m·l²·sin θ·cos θ·θ̇·φ̇        − dφ
+
+with ``[τθ, τφ] = G(θ)·[Vp, Vy]``, ``G = [[Kpp, Kpy], [c·Kyp, c·Kyy]]`` where
+``c = cos θ`` when ``yaw_projection`` is on (the tilted rotors of the thrust
+MJCF) and ``c = 1`` otherwise (the thesis model). State ``x = [θ, θ̇, φ, φ̇]``
+(rad, rad/s), volts ``[Vp, Vy]``, disturbance ``d = [dθ, dφ]`` (N·m) entering
+with a minus sign as in eq. (3.12). Volts are clipped to ``±V_max`` as
+MuJoCo's ``ctrlrange`` does.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from heli_mj._checks import batch_array
+from heli_mj.params import HeliParams
+
+
+class AnalyticModel:
+    """Batched analytic model over N environments sharing one parameter record.
+
+    Attributes:
+      params: the physical parameters.
+      yaw_projection: scale the yaw-axis input torque by ``cos θ``.
+    """
+
+    def __init__(self, params: HeliParams, yaw_projection: bool = False) -> None:
+        self.params = params
+        self.yaw_projection = bool(yaw_projection)
+        p = params
+        self._ml2 = p.m * p.l_cm**2
+        self._mgl = p.m * p.g * p.l_cm
+
+    # -------------------------------------------------------------- terms
+    def mass_matrix(self, theta: np.ndarray) -> np.ndarray:
+        """``M(θ)``, shape ``(N, 2, 2)``, rows/cols ``[pitch, yaw]``, kg·m²."""
+        c = np.cos(np.asarray(theta, dtype=float))
+        out = np.zeros(c.shape + (2, 2))
+        out[..., 0, 0] = self.params.Jp + self._ml2
+        out[..., 1, 1] = self.params.Jy + self._ml2 * c**2
+        return out
+
+    def bias(self, x: np.ndarray) -> np.ndarray:
+        """Coriolis, centrifugal and gravity torques ``h`` with ``M·q̈ = τ − h − B·q̇ − d``.
+
+        Same sign convention as MuJoCo's ``qfrc_bias``. Shape ``(N, 2)``, N·m.
+        """
+        th, thd, phd = x[:, 0], x[:, 1], x[:, 3]
+        s, c = np.sin(th), np.cos(th)
+        h = np.empty((x.shape[0], 2))
+        h[:, 0] = self._mgl * c + self._ml2 * s * c * phd**2
+        h[:, 1] = -2.0 * self._ml2 * s * c * thd * phd
+        return h
+
+    def input_matrix(self, theta: np.ndarray) -> np.ndarray:
+        """``G(θ)``: joint torques per volt, shape ``(N, 2, 2)``, N·m/V."""
+        theta = np.asarray(theta, dtype=float)
+        g = np.broadcast_to(self.params.K, theta.shape + (2, 2)).copy()
+        if self.yaw_projection:
+            g[..., 1, :] *= np.cos(theta)[..., None]
+        return g
+
+    def clip(self, volts: np.ndarray) -> np.ndarray:
+        """Volts clipped to the actuator limits."""
+        vmax = self.params.v_max
+        return np.clip(volts, -vmax, vmax)
+
+    # ----------------------------------------------------------- dynamics
+    def accel(self, x: np.ndarray, volts: np.ndarray, disturbance: np.ndarray | None = None) -> np.ndarray:
+        """``[θ̈, φ̈]`` for states ``(N, 4)``, volts ``(N, 2)``, disturbance ``(N, 2)``."""
+        x = batch_array("state", x, 4)
+        n = x.shape[0]
+        v = self.clip(batch_array("volts", volts, 2, n))
+        d = np.zeros((n, 2)) if disturbance is None else batch_array("disturbance", disturbance, 2, n)
+        return self._accel(x, v, d)
+
+    def _accel(self, x: np.ndarray, v: np.ndarray, d: np.ndarray) -> np.ndarray:
+        p = self.params
+        th = x[:, 0]
+        c = np.cos(th)
+        k = p.K
+        tau = v @ k.T
+        if self.yaw_projection:
+            tau[:, 1] *= c
+        rhs = tau - self.bias(x) - d
+        rhs[:, 0] -= p.Bp * x[:, 1]
+        rhs[:, 1] -= p.By * x[:, 3]
+        out = np.empty_like(rhs)
+        out[:, 0] = rhs[:, 0] / (p.Jp + self._ml2)
+        out[:, 1] = rhs[:, 1] / (p.Jy + self._ml2 * c**2)
+        return out
+
+    def derivative(self, x: np.ndarray, volts: np.ndarray, disturbance: np.ndarray | None = None) -> np.ndarray:
+        """``ẋ`` for the state ``[θ, θ̇, φ, φ̇]``, shape ``(N, 4)``."""
+        x = batch_array("state", x, 4)
+        acc = self.accel(x, volts, disturbance)
+        return self._pack(x, acc)
+
+    @staticmethod
+    def _pack(x: np.ndarray, acc: np.ndarray) -> np.ndarray:
+        dx = np.empty_like(x)
+        dx[:, 0] = x[:, 1]
+        dx[:, 1] = acc[:, 0]
+        dx[:, 2] = x[:, 3]
+        dx[:, 3] = acc[:, 1]
+        return dx
+
+    def step(
+        self, x: np.ndarray, volts: np.ndarray, disturbance: np.ndarray | None, dt: float
+    ) -> np.ndarray:
+        """One classic RK4 step of length ``dt`` with volts and disturbance held."""
+        x = batch_array("state", x, 4)
+        n = x.shape[0]
+        v = self.clip(batch_array("volts", volts, 2, n))
+        d = np.zeros((n, 2)) if disturbance is None else batch_array("disturbance", disturbance, 2, n)
+        return self._rk4(x, v, d, float(dt))
+
+    def _rk4(self, x: np.ndarray, v: np.ndarray, d: np.ndarray, dt: float) -> np.ndarray:
+        f = lambda y: self._pack(y, self._accel(y, v, d))  # noqa: E731
+        k1 = f(x)
+        k2 = f(x + 0.5 * dt * k1)
+        k3 = f(x + 0.5 * dt * k2)
+        k4 = f(x + dt * k3)
+        return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)

@@ -1,0 +1,129 @@
+"""Loading the helicopter MJCF in its two modes.
+
+``thrust`` (default) is ``mjcf/heli2dof.xml`` as written: each rotor is a site
+actuator (thrust along its axis plus reaction torque), so the yaw torque
+carries the geometric ``cos θ`` of the tilted rotors. ``ideal`` is the thesis
+model: the same bodies, with the site actuators replaced by fixed tendons whose
+joint coefficients are the coupling matrix ``K`` read from the thrust model,
+so ``τ = K·V`` at every pitch.
+"""
+
+from __future__ import annotations
+
+import os
+from importlib import resources
+from pathlib import Path
+from typing import Literal
+
+import mujoco
+
+from heli_mj.errors import ModelFileError, ParameterError
+from heli_mj.params import ACTUATORS, PITCH, YAW, HeliParams, apply_params, model_ids, torque_matrix
+
+Mode = Literal["thrust", "ideal"]
+MODES: tuple[str, ...] = ("thrust", "ideal")
+
+
+def mjcf_dir() -> Path:
+    """Folder holding the MJCF files, installed or in a source checkout."""
+    try:
+        return Path(str(resources.files("heli_mj._mjcf")))
+    except (ModuleNotFoundError, TypeError):  # running from a source tree without installing
+        return Path(__file__).resolve().parent.parent / "mjcf"
+
+
+def default_mjcf() -> Path:
+    """Path of ``heli2dof.xml``."""
+    return mjcf_dir() / "heli2dof.xml"
+
+
+def scene_mjcf() -> Path:
+    """Path of ``scene.xml`` (the helicopter plus floor and light, for rendering)."""
+    return mjcf_dir() / "scene.xml"
+
+
+def load_spec(path: str | os.PathLike | None = None) -> mujoco.MjSpec:
+    """Parse an MJCF file into an MjSpec with one-line errors."""
+    p = Path(path) if path is not None else default_mjcf()
+    if not p.is_file():
+        raise ModelFileError(f"MJCF file not found: {p}")
+    try:
+        return mujoco.MjSpec.from_file(str(p))
+    except Exception as exc:  # mujoco raises ValueError with a multi-line message
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ModelFileError(f"cannot parse MJCF {p}: {first}") from None
+
+
+def _compile(spec: mujoco.MjSpec, what: str) -> mujoco.MjModel:
+    try:
+        return spec.compile()
+    except Exception as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ModelFileError(f"cannot compile {what}: {first}") from None
+
+
+def load_model(
+    mode: Mode = "thrust",
+    *,
+    path: str | os.PathLike | None = None,
+    params: HeliParams | None = None,
+    motor_tau: float | None = None,
+    timestep: float | None = None,
+) -> mujoco.MjModel:
+    """Compile the helicopter model.
+
+    Args:
+      mode: ``"thrust"`` (site thrust actuators, yaw torque ∝ cos θ) or
+        ``"ideal"`` (fixed tendons carrying ``K`` exactly, the thesis model).
+      path: an MJCF file with the same named elements; default ``heli2dof.xml``.
+      params: parameters to write into the model instead of the file's own.
+      motor_tau: first-order motor lag time constant in seconds (MuJoCo
+        ``dyntype="filter"``), or None for none.
+      timestep: physics step in seconds, or None for the file's.
+
+    Raises:
+      ModelFileError: missing/malformed file or a missing named element.
+      ParameterError: a non-positive ``motor_tau`` or ``timestep``.
+    """
+    if mode not in MODES:
+        raise ParameterError(f"unknown plant mode {mode!r}; allowed: {', '.join(MODES)}")
+    spec = load_spec(path)
+    where = str(path) if path is not None else "heli2dof.xml"
+    if timestep is not None:
+        if not timestep > 0:
+            raise ParameterError(f"timestep must be > 0 s, got {timestep}")
+        spec.option.timestep = float(timestep)
+    if mode == "ideal":
+        thrust = _compile(spec.copy() if hasattr(spec, "copy") else load_spec(path), where)
+        model_ids(thrust)
+        _make_ideal(spec, torque_matrix(thrust, 0.0))
+    if motor_tau is not None:
+        if not motor_tau > 0:
+            raise ParameterError(f"motor_tau must be > 0 s, got {motor_tau}")
+        for name in ACTUATORS:
+            act = spec.actuator(name)
+            act.dyntype = mujoco.mjtDyn.mjDYN_FILTER
+            act.dynprm[0] = float(motor_tau)
+    model = _compile(spec, where)
+    model_ids(model)
+    if params is not None:
+        apply_params(model, params)
+    return model
+
+
+def _make_ideal(spec: mujoco.MjSpec, k) -> None:
+    """Replace the site actuators by motors on fixed tendons carrying ``k``."""
+    for col, name in enumerate(ACTUATORS):
+        old = spec.actuator(name)
+        if old is None:
+            raise ModelFileError(f"the model has no actuator named {name!r}")
+        ctrlrange = list(old.ctrlrange)
+        spec.delete(old)
+        tendon = spec.add_tendon(name=f"{name}_coupling")
+        tendon.wrap_joint(PITCH, float(k[0, col]))
+        tendon.wrap_joint(YAW, float(k[1, col]))
+        act = spec.add_actuator(name=name, target=tendon.name)
+        act.trntype = mujoco.mjtTrn.mjTRN_TENDON
+        act.set_to_motor()
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.ctrlrange = ctrlrange
