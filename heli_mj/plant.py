@@ -31,6 +31,7 @@ class MujocoPlant:
       motor_tau: first-order motor lag, s, or None.
       timestep: physics step, s, or None for the MJCF's (1 ms).
       nthread: threads of the batch (0: all CPUs). Results do not depend on it.
+      path: an MJCF file other than ``heli2dof.xml`` (same named elements).
 
     Attributes:
       model: the compiled template model.
@@ -46,12 +47,13 @@ class MujocoPlant:
         motor_tau: float | None = None,
         timestep: float | None = None,
         nthread: int = 1,
+        path: str | None = None,
     ) -> None:
         if not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
             raise InputError(f"n_envs must be a positive integer, got {n_envs!r}")
         self.n = int(n_envs)
         self.mode = mode
-        self.model = load_model(mode, motor_tau=motor_tau, timestep=timestep)
+        self.model = load_model(mode, path=path, motor_tau=motor_tau, timestep=timestep)
         self.dt = float(self.model.opt.timestep)
         nominal = HeliParams.from_model(self.model)
         if params is None:
@@ -121,6 +123,15 @@ class MujocoPlant:
             self._qfrc[:, self._iv] = -batch_array("disturbance", disturbance, 2, self.n)
         self.batch.step(nstep=int(nstep))
         return self.state
+
+    @property
+    def warning_count(self) -> np.ndarray:
+        """MuJoCo warnings raised so far per environment, shape ``(N,)``.
+
+        MuJoCo resets an environment whose state becomes NaN/inf/huge and counts a
+        warning: a rising count means that environment diverged.
+        """
+        return self.batch.warning[:, :, 1].sum(axis=1)
 
     def get_model(self, env: int) -> mujoco.MjModel:
         """Environment ``env``'s model (with its own parameters), for rendering or analysis."""

@@ -1,0 +1,85 @@
+import numpy as np
+import pytest
+
+from heli_mj import AnalyticModel, InputError, MujocoPlant
+
+
+def _drive(plant, x0, steps=500, seed=0):
+    rng = np.random.default_rng(seed)
+    plant.reset(x0)
+    for _ in range(steps):
+        v = rng.uniform([-25, -15], [25, 15], size=(plant.n, 2))
+        d = rng.normal(size=(plant.n, 2))
+        plant.step(v, d)
+    return plant.state
+
+
+def test_batch_equals_single_runs():
+    rng = np.random.default_rng(1)
+    x0 = rng.uniform(-0.5, 0.5, size=(4, 4))
+    batch = MujocoPlant(4, "thrust", nthread=2)
+    rng_v = np.random.default_rng(0)
+    volts = rng_v.uniform([-25, -15], [25, 15], size=(300, 4, 2))
+    batch.reset(x0)
+    for v in volts:
+        batch.step(v)
+    for i in range(4):
+        single = MujocoPlant(1, "thrust")
+        single.reset(x0[i : i + 1])
+        for v in volts:
+            single.step(v[i : i + 1])
+        np.testing.assert_array_equal(single.state[0], batch.state[i])
+
+
+def test_per_environment_parameters(params):
+    heavy = params.replace(m=1.8, Bp=0.5, Kyp=0.03)
+    plant = MujocoPlant(2, "ideal", params=[params, heavy])
+    x0 = np.array([[0.2, 0, 0.1, 0]] * 2)
+    volts = np.array([[12.0, 5.0]] * 2)
+    plant.reset(x0)
+    models = [AnalyticModel(params), AnalyticModel(heavy)]
+    xa = [x0[:1], x0[1:]]
+    for _ in range(1000):
+        plant.step(volts)
+        xa = [m.step(x, volts[:1], None, plant.dt) for m, x in zip(models, xa)]
+    np.testing.assert_allclose(plant.state, np.vstack(xa), atol=1e-10)
+    assert abs(plant.state[0, 0] - plant.state[1, 0]) > 1e-2
+
+
+def test_disturbance_sign_matches_analytic(params):
+    plant = MujocoPlant(1, "ideal")
+    am = AnalyticModel(params)
+    d = np.array([[0.8, -0.4]])
+    plant.reset()
+    x = np.zeros((1, 4))
+    for _ in range(200):
+        plant.step(np.zeros((1, 2)), d)
+        x = am.step(x, np.zeros((1, 2)), d, plant.dt)
+    np.testing.assert_allclose(plant.state, x, atol=1e-12)
+
+
+def test_state_by_name_and_time():
+    plant = MujocoPlant(2, "thrust")
+    x0 = np.array([[0.1, 0.2, 0.3, 0.4], [0.5, 0.6, 0.7, 0.8]])
+    np.testing.assert_array_equal(plant.reset(x0), x0)
+    assert plant.batch.joint("pitch").qpos[1, 0] == 0.5
+    assert plant.batch.joint("yaw").qvel[0, 0] == 0.4
+    plant.step(np.zeros((2, 2)), nstep=10)
+    np.testing.assert_allclose(plant.time, 10 * plant.dt)
+
+
+def test_bad_input():
+    plant = MujocoPlant(2)
+    with pytest.raises(InputError, match=r"volts must have shape \(2, 2\)"):
+        plant.step(np.zeros((3, 2)))
+    with pytest.raises(InputError, match="non-finite"):
+        plant.step(np.array([[np.inf, 0], [0, 0]]))
+    with pytest.raises(InputError, match="n_envs"):
+        MujocoPlant(0)
+
+
+def test_divergence_is_counted():
+    plant = MujocoPlant(2)
+    plant.reset(np.array([[0, 0, 0, 0], [0, 1e200, 0, 0]]))
+    plant.step(np.zeros((2, 2)))
+    assert plant.warning_count[0] == 0 and plant.warning_count[1] > 0
