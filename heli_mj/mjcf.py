@@ -11,7 +11,6 @@ so ``τ = K·V`` at every pitch.
 from __future__ import annotations
 
 import os
-from importlib import resources
 from pathlib import Path
 from typing import Literal
 
@@ -26,10 +25,11 @@ MODES: tuple[str, ...] = ("thrust", "ideal")
 
 def mjcf_dir() -> Path:
     """Folder holding the MJCF files, installed or in a source checkout."""
-    try:
-        return Path(str(resources.files("heli_mj._mjcf")))
-    except (ModuleNotFoundError, TypeError):  # running from a source tree without installing
-        return Path(__file__).resolve().parent.parent / "mjcf"
+    here = Path(__file__).resolve().parent
+    installed = here / "_mjcf"  # where `pip install .` puts the top-level mjcf/ folder
+    if (installed / "heli2dof.xml").is_file():
+        return installed
+    return here.parent / "mjcf"  # source checkout or editable install
 
 
 def default_mjcf() -> Path:

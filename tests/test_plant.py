@@ -78,7 +78,8 @@ def test_bad_input():
         MujocoPlant(0)
 
 
-def test_divergence_is_counted():
+def test_divergence_is_counted(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo's default warning handler appends to ./MUJOCO_LOG.TXT
     plant = MujocoPlant(2)
     plant.reset(np.array([[0, 0, 0, 0], [0, 1e200, 0, 0]]))
     plant.step(np.zeros((2, 2)))
