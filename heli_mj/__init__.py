@@ -10,7 +10,7 @@ Main entry points:
 
 from heli_mj.analytic import AnalyticModel
 from heli_mj.errors import HeliMjError, InputError, ModelFileError, ParameterError
-from heli_mj.mjcf import MODES, default_mjcf, load_model, scene_mjcf
+from heli_mj.mjcf import MODES, default_mjcf, load_model, nominal_params, scene_mjcf
 from heli_mj.params import HeliParams, torque_matrix
 from heli_mj.plant import MujocoPlant
 
@@ -25,6 +25,7 @@ __all__ = [
     "ParameterError",
     "default_mjcf",
     "load_model",
+    "nominal_params",
     "scene_mjcf",
     "torque_matrix",
 ]

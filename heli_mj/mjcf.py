@@ -10,6 +10,7 @@ so ``τ = K·V`` at every pitch.
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
 from typing import Literal
@@ -127,3 +128,9 @@ def _make_ideal(spec: mujoco.MjSpec, k) -> None:
         act.set_to_motor()
         act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
         act.ctrlrange = ctrlrange
+
+
+@functools.lru_cache(maxsize=1)
+def nominal_params() -> HeliParams:
+    """Table 5-1 as read from ``heli2dof.xml`` (cached)."""
+    return HeliParams.from_model(load_model("thrust"))

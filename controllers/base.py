@@ -1,0 +1,212 @@
+"""The controller interface shared by every controller, and validated gain records.
+
+A controller is built with its gains (one record for all environments, or one
+per environment), a nominal parameter record (its own model of the plant,
+separate from the simulated plant) and its control period. ``reset(n)`` sizes
+its internal state for N environments; each tick
+``controller(t, q, q_dot, q_d, q_d_dot, q_d_ddot)`` takes ``(N, 2)`` arrays
+``[θ, φ]`` (the reference may be ``(2,)``, shared) and returns volts
+``(N, 2)`` ``[Vp, Vy]`` clipped to the actuator limits. Error convention
+(Appendix B): ``e = q − q_d``. The controller never sees the disturbance.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import ClassVar, Sequence
+
+import numpy as np
+
+from heli_mj._checks import batch_array
+from heli_mj.analytic import AnalyticModel
+from heli_mj.errors import HeliMjError, InputError
+from heli_mj.mjcf import nominal_params
+from heli_mj.params import HeliParams
+
+
+class GainError(HeliMjError):
+    """Gains that are not finite, negative, or of the wrong length."""
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Base of the gain records: finite, non-negative floats in a fixed order.
+
+    ``to_vector`` / ``from_vector`` use the field order, which for the thesis'
+    controllers is the thesis' ``[C1, C2, K1, K2, K3, K4]``.
+    """
+
+    positive: ClassVar[tuple[str, ...]] = ()
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            try:
+                v = float(v)
+            except (TypeError, ValueError):
+                raise GainError(f"{type(self).__name__}.{f.name} must be a number, got {v!r}") from None
+            if not np.isfinite(v) or v < 0:
+                raise GainError(f"{type(self).__name__}.{f.name} must be finite and >= 0, got {v}")
+            if f.name in self.positive and v == 0:
+                raise GainError(f"{type(self).__name__}.{f.name} must be > 0")
+            object.__setattr__(self, f.name, v)
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    @classmethod
+    def from_vector(cls, values: Sequence[float]) -> "Gains":
+        values = list(np.asarray(values, dtype=float).ravel())
+        if len(values) != len(cls.names()):
+            raise GainError(f"{cls.__name__} takes {len(cls.names())} numbers {list(cls.names())}, got {len(values)}")
+        return cls(*values)
+
+    def to_vector(self) -> np.ndarray:
+        return np.array([getattr(self, n) for n in self.names()])
+
+    def as_dict(self) -> dict[str, float]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Gains":
+        if "gains" in d and isinstance(d["gains"], (dict, list)):
+            d = d["gains"]
+        if isinstance(d, list):
+            return cls.from_vector(d)
+        missing = [n for n in cls.names() if n not in d]
+        extra = [k for k in d if k not in cls.names()]
+        if missing or extra:
+            raise GainError(f"{cls.__name__}: missing {missing}, unknown {extra}; expected {list(cls.names())}")
+        return cls(**{n: d[n] for n in cls.names()})
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Gains":
+        """Read gains from JSON: ``{"gains": {...}}``, a plain object or a list in field order."""
+        p = Path(path)
+        if not p.is_file():
+            raise GainError(f"gains file not found: {p}")
+        try:
+            d = json.loads(p.read_text())
+        except json.JSONDecodeError as exc:
+            raise GainError(f"{p}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+        return cls.from_dict(d)
+
+    def save(self, path: str | os.PathLike, controller: str | None = None, **extra) -> None:
+        """Write ``{"controller": …, "gains": {...}, …}`` atomically."""
+        p = Path(path)
+        body = {"controller": controller, "gains": self.as_dict(), **extra}
+        tmp = p.with_name(p.name + ".tmp")
+        tmp.write_text(json.dumps(body, indent=2) + "\n")
+        os.replace(tmp, p)
+
+
+class Controller:
+    """Base class: gains per environment, nominal model, input checks, voltage clipping.
+
+    Attributes:
+      name: the CLI name (``smc``, ``bl-smc``, ``sta``, ``fsmc``, ``pid``, ``lqr``).
+      gains: the record(s) given.
+      nominal: the controller's own parameter record.
+      dt: control period, s.
+      signals: the last tick's plottable signals, each ``(N, 2)``.
+    """
+
+    name: ClassVar[str] = ""
+    Gains: ClassVar[type[Gains]] = Gains
+    signal_names: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(
+        self,
+        gains: Gains | Sequence[Gains] | None = None,
+        *,
+        nominal: HeliParams | None = None,
+        dt: float = 1e-3,
+        yaw_projection: bool = False,
+    ) -> None:
+        if gains is None:
+            gains = self.default_gains()
+        if isinstance(gains, Gains):
+            gains = [gains]
+        gains = list(gains)
+        if not gains or not all(isinstance(g, self.Gains) for g in gains):
+            raise GainError(f"{type(self).__name__} needs {self.Gains.__name__} records")
+        if not dt > 0:
+            raise InputError(f"dt must be > 0 s, got {dt}")
+        self.gains = gains
+        self._G = np.array([g.to_vector() for g in gains])  # (N or 1, k)
+        self.nominal = nominal if nominal is not None else nominal_params()
+        self.model = AnalyticModel(self.nominal, yaw_projection=yaw_projection)
+        self.dt = float(dt)
+        self.n = 0
+        self.signals: dict[str, np.ndarray] = {}
+
+    @classmethod
+    def default_gains(cls) -> Gains:
+        raise GainError(f"{cls.__name__} has no default gains; pass a {cls.Gains.__name__}")
+
+    def g(self, name: str) -> np.ndarray:
+        """Gain ``name`` per environment, shape ``(N,)`` (or ``(1,)`` when shared)."""
+        return self._G[:, self.Gains.names().index(name)]
+
+    def gain_pair(self, pitch: str, yaw: str) -> np.ndarray:
+        """Two gains as ``(N, 2)`` columns ``[pitch, yaw]`` (broadcastable)."""
+        return np.stack([self.g(pitch), self.g(yaw)], axis=1)
+
+    def reset(self, n: int) -> None:
+        """Size the internal state for ``n`` environments and zero it."""
+        if not isinstance(n, (int, np.integer)) or n < 1:
+            raise InputError(f"n must be a positive integer, got {n!r}")
+        if self._G.shape[0] not in (1, n):
+            raise InputError(f"{type(self).__name__} has {self._G.shape[0]} gain records; cannot run {n} environments")
+        self.n = int(n)
+        self.signals = {k: np.zeros((self.n, 2)) for k in self.signal_names}
+        self._reset_state()
+
+    def _reset_state(self) -> None:
+        pass
+
+    def __call__(self, t: float, q, q_dot, q_d, q_d_dot, q_d_ddot) -> np.ndarray:
+        if self.n == 0:
+            raise InputError(f"call {type(self).__name__}.reset(n) before the first tick")
+        q = batch_array("q", q, 2, self.n)
+        q_dot = batch_array("q_dot", q_dot, 2, self.n)
+        ref = [self._ref(nm, r) for nm, r in (("q_d", q_d), ("q_d_dot", q_d_dot), ("q_d_ddot", q_d_ddot))]
+        volts = self._compute(float(t), q, q_dot, *ref)
+        return self.model.clip(volts)
+
+    def _ref(self, name: str, value) -> np.ndarray:
+        arr = np.asarray(value, dtype=float)
+        if arr.shape == (2,):
+            arr = np.broadcast_to(arr, (self.n, 2))
+        return batch_array(name, arr, 2, self.n)
+
+    def _compute(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot) -> np.ndarray:
+        raise NotImplementedError
+
+    # ------------------------------------------------------ nominal model
+    def inverse_dynamics(self, q: np.ndarray, q_dot: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """Volts that give accelerations ``qdd`` ``(N, 2)`` in the nominal model (unclipped).
+
+        Solves ``M(θ)·q̈ + h(q, q̇) + B·q̇ = G(θ)·V`` for both voltages at once
+        with the 2×2 input matrix ``G`` (both rotors act on both axes).
+        """
+        x = np.empty((q.shape[0], 4))
+        x[:, 0::2], x[:, 1::2] = q, q_dot
+        p = self.nominal
+        m = self.model.mass_matrix(q[:, 0])
+        tau = np.empty_like(qdd)
+        tau[:, 0] = m[:, 0, 0] * qdd[:, 0] + p.Bp * q_dot[:, 0]
+        tau[:, 1] = m[:, 1, 1] * qdd[:, 1] + p.By * q_dot[:, 1]
+        tau += self.model.bias(x)
+        g = self.model.input_matrix(q[:, 0])
+        det = g[:, 0, 0] * g[:, 1, 1] - g[:, 0, 1] * g[:, 1, 0]
+        det = np.where(np.abs(det) < 1e-9, np.copysign(1e-9, det), det)
+        v = np.empty_like(tau)
+        v[:, 0] = (g[:, 1, 1] * tau[:, 0] - g[:, 0, 1] * tau[:, 1]) / det
+        v[:, 1] = (-g[:, 1, 0] * tau[:, 0] + g[:, 0, 0] * tau[:, 1]) / det
+        return v

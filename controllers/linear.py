@@ -1,0 +1,163 @@
+"""Linear baselines a user would pick instead of sliding modes: PID and LQR."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar, Sequence
+
+import numpy as np
+from scipy.linalg import solve_continuous_are
+
+from controllers.base import Controller, Gains
+
+
+@dataclass(frozen=True)
+class PIDGains(Gains):
+    """Gains of the per-axis PID, in joint-torque units.
+
+    Attributes:
+      Kp_theta, Kp_phi: proportional, N·m/rad.
+      Ki_theta, Ki_phi: integral, N·m/(rad·s).
+      Kd_theta, Kd_phi: derivative, N·m·s/rad.
+    """
+
+    Kp_theta: float
+    Ki_theta: float
+    Kd_theta: float
+    Kp_phi: float
+    Ki_phi: float
+    Kd_phi: float
+
+
+class PID(Controller):
+    """PID per axis with gravity feed-forward and static decoupling.
+
+    Law, per axis with ``e = q − q_d``: ``τ = −Kp·e − Ki·∫e dt − Kd·ė``, plus
+    ``m·g·l·cos θ`` on pitch (the nominal gravity torque), mapped to volts by
+    the constant nominal input matrix: ``V = K⁻¹·τ``. The integral is clamped
+    so that ``|Ki·∫e|`` never exceeds the torque of the axis' own motor at full
+    voltage (anti-windup). Not in the thesis: a baseline.
+
+    Gains :class:`PIDGains`; defaults pole placement on the nominal model at
+    θ = 0 for a triple pole near 8 rad/s (pitch) and 6 rad/s (yaw):
+    Kp = (8.6, 7.0) N·m/rad, Ki = (20, 12) N·m/(rad·s), Kd = (1.3, 1.3) N·m·s/rad.
+    """
+
+    name = "pid"
+    Gains = PIDGains
+    signal_names = ("integral",)
+
+    @classmethod
+    def default_gains(cls) -> PIDGains:
+        return PIDGains(8.6, 20.0, 1.3, 7.0, 12.0, 1.3)
+
+    def _reset_state(self):
+        self.integral = np.zeros((self.n, 2))
+        p = self.nominal
+        self._k_inv = np.linalg.inv(p.K)
+        self._tau_max = np.array([abs(p.Kpp) * p.Vp_max, abs(p.Kyy) * p.Vy_max])
+
+    def _compute(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot):
+        e, e_dot = q - q_d, q_dot - q_d_dot
+        kp = self.gain_pair("Kp_theta", "Kp_phi")
+        ki = self.gain_pair("Ki_theta", "Ki_phi")
+        kd = self.gain_pair("Kd_theta", "Kd_phi")
+        self.integral = self.integral + e * self.dt
+        limit = np.where(ki > 0, self._tau_max / np.where(ki > 0, ki, 1.0), np.inf)
+        self.integral = np.clip(self.integral, -limit, limit)
+        tau = -kp * e - ki * self.integral - kd * e_dot
+        p = self.nominal
+        tau[:, 0] += p.m * p.g * p.l_cm * np.cos(q[:, 0])
+        self.signals["integral"] = self.integral
+        return tau @ self._k_inv.T
+
+
+@dataclass(frozen=True)
+class LQRGains(Gains):
+    """LQR weights: ``Q = diag(q…)`` on ``[e_θ, ė_θ, e_φ, ė_φ, ∫e_θ, ∫e_φ]``, ``R = diag(r…)`` on volts.
+
+    Attributes:
+      q_theta, q_theta_dot, q_phi, q_phi_dot, q_int_theta, q_int_phi: state weights
+        (units 1/rad², s²/rad², 1/(rad²·s²) for the integrals).
+      r_Vp, r_Vy: input weights, 1/V² (> 0).
+    """
+
+    positive: ClassVar[tuple[str, ...]] = ("r_Vp", "r_Vy")
+    q_theta: float
+    q_theta_dot: float
+    q_phi: float
+    q_phi_dot: float
+    q_int_theta: float
+    q_int_phi: float
+    r_Vp: float
+    r_Vy: float
+
+
+class LQR(Controller):
+    """LQR with integral action on the linearisation about a trim pitch.
+
+    The nominal model is linearised (central differences) about
+    ``θ = trim_pitch``, zero rates, at the trim voltages that hold it; the
+    Riccati equation is solved with ``scipy.linalg.solve_continuous_are``.
+    Law: ``V = V_ff − K·z``, ``z = [e_θ, ė_θ, e_φ, ė_φ, ∫e_θ, ∫e_φ]``, with the
+    feed-forward ``V_ff`` the nominal inverse dynamics along the reference.
+    Not in the thesis: a baseline. Gains :class:`LQRGains`; defaults
+    ``Q = diag(400, 4, 200, 4, 2000, 500)``, ``R = diag(0.01, 0.01)``.
+
+    Args:
+      trim_pitch: linearisation pitch, rad (default 0).
+    """
+
+    name = "lqr"
+    Gains = LQRGains
+    signal_names = ("integral",)
+
+    def __init__(self, gains: LQRGains | Sequence[LQRGains] | None = None, *, trim_pitch: float = 0.0, **kw):
+        super().__init__(gains, **kw)
+        self.trim_pitch = float(trim_pitch)
+        a, b = self.linearise(self.trim_pitch)
+        self.A, self.B = a, b
+        # augment with the integrals of the pitch and yaw errors
+        aa = np.zeros((6, 6))
+        aa[:4, :4] = a
+        aa[4, 0] = aa[5, 2] = 1.0
+        bb = np.zeros((6, 2))
+        bb[:4] = b
+        ks = []
+        for row in self._G:
+            q, r = np.diag(row[:6]), np.diag(row[6:])
+            p = solve_continuous_are(aa, bb, q, r)
+            ks.append(np.linalg.solve(r, bb.T @ p))
+        self.K = np.array(ks)  # (N or 1, 2, 6)
+
+    @classmethod
+    def default_gains(cls) -> LQRGains:
+        return LQRGains(400.0, 4.0, 200.0, 4.0, 2000.0, 500.0, 0.01, 0.01)
+
+    def linearise(self, theta0: float, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+        """``(A, B)`` of the nominal model about ``[θ0, 0, 0, 0]`` at trim volts."""
+        x0 = np.array([[theta0, 0.0, 0.0, 0.0]])
+        v0 = self.inverse_dynamics(x0[:, 0::2], x0[:, 1::2], np.zeros((1, 2)))
+        a, b = np.zeros((4, 4)), np.zeros((4, 2))
+        for j in range(4):
+            dx = np.zeros((1, 4))
+            dx[0, j] = eps
+            a[:, j] = (self.model._pack(x0 + dx, self.model._accel(x0 + dx, v0, np.zeros((1, 2))))
+                       - self.model._pack(x0 - dx, self.model._accel(x0 - dx, v0, np.zeros((1, 2)))))[0] / (2 * eps)
+        for j in range(2):
+            dv = np.zeros((1, 2))
+            dv[0, j] = eps
+            b[:, j] = (self.model._pack(x0, self.model._accel(x0, v0 + dv, np.zeros((1, 2))))
+                       - self.model._pack(x0, self.model._accel(x0, v0 - dv, np.zeros((1, 2)))))[0] / (2 * eps)
+        return a, b
+
+    def _reset_state(self):
+        self.integral = np.zeros((self.n, 2))
+
+    def _compute(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot):
+        e, e_dot = q - q_d, q_dot - q_d_dot
+        self.integral = self.integral + e * self.dt
+        z = np.stack([e[:, 0], e_dot[:, 0], e[:, 1], e_dot[:, 1], self.integral[:, 0], self.integral[:, 1]], axis=1)
+        v_ff = self.inverse_dynamics(q_d, q_d_dot, q_d_ddot)
+        self.signals["integral"] = self.integral
+        return v_ff - np.einsum("nij,nj->ni", np.broadcast_to(self.K, (self.n, 2, 6)), z)

@@ -1,0 +1,255 @@
+"""Sliding-mode controllers of the thesis (chapter 4, Appendix B) and the classical baselines.
+
+All four share the surface and the equivalent control. Per axis, with
+``e = q − q_d`` (Appendix B's sign) and the sliding surface ``s = ė + C·e``
+(rad/s), the commanded acceleration is::
+
+    q̈_cmd = q̈_d − C·ė − H·s + v        (rad/s²)
+
+and the volts come from the nominal model in one step,
+``V = G(θ)⁻¹ (M(θ)·q̈_cmd + h(q, q̇) + B·q̇)`` (:meth:`Controller.inverse_dynamics`),
+inverting the 2×2 input matrix instead of the thesis' use of the other
+channel's previous voltage (errata). On the nominal plant ``ṡ = −H·s + v``.
+``v`` is the switching (reaching) term of each class; ``H`` is zero except in
+the fuzzy SMC. Volts are clipped to ±25 V / ±15 V.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar, Sequence
+
+import numpy as np
+
+from controllers.base import Controller, Gains, GainError
+from controllers.fuzzy import FuzzyCurve, FuzzySystem, thesis_system
+
+
+class _SlidingMode(Controller):
+    signal_names = ("s", "switching", "fuzzy")
+
+    def _c(self) -> np.ndarray:
+        return self.gain_pair("C_theta", "C_phi")
+
+    def _h(self) -> np.ndarray | float:
+        return 0.0
+
+    def _switching(self, s: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _compute(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot):
+        e, e_dot = q - q_d, q_dot - q_d_dot
+        c = self._c()
+        s = e_dot + c * e
+        v = self._switching(s)
+        qdd = q_d_ddot - c * e_dot - self._h() * s + v
+        self.signals["s"] = s
+        self.signals["switching"] = v
+        return self.inverse_dynamics(q, q_dot, qdd)
+
+
+# ------------------------------------------------------------- classical SMC
+@dataclass(frozen=True)
+class SMCGains(Gains):
+    """Gains of the classical SMC.
+
+    Attributes:
+      C_theta, C_phi: surface slopes, 1/s.
+      K_theta, K_phi: switching gains, rad/s².
+    """
+
+    C_theta: float
+    C_phi: float
+    K_theta: float
+    K_phi: float
+
+
+class SMC(_SlidingMode):
+    """Classical sliding-mode control, the chattering baseline.
+
+    Law: ``v = −K·sign(s)`` per axis (thesis §2.6, §4.1 before the
+    super-twisting refinement). Gains :class:`SMCGains` (C 1/s, K rad/s²).
+    Defaults: ``C`` and the first-order gains ``k1`` of Table 5-3
+    (C_θ = 48.886, C_φ = 8.0911, K_θ = K_φ = 50).
+    """
+
+    name = "smc"
+    Gains = SMCGains
+
+    @classmethod
+    def default_gains(cls) -> SMCGains:
+        return SMCGains(48.886, 8.0911, 50.0, 50.0)
+
+    def _switching(self, s):
+        return -self.gain_pair("K_theta", "K_phi") * np.sign(s)
+
+
+# ------------------------------------------------------- boundary-layer SMC
+@dataclass(frozen=True)
+class BoundaryLayerGains(Gains):
+    """Gains of the boundary-layer SMC.
+
+    Attributes:
+      C_theta, C_phi: surface slopes, 1/s.
+      K_theta, K_phi: switching gains, rad/s².
+      Phi_theta, Phi_phi: boundary-layer widths, rad/s (> 0).
+    """
+
+    positive: ClassVar[tuple[str, ...]] = ("Phi_theta", "Phi_phi")
+    C_theta: float
+    C_phi: float
+    K_theta: float
+    K_phi: float
+    Phi_theta: float
+    Phi_phi: float
+
+
+class BoundaryLayerSMC(_SlidingMode):
+    """SMC with a boundary layer: ``v = −K·sat(s/Φ)`` (thesis §4.3, chattering reduction).
+
+    Gains :class:`BoundaryLayerGains` (C 1/s, K rad/s², Φ rad/s). Defaults: the
+    classical SMC's with Φ = 0.5 rad/s on both axes (this project's choice).
+    """
+
+    name = "bl-smc"
+    Gains = BoundaryLayerGains
+
+    @classmethod
+    def default_gains(cls) -> BoundaryLayerGains:
+        return BoundaryLayerGains(48.886, 8.0911, 50.0, 50.0, 0.5, 0.5)
+
+    def _switching(self, s):
+        phi = self.gain_pair("Phi_theta", "Phi_phi")
+        return -self.gain_pair("K_theta", "K_phi") * np.clip(s / phi, -1.0, 1.0)
+
+
+# ------------------------------------------------------ super-twisting SMC
+@dataclass(frozen=True)
+class SuperTwistingGains(Gains):
+    """Gains of the super-twisting SMC in the thesis' order ``[C1, C2, K1, K2, K3, K4]``.
+
+    Attributes:
+      C_theta (C1), C_phi (C2): surface slopes, 1/s.
+      k1_theta (K1), k1_phi (K3): proportional gains, (rad/s)^½/s.
+      k2_theta (K2), k2_phi (K4): integral gains, rad/s².
+    """
+
+    C_theta: float
+    C_phi: float
+    k1_theta: float
+    k2_theta: float
+    k1_phi: float
+    k2_phi: float
+
+
+class SuperTwistingSMC(_SlidingMode):
+    """Super-twisting SMC, the thesis' "SMC" (eqs. 4.5–4.8, 4.15–4.18).
+
+    Law: ``v = −k1·√|s|·sign(s) + w``, ``ẇ = −k2·sign(s)`` per axis (eq. 4.7
+    with ``e = q − q_d``); ``w`` is integrated with forward Euler at the
+    control period and lives per environment. Gains :class:`SuperTwistingGains`
+    in the thesis' order; defaults Table 5-3 (48.886, 8.0911, 50, 46.2291, 50, 9.9101).
+    """
+
+    name = "sta"
+    Gains = SuperTwistingGains
+
+    @classmethod
+    def default_gains(cls) -> SuperTwistingGains:
+        return SuperTwistingGains(48.886, 8.0911, 50.0, 46.2291, 50.0, 9.9101)
+
+    def _reset_state(self):
+        self.w = np.zeros((self.n, 2))
+
+    def _switching(self, s):
+        sgn = np.sign(s)
+        v = -self.gain_pair("k1_theta", "k1_phi") * np.sqrt(np.abs(s)) * sgn + self.w
+        self.w = self.w - self.gain_pair("k2_theta", "k2_phi") * sgn * self.dt
+        return v
+
+
+# ---------------------------------------------------------------- fuzzy SMC
+@dataclass(frozen=True)
+class FuzzySMCGains(Gains):
+    """Gains of the fuzzy SMC in the thesis' order ``[C1, C2, K1, K2, K3, K4]``.
+
+    Attributes:
+      C_theta (C1, "Kth"), C_phi (C2, "Kps"): surface slopes, 1/s.
+      H_theta (K1, "Hth"), H_phi (K3, "Hps"): linear reaching gains, 1/s.
+      F_theta (K2), F_phi (K4): fuzzy-term gains, rad/s² (errata's reading).
+    """
+
+    C_theta: float
+    C_phi: float
+    H_theta: float
+    F_theta: float
+    H_phi: float
+    F_phi: float
+
+
+class FuzzySMC(_SlidingMode):
+    """Fuzzy sliding-mode control, the thesis' contribution (§4.4, Appendix B).
+
+    Law: ``v = F·f(s/W)`` per axis with the linear reaching term ``−H·s``,
+    where ``f`` is the one-input Mamdani system of eqs. 4.27–4.28 (five
+    triangular sets NB…PB on [−1, 1], rules NB→PB … PB→NB, min implication,
+    max aggregation, centroid; shipped as ``controllers/data/VpFuzzy.fis``
+    and ``VyFuzzy.fis``) and ``W`` the normalisation width of ``s``.
+    ``f`` decreases in ``s``, so ``+F·f`` is restoring; Appendix B's
+    ``− Vp_Fuzzy`` with ``s = C·e + ė`` would push away from the surface
+    (errata), so the sign is flipped here.
+
+    Args:
+      fuzzy_width: ``W = (W_θ, W_φ)``, rad/s (default 1, 1: the thesis gives
+        no universe, this is this project's reading).
+      systems: ``(pitch, yaw)`` fuzzy systems, default the thesis' files.
+      exact: evaluate the fuzzy engine each tick instead of its precomputed
+        8001-point curve (``np.interp``; max deviation below 1e-6).
+
+    Gains :class:`FuzzySMCGains`; defaults Table 5-5
+    (78.1498, 58.5526, 86.2629, 0.0019, 11.3589, 10.4467).
+    """
+
+    name = "fsmc"
+    Gains = FuzzySMCGains
+
+    def __init__(
+        self,
+        gains: FuzzySMCGains | Sequence[FuzzySMCGains] | None = None,
+        *,
+        fuzzy_width: tuple[float, float] = (1.0, 1.0),
+        systems: tuple[FuzzySystem, FuzzySystem] | None = None,
+        exact: bool = False,
+        **kw,
+    ) -> None:
+        super().__init__(gains, **kw)
+        width = np.asarray(fuzzy_width, dtype=float)
+        if width.shape != (2,) or not np.all(np.isfinite(width)) or np.any(width <= 0):
+            raise GainError(f"fuzzy_width must be two numbers > 0 (rad/s), got {fuzzy_width}")
+        self.width = width
+        self.systems = systems or (thesis_system("pitch"), thesis_system("yaw"))
+        self.exact = bool(exact)
+        self._curves: tuple[FuzzyCurve, ...] = tuple(sys.curve() for sys in self.systems)
+
+    @classmethod
+    def default_gains(cls) -> FuzzySMCGains:
+        return FuzzySMCGains(78.1498, 58.5526, 86.2629, 0.0019, 11.3589, 10.4467)
+
+    def fuzzy(self, s: np.ndarray) -> np.ndarray:
+        """Fuzzy outputs ``f(s/W)`` (dimensionless, in [−1, 1]), shape ``(N, 2)``."""
+        z = s / self.width
+        out = np.empty_like(z)
+        for axis in range(2):
+            if self.exact:
+                out[:, axis] = self.systems[axis].evaluate(z[:, axis])[:, 0]
+            else:
+                out[:, axis] = self._curves[axis](z[:, axis])
+        return out
+
+    def _h(self):
+        return self.gain_pair("H_theta", "H_phi")
+
+    def _switching(self, s):
+        f = self.fuzzy(s)
+        self.signals["fuzzy"] = f
+        return self.gain_pair("F_theta", "F_phi") * f
