@@ -19,6 +19,7 @@ project's format) and MATLAB's text ``.fis`` format (``[System]``,
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import re
@@ -63,11 +64,15 @@ class MF:
                 f"allowed: {', '.join([*_MF_PARAMS, 'linear'])}"
             )
         if self.kind in _MF_PARAMS and len(p) != _MF_PARAMS[self.kind]:
-            raise FuzzyError(f"membership function {self.name!r}: {self.kind} takes {_MF_PARAMS[self.kind]} parameters, got {len(p)}")
+            raise FuzzyError(
+                f"membership function {self.name!r}: {self.kind} takes {_MF_PARAMS[self.kind]} parameters, got {len(p)}"
+            )
         if not all(np.isfinite(p)):
             raise FuzzyError(f"membership function {self.name!r}: parameters must be finite, got {p}")
         if self.kind in ("trimf", "trapmf") and any(a > b for a, b in zip(p, p[1:])):
-            raise FuzzyError(f"membership function {self.name!r}: {self.kind} parameters must be non-decreasing, got {p}")
+            raise FuzzyError(
+                f"membership function {self.name!r}: {self.kind} parameters must be non-decreasing, got {p}"
+            )
         if self.kind == "gaussmf" and p[0] <= 0:
             raise FuzzyError(f"membership function {self.name!r}: gaussmf sigma must be > 0, got {p[0]}")
 
@@ -186,7 +191,9 @@ class FuzzySystem:
                 raise FuzzyError(f"{attr} must be one of {', '.join(allowed)}, got {getattr(self, attr)!r}")
         allowed = DEFUZZ_MAMDANI if self.type == "mamdani" else DEFUZZ_SUGENO
         if self.defuzz_method not in allowed:
-            raise FuzzyError(f"defuzz_method for a {self.type} system must be one of {', '.join(allowed)}, got {self.defuzz_method!r}")
+            raise FuzzyError(
+                f"defuzz_method for a {self.type} system must be one of {', '.join(allowed)}, got {self.defuzz_method!r}"
+            )
         object.__setattr__(self, "inputs", tuple(self.inputs))
         object.__setattr__(self, "outputs", tuple(self.outputs))
         object.__setattr__(self, "rules", tuple(self.rules))
@@ -194,7 +201,9 @@ class FuzzySystem:
             raise FuzzyError(f"fuzzy system {self.name!r} needs inputs, outputs and rules")
         for k, r in enumerate(self.rules, 1):
             if len(r.antecedent) != len(self.inputs) or len(r.consequent) != len(self.outputs):
-                raise FuzzyError(f"rule {k} names {len(r.antecedent)} inputs and {len(r.consequent)} outputs; the system has {len(self.inputs)} and {len(self.outputs)}")
+                raise FuzzyError(
+                    f"rule {k} names {len(r.antecedent)} inputs and {len(r.consequent)} outputs; the system has {len(self.inputs)} and {len(self.outputs)}"
+                )
             for idx, var in [*zip(r.antecedent, self.inputs), *zip(r.consequent, self.outputs)]:
                 if abs(idx) > len(var.mfs):
                     raise FuzzyError(f"rule {k}: variable {var.name!r} has no membership function {abs(idx)}")
@@ -304,11 +313,10 @@ class FuzzySystem:
         return np.clip(x, lo, hi)
 
     def curve(self, n: int = 8001) -> "FuzzyCurve":
-        """The input-output curve of a one-input, one-output system, sampled at ``n`` points."""
+        """The input-output curve of a one-input, one-output system, sampled at ``n`` points (cached)."""
         if len(self.inputs) != 1 or len(self.outputs) != 1:
             raise FuzzyError("curve() needs a one-input, one-output system")
-        xs = np.linspace(*self.inputs[0].range, int(n))
-        return FuzzyCurve(xs, self.evaluate(xs)[:, 0])
+        return _tabulate(self, int(n))
 
     # ---------------------------------------------------------------- data
     def to_dict(self) -> dict:
@@ -319,16 +327,28 @@ class FuzzySystem:
     @classmethod
     def from_dict(cls, d: dict) -> "FuzzySystem":
         try:
-            def var(v):
-                return Variable(v["name"], tuple(v["range"]), tuple(MF(m["name"], m["kind"], tuple(m["params"])) for m in v["mfs"]))
 
-            kw = {k: d[k] for k in ("and_method", "or_method", "imp_method", "agg_method", "defuzz_method", "n_points") if k in d}
+            def var(v):
+                return Variable(
+                    v["name"], tuple(v["range"]), tuple(MF(m["name"], m["kind"], tuple(m["params"])) for m in v["mfs"])
+                )
+
+            kw = {
+                k: d[k]
+                for k in ("and_method", "or_method", "imp_method", "agg_method", "defuzz_method", "n_points")
+                if k in d
+            }
             return cls(
                 name=d["name"],
                 type=d["type"],
                 inputs=tuple(var(v) for v in d["inputs"]),
                 outputs=tuple(var(v) for v in d["outputs"]),
-                rules=tuple(Rule(tuple(r["antecedent"]), tuple(r["consequent"]), r.get("weight", 1.0), r.get("connection", "and")) for r in d["rules"]),
+                rules=tuple(
+                    Rule(
+                        tuple(r["antecedent"]), tuple(r["consequent"]), r.get("weight", 1.0), r.get("connection", "and")
+                    )
+                    for r in d["rules"]
+                ),
                 **kw,
             )
         except (KeyError, TypeError) as exc:
@@ -348,6 +368,15 @@ class FuzzyCurve:
 
     def __call__(self, s: np.ndarray) -> np.ndarray:
         return np.interp(s, self.x, self.y)
+
+
+@functools.lru_cache(maxsize=32)
+def _tabulate(system: FuzzySystem, n: int) -> FuzzyCurve:
+    xs = np.linspace(*system.inputs[0].range, n)
+    ys = system.evaluate(xs)[:, 0]
+    xs.flags.writeable = False
+    ys.flags.writeable = False
+    return FuzzyCurve(xs, ys)
 
 
 # ------------------------------------------------------------ defuzzification
@@ -449,7 +478,13 @@ def to_fis(system: FuzzySystem) -> str:
     ]
     for head, variables in (("Input", system.inputs), ("Output", system.outputs)):
         for i, v in enumerate(variables, 1):
-            lines += ["", f"[{head}{i}]", f"Name='{v.name}'", f"Range=[{_fmt(v.range[0])} {_fmt(v.range[1])}]", f"NumMFs={len(v.mfs)}"]
+            lines += [
+                "",
+                f"[{head}{i}]",
+                f"Name='{v.name}'",
+                f"Range=[{_fmt(v.range[0])} {_fmt(v.range[1])}]",
+                f"NumMFs={len(v.mfs)}",
+            ]
             for k, mf in enumerate(v.mfs, 1):
                 lines.append(f"MF{k}='{mf.name}':'{mf.kind}',[{' '.join(_fmt(p) for p in mf.params)}]")
     lines += ["", "[Rules]"]
@@ -542,6 +577,7 @@ def data_path(name: str) -> Path:
     return Path(__file__).resolve().parent / "data" / name
 
 
+@functools.lru_cache(maxsize=2)
 def thesis_system(axis: str) -> FuzzySystem:
     """The thesis' one-input system for ``axis`` ``"pitch"`` (VpFuzzy) or ``"yaw"`` (VyFuzzy)."""
     files = {"pitch": "VpFuzzy.fis", "yaw": "VyFuzzy.fis"}

@@ -38,9 +38,10 @@ class PID(Controller):
     so that ``|Ki·∫e|`` never exceeds the torque of the axis' own motor at full
     voltage (anti-windup). Not in the thesis: a baseline.
 
-    Gains :class:`PIDGains`; defaults pole placement on the nominal model at
-    θ = 0 for a triple pole near 8 rad/s (pitch) and 6 rad/s (yaw):
-    Kp = (8.6, 7.0) N·m/rad, Ki = (20, 12) N·m/(rad·s), Kd = (1.3, 1.3) N·m·s/rad.
+    Gains :class:`PIDGains`; defaults the best IAE of a coarse grid
+    (Kp_θ ∈ {10, 20, 40}, Ki_θ ∈ {20, 60, 150}, Kd ∈ {1.5, 3}, Kp_φ ∈ {8, 15, 30},
+    Ki_φ ∈ {10, 40, 100}) on the thesis trajectory, nominal analytic plant, 15 s:
+    Kp = (40, 15) N·m/rad, Ki = (150, 100) N·m/(rad·s), Kd = (1.5, 1.5) N·m·s/rad.
     """
 
     name = "pid"
@@ -49,7 +50,7 @@ class PID(Controller):
 
     @classmethod
     def default_gains(cls) -> PIDGains:
-        return PIDGains(8.6, 20.0, 1.3, 7.0, 12.0, 1.3)
+        return PIDGains(40.0, 150.0, 1.5, 15.0, 100.0, 1.5)
 
     def _reset_state(self):
         self.integral = np.zeros((self.n, 2))
@@ -69,7 +70,8 @@ class PID(Controller):
         p = self.nominal
         tau[:, 0] += p.m * p.g * p.l_cm * np.cos(q[:, 0])
         self.signals["integral"] = self.integral
-        return tau @ self._k_inv.T
+        k = self._k_inv  # element-wise (batch-size independent), not a matmul
+        return np.stack([k[0, 0] * tau[:, 0] + k[0, 1] * tau[:, 1], k[1, 0] * tau[:, 0] + k[1, 1] * tau[:, 1]], axis=1)
 
 
 @dataclass(frozen=True)
@@ -142,13 +144,17 @@ class LQR(Controller):
         for j in range(4):
             dx = np.zeros((1, 4))
             dx[0, j] = eps
-            a[:, j] = (self.model._pack(x0 + dx, self.model._accel(x0 + dx, v0, np.zeros((1, 2))))
-                       - self.model._pack(x0 - dx, self.model._accel(x0 - dx, v0, np.zeros((1, 2)))))[0] / (2 * eps)
+            a[:, j] = (
+                self.model._pack(x0 + dx, self.model._accel(x0 + dx, v0, np.zeros((1, 2))))
+                - self.model._pack(x0 - dx, self.model._accel(x0 - dx, v0, np.zeros((1, 2))))
+            )[0] / (2 * eps)
         for j in range(2):
             dv = np.zeros((1, 2))
             dv[0, j] = eps
-            b[:, j] = (self.model._pack(x0, self.model._accel(x0, v0 + dv, np.zeros((1, 2))))
-                       - self.model._pack(x0, self.model._accel(x0, v0 - dv, np.zeros((1, 2)))))[0] / (2 * eps)
+            b[:, j] = (
+                self.model._pack(x0, self.model._accel(x0, v0 + dv, np.zeros((1, 2))))
+                - self.model._pack(x0, self.model._accel(x0, v0 - dv, np.zeros((1, 2))))
+            )[0] / (2 * eps)
         return a, b
 
     def _reset_state(self):
@@ -160,4 +166,6 @@ class LQR(Controller):
         z = np.stack([e[:, 0], e_dot[:, 0], e[:, 1], e_dot[:, 1], self.integral[:, 0], self.integral[:, 1]], axis=1)
         v_ff = self.inverse_dynamics(q_d, q_d_dot, q_d_ddot)
         self.signals["integral"] = self.integral
-        return v_ff - np.einsum("nij,nj->ni", np.broadcast_to(self.K, (self.n, 2, 6)), z)
+        k = np.broadcast_to(self.K, (self.n, 2, 6))
+        fb = (k * z[:, None, :]).sum(axis=2)  # element-wise then sum: independent of N
+        return v_ff - fb

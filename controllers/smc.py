@@ -21,7 +21,7 @@ from typing import ClassVar, Sequence
 
 import numpy as np
 
-from controllers.base import Controller, Gains, GainError
+from controllers.base import Controller, GainError, Gains
 from controllers.fuzzy import FuzzyCurve, FuzzySystem, thesis_system
 
 

@@ -83,8 +83,11 @@ class AnalyticModel:
         p = self.params
         th = x[:, 0]
         c = np.cos(th)
-        k = p.K
-        tau = v @ k.T
+        # element-wise, not a matmul: BLAS kernels change with N and would make
+        # results depend on the batch size in the last bits
+        tau = np.empty_like(v)
+        tau[:, 0] = p.Kpp * v[:, 0] + p.Kpy * v[:, 1]
+        tau[:, 1] = p.Kyp * v[:, 0] + p.Kyy * v[:, 1]
         if self.yaw_projection:
             tau[:, 1] *= c
         rhs = tau - self.bias(x) - d
@@ -110,9 +113,7 @@ class AnalyticModel:
         dx[:, 3] = acc[:, 1]
         return dx
 
-    def step(
-        self, x: np.ndarray, volts: np.ndarray, disturbance: np.ndarray | None, dt: float
-    ) -> np.ndarray:
+    def step(self, x: np.ndarray, volts: np.ndarray, disturbance: np.ndarray | None, dt: float) -> np.ndarray:
         """One classic RK4 step of length ``dt`` with volts and disturbance held."""
         x = batch_array("state", x, 4)
         n = x.shape[0]

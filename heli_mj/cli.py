@@ -31,9 +31,7 @@ def _positive_float(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="heli-mj", description="MuJoCo testbed for the 2-DOF laboratory helicopter."
-    )
+    parser = argparse.ArgumentParser(prog="heli-mj", description="MuJoCo testbed for the 2-DOF laboratory helicopter.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     p = sub.add_parser(
         "validate",

@@ -97,9 +97,7 @@ class HeliParams:
         """A copy with some fields changed (validated again)."""
         unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
         if unknown:
-            raise ParameterError(
-                f"unknown parameter(s) {sorted(unknown)}; allowed: {list(self.as_dict())}"
-            )
+            raise ParameterError(f"unknown parameter(s) {sorted(unknown)}; allowed: {list(self.as_dict())}")
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict[str, float]:
@@ -202,9 +200,7 @@ def torque_matrix(model: mujoco.MjModel, theta: float = 0.0) -> np.ndarray:
     data.qpos[ids["pitch_qpos"]] = theta
     mujoco.mj_forward(model, data)
     moment = np.zeros((model.nu, model.nv))
-    mujoco.mju_sparse2dense(
-        moment, data.actuator_moment, data.moment_rownnz, data.moment_rowadr, data.moment_colind
-    )
+    mujoco.mju_sparse2dense(moment, data.actuator_moment, data.moment_rownnz, data.moment_rowadr, data.moment_colind)
     dofs = [ids["pitch_dof"], ids["yaw_dof"]]
     cols = [ids["Vp"], ids["Vy"]]
     gain = model.actuator_gainprm[cols, 0]

@@ -111,9 +111,7 @@ class MujocoPlant:
         self._qvel[:, self._iv] = x0[:, 1::2]
         return self.state
 
-    def step(
-        self, volts: np.ndarray, disturbance: np.ndarray | None = None, nstep: int = 1
-    ) -> np.ndarray:
+    def step(self, volts: np.ndarray, disturbance: np.ndarray | None = None, nstep: int = 1) -> np.ndarray:
         """Hold ``volts`` (and ``disturbance``) for ``nstep`` physics steps; return the state."""
         v = batch_array("volts", volts, 2, self.n)
         self._ctrl[:, self._act] = v

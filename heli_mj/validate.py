@@ -68,9 +68,7 @@ class Report:
             res = "ok" if r.ok else "FAIL"
             if r.bound is None:
                 res = "reported"
-            lines.append(
-                f"{r.check:<40} {r.profile:<18} {r.pitch:>10.3g} {r.yaw:>10.3g}  {r.bound or '-':<14} {res}"
-            )
+            lines.append(f"{r.check:<40} {r.profile:<18} {r.pitch:>10.3g} {r.yaw:>10.3g}  {r.bound or '-':<14} {res}")
         lines.append(f"MuJoCo warnings: {self.warnings}")
         lines.append("PASS" if self.ok else "FAIL")
         return "\n".join(lines)
@@ -206,7 +204,7 @@ def check_convergence(
         base = HeliParams.from_model(load_model(mode, path=path))
         am = AnalyticModel(base, yaw_projection=proj)
         sol = solve_ivp(
-            lambda _t, y: am.derivative(y[None, :], v, d)[0],
+            lambda _t, y, am=am: am.derivative(y[None, :], v, d)[0],
             (0.0, duration),
             x0[0],
             method="DOP853",

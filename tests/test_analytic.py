@@ -72,8 +72,9 @@ def test_rk4_converges_at_order_four(params):
     am = AnalyticModel(params, yaw_projection=True)
     x0 = np.array([[0.3, -0.2, 0.5, 0.4]])
     v, d = np.array([[14.0, 6.0]]), np.array([[0.5, -0.3]])
-    ref = solve_ivp(lambda _t, y: am.derivative(y[None], v, d)[0], (0, 1.0), x0[0], method="DOP853",
-                    rtol=1e-13, atol=1e-14).y[:, -1]
+    ref = solve_ivp(
+        lambda _t, y: am.derivative(y[None], v, d)[0], (0, 1.0), x0[0], method="DOP853", rtol=1e-13, atol=1e-14
+    ).y[:, -1]
     errs = []
     for dt in (0.01, 0.005, 0.0025):
         x = x0

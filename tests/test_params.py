@@ -16,8 +16,21 @@ def test_read_back_equals_table_5_1(mode):
 
 
 def test_write_then_read_round_trips(params):
-    changed = params.replace(m=1.6, l_cm=0.2, Jp=0.05, Jy=0.06, Bp=0.7, By=0.3, Kpp=0.25, Kyy=0.08,
-                             Kpy=0.01, Kyp=0.03, g=9.8, Vp_max=20, Vy_max=12)
+    changed = params.replace(
+        m=1.6,
+        l_cm=0.2,
+        Jp=0.05,
+        Jy=0.06,
+        Bp=0.7,
+        By=0.3,
+        Kpp=0.25,
+        Kyy=0.08,
+        Kpy=0.01,
+        Kyp=0.03,
+        g=9.8,
+        Vp_max=20,
+        Vy_max=12,
+    )
     for mode in ("thrust", "ideal"):
         back = HeliParams.from_model(apply_params(load_model(mode), changed))
         for name, value in changed.as_dict().items():

@@ -1,0 +1,160 @@
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+import controllers
+from controllers import FuzzySMC, GainError, SuperTwistingGains
+from heli_mj import AnalyticModel, InputError, nominal_params
+
+NAMES = controllers.NAMES
+
+
+def reference(t):
+    return (
+        np.array([np.sin(2 * t), np.cos(0.5 * t)]),
+        np.array([2 * np.cos(2 * t), -0.5 * np.sin(0.5 * t)]),
+        np.array([-4 * np.sin(2 * t), -0.25 * np.cos(0.5 * t)]),
+    )
+
+
+def closed_loop(ctrl, x0, duration, dt=1e-3):
+    """Controller on the nominal analytic plant; returns states and volts per tick."""
+    plant = AnalyticModel(nominal_params())
+    n = x0.shape[0]
+    ctrl.reset(n)
+    x = x0.copy()
+    xs, vs = [], []
+    for k in range(int(round(duration / dt))):
+        t = k * dt
+        v = ctrl(t, x[:, 0::2], x[:, 1::2], *reference(t))
+        x = plant.step(x, v, None, dt)
+        xs.append(x)
+        vs.append(v)
+    return np.array(xs), np.array(vs)
+
+
+def test_registry_names():
+    assert set(NAMES) == {"smc", "bl-smc", "sta", "fsmc", "pid", "lqr"}
+    with pytest.raises(GainError, match="allowed: smc"):
+        controllers.make("mpc")
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_n1_and_n50_give_identical_results(name):
+    rng = np.random.default_rng(0)
+    x0 = rng.uniform(-0.3, 0.3, size=(50, 4))
+    xs50, vs50 = closed_loop(controllers.make(name), x0, 0.5)
+    for i in (0, 17, 49):
+        xs1, vs1 = closed_loop(controllers.make(name), x0[i : i + 1], 0.5)
+        np.testing.assert_array_equal(vs1[:, 0], vs50[:, i])
+        np.testing.assert_array_equal(xs1[:, 0], xs50[:, i])
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_tracks_thesis_trajectory_on_nominal_plant(name):
+    xs, vs = closed_loop(controllers.make(name), np.zeros((1, 4)), 15.0)
+    t = (np.arange(xs.shape[0]) + 1) * 1e-3
+    q_d = np.stack([np.sin(2 * t), np.cos(0.5 * t)], axis=1)
+    err = np.abs(xs[:, 0, 0::2] - q_d)
+    settled = t > 5.0
+    bound = 0.2 if name == "pid" else 0.02  # rad, after the 1 rad initial yaw offset has been removed
+    assert err[settled].max() < bound, err[settled].max(axis=0)
+    assert np.all(np.abs(vs[:, 0]) <= nominal_params().v_max + 1e-12)
+
+
+@pytest.mark.parametrize("name", NAMES)
+@settings(max_examples=40, deadline=None)
+@given(
+    q=arrays(np.float64, (5, 2), elements=st.floats(-3, 3)),
+    q_dot=arrays(np.float64, (5, 2), elements=st.floats(-20, 20)),
+    q_d=arrays(np.float64, (2,), elements=st.floats(-3, 3)),
+)
+def test_volts_always_within_limits_and_deterministic(name, q, q_dot, q_d):
+    outs = []
+    for _ in range(2):
+        c = controllers.make(name)
+        c.reset(5)
+        outs.append([c(0.001 * k, q, q_dot, q_d, np.zeros(2), np.zeros(2)) for k in range(3)])
+    vmax = nominal_params().v_max
+    for v in outs[0]:
+        assert v.shape == (5, 2) and np.all(np.isfinite(v)) and np.all(np.abs(v) <= vmax)
+    np.testing.assert_array_equal(np.array(outs[0]), np.array(outs[1]))
+
+
+@pytest.mark.parametrize("name", ["smc", "bl-smc", "sta", "fsmc"])
+@settings(max_examples=50, deadline=None)
+@given(s=arrays(np.float64, (7, 2), elements=st.floats(-50, 50)))
+def test_switching_functions_are_odd(name, s):
+    a, b = controllers.make(name), controllers.make(name)
+    a.reset(7)
+    b.reset(7)
+    np.testing.assert_allclose(a._switching(s), -b._switching(-s), atol=1e-12)
+
+
+@settings(max_examples=50, deadline=None)
+@given(s=arrays(np.float64, (9, 2), elements=st.floats(-20, 20).filter(lambda v: abs(v) > 1e-6)))
+def test_fuzzy_term_pushes_s_toward_zero(s):
+    c = FuzzySMC()
+    c.reset(9)
+    v = c._switching(s)
+    f = c.signals["fuzzy"]
+    np.testing.assert_allclose(f, -c.fuzzy(-s), atol=1e-12)  # odd
+    assert np.all(f * s <= 0) and np.all(v * s <= 0)  # restoring: ṡ·s < 0 on the nominal plant
+    assert np.all(np.abs(f) <= 1)
+
+
+@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_non_finite_measurements_raise(name, bad):
+    c = controllers.make(name)
+    c.reset(2)
+    q = np.array([[0.0, 0.0], [bad, 0.0]])
+    with pytest.raises(InputError, match="q holds a non-finite value at row 1"):
+        c(0.0, q, np.zeros((2, 2)), np.zeros(2), np.zeros(2), np.zeros(2))
+
+
+def test_gains_records_validate_and_round_trip(tmp_path):
+    thesis = [48.886, 8.0911, 50, 46.2291, 50, 9.9101]
+    g = SuperTwistingGains.from_vector(thesis)
+    assert g == controllers.SuperTwistingSMC.default_gains()
+    np.testing.assert_array_equal(g.to_vector(), thesis)
+    g.save(tmp_path / "g.json", controller="sta")
+    assert SuperTwistingGains.load(tmp_path / "g.json") == g
+    with pytest.raises(GainError, match="takes 6 numbers"):
+        SuperTwistingGains.from_vector([1, 2, 3])
+    with pytest.raises(GainError, match="finite and >= 0"):
+        SuperTwistingGains.from_vector([1, 2, 3, -4, 5, 6])
+    with pytest.raises(GainError, match="finite and >= 0"):
+        SuperTwistingGains.from_vector([1, 2, 3, np.nan, 5, 6])
+    with pytest.raises(Exception, match="frozen|cannot assign"):
+        g.C_theta = 3.0
+    with pytest.raises(GainError, match="Phi_theta must be > 0"):
+        controllers.BoundaryLayerGains(1, 1, 1, 1, 0, 1)
+
+
+def test_per_environment_gains():
+    base = controllers.SuperTwistingSMC.default_gains()
+    other = SuperTwistingGains.from_vector([10, 5, 20, 10, 20, 5])
+    x0 = np.zeros((2, 4))
+    _, both = closed_loop(controllers.SuperTwistingSMC([base, other]), x0, 0.3)
+    _, first = closed_loop(controllers.SuperTwistingSMC(base), x0[:1], 0.3)
+    _, second = closed_loop(controllers.SuperTwistingSMC(other), x0[:1], 0.3)
+    np.testing.assert_array_equal(both[:, 0], first[:, 0])
+    np.testing.assert_array_equal(both[:, 1], second[:, 0])
+    with pytest.raises(InputError, match="2 gain records"):
+        controllers.SuperTwistingSMC([base, other]).reset(3)
+
+
+def test_controller_never_reads_the_disturbance():
+    import inspect
+
+    for cls in controllers.REGISTRY.values():
+        assert "disturbance" not in inspect.signature(cls.__call__).parameters
+
+
+def test_exact_and_tabulated_fuzzy_agree():
+    s = np.random.default_rng(0).uniform(-3, 3, size=(400, 2))
+    a, b = FuzzySMC(exact=True), FuzzySMC()
+    np.testing.assert_allclose(a.fuzzy(s), b.fuzzy(s), atol=1e-6)
