@@ -192,7 +192,8 @@ class FuzzySystem:
         allowed = DEFUZZ_MAMDANI if self.type == "mamdani" else DEFUZZ_SUGENO
         if self.defuzz_method not in allowed:
             raise FuzzyError(
-                f"defuzz_method for a {self.type} system must be one of {', '.join(allowed)}, got {self.defuzz_method!r}"
+                f"defuzz_method for a {self.type} system must be one of {', '.join(allowed)}, "
+                f"got {self.defuzz_method!r}"
             )
         object.__setattr__(self, "inputs", tuple(self.inputs))
         object.__setattr__(self, "outputs", tuple(self.outputs))
@@ -202,7 +203,8 @@ class FuzzySystem:
         for k, r in enumerate(self.rules, 1):
             if len(r.antecedent) != len(self.inputs) or len(r.consequent) != len(self.outputs):
                 raise FuzzyError(
-                    f"rule {k} names {len(r.antecedent)} inputs and {len(r.consequent)} outputs; the system has {len(self.inputs)} and {len(self.outputs)}"
+                    f"rule {k} names {len(r.antecedent)} inputs and {len(r.consequent)} outputs; "
+                    f"the system has {len(self.inputs)} and {len(self.outputs)}"
                 )
             for idx, var in [*zip(r.antecedent, self.inputs), *zip(r.consequent, self.outputs)]:
                 if abs(idx) > len(var.mfs):
