@@ -15,6 +15,7 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(BIN)/heli-mj validate
+	$(BIN)/heli-mj compare --scenario thesis_sine_wind --controller smc,sta,fsmc --out results/demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -295,7 +295,9 @@ class FuzzySystem:
                 w[:, r] = 0.0
                 continue
             mf = var.mfs[abs(idx) - 1]
-            z[:, r] = mf.params[0] if mf.kind == "constant" else x @ np.array(mf.params[:-1]) + mf.params[-1]
+            z[:, r] = (
+                mf.params[0] if mf.kind == "constant" else (x * np.array(mf.params[:-1])).sum(axis=1) + mf.params[-1]
+            )
         num = (w * z).sum(axis=1)
         if self.defuzz_method == "wtsum":
             return num

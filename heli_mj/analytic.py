@@ -15,34 +15,59 @@ MuJoCo's ``ctrlrange`` does.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+from typing import Sequence
+
 import numpy as np
 
 from heli_mj._checks import batch_array
+from heli_mj.errors import InputError
 from heli_mj.params import HeliParams
 
 
 class AnalyticModel:
-    """Batched analytic model over N environments sharing one parameter record.
+    """Batched analytic model over N environments.
+
+    Args:
+      params: one record shared by every environment, or a sequence of N
+        records (per-environment plants; the batch must then have N rows).
+      yaw_projection: scale the yaw-axis input torque by ``cos θ``.
 
     Attributes:
-      params: the physical parameters.
-      yaw_projection: scale the yaw-axis input torque by ``cos θ``.
+      params: the record or the tuple of records.
+      yaw_projection: whether the ``cos θ`` projection is on.
     """
 
-    def __init__(self, params: HeliParams, yaw_projection: bool = False) -> None:
-        self.params = params
+    def __init__(self, params: HeliParams | Sequence[HeliParams], yaw_projection: bool = False) -> None:
         self.yaw_projection = bool(yaw_projection)
-        p = params
+        if isinstance(params, HeliParams):
+            self.params = params
+            self.n_params = None
+            p = params
+        else:
+            self.params = tuple(params)
+            if not self.params or not all(isinstance(q, HeliParams) for q in self.params):
+                raise InputError("params must be a HeliParams or a non-empty sequence of them")
+            self.n_params = len(self.params)
+            names = HeliParams.__dataclass_fields__
+            p = SimpleNamespace(**{k: np.array([getattr(q, k) for q in self.params]) for k in names})
+            p.K = np.stack([q.K for q in self.params])
+            p.v_max = np.stack([q.v_max for q in self.params])
+        self._p = p
         self._ml2 = p.m * p.l_cm**2
         self._mgl = p.m * p.g * p.l_cm
+
+    def _check_n(self, n: int) -> None:
+        if self.n_params is not None and n != self.n_params:
+            raise InputError(f"this model has {self.n_params} parameter records; got a batch of {n}")
 
     # -------------------------------------------------------------- terms
     def mass_matrix(self, theta: np.ndarray) -> np.ndarray:
         """``M(θ)``, shape ``(N, 2, 2)``, rows/cols ``[pitch, yaw]``, kg·m²."""
         c = np.cos(np.asarray(theta, dtype=float))
         out = np.zeros(c.shape + (2, 2))
-        out[..., 0, 0] = self.params.Jp + self._ml2
-        out[..., 1, 1] = self.params.Jy + self._ml2 * c**2
+        out[..., 0, 0] = self._p.Jp + self._ml2
+        out[..., 1, 1] = self._p.Jy + self._ml2 * c**2
         return out
 
     def bias(self, x: np.ndarray) -> np.ndarray:
@@ -60,14 +85,14 @@ class AnalyticModel:
     def input_matrix(self, theta: np.ndarray) -> np.ndarray:
         """``G(θ)``: joint torques per volt, shape ``(N, 2, 2)``, N·m/V."""
         theta = np.asarray(theta, dtype=float)
-        g = np.broadcast_to(self.params.K, theta.shape + (2, 2)).copy()
+        g = np.broadcast_to(self._p.K, theta.shape + (2, 2)).copy()
         if self.yaw_projection:
             g[..., 1, :] *= np.cos(theta)[..., None]
         return g
 
     def clip(self, volts: np.ndarray) -> np.ndarray:
         """Volts clipped to the actuator limits."""
-        vmax = self.params.v_max
+        vmax = self._p.v_max
         return np.clip(volts, -vmax, vmax)
 
     # ----------------------------------------------------------- dynamics
@@ -75,12 +100,13 @@ class AnalyticModel:
         """``[θ̈, φ̈]`` for states ``(N, 4)``, volts ``(N, 2)``, disturbance ``(N, 2)``."""
         x = batch_array("state", x, 4)
         n = x.shape[0]
+        self._check_n(n)
         v = self.clip(batch_array("volts", volts, 2, n))
         d = np.zeros((n, 2)) if disturbance is None else batch_array("disturbance", disturbance, 2, n)
         return self._accel(x, v, d)
 
     def _accel(self, x: np.ndarray, v: np.ndarray, d: np.ndarray) -> np.ndarray:
-        p = self.params
+        p = self._p
         th = x[:, 0]
         c = np.cos(th)
         # element-wise, not a matmul: BLAS kernels change with N and would make
@@ -117,6 +143,7 @@ class AnalyticModel:
         """One classic RK4 step of length ``dt`` with volts and disturbance held."""
         x = batch_array("state", x, 4)
         n = x.shape[0]
+        self._check_n(n)
         v = self.clip(batch_array("volts", volts, 2, n))
         d = np.zeros((n, 2)) if disturbance is None else batch_array("disturbance", disturbance, 2, n)
         return self._rk4(x, v, d, float(dt))

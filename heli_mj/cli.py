@@ -20,6 +20,104 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return 0 if report.ok else 1
 
 
+def _controller_names(text: str) -> list[str]:
+    import controllers
+
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError("expected controller names, e.g. smc,sta,fsmc")
+    bad = [n for n in names if n not in controllers.NAMES]
+    if bad:
+        raise argparse.ArgumentTypeError(f"unknown controller {bad[0]!r}; allowed: {', '.join(controllers.NAMES)}")
+    return names
+
+
+def _gain_files(items: list[str] | None, names: list[str]) -> dict[str, str]:
+    """``--gains FILE`` (one controller) or ``--gains NAME=FILE`` (repeatable)."""
+    out: dict[str, str] = {}
+    for item in items or []:
+        if "=" in item and item.split("=", 1)[0] in names:
+            name, path = item.split("=", 1)
+        elif len(names) == 1:
+            name, path = names[0], item
+        else:
+            raise HeliMjError(
+                f"--gains {item!r}: with several controllers write NAME=FILE (NAME one of {', '.join(names)})"
+            )
+        out[name] = path
+    return out
+
+
+def _load_gains(name: str, path: str):
+    import json
+
+    import controllers
+
+    cls = controllers.get(name)
+    try:
+        with open(path) as fh:
+            declared = json.load(fh).get("controller")
+    except (OSError, ValueError, AttributeError):
+        declared = None  # Gains.load below gives the precise error
+    if declared not in (None, name):
+        raise HeliMjError(f"{path} holds gains for controller {declared!r}, not {name!r}")
+    return cls.Gains.load(path)
+
+
+def _run_one(args: argparse.Namespace, name: str, gains_path: str | None):
+    import controllers
+    from heli_mj import runner, scenario
+
+    sc = scenario.load(args.scenario)
+    gains = _load_gains(name, gains_path) if gains_path else None
+    ctrl = controllers.make(name, gains, dt=sc.control_dt)
+    return runner.run(sc, ctrl, plant=args.plant)
+
+
+def _table(results) -> str:
+    from heli_mj.report import metrics_table
+
+    return metrics_table(results)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    return _compare_like(args, [args.controller])
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    return _compare_like(args, args.controller)
+
+
+def _compare_like(args: argparse.Namespace, names: list[str]) -> int:
+    import json
+
+    from heli_mj.runner import atomic_write_text
+
+    gain_files = _gain_files(args.gains, names)
+    results = [_run_one(args, name, gain_files.get(name)) for name in names]
+    if args.out:
+        from pathlib import Path
+
+        out = Path(args.out)
+        for r in results:
+            r.save(out / r.controller if len(results) > 1 else out)
+        if len(results) > 1:
+            atomic_write_text(out / "comparison.json", json.dumps([r.summary() for r in results], indent=2) + "\n")
+            atomic_write_text(out / "comparison.txt", _table(results) + "\n")
+    if getattr(args, "rrd", None):
+        from heli_mj.recording import record_runs
+
+        record_runs(results, args.rrd)
+    if args.json:
+        body = [r.summary() for r in results]
+        print(json.dumps(body[0] if len(body) == 1 else body, indent=2))
+    else:
+        print(_table(results))
+        if args.out:
+            print(f"results written to {args.out}")
+    return 0
+
+
 def _positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -43,6 +141,41 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the random profiles (default 0)")
     p.add_argument("--mjcf", metavar="PATH", default=None, help="MJCF file to validate (default: heli2dof.xml)")
     p.set_defaults(func=_cmd_validate)
+
+    import controllers
+
+    for cmd, helptext in (
+        ("run", "run one controller on one scenario"),
+        ("compare", "run several controllers on one scenario and compare their metrics"),
+    ):
+        p = sub.add_parser(cmd, help=helptext, description=helptext[0].upper() + helptext[1:] + ".")
+        p.add_argument(
+            "--scenario",
+            default="thesis_sine",
+            help="a preset (thesis_sine, thesis_sine_wind, step, square) or a TOML path (default thesis_sine)",
+        )
+        if cmd == "run":
+            p.add_argument("--controller", default="fsmc", choices=controllers.NAMES, help="controller (default fsmc)")
+        else:
+            p.add_argument(
+                "--controller",
+                type=_controller_names,
+                default=["smc", "sta", "fsmc"],
+                help=f"comma list of {','.join(controllers.NAMES)} (default smc,sta,fsmc)",
+            )
+        p.add_argument(
+            "--gains",
+            action="append",
+            metavar="FILE|NAME=FILE",
+            help="gains JSON (e.g. best_gains.json of heli-mj tune); with compare, NAME=FILE, repeatable",
+        )
+        p.add_argument(
+            "--plant", choices=("thrust", "ideal", "analytic"), default=None, help="override the scenario's plant"
+        )
+        p.add_argument("--out", metavar="DIR", help="write metrics.json, timeseries.npz/.csv and scenario.toml here")
+        p.add_argument("--json", action="store_true", help="print the metrics as JSON instead of a table")
+        p.add_argument("--rrd", metavar="FILE", help="write a rerun recording (.rrd) of the run(s)")
+        p.set_defaults(func=_cmd_run if cmd == "run" else _cmd_compare)
     return parser
 
 

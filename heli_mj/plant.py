@@ -67,7 +67,7 @@ class MujocoPlant:
         self.params = per_env
         self.batch = mujoco.batch.Batch(self.model, nsim=self.n, nthread=nthread)
         if any(p != nominal for p in per_env):
-            self._expand_params(per_env)
+            self._expand_params(per_env, nominal)
         ids = model_ids(self.model)
         self._qpos = self.batch.bind("qpos")
         self._qvel = self.batch.bind("qvel")
@@ -79,8 +79,11 @@ class MujocoPlant:
         self._act = np.array([ids["Vp"], ids["Vy"]])
         self.reset()
 
-    def _expand_params(self, per_env: Sequence[HeliParams]) -> None:
+    def _expand_params(self, per_env: Sequence[HeliParams], nominal: HeliParams) -> None:
+        # environments with the file's own parameters keep its compiled values bit for bit
         for i, p in enumerate(per_env):
+            if p == nominal:
+                continue
             for field, index, value in list(param_writes(self.model, p)):
                 self.batch.expand(field)[(i,) + index] = value
         self.batch.set_const()
@@ -111,15 +114,25 @@ class MujocoPlant:
         self._qvel[:, self._iv] = x0[:, 1::2]
         return self.state
 
-    def step(self, volts: np.ndarray, disturbance: np.ndarray | None = None, nstep: int = 1) -> np.ndarray:
-        """Hold ``volts`` (and ``disturbance``) for ``nstep`` physics steps; return the state."""
+    def step(
+        self,
+        volts: np.ndarray,
+        disturbance: np.ndarray | None = None,
+        nstep: int = 1,
+        active: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Hold ``volts`` (and ``disturbance``) for ``nstep`` physics steps; return the state.
+
+        ``active`` ``(N,)`` bool steps only those environments (the others keep their state).
+        """
         v = batch_array("volts", volts, 2, self.n)
         self._ctrl[:, self._act] = v
         if disturbance is None:
             self._qfrc[:] = 0.0
         else:
             self._qfrc[:, self._iv] = -batch_array("disturbance", disturbance, 2, self.n)
-        self.batch.step(nstep=int(nstep))
+        ids = None if active is None else np.flatnonzero(active)
+        self.batch.step(ids=ids, nstep=int(nstep))
         return self.state
 
     @property

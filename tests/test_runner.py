@@ -1,0 +1,103 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import controllers
+from heli_mj import nominal_params, runner
+from heli_mj import scenario as S
+
+
+@pytest.fixture(scope="module")
+def short():
+    return S.load("thesis_sine").replace(duration=1.0)
+
+
+@pytest.mark.parametrize("plant", ["thrust", "analytic"])
+def test_n_environments_equal_n_single_runs(short, plant):
+    gains = [controllers.SuperTwistingSMC.default_gains(), controllers.SuperTwistingGains(20, 5, 30, 10, 30, 5)]
+    x0 = np.array([[0.1, 0, 0.2, 0], [-0.2, 0.1, 0, 0]])
+    params = [nominal_params(), nominal_params().replace(m=1.5)]
+    batch = runner.run(short, controllers.SuperTwistingSMC(gains), n=2, plant=plant, params=params, x0=x0)
+    for i in range(2):
+        one = runner.run(
+            short, controllers.SuperTwistingSMC(gains[i]), plant=plant, params=[params[i]], x0=x0[i : i + 1]
+        )
+        np.testing.assert_array_equal(one.state[:, 0], batch.state[:, i])
+        np.testing.assert_array_equal(one.volts[:, 0], batch.volts[:, i])
+        for k in one.metrics:
+            np.testing.assert_array_equal(one.metrics[k][0], batch.metrics[k][i], err_msg=k)
+
+
+def test_diverging_environment_is_reported_and_others_go_on(short):
+    # environment 1 has its pitch motor wired backwards: the loop pushes pitch past its limit
+    weak = nominal_params().replace(Kpp=-nominal_params().Kpp)
+    r = runner.run(short, controllers.make("fsmc"), n=2, params=[nominal_params(), weak])
+    assert r.status[0] is runner.Status.OK
+    assert r.status[1] is runner.Status.DIVERGED
+    assert 0 < r.fail_time[1] < 1.0 and "pitch" in r.fail_reason[1]
+    assert np.all(np.isfinite(r.state[:, 0]))  # the healthy one ran to the end
+    assert np.isnan(r.state[-1, 1, 0])
+    m = r.env_metrics(1)
+    assert m["status"] == "diverged" and m["fail_reason"] and np.isfinite(m["iae"]["total"])
+
+
+def test_control_rate_below_physics_rate_holds_volts(short):
+    sc = short.replace(control_rate=250.0)
+    r = runner.run(sc, controllers.make("fsmc", dt=sc.control_dt))
+    assert r.t.size == 250 and sc.substeps == 4
+    assert r.status[0] is runner.Status.OK
+    with pytest.raises(Exception, match="control period"):
+        runner.run(sc, controllers.make("fsmc"))
+
+
+def test_disturbance_reaches_the_plant_not_the_controller(short):
+    wind = short.replace(disturbance=S.Disturbance(type="constant", value=(0.5, 0.0)))
+    calm = runner.run(short, controllers.make("pid"))
+    windy = runner.run(wind, controllers.make("pid"))
+    assert not np.allclose(calm.state[-1], windy.state[-1])
+    np.testing.assert_array_equal(windy.disturbance[1:], [[0.5, 0.0]] * (windy.t.size - 1))
+
+
+def test_save_writes_all_files(tmp_path, short):
+    r = runner.run(short, controllers.make("sta"))
+    r.save(tmp_path)
+    assert {p.name for p in tmp_path.iterdir()} == {"metrics.json", "timeseries.npz", "timeseries.csv", "scenario.toml"}
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["controller"] == "sta" and m["envs"][0]["status"] == "ok"
+    z = np.load(tmp_path / "timeseries.npz")
+    np.testing.assert_array_equal(z["volts"], r.volts)
+    assert S.load(tmp_path / "scenario.toml").replace(source="") == short.replace(source="")
+    lines = (tmp_path / "timeseries.csv").read_text().splitlines()
+    assert len(lines) == 1 + r.t.size
+
+
+def _cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "heli_mj.cli", *args], capture_output=True, text=True, cwd=cwd)
+
+
+def test_cli_compare_and_errors(tmp_path):
+    scen = tmp_path / "s.toml"
+    scen.write_text(S.load("thesis_sine").replace(duration=0.5).to_toml())
+    out = _cli(
+        "compare", "--scenario", str(scen), "--controller", "smc,fsmc", "--out", str(tmp_path / "o"), cwd=tmp_path
+    )
+    assert out.returncode == 0, out.stderr
+    assert "smc" in out.stdout and "fsmc" in out.stdout
+    assert (tmp_path / "o" / "fsmc" / "metrics.json").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o", "s.toml"]  # nothing else in the cwd
+    out = _cli("run", "--scenario", str(scen), "--controller", "sta", "--json")
+    assert json.loads(out.stdout)["controller"] == "sta"
+    for bad in (
+        ("run", "--scenario", "nope"),
+        ("run", "--controller", "x"),
+        ("run", "--gains", str(tmp_path / "no.json")),
+    ):
+        out = _cli(*bad)
+        assert out.returncode == 2 and "Traceback" not in out.stderr, bad
+    gains = tmp_path / "g.json"
+    controllers.SMCGains(1, 1, 1, 1).save(gains, controller="smc")
+    out = _cli("run", "--controller", "sta", "--gains", str(gains))
+    assert out.returncode == 2 and "smc" in out.stderr

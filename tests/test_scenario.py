@@ -1,0 +1,84 @@
+import tomllib
+
+import numpy as np
+import pytest
+
+from heli_mj import scenario as S
+from heli_mj.scenario import ScenarioError
+
+
+@pytest.mark.parametrize("name", ["thesis_sine", "thesis_sine_wind", "step", "square"])
+def test_presets_load_and_round_trip(name):
+    sc = S.load(name)
+    again = S.from_dict(tomllib.loads(sc.to_toml()), source=sc.source)
+    assert again == sc
+
+
+def test_thesis_reference_and_wind():
+    sc = S.load("thesis_sine_wind")
+    t = np.array([0.0, 1.0, 5.0, 6.0, 25.0, 26.0])
+    q, qd, qdd = sc.reference(t)
+    np.testing.assert_allclose(q[:, 0], np.sin(2 * t), atol=1e-15)
+    np.testing.assert_allclose(q[:, 1], np.cos(0.5 * t), atol=1e-15)
+    np.testing.assert_allclose(qd[:, 1], -0.5 * np.sin(0.5 * t), atol=1e-15)
+    np.testing.assert_allclose(qdd[:, 0], -4 * np.sin(2 * t), atol=1e-14)
+    d = sc.disturbance_at(t)
+    np.testing.assert_allclose(d[3], [np.sin(6.0), np.cos(6.0)], atol=1e-15)
+    assert np.all(d[[0, 1, 2, 4, 5]] == 0)  # 5 < t < 25 only
+    assert sc.duration == 30.0 and S.load("thesis_sine").duration == 15.0
+
+
+def test_smooth_step_derivatives_are_consistent():
+    ref = S.AxisReference(type="smooth_step", value=0.5, time=1.0, rise=2.0)
+    t = np.linspace(0, 4, 40001)
+    pos, vel, acc = S._axis_reference(ref, t, "pitch", None)
+    np.testing.assert_allclose(np.gradient(pos, t), vel, atol=1e-6)
+    np.testing.assert_allclose(np.gradient(vel, t), acc, atol=1e-3)
+    assert pos[0] == 0 and abs(pos[-1] - 0.5) < 1e-15
+
+
+def test_square_and_file_references(tmp_path):
+    sq = S.AxisReference(type="square", amplitude=0.3, period=4.0)
+    pos, _, _ = S._axis_reference(sq, np.array([0.0, 1.9, 2.1, 4.1]), "pitch", None)
+    np.testing.assert_array_equal(pos, [0.3, 0.3, -0.3, 0.3])
+    csv = tmp_path / "ref.csv"
+    csv.write_text("t,pitch,yaw\n0,0,0\n1,0.5,1\n2,0.5,2\n")
+    toml = tmp_path / "s.toml"
+    toml.write_text(
+        'name = "f"\nduration = 2.0\n[reference.pitch]\ntype = "file"\nfile = "ref.csv"\n'
+        '[reference.yaw]\ntype = "file"\nfile = "ref.csv"\n'
+    )
+    sc = S.load(toml)
+    q, qd, _ = sc.reference(np.array([0.5, 1.5]))
+    np.testing.assert_allclose(q, [[0.25, 0.5], [0.5, 1.5]])
+    np.testing.assert_allclose(qd, [[0.5, 1.0], [0.0, 1.0]], atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "text, fragment",
+    [
+        ('name = "x"\nduration = 1\nplant = "real"\n', "plant must be one of thrust, ideal, analytic"),
+        ('name = "x"\nduration = -1\n', "duration must be a finite number > 0"),
+        ('name = "x"\nduration = 1\n[reference.pitch]\ntype = "ramp"\n', "reference.pitch.type must be one of sine"),
+        ('name = "x"\nduration = 1\n[reference.roll]\ntype = "sine"\n', "unknown axis"),
+        ('name = "x"\nduration = 1\n[disturbance]\ntype = "gust"\n', "disturbance.type must be one of none"),
+        ('name = "x"\nduration = 1\n[disturbance]\namplitude = 1\n', "disturbance.amplitude must be a list"),
+        ('name = "x"\nduration = 1\ndt = 0.001\ncontrol_rate = 300\n', "whole multiple of dt"),
+        ('name = "x"\nduration = 1\nspeed = 3\n', "unknown field"),
+        ('name = "x"\n', "missing field 'duration'"),
+        ('name = "x"\nduration = "long"\n', "duration must be a number"),
+        ('name = "x"\nduration = 1\n[reference.pitch]\ntype = "file"\nfile = "no.csv"\n', "file not found"),
+        ("name = [\n", "invalid TOML"),
+    ],
+)
+def test_bad_scenarios_name_the_field(tmp_path, text, fragment):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError, match=fragment) as info:
+        S.load(path)
+    assert "\n" not in str(info.value)
+
+
+def test_unknown_preset_lists_presets():
+    with pytest.raises(ScenarioError, match="presets: square, step, thesis_sine, thesis_sine_wind"):
+        S.load("nope")
