@@ -57,7 +57,11 @@ class Gains:
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
-        return tuple(f.name for f in dataclasses.fields(cls))
+        cached = cls.__dict__.get("_names_cache")
+        if cached is None:
+            cached = tuple(f.name for f in dataclasses.fields(cls))
+            setattr(cls, "_names_cache", cached)
+        return cached
 
     @classmethod
     def from_vector(cls, values: Sequence[float]) -> "Gains":
@@ -139,6 +143,7 @@ class Controller:
             raise InputError(f"dt must be > 0 s, got {dt}")
         self.gains = gains
         self._G = np.array([g.to_vector() for g in gains])  # (N or 1, k)
+        self._pairs: dict[tuple[str, str], np.ndarray] = {}
         self.nominal = nominal if nominal is not None else nominal_params()
         self.model = AnalyticModel(self.nominal, yaw_projection=yaw_projection)
         self.dt = float(dt)
@@ -154,8 +159,12 @@ class Controller:
         return self._G[:, self.Gains.names().index(name)]
 
     def gain_pair(self, pitch: str, yaw: str) -> np.ndarray:
-        """Two gains as ``(N, 2)`` columns ``[pitch, yaw]`` (broadcastable)."""
-        return np.stack([self.g(pitch), self.g(yaw)], axis=1)
+        """Two gains as ``(N, 2)`` columns ``[pitch, yaw]`` (broadcastable; cached)."""
+        key = (pitch, yaw)
+        pair = self._pairs.get(key)
+        if pair is None:
+            pair = self._pairs[key] = np.stack([self.g(pitch), self.g(yaw)], axis=1)
+        return pair
 
     def reset(self, n: int) -> None:
         """Size the internal state for ``n`` environments and zero it."""
@@ -181,8 +190,10 @@ class Controller:
 
     def _ref(self, name: str, value) -> np.ndarray:
         arr = np.asarray(value, dtype=float)
-        if arr.shape == (2,):
-            arr = np.broadcast_to(arr, (self.n, 2))
+        if arr.shape == (2,):  # one reference for every environment
+            if not (np.isfinite(arr[0]) and np.isfinite(arr[1])):
+                raise InputError(f"{name} holds a non-finite value")
+            return arr
         return batch_array(name, arr, 2, self.n)
 
     def _compute(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot) -> np.ndarray:

@@ -164,7 +164,10 @@ class LQR(Controller):
         e, e_dot = q - q_d, q_dot - q_d_dot
         self.integral = self.integral + e * self.dt
         z = np.stack([e[:, 0], e_dot[:, 0], e[:, 1], e_dot[:, 1], self.integral[:, 0], self.integral[:, 1]], axis=1)
-        v_ff = self.inverse_dynamics(q_d, q_d_dot, q_d_ddot)
+        shape = (self.n, 2)
+        v_ff = self.inverse_dynamics(
+            np.broadcast_to(q_d, shape), np.broadcast_to(q_d_dot, shape), np.broadcast_to(q_d_ddot, shape)
+        )
         self.signals["integral"] = self.integral
         k = np.broadcast_to(self.K, (self.n, 2, 6))
         fb = (k * z[:, None, :]).sum(axis=2)  # element-wise then sum: independent of N
