@@ -10,7 +10,11 @@ horizontal normal; positive = nose up). Actuators take volts as ctrl.
 <mujoco model="heli2dof">
   <compiler angle="radian" autolimits="true"/>
 
-  <option timestep="0.001" integrator="RK4" gravity="0 0 -9.81"/>
+  <option timestep="0.001" integrator="RK4" gravity="0 0 -9.81">
+    <!-- nothing collides and nothing is limited: skipping collision and the
+         constraint solver makes each RK4 step about a third cheaper -->
+    <flag contact="disable" constraint="disable"/>
+  </option>
 
   <default>
     <default class="heli2dof">
