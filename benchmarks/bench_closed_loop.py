@@ -71,18 +71,30 @@ def main(argv=None) -> int:
             for n in NS:
                 us = closed_loop_us(name, plant, n, ticks[n], repeats)
                 floor = floors["ideal" if plant == "analytic" else plant]
-                rows.append({"controller": name, "plant": plant, "n": n, "us_per_env_step": us, "ratio_to_floor": us / floor})
+                rows.append(
+                    {"controller": name, "plant": plant, "n": n, "us_per_env_step": us, "ratio_to_floor": us / floor}
+                )
                 print(f"{name:7s} {plant:8s} N={n:<4d} {us:8.2f} µs  {us / floor:6.2f}× floor", file=sys.stderr)
-    print("MuJoCo floor (mujoco.rollout, RK4, dt 1 ms): " + ", ".join(f"{k} {v:.2f} µs/step" for k, v in floors.items()))
+    print(
+        "MuJoCo floor (mujoco.rollout, RK4, dt 1 ms): " + ", ".join(f"{k} {v:.2f} µs/step" for k, v in floors.items())
+    )
     print()
     print("| controller | plant | " + " | ".join(f"N={n} µs (× floor)" for n in NS) + " |")
     print("|---|---|" + "---|" * len(NS))
     for name in controllers.NAMES:
         for plant in PLANTS:
             cells = [r for r in rows if r["controller"] == name and r["plant"] == plant]
-            print(f"| {name} | {plant} | " + " | ".join(f"{r['us_per_env_step']:.2f} ({r['ratio_to_floor']:.2f}×)" for r in cells) + " |")
+            print(
+                f"| {name} | {plant} | "
+                + " | ".join(f"{r['us_per_env_step']:.2f} ({r['ratio_to_floor']:.2f}×)" for r in cells)
+                + " |"
+            )
     body = {
-        "machine": {"python": platform.python_version(), "mujoco": mujoco.__version__, "cpu": platform.processor() or platform.machine()},
+        "machine": {
+            "python": platform.python_version(),
+            "mujoco": mujoco.__version__,
+            "cpu": platform.processor() or platform.machine(),
+        },
         "floor_us_per_step": floors,
         "rows": rows,
     }

@@ -60,7 +60,7 @@ class Gains:
         cached = cls.__dict__.get("_names_cache")
         if cached is None:
             cached = tuple(f.name for f in dataclasses.fields(cls))
-            setattr(cls, "_names_cache", cached)
+            cls._names_cache = cached
         return cached
 
     @classmethod

@@ -118,6 +118,70 @@ def _compare_like(args: argparse.Namespace, names: list[str]) -> int:
     return 0
 
 
+def _cmd_tune(args: argparse.Namespace) -> int:
+    import json
+
+    from tuning.core import TuneConfig, load_config_from_checkpoint, parse_bounds, tune
+
+    if args.resume:
+        config = load_config_from_checkpoint(args.resume)
+        out = args.resume
+    else:
+        config = TuneConfig(
+            controller=args.controller,
+            scenario=args.scenario,
+            plant=args.plant,
+            particles=args.particles,
+            iters=args.iters,
+            bounds=parse_bounds(args.bounds, args.controller) if args.bounds else (),
+            seed=args.seed,
+            objective=args.objective,
+            chatter_weight=args.chatter_weight,
+            optimizer=args.optimizer,
+            checkpoint_every=args.checkpoint_every,
+            nthread=args.threads,
+        )
+        out = args.out
+        if out is None:
+            print("heli-mj: note: no --out DIR: results and checkpoints are not saved", file=sys.stderr)
+    result = tune(config, out, resume=bool(args.resume), progress=not args.quiet)
+    if args.rrd:
+        from heli_mj.recording import record_tuning
+
+        record_tuning(result, args.rrd)
+    per_step = result.elapsed / max(result.env_steps, 1) * 1e6
+    body = {
+        "controller": config.controller,
+        "gains": result.gains.as_dict(),
+        "best_cost": result.best_cost,
+        "initial_best_cost": result.initial_best,
+        "objective": config.objective,
+        "elapsed_s": result.elapsed,
+        "env_steps": result.env_steps,
+        "us_per_env_step": per_step,
+    }
+    if args.json:
+        print(json.dumps(body, indent=2))
+    else:
+        vec = ", ".join(f"{v:.6g}" for v in result.gains.to_vector())
+        print(f"best {config.objective} {result.best_cost:.6g} (first swarm {result.initial_best:.6g})")
+        print(f"gains [{', '.join(result.gains.names())}] = [{vec}]")
+        print(f"{result.env_steps:.3g} environment-steps in {result.elapsed:.1f} s: {per_step:.2f} µs each")
+        if out:
+            print(f"results written to {out}")
+    return 0
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number > 0, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number > 0, got {text!r}")
+    return value
+
+
 def _positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -176,6 +240,38 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--json", action="store_true", help="print the metrics as JSON instead of a table")
         p.add_argument("--rrd", metavar="FILE", help="write a rerun recording (.rrd) of the run(s)")
         p.set_defaults(func=_cmd_run if cmd == "run" else _cmd_compare)
+
+    p = sub.add_parser(
+        "tune",
+        help="tune a controller's gains with PSO (pyswarms) or differential evolution",
+        description="Tune a controller's gains: each iteration evaluates the whole swarm as one batched "
+        "closed-loop run. Defaults follow the thesis (50 particles, 200 iterations, bounds [0, 50] for sta "
+        "and [0, 200] for fsmc, IAE on thesis_sine).",
+    )
+    p.add_argument("--controller", default="fsmc", choices=controllers.NAMES, help="controller (default fsmc)")
+    p.add_argument("--scenario", default="thesis_sine", help="preset or TOML path (default thesis_sine)")
+    p.add_argument(
+        "--plant", choices=("thrust", "ideal", "analytic"), default=None, help="override the scenario's plant"
+    )
+    p.add_argument("--particles", type=_positive_int, default=50, help="swarm size (default 50)")
+    p.add_argument("--iters", type=_positive_int, default=200, help="iterations (default 200)")
+    p.add_argument("--bounds", help="'LO,HI' for every gain or 'lo:hi,…' per gain (default: thesis Tables 5-2/5-4)")
+    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    p.add_argument("--objective", choices=("iae", "ise", "itae"), default="iae", help="summed over both axes")
+    p.add_argument(
+        "--chatter-weight", type=float, default=0.0, metavar="LAMBDA", help="cost = objective + LAMBDA·TV (V/s)"
+    )
+    p.add_argument("--optimizer", choices=("pso", "de"), default="pso", help="pso (pyswarms) or de (scipy)")
+    p.add_argument(
+        "--checkpoint-every", type=_positive_int, default=5, metavar="K", help="checkpoint period (default 5)"
+    )
+    p.add_argument("--threads", type=int, default=0, help="MuJoCo batch threads (default 0: all cores)")
+    p.add_argument("--out", metavar="DIR", help="write best_gains.json, history.csv, convergence.png, checkpoints")
+    p.add_argument("--resume", metavar="DIR", help="continue the run checkpointed in DIR (its settings are used)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--rrd", metavar="FILE", help="write the cost history as a rerun recording")
+    p.set_defaults(func=_cmd_tune)
     return parser
 
 

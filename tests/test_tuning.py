@@ -1,0 +1,106 @@
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from heli_mj import scenario as S
+from tuning.core import PENALTY, BatchObjective, TuneConfig, TuningError, parse_bounds, tune
+
+
+@pytest.fixture(scope="module")
+def short_scenario(tmp_path_factory):
+    path = tmp_path_factory.mktemp("scn") / "short.toml"
+    path.write_text(S.load("thesis_sine").replace(name="short", duration=2.0).to_toml())
+    return str(path)
+
+
+def _config(scn, **kw):
+    base = dict(controller="fsmc", scenario=scn, particles=8, iters=6, seed=3, nthread=1, checkpoint_every=2)
+    base.update(kw)
+    return TuneConfig(**base)
+
+
+def test_small_pso_lowers_the_objective(short_scenario, tmp_path):
+    r = tune(_config(short_scenario), tmp_path, progress=False)
+    assert r.best_cost < r.initial_best
+    assert [h[0] for h in r.history] == sorted((h[0] for h in r.history), reverse=True)  # gbest never worsens
+    assert {p.name for p in tmp_path.iterdir()} == {
+        "best_gains.json",
+        "history.csv",
+        "convergence.png",
+        "checkpoint.npz",
+    }
+    assert len((tmp_path / "history.csv").read_text().splitlines()) == 1 + 6
+
+
+def test_same_seed_gives_identical_gains_and_restores_global_rng(short_scenario, tmp_path):
+    np.random.seed(12345)
+    before = np.random.get_state()
+    tune(_config(short_scenario), tmp_path / "a", progress=False)
+    after = np.random.get_state()
+    assert before[0] == after[0] and np.array_equal(before[1], after[1]) and before[2] == after[2]
+    tune(_config(short_scenario), tmp_path / "b", progress=False)
+    assert (tmp_path / "a" / "best_gains.json").read_bytes() == (tmp_path / "b" / "best_gains.json").read_bytes()
+    other = tune(_config(short_scenario, seed=4), None, progress=False)
+    assert not np.array_equal(other.best_position, tune(_config(short_scenario), None, progress=False).best_position)
+
+
+def test_resume_after_a_kill_matches_the_uninterrupted_run(short_scenario, tmp_path):
+    cfg = _config(short_scenario)
+    full = tune(cfg, tmp_path / "full", progress=False)
+    tune(cfg, tmp_path / "killed", progress=False, stop_after=4)  # "killed" after iteration 4 (checkpoint at 4)
+    assert not (tmp_path / "killed" / "best_gains.json").exists()
+    resumed = tune(cfg, tmp_path / "killed", resume=True, progress=False)
+    np.testing.assert_array_equal(resumed.best_position, full.best_position)
+    assert resumed.history == full.history
+    assert (tmp_path / "killed" / "best_gains.json").read_bytes() == (
+        tmp_path / "full" / "best_gains.json"
+    ).read_bytes()
+    assert not [p for p in (tmp_path / "killed").iterdir() if p.name.startswith(".")]  # no temp files left
+    with pytest.raises(TuningError, match="another configuration"):
+        tune(_config(short_scenario, seed=9), tmp_path / "killed", resume=True, progress=False)
+
+
+def test_diverged_particles_get_a_finite_penalty(short_scenario, tmp_path):
+    tight = tmp_path / "tight.toml"
+    tight.write_text(S.load(short_scenario).replace(pitch_limit=0.05).to_toml())  # the 1 rad reference leaves it
+    obj = BatchObjective(_config(str(tight)))
+    costs = obj(np.tile([78.1, 58.5, 86.3, 0.0, 11.4, 10.4], (3, 1)))
+    np.testing.assert_array_equal(costs, [PENALTY] * 3)
+    assert obj.failures == 3 and obj.evaluations == 3
+
+
+def test_differential_evolution_behind_the_same_interface(short_scenario, tmp_path):
+    r = tune(_config(short_scenario, optimizer="de", particles=12, iters=3, controller="sta"), tmp_path, progress=False)
+    assert np.isfinite(r.best_cost) and r.best_cost <= r.initial_best
+    assert (tmp_path / "best_gains.json").is_file()
+
+
+def test_bad_configurations(short_scenario):
+    with pytest.raises(TuningError, match="6 pairs"):
+        parse_bounds("1,2,3", "fsmc")
+    with pytest.raises(TuningError, match="0 <= lo < hi"):
+        _config(short_scenario, bounds=((5, 1),) * 6)
+    with pytest.raises(TuningError, match="Phi_theta must stay > 0"):
+        _config(short_scenario, controller="bl-smc", bounds=((0, 1),) * 6)
+    with pytest.raises(TuningError, match="objective must be one of"):
+        _config(short_scenario, objective="mse")
+
+
+def test_pyswarms_leaves_logging_and_cwd_alone(tmp_path):
+    code = (
+        "import logging, os\n"
+        "h = logging.StreamHandler(); logging.getLogger().addHandler(h); logging.getLogger().setLevel(logging.WARNING)\n"
+        "before = (list(logging.getLogger().handlers), logging.getLogger().level)\n"
+        "import tuning.core\n"
+        "from tuning import _pyswarms\n"
+        "_pyswarms.global_best_pso(n_particles=3, dimensions=2, options={'c1': .5, 'c2': .3, 'w': .9})\n"
+        "import pyswarms\n"
+        "assert (list(logging.getLogger().handlers), logging.getLogger().level) == before, logging.getLogger().handlers\n"
+        "assert 'LOG_CFG' not in os.environ\n"
+        "print(sorted(os.listdir('.')))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"  # no report.log

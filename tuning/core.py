@@ -1,0 +1,521 @@
+"""Gain tuning: PSO (pyswarms ``GlobalBestPSO``) and differential evolution (scipy).
+
+One objective call evaluates the whole swarm as one batched closed-loop run
+(one environment per particle, :func:`heli_mj.runner.run`), so an iteration
+costs one batched simulation. The MuJoCo batch runs on ``nthread`` threads;
+results do not depend on it.
+
+Randomness: pyswarms draws from numpy's global generator and has no seed
+argument, so the run seeds it and restores the caller's state afterwards
+(also around every checkpointed iteration, so other code cannot perturb the
+stream). The PSO loop is pyswarms' own ``optimize`` loop body (pbest, gbest,
+velocity and position updates through its backend), driven one iteration at a
+time so the swarm can be checkpointed atomically every k iterations and a
+killed run resumed to the same result as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+import controllers
+from heli_mj import runner
+from heli_mj import scenario as S
+from heli_mj.errors import HeliMjError
+from tuning import _pyswarms
+
+OBJECTIVES = ("iae", "ise", "itae")
+OPTIMIZERS = ("pso", "de")
+PENALTY = 1e6  # cost of a diverged or non-finite particle
+PSO_OPTIONS = {"c1": 0.5, "c2": 0.3, "w": 0.9}  # pyswarms' documented defaults
+
+
+class TuningError(HeliMjError):
+    """Bad tuning configuration or checkpoint."""
+
+
+def default_bounds(name: str) -> tuple[tuple[float, float], ...]:
+    """Search bounds per gain: Tables 5-2 / 5-4 for the thesis' controllers, documented choices otherwise."""
+    cls = controllers.get(name)
+    n = len(cls.Gains.names())
+    if name == "sta":
+        return ((0.0, 50.0),) * n  # Table 5-2
+    if name == "fsmc":
+        return ((0.0, 200.0),) * n  # Table 5-4
+    if name == "smc":
+        return ((0.0, 50.0),) * n
+    if name == "bl-smc":
+        return ((0.0, 50.0),) * 4 + ((1e-3, 5.0),) * 2
+    if name == "pid":
+        return ((0.0, 200.0),) * n
+    if name == "lqr":
+        return ((0.0, 5000.0),) * 6 + ((1e-4, 1.0),) * 2
+    raise TuningError(f"no default bounds for {name!r}")
+
+
+def parse_bounds(text: str, name: str) -> tuple[tuple[float, float], ...]:
+    """``"LO,HI"`` for every gain, or ``"lo:hi,lo:hi,…"`` one pair per gain."""
+    n = len(controllers.get(name).Gains.names())
+    try:
+        if ":" in text:
+            pairs = [tuple(float(v) for v in p.split(":")) for p in text.split(",")]
+        else:
+            lo, hi = (float(v) for v in text.split(","))
+            pairs = [(lo, hi)] * n
+    except ValueError:
+        raise TuningError(f"--bounds must be 'LO,HI' or {n} pairs 'lo:hi,…', got {text!r}") from None
+    if len(pairs) != n or any(len(p) != 2 for p in pairs):
+        raise TuningError(
+            f"--bounds needs {n} pairs lo:hi for {name} ({', '.join(controllers.get(name).Gains.names())})"
+        )
+    return tuple((float(a), float(b)) for a, b in pairs)
+
+
+@dataclass(frozen=True)
+class TuneConfig:
+    """A tuning run.
+
+    Attributes:
+      controller: controller name.
+      scenario: preset name or TOML path.
+      plant: plant override, or None for the scenario's.
+      particles: swarm size (PSO) or population (DE).
+      iters: iterations (PSO) or generations (DE).
+      bounds: per-gain ``(lo, hi)``.
+      seed: seed of the run's random stream.
+      objective: iae | ise | itae (summed over pitch and yaw).
+      chatter_weight: λ in ``cost = objective + λ·TV`` (TV in V/s, Vp + Vy).
+      optimizer: pso | de.
+      checkpoint_every: iterations between checkpoints (PSO).
+      nthread: MuJoCo batch threads (0: all cores).
+    """
+
+    controller: str = "fsmc"
+    scenario: str = "thesis_sine"
+    plant: str | None = None
+    particles: int = 50
+    iters: int = 200
+    bounds: tuple[tuple[float, float], ...] = ()
+    seed: int = 0
+    objective: str = "iae"
+    chatter_weight: float = 0.0
+    optimizer: str = "pso"
+    checkpoint_every: int = 5
+    nthread: int = 0
+
+    def __post_init__(self):
+        controllers.get(self.controller)
+        if not self.bounds:
+            object.__setattr__(self, "bounds", default_bounds(self.controller))
+        object.__setattr__(self, "bounds", tuple(tuple(map(float, b)) for b in self.bounds))
+        names = controllers.get(self.controller).Gains.names()
+        if len(self.bounds) != len(names):
+            raise TuningError(f"{self.controller} has {len(names)} gains {list(names)}; got {len(self.bounds)} bounds")
+        positive = controllers.get(self.controller).Gains.positive
+        for (lo, hi), nm in zip(self.bounds, names):
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo < hi):
+                raise TuningError(f"bounds of {nm} must satisfy 0 <= lo < hi, got ({lo}, {hi})")
+            if nm in positive and lo <= 0:
+                raise TuningError(f"{nm} must stay > 0: give it a lower bound above 0")
+        if self.objective not in OBJECTIVES:
+            raise TuningError(f"objective must be one of {', '.join(OBJECTIVES)}, got {self.objective!r}")
+        if self.optimizer not in OPTIMIZERS:
+            raise TuningError(f"optimizer must be one of {', '.join(OPTIMIZERS)}, got {self.optimizer!r}")
+        for nm in ("particles", "iters", "checkpoint_every"):
+            v = getattr(self, nm)
+            if not isinstance(v, int) or v < 1:
+                raise TuningError(f"{nm} must be a positive integer, got {v!r}")
+        if self.particles < 2:
+            raise TuningError("particles must be at least 2")
+        if not (math.isfinite(self.chatter_weight) and self.chatter_weight >= 0):
+            raise TuningError(f"chatter weight must be >= 0, got {self.chatter_weight}")
+        if self.plant not in (None, "thrust", "ideal", "analytic"):
+            raise TuningError(f"plant must be thrust, ideal or analytic, got {self.plant!r}")
+        S.load(self.scenario)  # fail now on a bad scenario
+
+    def as_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["bounds"] = [list(b) for b in self.bounds]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TuneConfig":
+        d = dict(d)
+        d["bounds"] = tuple(tuple(b) for b in d["bounds"])
+        return cls(**d)
+
+
+class BatchObjective:
+    """Cost of every particle from one batched closed-loop run.
+
+    Attributes:
+      evaluations: particles evaluated so far.
+      failures: particles that diverged or gave a non-finite cost (penalised).
+    """
+
+    def __init__(self, config: TuneConfig) -> None:
+        self.config = config
+        self.scenario = S.load(config.scenario)
+        self.cls = controllers.get(config.controller)
+        self.evaluations = 0
+        self.failures = 0
+
+    def __call__(self, positions: np.ndarray) -> np.ndarray:
+        positions = np.atleast_2d(np.asarray(positions, dtype=float))
+        gains = [self.cls.Gains.from_vector(p) for p in np.clip(positions, 0.0, None)]
+        ctrl = self.cls(gains, dt=self.scenario.control_dt)
+        res = runner.run(self.scenario, ctrl, n=len(gains), plant=self.config.plant, nthread=self.config.nthread)
+        m = res.metrics
+        cost = m[f"{self.config.objective}_total"].copy()
+        if self.config.chatter_weight:
+            cost = cost + self.config.chatter_weight * m["tv_total"]
+        bad = res.failed | ~np.isfinite(cost)
+        cost[bad] = PENALTY
+        self.evaluations += len(gains)
+        self.failures += int(bad.sum())
+        return cost
+
+
+@dataclass
+class TuneResult:
+    """Outcome of a tuning run.
+
+    Attributes:
+      config: the configuration.
+      best_position: best gain vector found.
+      best_cost: its cost.
+      history: per iteration ``(best_cost, mean_pbest_cost, mean_cost, failures)``.
+      initial_best: best cost of the first evaluated swarm.
+      elapsed: wall time, s (across resumes).
+      env_steps: closed-loop environment-steps simulated.
+    """
+
+    config: TuneConfig
+    best_position: np.ndarray
+    best_cost: float
+    history: list[tuple[float, float, float, int]] = field(default_factory=list)
+    initial_best: float = math.nan
+    elapsed: float = 0.0
+    env_steps: int = 0
+
+    @property
+    def gains(self):
+        return controllers.get(self.config.controller).Gains.from_vector(self.best_position)
+
+
+# --------------------------------------------------------------- helpers
+def _atomic_bytes(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _rng_pack(state) -> dict:
+    name, keys, pos, has_gauss, cached = state
+    return {
+        "rng_name": np.array(name),
+        "rng_keys": keys,
+        "rng_pos": np.array(pos),
+        "rng_gauss": np.array([has_gauss, cached]),
+    }
+
+
+def _rng_unpack(z) -> tuple:
+    g = z["rng_gauss"]
+    return (str(z["rng_name"]), z["rng_keys"], int(z["rng_pos"]), int(g[0]), float(g[1]))
+
+
+class Progress:
+    """A one-line progress bar on stderr with best cost and ETA (a line per 5 % when not a terminal)."""
+
+    def __init__(self, total: int, start: int = 0, stream=None) -> None:
+        self.total, self.start = total, start
+        self.stream = stream or sys.stderr
+        self.t0 = time.perf_counter()
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self._last_pct = -1
+
+    def update(self, done: int, best: float, failures: int) -> None:
+        elapsed = time.perf_counter() - self.t0
+        rate = elapsed / max(done - self.start, 1)
+        eta = rate * (self.total - done)
+        width = 24
+        filled = int(width * done / self.total)
+        line = (
+            f"[{'#' * filled}{'.' * (width - filled)}] {done}/{self.total}  best {best:.6g}  "
+            f"failed {failures}  elapsed {_hms(elapsed)}  ETA {_hms(eta)}"
+        )
+        pct = 100 * done // self.total
+        if self.tty:
+            self.stream.write("\r" + line)
+            if done == self.total:
+                self.stream.write("\n")
+        elif pct // 5 != self._last_pct // 5 or done == self.total:
+            self.stream.write(line + "\n")
+        self._last_pct = pct
+        self.stream.flush()
+
+
+def _hms(s: float) -> str:
+    s = int(round(s))
+    return f"{s // 3600:d}:{s // 60 % 60:02d}:{s % 60:02d}"
+
+
+# -------------------------------------------------------------------- PSO
+CHECKPOINT = "checkpoint.npz"
+
+
+def tune(
+    config: TuneConfig,
+    out_dir: str | os.PathLike | None = None,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+    stop_after: int | None = None,
+    on_iteration: Callable[[int, float], None] | None = None,
+) -> TuneResult:
+    """Run the tuning; with ``out_dir``, write results and checkpoints there.
+
+    Args:
+      config: the run.
+      out_dir: results folder (``best_gains.json``, ``history.csv``,
+        ``convergence.png``, ``checkpoint.npz``); None writes nothing.
+      resume: continue from ``out_dir/checkpoint.npz`` (config taken from it).
+      progress: print the progress bar on stderr.
+      stop_after: stop (as if killed) after this many iterations in total; for tests.
+      on_iteration: called with ``(iteration, best_cost)`` after each iteration.
+    """
+    if config.optimizer == "de":
+        if resume:
+            raise TuningError("--resume is supported for the PSO optimiser only")
+        return _tune_de(config, out_dir, progress)
+    out = Path(out_dir) if out_dir is not None else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    compute_pbest = _pyswarms.backend()
+    user_rng = np.random.get_state()
+    objective = BatchObjective(config)
+    lo = np.array([b[0] for b in config.bounds])
+    hi = np.array([b[1] for b in config.bounds])
+    history: list[tuple[float, float, float, int]] = []
+    elapsed0 = 0.0
+    start = 0
+    initial_best = math.nan
+    try:
+        np.random.seed(config.seed)
+        opt = _pyswarms.global_best_pso(
+            n_particles=config.particles,
+            dimensions=len(config.bounds),
+            options=dict(PSO_OPTIONS),
+            bounds=(lo, hi),
+            bh_strategy="reflective",
+        )
+        swarm = opt.swarm
+        opt.bh.memory = swarm.position
+        opt.vh.memory = swarm.position
+        swarm.pbest_cost = np.full(config.particles, np.inf)
+        run_rng = np.random.get_state()
+        if resume:
+            if out is None or not (out / CHECKPOINT).is_file():
+                raise TuningError(f"no checkpoint to resume in {out}")
+            with np.load(out / CHECKPOINT, allow_pickle=False) as z:
+                saved = TuneConfig.from_dict(json.loads(str(z["config"])))
+                if saved != config:
+                    raise TuningError(
+                        "the checkpoint was written by another configuration; resume with its folder alone"
+                    )
+                for name in ("position", "velocity", "pbest_pos", "pbest_cost", "best_pos", "current_cost"):
+                    setattr(swarm, name, z[name].copy())
+                swarm.best_cost = float(z["best_cost"])
+                opt.bh.memory = z["bh_memory"].copy() if z["bh_memory"].size else None
+                opt.vh.memory = z["vh_memory"].copy() if z["vh_memory"].size else None
+                run_rng = _rng_unpack(z)
+                start = int(z["iteration"])
+                history = [tuple(row) for row in z["history"].tolist()]
+                history = [(a, b, c, int(d)) for a, b, c, d in history]
+                elapsed0 = float(z["elapsed"])
+                initial_best = float(z["initial_best"])
+                objective.failures = int(z["failures"])
+                objective.evaluations = int(z["evaluations"])
+        bar = Progress(config.iters, start) if progress else None
+        t0 = time.perf_counter()
+        last = stop_after if stop_after is not None else config.iters
+        for i in range(start, min(config.iters, last)):
+            np.random.set_state(run_rng)
+            swarm.current_cost = objective(swarm.position)
+            swarm.pbest_pos, swarm.pbest_cost = compute_pbest(swarm)
+            swarm.best_pos, swarm.best_cost = opt.top.compute_gbest(swarm)
+            if i == 0:
+                initial_best = float(swarm.best_cost)
+            history.append(
+                (
+                    float(swarm.best_cost),
+                    float(np.mean(swarm.pbest_cost)),
+                    float(np.mean(swarm.current_cost)),
+                    objective.failures,
+                )
+            )
+            swarm.options = opt.oh(opt.options, iternow=i, itermax=config.iters)
+            swarm.velocity = opt.top.compute_velocity(swarm, opt.velocity_clamp, opt.vh, opt.bounds)
+            swarm.position = opt.top.compute_position(swarm, opt.bounds, opt.bh)
+            run_rng = np.random.get_state()
+            np.random.set_state(user_rng)
+            done = i + 1
+            elapsed = elapsed0 + time.perf_counter() - t0
+            if out is not None and (done % config.checkpoint_every == 0 or done == config.iters):
+                _save_checkpoint(out, config, opt, swarm, run_rng, done, history, elapsed, initial_best, objective)
+            if bar:
+                bar.update(done, float(swarm.best_cost), objective.failures)
+            if on_iteration:
+                on_iteration(done, float(swarm.best_cost))
+        best_pos = swarm.pbest_pos[int(np.argmin(swarm.pbest_cost))].copy()
+        result = TuneResult(
+            config=config,
+            best_position=np.clip(best_pos, 0.0, None),
+            best_cost=float(np.min(swarm.pbest_cost)),
+            history=history,
+            initial_best=initial_best,
+            elapsed=elapsed0 + time.perf_counter() - t0,
+            env_steps=objective.evaluations * objective.scenario.n_ticks * objective.scenario.substeps,
+        )
+    finally:
+        np.random.set_state(user_rng)
+    if out is not None and len(history) == config.iters:
+        write_results(result, out)
+    return result
+
+
+def _save_checkpoint(out, config, opt, swarm, rng, done, history, elapsed, initial_best, objective) -> None:
+    buf = io.BytesIO()
+    np.savez(
+        buf,
+        config=np.array(json.dumps(config.as_dict())),
+        iteration=np.array(done),
+        position=swarm.position,
+        velocity=swarm.velocity,
+        pbest_pos=swarm.pbest_pos,
+        pbest_cost=swarm.pbest_cost,
+        best_pos=swarm.best_pos,
+        best_cost=np.array(swarm.best_cost),
+        current_cost=swarm.current_cost,
+        bh_memory=np.zeros(0) if opt.bh.memory is None else opt.bh.memory,
+        vh_memory=np.zeros(0) if opt.vh.memory is None else opt.vh.memory,
+        history=np.array(history, dtype=float).reshape(-1, 4),
+        elapsed=np.array(elapsed),
+        initial_best=np.array(initial_best),
+        failures=np.array(objective.failures),
+        evaluations=np.array(objective.evaluations),
+        **_rng_pack(rng),
+    )
+    _atomic_bytes(out / CHECKPOINT, buf.getvalue())
+
+
+def load_config_from_checkpoint(out_dir: str | os.PathLike) -> TuneConfig:
+    path = Path(out_dir) / CHECKPOINT
+    if not path.is_file():
+        raise TuningError(f"no checkpoint to resume: {path} not found")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return TuneConfig.from_dict(json.loads(str(z["config"])))
+    except (OSError, ValueError, KeyError) as exc:
+        raise TuningError(f"unreadable checkpoint {path}: {exc}") from None
+
+
+# --------------------------------------------------------------------- DE
+def _tune_de(config: TuneConfig, out_dir, progress: bool) -> TuneResult:
+    from scipy.optimize import differential_evolution
+
+    objective = BatchObjective(config)
+    d = len(config.bounds)
+    popsize = max(1, math.ceil(config.particles / d))
+    history: list[tuple[float, float, float, int]] = []
+    bar = Progress(config.iters) if progress else None
+    state = {"first": True, "initial": math.nan}
+
+    def f(x):  # scipy passes (d, S) when vectorized
+        costs = objective(np.asarray(x).T)
+        if state["first"]:
+            state["initial"] = float(np.min(costs))
+            state["first"] = False
+        state["last"] = costs
+        return costs
+
+    def callback(intermediate_result):
+        costs = state.get("last", np.array([np.nan]))
+        best = float(intermediate_result.fun)
+        history.append((best, float(np.mean(costs)), float(np.mean(costs)), objective.failures))
+        if bar:
+            bar.update(len(history), best, objective.failures)
+
+    t0 = time.perf_counter()
+    res = differential_evolution(
+        f,
+        bounds=list(config.bounds),
+        maxiter=config.iters,
+        popsize=popsize,
+        seed=config.seed,
+        vectorized=True,
+        updating="deferred",
+        polish=False,
+        tol=0,
+        callback=callback,
+    )
+    result = TuneResult(
+        config=config,
+        best_position=np.asarray(res.x),
+        best_cost=float(res.fun),
+        history=history,
+        initial_best=state["initial"],
+        elapsed=time.perf_counter() - t0,
+        env_steps=objective.evaluations * objective.scenario.n_ticks * objective.scenario.substeps,
+    )
+    if out_dir is not None:
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        write_results(result, Path(out_dir))
+    return result
+
+
+# ---------------------------------------------------------------- outputs
+def write_results(result: TuneResult, out: Path) -> None:
+    """``best_gains.json`` (usable as ``heli-mj run --gains``), ``history.csv``, ``convergence.png``."""
+    cfg = result.config
+    result.gains.save(
+        out / "best_gains.json",
+        controller=cfg.controller,
+        scenario=cfg.scenario,
+        plant=cfg.plant or S.load(cfg.scenario).plant,
+        objective=cfg.objective if not cfg.chatter_weight else f"{cfg.objective} + {cfg.chatter_weight:g}*tv",
+        best_cost=result.best_cost,
+        optimizer=cfg.optimizer,
+        seed=cfg.seed,
+        particles=cfg.particles,
+        iters=cfg.iters,
+    )
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["iteration", "best_cost", "mean_pbest_cost", "mean_cost", "failed_particles"])
+    for i, row in enumerate(result.history, 1):
+        w.writerow([i, f"{row[0]:.12g}", f"{row[1]:.12g}", f"{row[2]:.12g}", row[3]])
+    runner.atomic_write_text(out / "history.csv", buf.getvalue())
+    from heli_mj.figures import convergence_figure
+
+    convergence_figure(
+        result.history,
+        out / "convergence.png",
+        title=f"{cfg.optimizer.upper()} tuning of {cfg.controller} ({cfg.objective})",
+    )
