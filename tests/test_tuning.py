@@ -91,13 +91,14 @@ def test_bad_configurations(short_scenario):
 def test_pyswarms_leaves_logging_and_cwd_alone(tmp_path):
     code = (
         "import logging, os\n"
-        "h = logging.StreamHandler(); logging.getLogger().addHandler(h); logging.getLogger().setLevel(logging.WARNING)\n"
-        "before = (list(logging.getLogger().handlers), logging.getLogger().level)\n"
+        "root = logging.getLogger()\n"
+        "root.addHandler(logging.StreamHandler()); root.setLevel(logging.WARNING)\n"
+        "before = (list(root.handlers), root.level)\n"
         "import tuning.core\n"
         "from tuning import _pyswarms\n"
         "_pyswarms.global_best_pso(n_particles=3, dimensions=2, options={'c1': .5, 'c2': .3, 'w': .9})\n"
         "import pyswarms\n"
-        "assert (list(logging.getLogger().handlers), logging.getLogger().level) == before, logging.getLogger().handlers\n"
+        "assert (list(root.handlers), root.level) == before, root.handlers\n"
         "assert 'LOG_CFG' not in os.environ\n"
         "print(sorted(os.listdir('.')))\n"
     )
