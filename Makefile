@@ -15,7 +15,9 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(BIN)/heli-mj validate
-	$(BIN)/heli-mj compare --scenario thesis_sine_wind --controller smc,sta,fsmc --out results/demo
+	$(BIN)/heli-mj compare --scenario thesis_sine_wind --controller smc,sta,fsmc --out results/demo --rrd results/demo/demo.rrd
+	$(BIN)/heli-mj report results/demo
+	@echo "open the recording with: $(BIN)/rerun results/demo/demo.rrd"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

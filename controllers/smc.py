@@ -26,7 +26,7 @@ from controllers.fuzzy import FuzzyCurve, FuzzySystem, thesis_system
 
 
 class _SlidingMode(Controller):
-    signal_names = ("s", "switching", "fuzzy")
+    signal_names = ("s", "switching")
 
     def _c(self) -> np.ndarray:
         return self.gain_pair("C_theta", "C_phi")
@@ -212,6 +212,7 @@ class FuzzySMC(_SlidingMode):
 
     name = "fsmc"
     Gains = FuzzySMCGains
+    signal_names = ("s", "switching", "fuzzy")
 
     def __init__(
         self,

@@ -77,7 +77,7 @@ def _run_one(args: argparse.Namespace, name: str, gains_path: str | None):
 def _table(results) -> str:
     from heli_mj.report import metrics_table
 
-    return metrics_table(results)
+    return metrics_table([r.summary() for r in results])
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -169,6 +169,14 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         print(f"{result.env_steps:.3g} environment-steps in {result.elapsed:.1f} s: {per_step:.2f} µs each")
         if out:
             print(f"results written to {out}")
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from heli_mj.figures import write_report
+
+    path = write_report(args.results, args.out)
+    print(f"report written to {path}")
     return 0
 
 
@@ -272,6 +280,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--rrd", metavar="FILE", help="write the cost history as a rerun recording")
     p.set_defaults(func=_cmd_tune)
+
+    p = sub.add_parser(
+        "report",
+        help="write thesis-style figures and report.md for a results folder",
+        description="Write PNG figures mirroring thesis Figures 5-1 to 5-12 and a report.md with the metrics "
+        "table, for a folder written by run/compare --out (and tune --out).",
+    )
+    p.add_argument("results", metavar="RESULTS_DIR", help="folder written by heli-mj run|compare|tune --out")
+    p.add_argument("--out", metavar="DIR", help="write the report here instead of RESULTS_DIR")
+    p.set_defaults(func=_cmd_report)
     return parser
 
 

@@ -42,3 +42,175 @@ def convergence_figure(history: Sequence[Sequence[float]], path: str | os.PathLi
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     return _save(fig, Path(path))
+
+
+# ----------------------------------------------------------- run figures
+def load_runs(results_dir: str | os.PathLike) -> list[dict]:
+    """Runs saved by ``heli-mj run|compare --out``: one dict per controller with its arrays and summary."""
+    import json
+
+    root = Path(results_dir)
+    if (root / "timeseries.npz").is_file():
+        dirs = [root]
+    else:
+        dirs = sorted(p for p in root.iterdir() if (p / "timeseries.npz").is_file())
+        if (root / "comparison.json").is_file():  # keep the order of the comparison
+            order = [s["controller"] for s in json.loads((root / "comparison.json").read_text())]
+            dirs.sort(key=lambda p: order.index(p.name) if p.name in order else len(order))
+    runs = []
+    for d in dirs:
+        with np.load(d / "timeseries.npz", allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        summary = json.loads((d / "metrics.json").read_text())
+        runs.append({"name": summary["controller"], "dir": d, "summary": summary, **arrays})
+    return runs
+
+
+def _grid(Figure, rows: int, cols: int, height: float = 2.4):
+    fig = Figure(figsize=(6.4 * cols / 1.3, height * rows))
+    axes = fig.subplots(rows, cols, squeeze=False, sharex=True)
+    return fig, axes
+
+
+def angles_figure(runs: Sequence[dict], env: int = 0):
+    """Thesis Figures 5-1 / 5-7: pitch and yaw against their references."""
+    Figure = _pyplot()
+    fig, ax = _grid(Figure, 2, 1)
+    for j, label in ((0, "pitch θ [rad]"), (1, "yaw φ [rad]")):
+        a = ax[j, 0]
+        a.plot(runs[0]["t"], runs[0]["reference"][:, j], "k--", lw=1.2, label="reference")
+        for r in runs:
+            a.plot(r["t"], r["state"][:, env, 2 * j], lw=1, label=r["name"])
+        a.set_ylabel(label)
+        a.grid(alpha=0.3)
+        a.legend(loc="upper right", fontsize=8)
+    ax[-1, 0].set_xlabel("t [s]")
+    return fig
+
+
+def rates_figure(runs: Sequence[dict], env: int = 0):
+    """Thesis Figure 5-2: pitch and yaw rates against the reference rates."""
+    Figure = _pyplot()
+    fig, ax = _grid(Figure, 2, 1)
+    for j, label in ((0, "θ̇ [rad/s]"), (1, "φ̇ [rad/s]")):
+        a = ax[j, 0]
+        a.plot(runs[0]["t"], runs[0]["reference_rate"][:, j], "k--", lw=1.2, label="reference")
+        for r in runs:
+            a.plot(r["t"], r["state"][:, env, 2 * j + 1], lw=1, label=r["name"])
+        a.set_ylabel(label)
+        a.grid(alpha=0.3)
+        a.legend(loc="upper right", fontsize=8)
+    ax[-1, 0].set_xlabel("t [s]")
+    return fig
+
+
+def volts_figure(runs: Sequence[dict], env: int = 0):
+    """Thesis Figures 5-3 / 5-4 / 5-8: Vp and Vy of each controller (one row each)."""
+    Figure = _pyplot()
+    fig, ax = _grid(Figure, len(runs), 2, height=2.0)
+    for i, r in enumerate(runs):
+        for j, label in ((0, "Vp [V]"), (1, "Vy [V]")):
+            ax[i, j].plot(r["t"], r["volts"][:, env, j], lw=0.6, color=f"C{i}")
+            ax[i, j].set_ylabel(f"{r['name']}: {label}")
+            ax[i, j].grid(alpha=0.3)
+    for j in range(2):
+        ax[-1, j].set_xlabel("t [s]")
+    return fig
+
+
+def errors_figure(runs: Sequence[dict], env: int = 0):
+    """Thesis Figure 5-9: tracking errors e = q − q_d."""
+    Figure = _pyplot()
+    fig, ax = _grid(Figure, 2, 1)
+    for j, label in ((0, "e_θ [rad]"), (1, "e_φ [rad]")):
+        for r in runs:
+            ax[j, 0].plot(r["t"], r["state"][:, env, 2 * j] - r["reference"][:, j], lw=1, label=r["name"])
+        ax[j, 0].set_ylabel(label)
+        ax[j, 0].grid(alpha=0.3)
+        ax[j, 0].legend(loc="upper right", fontsize=8)
+    ax[-1, 0].set_xlabel("t [s]")
+    return fig
+
+
+def fuzzy_figure(runs: Sequence[dict], env: int = 0):
+    """Thesis Figures 5-5 / 5-10: fuzzy outputs of the FSMC(s), or None without one."""
+    fuzzy = [r for r in runs if "signal_fuzzy" in r]
+    if not fuzzy:
+        return None
+    Figure = _pyplot()
+    fig, ax = _grid(Figure, 2, 1)
+    for j, label in ((0, "pitch fuzzy output"), (1, "yaw fuzzy output")):
+        for r in fuzzy:
+            ax[j, 0].plot(r["t"], r["signal_fuzzy"][:, env, j], lw=1, label=r["name"])
+        ax[j, 0].set_ylabel(label)
+        ax[j, 0].grid(alpha=0.3)
+        ax[j, 0].legend(loc="upper right", fontsize=8)
+    ax[-1, 0].set_xlabel("t [s]")
+    return fig
+
+
+def disturbance_figure(runs: Sequence[dict]):
+    """Thesis Figure 5-6: the disturbance torques."""
+    Figure = _pyplot()
+    fig, ax = _grid(Figure, 1, 1, height=3.0)
+    r = runs[0]
+    ax[0, 0].plot(r["t"], r["disturbance"][:, 0], label="d_θ (pitch)")
+    ax[0, 0].plot(r["t"], r["disturbance"][:, 1], label="d_φ (yaw)")
+    ax[0, 0].set_ylabel("torque [N·m]")
+    ax[0, 0].set_xlabel("t [s]")
+    ax[0, 0].grid(alpha=0.3)
+    ax[0, 0].legend(fontsize=8)
+    return fig
+
+
+FIGURES = (
+    ("fig5-1_angles.png", "Angles against their references (Figures 5-1, 5-7)", angles_figure),
+    ("fig5-2_rates.png", "Angular rates (Figure 5-2)", rates_figure),
+    ("fig5-3_volts.png", "Control voltages per controller (Figures 5-3, 5-4, 5-8)", volts_figure),
+    ("fig5-5_fuzzy.png", "Fuzzy outputs (Figures 5-5, 5-10)", fuzzy_figure),
+    ("fig5-6_disturbance.png", "Disturbance torques (Figure 5-6)", disturbance_figure),
+    ("fig5-9_errors.png", "Tracking errors (Figure 5-9)", errors_figure),
+)
+
+
+def write_report(results_dir: str | os.PathLike, out_dir: str | os.PathLike | None = None) -> Path:
+    """PNG figures and ``report.md`` (metrics table and figures) for a results folder."""
+    from heli_mj.errors import HeliMjError
+    from heli_mj.report import metrics_table
+    from heli_mj.runner import atomic_write_text
+
+    root = Path(results_dir)
+    if not root.is_dir():
+        raise HeliMjError(f"results folder not found: {root}")
+    out = Path(out_dir) if out_dir else root
+    out.mkdir(parents=True, exist_ok=True)
+    tuning = [p for p in [root, *sorted(root.iterdir())] if (p / "history.csv").is_file()]
+    runs = load_runs(root) if any(root.glob("**/timeseries.npz")) else []
+    if not runs and not tuning:
+        raise HeliMjError(f"{root} holds no run (timeseries.npz) and no tuning (history.csv) results")
+    lines = [f"# heli-mj report: `{root}`", ""]
+    if runs:
+        s = runs[0]["summary"]
+        lines += [
+            f"Scenario `{s['scenario']}`, {s['duration']:g} s, control {s['control_rate']:g} Hz, "
+            f"physics dt {s['dt']:g} s, plant `{s['plant']}`.",
+            "",
+            metrics_table([r["summary"] for r in runs], markdown=True),
+            "",
+        ]
+        for fname, caption, make in FIGURES:
+            fig = make(runs)
+            if fig is None:
+                continue
+            _save(fig, out / fname)
+            lines += [f"## {caption}", "", f"![{caption}]({fname})", ""]
+    for k, d in enumerate(tuning):
+        h = np.loadtxt(d / "history.csv", delimiter=",", skiprows=1, ndmin=2)
+        hist = h[:, 1:5]
+        fname = f"fig5-11_convergence{'' if k == 0 else f'_{k}'}.png"
+        convergence_figure(hist, out / fname, title=f"objective minimised ({d.name})")
+        lines += [f"## PSO convergence (Figures 5-11, 5-12): `{d.name}`", "", f"![convergence]({fname})", ""]
+        if (d / "best_gains.json").is_file():
+            lines += ["```json", (d / "best_gains.json").read_text().strip(), "```", ""]
+    atomic_write_text(out / "report.md", "\n".join(lines))
+    return out / "report.md"

@@ -9,8 +9,8 @@ COLUMNS = (
     ("IAE θ", "iae", "pitch", "rad·s"),
     ("IAE φ", "iae", "yaw", "rad·s"),
     ("IAE", "iae", "total", "rad·s"),
-    ("max|e| θ", "max_error", "pitch", "rad"),
-    ("max|e| φ", "max_error", "yaw", "rad"),
+    ("max abs e θ", "max_error", "pitch", "rad"),
+    ("max abs e φ", "max_error", "yaw", "rad"),
     ("TV Vp", "tv", "Vp", "V/s"),
     ("TV Vy", "tv", "Vy", "V/s"),
     ("HF Vp", "hf_share", "Vp", "1"),
@@ -27,18 +27,19 @@ def _fmt(v) -> str:
     return f"{v:.4g}"
 
 
-def metrics_table(results: Sequence, markdown: bool = False) -> str:
-    """One row per controller (and environment), the columns of :data:`COLUMNS`."""
+def metrics_table(summaries: Sequence[dict], markdown: bool = False) -> str:
+    """One row per controller (and environment) of run summaries (``RunResult.summary()``
+    or a ``metrics.json``), the columns of :data:`COLUMNS`."""
     head = ["controller", "plant", "status"] + [f"{c[0]} [{c[3]}]" for c in COLUMNS]
     rows = []
-    for r in results:
-        for i in range(r.n):
-            m = r.env_metrics(i)
+    for r in summaries:
+        envs = r["envs"]
+        for i, m in enumerate(envs):
             status = (
                 m["status"] if m["status"] == "ok" else f"{m['status']} t={m['fail_time']:.3g}s ({m['fail_reason']})"
             )
-            label = r.controller if r.n == 1 else f"{r.controller}[{i}]"
-            rows.append([label, r.plant, status] + [_fmt(m.get(key, {}).get(part)) for _, key, part, _ in COLUMNS])
+            label = r["controller"] if len(envs) == 1 else f"{r['controller']}[{i}]"
+            rows.append([label, r["plant"], status] + [_fmt(m.get(key, {}).get(part)) for _, key, part, _ in COLUMNS])
     if markdown:
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         lines += ["| " + " | ".join(row) + " |" for row in rows]
