@@ -62,9 +62,8 @@ def main(argv=None) -> int:
         "projected_wall_s_thesis_size": proj,
         "best_cost": r.best_cost,
     }
-    print(
-        "| controller | plant | particles × iters measured | env-steps | wall [s] | µs/env-step (× floor) | 50 × 200 [min] |"
-    )
+    head = ["controller", "plant", "particles × iters measured", "env-steps", "wall [s]", "µs/env-step (× floor)"]
+    print("| " + " | ".join(head + ["50 × 200 [min]"]) + " |")
     print("|---|---|---|---|---|---|---|")
     kind = "measured" if args.iters == 200 and args.particles == 50 else "projected"
     print(
