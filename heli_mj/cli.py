@@ -172,6 +172,15 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_render(args: argparse.Namespace) -> int:
+    from heli_mj.render import render_run
+
+    result = _run_one(args, args.controller, (_gain_files(args.gains, [args.controller]) or {}).get(args.controller))
+    path = render_run(result, args.out, fps=args.fps, width=args.width, height=args.height)
+    print(f"video written to {path}")
+    return 0
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     from heli_mj.figures import write_report
 
@@ -280,6 +289,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--rrd", metavar="FILE", help="write the cost history as a rerun recording")
     p.set_defaults(func=_cmd_tune)
+
+    p = sub.add_parser(
+        "render",
+        help="write an MP4 of a run (MuJoCo offscreen rendering, headless)",
+        description="Run one controller on one scenario and write an MP4 through MuJoCo's offscreen renderer "
+        "(EGL by default; set MUJOCO_GL=osmesa for OSMesa). Needs imageio-ffmpeg (pip install 'heli-mj[video]').",
+    )
+    p.add_argument("--scenario", default="thesis_sine", help="preset or TOML path (default thesis_sine)")
+    p.add_argument("--controller", default="fsmc", choices=controllers.NAMES)
+    p.add_argument("--gains", action="append", metavar="FILE", help="gains JSON")
+    p.add_argument("--plant", choices=("thrust", "ideal", "analytic"), default=None)
+    p.add_argument("--out", required=True, metavar="FILE.mp4", help="the video file")
+    p.add_argument("--fps", type=_positive_int, default=30)
+    p.add_argument("--width", type=_positive_int, default=480)
+    p.add_argument("--height", type=_positive_int, default=360)
+    p.set_defaults(func=_cmd_render)
 
     p = sub.add_parser(
         "report",

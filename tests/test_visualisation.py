@@ -108,3 +108,20 @@ def test_figures_plot_the_runs_arrays(runs, tmp_path):
 def test_report_cli_errors(tmp_path):
     out = subprocess.run([sys.executable, "-m", "heli_mj.cli", "report", str(tmp_path)], capture_output=True, text=True)
     assert out.returncode == 2 and "no run" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_render_writes_a_video_or_says_why(tmp_path):
+    from heli_mj.render import RenderUnavailable, render_run
+
+    sc = S.load("thesis_sine").replace(duration=1.0)
+    r = runner.run(sc, controllers.make("fsmc"))
+    try:
+        path = render_run(r, tmp_path / "v.mp4", fps=10, width=160, height=120)
+    except RenderUnavailable as exc:
+        assert "install" in str(exc) or "OpenGL" in str(exc)
+        pytest.skip(f"no headless rendering here: {exc}")
+    import imageio_ffmpeg
+
+    frames = imageio_ffmpeg.read_frames(str(path))
+    meta = next(frames)
+    assert meta["size"] == (160, 120) and len(list(frames)) == 10
