@@ -70,6 +70,8 @@ def load_model(
     params: HeliParams | None = None,
     motor_tau: float | None = None,
     timestep: float | None = None,
+    payload_mass: float = 0.0,
+    payload_position: float = 0.2,
 ) -> mujoco.MjModel:
     """Compile the helicopter model.
 
@@ -81,6 +83,9 @@ def load_model(
       motor_tau: first-order motor lag time constant in seconds (MuJoCo
         ``dyntype="filter"``), or None for none.
       timestep: physics step in seconds, or None for the file's.
+      payload_mass: a point mass (kg) added on the beam axis at
+        ``payload_position`` (m from the pivot), as a body ``payload``; it is
+        not part of :class:`HeliParams` (an unmodelled load for the controller).
 
     Raises:
       ModelFileError: missing/malformed file or a missing named element.
@@ -105,6 +110,21 @@ def load_model(
             act = spec.actuator(name)
             act.dyntype = mujoco.mjtDyn.mjDYN_FILTER
             act.dynprm[0] = float(motor_tau)
+    if payload_mass:
+        if not payload_mass > 0:
+            raise ParameterError(f"payload_mass must be >= 0 kg, got {payload_mass}")
+        beam = spec.body("beam")
+        if beam is None:
+            raise ModelFileError("the model has no body named 'beam'")
+        body = beam.add_body(name="payload", pos=[float(payload_position), 0.0, 0.0])
+        body.mass = float(payload_mass)
+        body.ipos = [0.0, 0.0, 0.0]
+        body.inertia = [1e-7, 1e-7, 1e-7]  # a point mass, numerically
+        body.explicitinertial = True
+        body.add_geom(
+            name="payload", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.02, 0, 0], rgba=[0.9, 0.6, 0.1, 1],
+            contype=0, conaffinity=0, group=2,
+        )
     model = _compile(spec, where)
     model_ids(model)
     if params is not None:

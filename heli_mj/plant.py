@@ -32,6 +32,7 @@ class MujocoPlant:
       timestep: physics step, s, or None for the MJCF's (1 ms).
       nthread: threads of the batch (0: all CPUs). Results do not depend on it.
       path: an MJCF file other than ``heli2dof.xml`` (same named elements).
+      payload_mass, payload_position: a point mass on the beam (see :func:`load_model`).
 
     Attributes:
       model: the compiled template model.
@@ -48,12 +49,21 @@ class MujocoPlant:
         timestep: float | None = None,
         nthread: int = 1,
         path: str | None = None,
+        payload_mass: float = 0.0,
+        payload_position: float = 0.2,
     ) -> None:
         if not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
             raise InputError(f"n_envs must be a positive integer, got {n_envs!r}")
         self.n = int(n_envs)
         self.mode = mode
-        self.model = load_model(mode, path=path, motor_tau=motor_tau, timestep=timestep)
+        self.model = load_model(
+            mode,
+            path=path,
+            motor_tau=motor_tau,
+            timestep=timestep,
+            payload_mass=payload_mass,
+            payload_position=payload_position,
+        )
         self.dt = float(self.model.opt.timestep)
         nominal = HeliParams.from_model(self.model)
         if params is None:

@@ -30,6 +30,7 @@ from heli_mj.mjcf import nominal_params
 from heli_mj.params import HeliParams
 from heli_mj.plant import MujocoPlant
 from heli_mj.scenario import Scenario
+from heli_mj.sensors import DelayLine, Sensors
 
 
 class Status(str, enum.Enum):
@@ -122,10 +123,21 @@ def make_plant(
     if kind == "analytic":
         if tau is not None:
             raise ParameterError("motor lag (actuator.motor_tau) needs a MuJoCo plant: use plant thrust or ideal")
+        if scenario.payload_mass:
+            raise ParameterError("a payload needs a MuJoCo plant: use plant thrust or ideal")
         return AnalyticPlant(n, params=params, timestep=scenario.dt)
     if kind not in ("thrust", "ideal"):
         raise ParameterError(f"unknown plant {kind!r}; allowed: thrust, ideal, analytic")
-    return MujocoPlant(n, kind, params=params, motor_tau=tau, timestep=scenario.dt, nthread=nthread)
+    return MujocoPlant(
+        n,
+        kind,
+        params=params,
+        motor_tau=tau,
+        timestep=scenario.dt,
+        nthread=nthread,
+        payload_mass=scenario.payload_mass,
+        payload_position=scenario.payload_position,
+    )
 
 
 @dataclass
@@ -277,6 +289,7 @@ def run(
     params: HeliParams | Sequence[HeliParams] | None = None,
     nthread: int = 1,
     x0: np.ndarray | None = None,
+    env_seeds: Sequence[np.random.SeedSequence] | None = None,
 ) -> RunResult:
     """Run ``controller`` on ``n`` environments of ``scenario``.
 
@@ -289,6 +302,8 @@ def run(
       params: per-environment plant parameters (default: Table 5-1).
       nthread: threads of the MuJoCo batch (results do not depend on it).
       x0: initial states ``(n, 4)`` (default: the scenario's, for all).
+      env_seeds: per-environment seeds of the sensor noise (default: spawned
+        from ``scenario.sensors.seed``); a campaign passes its own split.
     """
     sim = make_plant(scenario, n, plant=plant, params=params, nthread=nthread)
     kind = plant or scenario.plant
@@ -309,7 +324,13 @@ def run(
     n_t = t.size
     state = np.full((n_t, n, 4), np.nan)
     volts = np.full((n_t, n, 2), np.nan)
-    sig = {k: np.full((n_t, n, 2), np.nan) for k in controller.signal_names}
+    names = list(controller.signal_names)
+    sensing = scenario.sensors.active
+    if sensing:
+        names += ["q_measured", "q_dot_estimated"]
+    sig = {k: np.full((n_t, n, 2), np.nan) for k in names}
+    sensors = Sensors(scenario.sensors, n, scenario.control_dt, env_seeds) if sensing else None
+    delay = DelayLine(scenario.sensors.delay, n)
     x = sim.reset(np.broadcast_to(scenario.initial_state if x0 is None else x0, (n, 4)))
     active = np.ones(n, dtype=bool)
     fail_time = np.full(n, np.nan)
@@ -318,10 +339,16 @@ def run(
     lim_p, lim_r = scenario.pitch_limit, scenario.rate_limit
     for k in range(n_t):
         state[k, active] = x[active]
-        v = controller(t[k], x[:, 0::2], x[:, 1::2], q_d[k], q_d_dot[k], q_d_ddot[k])
+        if sensors is None:
+            q_m, qd_m = x[:, 0::2], x[:, 1::2]
+        else:
+            q_m, qd_m = sensors.measure(x[:, 0::2], x[:, 1::2])
+            sig["q_measured"][k, active] = q_m[active]
+            sig["q_dot_estimated"][k, active] = qd_m[active]
+        v = delay(controller(t[k], q_m, qd_m, q_d[k], q_d_dot[k], q_d_ddot[k]))
         volts[k, active] = v[active]
-        for name, arr in sig.items():
-            arr[k, active] = controller.signals[name][active]
+        for name in controller.signal_names:
+            sig[name][k, active] = controller.signals[name][active]
         ids = None if active.all() else active
         if sub == 1:
             x_new = _step(sim, v, np.broadcast_to(dist_phys[k, 0], (n, 2)), ids)

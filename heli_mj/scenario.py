@@ -32,6 +32,19 @@ A scenario file (see ``scenarios/*.toml``)::
     pitch = 1.5707963267948966   # |θ| rad
     rate = 50.0                  # |θ̇|, |φ̇| rad/s
 
+    [sensors]                # optional, all off by default (heli_mj.sensors)
+    encoder_counts = 4096    # counts per revolution; 0 = exact angles
+    noise = [0.0005, 0.0005] # rad, std of the angle noise [pitch, yaw]
+    delay = 0                # control delay, ticks
+    estimator = "kalman"     # none | derivative | kalman: how the controller gets rates
+    derivative_tau = 0.01    # s
+    kalman_accel_std = 50.0  # rad/s²
+    seed = 0
+
+    [payload]                # optional: a point mass on the beam (MuJoCo plants only)
+    mass = 0.0               # kg
+    position = 0.2           # m from the pivot along the beam (the nose rotor)
+
 Every field is checked; a bad one raises :class:`ScenarioError` naming the
 field and the allowed values.
 """
@@ -49,6 +62,7 @@ from pathlib import Path
 import numpy as np
 
 from heli_mj.errors import HeliMjError
+from heli_mj.sensors import SensorConfig, SensorError
 
 PLANTS = ("thrust", "ideal", "analytic")
 REFERENCE_TYPES = ("sine", "step", "square", "smooth_step", "file")
@@ -138,6 +152,9 @@ class Scenario:
       motor_tau: motor lag, s (0: none).
       pitch_limit: |θ| beyond which an environment has diverged, rad.
       rate_limit: |θ̇| or |φ̇| beyond which an environment has diverged, rad/s.
+      sensors: encoder, noise, delay and estimator settings (:class:`SensorConfig`).
+      payload_mass: point mass on the beam, kg (unknown to the controller).
+      payload_position: its distance from the pivot along the beam, m.
       source: the file it was read from, if any.
     """
 
@@ -155,6 +172,9 @@ class Scenario:
     motor_tau: float = 0.0
     pitch_limit: float = math.pi / 2
     rate_limit: float = 50.0
+    sensors: SensorConfig = field(default_factory=SensorConfig)
+    payload_mass: float = 0.0
+    payload_position: float = 0.2
     source: str = ""
 
     @property
@@ -214,6 +234,19 @@ class Scenario:
         lines += ["", "[actuator]", f"Vp_max = {self.Vp_max!r}", f"Vy_max = {self.Vy_max!r}"]
         lines += [f"motor_tau = {self.motor_tau!r}"]
         lines += ["", "[limits]", f"pitch = {self.pitch_limit!r}", f"rate = {self.rate_limit!r}"]
+        sens = self.sensors
+        lines += [
+            "",
+            "[sensors]",
+            f"encoder_counts = {sens.encoder_counts}",
+            f"noise = {_toml_value(sens.noise)}",
+            f"delay = {sens.delay}",
+            f"estimator = {_toml_value(sens.estimator)}",
+            f"derivative_tau = {sens.derivative_tau!r}",
+            f"kalman_accel_std = {sens.kalman_accel_std!r}",
+            f"seed = {sens.seed}",
+        ]
+        lines += ["", "[payload]", f"mass = {self.payload_mass!r}", f"position = {self.payload_position!r}"]
         return "\n".join(lines) + "\n"
 
     def replace(self, **changes) -> "Scenario":
@@ -339,6 +372,10 @@ def from_dict(data: dict, source: str = "") -> Scenario:
     lim = data.get("limits", {})
     _expect_table("limits", lim)
     _no_extra("limits", lim, {"pitch", "rate"})
+    sensors = _sensors(data.get("sensors", {}))
+    pay = data.get("payload", {})
+    _expect_table("payload", pay)
+    _no_extra("payload", pay, {"mass", "position"})
     try:
         sc = Scenario(
             name=str(data["name"]),
@@ -357,11 +394,38 @@ def from_dict(data: dict, source: str = "") -> Scenario:
             motor_tau=_num("actuator.motor_tau", act.get("motor_tau", 0.0)),
             pitch_limit=_num("limits.pitch", lim.get("pitch", math.pi / 2)),
             rate_limit=_num("limits.rate", lim.get("rate", 50.0)),
+            sensors=sensors,
+            payload_mass=_num("payload.mass", pay.get("mass", 0.0)),
+            payload_position=_num("payload.position", pay.get("position", 0.2)),
             source=source,
         )
     except TypeError as exc:
         raise ScenarioError(str(exc)) from None
     return _validated(sc)
+
+
+def _sensors(table) -> SensorConfig:
+    _expect_table("sensors", table)
+    allowed = {f.name for f in dataclasses.fields(SensorConfig)}
+    _no_extra("sensors", table, allowed)
+    kw = {}
+    for k, v in table.items():
+        if k in ("encoder_counts", "delay", "seed"):
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise ScenarioError(f"sensors.{k} must be a whole number, got {v!r}")
+            kw[k] = v
+        elif k == "noise":
+            if not isinstance(v, list) or len(v) != 2:
+                raise ScenarioError(f"sensors.noise must be a list [pitch, yaw] of two numbers, got {v!r}")
+            kw[k] = tuple(_num("sensors.noise", x) for x in v)
+        elif k == "estimator":
+            kw[k] = v
+        else:
+            kw[k] = _num(f"sensors.{k}", v)
+    try:
+        return SensorConfig(**kw)
+    except SensorError as exc:
+        raise ScenarioError(str(exc)) from None
 
 
 def _expect_table(name, value):
@@ -419,6 +483,10 @@ def _validated(sc: Scenario) -> Scenario:
         v = getattr(sc, name)
         if not (math.isfinite(v) and v > 0):
             raise ScenarioError(f"{name} must be a finite number > 0, got {v}")
+    if not (math.isfinite(sc.payload_mass) and sc.payload_mass >= 0):
+        raise ScenarioError(f"payload.mass must be >= 0 kg, got {sc.payload_mass}")
+    if not math.isfinite(sc.payload_position):
+        raise ScenarioError(f"payload.position must be finite, got {sc.payload_position}")
     if not (math.isfinite(sc.motor_tau) and sc.motor_tau >= 0):
         raise ScenarioError(f"actuator.motor_tau must be >= 0 s, got {sc.motor_tau}")
     if len(sc.initial_state) != 4:

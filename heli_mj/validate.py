@@ -62,13 +62,13 @@ class Report:
         return all(r.ok for r in self.rows) and self.warnings == 0
 
     def table(self) -> str:
-        head = f"{'check':<40} {'profile':<18} {'pitch':>10} {'yaw':>10}  {'bound':<14} result"
+        head = f"{'check':<46} {'profile':<18} {'pitch':>10} {'yaw':>10}  {'bound':<14} result"
         lines = [head, "-" * len(head)]
         for r in self.rows:
             res = "ok" if r.ok else "FAIL"
             if r.bound is None:
                 res = "reported"
-            lines.append(f"{r.check:<40} {r.profile:<18} {r.pitch:>10.3g} {r.yaw:>10.3g}  {r.bound or '-':<14} {res}")
+            lines.append(f"{r.check:<46} {r.profile:<18} {r.pitch:>10.3g} {r.yaw:>10.3g}  {r.bound or '-':<14} {res}")
         lines.append(f"MuJoCo warnings: {self.warnings}")
         lines.append("PASS" if self.ok else "FAIL")
         return "\n".join(lines)
