@@ -329,6 +329,8 @@ _TOP = {
     "disturbance",
     "actuator",
     "limits",
+    "sensors",
+    "payload",
 }
 
 
