@@ -144,7 +144,19 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         out = args.out
         if out is None:
             print("heli-mj: note: no --out DIR: results and checkpoints are not saved", file=sys.stderr)
-    result = tune(config, out, resume=bool(args.resume), progress=not args.quiet)
+    client = None
+    if args.dask:
+        from heli_mj.montecarlo import dask_client
+
+        client = dask_client(args.dask)
+    try:
+        result = tune(config, out, resume=bool(args.resume), progress=not args.quiet, client=client)
+    finally:
+        if client is not None:
+            cluster = getattr(client, "cluster", None)
+            client.close()
+            if cluster is not None:
+                cluster.close()
     if args.rrd:
         from heli_mj.recording import record_tuning
 
@@ -178,6 +190,57 @@ def _cmd_render(args: argparse.Namespace) -> int:
     result = _run_one(args, args.controller, (_gain_files(args.gains, [args.controller]) or {}).get(args.controller))
     path = render_run(result, args.out, fps=args.fps, width=args.width, height=args.height)
     print(f"video written to {path}")
+    return 0
+
+
+def _cmd_montecarlo(args: argparse.Namespace) -> int:
+    import json
+
+    from heli_mj import montecarlo as mc
+
+    config = mc.CampaignConfig(
+        controller=args.controller,
+        scenario=args.scenario,
+        n=args.n,
+        spread=args.spread,
+        seed=args.seed,
+        plant=args.plant,
+        chunk=args.chunk,
+        gains=args.gains,
+        nthread=args.threads,
+    )
+    client = mc.dask_client(args.dask) if args.dask else None
+    try:
+        result = mc.run_campaign(config, client)
+    finally:
+        if client is not None:
+            cluster = getattr(client, "cluster", None)
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    summary = result.summary()
+    if args.out:
+        result.save(args.out)
+    if args.rrd:
+        from heli_mj.recording import record_runs
+
+        record_runs(mc.rerun_envs(config, result.worst(args.worst)), args.rrd)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(f"{config.controller} on {summary['n']} plants perturbed by ±{100 * config.spread:g} % (seed {config.seed})")
+    print(f"failed: {summary['failed']} ({100 * summary['failure_rate']:.1f} %)")
+    head = "metric      " + "".join(f"{'p' + str(p):>10}" for p in mc.PERCENTILES) + f"{'mean':>10}{'max':>10}"
+    print(head)
+    for name, unit in (("iae", "rad·s"), ("tv", "V/s")):
+        row = summary[name]
+        if row is None:
+            print(f"{name:<12}(no healthy environment)")
+            continue
+        cells = "".join(f"{row['p' + str(p)]:>10.4g}" for p in mc.PERCENTILES)
+        print(f"{name + ' [' + unit + ']':<12}{cells}{row['mean']:>10.4g}{row['max']:>10.4g}")
+    if args.out:
+        print(f"results written to {args.out}")
     return 0
 
 
@@ -288,6 +351,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--rrd", metavar="FILE", help="write the cost history as a rerun recording")
+    p.add_argument("--dask", metavar="ADDRESS", help="evaluate the swarm on a Dask cluster ('local': a LocalCluster)")
     p.set_defaults(func=_cmd_tune)
 
     p = sub.add_parser(
@@ -305,6 +369,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--width", type=_positive_int, default=480)
     p.add_argument("--height", type=_positive_int, default=360)
     p.set_defaults(func=_cmd_render)
+
+    p = sub.add_parser(
+        "montecarlo",
+        help="robustness campaign: one controller against many perturbed plants",
+        description="Perturb the plant's parameters (m, l_cm, Jp, Jy, Bp, By, Kpp, Kyy, Kpy, Kyp) uniformly by "
+        "±spread around Table 5-1 while the controller keeps its nominal model; report percentiles of IAE and "
+        "chattering index and the failure rate.",
+    )
+    p.add_argument("--controller", default="fsmc", choices=controllers.NAMES)
+    p.add_argument("--scenario", default="thesis_sine", help="preset or TOML path (default thesis_sine)")
+    p.add_argument("--plant", choices=("thrust", "ideal", "analytic"), default=None)
+    p.add_argument("--n", type=_positive_int, default=1000, help="number of plants (default 1000)")
+    p.add_argument("--spread", type=float, default=0.2, help="relative perturbation half-width (default 0.2)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--chunk", type=_positive_int, default=250, help="environments per batched run / Dask task")
+    p.add_argument("--gains", metavar="FILE", help="gains JSON (default: the controller's defaults)")
+    p.add_argument("--threads", type=int, default=1, help="MuJoCo threads per chunk (default 1)")
+    p.add_argument("--dask", metavar="ADDRESS", help="run the chunks on a Dask cluster ('local': a LocalCluster here)")
+    p.add_argument("--out", metavar="DIR", help="write campaign.json, environments.csv, histogram.png")
+    p.add_argument("--rrd", metavar="FILE", help="rerun recording of the worst environments")
+    p.add_argument("--worst", type=_positive_int, default=3, help="how many worst environments to record")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_montecarlo)
 
     p = sub.add_parser(
         "report",

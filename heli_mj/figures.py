@@ -214,3 +214,26 @@ def write_report(results_dir: str | os.PathLike, out_dir: str | os.PathLike | No
             lines += ["```json", (d / "best_gains.json").read_text().strip(), "```", ""]
     atomic_write_text(out / "report.md", "\n".join(lines))
     return out / "report.md"
+
+
+def campaign_histogram(result, path: str | os.PathLike) -> Path:
+    """Histograms of IAE and chattering index over a Monte-Carlo campaign's healthy environments."""
+    Figure = _pyplot()
+    fig = Figure(figsize=(9.0, 3.4))
+    ax = fig.subplots(1, 2)
+    ok = result.ok
+    cfg = result.config
+    for a, values, label in ((ax[0], result.iae, "IAE θ+φ [rad·s]"), (ax[1], result.tv, "TV Vp+Vy [V/s]")):
+        v = values[ok]
+        if v.size:
+            a.hist(v, bins=min(50, max(5, v.size // 10)), color="C0", alpha=0.8)
+            for p, style in ((5, ":"), (50, "-"), (95, ":")):
+                a.axvline(np.percentile(v, p), color="k", ls=style, lw=1)
+        a.set_xlabel(label)
+        a.set_ylabel("environments")
+        a.grid(alpha=0.3)
+    fig.suptitle(
+        f"{cfg.controller} on {result.status.size} plants, ±{100 * cfg.spread:g} %: "
+        f"{(~ok).sum()} failed (lines: 5th, 50th, 95th percentile)"
+    )
+    return _save(fig, Path(path))

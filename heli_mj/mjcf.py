@@ -122,8 +122,13 @@ def load_model(
         body.inertia = [1e-7, 1e-7, 1e-7]  # a point mass, numerically
         body.explicitinertial = True
         body.add_geom(
-            name="payload", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.02, 0, 0], rgba=[0.9, 0.6, 0.1, 1],
-            contype=0, conaffinity=0, group=2,
+            name="payload",
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
+            size=[0.02, 0, 0],
+            rgba=[0.9, 0.6, 0.1, 1],
+            contype=0,
+            conaffinity=0,
+            group=2,
         )
     model = _compile(spec, where)
     model_ids(model)

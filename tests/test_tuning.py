@@ -105,3 +105,16 @@ def test_pyswarms_leaves_logging_and_cwd_alone(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"  # no report.log
+
+
+def test_objective_on_dask_matches_local(short_scenario):
+    pytest.importorskip("distributed")
+    from distributed import Client, LocalCluster
+
+    cfg = _config(short_scenario)
+    pos = np.random.default_rng(0).uniform(0, 100, size=(6, 6))
+    local = BatchObjective(cfg)(pos)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with Client(cluster) as client:
+            remote = BatchObjective(cfg, client)(pos)
+    np.testing.assert_array_equal(local, remote)

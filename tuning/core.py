@@ -157,34 +157,56 @@ class TuneConfig:
         return cls(**d)
 
 
+def evaluate(config: TuneConfig, positions: np.ndarray) -> tuple[np.ndarray, int]:
+    """Costs of ``positions`` ``(P, d)`` from one batched run, and how many were penalised."""
+    sc = S.load(config.scenario)
+    cls = controllers.get(config.controller)
+    gains = [cls.Gains.from_vector(p) for p in np.clip(positions, 0.0, None)]
+    ctrl = cls(gains, dt=sc.control_dt)
+    res = runner.run(sc, ctrl, n=len(gains), plant=config.plant, nthread=config.nthread)
+    m = res.metrics
+    cost = m[f"{config.objective}_total"].copy()
+    if config.chatter_weight:
+        cost = cost + config.chatter_weight * m["tv_total"]
+    bad = res.failed | ~np.isfinite(cost)
+    cost[bad] = PENALTY
+    return cost, int(bad.sum())
+
+
 class BatchObjective:
-    """Cost of every particle from one batched closed-loop run.
+    """Cost of every particle from one batched closed-loop run (or one per Dask worker).
+
+    Args:
+      config: the tuning run.
+      client: a ``distributed.Client``: the swarm is split into one chunk per
+        worker; the costs equal the local ones (the arithmetic does not depend
+        on the batch size).
 
     Attributes:
       evaluations: particles evaluated so far.
       failures: particles that diverged or gave a non-finite cost (penalised).
     """
 
-    def __init__(self, config: TuneConfig) -> None:
+    def __init__(self, config: TuneConfig, client=None) -> None:
         self.config = config
         self.scenario = S.load(config.scenario)
-        self.cls = controllers.get(config.controller)
+        self.client = client
         self.evaluations = 0
         self.failures = 0
 
     def __call__(self, positions: np.ndarray) -> np.ndarray:
         positions = np.atleast_2d(np.asarray(positions, dtype=float))
-        gains = [self.cls.Gains.from_vector(p) for p in np.clip(positions, 0.0, None)]
-        ctrl = self.cls(gains, dt=self.scenario.control_dt)
-        res = runner.run(self.scenario, ctrl, n=len(gains), plant=self.config.plant, nthread=self.config.nthread)
-        m = res.metrics
-        cost = m[f"{self.config.objective}_total"].copy()
-        if self.config.chatter_weight:
-            cost = cost + self.config.chatter_weight * m["tv_total"]
-        bad = res.failed | ~np.isfinite(cost)
-        cost[bad] = PENALTY
-        self.evaluations += len(gains)
-        self.failures += int(bad.sum())
+        if self.client is None:
+            cost, bad = evaluate(self.config, positions)
+        else:
+            workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+            chunks = np.array_split(positions, min(workers, len(positions)))
+            futures = self.client.map(evaluate, [self.config] * len(chunks), chunks, pure=False)
+            parts = self.client.gather(futures)
+            cost = np.concatenate([c for c, _ in parts])
+            bad = sum(b for _, b in parts)
+        self.evaluations += len(positions)
+        self.failures += bad
         return cost
 
 
@@ -288,6 +310,7 @@ def tune(
     progress: bool = True,
     stop_after: int | None = None,
     on_iteration: Callable[[int, float], None] | None = None,
+    client=None,
 ) -> TuneResult:
     """Run the tuning; with ``out_dir``, write results and checkpoints there.
 
@@ -299,17 +322,18 @@ def tune(
       progress: print the progress bar on stderr.
       stop_after: stop (as if killed) after this many iterations in total; for tests.
       on_iteration: called with ``(iteration, best_cost)`` after each iteration.
+      client: a ``distributed.Client`` to evaluate the swarm on (same results).
     """
     if config.optimizer == "de":
         if resume:
             raise TuningError("--resume is supported for the PSO optimiser only")
-        return _tune_de(config, out_dir, progress)
+        return _tune_de(config, out_dir, progress, client)
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     compute_pbest = _pyswarms.backend()
     user_rng = np.random.get_state()
-    objective = BatchObjective(config)
+    objective = BatchObjective(config, client)
     lo = np.array([b[0] for b in config.bounds])
     hi = np.array([b[1] for b in config.bounds])
     history: list[tuple[float, float, float, int]] = []
@@ -437,10 +461,10 @@ def load_config_from_checkpoint(out_dir: str | os.PathLike) -> TuneConfig:
 
 
 # --------------------------------------------------------------------- DE
-def _tune_de(config: TuneConfig, out_dir, progress: bool) -> TuneResult:
+def _tune_de(config: TuneConfig, out_dir, progress: bool, client=None) -> TuneResult:
     from scipy.optimize import differential_evolution
 
-    objective = BatchObjective(config)
+    objective = BatchObjective(config, client)
     d = len(config.bounds)
     popsize = max(1, math.ceil(config.particles / d))
     history: list[tuple[float, float, float, int]] = []

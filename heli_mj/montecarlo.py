@@ -1,0 +1,252 @@
+"""Monte-Carlo robustness campaigns: one controller against many perturbed plants.
+
+Each environment's plant parameters (:data:`PERTURBED`) are the Table 5-1
+values times ``1 + spread·u`` with ``u ~ U(−1, 1)`` drawn independently per
+parameter; the controller keeps its nominal model. All randomness comes from
+one ``numpy.random.SeedSequence(seed)``, split per environment (``spawn``):
+environment i's parameters and sensor noise depend only on ``(seed, i)``, so
+the campaign's results do not depend on chunking, on the number of workers,
+or on whether it ran locally or on a Dask cluster.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+import controllers
+from heli_mj import runner
+from heli_mj import scenario as S
+from heli_mj.errors import HeliMjError, ParameterError
+from heli_mj.mjcf import nominal_params
+from heli_mj.params import HeliParams
+
+PERTURBED = ("m", "l_cm", "Jp", "Jy", "Bp", "By", "Kpp", "Kyy", "Kpy", "Kyp")
+PERCENTILES = (5, 25, 50, 75, 95)
+
+
+class CampaignError(HeliMjError):
+    """Bad campaign settings."""
+
+
+@dataclass(frozen=True)
+class CampaignConfig:
+    """A Monte-Carlo campaign.
+
+    Attributes:
+      controller: controller name.
+      scenario: preset or TOML path.
+      n: number of perturbed plants.
+      spread: relative half-width of the uniform perturbation (0.2: ±20 %).
+      seed: the campaign's seed.
+      plant: plant override (thrust | ideal | analytic) or None.
+      chunk: environments per batched run (a Dask task).
+      gains: a gains JSON, or None for the controller's defaults.
+      nthread: MuJoCo batch threads per chunk.
+    """
+
+    controller: str = "fsmc"
+    scenario: str = "thesis_sine"
+    n: int = 1000
+    spread: float = 0.2
+    seed: int = 0
+    plant: str | None = None
+    chunk: int = 250
+    gains: str | None = None
+    nthread: int = 1
+
+    def __post_init__(self):
+        controllers.get(self.controller)
+        if not isinstance(self.n, int) or self.n < 1:
+            raise CampaignError(f"n must be a whole number >= 1, got {self.n!r}")
+        if not isinstance(self.chunk, int) or self.chunk < 1:
+            raise CampaignError(f"chunk must be a whole number >= 1, got {self.chunk!r}")
+        if not (math.isfinite(self.spread) and 0 <= self.spread < 1):
+            raise CampaignError(f"spread must be in [0, 1), got {self.spread}")
+        if self.plant not in (None, "thrust", "ideal", "analytic"):
+            raise CampaignError(f"plant must be thrust, ideal or analytic, got {self.plant!r}")
+        S.load(self.scenario)
+
+
+def env_seeds(seed: int, n: int) -> list[np.random.SeedSequence]:
+    """Per-environment seed sequences of a campaign."""
+    return np.random.SeedSequence(seed).spawn(n)
+
+
+def draw(config: CampaignConfig, start: int, stop: int) -> tuple[np.ndarray, list[HeliParams], list]:
+    """Factors ``(k, len(PERTURBED))``, plant records and sensor seeds of environments ``start:stop``."""
+    base = nominal_params()
+    factors, plants, noise = [], [], []
+    for seq in env_seeds(config.seed, config.n)[start:stop]:
+        param_seq, noise_seq = seq.spawn(2)
+        f = 1.0 + config.spread * np.random.default_rng(param_seq).uniform(-1.0, 1.0, len(PERTURBED))
+        try:
+            plants.append(base.replace(**{k: getattr(base, k) * fk for k, fk in zip(PERTURBED, f)}))
+        except ParameterError as exc:
+            raise CampaignError(f"spread {config.spread} gives a non-physical plant: {exc}") from None
+        factors.append(f)
+        noise.append(noise_seq)
+    return np.array(factors), plants, noise
+
+
+def _controller(config: CampaignConfig, sc):
+    cls = controllers.get(config.controller)
+    gains = cls.Gains.load(config.gains) if config.gains else None
+    return cls(gains, dt=sc.control_dt)
+
+
+def run_chunk(config: CampaignConfig, start: int, stop: int) -> dict:
+    """Run environments ``start:stop`` as one batch; a plain function so Dask can ship it."""
+    sc = S.load(config.scenario)
+    factors, plants, noise = draw(config, start, stop)
+    res = runner.run(
+        sc,
+        _controller(config, sc),
+        n=stop - start,
+        plant=config.plant,
+        params=plants,
+        nthread=config.nthread,
+        env_seeds=noise,
+    )
+    m = res.metrics
+    return {
+        "start": start,
+        "factors": factors,
+        "iae": m["iae_total"],
+        "tv": m["tv_total"],
+        "max_error": m["max_error"],
+        "status": np.array([s.value for s in res.status]),
+        "fail_time": res.fail_time,
+        "fail_reason": np.array(res.fail_reason, dtype=object),
+    }
+
+
+@dataclass
+class CampaignResult:
+    """Per-environment outcomes of a campaign (arrays of length n).
+
+    Attributes:
+      config: the campaign.
+      factors: parameter factors ``(n, len(PERTURBED))``.
+      iae, tv: summed IAE (rad·s) and chattering index (V/s).
+      max_error: ``(n, 2)`` largest pitch and yaw error, rad.
+      status, fail_time, fail_reason: as in :class:`heli_mj.runner.RunResult`.
+    """
+
+    config: CampaignConfig
+    factors: np.ndarray
+    iae: np.ndarray
+    tv: np.ndarray
+    max_error: np.ndarray
+    status: np.ndarray
+    fail_time: np.ndarray
+    fail_reason: np.ndarray
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> np.ndarray:
+        return self.status == runner.Status.OK.value
+
+    def summary(self) -> dict:
+        ok = self.ok
+        out = {
+            "config": asdict(self.config),
+            "perturbed": list(PERTURBED),
+            "n": int(self.status.size),
+            "failed": int((~ok).sum()),
+            "failure_rate": float((~ok).mean()),
+            "failures": [
+                {"env": int(i), "fail_time": float(self.fail_time[i]), "reason": str(self.fail_reason[i])}
+                for i in np.flatnonzero(~ok)[:20]
+            ],
+        }
+        for name, values in (("iae", self.iae), ("tv", self.tv)):
+            v = values[ok]
+            out[name] = (
+                {f"p{p}": float(np.percentile(v, p)) for p in PERCENTILES}
+                | {"mean": float(v.mean()), "max": float(v.max())}
+                if v.size
+                else None
+            )
+        out["worst"] = [int(i) for i in self.worst(5)]
+        return out
+
+    def worst(self, k: int) -> np.ndarray:
+        """The k environments with the highest IAE (failed ones first)."""
+        key = np.where(self.ok, self.iae, np.inf)
+        return np.argsort(-key, kind="stable")[:k]
+
+    def save(self, out_dir: str | os.PathLike) -> Path:
+        """``campaign.json``, ``environments.csv`` and ``histogram.png`` (atomic writes)."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        runner.atomic_write_text(out / "campaign.json", json.dumps(self.summary(), indent=2) + "\n")
+        buf = io.StringIO()
+        w = csv.writer(buf)
+        w.writerow(["env", *[f"{p}_factor" for p in PERTURBED], "iae", "tv", "status", "fail_time", "fail_reason"])
+        for i in range(self.status.size):
+            w.writerow(
+                [
+                    i,
+                    *[f"{f:.9g}" for f in self.factors[i]],
+                    f"{self.iae[i]:.9g}",
+                    f"{self.tv[i]:.9g}",
+                    self.status[i],
+                    "" if math.isnan(self.fail_time[i]) else f"{self.fail_time[i]:.6g}",
+                    self.fail_reason[i],
+                ]
+            )
+        runner.atomic_write_text(out / "environments.csv", buf.getvalue())
+        from heli_mj.figures import campaign_histogram
+
+        campaign_histogram(self, out / "histogram.png")
+        return out
+
+
+def run_campaign(config: CampaignConfig, client=None) -> CampaignResult:
+    """Run the campaign locally in chunks, or on a Dask ``client`` (one task per chunk)."""
+    bounds = [(s, min(s + config.chunk, config.n)) for s in range(0, config.n, config.chunk)]
+    if client is None:
+        parts = [run_chunk(config, a, b) for a, b in bounds]
+    else:
+        futures = client.map(
+            run_chunk, [config] * len(bounds), [a for a, _ in bounds], [b for _, b in bounds], pure=False
+        )
+        parts = client.gather(futures)
+    parts.sort(key=lambda p: p["start"])
+    cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0] if k != "start"}
+    return CampaignResult(config=config, **cat)
+
+
+def rerun_envs(config: CampaignConfig, envs) -> list:
+    """Re-run single environments of a campaign (for recordings): a RunResult each."""
+    sc = S.load(config.scenario)
+    out = []
+    for i in envs:
+        _, plants, noise = draw(config, int(i), int(i) + 1)
+        r = runner.run(sc, _controller(config, sc), n=1, plant=config.plant, params=plants, env_seeds=noise)
+        r.controller = f"{config.controller}_env{int(i)}"
+        out.append(r)
+    return out
+
+
+def dask_client(address: str):
+    """A ``distributed.Client``: ``"local"`` starts a two-worker ``LocalCluster`` on this machine."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise CampaignError("--dask needs the distributed package: pip install 'heli-mj[dask]'") from None
+    if address == "local":
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+        return Client(cluster)
+    try:
+        return Client(address, timeout="10s")
+    except (OSError, TimeoutError) as exc:
+        raise CampaignError(f"cannot reach the Dask scheduler at {address}: {exc}") from None

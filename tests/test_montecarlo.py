@@ -1,0 +1,108 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from heli_mj import montecarlo as mc
+from heli_mj import scenario as S
+
+
+@pytest.fixture(scope="module")
+def scn(tmp_path_factory):
+    path = tmp_path_factory.mktemp("mc") / "short.toml"
+    path.write_text(S.load("thesis_sine").replace(name="short", duration=1.5).to_toml())
+    return str(path)
+
+
+def _cfg(scn, **kw):
+    base = dict(controller="fsmc", scenario=scn, n=24, spread=0.2, seed=5, plant="analytic", chunk=24)
+    base.update(kw)
+    return mc.CampaignConfig(**base)
+
+
+def test_perturbations_are_seeded_and_within_spread(scn):
+    f1, plants, _ = mc.draw(_cfg(scn), 0, 24)
+    f2, _, _ = mc.draw(_cfg(scn), 10, 14)
+    np.testing.assert_array_equal(f1[10:14], f2)
+    assert np.all(np.abs(f1 - 1) <= 0.2) and f1.std() > 0.05
+    assert len({p.m for p in plants}) == 24
+    assert not np.array_equal(f1, mc.draw(_cfg(scn, seed=6), 0, 24)[0])
+
+
+def test_results_do_not_depend_on_chunking(scn):
+    a = mc.run_campaign(_cfg(scn, chunk=24))
+    b = mc.run_campaign(_cfg(scn, chunk=7))
+    np.testing.assert_array_equal(a.iae, b.iae)
+    np.testing.assert_array_equal(a.tv, b.tv)
+    np.testing.assert_array_equal(a.status, b.status)
+
+
+def test_summary_percentiles_and_failures(scn, tmp_path):
+    r = mc.run_campaign(_cfg(scn))
+    s = r.summary()
+    assert s["n"] == 24 and s["failed"] == 0
+    assert s["iae"]["p5"] <= s["iae"]["p50"] <= s["iae"]["p95"] <= s["iae"]["max"]
+    np.testing.assert_allclose(s["iae"]["p50"], np.median(r.iae))
+    r.save(tmp_path)
+    assert {p.name for p in tmp_path.iterdir()} == {"campaign.json", "environments.csv", "histogram.png"}
+    assert len((tmp_path / "environments.csv").read_text().splitlines()) == 25
+    with pytest.raises(mc.CampaignError, match="non-physical plant"):
+        mc.run_campaign(_cfg(scn, spread=0.99, n=40))
+
+
+def test_failures_are_counted_not_raised(scn, tmp_path):
+    tight = tmp_path / "tight.toml"
+    tight.write_text(S.load(scn).replace(pitch_limit=0.05).to_toml())  # the 1 rad reference leaves it
+    r = mc.run_campaign(_cfg(str(tight), n=5, chunk=5))
+    s = r.summary()
+    assert s["failed"] == 5 and s["failure_rate"] == 1.0 and s["iae"] is None
+    assert all("pitch" in f["reason"] for f in s["failures"])
+
+
+def test_thrust_plant_campaign(scn):
+    r = mc.run_campaign(_cfg(scn, plant="thrust", n=6, chunk=3))
+    assert r.ok.all() and np.all(r.iae > 0)
+
+
+def test_dask_local_cluster_matches_local_run(scn):
+    pytest.importorskip("distributed")
+    from distributed import Client, LocalCluster
+
+    cfg = _cfg(scn, chunk=5)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with Client(cluster) as client:
+            remote = mc.run_campaign(cfg, client)
+    local = mc.run_campaign(_cfg(scn, chunk=24))
+    np.testing.assert_array_equal(remote.iae, local.iae)
+    np.testing.assert_array_equal(remote.tv, local.tv)
+
+
+def test_cli(scn, tmp_path):
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "heli_mj.cli",
+            "montecarlo",
+            "--scenario",
+            scn,
+            "--n",
+            "8",
+            "--plant",
+            "analytic",
+            "--json",
+            "--out",
+            str(tmp_path / "o"),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["n"] == 8
+    bad = subprocess.run(
+        [sys.executable, "-m", "heli_mj.cli", "montecarlo", "--spread", "1.5"], capture_output=True, text=True
+    )
+    assert bad.returncode == 2 and "spread must be in [0, 1)" in bad.stderr
