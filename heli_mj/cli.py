@@ -6,6 +6,7 @@ Bad input prints one line, ``heli-mj: error: …``, and exits 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from typing import Sequence
 
@@ -118,6 +119,47 @@ def _compare_like(args: argparse.Namespace, names: list[str]) -> int:
     return 0
 
 
+@contextlib.contextmanager
+def _dask(address: str | None):
+    """A Dask client for ``--dask ADDRESS`` (or None), closed with its local cluster afterwards."""
+    if not address:
+        yield None
+        return
+    from heli_mj.montecarlo import dask_client
+
+    client = dask_client(address)
+    cluster = getattr(client, "cluster", None)
+    try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _add_run_args(p: argparse.ArgumentParser, several: bool = False) -> None:
+    """--scenario, --controller (one, or a comma list), --plant: what every simulating command takes."""
+    import controllers
+
+    p.add_argument(
+        "--scenario",
+        default="thesis_sine",
+        help="a preset (thesis_sine, thesis_sine_wind, step, square) or a TOML path (default thesis_sine)",
+    )
+    if several:
+        p.add_argument(
+            "--controller",
+            type=_controller_names,
+            default=["smc", "sta", "fsmc"],
+            help=f"comma list of {','.join(controllers.NAMES)} (default smc,sta,fsmc)",
+        )
+    else:
+        p.add_argument("--controller", default="fsmc", choices=controllers.NAMES, help="controller (default fsmc)")
+    p.add_argument(
+        "--plant", choices=("thrust", "ideal", "analytic"), default=None, help="override the scenario's plant"
+    )
+
+
 def _cmd_tune(args: argparse.Namespace) -> int:
     import json
 
@@ -144,19 +186,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         out = args.out
         if out is None:
             print("heli-mj: note: no --out DIR: results and checkpoints are not saved", file=sys.stderr)
-    client = None
-    if args.dask:
-        from heli_mj.montecarlo import dask_client
-
-        client = dask_client(args.dask)
-    try:
+    with _dask(args.dask) as client:
         result = tune(config, out, resume=bool(args.resume), progress=not args.quiet, client=client)
-    finally:
-        if client is not None:
-            cluster = getattr(client, "cluster", None)
-            client.close()
-            if cluster is not None:
-                cluster.close()
     if args.rrd:
         from heli_mj.recording import record_tuning
 
@@ -209,15 +240,8 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
         gains=args.gains,
         nthread=args.threads,
     )
-    client = mc.dask_client(args.dask) if args.dask else None
-    try:
+    with _dask(args.dask) as client:
         result = mc.run_campaign(config, client)
-    finally:
-        if client is not None:
-            cluster = getattr(client, "cluster", None)
-            client.close()
-            if cluster is not None:
-                cluster.close()
     summary = result.summary()
     if args.out:
         result.save(args.out)
@@ -286,35 +310,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mjcf", metavar="PATH", default=None, help="MJCF file to validate (default: heli2dof.xml)")
     p.set_defaults(func=_cmd_validate)
 
-    import controllers
-
     for cmd, helptext in (
         ("run", "run one controller on one scenario"),
         ("compare", "run several controllers on one scenario and compare their metrics"),
     ):
         p = sub.add_parser(cmd, help=helptext, description=helptext[0].upper() + helptext[1:] + ".")
-        p.add_argument(
-            "--scenario",
-            default="thesis_sine",
-            help="a preset (thesis_sine, thesis_sine_wind, step, square) or a TOML path (default thesis_sine)",
-        )
-        if cmd == "run":
-            p.add_argument("--controller", default="fsmc", choices=controllers.NAMES, help="controller (default fsmc)")
-        else:
-            p.add_argument(
-                "--controller",
-                type=_controller_names,
-                default=["smc", "sta", "fsmc"],
-                help=f"comma list of {','.join(controllers.NAMES)} (default smc,sta,fsmc)",
-            )
+        _add_run_args(p, several=cmd == "compare")
         p.add_argument(
             "--gains",
             action="append",
             metavar="FILE|NAME=FILE",
             help="gains JSON (e.g. best_gains.json of heli-mj tune); with compare, NAME=FILE, repeatable",
-        )
-        p.add_argument(
-            "--plant", choices=("thrust", "ideal", "analytic"), default=None, help="override the scenario's plant"
         )
         p.add_argument("--out", metavar="DIR", help="write metrics.json, timeseries.npz/.csv and scenario.toml here")
         p.add_argument("--json", action="store_true", help="print the metrics as JSON instead of a table")
@@ -328,11 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
         "closed-loop run. Defaults follow the thesis (50 particles, 200 iterations, bounds [0, 50] for sta "
         "and [0, 200] for fsmc, IAE on thesis_sine).",
     )
-    p.add_argument("--controller", default="fsmc", choices=controllers.NAMES, help="controller (default fsmc)")
-    p.add_argument("--scenario", default="thesis_sine", help="preset or TOML path (default thesis_sine)")
-    p.add_argument(
-        "--plant", choices=("thrust", "ideal", "analytic"), default=None, help="override the scenario's plant"
-    )
+    _add_run_args(p)
     p.add_argument("--particles", type=_positive_int, default=50, help="swarm size (default 50)")
     p.add_argument("--iters", type=_positive_int, default=200, help="iterations (default 200)")
     p.add_argument("--bounds", help="'LO,HI' for every gain or 'lo:hi,…' per gain (default: thesis Tables 5-2/5-4)")
@@ -360,10 +362,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run one controller on one scenario and write an MP4 through MuJoCo's offscreen renderer "
         "(EGL by default; set MUJOCO_GL=osmesa for OSMesa). Needs imageio-ffmpeg (pip install 'heli-mj[video]').",
     )
-    p.add_argument("--scenario", default="thesis_sine", help="preset or TOML path (default thesis_sine)")
-    p.add_argument("--controller", default="fsmc", choices=controllers.NAMES)
+    _add_run_args(p)
     p.add_argument("--gains", action="append", metavar="FILE", help="gains JSON")
-    p.add_argument("--plant", choices=("thrust", "ideal", "analytic"), default=None)
     p.add_argument("--out", required=True, metavar="FILE.mp4", help="the video file")
     p.add_argument("--fps", type=_positive_int, default=30)
     p.add_argument("--width", type=_positive_int, default=480)
@@ -377,9 +377,7 @@ def build_parser() -> argparse.ArgumentParser:
         "±spread around Table 5-1 while the controller keeps its nominal model; report percentiles of IAE and "
         "chattering index and the failure rate.",
     )
-    p.add_argument("--controller", default="fsmc", choices=controllers.NAMES)
-    p.add_argument("--scenario", default="thesis_sine", help="preset or TOML path (default thesis_sine)")
-    p.add_argument("--plant", choices=("thrust", "ideal", "analytic"), default=None)
+    _add_run_args(p)
     p.add_argument("--n", type=_positive_int, default=1000, help="number of plants (default 1000)")
     p.add_argument("--spread", type=float, default=0.2, help="relative perturbation half-width (default 0.2)")
     p.add_argument("--seed", type=int, default=0)
