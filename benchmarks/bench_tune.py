@@ -31,7 +31,8 @@ def main(argv=None) -> int:
     ap.add_argument("--controller", default="fsmc")
     ap.add_argument("--plant", default="thrust", choices=("thrust", "ideal", "analytic"))
     ap.add_argument("--threads", type=int, default=0)
-    ap.add_argument("--out")
+    ap.add_argument("--out", help="write the figures as JSON here")
+    ap.add_argument("--keep", metavar="DIR", help="keep the tuning results (best_gains.json, history.csv, …) here")
     args = ap.parse_args(argv)
     cfg = TuneConfig(
         controller=args.controller,
@@ -43,8 +44,11 @@ def main(argv=None) -> int:
         nthread=args.threads,
     )
     floor = floor_us("ideal" if args.plant == "analytic" else args.plant)
-    with tempfile.TemporaryDirectory() as tmp:
-        r = tune(cfg, tmp, progress=True)
+    if args.keep:
+        r = tune(cfg, args.keep, progress=True)
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            r = tune(cfg, tmp, progress=True)
     per = r.elapsed / r.env_steps * 1e6
     full_steps = args.particles * 200 * 15000
     proj = per * full_steps / 1e6

@@ -95,15 +95,43 @@ def authority() -> str:
     )
 
 
+def campaign_table(dirs: list[str]) -> str:
+    """Markdown table of Monte-Carlo campaigns (folders written by ``heli-mj montecarlo --out``)."""
+    out = [
+        "| controller | plant | plants | spread | failed | IAE p5 | IAE p50 | IAE p95 | IAE max | TV p5 | TV p50 | TV p95 |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for d in dirs:
+        s = json.loads((Path(d) / "campaign.json").read_text())
+        c = s["config"]
+        plant = c["plant"] or S.load(c["scenario"]).plant
+        iae, tv = s["iae"] or {}, s["tv"] or {}
+
+        def f(row, k):
+            return f"{row[k]:.4g}" if k in row else "—"
+
+        out.append(
+            f"| {c['controller']} | {plant} | {s['n']} | ±{100 * c['spread']:g} % | {s['failed']} "
+            f"({100 * s['failure_rate']:.1f} %) | {f(iae, 'p5')} | {f(iae, 'p50')} | {f(iae, 'p95')} | "
+            f"{f(iae, 'max')} | {f(tv, 'p5')} | {f(tv, 'p50')} | {f(tv, 'p95')} |"
+        )
+    return "\n".join(out)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tuned", nargs="*", default=[], help="folders written by heli-mj tune")
+    ap.add_argument("--campaigns", nargs="*", default=[], help="folders written by heli-mj montecarlo")
+    ap.add_argument("--only", choices=("thesis", "tuned", "campaigns"), help="print one part only")
     args = ap.parse_args(argv)
-    print(tables())
-    print(authority())
-    print()
-    if args.tuned:
+    if args.only in (None, "thesis"):
+        print(tables())
+        print(authority())
+        print()
+    if args.tuned and args.only in (None, "tuned"):
         print(tuned_table(args.tuned))
+    if args.campaigns and args.only in (None, "campaigns"):
+        print(campaign_table(args.campaigns))
     return 0
 
 
