@@ -27,6 +27,10 @@ import numpy as np
 
 from heli_mj.mjcf import load_model
 
+# one colour per controller in every plot (matplotlib's tab10), white for references
+_PALETTE = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75)]
+_REFERENCE = (235, 235, 235)
+
 SIGNALS = ("pitch", "yaw", "pitch_rate", "yaw_rate", "Vp", "Vy", "s_pitch", "s_yaw", "fuzzy_pitch", "fuzzy_yaw")
 _SPACING = 0.8  # m between the helicopters of a comparison
 
@@ -124,11 +128,13 @@ def _blueprint(controllers: Sequence[str], tuning: bool = False):
     )
 
 
-def _scalars(rec, path: str, t: np.ndarray, values: np.ndarray) -> None:
+def _scalars(rec, path: str, t: np.ndarray, values: np.ndarray, color=None, name: str | None = None) -> None:
     rr = _rr()
     ok = np.isfinite(values)
     if not ok.any():
         return
+    if color is not None:
+        rec.log(path, rr.SeriesLines(colors=[color], names=[name or path.rsplit("/", 1)[-1]]), static=True)
     rr.send_columns(
         path,
         indexes=[rr.TimeColumn("sim_time", duration=t[ok])],
@@ -146,10 +152,10 @@ def record_runs(results: Sequence, path: str | os.PathLike, env: int = 0) -> Pat
     rec.save(tmp, default_blueprint=_blueprint([r.controller for r in results]))
     rec.set_log_time_enabled(False) if hasattr(rec, "set_log_time_enabled") else None
     first = results[0]
-    _scalars(rec, "plots/pitch/reference", first.t, first.reference[:, 0])
-    _scalars(rec, "plots/yaw/reference", first.t, first.reference[:, 1])
-    _scalars(rec, "plots/pitch_rate/reference", first.t, first.reference_rate[:, 0])
-    _scalars(rec, "plots/yaw_rate/reference", first.t, first.reference_rate[:, 1])
+    _scalars(rec, "plots/pitch/reference", first.t, first.reference[:, 0], _REFERENCE)
+    _scalars(rec, "plots/yaw/reference", first.t, first.reference[:, 1], _REFERENCE)
+    _scalars(rec, "plots/pitch_rate/reference", first.t, first.reference_rate[:, 0], _REFERENCE)
+    _scalars(rec, "plots/yaw_rate/reference", first.t, first.reference_rate[:, 1], _REFERENCE)
     _scalars(rec, "plots/disturbance/pitch", first.t, first.disturbance[:, 0])
     _scalars(rec, "plots/disturbance/yaw", first.t, first.disturbance[:, 1])
     model = load_model("thrust")
@@ -173,7 +179,7 @@ def record_runs(results: Sequence, path: str | os.PathLike, env: int = 0) -> Pat
                 series[f"{name}_pitch"] = r.signals[key][:, env, 0]
                 series[f"{name}_yaw"] = r.signals[key][:, env, 1]
         for sig, values in series.items():
-            _scalars(rec, f"plots/{sig}/{c}", r.t, values)
+            _scalars(rec, f"plots/{sig}/{c}", r.t, values, _PALETTE[k % len(_PALETTE)], c)
         root = f"scene/{c}"
         rec.log(root, rr.Transform3D(translation=[0.0, _SPACING * k, 0.0]), static=True)
         _log_geometry(rec, root, model)

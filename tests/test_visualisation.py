@@ -24,11 +24,11 @@ def _read(path):
     import pyarrow  # noqa: F401  (rerun's record batches)
     import rerun.chunk as rc
 
-    rows = defaultdict(int)
+    rows = defaultdict(int)  # rows over time, per entity; static data is counted under "static:<entity>"
     values = defaultdict(list)
     for chunk in rc.RrdReader(str(path)).stream():
         ep = str(chunk.entity_path)
-        rows[ep] += chunk.num_rows
+        rows[f"static:{ep}" if chunk.is_static else ep] += chunk.num_rows
         rb = chunk.to_record_batch()
         for name in rb.schema.names:
             if name.endswith("Scalars:scalars"):
@@ -57,7 +57,7 @@ def test_recording_holds_the_runs(runs, tmp_path):
         for sig in ("pitch", "yaw", "pitch_rate", "yaw_rate", "Vp", "Vy", "s_pitch", "s_yaw"):
             assert rows[f"/plots/{sig}/{c}"] == n, (sig, c)
         assert rows[f"/scene/{c}/base/yaw_frame"] == n and rows[f"/scene/{c}/base/yaw_frame/beam"] == n
-        assert rows[f"/scene/{c}/base/yaw_frame/beam/pitch_propeller"] == 1  # geometry from the MJCF, static
+        assert rows[f"static:/scene/{c}/base/yaw_frame/beam/pitch_propeller"] == 1  # geometry from the MJCF
     assert rows["/plots/fuzzy_pitch/fsmc"] == n and "/plots/fuzzy_pitch/smc" not in rows
     assert rows["/plots/pitch/reference"] == n and rows["/plots/disturbance/yaw"] == n
     np.testing.assert_allclose(values["/plots/pitch/fsmc"], runs[1].state[:, 0, 0])
