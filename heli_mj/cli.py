@@ -226,6 +226,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 def _cmd_montecarlo(args: argparse.Namespace) -> int:
     import json
+    from pathlib import Path
 
     from heli_mj import montecarlo as mc
 
@@ -241,7 +242,8 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
         nthread=args.threads,
     )
     with _dask(args.dask) as client:
-        result = mc.run_campaign(config, client)
+        ckpt = Path(args.out) / "chunks" if args.out else None
+        result = mc.run_campaign(config, client, checkpoint_dir=ckpt)
     summary = result.summary()
     if args.out:
         result.save(args.out)
@@ -385,7 +387,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gains", metavar="FILE", help="gains JSON (default: the controller's defaults)")
     p.add_argument("--threads", type=int, default=1, help="MuJoCo threads per chunk (default 1)")
     p.add_argument("--dask", metavar="ADDRESS", help="run the chunks on a Dask cluster ('local': a LocalCluster here)")
-    p.add_argument("--out", metavar="DIR", help="write campaign.json, environments.csv, histogram.png")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="write campaign.json, environments.csv, histogram.png; finished chunks are kept in DIR/chunks, "
+        "so running the same command again after a crash only computes the missing ones",
+    )
     p.add_argument("--rrd", metavar="FILE", help="rerun recording of the worst environments")
     p.add_argument("--worst", type=_positive_int, default=3, help="how many worst environments to record")
     p.add_argument("--json", action="store_true")

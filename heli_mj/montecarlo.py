@@ -12,6 +12,7 @@ or on whether it ran locally or on a Dask cluster.
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import math
@@ -210,16 +211,64 @@ class CampaignResult:
         return out
 
 
-def run_campaign(config: CampaignConfig, client=None) -> CampaignResult:
-    """Run the campaign locally in chunks, or on a Dask ``client`` (one task per chunk)."""
+def _chunk_path(directory: Path, config: CampaignConfig, start: int, stop: int) -> Path:
+    key = json.dumps(asdict(config), sort_keys=True)
+    digest = hashlib.sha256(key.encode()).hexdigest()[:12]
+    return directory / f"chunk_{digest}_{start:07d}_{stop:07d}.npz"
+
+
+def _save_chunk(path: Path, part: dict) -> None:
+    buf = io.BytesIO()
+    np.savez(buf, **{k: (np.asarray(v).astype(str) if k == "fail_reason" else v) for k, v in part.items()})
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_bytes(buf.getvalue())
+    os.replace(tmp, path)
+
+
+def _load_chunk(path: Path) -> dict:
+    with np.load(path, allow_pickle=False) as z:
+        part = {k: z[k] for k in z.files}
+    part["start"] = int(part["start"])
+    part["fail_reason"] = part["fail_reason"].astype(object)
+    return part
+
+
+def run_campaign(
+    config: CampaignConfig, client=None, checkpoint_dir: str | os.PathLike | None = None
+) -> CampaignResult:
+    """Run the campaign locally in chunks, or on a Dask ``client`` (one task per chunk).
+
+    With ``checkpoint_dir``, every finished chunk is saved there (atomically) and
+    chunks already saved by an earlier, interrupted run of the same campaign are
+    loaded instead of recomputed.
+    """
     bounds = [(s, min(s + config.chunk, config.n)) for s in range(0, config.n, config.chunk)]
+    ckpt = Path(checkpoint_dir) if checkpoint_dir is not None else None
+    if ckpt is not None:
+        ckpt.mkdir(parents=True, exist_ok=True)
+    parts, todo = [], []
+    for a, b in bounds:
+        path = _chunk_path(ckpt, config, a, b) if ckpt is not None else None
+        if path is not None and path.is_file():
+            parts.append(_load_chunk(path))
+        else:
+            todo.append((a, b))
     if client is None:
-        parts = [run_chunk(config, a, b) for a, b in bounds]
-    else:
-        futures = client.map(
-            run_chunk, [config] * len(bounds), [a for a, _ in bounds], [b for _, b in bounds], pure=False
-        )
-        parts = client.gather(futures)
+        for a, b in todo:
+            part = run_chunk(config, a, b)
+            if ckpt is not None:
+                _save_chunk(_chunk_path(ckpt, config, a, b), part)
+            parts.append(part)
+    elif todo:
+        from distributed import as_completed
+
+        futures = client.map(run_chunk, [config] * len(todo), [a for a, _ in todo], [b for _, b in todo], pure=False)
+        for future in as_completed(futures):
+            part = future.result()
+            if ckpt is not None:
+                a = part["start"]
+                _save_chunk(_chunk_path(ckpt, config, a, a + len(part["iae"])), part)
+            parts.append(part)
     parts.sort(key=lambda p: p["start"])
     cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0] if k != "start"}
     return CampaignResult(config=config, **cat)

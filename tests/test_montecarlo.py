@@ -106,3 +106,21 @@ def test_cli(scn, tmp_path):
         [sys.executable, "-m", "heli_mj.cli", "montecarlo", "--spread", "1.5"], capture_output=True, text=True
     )
     assert bad.returncode == 2 and "spread must be in [0, 1)" in bad.stderr
+
+
+def test_chunk_checkpoints_resume_a_campaign(scn, tmp_path):
+    cfg = _cfg(scn, chunk=8)
+    full = mc.run_campaign(cfg, checkpoint_dir=tmp_path)
+    files = sorted(tmp_path.glob("chunk_*.npz"))
+    assert len(files) == 3
+    files[1].unlink()  # as if the run had crashed in the middle chunk
+    calls = []
+    real = mc.run_chunk
+    try:
+        mc.run_chunk = lambda c, a, b: calls.append((a, b)) or real(c, a, b)
+        again = mc.run_campaign(cfg, checkpoint_dir=tmp_path)
+    finally:
+        mc.run_chunk = real
+    assert calls == [(8, 16)]
+    np.testing.assert_array_equal(again.iae, full.iae)
+    np.testing.assert_array_equal(again.fail_reason, full.fail_reason)
