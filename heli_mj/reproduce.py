@@ -98,7 +98,8 @@ def authority() -> str:
 def campaign_table(dirs: list[str]) -> str:
     """Markdown table of Monte-Carlo campaigns (folders written by ``heli-mj montecarlo --out``)."""
     out = [
-        "| controller | plant | plants | spread | failed | IAE p5 | IAE p50 | IAE p95 | IAE max | TV p5 | TV p50 | TV p95 |",
+        "| controller | plant | plants | spread | failed | IAE p5 | IAE p50 | IAE p95 | IAE max "
+        "| TV p5 | TV p50 | TV p95 |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for d in dirs:
