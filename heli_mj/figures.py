@@ -72,36 +72,30 @@ def _grid(Figure, rows: int, cols: int, height: float = 2.4):
     return fig, axes
 
 
-def angles_figure(runs: Sequence[dict], env: int = 0):
-    """Thesis Figures 5-1 / 5-7: pitch and yaw against their references."""
+def _tracking_figure(runs: Sequence[dict], env: int, ref_key: str, col: int, labels: tuple[str, str]):
+    """Two rows (pitch, yaw): the reference ``ref_key`` dashed and state column ``2·axis + col`` per run."""
     Figure = _pyplot()
     fig, ax = _grid(Figure, 2, 1)
-    for j, label in ((0, "pitch θ [rad]"), (1, "yaw φ [rad]")):
+    for j, label in enumerate(labels):
         a = ax[j, 0]
-        a.plot(runs[0]["t"], runs[0]["reference"][:, j], "k--", lw=1.2, label="reference")
+        a.plot(runs[0]["t"], runs[0][ref_key][:, j], "k--", lw=1.2, label="reference")
         for r in runs:
-            a.plot(r["t"], r["state"][:, env, 2 * j], lw=1, label=r["name"])
+            a.plot(r["t"], r["state"][:, env, 2 * j + col], lw=1, label=r["name"])
         a.set_ylabel(label)
         a.grid(alpha=0.3)
         a.legend(loc="upper right", fontsize=8)
     ax[-1, 0].set_xlabel("t [s]")
     return fig
+
+
+def angles_figure(runs: Sequence[dict], env: int = 0):
+    """Thesis Figures 5-1 / 5-7: pitch and yaw against their references."""
+    return _tracking_figure(runs, env, "reference", 0, ("pitch θ [rad]", "yaw φ [rad]"))
 
 
 def rates_figure(runs: Sequence[dict], env: int = 0):
     """Thesis Figure 5-2: pitch and yaw rates against the reference rates."""
-    Figure = _pyplot()
-    fig, ax = _grid(Figure, 2, 1)
-    for j, label in ((0, "θ̇ [rad/s]"), (1, "φ̇ [rad/s]")):
-        a = ax[j, 0]
-        a.plot(runs[0]["t"], runs[0]["reference_rate"][:, j], "k--", lw=1.2, label="reference")
-        for r in runs:
-            a.plot(r["t"], r["state"][:, env, 2 * j + 1], lw=1, label=r["name"])
-        a.set_ylabel(label)
-        a.grid(alpha=0.3)
-        a.legend(loc="upper right", fontsize=8)
-    ax[-1, 0].set_xlabel("t [s]")
-    return fig
+    return _tracking_figure(runs, env, "reference_rate", 1, ("θ̇ [rad/s]", "φ̇ [rad/s]"))
 
 
 def volts_figure(runs: Sequence[dict], env: int = 0):

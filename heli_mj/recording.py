@@ -143,6 +143,19 @@ def _scalars(rec, path: str, t: np.ndarray, values: np.ndarray, color=None, name
     )
 
 
+def _send_hinge(rec, path: str, t: np.ndarray, pos: np.ndarray, axis: np.ndarray, angle: np.ndarray) -> None:
+    """A body on a hinge: its fixed offset and its rotation by ``angle`` about ``axis``, as columns."""
+    rr = _rr()
+    rr.send_columns(
+        path,
+        indexes=[rr.TimeColumn("sim_time", duration=t)],
+        columns=rr.Transform3D.columns(
+            translation=np.repeat(np.asarray(pos)[None, :], t.size, axis=0), quaternion=_axis_quat(axis, angle)
+        ),
+        recording=rec,
+    )
+
+
 def record_runs(results: Sequence, path: str | os.PathLike, env: int = 0) -> Path:
     """Write the runs (one per controller, environment ``env`` of each) to ``path`` (``.rrd``)."""
     rr = _rr()
@@ -184,26 +197,8 @@ def record_runs(results: Sequence, path: str | os.PathLike, env: int = 0) -> Pat
         rec.log(root, rr.Transform3D(translation=[0.0, _SPACING * k, 0.0]), static=True)
         _log_geometry(rec, root, model)
         ok = np.isfinite(x[:, 0])
-        t = r.t[ok]
-        n = int(ok.sum())
-        rr.send_columns(
-            f"{root}/base/yaw_frame",
-            indexes=[rr.TimeColumn("sim_time", duration=t)],
-            columns=rr.Transform3D.columns(
-                translation=np.repeat(yaw_body.pos[None, :], n, axis=0),
-                quaternion=_axis_quat(yaw_axis, x[ok, 2]),
-            ),
-            recording=rec,
-        )
-        rr.send_columns(
-            f"{root}/base/yaw_frame/beam",
-            indexes=[rr.TimeColumn("sim_time", duration=t)],
-            columns=rr.Transform3D.columns(
-                translation=np.repeat(beam_body.pos[None, :], n, axis=0),
-                quaternion=_axis_quat(pitch_axis, x[ok, 0]),
-            ),
-            recording=rec,
-        )
+        _send_hinge(rec, f"{root}/base/yaw_frame", r.t[ok], yaw_body.pos, yaw_axis, x[ok, 2])
+        _send_hinge(rec, f"{root}/base/yaw_frame/beam", r.t[ok], beam_body.pos, pitch_axis, x[ok, 0])
     rec.flush()
     rec.disconnect()
     os.replace(tmp, path)
