@@ -91,8 +91,10 @@ class AnalyticPlant:
 
     def step(self, volts, disturbance=None, nstep: int = 1, active: np.ndarray | None = None) -> np.ndarray:
         x = self._x
-        for _ in range(int(nstep)):
-            x = self.model.step(x, volts, disturbance, self.dt)
+        # a diverging environment may overflow: the runner detects and reports it, numpy need not warn
+        with np.errstate(over="ignore", invalid="ignore"):
+            for _ in range(int(nstep)):
+                x = self.model.step(x, volts, disturbance, self.dt)
         if active is not None:
             x = np.where(active[:, None], x, self._x)
             self._t = self._t + np.where(active, nstep * self.dt, 0.0)
