@@ -24,6 +24,7 @@ import numpy as np
 
 from controllers.base import Controller
 from heli_mj import metrics as metrics_mod
+from heli_mj._checks import batch_array
 from heli_mj.analytic import AnalyticModel
 from heli_mj.errors import InputError, ParameterError
 from heli_mj.mjcf import nominal_params
@@ -91,10 +92,13 @@ class AnalyticPlant:
 
     def step(self, volts, disturbance=None, nstep: int = 1, active: np.ndarray | None = None) -> np.ndarray:
         x = self._x
-        # a diverging environment may overflow: the runner detects and reports it, numpy need not warn
+        v = self.model.clip(batch_array("volts", volts, 2, self.n))
+        d = np.zeros((self.n, 2)) if disturbance is None else batch_array("disturbance", disturbance, 2, self.n)
+        # a diverging environment may overflow to inf/NaN: the runner detects and reports it after the
+        # tick, so neither numpy nor the state check may stop the other environments here
         with np.errstate(over="ignore", invalid="ignore"):
             for _ in range(int(nstep)):
-                x = self.model.step(x, volts, disturbance, self.dt)
+                x = self.model._rk4(x, v, d, self.dt)
         if active is not None:
             x = np.where(active[:, None], x, self._x)
             self._t = self._t + np.where(active, nstep * self.dt, 0.0)

@@ -101,3 +101,11 @@ def test_cli_compare_and_errors(tmp_path):
     controllers.SMCGains(1, 1, 1, 1).save(gains, controller="smc")
     out = _cli("run", "--controller", "sta", "--gains", str(gains))
     assert out.returncode == 2 and "smc" in out.stderr
+
+
+def test_analytic_divergence_with_substeps_is_reported(short):
+    # 4 physics substeps per tick and a plant whose pitch motor is wired backwards
+    sc = short.replace(control_rate=250.0)
+    bad = nominal_params().replace(Kpp=-nominal_params().Kpp)
+    r = runner.run(sc, controllers.make("sta", dt=sc.control_dt), n=2, plant="analytic", params=[nominal_params(), bad])
+    assert [s.value for s in r.status] == ["ok", "diverged"]
