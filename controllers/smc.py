@@ -24,6 +24,10 @@ import numpy as np
 from controllers.base import Controller, GainError, Gains
 from controllers.fuzzy import FuzzyCurve, FuzzySystem, thesis_system
 
+# The thesis' PSO results in its order [C1, C2, K1, K2, K3, K4]: the one place they are written.
+TABLE_5_3 = (48.886, 8.0911, 50.0, 46.2291, 50.0, 9.9101)  # super-twisting "SMC"
+TABLE_5_5 = (78.1498, 58.5526, 86.2629, 0.0019, 11.3589, 10.4467)  # FSMC
+
 
 class _SlidingMode(Controller):
     signal_names = ("s", "switching")
@@ -78,7 +82,8 @@ class SMC(_SlidingMode):
 
     @classmethod
     def default_gains(cls) -> SMCGains:
-        return SMCGains(48.886, 8.0911, 50.0, 50.0)
+        t = TABLE_5_3
+        return SMCGains(t[0], t[1], t[2], t[4])  # C1, C2, K1, K3
 
     def _switching(self, s):
         return -self.gain_pair("K_theta", "K_phi") * np.sign(s)
@@ -116,7 +121,8 @@ class BoundaryLayerSMC(_SlidingMode):
 
     @classmethod
     def default_gains(cls) -> BoundaryLayerGains:
-        return BoundaryLayerGains(48.886, 8.0911, 50.0, 50.0, 0.5, 0.5)
+        t = TABLE_5_3
+        return BoundaryLayerGains(t[0], t[1], t[2], t[4], 0.5, 0.5)
 
     def _switching(self, s):
         phi = self.gain_pair("Phi_theta", "Phi_phi")
@@ -156,7 +162,7 @@ class SuperTwistingSMC(_SlidingMode):
 
     @classmethod
     def default_gains(cls) -> SuperTwistingGains:
-        return SuperTwistingGains(48.886, 8.0911, 50.0, 46.2291, 50.0, 9.9101)
+        return SuperTwistingGains.from_vector(TABLE_5_3)
 
     def _reset_state(self):
         self.w = np.zeros((self.n, 2))
@@ -234,7 +240,7 @@ class FuzzySMC(_SlidingMode):
 
     @classmethod
     def default_gains(cls) -> FuzzySMCGains:
-        return FuzzySMCGains(78.1498, 58.5526, 86.2629, 0.0019, 11.3589, 10.4467)
+        return FuzzySMCGains.from_vector(TABLE_5_5)
 
     def fuzzy(self, s: np.ndarray) -> np.ndarray:
         """Fuzzy outputs ``f(s/W)`` (dimensionless, in [−1, 1]), shape ``(N, 2)``."""
