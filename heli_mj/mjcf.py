@@ -71,7 +71,7 @@ def load_model(
     motor_tau: float | None = None,
     timestep: float | None = None,
     payload_mass: float = 0.0,
-    payload_position: float = 0.2,
+    payload_position: float | None = None,
 ) -> mujoco.MjModel:
     """Compile the helicopter model.
 
@@ -116,6 +116,11 @@ def load_model(
         beam = spec.body("beam")
         if beam is None:
             raise ModelFileError("the model has no body named 'beam'")
+        if payload_position is None:
+            rotor = spec.site("pitch_rotor")
+            if rotor is None:
+                raise ModelFileError("the model has no site named 'pitch_rotor' to put the payload at")
+            payload_position = float(rotor.pos[0])
         body = beam.add_body(name="payload", pos=[float(payload_position), 0.0, 0.0])
         body.mass = float(payload_mass)
         body.ipos = [0.0, 0.0, 0.0]
@@ -156,6 +161,26 @@ def _make_ideal(spec: mujoco.MjSpec, k) -> None:
 
 
 @functools.lru_cache(maxsize=1)
+def _default_model() -> mujoco.MjModel:
+    return load_model("thrust")
+
+
 def nominal_params() -> HeliParams:
     """Table 5-1 as read from ``heli2dof.xml`` (cached)."""
-    return HeliParams.from_model(load_model("thrust"))
+    return _nominal(_default_model())
+
+
+@functools.lru_cache(maxsize=1)
+def _nominal(model: mujoco.MjModel) -> HeliParams:
+    return HeliParams.from_model(model)
+
+
+def model_timestep() -> float:
+    """The physics step of ``heli2dof.xml``, s."""
+    return float(_default_model().opt.timestep)
+
+
+def nose_position() -> float:
+    """Distance of the pitch rotor (site ``pitch_rotor``) from the pivot along the beam, m."""
+    model = _default_model()
+    return float(model.site("pitch_rotor").pos[0])

@@ -50,7 +50,7 @@ class MujocoPlant:
         nthread: int = 1,
         path: str | None = None,
         payload_mass: float = 0.0,
-        payload_position: float = 0.2,
+        payload_position: float | None = None,
     ) -> None:
         if not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
             raise InputError(f"n_envs must be a positive integer, got {n_envs!r}")

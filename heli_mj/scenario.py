@@ -4,7 +4,7 @@ A scenario file (see ``scenarios/*.toml``)::
 
     name = "thesis_sine"
     duration = 15.0          # s
-    dt = 0.001               # physics step, s
+    dt = 0.001               # physics step, s (default: the MJCF's timestep)
     control_rate = 1000.0    # Hz; 1/control_rate must be a multiple of dt
     plant = "thrust"         # thrust | ideal | analytic
     initial_state = [0.0, 0.0, 0.0, 0.0]   # [θ, θ̇, φ, φ̇]
@@ -24,7 +24,7 @@ A scenario file (see ``scenarios/*.toml``)::
     stop = 25.0
 
     [actuator]               # optional
-    Vp_max = 25.0
+    Vp_max = 25.0            # V (default: the MJCF's ctrlrange)
     Vy_max = 15.0
     motor_tau = 0.0          # s, 0 = no motor lag
 
@@ -43,7 +43,7 @@ A scenario file (see ``scenarios/*.toml``)::
 
     [payload]                # optional: a point mass on the beam (MuJoCo plants only)
     mass = 0.0               # kg
-    position = 0.2           # m from the pivot along the beam (the nose rotor)
+    position = 0.2           # m from the pivot along the beam (default: at the pitch rotor)
 
 Every field is checked; a bad one raises :class:`ScenarioError` naming the
 field and the allowed values.
@@ -62,6 +62,7 @@ from pathlib import Path
 import numpy as np
 
 from heli_mj.errors import HeliMjError
+from heli_mj.mjcf import model_timestep, nominal_params, nose_position
 from heli_mj.sensors import SensorConfig, SensorError
 
 PLANTS = ("thrust", "ideal", "analytic")
@@ -142,39 +143,42 @@ class Scenario:
     Attributes:
       name: its name.
       duration: simulated time, s.
-      dt: physics step, s.
+      dt: physics step, s (None: the MJCF's timestep).
       control_rate: controller rate, Hz (zero-order hold between ticks).
       plant: thrust | ideal | analytic.
       initial_state: ``[θ, θ̇, φ, φ̇]``.
       pitch, yaw: the references.
       disturbance: the external torques.
-      Vp_max, Vy_max: actuator limits, V (plant and controller).
+      Vp_max, Vy_max: actuator limits, V, for plant and controller (None: the MJCF's ctrlrange).
       motor_tau: motor lag, s (0: none).
       pitch_limit: |θ| beyond which an environment has diverged, rad.
       rate_limit: |θ̇| or |φ̇| beyond which an environment has diverged, rad/s.
       sensors: encoder, noise, delay and estimator settings (:class:`SensorConfig`).
       payload_mass: point mass on the beam, kg (unknown to the controller).
-      payload_position: its distance from the pivot along the beam, m.
+      payload_position: its distance from the pivot along the beam, m (None: at the pitch rotor).
+
+    Defaults left as None are filled from the compiled MJCF when the scenario is
+    validated, so a resolved scenario never carries a second copy of a model number.
       source: the file it was read from, if any.
     """
 
     name: str
     duration: float
-    dt: float = 0.001
+    dt: float | None = None
     control_rate: float = 1000.0
     plant: str = "thrust"
     initial_state: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     pitch: AxisReference = field(default_factory=AxisReference)
     yaw: AxisReference = field(default_factory=AxisReference)
     disturbance: Disturbance = field(default_factory=Disturbance)
-    Vp_max: float = 25.0
-    Vy_max: float = 15.0
+    Vp_max: float | None = None
+    Vy_max: float | None = None
     motor_tau: float = 0.0
     pitch_limit: float = math.pi / 2
     rate_limit: float = 50.0
     sensors: SensorConfig = field(default_factory=SensorConfig)
     payload_mass: float = 0.0
-    payload_position: float = 0.2
+    payload_position: float | None = None
     source: str = ""
 
     @property
@@ -378,28 +382,43 @@ def from_dict(data: dict, source: str = "") -> Scenario:
     pay = data.get("payload", {})
     _expect_table("payload", pay)
     _no_extra("payload", pay, {"mass", "position"})
+    given = {
+        "dt": ("dt", data),
+        "control_rate": ("control_rate", data),
+        "plant": ("plant", data),
+        "Vp_max": ("Vp_max", act),
+        "Vy_max": ("Vy_max", act),
+        "motor_tau": ("motor_tau", act),
+        "pitch_limit": ("pitch", lim),
+        "rate_limit": ("rate", lim),
+        "payload_mass": ("mass", pay),
+        "payload_position": ("position", pay),
+    }
+    where = {
+        "Vp_max": "actuator.",
+        "Vy_max": "actuator.",
+        "motor_tau": "actuator.",
+        "pitch_limit": "limits.",
+        "rate_limit": "limits.",
+        "payload_mass": "payload.",
+        "payload_position": "payload.",
+    }
+    kw = {}  # only what the file says: every default lives in the Scenario dataclass (or the MJCF)
+    for name, (key, table) in given.items():
+        if key in table:
+            kw[name] = table[key] if name == "plant" else _num(where.get(name, "") + key, table[key])
+    if "initial_state" in data:
+        kw["initial_state"] = tuple(_num(f"initial_state[{i}]", v) for i, v in enumerate(data["initial_state"]))
     try:
         sc = Scenario(
             name=str(data["name"]),
             duration=_num("duration", data["duration"]),
-            dt=_num("dt", data.get("dt", 0.001)),
-            control_rate=_num("control_rate", data.get("control_rate", 1000.0)),
-            plant=data.get("plant", "thrust"),
-            initial_state=tuple(
-                _num(f"initial_state[{i}]", v) for i, v in enumerate(data.get("initial_state", [0.0] * 4))
-            ),
             pitch=axes["pitch"],
             yaw=axes["yaw"],
             disturbance=dist,
-            Vp_max=_num("actuator.Vp_max", act.get("Vp_max", 25.0)),
-            Vy_max=_num("actuator.Vy_max", act.get("Vy_max", 15.0)),
-            motor_tau=_num("actuator.motor_tau", act.get("motor_tau", 0.0)),
-            pitch_limit=_num("limits.pitch", lim.get("pitch", math.pi / 2)),
-            rate_limit=_num("limits.rate", lim.get("rate", 50.0)),
             sensors=sensors,
-            payload_mass=_num("payload.mass", pay.get("mass", 0.0)),
-            payload_position=_num("payload.position", pay.get("position", 0.2)),
             source=source,
+            **kw,
         )
     except TypeError as exc:
         raise ScenarioError(str(exc)) from None
@@ -479,6 +498,17 @@ def _build(cls, name: str, table: dict):
 
 
 def _validated(sc: Scenario) -> Scenario:
+    fill = {}
+    if sc.dt is None:
+        fill["dt"] = model_timestep()
+    if sc.Vp_max is None or sc.Vy_max is None:
+        nominal = nominal_params()
+        fill["Vp_max"] = nominal.Vp_max if sc.Vp_max is None else sc.Vp_max
+        fill["Vy_max"] = nominal.Vy_max if sc.Vy_max is None else sc.Vy_max
+    if sc.payload_position is None:
+        fill["payload_position"] = nose_position()
+    if fill:
+        sc = dataclasses.replace(sc, **fill)
     if sc.plant not in PLANTS:
         raise ScenarioError(f"plant must be one of {', '.join(PLANTS)}, got {sc.plant!r}")
     for name in ("duration", "dt", "control_rate", "Vp_max", "Vy_max", "pitch_limit", "rate_limit"):

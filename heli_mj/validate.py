@@ -75,11 +75,13 @@ class Report:
 
 
 # --------------------------------------------------------------- profiles
-def profiles(duration: float, dt: float, seed: int = 0) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Open-loop test inputs: name -> (volts (T, 2), disturbance (T, 2)), ZOH per step."""
+def profiles(duration: float, dt: float, vmax: np.ndarray, seed: int = 0) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Open-loop test inputs: name -> (volts (T, 2), disturbance (T, 2)), ZOH per step.
+
+    ``vmax`` are the actuator limits; the random profile spans them (the others stay inside).
+    """
     t = np.arange(int(round(duration / dt))) * dt
     rng = np.random.default_rng(seed)
-    vmax = np.array([25.0, 15.0])
     steps = np.stack(
         [np.where(t < 1, 0.0, np.where(t < 5, 15.0, 20.0)), np.where(t < 2, 0.0, np.where(t < 6, 8.0, -8.0))],
         axis=1,
@@ -172,7 +174,7 @@ def check_trajectories(duration: float = 10.0, seed: int = 0, path: str | None =
     )
     plants = {mode: MujocoPlant(5, mode, path=path) for mode in ("ideal", "thrust")}
     dt = plants["thrust"].dt
-    prof = profiles(duration, dt, seed)
+    prof = profiles(duration, dt, plants["thrust"].params[0].v_max, seed)
     names = list(prof)
     volts = np.stack([prof[k][0] for k in names], axis=1)  # (T, P, 2)
     dist = np.stack([prof[k][1] for k in names], axis=1)
