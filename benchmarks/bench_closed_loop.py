@@ -17,6 +17,7 @@ import json
 import platform
 import sys
 import time
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -25,6 +26,7 @@ from mujoco import rollout
 import controllers
 from heli_mj import load_model, runner
 from heli_mj import scenario as S
+from heli_mj.runner import atomic_write_text
 
 NS = (1, 50, 500)
 PLANTS = ("thrust", "ideal", "analytic")
@@ -99,8 +101,7 @@ def main(argv=None) -> int:
         "rows": rows,
     }
     if args.out:
-        with open(args.out, "w") as fh:
-            json.dump(body, fh, indent=2)
+        atomic_write_text(Path(args.out), json.dumps(body, indent=2) + "\n")
     return 0
 
 

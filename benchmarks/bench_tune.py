@@ -16,11 +16,13 @@ import json
 import os
 import sys
 import tempfile
+from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(__file__))
 
 from bench_closed_loop import floor_us  # noqa: E402
 
+from heli_mj.runner import atomic_write_text  # noqa: E402
 from tuning.core import TuneConfig, tune  # noqa: E402
 
 
@@ -75,8 +77,7 @@ def main(argv=None) -> int:
         f"{per:.2f} ({per / floor:.2f}×) | {proj / 60:.1f} ({kind}) |"
     )
     if args.out:
-        with open(args.out, "w") as fh:
-            json.dump(row, fh, indent=2)
+        atomic_write_text(Path(args.out), json.dumps(row, indent=2) + "\n")
     return 0
 
 

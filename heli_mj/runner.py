@@ -10,7 +10,6 @@ others go on.
 
 from __future__ import annotations
 
-import csv
 import enum
 import json
 import math
@@ -248,24 +247,29 @@ class RunResult:
         return d
 
     def csv_text(self) -> str:
-        """One row per tick and environment."""
+        """One row per tick and environment (environments one after another)."""
         import io
 
-        buf = io.StringIO()
-        w = csv.writer(buf)
         sig = sorted(self.signals)
         head = ["t", "env", "theta", "theta_dot", "phi", "phi_dot", "theta_d", "phi_d", "Vp", "Vy", "d_theta", "d_phi"]
         head += [f"{k}_{ax}" for k in sig for ax in ("pitch", "yaw")]
-        w.writerow(head)
-        for i in range(self.n):
-            cols = [self.t, np.full(self.t.shape, i)]
-            cols += [self.state[:, i, j] for j in range(4)]
-            cols += [self.reference[:, 0], self.reference[:, 1], self.volts[:, i, 0], self.volts[:, i, 1]]
-            cols += [self.disturbance[:, 0], self.disturbance[:, 1]]
-            cols += [self.signals[k][:, i, j] for k in sig for j in range(2)]
-            block = np.column_stack(cols)
-            for row in block:
-                w.writerow([f"{v:.9g}" for v in row])
+        n_t = self.t.size
+        shared = np.column_stack([self.t, self.reference, self.disturbance])  # (T, 5)
+        per_env = np.concatenate([self.state, self.volts, *(self.signals[k] for k in sig)], axis=2)  # (T, N, 6+2k)
+        env = np.repeat(np.arange(self.n), n_t)[:, None]
+        rows = np.column_stack(
+            [
+                np.tile(shared[:, :1], (self.n, 1)),
+                env,
+                per_env[:, :, :4].transpose(1, 0, 2).reshape(-1, 4),
+                np.tile(shared[:, 1:3], (self.n, 1)),
+                per_env[:, :, 4:6].transpose(1, 0, 2).reshape(-1, 2),
+                np.tile(shared[:, 3:5], (self.n, 1)),
+                per_env[:, :, 6:].transpose(1, 0, 2).reshape(self.n * n_t, -1),
+            ]
+        )
+        buf = io.StringIO()
+        np.savetxt(buf, rows, delimiter=",", fmt="%.9g", header=",".join(head), comments="")
         return buf.getvalue()
 
 

@@ -72,6 +72,10 @@ def test_save_writes_all_files(tmp_path, short):
     assert S.load(tmp_path / "scenario.toml").replace(source="") == short.replace(source="")
     lines = (tmp_path / "timeseries.csv").read_text().splitlines()
     assert len(lines) == 1 + r.t.size
+    head, row = lines[0].split(","), lines[100].split(",")
+    assert float(row[head.index("t")]) == float(f"{r.t[99]:.9g}")
+    assert float(row[head.index("phi_dot")]) == float(f"{r.state[99, 0, 3]:.9g}")
+    assert float(row[head.index("s_yaw")]) == float(f"{r.signals['s'][99, 0, 1]:.9g}")
 
 
 def _cli(*args, cwd=None):
