@@ -28,3 +28,12 @@ TABLE_5_1 = {
 @pytest.fixture(scope="session")
 def params() -> HeliParams:
     return HeliParams.from_model(load_model("thrust"))
+
+
+def write_scenario(directory, name: str = "short", base: str = "thesis_sine", **changes) -> str:
+    """A preset with some fields changed, written as TOML in ``directory``; returns its path."""
+    from heli_mj import scenario as S
+
+    path = directory / f"{name}.toml"
+    path.write_text(S.load(base).replace(name=name, **changes).to_toml())
+    return str(path)

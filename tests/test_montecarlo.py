@@ -4,16 +4,14 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import write_scenario
 
 from heli_mj import montecarlo as mc
-from heli_mj import scenario as S
 
 
 @pytest.fixture(scope="module")
 def scn(tmp_path_factory):
-    path = tmp_path_factory.mktemp("mc") / "short.toml"
-    path.write_text(S.load("thesis_sine").replace(name="short", duration=1.5).to_toml())
-    return str(path)
+    return write_scenario(tmp_path_factory.mktemp("mc"), duration=1.5)
 
 
 def _cfg(scn, **kw):
@@ -53,9 +51,8 @@ def test_summary_percentiles_and_failures(scn, tmp_path):
 
 
 def test_failures_are_counted_not_raised(scn, tmp_path):
-    tight = tmp_path / "tight.toml"
-    tight.write_text(S.load(scn).replace(pitch_limit=0.05).to_toml())  # the 1 rad reference leaves it
-    r = mc.run_campaign(_cfg(str(tight), n=5, chunk=5))
+    tight = write_scenario(tmp_path, "tight", base=scn, pitch_limit=0.05)  # the 1 rad reference leaves it
+    r = mc.run_campaign(_cfg(tight, n=5, chunk=5))
     s = r.summary()
     assert s["failed"] == 5 and s["failure_rate"] == 1.0 and s["iae"] is None
     assert all("pitch" in f["reason"] for f in s["failures"])

@@ -3,16 +3,14 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import write_scenario
 
-from heli_mj import scenario as S
 from tuning.core import PENALTY, BatchObjective, TuneConfig, TuningError, parse_bounds, tune
 
 
 @pytest.fixture(scope="module")
 def short_scenario(tmp_path_factory):
-    path = tmp_path_factory.mktemp("scn") / "short.toml"
-    path.write_text(S.load("thesis_sine").replace(name="short", duration=2.0).to_toml())
-    return str(path)
+    return write_scenario(tmp_path_factory.mktemp("scn"), duration=2.0)
 
 
 def _config(scn, **kw):
@@ -63,9 +61,8 @@ def test_resume_after_a_kill_matches_the_uninterrupted_run(short_scenario, tmp_p
 
 
 def test_diverged_particles_get_a_finite_penalty(short_scenario, tmp_path):
-    tight = tmp_path / "tight.toml"
-    tight.write_text(S.load(short_scenario).replace(pitch_limit=0.05).to_toml())  # the 1 rad reference leaves it
-    obj = BatchObjective(_config(str(tight)))
+    tight = write_scenario(tmp_path, "tight", base=short_scenario, pitch_limit=0.05)  # the 1 rad reference leaves it
+    obj = BatchObjective(_config(tight))
     costs = obj(np.tile([78.1, 58.5, 86.3, 0.0, 11.4, 10.4], (3, 1)))
     np.testing.assert_array_equal(costs, [PENALTY] * 3)
     assert obj.failures == 3 and obj.evaluations == 3
