@@ -66,15 +66,15 @@ horizontal normal; positive = nose up). Actuators take volts as ctrl.
     <motor name="Vy" site="yaw_rotor" gear="0 0 0.36 0 0 0.0068" ctrlrange="-15 15"/>
   </actuator>
 
-  <sensor>
-    <jointpos name="pitch_angle" joint="pitch"/>
-    <jointpos name="yaw_angle" joint="yaw"/>
-    <jointvel name="pitch_rate" joint="pitch"/>
-    <jointvel name="yaw_rate" joint="yaw"/>
-  </sensor>
+  <!-- no <sensor>: mj_step fills sensordata before it integrates, so after a
+       step a jointpos/jointvel sensor reports the previous step's state.
+       heli_mj reads qpos/qvel by joint name instead (mjcf/README.md). -->
 
   <keyframe>
+    <!-- qpos is "yaw pitch" (yaw is the outer joint); ctrl is "Vp Vy" -->
     <key name="level" qpos="0 0"/>
     <key name="hanging" qpos="0 -1.5707963267948966"/>
+    <!-- beam level at rest: K·[Vp, Vy] = [m·g·l_cm, 0], derived in mjcf/README.md -->
+    <key name="hover" qpos="0 0" ctrl="12.534776708292407 -3.8126612487722733"/>
   </keyframe>
 </mujoco>

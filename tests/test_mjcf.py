@@ -6,6 +6,7 @@ import pytest
 
 from heli_mj import ModelFileError, ParameterError, default_mjcf, load_model, scene_mjcf
 from heli_mj.mjcf import mjcf_dir
+from heli_mj.params import HeliParams
 
 NAMED = ("body", "joint", "geom", "site", "motor", "general", "jointpos", "jointvel", "key", "tendon")
 
@@ -78,3 +79,49 @@ def test_motor_lag_is_first_order(mode):
     # forward-Euler filter recursion under MuJoCo's RK4 matches exp(-t/tau) to O(dt)
     np.testing.assert_allclose(data.act[0], 10.0 * (1 - np.exp(-3)), rtol=2e-2)
     assert data.act[1] == 0.0
+
+
+def _hover_volts(model):
+    """[Vp, Vy] with K·V = [m·g·l_cm, 0]: pitch torque balances gravity, no yaw torque."""
+    p = HeliParams.from_model(model)
+    return np.linalg.solve(p.K, [p.m * p.g * p.l_cm, 0.0])
+
+
+@pytest.mark.parametrize("mode", ["thrust", "ideal"])
+def test_hover_keyframe_holds_the_beam_level(mode):
+    model = load_model(mode)
+    key = model.key("hover")
+    np.testing.assert_allclose(key.ctrl, _hover_volts(model), rtol=1e-12, atol=0)
+    lo, hi = model.actuator_ctrlrange.T
+    assert np.all((lo < key.ctrl) & (key.ctrl < hi))  # not clamped by MuJoCo
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, key.id)
+    mujoco.mj_forward(model, data)
+    for name in ("pitch", "yaw"):
+        joint = model.joint(name)
+        assert data.qpos[joint.qposadr[0]] == 0.0
+        assert abs(data.qacc[joint.dofadr[0]]) < 1e-9, name  # rad/s²
+
+
+def test_model_has_no_sensors():
+    # mj_step fills sensordata before integrating, so it would lag qpos/qvel by one step;
+    # heli_mj reads the state by joint name instead (mjcf/README.md)
+    for model in (load_model("thrust"), load_model("ideal"), mujoco.MjModel.from_xml_path(str(scene_mjcf()))):
+        assert model.nsensor == 0
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: mujoco.MjModel.from_xml_path(str(scene_mjcf())),
+        lambda: load_model("thrust"),
+        lambda: load_model("ideal"),
+    ],
+    ids=["scene", "thrust", "ideal"],
+)
+def test_every_keyframe_is_named(make):
+    model = make()
+    names = [model.key(i).name for i in range(model.nkey)]
+    assert all(names)
+    assert len(set(names)) == len(names)
+    assert {"level", "hanging", "hover"} <= set(names)
