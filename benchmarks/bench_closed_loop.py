@@ -23,8 +23,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-import controllers
-from heli_mj import load_model, runner
+from heli_mj import controllers, load_model, runner
 from heli_mj import scenario as S
 from heli_mj.runner import atomic_write_text
 
@@ -52,7 +51,7 @@ def closed_loop_us(name: str, plant: str, n: int, ticks: int, repeats: int) -> f
     sc = S.load("thesis_sine").replace(duration=ticks / 1000.0)
     times = []
     for _ in range(repeats):
-        ctrl = controllers.make(name)
+        ctrl = controllers.make_controller(name)
         t0 = time.perf_counter()
         runner.run(sc, ctrl, n=n, plant=plant)
         times.append((time.perf_counter() - t0) / (n * sc.n_ticks * sc.substeps) * 1e6)

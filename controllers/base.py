@@ -21,15 +21,11 @@ from typing import ClassVar, Sequence
 
 import numpy as np
 
-from heli_mj._checks import batch_array
 from heli_mj.analytic import AnalyticModel
-from heli_mj.errors import HeliMjError, InputError
+from heli_mj.arrays import batch_array
+from heli_mj.errors import GainError, InputError, MissingFileError
 from heli_mj.mjcf import nominal_params
 from heli_mj.params import HeliParams
-
-
-class GainError(HeliMjError):
-    """Gains that are not finite, negative, or of the wrong length."""
 
 
 @dataclass(frozen=True)
@@ -93,7 +89,7 @@ class Gains:
         """Read gains from JSON: ``{"gains": {...}}``, a plain object or a list in field order."""
         p = Path(path)
         if not p.is_file():
-            raise GainError(f"gains file not found: {p}")
+            raise MissingFileError(f"gains file not found: {p}")
         try:
             d = json.loads(p.read_text())
         except json.JSONDecodeError as exc:
@@ -104,16 +100,22 @@ class Gains:
         """Write ``{"controller": …, "gains": {...}, …}`` atomically."""
         p = Path(path)
         body = {"controller": controller, "gains": self.as_dict(), **extra}
-        tmp = p.with_name(p.name + ".tmp")
-        tmp.write_text(json.dumps(body, indent=2) + "\n")
-        os.replace(tmp, p)
+        from heli_mj.io import atomic_write_json
+
+        atomic_write_json(p, body)
 
 
 class Controller:
     """Base class: gains per environment, nominal model, input checks, voltage clipping.
 
-    Attributes:
+    Class attributes (what the registry knows of each controller):
       name: the CLI name (``smc``, ``bl-smc``, ``sta``, ``fsmc``, ``pid``, ``lqr``).
+      Gains: the gain record type: its fields are the gains' names and order,
+        ``Gains.positive`` those that must stay > 0.
+      tuning_bounds: default search bounds ``(lo, hi)`` per gain, in field order.
+      signal_names: the signals each tick records, each ``(N, 2)``.
+
+    Attributes:
       gains: the record(s) given.
       nominal: the controller's own parameter record.
       dt: control period, s.
@@ -122,6 +124,7 @@ class Controller:
 
     name: ClassVar[str] = ""
     Gains: ClassVar[type[Gains]] = Gains
+    tuning_bounds: ClassVar[tuple[tuple[float, float], ...]] = ()
     signal_names: ClassVar[tuple[str, ...]] = ()
 
     def __init__(
@@ -154,7 +157,7 @@ class Controller:
     def default_gains(cls) -> Gains:
         raise GainError(f"{cls.__name__} has no default gains; pass a {cls.Gains.__name__}")
 
-    def g(self, name: str) -> np.ndarray:
+    def gain(self, name: str) -> np.ndarray:
         """Gain ``name`` per environment, shape ``(N,)`` (or ``(1,)`` when shared)."""
         return self._G[:, self.Gains.names().index(name)]
 
@@ -163,7 +166,7 @@ class Controller:
         key = (pitch, yaw)
         pair = self._pairs.get(key)
         if pair is None:
-            pair = self._pairs[key] = np.stack([self.g(pitch), self.g(yaw)], axis=1)
+            pair = self._pairs[key] = np.stack([self.gain(pitch), self.gain(yaw)], axis=1)
         return pair
 
     def reset(self, n: int) -> None:

@@ -28,12 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from heli_mj.errors import HeliMjError
-
-
-class FuzzyError(HeliMjError):
-    """A malformed fuzzy system or fuzzy-system file."""
-
+from heli_mj.errors import FuzzyError, MissingFileError
 
 _MF_PARAMS = {"trimf": 3, "trapmf": 4, "gaussmf": 2, "constant": 1}
 DEFUZZ_MAMDANI = ("centroid", "bisector", "mom", "som", "lom")
@@ -441,7 +436,7 @@ def load(path: str | os.PathLike) -> FuzzySystem:
     """Read a fuzzy system from ``.json`` (this project's format) or MATLAB ``.fis``."""
     p = Path(path)
     if not p.is_file():
-        raise FuzzyError(f"fuzzy system file not found: {p}")
+        raise MissingFileError(f"fuzzy system file not found: {p}")
     text = p.read_text()
     if p.suffix.lower() == ".fis":
         return parse_fis(text)
@@ -455,9 +450,9 @@ def save(system: FuzzySystem, path: str | os.PathLike) -> None:
     """Write ``system`` as ``.fis`` or ``.json`` (by suffix), atomically."""
     p = Path(path)
     text = to_fis(system) if p.suffix.lower() == ".fis" else json.dumps(system.to_dict(), indent=2) + "\n"
-    tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, p)
+    from heli_mj.io import atomic_write_text
+
+    atomic_write_text(p, text)
 
 
 def _fmt(v: float) -> str:

@@ -6,9 +6,8 @@ from dataclasses import dataclass
 from typing import ClassVar, Sequence
 
 import numpy as np
+from heli_mj.controllers.base import Controller, Gains
 from scipy.linalg import solve_continuous_are
-
-from controllers.base import Controller, Gains
 
 
 @dataclass(frozen=True)
@@ -46,6 +45,7 @@ class PID(Controller):
 
     name = "pid"
     Gains = PIDGains
+    tuning_bounds = ((0.0, 200.0),) * 6  # this project's choice
     signal_names = ("integral",)
 
     @classmethod
@@ -55,7 +55,7 @@ class PID(Controller):
     def _reset_state(self):
         self.integral = np.zeros((self.n, 2))
         p = self.nominal
-        self._k_inv = np.linalg.inv(p.K)
+        self._k_inv = np.linalg.inv(p.input_matrix)
         self._tau_max = np.array([abs(p.Kpp) * p.Vp_max, abs(p.Kyy) * p.Vy_max])
 
     def _compute(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot):
@@ -112,6 +112,7 @@ class LQR(Controller):
 
     name = "lqr"
     Gains = LQRGains
+    tuning_bounds = ((0.0, 5000.0),) * 6 + ((1e-4, 1.0),) * 2  # this project's choice; R must stay > 0
     signal_names = ("integral",)
 
     def __init__(self, gains: LQRGains | Sequence[LQRGains] | None = None, *, trim_pitch: float = 0.0, **kw):
@@ -130,7 +131,7 @@ class LQR(Controller):
             q, r = np.diag(row[:6]), np.diag(row[6:])
             p = solve_continuous_are(aa, bb, q, r)
             ks.append(np.linalg.solve(r, bb.T @ p))
-        self.K = np.array(ks)  # (N or 1, 2, 6)
+        self.feedback = np.array(ks)  # (N or 1, 2, 6): V = V_ff − feedback·z
 
     @classmethod
     def default_gains(cls) -> LQRGains:
@@ -141,20 +142,19 @@ class LQR(Controller):
         x0 = np.array([[theta0, 0.0, 0.0, 0.0]])
         v0 = self.inverse_dynamics(x0[:, 0::2], x0[:, 1::2], np.zeros((1, 2)))
         a, b = np.zeros((4, 4)), np.zeros((4, 2))
+        d0 = np.zeros((1, 2))
+
+        def f(x, v):
+            return self.model.derivative(x, v, d0, check=False)[0]
+
         for j in range(4):
             dx = np.zeros((1, 4))
             dx[0, j] = eps
-            a[:, j] = (
-                self.model._pack(x0 + dx, self.model._accel(x0 + dx, v0, np.zeros((1, 2))))
-                - self.model._pack(x0 - dx, self.model._accel(x0 - dx, v0, np.zeros((1, 2))))
-            )[0] / (2 * eps)
+            a[:, j] = (f(x0 + dx, v0) - f(x0 - dx, v0)) / (2 * eps)
         for j in range(2):
             dv = np.zeros((1, 2))
             dv[0, j] = eps
-            b[:, j] = (
-                self.model._pack(x0, self.model._accel(x0, v0 + dv, np.zeros((1, 2))))
-                - self.model._pack(x0, self.model._accel(x0, v0 - dv, np.zeros((1, 2))))
-            )[0] / (2 * eps)
+            b[:, j] = (f(x0, v0 + dv) - f(x0, v0 - dv)) / (2 * eps)
         return a, b
 
     def _reset_state(self):
@@ -169,6 +169,6 @@ class LQR(Controller):
             np.broadcast_to(q_d, shape), np.broadcast_to(q_d_dot, shape), np.broadcast_to(q_d_ddot, shape)
         )
         self.signals["integral"] = self.integral
-        k = np.broadcast_to(self.K, (self.n, 2, 6))
+        k = np.broadcast_to(self.feedback, (self.n, 2, 6))
         fb = (k * z[:, None, :]).sum(axis=2)  # element-wise then sum: independent of N
         return v_ff - fb

@@ -20,9 +20,8 @@ from dataclasses import dataclass
 from typing import ClassVar, Sequence
 
 import numpy as np
-
-from controllers.base import Controller, GainError, Gains
-from controllers.fuzzy import FuzzyCurve, FuzzySystem, thesis_system
+from heli_mj.controllers.base import Controller, GainError, Gains
+from heli_mj.controllers.fuzzy import FuzzyCurve, FuzzySystem, thesis_system
 
 # The thesis' PSO results in its order [C1, C2, K1, K2, K3, K4]: the one place they are written.
 TABLE_5_3 = (48.886, 8.0911, 50.0, 46.2291, 50.0, 9.9101)  # super-twisting "SMC"
@@ -79,6 +78,7 @@ class SMC(_SlidingMode):
 
     name = "smc"
     Gains = SMCGains
+    tuning_bounds = ((0.0, 50.0),) * 4  # as the super-twisting SMC's (Table 5-2)
 
     @classmethod
     def default_gains(cls) -> SMCGains:
@@ -118,6 +118,7 @@ class BoundaryLayerSMC(_SlidingMode):
 
     name = "bl-smc"
     Gains = BoundaryLayerGains
+    tuning_bounds = ((0.0, 50.0),) * 4 + ((1e-3, 5.0),) * 2  # Φ must stay > 0
 
     @classmethod
     def default_gains(cls) -> BoundaryLayerGains:
@@ -159,6 +160,7 @@ class SuperTwistingSMC(_SlidingMode):
 
     name = "sta"
     Gains = SuperTwistingGains
+    tuning_bounds = ((0.0, 50.0),) * 6  # Table 5-2
 
     @classmethod
     def default_gains(cls) -> SuperTwistingGains:
@@ -218,6 +220,7 @@ class FuzzySMC(_SlidingMode):
 
     name = "fsmc"
     Gains = FuzzySMCGains
+    tuning_bounds = ((0.0, 200.0),) * 6  # Table 5-4
     signal_names = ("s", "switching", "fuzzy")
 
     def __init__(

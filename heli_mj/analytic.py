@@ -20,7 +20,7 @@ from typing import Sequence
 
 import numpy as np
 
-from heli_mj._checks import batch_array
+from heli_mj.arrays import batch_array
 from heli_mj.errors import InputError
 from heli_mj.params import HeliParams
 
@@ -51,7 +51,7 @@ class AnalyticModel:
             self.n_params = len(self.params)
             names = HeliParams.__dataclass_fields__
             p = SimpleNamespace(**{k: np.array([getattr(q, k) for q in self.params]) for k in names})
-            p.K = np.stack([q.K for q in self.params])
+            p.input_matrix = np.stack([q.input_matrix for q in self.params])
             p.v_max = np.stack([q.v_max for q in self.params])
         self._p = p
         self._ml2 = p.m * p.l_cm**2
@@ -85,7 +85,7 @@ class AnalyticModel:
     def input_matrix(self, theta: np.ndarray) -> np.ndarray:
         """``G(θ)``: joint torques per volt, shape ``(N, 2, 2)``, N·m/V."""
         theta = np.asarray(theta, dtype=float)
-        g = np.broadcast_to(self._p.K, theta.shape + (2, 2)).copy()
+        g = np.broadcast_to(self._p.input_matrix, theta.shape + (2, 2)).copy()
         if self.yaw_projection:
             g[..., 1, :] *= np.cos(theta)[..., None]
         return g
@@ -96,27 +96,26 @@ class AnalyticModel:
         return np.clip(volts, -vmax, vmax)
 
     # ----------------------------------------------------------- dynamics
-    def accel(self, x: np.ndarray, volts: np.ndarray, disturbance: np.ndarray | None = None) -> np.ndarray:
-        """``[θ̈, φ̈]`` for states ``(N, 4)``, volts ``(N, 2)``, disturbance ``(N, 2)``."""
-        x = batch_array("state", x, 4)
-        n = x.shape[0]
-        self._check_n(n)
-        v = self.clip(batch_array("volts", volts, 2, n))
-        d = np.zeros((n, 2)) if disturbance is None else batch_array("disturbance", disturbance, 2, n)
-        return self._accel(x, v, d)
-
-    def _accel(self, x: np.ndarray, v: np.ndarray, d: np.ndarray) -> np.ndarray:
+    # Each method checks its arguments and clips the volts to the limits; with
+    # ``check=False`` it trusts them (C-contiguous float64 ``(N, 4)``/``(N, 2)``
+    # arrays, finite, volts already within the limits) and skips both, for hot loops.
+    def accel(self, x, volts, disturbance=None, *, check: bool = True) -> np.ndarray:
+        """``[θ̈, φ̈]`` for states ``(N, 4)``, volts ``(N, 2)``, disturbance ``(N, 2)`` (N·m)."""
+        if check:
+            x, volts, disturbance = self._checked(x, volts, disturbance)
+        elif disturbance is None:
+            disturbance = np.zeros_like(volts)
         p = self._p
         th = x[:, 0]
         c = np.cos(th)
         # element-wise, not a matmul: BLAS kernels change with N and would make
         # results depend on the batch size in the last bits
-        tau = np.empty_like(v)
-        tau[:, 0] = p.Kpp * v[:, 0] + p.Kpy * v[:, 1]
-        tau[:, 1] = p.Kyp * v[:, 0] + p.Kyy * v[:, 1]
+        tau = np.empty_like(volts)
+        tau[:, 0] = p.Kpp * volts[:, 0] + p.Kpy * volts[:, 1]
+        tau[:, 1] = p.Kyp * volts[:, 0] + p.Kyy * volts[:, 1]
         if self.yaw_projection:
             tau[:, 1] *= c
-        rhs = tau - self.bias(x) - d
+        rhs = tau - self.bias(x) - disturbance
         rhs[:, 0] -= p.Bp * x[:, 1]
         rhs[:, 1] -= p.By * x[:, 3]
         out = np.empty_like(rhs)
@@ -124,14 +123,11 @@ class AnalyticModel:
         out[:, 1] = rhs[:, 1] / (p.Jy + self._ml2 * c**2)
         return out
 
-    def derivative(self, x: np.ndarray, volts: np.ndarray, disturbance: np.ndarray | None = None) -> np.ndarray:
+    def derivative(self, x, volts, disturbance=None, *, check: bool = True) -> np.ndarray:
         """``ẋ`` for the state ``[θ, θ̇, φ, φ̇]``, shape ``(N, 4)``."""
-        x = batch_array("state", x, 4)
-        acc = self.accel(x, volts, disturbance)
-        return self._pack(x, acc)
-
-    @staticmethod
-    def _pack(x: np.ndarray, acc: np.ndarray) -> np.ndarray:
+        if check:
+            x, volts, disturbance = self._checked(x, volts, disturbance)
+        acc = self.accel(x, volts, disturbance, check=False)
         dx = np.empty_like(x)
         dx[:, 0] = x[:, 1]
         dx[:, 1] = acc[:, 0]
@@ -139,19 +135,27 @@ class AnalyticModel:
         dx[:, 3] = acc[:, 1]
         return dx
 
-    def step(self, x: np.ndarray, volts: np.ndarray, disturbance: np.ndarray | None, dt: float) -> np.ndarray:
-        """One classic RK4 step of length ``dt`` with volts and disturbance held."""
-        x = batch_array("state", x, 4)
-        n = x.shape[0]
-        self._check_n(n)
-        v = self.clip(batch_array("volts", volts, 2, n))
-        d = np.zeros((n, 2)) if disturbance is None else batch_array("disturbance", disturbance, 2, n)
-        return self._rk4(x, v, d, float(dt))
+    def step(self, x, volts, disturbance, dt: float, *, check: bool = True) -> np.ndarray:
+        """One classic RK4 step of length ``dt`` (s) with volts and disturbance held."""
+        if check:
+            x, volts, disturbance = self._checked(x, volts, disturbance)
+        elif disturbance is None:
+            disturbance = np.zeros_like(volts)
+        dt = float(dt)
 
-    def _rk4(self, x: np.ndarray, v: np.ndarray, d: np.ndarray, dt: float) -> np.ndarray:
-        f = lambda y: self._pack(y, self._accel(y, v, d))  # noqa: E731
+        def f(y):
+            return self.derivative(y, volts, disturbance, check=False)
+
         k1 = f(x)
         k2 = f(x + 0.5 * dt * k1)
         k3 = f(x + 0.5 * dt * k2)
         k4 = f(x + dt * k3)
         return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+    def _checked(self, x, volts, disturbance):
+        x = batch_array("state", x, 4)
+        n = x.shape[0]
+        self._check_n(n)
+        v = self.clip(batch_array("volts", volts, 2, n))
+        d = np.zeros((n, 2)) if disturbance is None else batch_array("disturbance", disturbance, 2, n)
+        return x, v, d

@@ -22,7 +22,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _controller_names(text: str) -> list[str]:
-    import controllers
+    from heli_mj import controllers
 
     names = [t.strip() for t in text.split(",") if t.strip()]
     if not names:
@@ -52,7 +52,7 @@ def _gain_files(items: list[str] | None, names: list[str]) -> dict[str, str]:
 def _load_gains(name: str, path: str):
     import json
 
-    import controllers
+    from heli_mj import controllers
 
     cls = controllers.get(name)
     try:
@@ -65,14 +65,22 @@ def _load_gains(name: str, path: str):
     return cls.Gains.load(path)
 
 
-def _run_one(args: argparse.Namespace, name: str, gains_path: str | None):
-    import controllers
-    from heli_mj import runner, scenario
+def _setup(args: argparse.Namespace):
+    """The scenario of ``--scenario`` resolved for ``--plant``, once per command."""
+    from heli_mj.scenario import resolve
 
-    sc = scenario.load(args.scenario)
+    if getattr(args, "_setup", None) is None:
+        args._setup = resolve(args.scenario, plant=args.plant)
+    return args._setup
+
+
+def _run_one(args: argparse.Namespace, name: str, gains_path: str | None):
+    from heli_mj import controllers, runner
+
+    setup = _setup(args)
     gains = _load_gains(name, gains_path) if gains_path else None
-    ctrl = controllers.make(name, gains, dt=sc.control_dt)
-    return runner.run(sc, ctrl, plant=args.plant)
+    ctrl = controllers.make_controller(name, gains, scenario=setup)
+    return runner.run(setup, ctrl)
 
 
 def _table(results) -> str:
@@ -92,7 +100,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 def _compare_like(args: argparse.Namespace, names: list[str]) -> int:
     import json
 
-    from heli_mj.runner import atomic_write_text
+    from heli_mj.io import atomic_write_json, atomic_write_text
 
     gain_files = _gain_files(args.gains, names)
     results = [_run_one(args, name, gain_files.get(name)) for name in names]
@@ -103,7 +111,7 @@ def _compare_like(args: argparse.Namespace, names: list[str]) -> int:
         for r in results:
             r.save(out / r.controller if len(results) > 1 else out)
         if len(results) > 1:
-            atomic_write_text(out / "comparison.json", json.dumps([r.summary() for r in results], indent=2) + "\n")
+            atomic_write_json(out / "comparison.json", [r.summary() for r in results])
             atomic_write_text(out / "comparison.txt", _table(results) + "\n")
     if getattr(args, "rrd", None):
         from heli_mj.recording import record_runs
@@ -139,7 +147,7 @@ def _dask(address: str | None):
 
 def _add_run_args(p: argparse.ArgumentParser, several: bool = False) -> None:
     """--scenario, --controller (one, or a comma list), --plant: what every simulating command takes."""
-    import controllers
+    from heli_mj import controllers
 
     p.add_argument(
         "--scenario",
@@ -155,15 +163,15 @@ def _add_run_args(p: argparse.ArgumentParser, several: bool = False) -> None:
         )
     else:
         p.add_argument("--controller", default="fsmc", choices=controllers.NAMES, help="controller (default fsmc)")
-    p.add_argument(
-        "--plant", choices=("thrust", "ideal", "analytic"), default=None, help="override the scenario's plant"
-    )
+    from heli_mj.plant import PLANTS
+
+    p.add_argument("--plant", choices=PLANTS, default=None, help="override the scenario's plant")
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
     import json
 
-    from tuning.core import TuneConfig, load_config_from_checkpoint, parse_bounds, tune
+    from heli_mj.tuning.core import TuneConfig, load_config_from_checkpoint, parse_bounds, tune
 
     if args.resume:
         config = load_config_from_checkpoint(args.resume)
@@ -171,8 +179,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     else:
         config = TuneConfig(
             controller=args.controller,
-            scenario=args.scenario,
-            plant=args.plant,
+            scenario=_setup(args),
             particles=args.particles,
             iters=args.iters,
             bounds=parse_bounds(args.bounds, args.controller) if args.bounds else (),
@@ -232,13 +239,12 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
 
     config = mc.CampaignConfig(
         controller=args.controller,
-        scenario=args.scenario,
+        scenario=_setup(args),
         n=args.n,
         spread=args.spread,
         seed=args.seed,
-        plant=args.plant,
         chunk=args.chunk,
-        gains=args.gains,
+        gains=_load_gains(args.controller, args.gains) if args.gains else None,
         nthread=args.threads,
     )
     with _dask(args.dask) as client:
@@ -258,7 +264,10 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
     print(f"failed: {summary['failed']} ({100 * summary['failure_rate']:.1f} %)")
     head = "metric      " + "".join(f"{'p' + str(p):>10}" for p in mc.PERCENTILES) + f"{'mean':>10}{'max':>10}"
     print(head)
-    for name, unit in (("iae", "rad·s"), ("tv", "V/s")):
+    from heli_mj.metrics import METRICS
+
+    for name in ("iae", "tv"):
+        unit = METRICS[name].unit
         row = summary[name]
         if row is None:
             print(f"{name:<12}(no healthy environment)")

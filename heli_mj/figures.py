@@ -19,10 +19,11 @@ def _pyplot():
 
 
 def _save(fig, path: Path) -> Path:
+    from heli_mj.io import atomic_path
+
     path = Path(path)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight")
     return path
 
 
@@ -169,13 +170,13 @@ FIGURES = (
 
 def write_report(results_dir: str | os.PathLike, out_dir: str | os.PathLike | None = None) -> Path:
     """PNG figures and ``report.md`` (metrics table and figures) for a results folder."""
-    from heli_mj.errors import HeliMjError
+    from heli_mj.errors import HeliMjError, MissingFileError
+    from heli_mj.io import atomic_write_text
     from heli_mj.report import metrics_table
-    from heli_mj.runner import atomic_write_text
 
     root = Path(results_dir)
     if not root.is_dir():
-        raise HeliMjError(f"results folder not found: {root}")
+        raise MissingFileError(f"results folder not found: {root}")
     out = Path(out_dir) if out_dir else root
     out.mkdir(parents=True, exist_ok=True)
     tuning = [p for p in [root, *sorted(root.iterdir())] if (p / "history.csv").is_file()]

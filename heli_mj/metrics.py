@@ -30,10 +30,65 @@ environment's status. Only the ticks before an environment failed count
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-PER_AXIS = ("iae", "ise", "itae", "rms", "max_error", "tv", "hf_share", "energy", "saturation", "reaching_time")
-TOTALS = ("iae", "ise", "itae", "tv", "energy")
+TRACKING_AXES = ("pitch", "yaw")
+VOLTAGE_AXES = ("Vp", "Vy")
+AXIS_SYMBOLS = {"pitch": "θ", "yaw": "φ", "Vp": "Vp", "Vy": "Vy", "total": ""}
+
+
+@dataclass(frozen=True)
+class Metric:
+    """What one metric is: the schema that JSON output, CLI tables and reports share.
+
+    Attributes:
+      name: key in results (``iae``); the total over both axes is ``{name}_total``.
+      unit: SI unit of every axis (``rad·s``).
+      axes: the two axis names in results: ``("pitch", "yaw")`` for errors and
+        surfaces, ``("Vp", "Vy")`` for volts.
+      label: short column label (``IAE``).
+      description: one line.
+      lower_is_better: whether a smaller value is better.
+      total: whether ``{name}_total`` (sum of both axes) is reported.
+    """
+
+    name: str
+    unit: str
+    axes: tuple[str, str]
+    label: str
+    description: str
+    lower_is_better: bool = True
+    total: bool = False
+
+    def column(self, part: str) -> str:
+        """Table header of ``part`` (an axis or ``total``), with the unit: ``IAE θ [rad·s]``."""
+        sym = AXIS_SYMBOLS[part]
+        return f"{self.label}{' ' + sym if sym else ''} [{self.unit}]"
+
+
+METRICS: dict[str, Metric] = {
+    m.name: m
+    for m in (
+        Metric("iae", "rad·s", TRACKING_AXES, "IAE", "integral of the absolute error (thesis eq. 4.31)", total=True),
+        Metric("ise", "rad²·s", TRACKING_AXES, "ISE", "integral of the squared error", total=True),
+        Metric("itae", "rad·s²", TRACKING_AXES, "ITAE", "integral of time times the absolute error", total=True),
+        Metric("rms", "rad", TRACKING_AXES, "RMS e", "root mean square error"),
+        Metric("max_error", "rad", TRACKING_AXES, "max abs e", "largest absolute error"),
+        Metric(
+            "tv", "V/s", VOLTAGE_AXES, "TV", "total variation of the volts per second (chattering index)", total=True
+        ),
+        Metric("hf_share", "1", VOLTAGE_AXES, "HF", "share of the volts' power above the cut-off frequency"),
+        Metric("energy", "V²·s", VOLTAGE_AXES, "energy", "integral of the squared volts", total=True),
+        Metric("saturation", "s", VOLTAGE_AXES, "sat", "time spent at the voltage limit"),
+        Metric("reaching_time", "s", TRACKING_AXES, "reach", "first time from which |s| stays within ε"),
+    )
+}
+"""Every metric :func:`compute` returns, in the order results list them."""
+
+PER_AXIS = tuple(METRICS)
+TOTALS = tuple(name for name, m in METRICS.items() if m.total)
 
 
 def compute(

@@ -17,7 +17,7 @@ from typing import Literal
 
 import mujoco
 
-from heli_mj.errors import ModelFileError, ParameterError
+from heli_mj.errors import MissingFileError, ModelFileError, ParameterError
 from heli_mj.params import ACTUATORS, PITCH, YAW, HeliParams, apply_params, model_ids, torque_matrix
 
 Mode = Literal["thrust", "ideal"]
@@ -47,7 +47,7 @@ def load_spec(path: str | os.PathLike | None = None) -> mujoco.MjSpec:
     """Parse an MJCF file into an MjSpec with one-line errors."""
     p = Path(path) if path is not None else default_mjcf()
     if not p.is_file():
-        raise ModelFileError(f"MJCF file not found: {p}")
+        raise MissingFileError(f"MJCF file not found: {p}")
     try:
         return mujoco.MjSpec.from_file(str(p))
     except Exception as exc:  # mujoco raises ValueError with a multi-line message

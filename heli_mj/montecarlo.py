@@ -17,24 +17,21 @@ import io
 import json
 import math
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import InitVar, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-import controllers
-from heli_mj import runner
-from heli_mj import scenario as S
-from heli_mj.errors import HeliMjError, ParameterError
-from heli_mj.mjcf import nominal_params
+from heli_mj import controllers, runner
+from heli_mj import io as hio
+from heli_mj.controllers.base import Gains
+from heli_mj.errors import CampaignError, MissingDependency, ParameterError
 from heli_mj.params import HeliParams
+from heli_mj.plant import PLANTS
+from heli_mj.scenario import ResolvedScenario, Scenario, resolve
 
 PERTURBED = ("m", "l_cm", "Jp", "Jy", "Bp", "By", "Kpp", "Kyy", "Kpy", "Kyp")
 PERCENTILES = (5, 25, 50, 75, 95)
-
-
-class CampaignError(HeliMjError):
-    """Bad campaign settings."""
 
 
 @dataclass(frozen=True)
@@ -43,37 +40,57 @@ class CampaignConfig:
 
     Attributes:
       controller: controller name.
-      scenario: preset or TOML path.
+      scenario: the resolved scenario (a preset name, TOML path or
+        :class:`~heli_mj.scenario.Scenario` given here is resolved once).
       n: number of perturbed plants.
       spread: relative half-width of the uniform perturbation (0.2: ±20 %).
       seed: the campaign's seed.
-      plant: plant override (thrust | ideal | analytic) or None.
+      plant: (init only) plant override (thrust | ideal | analytic), or None for the scenario's.
       chunk: environments per batched run (a Dask task).
-      gains: a gains JSON, or None for the controller's defaults.
+      gains: the controller's gain record (a gains JSON path given here is
+        read once), or None for its defaults.
       nthread: MuJoCo batch threads per chunk.
     """
 
     controller: str = "fsmc"
-    scenario: str = "thesis_sine"
+    scenario: ResolvedScenario | Scenario | str = "thesis_sine"
     n: int = 1000
     spread: float = 0.2
     seed: int = 0
-    plant: str | None = None
+    plant: InitVar[str | None] = None
     chunk: int = 250
-    gains: str | None = None
+    gains: Gains | str | None = None
     nthread: int = 1
 
-    def __post_init__(self):
-        controllers.get(self.controller)
+    def __post_init__(self, plant):
+        cls = controllers.get(self.controller)
+        if plant is not None and plant not in PLANTS:
+            raise CampaignError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
+        object.__setattr__(self, "scenario", resolve(self.scenario, plant=plant))
+        if isinstance(self.gains, (str, os.PathLike)):
+            object.__setattr__(self, "gains", cls.Gains.load(self.gains))
+        if self.gains is not None and not isinstance(self.gains, cls.Gains):
+            raise CampaignError(f"gains must be a {cls.Gains.__name__} for {self.controller}")
         if not isinstance(self.n, int) or self.n < 1:
             raise CampaignError(f"n must be a whole number >= 1, got {self.n!r}")
         if not isinstance(self.chunk, int) or self.chunk < 1:
             raise CampaignError(f"chunk must be a whole number >= 1, got {self.chunk!r}")
         if not (math.isfinite(self.spread) and 0 <= self.spread < 1):
             raise CampaignError(f"spread must be in [0, 1), got {self.spread}")
-        if self.plant not in (None, "thrust", "ideal", "analytic"):
-            raise CampaignError(f"plant must be thrust, ideal or analytic, got {self.plant!r}")
-        S.load(self.scenario)
+
+    def as_dict(self) -> dict:
+        """JSON-ready summary of the settings (``campaign.json``, the chunk key)."""
+        return {
+            "controller": self.controller,
+            "scenario": self.scenario.label,
+            "plant": self.scenario.plant,
+            "n": self.n,
+            "spread": self.spread,
+            "seed": self.seed,
+            "chunk": self.chunk,
+            "gains": None if self.gains is None else self.gains.as_dict(),
+            "nthread": self.nthread,
+        }
 
 
 def env_seeds(seed: int, n: int) -> list[np.random.SeedSequence]:
@@ -83,7 +100,7 @@ def env_seeds(seed: int, n: int) -> list[np.random.SeedSequence]:
 
 def draw(config: CampaignConfig, start: int, stop: int) -> tuple[np.ndarray, list[HeliParams], list]:
     """Factors ``(k, len(PERTURBED))``, plant records and sensor seeds of environments ``start:stop``."""
-    base = nominal_params()
+    base = config.scenario.nominal
     factors, plants, noise = [], [], []
     for seq in env_seeds(config.seed, config.n)[start:stop]:
         param_seq, noise_seq = seq.spawn(2)
@@ -97,21 +114,17 @@ def draw(config: CampaignConfig, start: int, stop: int) -> tuple[np.ndarray, lis
     return np.array(factors), plants, noise
 
 
-def _controller(config: CampaignConfig, sc):
-    cls = controllers.get(config.controller)
-    gains = cls.Gains.load(config.gains) if config.gains else None
-    return cls(gains, dt=sc.control_dt)
+def _controller(config: CampaignConfig):
+    return controllers.make_controller(config.controller, config.gains, scenario=config.scenario)
 
 
 def run_chunk(config: CampaignConfig, start: int, stop: int) -> dict:
     """Run environments ``start:stop`` as one batch; a plain function so Dask can ship it."""
-    sc = S.load(config.scenario)
     factors, plants, noise = draw(config, start, stop)
     res = runner.run(
-        sc,
-        _controller(config, sc),
+        config.scenario,
+        _controller(config),
         n=stop - start,
-        plant=config.plant,
         params=plants,
         nthread=config.nthread,
         env_seeds=noise,
@@ -158,7 +171,7 @@ class CampaignResult:
     def summary(self) -> dict:
         ok = self.ok
         out = {
-            "config": asdict(self.config),
+            "config": self.config.as_dict(),
             "perturbed": list(PERTURBED),
             "n": int(self.status.size),
             "failed": int((~ok).sum()),
@@ -188,7 +201,7 @@ class CampaignResult:
         """``campaign.json``, ``environments.csv`` and ``histogram.png`` (atomic writes)."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        runner.atomic_write_text(out / "campaign.json", json.dumps(self.summary(), indent=2) + "\n")
+        hio.atomic_write_json(out / "campaign.json", self.summary())
         buf = io.StringIO()
         w = csv.writer(buf)
         w.writerow(["env", *[f"{p}_factor" for p in PERTURBED], "iae", "tv", "status", "fail_time", "fail_reason"])
@@ -204,7 +217,7 @@ class CampaignResult:
                     self.fail_reason[i],
                 ]
             )
-        runner.atomic_write_text(out / "environments.csv", buf.getvalue())
+        hio.atomic_write_text(out / "environments.csv", buf.getvalue())
         from heli_mj.figures import campaign_histogram
 
         campaign_histogram(self, out / "histogram.png")
@@ -212,17 +225,13 @@ class CampaignResult:
 
 
 def _chunk_path(directory: Path, config: CampaignConfig, start: int, stop: int) -> Path:
-    key = json.dumps(asdict(config), sort_keys=True)
+    key = json.dumps({**config.as_dict(), "scenario": config.scenario.to_toml()}, sort_keys=True)
     digest = hashlib.sha256(key.encode()).hexdigest()[:12]
     return directory / f"chunk_{digest}_{start:07d}_{stop:07d}.npz"
 
 
 def _save_chunk(path: Path, part: dict) -> None:
-    buf = io.BytesIO()
-    np.savez(buf, **{k: (np.asarray(v).astype(str) if k == "fail_reason" else v) for k, v in part.items()})
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(buf.getvalue())
-    os.replace(tmp, path)
+    hio.atomic_write_npz(path, **{k: (np.asarray(v).astype(str) if k == "fail_reason" else v) for k, v in part.items()})
 
 
 def _load_chunk(path: Path) -> dict:
@@ -276,11 +285,10 @@ def run_campaign(
 
 def rerun_envs(config: CampaignConfig, envs) -> list:
     """Re-run single environments of a campaign (for recordings): a RunResult each."""
-    sc = S.load(config.scenario)
     out = []
     for i in envs:
         _, plants, noise = draw(config, int(i), int(i) + 1)
-        r = runner.run(sc, _controller(config, sc), n=1, plant=config.plant, params=plants, env_seeds=noise)
+        r = runner.run(config.scenario, _controller(config), n=1, params=plants, env_seeds=noise)
         r.controller = f"{config.controller}_env{int(i)}"
         out.append(r)
     return out
@@ -291,7 +299,7 @@ def dask_client(address: str):
     try:
         from distributed import Client, LocalCluster
     except ImportError:
-        raise CampaignError("--dask needs the distributed package: pip install 'heli-mj[dask]'") from None
+        raise MissingDependency("--dask needs the distributed package: pip install 'heli-mj[dask]'") from None
     if address == "local":
         cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
         return Client(cluster)

@@ -84,8 +84,8 @@ class HeliParams:
 
     # ------------------------------------------------------------------ views
     @property
-    def K(self) -> np.ndarray:
-        """Input matrix at θ = 0: ``[τθ, τφ] = K @ [Vp, Vy]``, N·m/V."""
+    def input_matrix(self) -> np.ndarray:
+        """Joint torques per volt at θ = 0: ``[τθ, τφ] = input_matrix @ [Vp, Vy]``, N·m/V."""
         return np.array([[self.Kpp, self.Kpy], [self.Kyp, self.Kyy]])
 
     @property
@@ -231,7 +231,7 @@ def param_writes(model: mujoco.MjModel, params: HeliParams) -> Iterator[FieldWri
     yield "actuator_ctrlrange", (ids["Vp"],), np.array([-params.Vp_max, params.Vp_max])
     yield "actuator_ctrlrange", (ids["Vy"],), np.array([-params.Vy_max, params.Vy_max])
     k_old = torque_matrix(model, 0.0)
-    k_new = params.K
+    k_new = params.input_matrix
     for col, name in enumerate(ACTUATORS):
         act = ids[name]
         if model.actuator_trntype[act] == mujoco.mjtTrn.mjTRN_TENDON:

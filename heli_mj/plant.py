@@ -1,23 +1,98 @@
-"""Batched MuJoCo plant: N helicopters stepped together by ``mujoco.batch``.
+"""Plants: N helicopters stepped together, behind one contract (:class:`Plant`).
 
-State is exposed as ``(N, 4)`` arrays ``[θ, θ̇, φ, φ̇]`` assembled by joint
-name; volts ``(N, 2)`` ``[Vp, Vy]`` go to the actuators ``Vp``/``Vy``;
-disturbance torques ``(N, 2)`` ``[dθ, dφ]`` enter through ``qfrc_applied``
-with the thesis' minus sign (eq. 3.12), exactly as in :class:`AnalyticModel`.
+* :class:`MujocoPlant` steps the MJCF with ``mujoco.batch`` (``thrust`` or
+  ``ideal`` mode);
+* :class:`AnalyticPlant` steps the thesis' Euler–Lagrange model
+  (:class:`~heli_mj.analytic.AnalyticModel`) with RK4.
+
+State is exposed as ``(N, 4)`` arrays ``[θ, θ̇, φ, φ̇]`` (rad, rad/s; MuJoCo's
+assembled by joint name); volts ``(N, 2)`` ``[Vp, Vy]`` are clipped to the
+actuator limits; disturbance torques ``(N, 2)`` ``[dθ, dφ]`` (N·m) enter with
+the thesis' minus sign (eq. 3.12), through ``qfrc_applied`` in MuJoCo.
 """
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Protocol, Sequence, runtime_checkable
 
 import mujoco
 import mujoco.batch
 import numpy as np
 
-from heli_mj._checks import batch_array
+from heli_mj.analytic import AnalyticModel
+from heli_mj.arrays import batch_array
 from heli_mj.errors import InputError
-from heli_mj.mjcf import Mode, load_model
+from heli_mj.mjcf import Mode, load_model, nominal_params
 from heli_mj.params import HeliParams, model_ids, param_writes
+
+PLANTS: tuple[str, ...] = ("thrust", "ideal", "analytic")
+"""Every plant kind: the two MJCF modes and the analytic model."""
+
+
+@runtime_checkable
+class Plant(Protocol):
+    """What the runner needs of a plant: N environments stepped together.
+
+    Attributes:
+      kind: ``thrust``, ``ideal`` or ``analytic`` (one of :data:`PLANTS`).
+      n: number of environments N.
+      dt: physics step, s.
+      params: the per-environment parameters, a tuple of N records.
+    """
+
+    kind: str
+    n: int
+    dt: float
+    params: tuple[HeliParams, ...]
+
+    @property
+    def state(self) -> np.ndarray:
+        """Copy of the state ``[θ, θ̇, φ, φ̇]``, shape ``(N, 4)``."""
+        ...
+
+    @property
+    def time(self) -> np.ndarray:
+        """Simulation time of each environment, s, shape ``(N,)``."""
+        ...
+
+    @property
+    def warning_count(self) -> np.ndarray:
+        """Simulator warnings so far per environment, ``(N,)``: a rising count means that one diverged."""
+        ...
+
+    def reset(self, x0: np.ndarray | None = None) -> np.ndarray:
+        """Time to zero and state to ``x0`` (``(N, 4)`` or ``(4,)``; default zeros); returns the state."""
+        ...
+
+    def step(
+        self,
+        volts: np.ndarray,
+        disturbance: np.ndarray | None = None,
+        nstep: int = 1,
+        active: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Hold ``volts`` ``(N, 2)`` and ``disturbance`` ``(N, 2)`` for ``nstep`` physics steps; return the state.
+
+        ``active`` ``(N,)`` bool steps only those environments (the others keep their state and time).
+        """
+        ...
+
+
+def _per_env(params, n: int, default: HeliParams) -> tuple[HeliParams, ...]:
+    if params is None:
+        return (default,) * n
+    if isinstance(params, HeliParams):
+        return (params,) * n
+    per_env = tuple(params)
+    if len(per_env) != n or not all(isinstance(p, HeliParams) for p in per_env):
+        raise InputError(f"params must be one HeliParams or a sequence of {n}, got {len(per_env)}")
+    return per_env
+
+
+def _check_n(n_envs) -> int:
+    if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
+        raise InputError(f"n_envs must be a positive integer, got {n_envs!r}")
+    return int(n_envs)
 
 
 class MujocoPlant:
@@ -35,8 +110,11 @@ class MujocoPlant:
       payload_mass, payload_position: a point mass on the beam (see :func:`load_model`).
 
     Attributes:
-      model: the compiled template model.
+      kind: the mode, ``thrust`` or ``ideal``.
+      mj_model: the compiled template model (environments with their own
+        parameters: :meth:`get_model`).
       params: the per-environment parameters, a tuple of N records.
+      batch: the ``mujoco.batch.Batch`` behind it.
     """
 
     def __init__(
@@ -52,11 +130,9 @@ class MujocoPlant:
         payload_mass: float = 0.0,
         payload_position: float | None = None,
     ) -> None:
-        if not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
-            raise InputError(f"n_envs must be a positive integer, got {n_envs!r}")
-        self.n = int(n_envs)
-        self.mode = mode
-        self.model = load_model(
+        self.n = _check_n(n_envs)
+        self.kind = mode
+        self.mj_model = load_model(
             mode,
             path=path,
             motor_tau=motor_tau,
@@ -64,21 +140,14 @@ class MujocoPlant:
             payload_mass=payload_mass,
             payload_position=payload_position,
         )
-        self.dt = float(self.model.opt.timestep)
-        nominal = HeliParams.from_model(self.model)
-        if params is None:
-            per_env: tuple[HeliParams, ...] = (nominal,) * self.n
-        elif isinstance(params, HeliParams):
-            per_env = (params,) * self.n
-        else:
-            per_env = tuple(params)
-            if len(per_env) != self.n or not all(isinstance(p, HeliParams) for p in per_env):
-                raise InputError(f"params must be one HeliParams or a sequence of {self.n}, got {len(per_env)}")
+        self.dt = float(self.mj_model.opt.timestep)
+        nominal = HeliParams.from_model(self.mj_model)
+        per_env = _per_env(params, self.n, nominal)
         self.params = per_env
-        self.batch = mujoco.batch.Batch(self.model, nsim=self.n, nthread=nthread)
+        self.batch = mujoco.batch.Batch(self.mj_model, nsim=self.n, nthread=nthread)
         if any(p != nominal for p in per_env):
             self._expand_params(per_env, nominal)
-        ids = model_ids(self.model)
+        ids = model_ids(self.mj_model)
         self._qpos = self.batch.bind("qpos")
         self._qvel = self.batch.bind("qvel")
         self._ctrl = self.batch.bind("ctrl")
@@ -94,7 +163,7 @@ class MujocoPlant:
         for i, p in enumerate(per_env):
             if p == nominal:
                 continue
-            for field, index, value in list(param_writes(self.model, p)):
+            for field, index, value in list(param_writes(self.mj_model, p)):
                 self.batch.expand(field)[(i,) + index] = value
         self.batch.set_const()
 
@@ -157,3 +226,75 @@ class MujocoPlant:
     def get_model(self, env: int) -> mujoco.MjModel:
         """Environment ``env``'s model (with its own parameters), for rendering or analysis."""
         return self.batch.get_model(env)
+
+
+class AnalyticPlant:
+    """N helicopters of the analytic model (:class:`~heli_mj.analytic.AnalyticModel`), RK4.
+
+    Args:
+      n_envs: N.
+      params: one record, N records, or None (Table 5-1 from the MJCF).
+      timestep: RK4 step, s.
+      yaw_projection: the ``cos θ`` yaw-thrust projection (off: the thesis model).
+
+    Attributes:
+      kind: ``analytic``.
+      dynamics: the :class:`~heli_mj.analytic.AnalyticModel` stepped.
+      params: the per-environment parameters, a tuple of N records.
+    """
+
+    kind = "analytic"
+
+    def __init__(
+        self,
+        n_envs: int,
+        *,
+        params: HeliParams | Sequence[HeliParams] | None = None,
+        timestep: float = 1e-3,
+        yaw_projection: bool = False,
+    ) -> None:
+        self.n = _check_n(n_envs)
+        self.params = _per_env(params, self.n, nominal_params())
+        shared = all(p == self.params[0] for p in self.params)
+        self.dynamics = AnalyticModel(self.params[0] if shared else self.params, yaw_projection=yaw_projection)
+        if not (np.isfinite(timestep) and timestep > 0):
+            raise InputError(f"timestep must be a finite number > 0 s, got {timestep}")
+        self.dt = float(timestep)
+        self._x = np.zeros((self.n, 4))
+        self._t = np.zeros(self.n)
+        self.warning_count = np.zeros(self.n, dtype=int)  # the analytic model never warns
+
+    @property
+    def state(self) -> np.ndarray:
+        return self._x.copy()
+
+    @property
+    def time(self) -> np.ndarray:
+        return self._t.copy()
+
+    def reset(self, x0: np.ndarray | None = None) -> np.ndarray:
+        if x0 is None:
+            x0 = np.zeros((self.n, 4))
+        x0 = batch_array("x0", np.atleast_2d(x0), 4)
+        if x0.shape[0] not in (1, self.n):
+            raise InputError(f"x0 must have shape ({self.n}, 4) or (4,), got {x0.shape}")
+        self._x = np.array(np.broadcast_to(x0, (self.n, 4)), dtype=float)
+        self._t = np.zeros(self.n)
+        return self.state
+
+    def step(self, volts, disturbance=None, nstep: int = 1, active: np.ndarray | None = None) -> np.ndarray:
+        x = self._x
+        v = self.dynamics.clip(batch_array("volts", volts, 2, self.n))
+        d = np.zeros((self.n, 2)) if disturbance is None else batch_array("disturbance", disturbance, 2, self.n)
+        # a diverging environment may overflow to inf/NaN: the runner detects and reports it after the
+        # tick, so neither numpy nor the state check may stop the other environments here
+        with np.errstate(over="ignore", invalid="ignore"):
+            for _ in range(int(nstep)):
+                x = self.dynamics.step(x, v, d, self.dt, check=False)
+        if active is not None:
+            x = np.where(active[:, None], x, self._x)
+            self._t = self._t + np.where(active, nstep * self.dt, 0.0)
+        else:
+            self._t = self._t + nstep * self.dt
+        self._x = x
+        return self.state

@@ -25,6 +25,7 @@ from typing import Sequence
 import mujoco
 import numpy as np
 
+from heli_mj.io import atomic_path
 from heli_mj.mjcf import load_model
 
 # one colour per controller in every plot (matplotlib's tab10), white for references
@@ -160,8 +161,13 @@ def record_runs(results: Sequence, path: str | os.PathLike, env: int = 0) -> Pat
     """Write the runs (one per controller, environment ``env`` of each) to ``path`` (``.rrd``)."""
     rr = _rr()
     path = Path(path)
+    with atomic_path(path) as tmp:
+        _record_runs(rr, results, tmp, env)
+    return path
+
+
+def _record_runs(rr, results: Sequence, tmp: Path, env: int) -> None:
     rec = rr.RecordingStream("heli-mj", send_properties=False)
-    tmp = path.with_name(f".{path.name}.tmp")
     rec.save(tmp, default_blueprint=_blueprint([r.controller for r in results]))
     rec.set_log_time_enabled(False) if hasattr(rec, "set_log_time_enabled") else None
     first = results[0]
@@ -201,27 +207,24 @@ def record_runs(results: Sequence, path: str | os.PathLike, env: int = 0) -> Pat
         _send_hinge(rec, f"{root}/base/yaw_frame/beam", r.t[ok], beam_body.pos, pitch_axis, x[ok, 0])
     rec.flush()
     rec.disconnect()
-    os.replace(tmp, path)
-    return path
 
 
 def record_tuning(result, path: str | os.PathLike) -> Path:
     """Write a tuning run's cost history to ``path`` (``.rrd``)."""
     rr = _rr()
     path = Path(path)
-    rec = rr.RecordingStream("heli-mj-tune", send_properties=False)
-    tmp = path.with_name(f".{path.name}.tmp")
-    rec.save(tmp, default_blueprint=_blueprint([], tuning=True))
-    h = np.asarray(result.history, dtype=float).reshape(-1, 4)
-    it = np.arange(1, h.shape[0] + 1)
-    for j, name in ((0, "best_cost"), (1, "mean_pbest_cost")):
-        rr.send_columns(
-            f"tuning/{name}",
-            indexes=[rr.TimeColumn("iteration", sequence=it)],
-            columns=rr.Scalars.columns(scalars=h[:, j]),
-            recording=rec,
-        )
-    rec.flush()
-    rec.disconnect()
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        rec = rr.RecordingStream("heli-mj-tune", send_properties=False)
+        rec.save(tmp, default_blueprint=_blueprint([], tuning=True))
+        h = np.asarray(result.history, dtype=float).reshape(-1, 4)
+        it = np.arange(1, h.shape[0] + 1)
+        for j, name in ((0, "best_cost"), (1, "mean_pbest_cost")):
+            rr.send_columns(
+                f"tuning/{name}",
+                indexes=[rr.TimeColumn("iteration", sequence=it)],
+                columns=rr.Scalars.columns(scalars=h[:, j]),
+                recording=rec,
+            )
+        rec.flush()
+        rec.disconnect()
     return path

@@ -13,12 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from heli_mj.errors import HeliMjError
-
-
-class RenderUnavailable(HeliMjError):
-    """No headless OpenGL or no video encoder on this machine."""
-
+from heli_mj.errors import HeliMjError, RenderUnavailable
 
 _HEADLESS = ("egl", "osmesa")
 
@@ -80,22 +75,23 @@ def _render(x: np.ndarray, t: np.ndarray, path: Path, fps: int, width: int, heig
     frames = np.arange(0.0, t[-1], 1.0 / fps)
     idx = np.minimum(np.searchsorted(t, frames), len(t) - 1)
     idx = idx[np.isfinite(x[idx, 0])]
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    camera = mujoco.MjvCamera()
-    mujoco.mjv_defaultFreeCamera(model, camera)
-    writer = imageio_ffmpeg.write_frames(str(tmp), (width, height), fps=fps, quality=7, macro_block_size=8)
-    writer.send(None)
-    try:
-        for k in idx:
-            data.qpos[ids["pitch_qpos"]] = x[k, 0]
-            data.qpos[ids["yaw_qpos"]] = x[k, 2]
-            mujoco.mj_forward(model, data)
-            renderer.update_scene(data, camera)
-            writer.send(np.ascontiguousarray(renderer.render()))
-    finally:
-        writer.close()
-        renderer.close()
-    os.replace(tmp, path)
+    from heli_mj.io import atomic_path
+
+    with atomic_path(path) as tmp:
+        camera = mujoco.MjvCamera()
+        mujoco.mjv_defaultFreeCamera(model, camera)
+        writer = imageio_ffmpeg.write_frames(str(tmp), (width, height), fps=fps, quality=7, macro_block_size=8)
+        writer.send(None)
+        try:
+            for k in idx:
+                data.qpos[ids["pitch_qpos"]] = x[k, 0]
+                data.qpos[ids["yaw_qpos"]] = x[k, 2]
+                mujoco.mj_forward(model, data)
+                renderer.update_scene(data, camera)
+                writer.send(np.ascontiguousarray(renderer.render()))
+        finally:
+            writer.close()
+            renderer.close()
     return path
 
 

@@ -5,19 +5,22 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
+from heli_mj.metrics import METRICS
+
+# (metric, axis or "total") per column; labels and units come from the metric schema
 COLUMNS = (
-    ("IAE θ", "iae", "pitch", "rad·s"),
-    ("IAE φ", "iae", "yaw", "rad·s"),
-    ("IAE", "iae", "total", "rad·s"),
-    ("max abs e θ", "max_error", "pitch", "rad"),
-    ("max abs e φ", "max_error", "yaw", "rad"),
-    ("TV Vp", "tv", "Vp", "V/s"),
-    ("TV Vy", "tv", "Vy", "V/s"),
-    ("HF Vp", "hf_share", "Vp", "1"),
-    ("HF Vy", "hf_share", "Vy", "1"),
-    ("energy", "energy", "total", "V²·s"),
-    ("sat Vp", "saturation", "Vp", "s"),
-    ("sat Vy", "saturation", "Vy", "s"),
+    ("iae", "pitch"),
+    ("iae", "yaw"),
+    ("iae", "total"),
+    ("max_error", "pitch"),
+    ("max_error", "yaw"),
+    ("tv", "Vp"),
+    ("tv", "Vy"),
+    ("hf_share", "Vp"),
+    ("hf_share", "Vy"),
+    ("energy", "total"),
+    ("saturation", "Vp"),
+    ("saturation", "Vy"),
 )
 
 
@@ -30,7 +33,7 @@ def _fmt(v) -> str:
 def metrics_table(summaries: Sequence[dict], markdown: bool = False) -> str:
     """One row per controller (and environment) of run summaries (``RunResult.summary()``
     or a ``metrics.json``), the columns of :data:`COLUMNS`."""
-    head = ["controller", "plant", "status"] + [f"{c[0]} [{c[3]}]" for c in COLUMNS]
+    head = ["controller", "plant", "status"] + [METRICS[key].column(part) for key, part in COLUMNS]
     rows = []
     for r in summaries:
         envs = r["envs"]
@@ -39,7 +42,7 @@ def metrics_table(summaries: Sequence[dict], markdown: bool = False) -> str:
                 m["status"] if m["status"] == "ok" else f"{m['status']} t={m['fail_time']:.3g}s ({m['fail_reason']})"
             )
             label = r["controller"] if len(envs) == 1 else f"{r['controller']}[{i}]"
-            rows.append([label, r["plant"], status] + [_fmt(m.get(key, {}).get(part)) for _, key, part, _ in COLUMNS])
+            rows.append([label, r["plant"], status] + [_fmt(m.get(key, {}).get(part)) for key, part in COLUMNS])
     if markdown:
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         lines += ["| " + " | ".join(row) + " |" for row in rows]

@@ -17,8 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-import controllers
-from heli_mj import runner
+from heli_mj import controllers, runner
 from heli_mj import scenario as S
 
 THESIS_IAE = {"sta": 0.4342, "fsmc": 0.4020}
@@ -38,7 +37,7 @@ def tables(plants=("thrust", "ideal", "analytic")) -> str:
         tv = {}
         for plant in plants:
             for name in ("smc", "sta", "fsmc"):
-                r = runner.run(sc, controllers.make(name), plant=plant)
+                r = runner.run(sc, controllers.make_controller(name), plant=plant)
                 m = r.env_metrics(0)
                 late = r.t >= 5.0
                 err = abs(r.state[late, 0, 0::2] - r.reference[late])
@@ -69,8 +68,8 @@ def tuned_table(dirs: list[str]) -> str:
         name = best["controller"]
         cls = controllers.get(name)
         gains = cls.Gains.from_dict(best)
-        sc = S.load(best.get("scenario", "thesis_sine"))
-        r = runner.run(sc, cls(gains, dt=sc.control_dt), plant=best.get("plant", "thrust"))
+        setup = S.resolve(best.get("scenario", "thesis_sine"), plant=best.get("plant", "thrust"))
+        r = runner.run(setup, controllers.make_controller(name, gains, scenario=setup))
         vec = ", ".join(f"{v:.4g}" for v in gains.to_vector())
         out.append(
             f"| `{d}` | {name} | [{vec}] | {best.get('objective')} | {best.get('best_cost', float('nan')):.4f} | "
@@ -81,7 +80,7 @@ def tuned_table(dirs: list[str]) -> str:
 
 def authority() -> str:
     """Yaw torque the actuators can give while the pitch motor holds the beam level, vs the wind."""
-    from heli_mj import nominal_params
+    from heli_mj.mjcf import nominal_params
 
     p = nominal_params()
     vp_trim = p.m * p.g * p.l_cm / p.Kpp  # pitch volts that hold θ = 0 (ignoring Kpy·Vy)
@@ -105,7 +104,7 @@ def campaign_table(dirs: list[str]) -> str:
     for d in dirs:
         s = json.loads((Path(d) / "campaign.json").read_text())
         c = s["config"]
-        plant = c["plant"] or S.load(c["scenario"]).plant
+        plant = c["plant"]
         iae, tv = s["iae"] or {}, s["tv"] or {}
 
         def f(row, k):

@@ -11,26 +11,22 @@ others go on.
 from __future__ import annotations
 
 import enum
-import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
-from controllers.base import Controller
 from heli_mj import metrics as metrics_mod
-from heli_mj._checks import batch_array
-from heli_mj.analytic import AnalyticModel
-from heli_mj.errors import InputError, ParameterError
-from heli_mj.mjcf import nominal_params
+from heli_mj.controllers.base import Controller
+from heli_mj.errors import InputError
 from heli_mj.params import HeliParams
-from heli_mj.plant import MujocoPlant
-from heli_mj.scenario import Scenario
+from heli_mj.scenario import ResolvedScenario, Scenario, resolve
 from heli_mj.sensors import DelayLine, Sensors
+
+__all__ = ["RunResult", "Status", "run"]
 
 
 class Status(str, enum.Enum):
@@ -40,117 +36,12 @@ class Status(str, enum.Enum):
     DIVERGED = "diverged"
 
 
-class AnalyticPlant:
-    """The analytic thesis model behind the plant interface of :class:`MujocoPlant`.
-
-    Args:
-      n_envs: N.
-      params: one record, N records, or None (Table 5-1 from the MJCF).
-      timestep: RK4 step, s.
-      yaw_projection: the ``cos θ`` yaw-thrust projection (off: the thesis model).
-    """
-
-    mode = "analytic"
-
-    def __init__(
-        self,
-        n_envs: int,
-        *,
-        params: HeliParams | Sequence[HeliParams] | None = None,
-        timestep: float = 1e-3,
-        yaw_projection: bool = False,
-    ) -> None:
-        if not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
-            raise InputError(f"n_envs must be a positive integer, got {n_envs!r}")
-        self.n = int(n_envs)
-        if params is None:
-            params = nominal_params()
-        self.params = (params,) * self.n if isinstance(params, HeliParams) else tuple(params)
-        if len(self.params) != self.n:
-            raise InputError(f"params must be one HeliParams or a sequence of {self.n}")
-        shared = all(p == self.params[0] for p in self.params)
-        self.model = AnalyticModel(self.params[0] if shared else self.params, yaw_projection=yaw_projection)
-        self.dt = float(timestep)
-        self._x = np.zeros((self.n, 4))
-        self._t = np.zeros(self.n)
-        self.warning_count = np.zeros(self.n, dtype=int)
-
-    @property
-    def state(self) -> np.ndarray:
-        return self._x.copy()
-
-    @property
-    def time(self) -> np.ndarray:
-        return self._t.copy()
-
-    def reset(self, x0: np.ndarray | None = None) -> np.ndarray:
-        x0 = np.zeros((self.n, 4)) if x0 is None else np.broadcast_to(np.asarray(x0, dtype=float), (self.n, 4))
-        self._x = np.array(x0, dtype=float)
-        self._t = np.zeros(self.n)
-        return self.state
-
-    def step(self, volts, disturbance=None, nstep: int = 1, active: np.ndarray | None = None) -> np.ndarray:
-        x = self._x
-        v = self.model.clip(batch_array("volts", volts, 2, self.n))
-        d = np.zeros((self.n, 2)) if disturbance is None else batch_array("disturbance", disturbance, 2, self.n)
-        # a diverging environment may overflow to inf/NaN: the runner detects and reports it after the
-        # tick, so neither numpy nor the state check may stop the other environments here
-        with np.errstate(over="ignore", invalid="ignore"):
-            for _ in range(int(nstep)):
-                x = self.model._rk4(x, v, d, self.dt)
-        if active is not None:
-            x = np.where(active[:, None], x, self._x)
-            self._t = self._t + np.where(active, nstep * self.dt, 0.0)
-        else:
-            self._t = self._t + nstep * self.dt
-        self._x = x
-        return self.state
-
-
-def make_plant(
-    scenario: Scenario,
-    n: int,
-    *,
-    plant: str | None = None,
-    params: HeliParams | Sequence[HeliParams] | None = None,
-    nthread: int = 1,
-):
-    """The plant a scenario asks for (``plant`` overrides its ``plant`` field)."""
-    kind = plant or scenario.plant
-    base = nominal_params().replace(Vp_max=scenario.Vp_max, Vy_max=scenario.Vy_max)
-    if params is None:
-        params = base
-    elif isinstance(params, HeliParams):
-        params = params.replace(Vp_max=scenario.Vp_max, Vy_max=scenario.Vy_max)
-    else:
-        params = [p.replace(Vp_max=scenario.Vp_max, Vy_max=scenario.Vy_max) for p in params]
-    tau = scenario.motor_tau if scenario.motor_tau > 0 else None
-    if kind == "analytic":
-        if tau is not None:
-            raise ParameterError("motor lag (actuator.motor_tau) needs a MuJoCo plant: use plant thrust or ideal")
-        if scenario.payload_mass:
-            raise ParameterError("a payload needs a MuJoCo plant: use plant thrust or ideal")
-        return AnalyticPlant(n, params=params, timestep=scenario.dt)
-    if kind not in ("thrust", "ideal"):
-        raise ParameterError(f"unknown plant {kind!r}; allowed: thrust, ideal, analytic")
-    return MujocoPlant(
-        n,
-        kind,
-        params=params,
-        motor_tau=tau,
-        timestep=scenario.dt,
-        nthread=nthread,
-        payload_mass=scenario.payload_mass,
-        payload_position=scenario.payload_position,
-    )
-
-
 @dataclass
 class RunResult:
     """Time series and metrics of one batched run (arrays over control ticks).
 
     Attributes:
-      scenario: the scenario run.
+      setup: the resolved scenario run (:class:`~heli_mj.scenario.ResolvedScenario`).
       controller: the controller's name.
       plant: thrust | ideal | analytic.
       t: tick times ``(T,)``, s.
@@ -165,7 +56,7 @@ class RunResult:
       metrics: :func:`heli_mj.metrics.compute` output.
     """
 
-    scenario: Scenario
+    setup: ResolvedScenario
     controller: str
     plant: str
     t: np.ndarray
@@ -179,6 +70,11 @@ class RunResult:
     fail_time: np.ndarray
     fail_reason: list[str]
     metrics: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def scenario(self) -> Scenario:
+        """The scenario run, with the model's defaults filled in."""
+        return self.setup.scenario
 
     @property
     def n(self) -> int:
@@ -196,11 +92,10 @@ class RunResult:
             "fail_time": None if math.isnan(self.fail_time[i]) else float(self.fail_time[i]),
             "fail_reason": self.fail_reason[i] or None,
         }
-        tracking = {"iae", "ise", "itae", "rms", "max_error", "reaching_time"}
-        for name in metrics_mod.PER_AXIS:
+        for name, spec in metrics_mod.METRICS.items():
             if name not in m:
                 continue
-            a, b = ("pitch", "yaw") if name in tracking else ("Vp", "Vy")
+            a, b = spec.axes
             entry = {a: _num(m[name][i, 0]), b: _num(m[name][i, 1])}
             if f"{name}_total" in m:
                 entry["total"] = _num(m[f"{name}_total"][i])
@@ -212,25 +107,17 @@ class RunResult:
             "scenario": self.scenario.name,
             "controller": self.controller,
             "plant": self.plant,
-            "duration": self.scenario.duration,
-            "control_rate": self.scenario.control_rate,
-            "dt": self.scenario.dt,
+            "duration": self.setup.duration,
+            "control_rate": self.setup.control_rate,
+            "dt": self.setup.dt,
             "envs": [self.env_metrics(i) for i in range(self.n)],
         }
 
     def save(self, out_dir: str | os.PathLike, prefix: str = "") -> Path:
-        """Write ``metrics.json``, ``timeseries.npz``, ``timeseries.csv`` and ``scenario.toml`` atomically."""
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out / f"{prefix}metrics.json", json.dumps(self.summary(), indent=2) + "\n")
-        atomic_write_text(out / f"{prefix}scenario.toml", self.scenario.to_toml())
-        arrays = self.arrays()
-        tmp = out / f".{prefix}timeseries.npz.tmp"
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-        os.replace(tmp, out / f"{prefix}timeseries.npz")
-        atomic_write_text(out / f"{prefix}timeseries.csv", self.csv_text())
-        return out
+        """Write the run folder (:func:`heli_mj.io.save_run`): metrics, time series and the resolved scenario."""
+        from heli_mj.io import save_run
+
+        return save_run(self, out_dir, prefix)
 
     def arrays(self) -> dict[str, np.ndarray]:
         d = {
@@ -278,20 +165,8 @@ def _num(v: float) -> float | None:
     return v if math.isfinite(v) else None
 
 
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def run(
-    scenario: Scenario,
+    scenario: Scenario | ResolvedScenario,
     controller: Controller,
     n: int = 1,
     *,
@@ -304,33 +179,41 @@ def run(
     """Run ``controller`` on ``n`` environments of ``scenario``.
 
     Args:
-      scenario: the experiment.
-      controller: a controller (with one gain record or ``n``); it is reset here.
-        Its nominal actuator limits follow the scenario's.
+      scenario: the experiment, resolved (:func:`heli_mj.scenario.resolve`) or
+        not (it is resolved here).
+      controller: a controller (with one gain record or ``n``) built for this
+        scenario (:func:`heli_mj.make_controller` with ``scenario=``): its
+        control period and voltage limits must be the scenario's. It is reset here.
       n: number of environments.
       plant: override the scenario's plant (thrust | ideal | analytic).
-      params: per-environment plant parameters (default: Table 5-1).
+      params: per-environment plant parameters (default: the MJCF's Table 5-1).
       nthread: threads of the MuJoCo batch (results do not depend on it).
       x0: initial states ``(n, 4)`` (default: the scenario's, for all).
       env_seeds: per-environment seeds of the sensor noise (default: spawned
         from ``scenario.sensors.seed``); a campaign passes its own split.
     """
-    sim = make_plant(scenario, n, plant=plant, params=params, nthread=nthread)
-    kind = plant or scenario.plant
-    nominal = controller.nominal
-    if (nominal.Vp_max, nominal.Vy_max) != (scenario.Vp_max, scenario.Vy_max):
-        controller.nominal = nominal.replace(Vp_max=scenario.Vp_max, Vy_max=scenario.Vy_max)
-        controller.model = AnalyticModel(controller.nominal, yaw_projection=controller.model.yaw_projection)
-    if abs(controller.dt - scenario.control_dt) > 1e-12:
+    setup = resolve(scenario, plant=plant)
+    scenario = setup.scenario
+    if not isinstance(controller, Controller):
+        raise InputError(f"controller must be a heli_mj Controller, got {type(controller).__name__}")
+    if abs(controller.dt - setup.control_dt) > 1e-12:
         raise InputError(
-            f"controller dt {controller.dt} s differs from the scenario's control period {scenario.control_dt} s"
+            f"controller dt {controller.dt} s differs from the scenario's control period {setup.control_dt} s; "
+            "build it with make_controller(name, scenario=...)"
         )
+    if not np.array_equal(controller.nominal.v_max, setup.v_max):
+        raise InputError(
+            f"controller voltage limits {controller.nominal.v_max.tolist()} V differ from the scenario's "
+            f"{setup.v_max.tolist()} V; build it with make_controller(name, scenario=...)"
+        )
+    sim = setup.make_plant(n, params=params, nthread=nthread)
+    kind = setup.plant
     controller.reset(n)
-    t = scenario.times()
-    q_d, q_d_dot, q_d_ddot = scenario.reference(t)
-    sub = scenario.substeps
-    phys_t = (t[:, None] + np.arange(sub)[None, :] * scenario.dt).ravel()
-    dist_phys = scenario.disturbance_at(phys_t).reshape(t.size, sub, 2)
+    t = setup.times()
+    q_d, q_d_dot, q_d_ddot = setup.reference(t)
+    sub = setup.substeps
+    phys_t = (t[:, None] + np.arange(sub)[None, :] * setup.dt).ravel()
+    dist_phys = setup.disturbance_at(phys_t).reshape(t.size, sub, 2)
     n_t = t.size
     state = np.full((n_t, n, 4), np.nan)
     volts = np.full((n_t, n, 2), np.nan)
@@ -339,14 +222,14 @@ def run(
     if sensing:
         names += ["q_measured", "q_dot_estimated"]
     sig = {k: np.full((n_t, n, 2), np.nan) for k in names}
-    sensors = Sensors(scenario.sensors, n, scenario.control_dt, env_seeds) if sensing else None
+    sensors = Sensors(scenario.sensors, n, setup.control_dt, env_seeds) if sensing else None
     delay = DelayLine(scenario.sensors.delay, n)
     x = sim.reset(np.broadcast_to(scenario.initial_state if x0 is None else x0, (n, 4)))
     active = np.ones(n, dtype=bool)
     fail_time = np.full(n, np.nan)
     reason = [""] * n
     warn0 = np.array(sim.warning_count)
-    lim_p, lim_r = scenario.pitch_limit, scenario.rate_limit
+    lim_p, lim_r = scenario.limits.pitch, scenario.limits.rate
     for k in range(n_t):
         state[k, active] = x[active]
         if sensors is None:
@@ -372,7 +255,7 @@ def run(
         bad = active & (bad_nan | bad_pitch | bad_rate | warned)
         if bad.any():
             for i in np.flatnonzero(bad):
-                fail_time[i] = t[k] + scenario.control_dt
+                fail_time[i] = t[k] + setup.control_dt
                 reason[i] = (
                     "MuJoCo reported an unstable simulation"
                     if warned[i]
@@ -389,7 +272,7 @@ def run(
     valid = ~np.isnan(state[:, :, 0])
     err = state[:, :, 0::2] - q_d[:, None, :]
     result = RunResult(
-        scenario=scenario,
+        setup=setup,
         controller=controller.name,
         plant=kind,
         t=t,
@@ -407,7 +290,7 @@ def run(
         t,
         np.where(valid[:, :, None], err, 0.0),
         np.where(valid[:, :, None], volts, 0.0),
-        np.array([scenario.Vp_max, scenario.Vy_max]),
+        setup.v_max,
         surface=np.where(valid[:, :, None], sig["s"], 0.0) if "s" in sig else None,
         valid=valid,
     )

@@ -45,33 +45,60 @@ A scenario file (see ``scenarios/*.toml``)::
     mass = 0.0               # kg
     position = 0.2           # m from the pivot along the beam (default: at the pitch rotor)
 
-Every field is checked; a bad one raises :class:`ScenarioError` naming the
-field and the allowed values.
+The file maps one to one onto nested frozen dataclasses (:class:`Scenario`
+holds :class:`Reference`, :class:`Disturbance`, :class:`Actuator`,
+:class:`Limits`, :class:`~heli_mj.sensors.SensorConfig`, :class:`Payload`);
+one generic conversion reads and writes them (:func:`from_dict`,
+:meth:`Scenario.to_toml`), and each dataclass checks its own fields in
+``__post_init__``: a bad one raises :class:`ScenarioError` naming the field
+and the allowed values.
+
+A scenario leaves some values to the model (``dt``, the voltage limits, the
+payload position). :func:`resolve` settles them once against the MJCF and
+returns a :class:`ResolvedScenario`: the plant kind, the physics and control
+steps, the nominal parameters and the time grid, from which the plant and the
+controller are built.
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import math
 import os
 import tomllib
+import types
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from heli_mj.errors import HeliMjError
+from heli_mj.errors import MissingFileError, ScenarioError
 from heli_mj.mjcf import model_timestep, nominal_params, nose_position
-from heli_mj.sensors import SensorConfig, SensorError
+from heli_mj.params import HeliParams
+from heli_mj.plant import PLANTS
+from heli_mj.sensors import SensorConfig
 
-PLANTS = ("thrust", "ideal", "analytic")
 REFERENCE_TYPES = ("sine", "step", "square", "smooth_step", "file")
 DISTURBANCE_TYPES = ("none", "sine", "constant")
 
-
-class ScenarioError(HeliMjError):
-    """A scenario file or preset with a missing, unknown or invalid field."""
+__all__ = [
+    "Actuator",
+    "AxisReference",
+    "Disturbance",
+    "Limits",
+    "Payload",
+    "Reference",
+    "ResolvedScenario",
+    "Scenario",
+    "ScenarioError",
+    "from_dict",
+    "load",
+    "presets",
+    "resolve",
+]
 
 
 def scenarios_dir() -> Path:
@@ -83,6 +110,14 @@ def scenarios_dir() -> Path:
 
 def presets() -> tuple[str, ...]:
     return tuple(sorted(p.stem for p in scenarios_dir().glob("*.toml")))
+
+
+def _finite(where: str, value: float, *, low: float | None = None, strict: bool = False, unit: str = "") -> None:
+    """Raise unless ``value`` is finite (and above ``low``)."""
+    ok = math.isfinite(value) and (low is None or (value > low if strict else value >= low))
+    if not ok:
+        bound = "" if low is None else f" {'>' if strict else '>='} {low:g}"
+        raise ScenarioError(f"{where} must be a finite number{bound}{(' ' + unit) if unit else ''}, got {value}")
 
 
 # ----------------------------------------------------------------- pieces
@@ -101,10 +136,12 @@ class AxisReference:
       rise: smooth_step rise time, s (quintic, zero velocity and acceleration at both ends).
       period: square-wave period, s.
       file: CSV with columns ``t`` and the axis name (``pitch``/``yaw``), rad; linear
-        interpolation, derivatives by central differences of the interpolant.
+        interpolation, derivatives by central differences of the interpolant. A
+        relative path is relative to the scenario file.
     """
 
-    type: str = "sine"
+    _toml_skip_defaults: typing.ClassVar[bool] = True
+    type: str = "step"
     amplitude: float = 0.0
     frequency: float = 0.0
     phase: float = 0.0
@@ -114,6 +151,33 @@ class AxisReference:
     rise: float = 1.0
     period: float = 1.0
     file: str = ""
+
+    def check(self, where: str) -> None:
+        if self.type not in REFERENCE_TYPES:
+            raise ScenarioError(f"{where}.type must be one of {', '.join(REFERENCE_TYPES)}, got {self.type!r}")
+        for name in ("amplitude", "frequency", "phase", "offset", "value", "time"):
+            _finite(f"{where}.{name}", getattr(self, name))
+        if self.type == "smooth_step" or self.rise != 1.0:
+            _finite(f"{where}.rise", self.rise, low=0.0, strict=True, unit="s")
+        if self.type == "square" or self.period != 1.0:
+            _finite(f"{where}.period", self.period, low=0.0, strict=True, unit="s")
+        if self.type == "file" and not self.file:
+            raise ScenarioError(f"{where}.file is required for type 'file'")
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The references of both axes (TOML ``[reference.pitch]``, ``[reference.yaw]``).
+
+    Each axis is checked here, where its name is known (``reference.pitch.…``).
+    """
+
+    pitch: AxisReference = field(default_factory=AxisReference)
+    yaw: AxisReference = field(default_factory=AxisReference)
+
+    def __post_init__(self) -> None:
+        self.pitch.check("reference.pitch")
+        self.yaw.check("reference.yaw")
 
 
 @dataclass(frozen=True)
@@ -127,6 +191,7 @@ class Disturbance:
       start, stop: the window, s (exclusive, as Appendix B's ``t > 5 && t < 25``).
     """
 
+    _toml_skip_defaults: typing.ClassVar[bool] = True
     type: str = "none"
     amplitude: tuple[float, float] = (0.0, 0.0)
     frequency: tuple[float, float] = (0.0, 0.0)
@@ -135,10 +200,81 @@ class Disturbance:
     start: float = 0.0
     stop: float = math.inf
 
+    def __post_init__(self) -> None:
+        if self.type not in DISTURBANCE_TYPES:
+            raise ScenarioError(f"disturbance.type must be one of {', '.join(DISTURBANCE_TYPES)}, got {self.type!r}")
+        for name in ("amplitude", "frequency", "phase", "value"):
+            pair = getattr(self, name)
+            if len(pair) != 2:
+                raise ScenarioError(f"disturbance.{name} must be a list [pitch, yaw] of two numbers, got {pair!r}")
+            for i, v in enumerate(pair):
+                _finite(f"disturbance.{name}[{i}]", v)
+        _finite("disturbance.start", self.start)
+        if math.isnan(self.stop):
+            raise ScenarioError("disturbance.stop must be a number (inf: never), got nan")
+        if self.stop < self.start:
+            raise ScenarioError("disturbance.stop must be >= disturbance.start")
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """Actuator settings (TOML ``[actuator]``).
+
+    Attributes:
+      Vp_max, Vy_max: voltage limits, V, for plant and controller (None: the MJCF's ctrlrange).
+      motor_tau: first-order motor lag, s (0: none).
+    """
+
+    Vp_max: float | None = None
+    Vy_max: float | None = None
+    motor_tau: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("Vp_max", "Vy_max"):
+            v = getattr(self, name)
+            if v is not None:
+                _finite(f"actuator.{name}", v, low=0.0, strict=True, unit="V")
+        _finite("actuator.motor_tau", self.motor_tau, low=0.0, unit="s")
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Divergence limits (TOML ``[limits]``): an environment beyond them has diverged.
+
+    Attributes:
+      pitch: largest allowed ``|θ|``, rad.
+      rate: largest allowed ``|θ̇|`` and ``|φ̇|``, rad/s.
+    """
+
+    pitch: float = math.pi / 2
+    rate: float = 50.0
+
+    def __post_init__(self) -> None:
+        _finite("limits.pitch", self.pitch, low=0.0, strict=True, unit="rad")
+        _finite("limits.rate", self.rate, low=0.0, strict=True, unit="rad/s")
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A point mass on the beam, unknown to the controller (TOML ``[payload]``; MuJoCo plants only).
+
+    Attributes:
+      mass: kg (0: none).
+      position: distance from the pivot along the beam, m (None: at the pitch rotor).
+    """
+
+    mass: float = 0.0
+    position: float | None = None
+
+    def __post_init__(self) -> None:
+        _finite("payload.mass", self.mass, low=0.0, unit="kg")
+        if self.position is not None:
+            _finite("payload.position", self.position, unit="m")
+
 
 @dataclass(frozen=True)
 class Scenario:
-    """A closed-loop experiment.
+    """A closed-loop experiment, as its TOML file says it.
 
     Attributes:
       name: its name.
@@ -147,19 +283,16 @@ class Scenario:
       control_rate: controller rate, Hz (zero-order hold between ticks).
       plant: thrust | ideal | analytic.
       initial_state: ``[θ, θ̇, φ, φ̇]``.
-      pitch, yaw: the references.
+      reference: the pitch and yaw references.
       disturbance: the external torques.
-      Vp_max, Vy_max: actuator limits, V, for plant and controller (None: the MJCF's ctrlrange).
-      motor_tau: motor lag, s (0: none).
-      pitch_limit: |θ| beyond which an environment has diverged, rad.
-      rate_limit: |θ̇| or |φ̇| beyond which an environment has diverged, rad/s.
-      sensors: encoder, noise, delay and estimator settings (:class:`SensorConfig`).
-      payload_mass: point mass on the beam, kg (unknown to the controller).
-      payload_position: its distance from the pivot along the beam, m (None: at the pitch rotor).
+      actuator: voltage limits and motor lag.
+      limits: the divergence limits.
+      sensors: encoder, noise, delay and estimator settings.
+      payload: a point mass on the beam.
+      source: the file it was read from, if any (not part of the TOML; relative
+        reference files are found beside it).
 
-    Defaults left as None are filled from the compiled MJCF when the scenario is
-    validated, so a resolved scenario never carries a second copy of a model number.
-      source: the file it was read from, if any.
+    Values left as None are the model's: :func:`resolve` fills them from the MJCF.
     """
 
     name: str
@@ -168,31 +301,284 @@ class Scenario:
     control_rate: float = 1000.0
     plant: str = "thrust"
     initial_state: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
-    pitch: AxisReference = field(default_factory=AxisReference)
-    yaw: AxisReference = field(default_factory=AxisReference)
+    reference: Reference = field(default_factory=Reference)
     disturbance: Disturbance = field(default_factory=Disturbance)
-    Vp_max: float | None = None
-    Vy_max: float | None = None
-    motor_tau: float = 0.0
-    pitch_limit: float = math.pi / 2
-    rate_limit: float = 50.0
+    actuator: Actuator = field(default_factory=Actuator)
+    limits: Limits = field(default_factory=Limits)
     sensors: SensorConfig = field(default_factory=SensorConfig)
-    payload_mass: float = 0.0
-    payload_position: float | None = None
-    source: str = ""
+    payload: Payload = field(default_factory=Payload)
+    source: str = field(default="", compare=False, metadata={"toml": False})
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ScenarioError(f"name must be a non-empty string, got {self.name!r}")
+        _finite("duration", self.duration, low=0.0, strict=True, unit="s")
+        if self.dt is not None:
+            _finite("dt", self.dt, low=0.0, strict=True, unit="s")
+        _finite("control_rate", self.control_rate, low=0.0, strict=True, unit="Hz")
+        if self.plant not in PLANTS:
+            raise ScenarioError(f"plant must be one of {', '.join(PLANTS)}, got {self.plant!r}")
+        if len(self.initial_state) != 4:
+            raise ScenarioError(
+                f"initial_state must be [theta, theta_dot, phi, phi_dot], got {list(self.initial_state)}"
+            )
+        for i, v in enumerate(self.initial_state):
+            _finite(f"initial_state[{i}]", v)
+        if self.dt is not None:
+            _check_control_period(self.control_rate, self.dt)
 
     @property
-    def substeps(self) -> int:
-        """Physics steps per control tick."""
-        return int(round(1.0 / (self.control_rate * self.dt)))
+    def base_dir(self) -> Path:
+        """Folder that relative reference files are read from."""
+        return Path(self.source).parent if self.source else Path.cwd()
+
+    def to_dict(self) -> dict:
+        """The scenario as a TOML-ready dict (None values and ``source`` left out)."""
+        return _to_dict(self)
+
+    def to_toml(self) -> str:
+        """The scenario as TOML (readable back by :func:`load`)."""
+        return _dump_toml(self.to_dict())
+
+    def replace(self, **changes) -> "Scenario":
+        """A copy with fields changed; nested fields by dotted name: ``replace(**{"limits.pitch": 0.5})``."""
+        nested: dict[str, dict] = {}
+        top = {}
+        for key, value in changes.items():
+            head, _, rest = key.partition(".")
+            if rest:
+                nested.setdefault(head, {})[rest] = value
+            else:
+                top[key] = value
+        for head, sub in nested.items():
+            part = top.get(head, getattr(self, head, None))
+            if not dataclasses.is_dataclass(part):
+                raise ScenarioError(f"{head} is not a table of the scenario")
+            inner: dict[str, dict] = {}
+            flat = {}
+            for k, v in sub.items():
+                h, _, r = k.partition(".")
+                (inner.setdefault(h, {}).__setitem__(r, v)) if r else flat.__setitem__(k, v)
+            for h, kv in inner.items():
+                flat[h] = _replace(getattr(part, h), kv, f"{head}.{h}")
+            top[head] = _replace(part, flat, head)
+        return _replace(self, top, "")
+
+
+def _replace(obj, changes: dict, where: str):
+    allowed = {f.name for f in dataclasses.fields(obj)}
+    unknown = sorted(set(changes) - allowed)
+    if unknown:
+        label = where or "the scenario"
+        raise ScenarioError(f"{label}: unknown field(s) {unknown}; allowed: {sorted(allowed)}")
+    return dataclasses.replace(obj, **changes)
+
+
+# -------------------------------------------------- TOML <-> dataclasses
+def _type_name(tp) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _convert(tp, value, where: str):
+    """``value`` (parsed TOML) as type ``tp``, or a ScenarioError naming ``where``."""
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        options = [a for a in typing.get_args(tp) if a is not type(None)]
+        return _convert(options[0], value, where)
+    if dataclasses.is_dataclass(tp):
+        return _from_table(tp, value, where)
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, list):
+            raise ScenarioError(f"{where} must be a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v, f"{where}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            what = "[pitch, yaw]" if len(args) == 2 else f"of {len(args)}"
+            raise ScenarioError(f"{where} must be a list {what} of {len(args)} numbers, got {value!r}")
+        return tuple(_convert(a, v, f"{where}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ScenarioError(f"{where} must be a number, got {value!r}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(f"{where} must be a whole number, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ScenarioError(f"{where} must be a string, got {value!r}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ScenarioError(f"{where} must be true or false, got {value!r}")
+        return value
+    raise ScenarioError(f"{where}: unsupported field type {_type_name(tp)}")  # a bug, not bad input
+
+
+@functools.cache
+def _hints(cls) -> dict:
+    return typing.get_type_hints(cls)
+
+
+def _toml_fields(cls) -> list[dataclasses.Field]:
+    return [f for f in dataclasses.fields(cls) if f.metadata.get("toml", True)]
+
+
+def _from_table(cls, table, where: str):
+    """Build dataclass ``cls`` from a TOML table (checks unknown, missing and mistyped fields)."""
+    label = where or "the scenario"
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{label} must be a table, got {table!r}")
+    fields = {f.name: f for f in _toml_fields(cls)}
+    unknown = sorted(set(table) - set(fields))
+    if unknown:
+        raise ScenarioError(f"{label}: unknown field(s) {unknown}; allowed: {sorted(fields)}")
+    missing = [
+        n
+        for n, f in fields.items()
+        if n not in table and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+    ]
+    if missing:
+        raise ScenarioError(f"{label}: missing field {missing[0]!r}")
+    hints = _hints(cls)
+    kw = {k: _convert(hints[k], v, f"{where}.{k}" if where else k) for k, v in table.items()}
+    return cls(**kw)
+
+
+def _to_dict(obj) -> dict:
+    out = {}
+    skip_defaults = getattr(obj, "_toml_skip_defaults", False)
+    for f in _toml_fields(type(obj)):
+        v = getattr(obj, f.name)
+        if v is None:
+            continue
+        if skip_defaults and f.name != "type" and f.default is not dataclasses.MISSING and v == f.default:
+            continue
+        if dataclasses.is_dataclass(v):
+            v = _to_dict(v)
+        elif isinstance(v, tuple):
+            v = list(v)
+        out[f.name] = v
+    return out
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return "nan" if math.isnan(v) else repr(v)
+    raise TypeError(f"no TOML form for {v!r}")
+
+
+def _dump_toml(data: dict, prefix: str = "") -> str:
+    scalars = [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, dict)]
+    text = "\n".join(scalars)
+    if prefix and (scalars or not any(isinstance(v, dict) for v in data.values())):
+        text = f"[{prefix}]\n" + text
+    for k, v in data.items():
+        if isinstance(v, dict):
+            sub = _dump_toml(v, f"{prefix}.{k}" if prefix else k)
+            text = f"{text}\n\n{sub}" if text else sub
+    return text.rstrip("\n") + ("\n" if not prefix else "")
+
+
+# ------------------------------------------------------------- loading
+def load(name_or_path: str | os.PathLike) -> Scenario:
+    """A preset by name (``thesis_sine`` …) or a TOML file by path."""
+    text = str(name_or_path)
+    path = Path(text)
+    if not path.suffix and not path.exists():
+        if text not in presets():
+            raise ScenarioError(f"unknown scenario {text!r}; presets: {', '.join(presets())}, or a .toml path")
+        path = scenarios_dir() / f"{text}.toml"
+    if not path.is_file():
+        raise MissingFileError(f"scenario file not found: {path}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: invalid TOML: {exc}") from None
+    return from_dict(data, source=str(path.resolve()))
+
+
+def from_dict(data: dict, source: str = "") -> Scenario:
+    """Build and validate a scenario from parsed TOML."""
+    sc = _from_table(Scenario, data, "")
+    if source:
+        sc = dataclasses.replace(sc, source=source)
+    for axis in ("pitch", "yaw"):
+        ref = getattr(sc.reference, axis)
+        if ref.type == "file":
+            _axis_reference(ref, np.zeros(1), axis, sc.base_dir)  # read the file now: a bad one fails at load
+    return sc
+
+
+# ------------------------------------------------------------ resolving
+def _check_control_period(control_rate: float, dt: float) -> int:
+    """Physics steps per control tick; a ScenarioError unless 1/control_rate is a whole multiple of dt."""
+    ratio = 1.0 / (control_rate * dt)
+    if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+        raise ScenarioError(f"1/control_rate = {1 / control_rate:g} s must be a whole multiple of dt = {dt:g} s")
+    return int(round(ratio))
+
+
+@dataclass(frozen=True, eq=False)
+class ResolvedScenario:
+    """A scenario resolved once against the MJCF: what the plant and the controller are built from.
+
+    Attributes:
+      scenario: the scenario with every model default filled in (``dt``, the
+        voltage limits, the payload position); ``scenario.to_toml()`` writes it.
+      plant: thrust | ideal | analytic (the scenario's, or the override given to :func:`resolve`).
+      nominal: the MJCF's parameters with the scenario's voltage limits (the
+        controllers' nominal model and the plant's default parameters).
+      dt: physics step, s.
+      substeps: physics steps per control tick.
+      control_dt: control period, s.
+      n_ticks: control ticks in the run.
+    """
+
+    scenario: Scenario
+    plant: str
+    nominal: HeliParams
+    dt: float
+    substeps: int
+    control_dt: float
+    n_ticks: int
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, ResolvedScenario):
+            return NotImplemented
+        return (self.scenario, self.plant, self.nominal) == (other.scenario, other.plant, other.nominal)
+
+    def __hash__(self) -> int:
+        return hash((self.scenario, self.plant, self.nominal))
+
+    # shortcuts to the scenario's own fields
+    @property
+    def name(self) -> str:
+        return self.scenario.name
 
     @property
-    def control_dt(self) -> float:
-        return self.substeps * self.dt
+    def duration(self) -> float:
+        return self.scenario.duration
 
     @property
-    def n_ticks(self) -> int:
-        return int(round(self.duration / self.control_dt))
+    def control_rate(self) -> float:
+        return self.scenario.control_rate
+
+    @property
+    def v_max(self) -> np.ndarray:
+        """Voltage limits ``[Vp_max, Vy_max]``, V."""
+        return self.nominal.v_max
 
     def times(self) -> np.ndarray:
         """Control-tick times ``(T,)``, s."""
@@ -200,13 +586,14 @@ class Scenario:
 
     def reference(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``q_d, q̇_d, q̈_d`` at times ``t``, each ``(T, 2)`` ``[θ, φ]``."""
-        base = Path(self.source).parent if self.source else Path.cwd()
-        cols = [_axis_reference(r, t, axis, base) for axis, r in (("pitch", self.pitch), ("yaw", self.yaw))]
+        base = self.scenario.base_dir
+        ref = self.scenario.reference
+        cols = [_axis_reference(r, t, axis, base) for axis, r in (("pitch", ref.pitch), ("yaw", ref.yaw))]
         return tuple(np.stack([c[i] for c in cols], axis=1) for i in range(3))
 
     def disturbance_at(self, t: np.ndarray) -> np.ndarray:
         """``d(t)`` ``(T, 2)`` N·m."""
-        d = self.disturbance
+        d = self.scenario.disturbance
         t = np.asarray(t, dtype=float)
         on = ((t > d.start) & (t < d.stop))[:, None]
         if d.type == "none":
@@ -217,67 +604,117 @@ class Scenario:
             val = np.broadcast_to(np.array(d.value, dtype=float), (t.size, 2))
         return np.where(on, val, 0.0)
 
-    # --------------------------------------------------------------- I/O
     def to_toml(self) -> str:
-        """The resolved scenario as TOML (readable back by :func:`load`)."""
-        top = {
-            "name": self.name,
-            "duration": self.duration,
-            "dt": self.dt,
-            "control_rate": self.control_rate,
-            "plant": self.plant,
-            "initial_state": list(self.initial_state),
-        }
-        lines = [f"{k} = {_toml_value(v)}" for k, v in top.items()]
-        for axis in ("pitch", "yaw"):
-            lines += ["", f"[reference.{axis}]"]
-            ref = getattr(self, axis)
-            lines += [f"{k} = {_toml_value(v)}" for k, v in _nondefault(ref, AxisReference).items()]
-        lines += ["", "[disturbance]"]
-        lines += [f"{k} = {_toml_value(v)}" for k, v in _nondefault(self.disturbance, Disturbance).items()]
-        lines += ["", "[actuator]", f"Vp_max = {self.Vp_max!r}", f"Vy_max = {self.Vy_max!r}"]
-        lines += [f"motor_tau = {self.motor_tau!r}"]
-        lines += ["", "[limits]", f"pitch = {self.pitch_limit!r}", f"rate = {self.rate_limit!r}"]
-        sens = self.sensors
-        lines += [
-            "",
-            "[sensors]",
-            f"encoder_counts = {sens.encoder_counts}",
-            f"noise = {_toml_value(sens.noise)}",
-            f"delay = {sens.delay}",
-            f"estimator = {_toml_value(sens.estimator)}",
-            f"derivative_tau = {sens.derivative_tau!r}",
-            f"kalman_accel_std = {sens.kalman_accel_std!r}",
-            f"seed = {sens.seed}",
-        ]
-        lines += ["", "[payload]", f"mass = {self.payload_mass!r}", f"position = {self.payload_position!r}"]
-        return "\n".join(lines) + "\n"
+        """The resolved scenario (with the plant it ran on) as TOML."""
+        return dataclasses.replace(self.scenario, plant=self.plant).to_toml()
 
-    def replace(self, **changes) -> "Scenario":
-        return _validated(dataclasses.replace(self, **changes))
+    @property
+    def label(self) -> str:
+        """The preset's name for a preset, else the file it came from (or its name)."""
+        src = self.scenario.source
+        if not src or Path(src).parent == scenarios_dir().resolve():
+            return self.name
+        return src
+
+    def as_dict(self) -> dict:
+        """JSON-ready form (the scenario as TOML text and its source), read back by :meth:`from_dict`."""
+        return {"toml": self.to_toml(), "source": self.scenario.source}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ResolvedScenario":
+        try:
+            data = tomllib.loads(d["toml"])
+        except (KeyError, TypeError, tomllib.TOMLDecodeError) as exc:
+            raise ScenarioError(f"stored scenario unreadable: {exc}") from None
+        return resolve(from_dict(data, source=str(d.get("source", ""))))
+
+    def make_plant(self, n: int, *, params=None, nthread: int = 1):
+        """The plant this scenario asks for, with ``n`` environments.
+
+        Args:
+          n: number of environments.
+          params: None (the nominal parameters), one :class:`HeliParams` or n of
+            them; their voltage limits are replaced by the scenario's.
+          nthread: MuJoCo batch threads (results do not depend on it).
+        """
+        from heli_mj.plant import AnalyticPlant, MujocoPlant
+
+        lim = {"Vp_max": self.nominal.Vp_max, "Vy_max": self.nominal.Vy_max}
+        if params is None:
+            params = self.nominal
+        elif isinstance(params, HeliParams):
+            params = params.replace(**lim)
+        else:
+            params = [p.replace(**lim) for p in params]
+        if self.plant == "analytic":
+            return AnalyticPlant(n, params=params, timestep=self.dt)
+        act, pay = self.scenario.actuator, self.scenario.payload
+        return MujocoPlant(
+            n,
+            self.plant,
+            params=params,
+            motor_tau=act.motor_tau if act.motor_tau > 0 else None,
+            timestep=self.dt,
+            nthread=nthread,
+            payload_mass=pay.mass,
+            payload_position=pay.position,
+        )
 
 
-def _nondefault(obj, cls) -> dict:
-    out = {"type": obj.type}
-    default = cls()
-    for f in dataclasses.fields(cls):
-        v = getattr(obj, f.name)
-        if f.name != "type" and v != getattr(default, f.name):
-            out[f.name] = v
+def resolve(scenario: Scenario | ResolvedScenario | str | os.PathLike, *, plant: str | None = None) -> ResolvedScenario:
+    """Settle ``scenario`` against the MJCF once (``plant`` overrides its plant).
+
+    ``scenario`` may also be a preset name or a TOML path (loaded first).
+
+    Raises:
+      ScenarioError: a control period that is not a whole number of physics
+        steps, a run shorter than one tick, a setting the plant cannot honour,
+        or an unreadable reference file.
+    """
+    if isinstance(scenario, ResolvedScenario):
+        if plant is None or plant == scenario.plant:
+            return scenario
+        scenario = scenario.scenario
+    if isinstance(scenario, (str, os.PathLike)):
+        scenario = load(scenario)
+    if not isinstance(scenario, Scenario):
+        raise ScenarioError(f"expected a Scenario, got {type(scenario).__name__}")
+    kind = scenario.plant if plant is None else plant
+    if kind not in PLANTS:
+        raise ScenarioError(f"plant must be one of {', '.join(PLANTS)}, got {kind!r}")
+    act, pay = scenario.actuator, scenario.payload
+    model_params = nominal_params()
+    filled = Actuator(
+        Vp_max=model_params.Vp_max if act.Vp_max is None else act.Vp_max,
+        Vy_max=model_params.Vy_max if act.Vy_max is None else act.Vy_max,
+        motor_tau=act.motor_tau,
+    )
+    dt = model_timestep() if scenario.dt is None else scenario.dt
+    sc = dataclasses.replace(
+        scenario,
+        dt=dt,
+        actuator=filled,
+        payload=pay if pay.position is not None else Payload(pay.mass, nose_position()),
+    )
+    substeps = _check_control_period(sc.control_rate, dt)
+    control_dt = substeps * dt
+    n_ticks = int(round(sc.duration / control_dt))
+    if n_ticks < 1:
+        raise ScenarioError(f"duration {sc.duration} s is shorter than one control tick")
+    if kind == "analytic":
+        if act.motor_tau > 0:
+            raise ScenarioError("motor lag (actuator.motor_tau) needs a MuJoCo plant: use plant thrust or ideal")
+        if pay.mass:
+            raise ScenarioError("a payload needs a MuJoCo plant: use plant thrust or ideal")
+    nominal = model_params.replace(Vp_max=filled.Vp_max, Vy_max=filled.Vy_max)
+    out = ResolvedScenario(sc, kind, nominal, dt, substeps, control_dt, n_ticks)
+    if sc.reference.pitch.type == "file" or sc.reference.yaw.type == "file":
+        out.reference(np.zeros(1))  # read the files now: a bad one fails here
     return out
 
 
-def _toml_value(v) -> str:
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, float) and math.isinf(v):
-        return "inf" if v > 0 else "-inf"
-    return repr(float(v)) if isinstance(v, (int, float)) else str(v)
-
-
-def _axis_reference(r: AxisReference, t: np.ndarray, axis: str, base: Path):
+# ------------------------------------------------------------ references
+def _axis_reference(r: AxisReference, t: np.ndarray, axis: str, base: Path | None):
     z = np.zeros_like(t)
     if r.type == "sine":
         w = r.frequency
@@ -296,7 +733,10 @@ def _axis_reference(r: AxisReference, t: np.ndarray, axis: str, base: Path):
         acc = np.where(inside, (60 * u - 180 * u**2 + 120 * u**3) / r.rise**2, 0.0)
         return r.offset + r.value * pos, r.value * vel, r.value * acc
     # file
-    ts, ys = _read_reference_csv(base / r.file if not os.path.isabs(r.file) else Path(r.file), axis)
+    path = Path(r.file)
+    if not path.is_absolute():
+        path = (base or Path.cwd()) / path
+    ts, ys = _read_reference_csv(path, axis)
     pos = np.interp(t, ts, ys)
     h = max(1e-4, float(np.min(np.diff(ts))) / 2)
     vel = (np.interp(t + h, ts, ys) - np.interp(t - h, ts, ys)) / (2 * h)
@@ -306,7 +746,7 @@ def _axis_reference(r: AxisReference, t: np.ndarray, axis: str, base: Path):
 
 def _read_reference_csv(path: Path, axis: str) -> tuple[np.ndarray, np.ndarray]:
     if not path.is_file():
-        raise ScenarioError(f"reference.{axis}.file: file not found: {path}")
+        raise MissingFileError(f"reference.{axis}.file: file not found: {path}")
     with path.open(newline="") as fh:
         rows = list(csv.DictReader(fh))
     if not rows or "t" not in rows[0] or axis not in rows[0]:
@@ -314,222 +754,8 @@ def _read_reference_csv(path: Path, axis: str) -> tuple[np.ndarray, np.ndarray]:
     try:
         ts = np.array([float(r["t"]) for r in rows])
         ys = np.array([float(r[axis]) for r in rows])
-    except ValueError as exc:
+    except (TypeError, ValueError) as exc:
         raise ScenarioError(f"reference.{axis}.file: {path}: {exc}") from None
     if ts.size < 2 or np.any(np.diff(ts) <= 0) or not np.all(np.isfinite(ys)):
         raise ScenarioError(f"reference.{axis}.file: {path}: 't' must increase and values be finite")
     return ts, ys
-
-
-# ------------------------------------------------------------- loading
-_TOP = {
-    "name",
-    "duration",
-    "dt",
-    "control_rate",
-    "plant",
-    "initial_state",
-    "reference",
-    "disturbance",
-    "actuator",
-    "limits",
-    "sensors",
-    "payload",
-}
-
-
-def load(name_or_path: str | os.PathLike) -> Scenario:
-    """A preset by name (``thesis_sine`` …) or a TOML file by path."""
-    text = str(name_or_path)
-    path = Path(text)
-    if not path.suffix and not path.exists():
-        if text not in presets():
-            raise ScenarioError(f"unknown scenario {text!r}; presets: {', '.join(presets())}, or a .toml path")
-        path = scenarios_dir() / f"{text}.toml"
-    if not path.is_file():
-        raise ScenarioError(f"scenario file not found: {path}")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: invalid TOML: {exc}") from None
-    return from_dict(data, source=str(path.resolve()))
-
-
-def from_dict(data: dict, source: str = "") -> Scenario:
-    """Build and validate a scenario from parsed TOML."""
-    unknown = set(data) - _TOP
-    if unknown:
-        raise ScenarioError(f"unknown field(s) {sorted(unknown)}; allowed: {sorted(_TOP)}")
-    for key in ("name", "duration"):
-        if key not in data:
-            raise ScenarioError(f"missing field {key!r}")
-    refs = data.get("reference", {})
-    _expect_table("reference", refs)
-    bad = set(refs) - {"pitch", "yaw"}
-    if bad:
-        raise ScenarioError(f"reference: unknown axis {sorted(bad)}; allowed: pitch, yaw")
-    axes = {
-        axis: _build(AxisReference, f"reference.{axis}", refs.get(axis, {"type": "step"})) for axis in ("pitch", "yaw")
-    }
-    dist = _build(Disturbance, "disturbance", data.get("disturbance", {"type": "none"}))
-    act = data.get("actuator", {})
-    _expect_table("actuator", act)
-    _no_extra("actuator", act, {"Vp_max", "Vy_max", "motor_tau"})
-    lim = data.get("limits", {})
-    _expect_table("limits", lim)
-    _no_extra("limits", lim, {"pitch", "rate"})
-    sensors = _sensors(data.get("sensors", {}))
-    pay = data.get("payload", {})
-    _expect_table("payload", pay)
-    _no_extra("payload", pay, {"mass", "position"})
-    given = {
-        "dt": ("dt", data),
-        "control_rate": ("control_rate", data),
-        "plant": ("plant", data),
-        "Vp_max": ("Vp_max", act),
-        "Vy_max": ("Vy_max", act),
-        "motor_tau": ("motor_tau", act),
-        "pitch_limit": ("pitch", lim),
-        "rate_limit": ("rate", lim),
-        "payload_mass": ("mass", pay),
-        "payload_position": ("position", pay),
-    }
-    where = {
-        "Vp_max": "actuator.",
-        "Vy_max": "actuator.",
-        "motor_tau": "actuator.",
-        "pitch_limit": "limits.",
-        "rate_limit": "limits.",
-        "payload_mass": "payload.",
-        "payload_position": "payload.",
-    }
-    kw = {}  # only what the file says: every default lives in the Scenario dataclass (or the MJCF)
-    for name, (key, table) in given.items():
-        if key in table:
-            kw[name] = table[key] if name == "plant" else _num(where.get(name, "") + key, table[key])
-    if "initial_state" in data:
-        kw["initial_state"] = tuple(_num(f"initial_state[{i}]", v) for i, v in enumerate(data["initial_state"]))
-    try:
-        sc = Scenario(
-            name=str(data["name"]),
-            duration=_num("duration", data["duration"]),
-            pitch=axes["pitch"],
-            yaw=axes["yaw"],
-            disturbance=dist,
-            sensors=sensors,
-            source=source,
-            **kw,
-        )
-    except TypeError as exc:
-        raise ScenarioError(str(exc)) from None
-    return _validated(sc)
-
-
-def _sensors(table) -> SensorConfig:
-    _expect_table("sensors", table)
-    allowed = {f.name for f in dataclasses.fields(SensorConfig)}
-    _no_extra("sensors", table, allowed)
-    kw = {}
-    for k, v in table.items():
-        if k in ("encoder_counts", "delay", "seed"):
-            if isinstance(v, bool) or not isinstance(v, int):
-                raise ScenarioError(f"sensors.{k} must be a whole number, got {v!r}")
-            kw[k] = v
-        elif k == "noise":
-            if not isinstance(v, list) or len(v) != 2:
-                raise ScenarioError(f"sensors.noise must be a list [pitch, yaw] of two numbers, got {v!r}")
-            kw[k] = tuple(_num("sensors.noise", x) for x in v)
-        elif k == "estimator":
-            kw[k] = v
-        else:
-            kw[k] = _num(f"sensors.{k}", v)
-    try:
-        return SensorConfig(**kw)
-    except SensorError as exc:
-        raise ScenarioError(str(exc)) from None
-
-
-def _expect_table(name, value):
-    if not isinstance(value, dict):
-        raise ScenarioError(f"{name} must be a table")
-
-
-def _no_extra(name, table, allowed):
-    extra = set(table) - set(allowed)
-    if extra:
-        raise ScenarioError(f"{name}: unknown field(s) {sorted(extra)}; allowed: {sorted(allowed)}")
-
-
-def _num(name: str, v) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ScenarioError(f"{name} must be a number, got {v!r}")
-    return float(v)
-
-
-def _build(cls, name: str, table: dict):
-    _expect_table(name, table)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    _no_extra(name, table, fields)
-    kw = {}
-    for k, v in table.items():
-        default = getattr(cls(), k)
-        if isinstance(default, str):
-            if not isinstance(v, str):
-                raise ScenarioError(f"{name}.{k} must be a string, got {v!r}")
-            kw[k] = v
-        elif isinstance(default, tuple):
-            if not isinstance(v, list) or len(v) != 2:
-                raise ScenarioError(f"{name}.{k} must be a list [pitch, yaw] of two numbers, got {v!r}")
-            kw[k] = tuple(_num(f"{name}.{k}", x) for x in v)
-        else:
-            kw[k] = _num(f"{name}.{k}", v)
-    obj = cls(**kw)
-    allowed = REFERENCE_TYPES if cls is AxisReference else DISTURBANCE_TYPES
-    if obj.type not in allowed:
-        raise ScenarioError(f"{name}.type must be one of {', '.join(allowed)}, got {obj.type!r}")
-    if cls is AxisReference:
-        if obj.type == "smooth_step" and not obj.rise > 0:
-            raise ScenarioError(f"{name}.rise must be > 0 s, got {obj.rise}")
-        if obj.type == "square" and not obj.period > 0:
-            raise ScenarioError(f"{name}.period must be > 0 s, got {obj.period}")
-        if obj.type == "file" and not obj.file:
-            raise ScenarioError(f"{name}.file is required for type 'file'")
-    return obj
-
-
-def _validated(sc: Scenario) -> Scenario:
-    fill = {}
-    if sc.dt is None:
-        fill["dt"] = model_timestep()
-    if sc.Vp_max is None or sc.Vy_max is None:
-        nominal = nominal_params()
-        fill["Vp_max"] = nominal.Vp_max if sc.Vp_max is None else sc.Vp_max
-        fill["Vy_max"] = nominal.Vy_max if sc.Vy_max is None else sc.Vy_max
-    if sc.payload_position is None:
-        fill["payload_position"] = nose_position()
-    if fill:
-        sc = dataclasses.replace(sc, **fill)
-    if sc.plant not in PLANTS:
-        raise ScenarioError(f"plant must be one of {', '.join(PLANTS)}, got {sc.plant!r}")
-    for name in ("duration", "dt", "control_rate", "Vp_max", "Vy_max", "pitch_limit", "rate_limit"):
-        v = getattr(sc, name)
-        if not (math.isfinite(v) and v > 0):
-            raise ScenarioError(f"{name} must be a finite number > 0, got {v}")
-    if not (math.isfinite(sc.payload_mass) and sc.payload_mass >= 0):
-        raise ScenarioError(f"payload.mass must be >= 0 kg, got {sc.payload_mass}")
-    if not math.isfinite(sc.payload_position):
-        raise ScenarioError(f"payload.position must be finite, got {sc.payload_position}")
-    if not (math.isfinite(sc.motor_tau) and sc.motor_tau >= 0):
-        raise ScenarioError(f"actuator.motor_tau must be >= 0 s, got {sc.motor_tau}")
-    if len(sc.initial_state) != 4:
-        raise ScenarioError(f"initial_state must be [theta, theta_dot, phi, phi_dot], got {list(sc.initial_state)}")
-    ratio = 1.0 / (sc.control_rate * sc.dt)
-    if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
-        raise ScenarioError(f"1/control_rate = {1 / sc.control_rate:g} s must be a whole multiple of dt = {sc.dt:g} s")
-    if sc.n_ticks < 1:
-        raise ScenarioError(f"duration {sc.duration} s is shorter than one control tick")
-    if sc.disturbance.stop < sc.disturbance.start:
-        raise ScenarioError("disturbance.stop must be >= disturbance.start")
-    if sc.pitch.type == "file" or sc.yaw.type == "file":
-        sc.reference(np.zeros(1))  # read the file now: a bad one fails at load time
-    return sc

@@ -17,13 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from heli_mj.errors import HeliMjError
+from heli_mj.errors import SensorError
 
 ESTIMATORS = ("none", "derivative", "kalman")
-
-
-class SensorError(HeliMjError):
-    """Bad sensor or estimator settings."""
 
 
 @dataclass(frozen=True)

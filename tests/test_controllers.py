@@ -1,12 +1,11 @@
 import numpy as np
 import pytest
+from heli_mj.controllers import FuzzySMC, GainError, SuperTwistingGains
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-import controllers
-from controllers import FuzzySMC, GainError, SuperTwistingGains
-from heli_mj import AnalyticModel, InputError, nominal_params
+from heli_mj import AnalyticModel, InputError, controllers, nominal_params
 
 NAMES = controllers.NAMES
 
@@ -38,23 +37,23 @@ def closed_loop(ctrl, x0, duration, dt=1e-3):
 def test_registry_names():
     assert set(NAMES) == {"smc", "bl-smc", "sta", "fsmc", "pid", "lqr"}
     with pytest.raises(GainError, match="allowed: smc"):
-        controllers.make("mpc")
+        controllers.make_controller("mpc")
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_n1_and_n50_give_identical_results(name):
     rng = np.random.default_rng(0)
     x0 = rng.uniform(-0.3, 0.3, size=(50, 4))
-    xs50, vs50 = closed_loop(controllers.make(name), x0, 0.5)
+    xs50, vs50 = closed_loop(controllers.make_controller(name), x0, 0.5)
     for i in (0, 17, 49):
-        xs1, vs1 = closed_loop(controllers.make(name), x0[i : i + 1], 0.5)
+        xs1, vs1 = closed_loop(controllers.make_controller(name), x0[i : i + 1], 0.5)
         np.testing.assert_array_equal(vs1[:, 0], vs50[:, i])
         np.testing.assert_array_equal(xs1[:, 0], xs50[:, i])
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_tracks_thesis_trajectory_on_nominal_plant(name):
-    xs, vs = closed_loop(controllers.make(name), np.zeros((1, 4)), 15.0)
+    xs, vs = closed_loop(controllers.make_controller(name), np.zeros((1, 4)), 15.0)
     t = (np.arange(xs.shape[0]) + 1) * 1e-3
     q_d = np.stack([np.sin(2 * t), np.cos(0.5 * t)], axis=1)
     err = np.abs(xs[:, 0, 0::2] - q_d)
@@ -74,7 +73,7 @@ def test_tracks_thesis_trajectory_on_nominal_plant(name):
 def test_volts_always_within_limits_and_deterministic(name, q, q_dot, q_d):
     outs = []
     for _ in range(2):
-        c = controllers.make(name)
+        c = controllers.make_controller(name)
         c.reset(5)
         outs.append([c(0.001 * k, q, q_dot, q_d, np.zeros(2), np.zeros(2)) for k in range(3)])
     vmax = nominal_params().v_max
@@ -87,7 +86,7 @@ def test_volts_always_within_limits_and_deterministic(name, q, q_dot, q_d):
 @settings(max_examples=50, deadline=None)
 @given(s=arrays(np.float64, (7, 2), elements=st.floats(-50, 50)))
 def test_switching_functions_are_odd(name, s):
-    a, b = controllers.make(name), controllers.make(name)
+    a, b = controllers.make_controller(name), controllers.make_controller(name)
     a.reset(7)
     b.reset(7)
     np.testing.assert_allclose(a._switching(s), -b._switching(-s), atol=1e-12)
@@ -108,7 +107,7 @@ def test_fuzzy_term_pushes_s_toward_zero(s):
 @pytest.mark.parametrize("name", NAMES)
 @pytest.mark.parametrize("bad", [np.nan, np.inf])
 def test_non_finite_measurements_raise(name, bad):
-    c = controllers.make(name)
+    c = controllers.make_controller(name)
     c.reset(2)
     q = np.array([[0.0, 0.0], [bad, 0.0]])
     with pytest.raises(InputError, match="q holds a non-finite value at row 1"):

@@ -1,8 +1,7 @@
 import numpy as np
 import pytest
 import skfuzzy as fz
-
-from controllers.fuzzy import (
+from heli_mj.controllers.fuzzy import (
     DEFUZZ_MAMDANI,
     MF,
     FuzzyError,

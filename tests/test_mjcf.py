@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from heli_mj import ModelFileError, ParameterError, default_mjcf, load_model, scene_mjcf
+from heli_mj import HeliMjError, ModelFileError, ParameterError, default_mjcf, load_model, scene_mjcf
 from heli_mj.mjcf import mjcf_dir
 from heli_mj.params import HeliParams
 
@@ -47,8 +47,9 @@ def test_mjcf_files_are_found_as_package_data():
 
 
 def test_missing_and_malformed_files_raise_one_line(tmp_path):
-    with pytest.raises(ModelFileError, match="not found"):
+    with pytest.raises(FileNotFoundError, match="not found") as missing:
         load_model(path=tmp_path / "nope.xml")
+    assert isinstance(missing.value, HeliMjError)
     bad = tmp_path / "bad.xml"
     bad.write_text("<mujoco><worldbody>")
     with pytest.raises(ModelFileError, match="cannot parse") as info:
@@ -84,7 +85,7 @@ def test_motor_lag_is_first_order(mode):
 def _hover_volts(model):
     """[Vp, Vy] with K·V = [m·g·l_cm, 0]: pitch torque balances gravity, no yaw torque."""
     p = HeliParams.from_model(model)
-    return np.linalg.solve(p.K, [p.m * p.g * p.l_cm, 0.0])
+    return np.linalg.solve(p.input_matrix, [p.m * p.g * p.l_cm, 0.0])
 
 
 @pytest.mark.parametrize("mode", ["thrust", "ideal"])

@@ -51,7 +51,7 @@ def test_summary_percentiles_and_failures(scn, tmp_path):
 
 
 def test_failures_are_counted_not_raised(scn, tmp_path):
-    tight = write_scenario(tmp_path, "tight", base=scn, pitch_limit=0.05)  # the 1 rad reference leaves it
+    tight = write_scenario(tmp_path, "tight", base=scn, **{"limits.pitch": 0.05})  # the 1 rad reference leaves it
     r = mc.run_campaign(_cfg(tight, n=5, chunk=5))
     s = r.summary()
     assert s["failed"] == 5 and s["failure_rate"] == 1.0 and s["iae"] is None

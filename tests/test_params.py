@@ -41,10 +41,10 @@ def test_thrust_mode_yaw_torque_carries_cos_theta(params):
     model = load_model("thrust")
     for theta in (0.3, -0.9):
         k = torque_matrix(model, theta)
-        np.testing.assert_allclose(k[0], params.K[0], rtol=1e-12)
-        np.testing.assert_allclose(k[1], np.cos(theta) * params.K[1], rtol=1e-12)
+        np.testing.assert_allclose(k[0], params.input_matrix[0], rtol=1e-12)
+        np.testing.assert_allclose(k[1], np.cos(theta) * params.input_matrix[1], rtol=1e-12)
     k = torque_matrix(load_model("ideal"), 0.9)
-    np.testing.assert_allclose(k, params.K, rtol=1e-12)
+    np.testing.assert_allclose(k, params.input_matrix, rtol=1e-12)
 
 
 @pytest.mark.parametrize(

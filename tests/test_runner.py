@@ -5,8 +5,7 @@ import sys
 import numpy as np
 import pytest
 
-import controllers
-from heli_mj import nominal_params, runner
+from heli_mj import controllers, nominal_params, runner
 from heli_mj import scenario as S
 
 
@@ -34,7 +33,7 @@ def test_n_environments_equal_n_single_runs(short, plant):
 def test_diverging_environment_is_reported_and_others_go_on(short):
     # environment 1 has its pitch motor wired backwards: the loop pushes pitch past its limit
     weak = nominal_params().replace(Kpp=-nominal_params().Kpp)
-    r = runner.run(short, controllers.make("fsmc"), n=2, params=[nominal_params(), weak])
+    r = runner.run(short, controllers.make_controller("fsmc"), n=2, params=[nominal_params(), weak])
     assert r.status[0] is runner.Status.OK
     assert r.status[1] is runner.Status.DIVERGED
     assert 0 < r.fail_time[1] < 1.0 and "pitch" in r.fail_reason[1]
@@ -45,31 +44,33 @@ def test_diverging_environment_is_reported_and_others_go_on(short):
 
 
 def test_control_rate_below_physics_rate_holds_volts(short):
-    sc = short.replace(control_rate=250.0)
-    r = runner.run(sc, controllers.make("fsmc", dt=sc.control_dt))
-    assert r.t.size == 250 and sc.substeps == 4
+    sc = S.resolve(short.replace(control_rate=250.0))
+    r = runner.run(sc, controllers.make_controller("fsmc", scenario=sc))
+    assert r.t.size == 250 and sc.substeps == 4 and sc.control_dt == 0.004
     assert r.status[0] is runner.Status.OK
     with pytest.raises(Exception, match="control period"):
-        runner.run(sc, controllers.make("fsmc"))
+        runner.run(sc, controllers.make_controller("fsmc"))
 
 
 def test_disturbance_reaches_the_plant_not_the_controller(short):
     wind = short.replace(disturbance=S.Disturbance(type="constant", value=(0.5, 0.0)))
-    calm = runner.run(short, controllers.make("pid"))
-    windy = runner.run(wind, controllers.make("pid"))
+    calm = runner.run(short, controllers.make_controller("pid"))
+    windy = runner.run(wind, controllers.make_controller("pid"))
     assert not np.allclose(calm.state[-1], windy.state[-1])
     np.testing.assert_array_equal(windy.disturbance[1:], [[0.5, 0.0]] * (windy.t.size - 1))
 
 
 def test_save_writes_all_files(tmp_path, short):
-    r = runner.run(short, controllers.make("sta"))
+    r = runner.run(short, controllers.make_controller("sta"))
     r.save(tmp_path)
     assert {p.name for p in tmp_path.iterdir()} == {"metrics.json", "timeseries.npz", "timeseries.csv", "scenario.toml"}
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["controller"] == "sta" and m["envs"][0]["status"] == "ok"
     z = np.load(tmp_path / "timeseries.npz")
     np.testing.assert_array_equal(z["volts"], r.volts)
-    assert S.load(tmp_path / "scenario.toml").replace(source="") == short.replace(source="")
+    # the saved scenario is the resolved one: the model's defaults written out
+    assert S.resolve(S.load(tmp_path / "scenario.toml")) == S.resolve(short)
+    assert S.load(tmp_path / "scenario.toml").actuator.Vp_max == 25.0
     lines = (tmp_path / "timeseries.csv").read_text().splitlines()
     assert len(lines) == 1 + r.t.size
     head, row = lines[0].split(","), lines[100].split(",")
@@ -109,7 +110,9 @@ def test_cli_compare_and_errors(tmp_path):
 
 def test_analytic_divergence_with_substeps_is_reported(short):
     # 4 physics substeps per tick and a plant whose pitch motor is wired backwards
-    sc = short.replace(control_rate=250.0)
+    sc = S.resolve(short.replace(control_rate=250.0))
     bad = nominal_params().replace(Kpp=-nominal_params().Kpp)
-    r = runner.run(sc, controllers.make("sta", dt=sc.control_dt), n=2, plant="analytic", params=[nominal_params(), bad])
+    r = runner.run(
+        sc, controllers.make_controller("sta", scenario=sc), n=2, plant="analytic", params=[nominal_params(), bad]
+    )
     assert [s.value for s in r.status] == ["ok", "diverged"]

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from heli_mj import scenario as S
+from heli_mj.errors import HeliMjError
 from heli_mj.scenario import ScenarioError
 
 
@@ -15,7 +16,7 @@ def test_presets_load_and_round_trip(name):
 
 
 def test_thesis_reference_and_wind():
-    sc = S.load("thesis_sine_wind")
+    sc = S.resolve("thesis_sine_wind")
     t = np.array([0.0, 1.0, 5.0, 6.0, 25.0, 26.0])
     q, qd, qdd = sc.reference(t)
     np.testing.assert_allclose(q[:, 0], np.sin(2 * t), atol=1e-15)
@@ -48,7 +49,7 @@ def test_square_and_file_references(tmp_path):
         'name = "f"\nduration = 2.0\n[reference.pitch]\ntype = "file"\nfile = "ref.csv"\n'
         '[reference.yaw]\ntype = "file"\nfile = "ref.csv"\n'
     )
-    sc = S.load(toml)
+    sc = S.resolve(S.load(toml))
     q, qd, _ = sc.reference(np.array([0.5, 1.5]))
     np.testing.assert_allclose(q, [[0.25, 0.5], [0.5, 1.5]])
     np.testing.assert_allclose(qd, [[0.5, 1.0], [0.0, 1.0]], atol=1e-9)
@@ -60,14 +61,13 @@ def test_square_and_file_references(tmp_path):
         ('name = "x"\nduration = 1\nplant = "real"\n', "plant must be one of thrust, ideal, analytic"),
         ('name = "x"\nduration = -1\n', "duration must be a finite number > 0"),
         ('name = "x"\nduration = 1\n[reference.pitch]\ntype = "ramp"\n', "reference.pitch.type must be one of sine"),
-        ('name = "x"\nduration = 1\n[reference.roll]\ntype = "sine"\n', "unknown axis"),
+        ('name = "x"\nduration = 1\n[reference.roll]\ntype = "sine"\n', r"reference: unknown field\(s\) \['roll'\]"),
         ('name = "x"\nduration = 1\n[disturbance]\ntype = "gust"\n', "disturbance.type must be one of none"),
         ('name = "x"\nduration = 1\n[disturbance]\namplitude = 1\n', "disturbance.amplitude must be a list"),
         ('name = "x"\nduration = 1\ndt = 0.001\ncontrol_rate = 300\n', "whole multiple of dt"),
         ('name = "x"\nduration = 1\nspeed = 3\n', "unknown field"),
         ('name = "x"\n', "missing field 'duration'"),
         ('name = "x"\nduration = "long"\n', "duration must be a number"),
-        ('name = "x"\nduration = 1\n[reference.pitch]\ntype = "file"\nfile = "no.csv"\n', "file not found"),
         ("name = [\n", "invalid TOML"),
     ],
 )
@@ -77,6 +77,37 @@ def test_bad_scenarios_name_the_field(tmp_path, text, fragment):
     with pytest.raises(ScenarioError, match=fragment) as info:
         S.load(path)
     assert "\n" not in str(info.value)
+
+
+def test_missing_reference_file_is_a_file_not_found_error(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text('name = "x"\nduration = 1\n[reference.pitch]\ntype = "file"\nfile = "no.csv"\n')
+    with pytest.raises(FileNotFoundError, match="reference.pitch.file: file not found") as info:
+        S.load(path)
+    assert isinstance(info.value, HeliMjError)
+
+
+def test_nested_tables_are_dataclasses_and_replace_takes_dotted_names():
+    sc = S.load("thesis_sine")
+    assert isinstance(sc.actuator, S.Actuator) and isinstance(sc.limits, S.Limits)
+    tight = sc.replace(duration=2.0, **{"limits.pitch": 0.5, "actuator.Vp_max": 20.0})
+    assert (tight.duration, tight.limits.pitch, tight.actuator.Vp_max) == (2.0, 0.5, 20.0)
+    assert tight.limits.rate == sc.limits.rate
+    with pytest.raises(ScenarioError, match="limits: unknown field"):
+        sc.replace(**{"limits.roll": 1.0})
+    with pytest.raises(ScenarioError, match="limits.pitch must be a finite number > 0"):
+        sc.replace(**{"limits.pitch": float("nan")})
+
+
+def test_resolve_fills_the_model_defaults_once():
+    raw = S.from_dict({"name": "x", "duration": 1.0})
+    assert raw.dt is None and raw.actuator.Vp_max is None and raw.payload.position is None
+    r = S.resolve(raw)
+    assert (r.dt, r.substeps, r.control_dt, r.n_ticks) == (0.001, 1, 0.001, 1000)
+    assert r.scenario.actuator.Vp_max == 25.0 and r.nominal.Vy_max == 15.0
+    assert S.resolve(r) is r and S.resolve(r, plant="analytic").plant == "analytic"
+    with pytest.raises(ScenarioError, match="needs a MuJoCo plant"):
+        S.resolve(raw.replace(**{"payload.mass": 0.1}), plant="analytic")
 
 
 def test_unknown_preset_lists_presets():

@@ -3,8 +3,7 @@ import math
 import numpy as np
 import pytest
 
-import controllers
-from heli_mj import load_model, runner
+from heli_mj import controllers, load_model, runner
 from heli_mj import scenario as S
 from heli_mj.sensors import DelayLine, SensorConfig, SensorError, Sensors
 
@@ -78,7 +77,7 @@ def test_scenario_sensors_round_trip(tmp_path):
     path.write_text(sc.to_toml())
     assert S.load(path).sensors == sc.sensors
     path.write_text('name = "x"\nduration = 1\n[sensors]\nestimator = "ekf"\n')
-    with pytest.raises(S.ScenarioError, match="sensors.estimator"):
+    with pytest.raises(SensorError, match="sensors.estimator"):
         S.load(path)
 
 
@@ -87,7 +86,7 @@ def test_scenario_sensors_round_trip(tmp_path):
 def test_estimator_driven_controllers_track_with_noise_and_quantisation(name, estimator):
     cfg = SensorConfig(encoder_counts=4096, noise=(5e-4, 5e-4), estimator=estimator, delay=1, seed=0)
     sc = S.load("thesis_sine").replace(duration=8.0, sensors=cfg)
-    r = runner.run(sc, controllers.make(name))
+    r = runner.run(sc, controllers.make_controller(name))
     late = r.t > 5.0
     err = np.abs(r.state[late, 0, 0::2] - r.reference[late]).max(axis=0)
     assert r.status[0] is runner.Status.OK
@@ -97,12 +96,12 @@ def test_estimator_driven_controllers_track_with_noise_and_quantisation(name, es
 
 def test_motor_lag_slows_the_response():
     base = S.load("step").replace(duration=2.0)
-    fast = runner.run(base, controllers.make("pid"))
-    slow = runner.run(base.replace(motor_tau=0.1), controllers.make("pid"))
+    fast = runner.run(base, controllers.make_controller("pid"))
+    slow = runner.run(base.replace(**{"actuator.motor_tau": 0.1}), controllers.make_controller("pid"))
     i = np.searchsorted(fast.t, 1.1)
     assert abs(slow.state[i, 0, 0] - slow.reference[i, 0]) > abs(fast.state[i, 0, 0] - fast.reference[i, 0])
     with pytest.raises(Exception, match="needs a MuJoCo plant"):
-        runner.run(base.replace(motor_tau=0.1), controllers.make("pid"), plant="analytic")
+        runner.run(base.replace(**{"actuator.motor_tau": 0.1}), controllers.make_controller("pid"), plant="analytic")
 
 
 def test_payload_adds_gravity_torque_and_is_unknown_to_the_controller():
@@ -115,7 +114,7 @@ def test_payload_adds_gravity_torque_and_is_unknown_to_the_controller():
     pitch = m0.joint("pitch").dofadr[0]
     np.testing.assert_allclose(d1.qfrc_bias[pitch] - d0.qfrc_bias[pitch], 0.1 * 9.81 * 0.2, rtol=1e-12)
     sc = S.load("thesis_sine").replace(duration=3.0)
-    light = runner.run(sc, controllers.make("fsmc"))
-    heavy = runner.run(sc.replace(payload_mass=0.3), controllers.make("fsmc"))
+    light = runner.run(sc, controllers.make_controller("fsmc"))
+    heavy = runner.run(sc.replace(**{"payload.mass": 0.3}), controllers.make_controller("fsmc"))
     assert heavy.status[0] is runner.Status.OK
     assert not np.allclose(light.volts, heavy.volts)

@@ -4,8 +4,7 @@ import sys
 import numpy as np
 import pytest
 from conftest import write_scenario
-
-from tuning.core import PENALTY, BatchObjective, TuneConfig, TuningError, parse_bounds, tune
+from heli_mj.tuning.core import PENALTY, BatchObjective, TuneConfig, TuningError, parse_bounds, tune
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +60,9 @@ def test_resume_after_a_kill_matches_the_uninterrupted_run(short_scenario, tmp_p
 
 
 def test_diverged_particles_get_a_finite_penalty(short_scenario, tmp_path):
-    tight = write_scenario(tmp_path, "tight", base=short_scenario, pitch_limit=0.05)  # the 1 rad reference leaves it
+    tight = write_scenario(
+        tmp_path, "tight", base=short_scenario, **{"limits.pitch": 0.05}
+    )  # the 1 rad reference leaves it
     obj = BatchObjective(_config(tight))
     costs = obj(np.tile([78.1, 58.5, 86.3, 0.0, 11.4, 10.4], (3, 1)))
     np.testing.assert_array_equal(costs, [PENALTY] * 3)
@@ -91,8 +92,8 @@ def test_pyswarms_leaves_logging_and_cwd_alone(tmp_path):
         "root = logging.getLogger()\n"
         "root.addHandler(logging.StreamHandler()); root.setLevel(logging.WARNING)\n"
         "before = (list(root.handlers), root.level)\n"
-        "import tuning.core\n"
-        "from tuning import _pyswarms\n"
+        "import heli_mj.tuning.core\n"
+        "from heli_mj.tuning import _pyswarms\n"
         "_pyswarms.global_best_pso(n_particles=3, dimensions=2, options={'c1': .5, 'c2': .3, 'w': .9})\n"
         "import pyswarms\n"
         "assert (list(root.handlers), root.level) == before, root.handlers\n"

@@ -6,18 +6,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from heli_mj.tuning.core import TuneConfig, TuneResult
 
-import controllers
-from heli_mj import figures, runner
+from heli_mj import controllers, figures, runner
 from heli_mj import scenario as S
 from heli_mj.recording import record_runs, record_tuning
-from tuning.core import TuneConfig, TuneResult
 
 
 @pytest.fixture(scope="module")
 def runs():
     sc = S.load("thesis_sine_wind").replace(duration=6.0)  # includes one second of wind
-    return [runner.run(sc, controllers.make(name)) for name in ("smc", "fsmc")]
+    return [runner.run(sc, controllers.make_controller(name)) for name in ("smc", "fsmc")]
 
 
 def _read(path):
@@ -114,7 +113,7 @@ def test_render_writes_a_video_or_says_why(tmp_path):
     from heli_mj.render import RenderUnavailable, render_run
 
     sc = S.load("thesis_sine").replace(duration=1.0)
-    r = runner.run(sc, controllers.make("fsmc"))
+    r = runner.run(sc, controllers.make_controller("fsmc"))
     try:
         path = render_run(r, tmp_path / "v.mp4", fps=10, width=160, height=120)
     except RenderUnavailable as exc:

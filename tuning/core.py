@@ -24,17 +24,18 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import InitVar, dataclass, field
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
+from heli_mj.tuning import _pyswarms
 
-import controllers
-from heli_mj import runner
-from heli_mj import scenario as S
-from heli_mj.errors import HeliMjError
-from tuning import _pyswarms
+from heli_mj import controllers, runner
+from heli_mj import io as hio
+from heli_mj.errors import MissingFileError, TuningError
+from heli_mj.plant import PLANTS
+from heli_mj.scenario import ResolvedScenario, Scenario, resolve
 
 OBJECTIVES = ("iae", "ise", "itae")
 OPTIMIZERS = ("pso", "de")
@@ -42,27 +43,12 @@ PENALTY = 1e6  # cost of a diverged or non-finite particle
 PSO_OPTIONS = {"c1": 0.5, "c2": 0.3, "w": 0.9}  # pyswarms' documented defaults
 
 
-class TuningError(HeliMjError):
-    """Bad tuning configuration or checkpoint."""
-
-
 def default_bounds(name: str) -> tuple[tuple[float, float], ...]:
-    """Search bounds per gain: Tables 5-2 / 5-4 for the thesis' controllers, documented choices otherwise."""
+    """Search bounds per gain: the controller's own (Tables 5-2 / 5-4 for the thesis' controllers)."""
     cls = controllers.get(name)
-    n = len(cls.Gains.names())
-    if name == "sta":
-        return ((0.0, 50.0),) * n  # Table 5-2
-    if name == "fsmc":
-        return ((0.0, 200.0),) * n  # Table 5-4
-    if name == "smc":
-        return ((0.0, 50.0),) * n
-    if name == "bl-smc":
-        return ((0.0, 50.0),) * 4 + ((1e-3, 5.0),) * 2
-    if name == "pid":
-        return ((0.0, 200.0),) * n
-    if name == "lqr":
-        return ((0.0, 5000.0),) * 6 + ((1e-4, 1.0),) * 2
-    raise TuningError(f"no default bounds for {name!r}")
+    if len(cls.tuning_bounds) != len(cls.Gains.names()):
+        raise TuningError(f"{name} declares no default tuning bounds; give --bounds")
+    return cls.tuning_bounds
 
 
 def parse_bounds(text: str, name: str) -> tuple[tuple[float, float], ...]:
@@ -89,8 +75,9 @@ class TuneConfig:
 
     Attributes:
       controller: controller name.
-      scenario: preset name or TOML path.
-      plant: plant override, or None for the scenario's.
+      scenario: the resolved scenario (a preset name, TOML path or
+        :class:`~heli_mj.scenario.Scenario` given here is resolved once).
+      plant: (init only) plant override for the scenario, or None for its own.
       particles: swarm size (PSO) or population (DE).
       iters: iterations (PSO) or generations (DE).
       bounds: per-gain ``(lo, hi)``.
@@ -103,8 +90,8 @@ class TuneConfig:
     """
 
     controller: str = "fsmc"
-    scenario: str = "thesis_sine"
-    plant: str | None = None
+    scenario: ResolvedScenario | Scenario | str = "thesis_sine"
+    plant: InitVar[str | None] = None
     particles: int = 50
     iters: int = 200
     bounds: tuple[tuple[float, float], ...] = ()
@@ -115,8 +102,11 @@ class TuneConfig:
     checkpoint_every: int = 5
     nthread: int = 0
 
-    def __post_init__(self):
+    def __post_init__(self, plant):
         controllers.get(self.controller)
+        if plant is not None and plant not in PLANTS:
+            raise TuningError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
+        object.__setattr__(self, "scenario", resolve(self.scenario, plant=plant))
         if not self.bounds:
             object.__setattr__(self, "bounds", default_bounds(self.controller))
         object.__setattr__(self, "bounds", tuple(tuple(map(float, b)) for b in self.bounds))
@@ -141,29 +131,29 @@ class TuneConfig:
             raise TuningError("particles must be at least 2")
         if not (math.isfinite(self.chatter_weight) and self.chatter_weight >= 0):
             raise TuningError(f"chatter weight must be >= 0, got {self.chatter_weight}")
-        if self.plant not in (None, "thrust", "ideal", "analytic"):
-            raise TuningError(f"plant must be thrust, ideal or analytic, got {self.plant!r}")
-        S.load(self.scenario)  # fail now on a bad scenario
 
     def as_dict(self) -> dict:
-        d = dataclasses.asdict(self)
+        """JSON-ready form (stored in checkpoints), read back by :meth:`from_dict`."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         d["bounds"] = [list(b) for b in self.bounds]
+        d["scenario"] = self.scenario.as_dict()
         return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "TuneConfig":
         d = dict(d)
         d["bounds"] = tuple(tuple(b) for b in d["bounds"])
+        d["scenario"] = ResolvedScenario.from_dict(d["scenario"])
         return cls(**d)
 
 
 def evaluate(config: TuneConfig, positions: np.ndarray) -> tuple[np.ndarray, int]:
     """Costs of ``positions`` ``(P, d)`` from one batched run, and how many were penalised."""
-    sc = S.load(config.scenario)
+    setup = config.scenario
     cls = controllers.get(config.controller)
     gains = [cls.Gains.from_vector(p) for p in np.clip(positions, 0.0, None)]
-    ctrl = cls(gains, dt=sc.control_dt)
-    res = runner.run(sc, ctrl, n=len(gains), plant=config.plant, nthread=config.nthread)
+    ctrl = controllers.make_controller(config.controller, gains, scenario=setup)
+    res = runner.run(setup, ctrl, n=len(gains), nthread=config.nthread)
     m = res.metrics
     cost = m[f"{config.objective}_total"].copy()
     if config.chatter_weight:
@@ -189,7 +179,6 @@ class BatchObjective:
 
     def __init__(self, config: TuneConfig, client=None) -> None:
         self.config = config
-        self.scenario = S.load(config.scenario)
         self.client = client
         self.evaluations = 0
         self.failures = 0
@@ -238,15 +227,6 @@ class TuneResult:
 
 
 # --------------------------------------------------------------- helpers
-def _atomic_bytes(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
 def _rng_pack(state) -> dict:
     name, keys, pos, has_gauss, cached = state
     return {
@@ -415,7 +395,7 @@ def tune(
             history=history,
             initial_best=initial_best,
             elapsed=elapsed0 + time.perf_counter() - t0,
-            env_steps=objective.evaluations * objective.scenario.n_ticks * objective.scenario.substeps,
+            env_steps=objective.evaluations * config.scenario.n_ticks * config.scenario.substeps,
         )
     finally:
         np.random.set_state(user_rng)
@@ -446,13 +426,13 @@ def _save_checkpoint(out, config, opt, swarm, rng, done, history, elapsed, initi
         evaluations=np.array(objective.evaluations),
         **_rng_pack(rng),
     )
-    _atomic_bytes(out / CHECKPOINT, buf.getvalue())
+    hio.atomic_write_bytes(out / CHECKPOINT, buf.getvalue())
 
 
 def load_config_from_checkpoint(out_dir: str | os.PathLike) -> TuneConfig:
     path = Path(out_dir) / CHECKPOINT
     if not path.is_file():
-        raise TuningError(f"no checkpoint to resume: {path} not found")
+        raise MissingFileError(f"no checkpoint to resume: {path} not found")
     try:
         with np.load(path, allow_pickle=False) as z:
             return TuneConfig.from_dict(json.loads(str(z["config"])))
@@ -506,7 +486,7 @@ def _tune_de(config: TuneConfig, out_dir, progress: bool, client=None) -> TuneRe
         history=history,
         initial_best=state["initial"],
         elapsed=time.perf_counter() - t0,
-        env_steps=objective.evaluations * objective.scenario.n_ticks * objective.scenario.substeps,
+        env_steps=objective.evaluations * config.scenario.n_ticks * config.scenario.substeps,
     )
     if out_dir is not None:
         Path(out_dir).mkdir(parents=True, exist_ok=True)
@@ -521,8 +501,8 @@ def write_results(result: TuneResult, out: Path) -> None:
     result.gains.save(
         out / "best_gains.json",
         controller=cfg.controller,
-        scenario=cfg.scenario,
-        plant=cfg.plant or S.load(cfg.scenario).plant,
+        scenario=cfg.scenario.label,
+        plant=cfg.scenario.plant,
         objective=cfg.objective if not cfg.chatter_weight else f"{cfg.objective} + {cfg.chatter_weight:g}*tv",
         best_cost=result.best_cost,
         optimizer=cfg.optimizer,
@@ -535,7 +515,7 @@ def write_results(result: TuneResult, out: Path) -> None:
     w.writerow(["iteration", "best_cost", "mean_pbest_cost", "mean_cost", "failed_particles"])
     for i, row in enumerate(result.history, 1):
         w.writerow([i, f"{row[0]:.12g}", f"{row[1]:.12g}", f"{row[2]:.12g}", row[3]])
-    runner.atomic_write_text(out / "history.csv", buf.getvalue())
+    hio.atomic_write_text(out / "history.csv", buf.getvalue())
     from heli_mj.figures import convergence_figure
 
     convergence_figure(
