@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test test-all lint bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -19,14 +19,21 @@ demo: $(STAMP)
 	$(BIN)/heli-mj report results/demo
 	@echo "open the recording with: $(BIN)/rerun results/demo/demo.rrd"
 
+# `make test` leaves out the tests marked slow (the full thesis-reproduction
+# comparison, ~3 min); `make test-all` runs them too.
 test: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not slow"
+
+test-all: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
 	$(BIN)/ruff check heli_mj controllers tuning tests benchmarks
 
+# closed loop of every controller on every plant against MuJoCo's floor;
+# writes benchmarks/closed_loop.json (tuning: python benchmarks/bench_tune.py)
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_step.py
+	$(BIN)/python benchmarks/bench_closed_loop.py --out benchmarks/closed_loop.json
 
 clean:
 	rm -rf $(VENV) build *.egg-info

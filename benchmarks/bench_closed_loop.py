@@ -25,10 +25,11 @@ from mujoco import rollout
 
 from heli_mj import controllers, load_model, runner
 from heli_mj import scenario as S
-from heli_mj.runner import atomic_write_text
+from heli_mj.io import atomic_write_text
+from heli_mj.mjcf import MODES
+from heli_mj.plant import PLANTS
 
 NS = (1, 50, 500)
-PLANTS = ("thrust", "ideal", "analytic")
 
 
 def floor_us(mode: str, nstep: int = 20000, repeats: int = 5) -> float:
@@ -65,7 +66,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     ticks = {1: 2000, 50: 1000, 500: 300} if not args.quick else {1: 200, 50: 100, 500: 20}
     repeats = 1 if args.quick else 3
-    floors = {mode: floor_us(mode, repeats=1 if args.quick else 5) for mode in ("thrust", "ideal")}
+    floors = {mode: floor_us(mode, repeats=1 if args.quick else 5) for mode in MODES}
     rows = []
     for name in controllers.NAMES:
         for plant in PLANTS:

@@ -23,7 +23,8 @@ sys.path.insert(0, os.path.dirname(__file__))
 from bench_closed_loop import floor_us  # noqa: E402
 from heli_mj.tuning.core import TuneConfig, tune  # noqa: E402
 
-from heli_mj.runner import atomic_write_text  # noqa: E402
+from heli_mj.io import atomic_write_text  # noqa: E402
+from heli_mj.plant import PLANTS  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -31,7 +32,7 @@ def main(argv=None) -> int:
     ap.add_argument("--iters", type=int, default=200)
     ap.add_argument("--particles", type=int, default=50)
     ap.add_argument("--controller", default="fsmc")
-    ap.add_argument("--plant", default="thrust", choices=("thrust", "ideal", "analytic"))
+    ap.add_argument("--plant", default="thrust", choices=PLANTS)
     ap.add_argument("--threads", type=int, default=0)
     ap.add_argument("--out", help="write the figures as JSON here")
     ap.add_argument("--keep", metavar="DIR", help="keep the tuning results (best_gains.json, history.csv, …) here")

@@ -1,6 +1,6 @@
 """The thesis' Euler–Lagrange model of the 2-DOF helicopter, batched.
 
-Equations (3.12)–(3.13) with the errata applied (``../shared/reference/errata.md``)::
+Equations (3.12)–(3.13) with the errata applied (``docs/errata.md``)::
 
     (Jp + m·l²)·θ̈       = τθ − Bp·θ̇ − m·g·l·cos θ − m·l²·sin θ·cos θ·φ̇² − dθ
     (Jy + m·l²·cos²θ)·φ̈ = τφ − By·φ̇ + 2·m·l²·sin θ·cos θ·θ̇·φ̇        − dφ

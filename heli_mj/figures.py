@@ -47,8 +47,14 @@ def convergence_figure(history: Sequence[Sequence[float]], path: str | os.PathLi
 
 # ----------------------------------------------------------- run figures
 def load_runs(results_dir: str | os.PathLike) -> list[dict]:
-    """Runs saved by ``heli-mj run|compare --out``: one dict per controller with its arrays and summary."""
+    """Runs saved by ``heli-mj run|compare --out`` (read by :func:`heli_mj.io.load_run`).
+
+    One dict per controller with its arrays, ``summary``, ``name`` and ``dir``;
+    a ``compare`` folder's runs keep the order of its ``comparison.json``.
+    """
     import json
+
+    from heli_mj.io import load_run
 
     root = Path(results_dir)
     if (root / "timeseries.npz").is_file():
@@ -60,10 +66,8 @@ def load_runs(results_dir: str | os.PathLike) -> list[dict]:
             dirs.sort(key=lambda p: order.index(p.name) if p.name in order else len(order))
     runs = []
     for d in dirs:
-        with np.load(d / "timeseries.npz", allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-        summary = json.loads((d / "metrics.json").read_text())
-        runs.append({"name": summary["controller"], "dir": d, "summary": summary, **arrays})
+        run = load_run(d)
+        runs.append({"name": run.controller, "dir": d, "summary": run.summary, **run.arrays})
     return runs
 
 

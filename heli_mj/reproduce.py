@@ -19,14 +19,16 @@ import numpy as np
 
 from heli_mj import controllers, runner
 from heli_mj import scenario as S
+from heli_mj.plant import PLANTS
 
 THESIS_IAE = {"sta": 0.4342, "fsmc": 0.4020}
 LABEL = {"smc": "classical SMC (sign)", "sta": "thesis 'SMC' (super-twisting)", "fsmc": "FSMC"}
 
 
-def tables(plants=("thrust", "ideal", "analytic")) -> str:
+def tables(plants=PLANTS, scenarios=("thesis_sine", "thesis_sine_wind")) -> str:
+    """Markdown tables of the thesis' controllers with the thesis' gains on ``scenarios`` × ``plants``."""
     out = []
-    for scen in ("thesis_sine", "thesis_sine_wind"):
+    for scen in scenarios:
         sc = S.load(scen)
         out.append(f"### `{scen}` ({sc.duration:g} s)\n")
         out.append(

@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from heli_mj.analytic import AnalyticModel
-from heli_mj.mjcf import load_model
+from heli_mj.mjcf import MODES, load_model
 from heli_mj.params import HeliParams, model_ids
 from heli_mj.plant import MujocoPlant
 
@@ -132,7 +132,7 @@ def check_terms(n_states: int = 200, seed: int = 0, path: str | None = None) -> 
     """MuJoCo's M, bias and damping torques vs the Lagrangian terms."""
     rng = np.random.default_rng(seed)
     rows = []
-    for mode in ("thrust", "ideal"):
+    for mode in MODES:
         model = load_model(mode, path=path)
         params = HeliParams.from_model(model)
         am = AnalyticModel(params)

@@ -59,3 +59,20 @@ def test_batch_rows_are_independent():
         one = metrics.compute(t, e[:, i : i + 1], u[:, i : i + 1], np.array([1.0, 1.0]), surface=s[:, i : i + 1])
         for k, v in one.items():
             np.testing.assert_array_equal(v[0], full[k][i], err_msg=k)
+
+
+def test_docs_table_matches_the_metric_schema():
+    import re
+    from pathlib import Path
+
+    from heli_mj.metrics import METRICS, TOTALS
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "metrics.md").read_text()
+    rows = []
+    for line in text.splitlines():
+        cells = [c.strip() for c in re.split(r"(?<!\\)\|", line)[1:-1]]
+        if cells and cells[0].startswith("`"):
+            rows.append((cells[0].strip("`"), cells[2]))
+    assert rows == [(m.name, m.unit) for m in METRICS.values()]
+    assert TOTALS == ("iae", "ise", "itae", "tv", "energy")  # the totals the page lists
+    assert all(m.lower_is_better for m in METRICS.values())

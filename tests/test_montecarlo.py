@@ -1,10 +1,6 @@
-import json
-import subprocess
-import sys
-
 import numpy as np
 import pytest
-from conftest import write_scenario
+from helpers import write_scenario
 
 from heli_mj import montecarlo as mc
 
@@ -74,35 +70,6 @@ def test_dask_local_cluster_matches_local_run(scn):
     local = mc.run_campaign(_cfg(scn, chunk=24))
     np.testing.assert_array_equal(remote.iae, local.iae)
     np.testing.assert_array_equal(remote.tv, local.tv)
-
-
-def test_cli(scn, tmp_path):
-    out = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "heli_mj.cli",
-            "montecarlo",
-            "--scenario",
-            scn,
-            "--n",
-            "8",
-            "--plant",
-            "analytic",
-            "--json",
-            "--out",
-            str(tmp_path / "o"),
-        ],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-    )
-    assert out.returncode == 0, out.stderr
-    assert json.loads(out.stdout)["n"] == 8
-    bad = subprocess.run(
-        [sys.executable, "-m", "heli_mj.cli", "montecarlo", "--spread", "1.5"], capture_output=True, text=True
-    )
-    assert bad.returncode == 2 and "spread must be in [0, 1)" in bad.stderr
 
 
 def test_chunk_checkpoints_resume_a_campaign(scn, tmp_path):

@@ -2,7 +2,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import TABLE_5_1
+from helpers import TABLE_5_1
 
 from heli_mj import HeliParams, ParameterError, load_model
 from heli_mj.params import apply_params, torque_matrix

@@ -1,6 +1,4 @@
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -77,35 +75,6 @@ def test_save_writes_all_files(tmp_path, short):
     assert float(row[head.index("t")]) == float(f"{r.t[99]:.9g}")
     assert float(row[head.index("phi_dot")]) == float(f"{r.state[99, 0, 3]:.9g}")
     assert float(row[head.index("s_yaw")]) == float(f"{r.signals['s'][99, 0, 1]:.9g}")
-
-
-def _cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "heli_mj.cli", *args], capture_output=True, text=True, cwd=cwd)
-
-
-def test_cli_compare_and_errors(tmp_path):
-    scen = tmp_path / "s.toml"
-    scen.write_text(S.load("thesis_sine").replace(duration=0.5).to_toml())
-    out = _cli(
-        "compare", "--scenario", str(scen), "--controller", "smc,fsmc", "--out", str(tmp_path / "o"), cwd=tmp_path
-    )
-    assert out.returncode == 0, out.stderr
-    assert "smc" in out.stdout and "fsmc" in out.stdout
-    assert (tmp_path / "o" / "fsmc" / "metrics.json").is_file()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["o", "s.toml"]  # nothing else in the cwd
-    out = _cli("run", "--scenario", str(scen), "--controller", "sta", "--json")
-    assert json.loads(out.stdout)["controller"] == "sta"
-    for bad in (
-        ("run", "--scenario", "nope"),
-        ("run", "--controller", "x"),
-        ("run", "--gains", str(tmp_path / "no.json")),
-    ):
-        out = _cli(*bad)
-        assert out.returncode == 2 and "Traceback" not in out.stderr, bad
-    gains = tmp_path / "g.json"
-    controllers.SMCGains(1, 1, 1, 1).save(gains, controller="smc")
-    out = _cli("run", "--controller", "sta", "--gains", str(gains))
-    assert out.returncode == 2 and "smc" in out.stderr
 
 
 def test_analytic_divergence_with_substeps_is_reported(short):

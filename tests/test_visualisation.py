@@ -104,11 +104,6 @@ def test_figures_plot_the_runs_arrays(runs, tmp_path):
     assert "| smc | thrust | ok |" in text
 
 
-def test_report_cli_errors(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "heli_mj.cli", "report", str(tmp_path)], capture_output=True, text=True)
-    assert out.returncode == 2 and "no run" in out.stderr and "Traceback" not in out.stderr
-
-
 def test_render_writes_a_video_or_says_why(tmp_path):
     from heli_mj.render import RenderUnavailable, render_run
 

@@ -1,0 +1,93 @@
+"""The command line, through a child interpreter as a user runs it (``python -m heli_mj.cli``)."""
+
+import json
+
+from helpers import cli, write_scenario
+
+from heli_mj import controllers
+from heli_mj import scenario as S
+
+
+def test_validate_bad_input_is_one_line_exit_2(tmp_path):
+    out = cli("validate", "--mjcf", str(tmp_path / "missing.xml"))
+    assert out.returncode == 2
+    assert out.stderr.strip().count("\n") == 0 and "MJCF file not found" in out.stderr
+    assert "Traceback" not in out.stderr
+    out = cli("validate", "--duration", "-1")
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+
+
+def test_help():
+    out = cli("validate", "--help")
+    assert out.returncode == 0 and "--mjcf" in out.stdout
+
+
+def test_cli_compare_and_errors(tmp_path):
+    scen = tmp_path / "s.toml"
+    scen.write_text(S.load("thesis_sine").replace(duration=0.5).to_toml())
+    out = cli(
+        "compare", "--scenario", str(scen), "--controller", "smc,fsmc", "--out", str(tmp_path / "o"), cwd=tmp_path
+    )
+    assert out.returncode == 0, out.stderr
+    assert "smc" in out.stdout and "fsmc" in out.stdout
+    assert (tmp_path / "o" / "fsmc" / "metrics.json").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o", "s.toml"]  # nothing else in the cwd
+    out = cli("run", "--scenario", str(scen), "--controller", "sta", "--json")
+    assert json.loads(out.stdout)["controller"] == "sta"
+    for bad in (
+        ("run", "--scenario", "nope"),
+        ("run", "--controller", "x"),
+        ("run", "--gains", str(tmp_path / "no.json")),
+    ):
+        out = cli(*bad)
+        assert out.returncode == 2 and "Traceback" not in out.stderr, bad
+    gains = tmp_path / "g.json"
+    controllers.SMCGains(1, 1, 1, 1).save(gains, controller="smc")
+    out = cli("run", "--controller", "sta", "--gains", str(gains))
+    assert out.returncode == 2 and "smc" in out.stderr
+
+
+def test_montecarlo_cli(tmp_path):
+    scn = write_scenario(tmp_path, duration=1.5)
+    out = cli(
+        "montecarlo",
+        "--scenario",
+        scn,
+        "--n",
+        "8",
+        "--plant",
+        "analytic",
+        "--json",
+        "--out",
+        str(tmp_path / "o"),
+        cwd=tmp_path,
+    )
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["n"] == 8
+    bad = cli("montecarlo", "--spread", "1.5")
+    assert bad.returncode == 2 and "spread must be in [0, 1)" in bad.stderr
+
+
+def test_report_cli_errors(tmp_path):
+    out = cli("report", tmp_path)
+    assert out.returncode == 2 and "no run" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_tune_writes_gains_that_run_and_montecarlo_accept(tmp_path):
+    scn = write_scenario(tmp_path, duration=0.5)
+    out = cli(
+        "tune", "--scenario", scn, "--controller", "sta", "--plant", "analytic", "--particles", 4, "--iters", 2,
+        "--quiet", "--json", "--out", tmp_path / "t", cwd=tmp_path,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    body = json.loads(out.stdout)
+    assert body["controller"] == "sta" and body["env_steps"] == 4 * 2 * 500
+    best = json.loads((tmp_path / "t" / "best_gains.json").read_text())
+    assert best["plant"] == "analytic" and best["scenario"] == scn
+    gains = tmp_path / "t" / "best_gains.json"
+    out = cli("run", "--scenario", scn, "--controller", "sta", "--gains", gains, "--json")
+    assert out.returncode == 0, out.stderr
+    out = cli("montecarlo", "--scenario", scn, "--controller", "sta", "--gains", gains, "--n", 2, "--json")
+    assert out.returncode == 0 and json.loads(out.stdout)["config"]["gains"] == best["gains"], out.stderr
+    out = cli("montecarlo", "--scenario", scn, "--controller", "fsmc", "--gains", gains, "--n", 2)
+    assert out.returncode == 2 and "for controller 'sta', not 'fsmc'" in out.stderr

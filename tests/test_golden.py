@@ -1,0 +1,49 @@
+"""The restructure changes no result: outputs compared with files captured before it.
+
+``tests/data/golden/`` holds, byte for byte, what the project printed before
+the package restructure (commit 0c91a63):
+
+* ``validate.txt`` — ``heli-mj validate``;
+* ``demo.json`` — ``heli-mj compare --scenario thesis_sine_wind --controller smc,sta,fsmc --json`` (the demo);
+* ``reproduce.md`` — ``python -m heli_mj.reproduce`` (the tables of ``docs/thesis_reproduction.md``).
+
+The full reproduction takes about three minutes and is marked ``slow``
+(``make test-all``); the suite checks its ``thesis_sine`` thrust rows.
+"""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from heli_mj import controllers, reproduce, runner, validate
+from heli_mj import scenario as S
+
+GOLDEN = Path(__file__).parent / "data" / "golden"
+
+
+def test_validate_table_is_unchanged():
+    report = validate.run()
+    assert report.table() + "\n" == (GOLDEN / "validate.txt").read_text()
+
+
+def test_demo_metrics_are_unchanged():
+    setup = S.resolve("thesis_sine_wind")
+    results = [runner.run(setup, controllers.make_controller(n, scenario=setup)) for n in ("smc", "sta", "fsmc")]
+    text = json.dumps([r.summary() for r in results], indent=2) + "\n"
+    assert text == (GOLDEN / "demo.json").read_text()
+
+
+def test_thesis_sine_thrust_rows_are_unchanged():
+    golden = (GOLDEN / "reproduce.md").read_text().splitlines()
+    rows = [ln for ln in reproduce.tables(plants=("thrust",), scenarios=("thesis_sine",)).splitlines() if "| thrust |"
+            in ln and ln.startswith("| ") and "×" not in ln]  # fmt: skip
+    assert len(rows) == 3
+    for row in rows:
+        assert row in golden[: golden.index("### `thesis_sine_wind` (30 s)")]
+
+
+@pytest.mark.slow
+def test_reproduction_tables_are_unchanged(capsys):
+    reproduce.main([])
+    assert capsys.readouterr().out == (GOLDEN / "reproduce.md").read_text()

@@ -1,0 +1,115 @@
+"""Packaging and the public surface: one installed namespace, modules that import alone, the README example."""
+
+import pkgutil
+import re
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+import heli_mj
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _public_modules() -> list[str]:
+    # the subpackages live in their own source folders (package-dir), so walk each package's own path
+    import heli_mj.controllers
+    import heli_mj.tuning
+
+    names = {"heli_mj"}
+    for pkg in (heli_mj, heli_mj.controllers, heli_mj.tuning):
+        names.add(pkg.__name__)
+        for info in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
+            if not any(part.startswith("_") for part in info.name.split(".")):
+                names.add(info.name)
+    return sorted(names)
+
+
+def test_the_public_modules_include_the_subpackages():
+    names = _public_modules()
+    assert {"heli_mj.controllers", "heli_mj.controllers.fuzzy", "heli_mj.tuning.core", "heli_mj.io"} <= set(names)
+
+
+def test_every_public_module_imports_first_in_a_fresh_interpreter(tmp_path):
+    procs = {
+        name: subprocess.Popen(
+            [sys.executable, "-c", f"import {name}"], cwd=tmp_path, stderr=subprocess.PIPE, text=True
+        )
+        for name in _public_modules()
+    }
+    failed = {name: p.communicate()[1].strip().splitlines()[-1:] for name, p in procs.items() if p.wait() != 0}
+    assert not failed, failed
+    assert list(tmp_path.iterdir()) == []  # importing writes nothing to the working directory
+
+
+def test_the_exported_names_exist():
+    for name in heli_mj.__all__:
+        assert hasattr(heli_mj, name), name
+    for name in ("load_scenario", "make_controller", "run", "RunResult", "Plant", "MujocoPlant", "AnalyticPlant",
+                 "AnalyticModel", "HeliParams", "load_model"):  # fmt: skip
+        assert name in heli_mj.__all__
+    assert isinstance(heli_mj.MujocoPlant(1), heli_mj.Plant)
+    assert isinstance(heli_mj.AnalyticPlant(1), heli_mj.Plant)
+
+
+def test_no_module_imports_another_packages_private_module():
+    pattern = re.compile(r"^\s*(?:from|import)\s+(heli_mj(?:\.\w+)*)", re.M)
+    for path in [*ROOT.glob("heli_mj/**/*.py"), *ROOT.glob("controllers/**/*.py"), *ROOT.glob("tuning/**/*.py")]:
+        for mod in pattern.findall(path.read_text()):
+            parts = mod.split(".")
+            private = [i for i, p in enumerate(parts) if p.startswith("_")]
+            if private:
+                owner = ".".join(parts[: private[0]])  # the package holding the private module
+                here = {"controllers": "heli_mj.controllers", "tuning": "heli_mj.tuning"}.get(
+                    path.relative_to(ROOT).parts[0], "heli_mj"
+                )
+                assert here == owner, f"{path}: imports {mod}"
+
+
+def test_readme_python_example_runs(tmp_path):
+    text = (ROOT / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert blocks, "README has no Python example"
+    for code in blocks:
+        out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True)
+        assert out.returncode == 0, out.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_wheel_holds_only_heli_mj(tmp_path):
+    pytest.importorskip("setuptools")
+    src = tmp_path / "src"  # build from a copy: setuptools writes build/ and egg-info beside the sources
+    for name in ("heli_mj", "controllers", "tuning", "mjcf", "scenarios"):
+        shutil.copytree(ROOT / name, src / name, ignore=shutil.ignore_patterns("__pycache__"))
+    for name in ("pyproject.toml", "README.md", "LICENSE"):
+        shutil.copy(ROOT / name, src / name)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(tmp_path),
+            str(src),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert out.returncode == 0, out.stderr
+    (wheel,) = tmp_path.glob("heli_mj-*.whl")
+    names = zipfile.ZipFile(wheel).namelist()
+    tops = {n.split("/")[0] for n in names}
+    assert tops == {"heli_mj", f"{wheel.name.split('-')[0]}-{wheel.name.split('-')[1]}.dist-info"}, tops
+    for needed in ("heli_mj/controllers/smc.py", "heli_mj/controllers/data/VpFuzzy.fis", "heli_mj/tuning/core.py",
+                   "heli_mj/tuning/data/pyswarms_logging.yaml", "heli_mj/_mjcf/heli2dof.xml",
+                   "heli_mj/_scenarios/thesis_sine.toml"):  # fmt: skip
+        assert needed in names, needed
