@@ -21,10 +21,10 @@ from pathlib import Path
 sys.path.insert(0, os.path.dirname(__file__))
 
 from bench_closed_loop import floor_us  # noqa: E402
-from heli_mj.tuning.core import TuneConfig, tune  # noqa: E402
 
 from heli_mj.io import atomic_write_text  # noqa: E402
 from heli_mj.plant import PLANTS  # noqa: E402
+from heli_mj.tuning.core import TuneConfig, tune  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -8,17 +8,28 @@ its internal state for N environments; each tick
 ``[θ, φ]`` (the reference may be ``(2,)``, shared) and returns volts
 ``(N, 2)`` ``[Vp, Vy]`` clipped to the actuator limits. Error convention
 (Appendix B): ``e = q − q_d``. The controller never sees the disturbance.
+
+Each control law is written once, as a numba-compiled kernel over the N
+environments (``_*_kernel`` beside its class); ``__call__`` checks its
+arguments and calls :meth:`Controller.compute_into`, which the runner's loop
+calls directly with trusted arrays. The kernels do the same floating-point
+operations in the same order as the numpy expressions they replaced, so the
+results are bit-identical for any N (``tests/test_controllers.py``).
+Compiled kernels are cached on disk (numba ``cache=True``): only the first
+process on a machine compiles them.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar, Sequence
 
+import numba
 import numpy as np
 
 from heli_mj.analytic import AnalyticModel
@@ -26,6 +37,65 @@ from heli_mj.arrays import batch_array
 from heli_mj.errors import GainError, InputError, MissingFileError
 from heli_mj.mjcf import nominal_params
 from heli_mj.params import HeliParams
+
+# ----------------------------------------------------------------- kernels
+# The nominal model as a flat vector for the kernels (nominal_vector() builds it):
+NOM_M00, NOM_JY, NOM_ML2, NOM_MGL, NOM_BP, NOM_BY, NOM_KPP, NOM_KPY, NOM_KYP, NOM_KYY, NOM_PROJ, NOM_VP, NOM_VY = range(13)
+
+
+def nominal_vector(p: HeliParams, yaw_projection: bool) -> np.ndarray:
+    """``p`` as the kernels' vector ``[Jp + m·l², Jy, m·l², m·g·l, Bp, By, Kpp, Kpy, Kyp, Kyy, proj, Vp_max, Vy_max]``.
+
+    ``m·l²`` and ``m·g·l`` are formed as :class:`~heli_mj.analytic.AnalyticModel` forms them.
+    """
+    ml2 = p.m * p.l_cm**2
+    mgl = p.m * p.g * p.l_cm
+    proj = 1.0 if yaw_projection else 0.0
+    return np.array([p.Jp + ml2, p.Jy, ml2, mgl, p.Bp, p.By, p.Kpp, p.Kpy, p.Kyp, p.Kyy, proj, p.Vp_max, p.Vy_max])
+
+
+@numba.njit(cache=True, inline="always")
+def inverse_dynamics_env(q0, q1, qd0, qd1, a0, a1, nom):
+    """Volts giving accelerations ``(a0, a1)`` at ``q = (q0, q1)``, ``q̇ = (qd0, qd1)`` in the nominal model.
+
+    ``M(θ)·q̈ + h(q, q̇) + B·q̇ = G(θ)·V`` solved with the 2×2 input matrix
+    (a determinant below 1e-9 is held at ±1e-9). Unclipped.
+    """
+    c = math.cos(q0)
+    s = math.sin(q0)
+    ml2 = nom[NOM_ML2]
+    m11 = nom[NOM_JY] + ml2 * (c * c)
+    tau0 = nom[NOM_M00] * a0 + nom[NOM_BP] * qd0
+    tau1 = m11 * a1 + nom[NOM_BY] * qd1
+    tau0 = tau0 + (nom[NOM_MGL] * c + ml2 * s * c * (qd1 * qd1))
+    tau1 = tau1 + -2.0 * ml2 * s * c * qd0 * qd1
+    g00 = nom[NOM_KPP]
+    g01 = nom[NOM_KPY]
+    g10 = nom[NOM_KYP]
+    g11 = nom[NOM_KYY]
+    if nom[NOM_PROJ] != 0.0:
+        g10 = g10 * c
+        g11 = g11 * c
+    det = g00 * g11 - g01 * g10
+    if abs(det) < 1e-9:
+        det = math.copysign(1e-9, det)
+    return (g11 * tau0 - g01 * tau1) / det, (-g10 * tau0 + g00 * tau1) / det
+
+
+@numba.njit(cache=True, inline="always")
+def clip_volts(v, limit):
+    """``v`` within ``±limit`` (NaN stays NaN, as ``np.clip``)."""
+    if v < -limit:
+        return -limit
+    if v > limit:
+        return limit
+    return v
+
+
+@numba.njit(cache=True)
+def _inverse_dynamics_kernel(q, qd, qdd, nom, out):
+    for i in range(q.shape[0]):
+        out[i, 0], out[i, 1] = inverse_dynamics_env(q[i, 0], q[i, 1], qd[i, 0], qd[i, 1], qdd[i, 0], qdd[i, 1], nom)
 
 
 @dataclass(frozen=True)
@@ -149,9 +219,11 @@ class Controller:
         self._pairs: dict[tuple[str, str], np.ndarray] = {}
         self.nominal = nominal if nominal is not None else nominal_params()
         self.model = AnalyticModel(self.nominal, yaw_projection=yaw_projection)
+        self._nom = nominal_vector(self.nominal, yaw_projection)
         self.dt = float(dt)
         self.n = 0
         self.signals: dict[str, np.ndarray] = {}
+        self._sig = np.zeros((len(self.signal_names), 1, 2))
 
     @classmethod
     def default_gains(cls) -> Gains:
@@ -176,7 +248,9 @@ class Controller:
         if self._G.shape[0] not in (1, n):
             raise InputError(f"{type(self).__name__} has {self._G.shape[0]} gain records; cannot run {n} environments")
         self.n = int(n)
-        self.signals = {k: np.zeros((self.n, 2)) for k in self.signal_names}
+        # the kernels write the signals into one (S, N, 2) block; `signals` holds views of it
+        self._sig = np.zeros((len(self.signal_names), self.n, 2))
+        self.signals = {k: self._sig[j] for j, k in enumerate(self.signal_names)}
         self._reset_state()
 
     def _reset_state(self) -> None:
@@ -188,18 +262,25 @@ class Controller:
         q = batch_array("q", q, 2, self.n)
         q_dot = batch_array("q_dot", q_dot, 2, self.n)
         ref = [self._ref(nm, r) for nm, r in (("q_d", q_d), ("q_d_dot", q_d_dot), ("q_d_ddot", q_d_ddot))]
-        volts = self._compute(float(t), q, q_dot, *ref)
-        return self.model.clip(volts)
+        out = np.empty((self.n, 2))
+        self.compute_into(float(t), q, q_dot, *ref, out)
+        return out
 
     def _ref(self, name: str, value) -> np.ndarray:
         arr = np.asarray(value, dtype=float)
         if arr.shape == (2,):  # one reference for every environment
             if not (np.isfinite(arr[0]) and np.isfinite(arr[1])):
                 raise InputError(f"{name} holds a non-finite value")
-            return arr
+            return arr.reshape(1, 2)
         return batch_array(name, arr, 2, self.n)
 
-    def _compute(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot) -> np.ndarray:
+    def compute_into(self, t: float, q, q_dot, q_d, q_d_dot, q_d_ddot, out: np.ndarray) -> None:
+        """One tick without checks: the volts into ``out`` ``(N, 2)``, clipped, and the signals into ``signals``.
+
+        For loops that have checked their arrays already (the runner): ``q``,
+        ``q_dot`` ``(N, 2)`` float64 (any strides), the references ``(1, 2)``
+        (shared) or ``(N, 2)``, all finite; :meth:`reset` called.
+        """
         raise NotImplementedError
 
     # ------------------------------------------------------ nominal model
@@ -209,18 +290,7 @@ class Controller:
         Solves ``M(θ)·q̈ + h(q, q̇) + B·q̇ = G(θ)·V`` for both voltages at once
         with the 2×2 input matrix ``G`` (both rotors act on both axes).
         """
-        x = np.empty((q.shape[0], 4))
-        x[:, 0::2], x[:, 1::2] = q, q_dot
-        p = self.nominal
-        m = self.model.mass_matrix(q[:, 0])
-        tau = np.empty_like(qdd)
-        tau[:, 0] = m[:, 0, 0] * qdd[:, 0] + p.Bp * q_dot[:, 0]
-        tau[:, 1] = m[:, 1, 1] * qdd[:, 1] + p.By * q_dot[:, 1]
-        tau += self.model.bias(x)
-        g = self.model.input_matrix(q[:, 0])
-        det = g[:, 0, 0] * g[:, 1, 1] - g[:, 0, 1] * g[:, 1, 0]
-        det = np.where(np.abs(det) < 1e-9, np.copysign(1e-9, det), det)
-        v = np.empty_like(tau)
-        v[:, 0] = (g[:, 1, 1] * tau[:, 0] - g[:, 0, 1] * tau[:, 1]) / det
-        v[:, 1] = (-g[:, 1, 0] * tau[:, 0] + g[:, 0, 0] * tau[:, 1]) / det
-        return v
+        q = batch_array("q", q, 2)
+        out = np.empty_like(q)
+        _inverse_dynamics_kernel(q, batch_array("q_dot", q_dot, 2, q.shape[0]), batch_array("qdd", qdd, 2, q.shape[0]), self._nom, out)
+        return out

@@ -2,12 +2,75 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import ClassVar, Sequence
 
+import numba
 import numpy as np
-from heli_mj.controllers.base import Controller, Gains
 from scipy.linalg import solve_continuous_are
+
+from heli_mj.controllers.base import NOM_MGL, NOM_VP, NOM_VY, Controller, Gains, clip_volts, inverse_dynamics_env
+
+
+@numba.njit(cache=True)
+def _pid_kernel(q, qd, qr, qrd, kp, ki, kd, limit, k_inv, integral, nom, dt, out, sig):
+    """One PID tick for N environments: ``τ = −Kp·e − Ki·∫e − Kd·ė`` (+ gravity on pitch), ``V = K⁻¹·τ``, clipped.
+
+    The integral is clamped to ``±limit`` (anti-windup) and written to ``sig[0]``.
+    """
+    n = q.shape[0]
+    g_all = kp.shape[0] > 1
+    r_all = qr.shape[0] > 1
+    tau = np.empty(2)
+    for i in range(n):
+        g = i if g_all else 0
+        r = i if r_all else 0
+        for a in range(2):
+            e = q[i, a] - qr[r, a]
+            e_dot = qd[i, a] - qrd[r, a]
+            x = integral[i, a] + e * dt
+            lim = limit[g, a]
+            if x < -lim:
+                x = -lim
+            elif x > lim:
+                x = lim
+            integral[i, a] = x
+            sig[0, i, a] = x
+            tau[a] = -kp[g, a] * e - ki[g, a] * x - kd[g, a] * e_dot
+        tau[0] = tau[0] + nom[NOM_MGL] * math.cos(q[i, 0])
+        out[i, 0] = clip_volts(k_inv[0, 0] * tau[0] + k_inv[0, 1] * tau[1], nom[NOM_VP])
+        out[i, 1] = clip_volts(k_inv[1, 0] * tau[0] + k_inv[1, 1] * tau[1], nom[NOM_VY])
+
+
+@numba.njit(cache=True)
+def _lqr_kernel(q, qd, qr, qrd, qrdd, feedback, integral, nom, dt, out, sig):
+    """One LQR tick: ``V = V_ff − K·z``, ``z = [e_θ, ė_θ, e_φ, ė_φ, ∫e_θ, ∫e_φ]``, clipped.
+
+    ``V_ff`` is the nominal inverse dynamics along the reference; ``feedback``
+    ``(G, 2, 6)``; the integrals go to ``sig[0]``.
+    """
+    n = q.shape[0]
+    g_all = feedback.shape[0] > 1
+    r_all = qr.shape[0] > 1
+    z = np.empty(6)
+    for i in range(n):
+        g = i if g_all else 0
+        r = i if r_all else 0
+        for a in range(2):
+            e = q[i, a] - qr[r, a]
+            z[2 * a] = e
+            z[2 * a + 1] = qd[i, a] - qrd[r, a]
+            integral[i, a] = integral[i, a] + e * dt
+            z[4 + a] = integral[i, a]
+            sig[0, i, a] = integral[i, a]
+        ff0, ff1 = inverse_dynamics_env(qr[r, 0], qr[r, 1], qrd[r, 0], qrd[r, 1], qrdd[r, 0], qrdd[r, 1], nom)
+        for j in range(2):
+            fb = feedback[g, j, 0] * z[0]
+            for l in range(1, 6):
+                fb = fb + feedback[g, j, l] * z[l]
+            v = (ff0 if j == 0 else ff1) - fb
+            out[i, j] = clip_volts(v, nom[NOM_VP] if j == 0 else nom[NOM_VY])
 
 
 @dataclass(frozen=True)
@@ -56,22 +119,19 @@ class PID(Controller):
         self.integral = np.zeros((self.n, 2))
         p = self.nominal
         self._k_inv = np.linalg.inv(p.input_matrix)
-        self._tau_max = np.array([abs(p.Kpp) * p.Vp_max, abs(p.Kyy) * p.Vy_max])
+        tau_max = np.array([abs(p.Kpp) * p.Vp_max, abs(p.Kyy) * p.Vy_max])
+        ki = self.gain_pair("Ki_theta", "Ki_phi")
+        # |Ki·∫e| never above the axis' own motor torque at full voltage (no clamp where Ki = 0)
+        self._limit = np.where(ki > 0, tau_max / np.where(ki > 0, ki, 1.0), np.inf)
 
-    def _compute(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot):
-        e, e_dot = q - q_d, q_dot - q_d_dot
+    def compute_into(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot, out):
         kp = self.gain_pair("Kp_theta", "Kp_phi")
         ki = self.gain_pair("Ki_theta", "Ki_phi")
         kd = self.gain_pair("Kd_theta", "Kd_phi")
-        self.integral = self.integral + e * self.dt
-        limit = np.where(ki > 0, self._tau_max / np.where(ki > 0, ki, 1.0), np.inf)
-        self.integral = np.clip(self.integral, -limit, limit)
-        tau = -kp * e - ki * self.integral - kd * e_dot
-        p = self.nominal
-        tau[:, 0] += p.m * p.g * p.l_cm * np.cos(q[:, 0])
-        self.signals["integral"] = self.integral
-        k = self._k_inv  # element-wise (batch-size independent), not a matmul
-        return np.stack([k[0, 0] * tau[:, 0] + k[0, 1] * tau[:, 1], k[1, 0] * tau[:, 0] + k[1, 1] * tau[:, 1]], axis=1)
+        _pid_kernel(
+            q, q_dot, q_d, q_d_dot, kp, ki, kd, self._limit, self._k_inv, self.integral, self._nom, self.dt, out,
+            self._sig,
+        )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -160,15 +220,5 @@ class LQR(Controller):
     def _reset_state(self):
         self.integral = np.zeros((self.n, 2))
 
-    def _compute(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot):
-        e, e_dot = q - q_d, q_dot - q_d_dot
-        self.integral = self.integral + e * self.dt
-        z = np.stack([e[:, 0], e_dot[:, 0], e[:, 1], e_dot[:, 1], self.integral[:, 0], self.integral[:, 1]], axis=1)
-        shape = (self.n, 2)
-        v_ff = self.inverse_dynamics(
-            np.broadcast_to(q_d, shape), np.broadcast_to(q_d_dot, shape), np.broadcast_to(q_d_ddot, shape)
-        )
-        self.signals["integral"] = self.integral
-        k = np.broadcast_to(self.feedback, (self.n, 2, 6))
-        fb = (k * z[:, None, :]).sum(axis=2)  # element-wise then sum: independent of N
-        return v_ff - fb
+    def compute_into(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot, out):
+        _lqr_kernel(q, q_dot, q_d, q_d_dot, q_d_ddot, self.feedback, self.integral, self._nom, self.dt, out, self._sig)

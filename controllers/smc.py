@@ -16,11 +16,14 @@ the fuzzy SMC. Volts are clipped to ±25 V / ±15 V.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import ClassVar, Sequence
 
+import numba
 import numpy as np
-from heli_mj.controllers.base import Controller, GainError, Gains
+
+from heli_mj.controllers.base import NOM_VP, NOM_VY, Controller, GainError, Gains, clip_volts, inverse_dynamics_env
 from heli_mj.controllers.fuzzy import FuzzyCurve, FuzzySystem, thesis_system
 
 # The thesis' PSO results in its order [C1, C2, K1, K2, K3, K4]: the one place they are written.
@@ -28,27 +31,121 @@ TABLE_5_3 = (48.886, 8.0911, 50.0, 46.2291, 50.0, 9.9101)  # super-twisting "SMC
 TABLE_5_5 = (78.1498, 58.5526, 86.2629, 0.0019, 11.3589, 10.4467)  # FSMC
 
 
+# the switching laws of the four sliding-mode controllers (one kernel, one branch each)
+SMC_SIGN, SMC_BOUNDARY, SMC_SUPER_TWISTING, SMC_FUZZY = range(4)
+
+
+@numba.njit(cache=True, inline="always")
+def _sign(x):
+    """``np.sign``: ±1, 0 at ±0, NaN at NaN."""
+    if x > 0.0:
+        return 1.0
+    if x < 0.0:
+        return -1.0
+    if x == 0.0:
+        return 0.0
+    return x
+
+
+@numba.njit(cache=True, inline="always")
+def interp_table(x, xp, fp):
+    """``np.interp(x, xp, fp)`` for one value, with numpy's arithmetic (increasing ``xp``)."""
+    n = xp.shape[0]
+    if x != x:
+        return x
+    if x < xp[0]:
+        return fp[0]
+    if x >= xp[n - 1]:
+        return fp[n - 1]
+    lo, hi = 0, n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) >> 1
+        if xp[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    if x == xp[lo]:
+        return fp[lo]
+    slope = (fp[lo + 1] - fp[lo]) / (xp[lo + 1] - xp[lo])
+    r = slope * (x - xp[lo]) + fp[lo]
+    if r != r:
+        r = slope * (x - xp[lo + 1]) + fp[lo + 1]
+        if r != r and fp[lo] == fp[lo + 1]:
+            r = fp[lo]
+    return r
+
+
+@numba.njit(cache=True)
+def _sliding_mode_kernel(kind, q, qd, qr, qrd, qrdd, C, H, P1, P2, width, w, tx, ty, f_in, exact, nom, dt, out, sig):
+    """One tick of a sliding-mode law for N environments.
+
+    Per axis ``e = q − q_d``, ``s = ė + C·e``, ``q̈_cmd = q̈_d − C·ė − H·s + v`` with
+    the switching term ``v`` of ``kind``: sign ``−P1·sign(s)``; boundary layer
+    ``−P1·sat(s/P2)``; super-twisting ``−P1·√|s|·sign(s) + w``, ``w ← w − P2·sign(s)·dt``;
+    fuzzy ``P2·f(s/width)`` (``f`` interpolated from the table ``tx, ty`` or, with
+    ``exact``, given in ``f_in``). Volts from the nominal inverse dynamics, clipped.
+    Gains ``(G, 2)`` with G = 1 (shared) or N; references ``(1, 2)`` or ``(N, 2)``;
+    signals into ``sig`` ``(S, N, 2)``: s, switching (and fuzzy).
+    """
+    n = q.shape[0]
+    g_all = C.shape[0] > 1
+    r_all = qr.shape[0] > 1
+    qdd = np.empty(2)
+    for i in range(n):
+        g = i if g_all else 0
+        r = i if r_all else 0
+        for a in range(2):
+            e = q[i, a] - qr[r, a]
+            e_dot = qd[i, a] - qrd[r, a]
+            c = C[g, a]
+            s = e_dot + c * e
+            if kind == SMC_SIGN:
+                v = -P1[g, a] * _sign(s)
+            elif kind == SMC_BOUNDARY:
+                z = s / P2[g, a]
+                if z < -1.0:
+                    z = -1.0
+                elif z > 1.0:
+                    z = 1.0
+                v = -P1[g, a] * z
+            elif kind == SMC_SUPER_TWISTING:
+                sgn = _sign(s)
+                v = -P1[g, a] * math.sqrt(abs(s)) * sgn + w[i, a]
+                w[i, a] = w[i, a] - P2[g, a] * sgn * dt
+            else:
+                f = f_in[i, a] if exact else interp_table(s / width[a], tx[a], ty[a])
+                sig[2, i, a] = f
+                v = P2[g, a] * f
+            qdd[a] = qrdd[r, a] - c * e_dot - H[g, a] * s + v
+            sig[0, i, a] = s
+            sig[1, i, a] = v
+        v0, v1 = inverse_dynamics_env(q[i, 0], q[i, 1], qd[i, 0], qd[i, 1], qdd[0], qdd[1], nom)
+        out[i, 0] = clip_volts(v0, nom[NOM_VP])
+        out[i, 1] = clip_volts(v1, nom[NOM_VY])
+
+
 class _SlidingMode(Controller):
     signal_names = ("s", "switching")
+    kind: ClassVar[int] = SMC_SIGN
+    # gain names of the kernel's (C, H, P1, P2) pairs; "" = zeros
+    pairs: ClassVar[tuple[tuple[str, str], ...]] = ()
 
-    def _c(self) -> np.ndarray:
-        return self.gain_pair("C_theta", "C_phi")
+    _NO_TABLE = np.zeros((2, 2))
 
-    def _h(self) -> np.ndarray | float:
-        return 0.0
+    def _reset_state(self):
+        self.w = np.zeros((self.n, 2))  # the super-twisting integral (zeros for the others)
+        zero = np.zeros((self._G.shape[0], 2))
+        self._kernel_gains = tuple(self.gain_pair(*p) if p[0] else zero for p in self.pairs)
 
-    def _switching(self, s: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+    def _fuzzy_args(self, q, q_dot, q_d, q_d_dot):
+        return np.ones(2), self._NO_TABLE, self._NO_TABLE, self._NO_TABLE, False
 
-    def _compute(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot):
-        e, e_dot = q - q_d, q_dot - q_d_dot
-        c = self._c()
-        s = e_dot + c * e
-        v = self._switching(s)
-        qdd = q_d_ddot - c * e_dot - self._h() * s + v
-        self.signals["s"] = s
-        self.signals["switching"] = v
-        return self.inverse_dynamics(q, q_dot, qdd)
+    def compute_into(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot, out):
+        width, tx, ty, f_in, exact = self._fuzzy_args(q, q_dot, q_d, q_d_dot)
+        _sliding_mode_kernel(
+            self.kind, q, q_dot, q_d, q_d_dot, q_d_ddot, *self._kernel_gains, width, self.w, tx, ty, f_in, exact,
+            self._nom, self.dt, out, self._sig,
+        )  # fmt: skip
 
 
 # ------------------------------------------------------------- classical SMC
@@ -79,14 +176,13 @@ class SMC(_SlidingMode):
     name = "smc"
     Gains = SMCGains
     tuning_bounds = ((0.0, 50.0),) * 4  # as the super-twisting SMC's (Table 5-2)
+    kind = SMC_SIGN
+    pairs = (("C_theta", "C_phi"), ("", ""), ("K_theta", "K_phi"), ("", ""))
 
     @classmethod
     def default_gains(cls) -> SMCGains:
         t = TABLE_5_3
         return SMCGains(t[0], t[1], t[2], t[4])  # C1, C2, K1, K3
-
-    def _switching(self, s):
-        return -self.gain_pair("K_theta", "K_phi") * np.sign(s)
 
 
 # ------------------------------------------------------- boundary-layer SMC
@@ -119,15 +215,13 @@ class BoundaryLayerSMC(_SlidingMode):
     name = "bl-smc"
     Gains = BoundaryLayerGains
     tuning_bounds = ((0.0, 50.0),) * 4 + ((1e-3, 5.0),) * 2  # Φ must stay > 0
+    kind = SMC_BOUNDARY
+    pairs = (("C_theta", "C_phi"), ("", ""), ("K_theta", "K_phi"), ("Phi_theta", "Phi_phi"))
 
     @classmethod
     def default_gains(cls) -> BoundaryLayerGains:
         t = TABLE_5_3
         return BoundaryLayerGains(t[0], t[1], t[2], t[4], 0.5, 0.5)
-
-    def _switching(self, s):
-        phi = self.gain_pair("Phi_theta", "Phi_phi")
-        return -self.gain_pair("K_theta", "K_phi") * np.clip(s / phi, -1.0, 1.0)
 
 
 # ------------------------------------------------------ super-twisting SMC
@@ -161,19 +255,12 @@ class SuperTwistingSMC(_SlidingMode):
     name = "sta"
     Gains = SuperTwistingGains
     tuning_bounds = ((0.0, 50.0),) * 6  # Table 5-2
+    kind = SMC_SUPER_TWISTING
+    pairs = (("C_theta", "C_phi"), ("", ""), ("k1_theta", "k1_phi"), ("k2_theta", "k2_phi"))
 
     @classmethod
     def default_gains(cls) -> SuperTwistingGains:
         return SuperTwistingGains.from_vector(TABLE_5_3)
-
-    def _reset_state(self):
-        self.w = np.zeros((self.n, 2))
-
-    def _switching(self, s):
-        sgn = np.sign(s)
-        v = -self.gain_pair("k1_theta", "k1_phi") * np.sqrt(np.abs(s)) * sgn + self.w
-        self.w = self.w - self.gain_pair("k2_theta", "k2_phi") * sgn * self.dt
-        return v
 
 
 # ---------------------------------------------------------------- fuzzy SMC
@@ -221,6 +308,8 @@ class FuzzySMC(_SlidingMode):
     name = "fsmc"
     Gains = FuzzySMCGains
     tuning_bounds = ((0.0, 200.0),) * 6  # Table 5-4
+    kind = SMC_FUZZY
+    pairs = (("C_theta", "C_phi"), ("H_theta", "H_phi"), ("", ""), ("F_theta", "F_phi"))
     signal_names = ("s", "switching", "fuzzy")
 
     def __init__(
@@ -240,6 +329,10 @@ class FuzzySMC(_SlidingMode):
         self.systems = systems or (thesis_system("pitch"), thesis_system("yaw"))
         self.exact = bool(exact)
         self._curves: tuple[FuzzyCurve, ...] = tuple(sys.curve() for sys in self.systems)
+        if len(self._curves[0].x) != len(self._curves[1].x):
+            raise GainError("the pitch and yaw fuzzy curves must have the same number of samples")
+        self._tx = np.ascontiguousarray(np.stack([c.x for c in self._curves]))
+        self._ty = np.ascontiguousarray(np.stack([c.y for c in self._curves]))
 
     @classmethod
     def default_gains(cls) -> FuzzySMCGains:
@@ -256,10 +349,10 @@ class FuzzySMC(_SlidingMode):
                 out[:, axis] = self._curves[axis](z[:, axis])
         return out
 
-    def _h(self):
-        return self.gain_pair("H_theta", "H_phi")
-
-    def _switching(self, s):
-        f = self.fuzzy(s)
-        self.signals["fuzzy"] = f
-        return self.gain_pair("F_theta", "F_phi") * f
+    def _fuzzy_args(self, q, q_dot, q_d, q_d_dot):
+        if not self.exact:
+            return self.width, self._tx, self._ty, self._NO_TABLE, False
+        # the exact engine is numpy code: evaluate it on this tick's surfaces, then the kernel
+        c = self.gain_pair("C_theta", "C_phi")
+        s = (q_dot - q_d_dot) + c * (q - q_d)
+        return self.width, self._tx, self._ty, self.fuzzy(s), True

@@ -416,6 +416,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("results", metavar="RESULTS_DIR", help="folder written by heli-mj run|compare|tune --out")
     p.add_argument("--out", metavar="DIR", help="write the report here instead of RESULTS_DIR")
     p.set_defaults(func=_cmd_report)
+    from heli_mj import check as _check
+
+    _check.add_parser(sub)
     return parser
 
 

@@ -16,6 +16,7 @@ class                       also a                     raised for
 :class:`FuzzyError`         ``ValueError``             a malformed fuzzy system or ``.fis`` file
 :class:`TuningError`        ``ValueError``             bad tuning settings or checkpoint
 :class:`CampaignError`      ``ValueError``             bad Monte-Carlo settings
+:class:`SpecError`          ``ValueError``             a malformed ``heli-mj check`` spec
 :class:`MissingFileError`   ``FileNotFoundError``      a file named by the user that does not exist
 :class:`MissingDependency`  ``ImportError``            an optional dependency that is not installed
 :class:`RenderUnavailable`  ``RuntimeError``           no headless OpenGL for ``heli-mj render``
@@ -77,3 +78,7 @@ class MissingDependency(HeliMjError, ImportError):
 
 class RenderUnavailable(HeliMjError, RuntimeError):
     """No headless OpenGL backend (or no video encoder) for rendering."""
+
+
+class SpecError(InputError):
+    """An acceptance spec (``heli-mj check``) with an unknown key, metric or controller, or a malformed bound."""

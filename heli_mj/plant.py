@@ -17,6 +17,7 @@ from typing import Protocol, Sequence, runtime_checkable
 
 import mujoco
 import mujoco.batch
+import numba
 import numpy as np
 
 from heli_mj.analytic import AnalyticModel
@@ -60,6 +61,11 @@ class Plant(Protocol):
         """Simulator warnings so far per environment, ``(N,)``: a rising count means that one diverged."""
         ...
 
+    @property
+    def warnings(self) -> np.ndarray:
+        """Live warning counters ``(N, K, 2)`` int32 (``[..., 1]``: how many of each of K kinds)."""
+        ...
+
     def reset(self, x0: np.ndarray | None = None) -> np.ndarray:
         """Time to zero and state to ``x0`` (``(N, 4)`` or ``(4,)``; default zeros); returns the state."""
         ...
@@ -76,6 +82,32 @@ class Plant(Protocol):
         ``active`` ``(N,)`` bool steps only those environments (the others keep their state and time).
         """
         ...
+
+    def advance(self, volts: np.ndarray, disturbance: np.ndarray, nstep: int, ids, out: np.ndarray) -> None:
+        """:meth:`step` without checks, for the runner's loop: the new state into ``out`` ``(N, 4)``.
+
+        ``volts``, ``disturbance`` ``(N, 2)`` float64 (any strides; volts may be
+        non-finite: the plant clips what it can and the runner flags the rest);
+        ``ids`` the environments to step (an int array) or None for all.
+        """
+        ...
+
+
+@numba.njit(cache=True)
+def _write_inputs(ctrl, act, volts, qfrc, dofs, disturbance):
+    for i in range(volts.shape[0]):
+        for a in range(2):
+            ctrl[i, act[a]] = volts[i, a]
+            qfrc[i, dofs[a]] = -disturbance[i, a]
+
+
+@numba.njit(cache=True)
+def _gather(qpos, qvel, iq, iv, out):
+    for i in range(out.shape[0]):
+        out[i, 0] = qpos[i, iq[0]]
+        out[i, 1] = qvel[i, iv[0]]
+        out[i, 2] = qpos[i, iq[1]]
+        out[i, 3] = qvel[i, iv[1]]
 
 
 def _per_env(params, n: int, default: HeliParams) -> tuple[HeliParams, ...]:
@@ -214,6 +246,16 @@ class MujocoPlant:
         self.batch.step(ids=ids, nstep=int(nstep))
         return self.state
 
+    def advance(self, volts, disturbance, nstep, ids, out) -> None:
+        _write_inputs(self._ctrl, self._act, volts, self._qfrc, self._iv, disturbance)
+        self.batch.step(ids=ids, nstep=int(nstep))
+        _gather(self._qpos, self._qvel, self._iq, self._iv, out)
+
+    @property
+    def warnings(self) -> np.ndarray:
+        """MuJoCo's live warning counters ``(N, mjNWARNING, 2)`` (``[..., 1]``: how many of each kind)."""
+        return self.batch.warning
+
     @property
     def warning_count(self) -> np.ndarray:
         """MuJoCo warnings raised so far per environment, shape ``(N,)``.
@@ -263,6 +305,7 @@ class AnalyticPlant:
         self._x = np.zeros((self.n, 4))
         self._t = np.zeros(self.n)
         self.warning_count = np.zeros(self.n, dtype=int)  # the analytic model never warns
+        self._warnings = np.zeros((self.n, 1, 2), dtype=np.int32)
 
     @property
     def state(self) -> np.ndarray:
@@ -298,3 +341,27 @@ class AnalyticPlant:
             self._t = self._t + nstep * self.dt
         self._x = x
         return self.state
+
+    def advance(self, volts, disturbance, nstep, ids, out) -> None:
+        active = None
+        if ids is not None:
+            active = np.zeros(self.n, dtype=bool)
+            active[ids] = True
+        with np.errstate(invalid="ignore"):
+            v = self.dynamics.clip(np.asarray(volts, dtype=float))
+        x = self._x
+        with np.errstate(over="ignore", invalid="ignore"):
+            for _ in range(int(nstep)):
+                x = self.dynamics.step(x, v, np.ascontiguousarray(disturbance), self.dt, check=False)
+        if active is not None:
+            x = np.where(active[:, None], x, self._x)
+            self._t = self._t + np.where(active, nstep * self.dt, 0.0)
+        else:
+            self._t = self._t + nstep * self.dt
+        self._x = x
+        out[:] = x
+
+    @property
+    def warnings(self) -> np.ndarray:
+        """Warning counters ``(N, 1, 2)`` as MuJoCo's (always zero: the analytic model never warns)."""
+        return self._warnings

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
+import numba
 import numpy as np
 
 from heli_mj import metrics as metrics_mod
@@ -217,57 +218,48 @@ def run(
     n_t = t.size
     state = np.full((n_t, n, 4), np.nan)
     volts = np.full((n_t, n, 2), np.nan)
-    names = list(controller.signal_names)
+    ctrl_names = list(controller.signal_names)
+    ctrl_sig = np.full((len(ctrl_names), n_t, n, 2), np.nan)  # recorded by one kernel call per tick
+    sig = {name: ctrl_sig[j] for j, name in enumerate(ctrl_names)}
     sensing = scenario.sensors.active
     if sensing:
-        names += ["q_measured", "q_dot_estimated"]
-    sig = {k: np.full((n_t, n, 2), np.nan) for k in names}
+        sig["q_measured"] = np.full((n_t, n, 2), np.nan)
+        sig["q_dot_estimated"] = np.full((n_t, n, 2), np.nan)
     sensors = Sensors(scenario.sensors, n, setup.control_dt, env_seeds) if sensing else None
     delay = DelayLine(scenario.sensors.delay, n)
-    x = sim.reset(np.broadcast_to(scenario.initial_state if x0 is None else x0, (n, 4)))
+    x = np.ascontiguousarray(sim.reset(np.broadcast_to(scenario.initial_state if x0 is None else x0, (n, 4))))
+    x_new = np.empty_like(x)
+    v = np.empty((n, 2))
     active = np.ones(n, dtype=bool)
+    ids = None
     fail_time = np.full(n, np.nan)
     reason = [""] * n
-    warn0 = np.array(sim.warning_count)
+    code = np.zeros(n, dtype=np.int64)
+    warnings = sim.warnings
+    warn0 = warnings[:, :, 1].sum(axis=1).astype(np.int64)
     lim_p, lim_r = scenario.limits.pitch, scenario.limits.rate
+    q_m, qd_m = x[:, 0::2], x[:, 1::2]  # views: the controller reads the state in place
+    ctrl_signals = controller._sig
     for k in range(n_t):
-        state[k, active] = x[active]
-        if sensors is None:
-            q_m, qd_m = x[:, 0::2], x[:, 1::2]
-        else:
+        if sensors is not None:
             q_m, qd_m = sensors.measure(x[:, 0::2], x[:, 1::2])
             sig["q_measured"][k, active] = q_m[active]
             sig["q_dot_estimated"][k, active] = qd_m[active]
-        v = delay(controller(t[k], q_m, qd_m, q_d[k], q_d_dot[k], q_d_ddot[k]))
-        volts[k, active] = v[active]
-        for name in controller.signal_names:
-            sig[name][k, active] = controller.signals[name][active]
-        ids = None if active.all() else active
-        if sub == 1:
-            x_new = _step(sim, v, np.broadcast_to(dist_phys[k, 0], (n, 2)), ids)
-        else:
-            for j in range(sub):
-                x_new = _step(sim, v, np.broadcast_to(dist_phys[k, j], (n, 2)), ids)
-        bad_nan = ~np.isfinite(x_new).all(axis=1)
-        bad_pitch = np.abs(x_new[:, 0]) > lim_p
-        bad_rate = (np.abs(x_new[:, 1]) > lim_r) | (np.abs(x_new[:, 3]) > lim_r)
-        warned = np.array(sim.warning_count) > warn0
-        bad = active & (bad_nan | bad_pitch | bad_rate | warned)
-        if bad.any():
-            for i in np.flatnonzero(bad):
+        controller.compute_into(t[k], q_m, qd_m, q_d[k : k + 1], q_d_dot[k : k + 1], q_d_ddot[k : k + 1], v)
+        applied = delay(v)
+        _record(k, x, applied, ctrl_signals, active, state, volts, ctrl_sig)
+        for j in range(sub):
+            sim.advance(applied, np.broadcast_to(dist_phys[k, j], (n, 2)), 1, ids, x_new)
+        if _check(x_new, x, applied, active, lim_p, lim_r, warnings, warn0, code):
+            for i in np.flatnonzero(code):
                 fail_time[i] = t[k] + setup.control_dt
-                reason[i] = (
-                    "MuJoCo reported an unstable simulation"
-                    if warned[i]
-                    else "non-finite state"
-                    if bad_nan[i]
-                    else f"|pitch| > {lim_p:g} rad"
-                    if bad_pitch[i]
-                    else f"|rate| > {lim_r:g} rad/s"
-                )
-            active &= ~bad
-            x_new = np.where(bad[:, None], x, x_new)  # freeze the failed ones at their last good state
-        x = x_new
+                reason[i] = _REASONS[code[i]].format(pitch=lim_p, rate=lim_r)
+                active[i] = False
+            code[:] = 0
+            ids = np.flatnonzero(active)
+        x, x_new = x_new, x
+        if sensors is None:
+            q_m, qd_m = x[:, 0::2], x[:, 1::2]
     status = [Status.OK if np.isnan(ft) else Status.DIVERGED for ft in fail_time]
     valid = ~np.isnan(state[:, :, 0])
     err = state[:, :, 0::2] - q_d[:, None, :]
@@ -297,7 +289,59 @@ def run(
     return result
 
 
-def _step(sim, v, d, active):
-    if active is None:
-        return sim.step(v, d)
-    return sim.step(v, d, active=active)
+_REASONS = {
+    1: "MuJoCo reported an unstable simulation",
+    2: "non-finite state",
+    3: "|pitch| > {pitch:g} rad",
+    4: "|rate| > {rate:g} rad/s",
+    5: "non-finite controller output",
+}
+
+
+@numba.njit(cache=True)
+def _record(k, x, v, signals, active, state, volts, recorded):
+    """Store tick ``k``'s state, volts and controller signals of the active environments."""
+    for i in range(x.shape[0]):
+        if not active[i]:
+            continue
+        for c in range(4):
+            state[k, i, c] = x[i, c]
+        for a in range(2):
+            volts[k, i, a] = v[i, a]
+            for j in range(signals.shape[0]):
+                recorded[j, k, i, a] = signals[j, i, a]
+
+
+@numba.njit(cache=True)
+def _check(x_new, x, v, active, lim_p, lim_r, warnings, warn0, code):
+    """Flag the active environments that failed this tick (``code``: a key of ``_REASONS``); returns how many.
+
+    A failed or stopped environment keeps its last good state: the runner's own
+    copy, whatever the plant holds for it.
+    """
+    bad = 0
+    for i in range(x_new.shape[0]):
+        if active[i]:
+            w = 0
+            for j in range(warnings.shape[1]):
+                w += warnings[i, j, 1]
+            finite = True
+            for c in range(4):
+                if not math.isfinite(x_new[i, c]):
+                    finite = False
+            if not (math.isfinite(v[i, 0]) and math.isfinite(v[i, 1])):
+                code[i] = 5
+            elif w > warn0[i]:
+                code[i] = 1
+            elif not finite:
+                code[i] = 2
+            elif abs(x_new[i, 0]) > lim_p:
+                code[i] = 3
+            elif abs(x_new[i, 1]) > lim_r or abs(x_new[i, 3]) > lim_r:
+                code[i] = 4
+            else:
+                continue
+            bad += 1
+        for c in range(4):
+            x_new[i, c] = x[i, c]
+    return bad

@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
-from heli_mj.controllers import FuzzySMC, GainError, SuperTwistingGains
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from heli_mj import AnalyticModel, InputError, controllers, nominal_params
+from heli_mj.controllers import FuzzySMC, GainError, SuperTwistingGains
 
 NAMES = controllers.NAMES
 
@@ -87,17 +87,23 @@ def test_volts_always_within_limits_and_deterministic(name, q, q_dot, q_d):
 @given(s=arrays(np.float64, (7, 2), elements=st.floats(-50, 50)))
 def test_switching_functions_are_odd(name, s):
     a, b = controllers.make_controller(name), controllers.make_controller(name)
-    a.reset(7)
-    b.reset(7)
-    np.testing.assert_allclose(a._switching(s), -b._switching(-s), atol=1e-12)
+    np.testing.assert_allclose(_switching(a, s), -_switching(b, -s), atol=1e-12)
+
+
+def _switching(c, s):
+    """The switching term at surfaces ``s``: at e = 0 the surface is ``s = ė = q̇``."""
+    c.reset(s.shape[0])
+    z = np.zeros_like(s)
+    c(0.0, z, s, np.zeros(2), np.zeros(2), np.zeros(2))
+    np.testing.assert_array_equal(c.signals["s"], s)
+    return c.signals["switching"].copy()
 
 
 @settings(max_examples=50, deadline=None)
 @given(s=arrays(np.float64, (9, 2), elements=st.floats(-20, 20).filter(lambda v: abs(v) > 1e-6)))
 def test_fuzzy_term_pushes_s_toward_zero(s):
     c = FuzzySMC()
-    c.reset(9)
-    v = c._switching(s)
+    v = _switching(c, s)
     f = c.signals["fuzzy"]
     np.testing.assert_allclose(f, -c.fuzzy(-s), atol=1e-12)  # odd
     assert np.all(f * s <= 0) and np.all(v * s <= 0)  # restoring: ṡ·s < 0 on the nominal plant

@@ -3,8 +3,9 @@ import sys
 
 import numpy as np
 import pytest
-from heli_mj.tuning.core import PENALTY, BatchObjective, TuneConfig, TuningError, parse_bounds, tune
 from helpers import write_scenario
+
+from heli_mj.tuning.core import PENALTY, BatchObjective, TuneConfig, TuningError, parse_bounds, tune
 
 
 @pytest.fixture(scope="module")

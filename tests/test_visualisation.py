@@ -6,11 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from heli_mj.tuning.core import TuneConfig, TuneResult
 
 from heli_mj import controllers, figures, runner
 from heli_mj import scenario as S
 from heli_mj.recording import record_runs, record_tuning
+from heli_mj.tuning.core import TuneConfig, TuneResult
 
 
 @pytest.fixture(scope="module")

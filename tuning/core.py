@@ -29,13 +29,13 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-from heli_mj.tuning import _pyswarms
 
 from heli_mj import controllers, runner
 from heli_mj import io as hio
 from heli_mj.errors import MissingFileError, TuningError
 from heli_mj.plant import PLANTS
 from heli_mj.scenario import ResolvedScenario, Scenario, resolve
+from heli_mj.tuning import _pyswarms
 
 OBJECTIVES = ("iae", "ise", "itae")
 OPTIMIZERS = ("pso", "de")
