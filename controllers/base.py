@@ -40,7 +40,9 @@ from heli_mj.params import HeliParams
 
 # ----------------------------------------------------------------- kernels
 # The nominal model as a flat vector for the kernels (nominal_vector() builds it):
-NOM_M00, NOM_JY, NOM_ML2, NOM_MGL, NOM_BP, NOM_BY, NOM_KPP, NOM_KPY, NOM_KYP, NOM_KYY, NOM_PROJ, NOM_VP, NOM_VY = range(13)
+NOM_M00, NOM_JY, NOM_ML2, NOM_MGL, NOM_BP, NOM_BY, NOM_KPP, NOM_KPY, NOM_KYP, NOM_KYY, NOM_PROJ, NOM_VP, NOM_VY = range(
+    13
+)
 
 
 def nominal_vector(p: HeliParams, yaw_projection: bool) -> np.ndarray:
@@ -292,5 +294,7 @@ class Controller:
         """
         q = batch_array("q", q, 2)
         out = np.empty_like(q)
-        _inverse_dynamics_kernel(q, batch_array("q_dot", q_dot, 2, q.shape[0]), batch_array("qdd", qdd, 2, q.shape[0]), self._nom, out)
+        _inverse_dynamics_kernel(
+            q, batch_array("q_dot", q_dot, 2, q.shape[0]), batch_array("qdd", qdd, 2, q.shape[0]), self._nom, out
+        )
         return out

@@ -453,7 +453,7 @@ class FuzzySystem:
         for r, rule in enumerate(self.rules):
             idx = rule.consequent[o]
             if idx == 0:
-                if mode == "default":  # MATLAB keeps the rule's strength in the denominator
+                if mode == "default":  # leaves this output's average (MATLAB keeps it in the denominator)
                     w[:, r] = 0.0
                 continue
             mf = var.mfs[abs(idx) - 1]
@@ -903,7 +903,7 @@ class _FisReader:
             raise self.fail(n, f"rule has {len(body.split(',')[0].split())} antecedent indices; expected {n_in}")
         if len(vals) != n_in + n_out:
             raise self.fail(n, f"rule lists {len(vals)} indices; the system has {n_in} inputs and {n_out} outputs")
-        if any(v != round(v) for v in vals):
+        if not all(np.isfinite(vals)) or any(v != round(v) for v in vals):
             raise self.fail(
                 n, f"rule indices must be whole numbers (fuzzylite hedges like 1.2 are not supported): {line!r}"
             )

@@ -135,15 +135,21 @@ class _SlidingMode(Controller):
     def _reset_state(self):
         self.w = np.zeros((self.n, 2))  # the super-twisting integral (zeros for the others)
         zero = np.zeros((self._G.shape[0], 2))
-        self._kernel_gains = tuple(self.gain_pair(*p) if p[0] else zero for p in self.pairs)
+        gains = tuple(self.gain_pair(*p) if p[0] else zero for p in self.pairs)
+        width, tx, ty = self._fuzzy_tables()
+        self._tail = (*gains, width, self.w, tx, ty)
 
-    def _fuzzy_args(self, q, q_dot, q_d, q_d_dot):
-        return np.ones(2), self._NO_TABLE, self._NO_TABLE, self._NO_TABLE, False
+    def _fuzzy_tables(self):
+        return np.ones(2), self._NO_TABLE, self._NO_TABLE
+
+    def _exact_fuzzy(self, q, q_dot, q_d, q_d_dot):
+        return None
 
     def compute_into(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot, out):
-        width, tx, ty, f_in, exact = self._fuzzy_args(q, q_dot, q_d, q_d_dot)
+        f_in = self._exact_fuzzy(q, q_dot, q_d, q_d_dot)
+        exact = f_in is not None
         _sliding_mode_kernel(
-            self.kind, q, q_dot, q_d, q_d_dot, q_d_ddot, *self._kernel_gains, width, self.w, tx, ty, f_in, exact,
+            self.kind, q, q_dot, q_d, q_d_dot, q_d_ddot, *self._tail, f_in if exact else self._NO_TABLE, exact,
             self._nom, self.dt, out, self._sig,
         )  # fmt: skip
 
@@ -349,10 +355,12 @@ class FuzzySMC(_SlidingMode):
                 out[:, axis] = self._curves[axis](z[:, axis])
         return out
 
-    def _fuzzy_args(self, q, q_dot, q_d, q_d_dot):
+    def _fuzzy_tables(self):
+        return self.width, self._tx, self._ty
+
+    def _exact_fuzzy(self, q, q_dot, q_d, q_d_dot):
         if not self.exact:
-            return self.width, self._tx, self._ty, self._NO_TABLE, False
+            return None
         # the exact engine is numpy code: evaluate it on this tick's surfaces, then the kernel
         c = self.gain_pair("C_theta", "C_phi")
-        s = (q_dot - q_d_dot) + c * (q - q_d)
-        return self.width, self._tx, self._ty, self.fuzzy(s), True
+        return self.fuzzy((q_dot - q_d_dot) + c * (q - q_d))

@@ -15,14 +15,93 @@ MuJoCo's ``ctrlrange`` does.
 
 from __future__ import annotations
 
+import math
 from types import SimpleNamespace
 from typing import Sequence
 
+import numba
 import numpy as np
 
 from heli_mj.arrays import batch_array
 from heli_mj.errors import InputError
 from heli_mj.params import HeliParams
+
+# A parameter record as a row of the kernels' table (AnalyticModel builds it)
+P_JP, P_JY, P_ML2, P_MGL, P_BP, P_BY, P_KPP, P_KPY, P_KYP, P_KYY, P_VP, P_VY = range(12)
+
+
+@numba.njit(cache=True, inline="always")
+def accel_env(x0, x1, x3, v0, v1, d0, d1, P, proj):
+    """``(θ̈, φ̈)`` of one environment (``x2 = φ`` does not enter); ``P`` its parameter row."""
+    c = math.cos(x0)
+    s = math.sin(x0)
+    ml2 = P[P_ML2]
+    tau0 = P[P_KPP] * v0 + P[P_KPY] * v1
+    tau1 = P[P_KYP] * v0 + P[P_KYY] * v1
+    if proj:
+        tau1 = tau1 * c
+    r0 = tau0 - (P[P_MGL] * c + ml2 * s * c * (x3 * x3)) - d0
+    r1 = tau1 - -2.0 * ml2 * s * c * x1 * x3 - d1
+    r0 = r0 - P[P_BP] * x1
+    r1 = r1 - P[P_BY] * x3
+    return r0 / (P[P_JP] + ml2), r1 / (P[P_JY] + ml2 * (c * c))
+
+
+@numba.njit(cache=True, inline="always")
+def rk4_env(x, v0, v1, d0, d1, P, proj, dt, k):
+    """One classic RK4 step of one environment in place (``k`` a (4, 4) scratch array)."""
+    h2 = 0.5 * dt
+    y0, y1, y3 = x[0], x[1], x[3]  # φ itself does not enter the dynamics
+    for stage in range(4):
+        a0, a1 = accel_env(y0, y1, y3, v0, v1, d0, d1, P, proj)
+        k[stage, 0] = y1
+        k[stage, 1] = a0
+        k[stage, 2] = y3
+        k[stage, 3] = a1
+        h = dt if stage == 2 else h2
+        if stage < 3:
+            y0 = x[0] + h * k[stage, 0]
+            y1 = x[1] + h * k[stage, 1]
+            y3 = x[3] + h * k[stage, 3]
+    sixth = dt / 6.0
+    for c in range(4):
+        x[c] = x[c] + sixth * (k[0, c] + 2.0 * k[1, c] + 2.0 * k[2, c] + k[3, c])
+
+
+@numba.njit(cache=True)
+def _accel_kernel(x, v, d, P, proj, out):
+    shared_p, shared_d = P.shape[0] == 1, d.shape[0] == 1
+    for i in range(x.shape[0]):
+        p = P[0] if shared_p else P[i]
+        r = 0 if shared_d else i
+        out[i, 0], out[i, 1] = accel_env(x[i, 0], x[i, 1], x[i, 3], v[i, 0], v[i, 1], d[r, 0], d[r, 1], p, proj)
+
+
+@numba.njit(cache=True)
+def rk4_kernel(x, v, d, P, proj, dt, nstep, clip, active, out):
+    """``nstep`` RK4 steps of the active environments, volts held (clipped to the limits when ``clip``).
+
+    ``x`` ``(N, 4)``, ``v`` ``(N, 2)``, ``d`` ``(N, 2)`` or ``(1, 2)`` (shared),
+    ``P`` ``(N, 12)`` or ``(1, 12)``, ``active`` ``(N,)`` bool (inactive rows keep ``x``).
+    """
+    shared_p, shared_d = P.shape[0] == 1, d.shape[0] == 1
+    k = np.empty((4, 4))
+    y = np.empty(4)
+    for i in range(x.shape[0]):
+        for c in range(4):
+            y[c] = x[i, c]
+        if active[i]:
+            p = P[0] if shared_p else P[i]
+            r = 0 if shared_d else i
+            v0, v1 = v[i, 0], v[i, 1]
+            if clip:
+                lim0, lim1 = p[P_VP], p[P_VY]
+                v0 = -lim0 if v0 < -lim0 else (lim0 if v0 > lim0 else v0)
+                v1 = -lim1 if v1 < -lim1 else (lim1 if v1 > lim1 else v1)
+            for _ in range(nstep):
+                rk4_env(y, v0, v1, d[r, 0], d[r, 1], p, proj, dt, k)
+        for c in range(4):
+            out[i, c] = y[c]
 
 
 class AnalyticModel:
@@ -56,6 +135,9 @@ class AnalyticModel:
         self._p = p
         self._ml2 = p.m * p.l_cm**2
         self._mgl = p.m * p.g * p.l_cm
+        cols = (p.Jp, p.Jy, self._ml2, self._mgl, p.Bp, p.By, p.Kpp, p.Kpy, p.Kyp, p.Kyy, p.Vp_max, p.Vy_max)
+        self.table = np.ascontiguousarray(np.column_stack(np.broadcast_arrays(*cols)).reshape(-1, 12))
+        """The parameters as the kernels' ``(P, 12)`` table (P = 1 shared, or N)."""
 
     def _check_n(self, n: int) -> None:
         if self.n_params is not None and n != self.n_params:
@@ -96,31 +178,18 @@ class AnalyticModel:
         return np.clip(volts, -vmax, vmax)
 
     # ----------------------------------------------------------- dynamics
-    # Each method checks its arguments and clips the volts to the limits; with
-    # ``check=False`` it trusts them (C-contiguous float64 ``(N, 4)``/``(N, 2)``
-    # arrays, finite, volts already within the limits) and skips both, for hot loops.
+    # One implementation: the compiled kernels above. Each method checks its
+    # arguments and clips the volts to the limits; with ``check=False`` it
+    # trusts them (float64 ``(N, 4)``/``(N, 2)`` arrays, finite, volts already
+    # within the limits; the disturbance may be ``(1, 2)``, shared) and skips both.
     def accel(self, x, volts, disturbance=None, *, check: bool = True) -> np.ndarray:
         """``[θ̈, φ̈]`` for states ``(N, 4)``, volts ``(N, 2)``, disturbance ``(N, 2)`` (N·m)."""
         if check:
             x, volts, disturbance = self._checked(x, volts, disturbance)
         elif disturbance is None:
-            disturbance = np.zeros_like(volts)
-        p = self._p
-        th = x[:, 0]
-        c = np.cos(th)
-        # element-wise, not a matmul: BLAS kernels change with N and would make
-        # results depend on the batch size in the last bits
-        tau = np.empty_like(volts)
-        tau[:, 0] = p.Kpp * volts[:, 0] + p.Kpy * volts[:, 1]
-        tau[:, 1] = p.Kyp * volts[:, 0] + p.Kyy * volts[:, 1]
-        if self.yaw_projection:
-            tau[:, 1] *= c
-        rhs = tau - self.bias(x) - disturbance
-        rhs[:, 0] -= p.Bp * x[:, 1]
-        rhs[:, 1] -= p.By * x[:, 3]
-        out = np.empty_like(rhs)
-        out[:, 0] = rhs[:, 0] / (p.Jp + self._ml2)
-        out[:, 1] = rhs[:, 1] / (p.Jy + self._ml2 * c**2)
+            disturbance = self._NO_DISTURBANCE
+        out = np.empty((x.shape[0], 2))
+        _accel_kernel(x, volts, disturbance, self.table, self.yaw_projection, out)
         return out
 
     def derivative(self, x, volts, disturbance=None, *, check: bool = True) -> np.ndarray:
@@ -135,22 +204,18 @@ class AnalyticModel:
         dx[:, 3] = acc[:, 1]
         return dx
 
-    def step(self, x, volts, disturbance, dt: float, *, check: bool = True) -> np.ndarray:
-        """One classic RK4 step of length ``dt`` (s) with volts and disturbance held."""
+    def step(self, x, volts, disturbance, dt: float, *, check: bool = True, nstep: int = 1) -> np.ndarray:
+        """``nstep`` classic RK4 steps of length ``dt`` (s) with volts and disturbance held."""
         if check:
             x, volts, disturbance = self._checked(x, volts, disturbance)
         elif disturbance is None:
-            disturbance = np.zeros_like(volts)
-        dt = float(dt)
+            disturbance = self._NO_DISTURBANCE
+        out = np.empty_like(x)
+        active = np.ones(x.shape[0], dtype=np.bool_)
+        rk4_kernel(x, volts, disturbance, self.table, self.yaw_projection, float(dt), int(nstep), False, active, out)
+        return out
 
-        def f(y):
-            return self.derivative(y, volts, disturbance, check=False)
-
-        k1 = f(x)
-        k2 = f(x + 0.5 * dt * k1)
-        k3 = f(x + 0.5 * dt * k2)
-        k4 = f(x + dt * k3)
-        return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    _NO_DISTURBANCE = np.zeros((1, 2))
 
     def _checked(self, x, volts, disturbance):
         x = batch_array("state", x, 4)

@@ -334,12 +334,14 @@ class Spec:
       name: the test suite's name.
       controller: the controller under test (after overrides).
       cases: in the spec's order.
+      description: the spec's one-line description ('' for none).
     """
 
     source: str
     name: str
     controller: ControllerRef
     cases: tuple[Case, ...]
+    description: str = ""
 
     def controller_of(self, case: Case) -> ControllerRef:
         return case.controller or self.controller
@@ -589,7 +591,7 @@ def load_spec(
         source, base, where = str(path), path.resolve().parent, str(path)
     _check_keys(data, SPEC_KEYS, where)
     name = _string(data, "name", where) or (Path(source).stem if source else "spec")
-    _string(data, "description", where)
+    description = _string(data, "description", where) or ""
     spec_name = data.get("controller")
     if controller is not None:
         label, _ = _controller_class(controller, "--controller")
@@ -620,7 +622,7 @@ def load_spec(
         seen.add(c.name)
     if ctrl is None:  # every case pins its controller
         ctrl = parsed[0].controller
-    return Spec(source, name, ctrl, tuple(parsed))
+    return Spec(source, name, ctrl, tuple(parsed), description)
 
 
 # ------------------------------------------------------------------ running
@@ -828,6 +830,7 @@ class CheckResult:
       criteria: every criterion of every case on every plant, in the spec's order.
       runs: how many runs (single runs or Monte-Carlo sets) it took.
       elapsed: wall time, s.
+      description: the spec's description ('' for none).
     """
 
     spec: str
@@ -836,6 +839,7 @@ class CheckResult:
     criteria: tuple[CriterionResult, ...]
     runs: int = 0
     elapsed: float = 0.0
+    description: str = ""
     _recorders: Mapping = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -902,6 +906,8 @@ class CheckResult:
 
         name = f"`{self.spec}`" if self.spec else self.name
         lines = [f"### {icon} heli-mj check {name}: {verdict} (controller `{self.controller}`)", ""]
+        if self.description:
+            lines += [self.description, ""]
         lines.append("| case | controller | plant | criterion | measured | bound | margin | result |")
         lines.append("|---|---|---|---|---:|---|---:|---|")
         for c in self.criteria:
@@ -940,6 +946,8 @@ class CheckResult:
         props = ET.SubElement(suite, "properties")
         ET.SubElement(props, "property", name="spec", value=self.spec)
         ET.SubElement(props, "property", name="controller", value=self.controller)
+        if self.description:
+            ET.SubElement(props, "property", name="description", value=self.description)
         for c in self.criteria:
             tc = ET.SubElement(
                 suite,
@@ -1103,6 +1111,7 @@ def run_check(
         criteria=tuple(out),
         runs=len(cache),
         elapsed=time.perf_counter() - t0,
+        description=sp.description,
         _recorders=recorders,
     )
 

@@ -20,7 +20,7 @@ import mujoco.batch
 import numba
 import numpy as np
 
-from heli_mj.analytic import AnalyticModel
+from heli_mj.analytic import AnalyticModel, rk4_kernel
 from heli_mj.arrays import batch_array
 from heli_mj.errors import InputError
 from heli_mj.mjcf import Mode, load_model, nominal_params
@@ -86,8 +86,8 @@ class Plant(Protocol):
     def advance(self, volts: np.ndarray, disturbance: np.ndarray, nstep: int, ids, out: np.ndarray) -> None:
         """:meth:`step` without checks, for the runner's loop: the new state into ``out`` ``(N, 4)``.
 
-        ``volts``, ``disturbance`` ``(N, 2)`` float64 (any strides; volts may be
-        non-finite: the plant clips what it can and the runner flags the rest);
+        ``volts`` ``(N, 2)`` and ``disturbance`` ``(N, 2)`` or ``(1, 2)`` (shared)
+        float64, any strides (volts may be non-finite: the runner flags them);
         ``ids`` the environments to step (an int array) or None for all.
         """
         ...
@@ -95,10 +95,12 @@ class Plant(Protocol):
 
 @numba.njit(cache=True)
 def _write_inputs(ctrl, act, volts, qfrc, dofs, disturbance):
+    shared = disturbance.shape[0] == 1
     for i in range(volts.shape[0]):
+        r = 0 if shared else i
         for a in range(2):
             ctrl[i, act[a]] = volts[i, a]
-            qfrc[i, dofs[a]] = -disturbance[i, a]
+            qfrc[i, dofs[a]] = -disturbance[r, a]
 
 
 @numba.njit(cache=True)
@@ -306,6 +308,7 @@ class AnalyticPlant:
         self._t = np.zeros(self.n)
         self.warning_count = np.zeros(self.n, dtype=int)  # the analytic model never warns
         self._warnings = np.zeros((self.n, 1, 2), dtype=np.int32)
+        self._all = np.ones(self.n, dtype=bool)
 
     @property
     def state(self) -> np.ndarray:
@@ -326,40 +329,24 @@ class AnalyticPlant:
         return self.state
 
     def step(self, volts, disturbance=None, nstep: int = 1, active: np.ndarray | None = None) -> np.ndarray:
-        x = self._x
-        v = self.dynamics.clip(batch_array("volts", volts, 2, self.n))
-        d = np.zeros((self.n, 2)) if disturbance is None else batch_array("disturbance", disturbance, 2, self.n)
         # a diverging environment may overflow to inf/NaN: the runner detects and reports it after the
-        # tick, so neither numpy nor the state check may stop the other environments here
-        with np.errstate(over="ignore", invalid="ignore"):
-            for _ in range(int(nstep)):
-                x = self.dynamics.step(x, v, d, self.dt, check=False)
-        if active is not None:
-            x = np.where(active[:, None], x, self._x)
-            self._t = self._t + np.where(active, nstep * self.dt, 0.0)
-        else:
-            self._t = self._t + nstep * self.dt
-        self._x = x
+        # tick; the compiled step never stops the other environments
+        v = batch_array("volts", volts, 2, self.n)
+        d = np.zeros((1, 2)) if disturbance is None else batch_array("disturbance", disturbance, 2, self.n)
+        ids = None if active is None else np.flatnonzero(active)
+        self.advance(v, d, nstep, ids, np.empty((self.n, 4)))
         return self.state
 
     def advance(self, volts, disturbance, nstep, ids, out) -> None:
-        active = None
-        if ids is not None:
+        if ids is None:
+            active = self._all
+        else:
             active = np.zeros(self.n, dtype=bool)
             active[ids] = True
-        with np.errstate(invalid="ignore"):
-            v = self.dynamics.clip(np.asarray(volts, dtype=float))
-        x = self._x
-        with np.errstate(over="ignore", invalid="ignore"):
-            for _ in range(int(nstep)):
-                x = self.dynamics.step(x, v, np.ascontiguousarray(disturbance), self.dt, check=False)
-        if active is not None:
-            x = np.where(active[:, None], x, self._x)
-            self._t = self._t + np.where(active, nstep * self.dt, 0.0)
-        else:
-            self._t = self._t + nstep * self.dt
-        self._x = x
-        out[:] = x
+        d = self.dynamics
+        rk4_kernel(self._x, volts, disturbance, d.table, d.yaw_projection, self.dt, int(nstep), True, active, out)
+        self._x = out.copy()
+        self._t = self._t + np.where(active, nstep * self.dt, 0.0)
 
     @property
     def warnings(self) -> np.ndarray:

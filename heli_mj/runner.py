@@ -214,7 +214,7 @@ def run(
     q_d, q_d_dot, q_d_ddot = setup.reference(t)
     sub = setup.substeps
     phys_t = (t[:, None] + np.arange(sub)[None, :] * setup.dt).ravel()
-    dist_phys = setup.disturbance_at(phys_t).reshape(t.size, sub, 2)
+    dist_phys = setup.disturbance_at(phys_t).reshape(t.size, sub, 1, 2)  # [k, j] is a shared (1, 2) row
     n_t = t.size
     state = np.full((n_t, n, 4), np.nan)
     volts = np.full((n_t, n, 2), np.nan)
@@ -227,6 +227,7 @@ def run(
         sig["q_dot_estimated"] = np.full((n_t, n, 2), np.nan)
     sensors = Sensors(scenario.sensors, n, setup.control_dt, env_seeds) if sensing else None
     delay = DelayLine(scenario.sensors.delay, n)
+    delayed = scenario.sensors.delay > 0
     x = np.ascontiguousarray(sim.reset(np.broadcast_to(scenario.initial_state if x0 is None else x0, (n, 4))))
     x_new = np.empty_like(x)
     v = np.empty((n, 2))
@@ -246,10 +247,10 @@ def run(
             sig["q_measured"][k, active] = q_m[active]
             sig["q_dot_estimated"][k, active] = qd_m[active]
         controller.compute_into(t[k], q_m, qd_m, q_d[k : k + 1], q_d_dot[k : k + 1], q_d_ddot[k : k + 1], v)
-        applied = delay(v)
+        applied = delay(v) if delayed else v
         _record(k, x, applied, ctrl_signals, active, state, volts, ctrl_sig)
         for j in range(sub):
-            sim.advance(applied, np.broadcast_to(dist_phys[k, j], (n, 2)), 1, ids, x_new)
+            sim.advance(applied, dist_phys[k, j], 1, ids, x_new)
         if _check(x_new, x, applied, active, lim_p, lim_r, warnings, warn0, code):
             for i in np.flatnonzero(code):
                 fail_time[i] = t[k] + setup.control_dt
@@ -273,7 +274,7 @@ def run(
         reference_rate=q_d_dot,
         volts=volts,
         signals=sig,
-        disturbance=dist_phys[:, 0, :],
+        disturbance=dist_phys[:, 0, 0, :],
         status=status,
         fail_time=fail_time,
         fail_reason=reason,
