@@ -189,6 +189,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             optimizer=args.optimizer,
             checkpoint_every=args.checkpoint_every,
             nthread=args.threads,
+            early_stop=not args.no_early_stop,
         )
         out = args.out
         if out is None:
@@ -208,6 +209,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         "objective": config.objective,
         "elapsed_s": result.elapsed,
         "env_steps": result.env_steps,
+        "env_steps_full": result.env_steps_full,
+        "early_stop": config.early_stop,
         "us_per_env_step": per_step,
     }
     if args.json:
@@ -216,7 +219,11 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         vec = ", ".join(f"{v:.6g}" for v in result.gains.to_vector())
         print(f"best {config.objective} {result.best_cost:.6g} (first swarm {result.initial_best:.6g})")
         print(f"gains [{', '.join(result.gains.names())}] = [{vec}]")
-        print(f"{result.env_steps:.3g} environment-steps in {result.elapsed:.1f} s: {per_step:.2f} µs each")
+        saved = 1 - result.env_steps / max(result.env_steps_full, 1)
+        print(
+            f"{result.env_steps:.3g} environment-steps in {result.elapsed:.1f} s: {per_step:.2f} µs each "
+            f"({100 * saved:.0f} % of {result.env_steps_full:.3g} saved by early stopping)"
+        )
         if out:
             print(f"results written to {out}")
     return 0
@@ -359,6 +366,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--checkpoint-every", type=_positive_int, default=5, metavar="K", help="checkpoint period (default 5)"
     )
     p.add_argument("--threads", type=int, default=0, help="MuJoCo batch threads (default 0: all cores)")
+    p.add_argument(
+        "--no-early-stop",
+        action="store_true",
+        help="simulate every particle to the end (by default a rollout stops once its running cost reaches the "
+        "particle's personal best: the result is the same, for fewer steps)",
+    )
     p.add_argument("--out", metavar="DIR", help="write best_gains.json, history.csv, convergence.png, checkpoints")
     p.add_argument("--resume", metavar="DIR", help="continue the run checkpointed in DIR (its settings are used)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

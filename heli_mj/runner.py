@@ -35,6 +35,11 @@ class Status(str, enum.Enum):
 
     OK = "ok"
     DIVERGED = "diverged"
+    STOPPED = "stopped"  # its running cost passed the bound it was given (exact early stopping)
+
+
+COSTS = ("iae", "ise", "itae")
+"""Running objectives :func:`run` can accumulate per environment (summed over pitch and yaw)."""
 
 
 @dataclass
@@ -54,7 +59,10 @@ class RunResult:
       status: per environment, :class:`Status`.
       fail_time: per environment, s (NaN when it did not fail).
       fail_reason: per environment ('' when it did not fail).
-      metrics: :func:`heli_mj.metrics.compute` output.
+      metrics: :func:`heli_mj.metrics.compute` output (empty with ``run(metrics=False)``).
+      cost: per environment, the running cost ``run(cost=…)`` accumulated (the
+        partial cost, a lower bound of the full one, for a stopped environment), or None.
+      env_steps: physics steps simulated, summed over the environments.
     """
 
     setup: ResolvedScenario
@@ -71,6 +79,8 @@ class RunResult:
     fail_time: np.ndarray
     fail_reason: list[str]
     metrics: dict[str, np.ndarray] = field(default_factory=dict)
+    cost: np.ndarray | None = None
+    env_steps: int = 0
 
     @property
     def scenario(self) -> Scenario:
@@ -83,7 +93,13 @@ class RunResult:
 
     @property
     def failed(self) -> np.ndarray:
-        return np.array([s is not Status.OK for s in self.status])
+        """Environments that diverged, ``(N,)`` bool."""
+        return np.array([s is Status.DIVERGED for s in self.status])
+
+    @property
+    def stopped(self) -> np.ndarray:
+        """Environments stopped early because their running cost passed their bound, ``(N,)`` bool."""
+        return np.array([s is Status.STOPPED for s in self.status])
 
     def env_metrics(self, i: int) -> dict:
         """JSON-ready metrics of environment ``i``."""
@@ -176,6 +192,10 @@ def run(
     nthread: int = 1,
     x0: np.ndarray | None = None,
     env_seeds: Sequence[np.random.SeedSequence] | None = None,
+    cost: str | None = None,
+    chatter_weight: float = 0.0,
+    bound: np.ndarray | None = None,
+    metrics: bool = True,
 ) -> RunResult:
     """Run ``controller`` on ``n`` environments of ``scenario``.
 
@@ -192,7 +212,19 @@ def run(
       x0: initial states ``(n, 4)`` (default: the scenario's, for all).
       env_seeds: per-environment seeds of the sensor noise (default: spawned
         from ``scenario.sensors.seed``); a campaign passes its own split.
+      cost: accumulate a running cost per environment while running: ``iae``,
+        ``ise`` or ``itae`` (both axes) plus ``chatter_weight`` × the voltage
+        total variation per second (Vp + Vy, over the whole duration). It is
+        formed tick by tick (``RunResult.cost``), the same arithmetic whether
+        or not environments are stopped, and never decreases with time.
+      bound: with ``cost``, per-environment bounds ``(n,)``: an environment whose
+        running cost reaches its bound is stopped there (status ``stopped``; its
+        cost is then a lower bound). An optimiser that only compares a cost with
+        such a bound gets the same decisions as from full runs, for fewer steps.
+      metrics: compute :attr:`RunResult.metrics` after the loop (tuning skips them).
     """
+    if cost is not None and cost not in COSTS:
+        raise InputError(f"cost must be one of {', '.join(COSTS)}, got {cost!r}")
     setup = resolve(scenario, plant=plant)
     scenario = setup.scenario
     if not isinstance(controller, Controller):
@@ -227,6 +259,7 @@ def run(
         sig["q_dot_estimated"] = np.full((n_t, n, 2), np.nan)
     sensors = Sensors(scenario.sensors, n, setup.control_dt, env_seeds) if sensing else None
     delay = DelayLine(scenario.sensors.delay, n)
+    stopped_at = np.full(n, np.nan)
     delayed = scenario.sensors.delay > 0
     x = np.ascontiguousarray(sim.reset(np.broadcast_to(scenario.initial_state if x0 is None else x0, (n, 4))))
     x_new = np.empty_like(x)
@@ -239,6 +272,14 @@ def run(
     warnings = sim.warnings
     warn0 = warnings[:, :, 1].sum(axis=1).astype(np.int64)
     lim_p, lim_r = scenario.limits.pitch, scenario.limits.rate
+    cost_kind = -1 if cost is None else COSTS.index(cost)
+    acc = np.zeros((n, 4))  # running sums per axis: objective, voltage variation
+    v_prev = np.zeros((n, 2))
+    limit = np.full(n, np.inf) if bound is None else np.array(np.broadcast_to(bound, (n,)), dtype=float)
+    dt_m = float(t[1] - t[0]) if n_t > 1 else 1.0  # the metrics' tick
+    duration = n_t * dt_m
+    weight = float(chatter_weight)
+    steps = np.zeros(n, dtype=np.int64)
     q_m, qd_m = x[:, 0::2], x[:, 1::2]  # views: the controller reads the state in place
     ctrl_signals = controller._sig
     for k in range(n_t):
@@ -249,6 +290,19 @@ def run(
         controller.compute_into(t[k], q_m, qd_m, q_d[k : k + 1], q_d_dot[k : k + 1], q_d_ddot[k : k + 1], v)
         applied = delay(v) if delayed else v
         _record(k, x, applied, ctrl_signals, active, state, volts, ctrl_sig)
+        if cost_kind >= 0:
+            stop = _accumulate(
+                k, t[k], x, q_d[k], applied, v_prev, active, cost_kind, dt_m, duration, weight, acc, limit, code
+            )
+            if stop:
+                for i in np.flatnonzero(code):
+                    stopped_at[i] = t[k]
+                    active[i] = False
+                code[:] = 0
+                ids = np.flatnonzero(active)
+                if ids.size == 0:
+                    break
+        steps[active] += sub
         for j in range(sub):
             sim.advance(applied, dist_phys[k, j], 1, ids, x_new)
         if _check(x_new, x, applied, active, lim_p, lim_r, warnings, warn0, code):
@@ -261,7 +315,10 @@ def run(
         x, x_new = x_new, x
         if sensors is None:
             q_m, qd_m = x[:, 0::2], x[:, 1::2]
-    status = [Status.OK if np.isnan(ft) else Status.DIVERGED for ft in fail_time]
+    status = [
+        Status.DIVERGED if not np.isnan(ft) else Status.STOPPED if not np.isnan(st) else Status.OK
+        for ft, st in zip(fail_time, stopped_at)
+    ]
     valid = ~np.isnan(state[:, :, 0])
     err = state[:, :, 0::2] - q_d[:, None, :]
     result = RunResult(
@@ -278,7 +335,11 @@ def run(
         status=status,
         fail_time=fail_time,
         fail_reason=reason,
+        cost=None if cost_kind < 0 else _final_costs(acc, dt_m, duration, weight),
+        env_steps=int(steps.sum()),
     )
+    if not metrics:
+        return result
     result.metrics = metrics_mod.compute(
         t,
         np.where(valid[:, :, None], err, 0.0),
@@ -288,6 +349,12 @@ def run(
         valid=valid,
     )
     return result
+
+
+def _final_costs(acc, dt, duration, weight) -> np.ndarray:
+    out = np.empty(acc.shape[0])
+    _costs(acc, dt, duration, weight, out)
+    return out
 
 
 _REASONS = {
@@ -311,6 +378,52 @@ def _record(k, x, v, signals, active, state, volts, recorded):
             volts[k, i, a] = v[i, a]
             for j in range(signals.shape[0]):
                 recorded[j, k, i, a] = signals[j, i, a]
+
+
+@numba.njit(cache=True, inline="always")
+def _cost(acc, i, dt, duration, weight):
+    """The cost from the running sums, in :func:`heli_mj.metrics.compute`'s arithmetic."""
+    c = acc[i, 0] * dt + acc[i, 1] * dt
+    if weight != 0.0:
+        c = c + weight * (acc[i, 2] / duration + acc[i, 3] / duration)
+    return c
+
+
+@numba.njit(cache=True)
+def _accumulate(k, t_k, x, qr, v, v_prev, active, kind, dt, duration, weight, acc, limit, code):
+    """Add tick ``k`` to the running cost of the active environments; flag (code 6) those at their bound.
+
+    ``acc[i]`` holds per axis the sums of ``|e|`` (iae), ``e²`` (ise) or
+    ``t·|e|`` (itae) and of the voltage variation ``|Δu|``, added tick by tick
+    as :func:`heli_mj.metrics.compute` sums them, so the final cost equals the
+    metrics' ``{objective}_total + weight·tv_total`` bit for bit. Returns how
+    many environments reached their bound.
+    """
+    hit = 0
+    for i in range(x.shape[0]):
+        if not active[i]:
+            continue
+        for a in range(2):
+            e = abs(x[i, 2 * a] - qr[a])
+            if kind == 0:
+                acc[i, a] = acc[i, a] + e
+            elif kind == 1:
+                acc[i, a] = acc[i, a] + e * e
+            else:
+                acc[i, a] = acc[i, a] + t_k * e
+            if k > 0:
+                acc[i, 2 + a] = acc[i, 2 + a] + abs(v[i, a] - v_prev[i, a])
+            v_prev[i, a] = v[i, a]
+        if _cost(acc, i, dt, duration, weight) >= limit[i]:
+            code[i] = 6
+            hit += 1
+    return hit
+
+
+@numba.njit(cache=True)
+def _costs(acc, dt, duration, weight, out):
+    for i in range(acc.shape[0]):
+        out[i] = _cost(acc, i, dt, duration, weight)
 
 
 @numba.njit(cache=True)

@@ -296,13 +296,16 @@ def test_diverged_environments_are_counted_and_fail_single_run_metrics(folder, t
             },
         ],
     }
-    res = {(c.case, c.criterion): c for c in check(spec).criteria}
+    result = check(spec)
+    res = {(c.case, c.criterion): c for c in result.criteria}
     assert res["one", "diverged"].measured == 1 and not res["one", "diverged"].passed
     assert not res["one", "iae.total"].passed and "diverged at t=" in res["one", "iae.total"].note
     assert res["set", "diverged"].measured == 3 and res["set", "diverged"].passed
     assert (
         not res["set", "iae.total.p95"].passed and "no environment stayed healthy" in res["set", "iae.total.p95"].note
     )
+    paths = result.record_failures(tmp_path / "rrd")  # the single run as it ran, the set's first diverged plant
+    assert [p.name for p in paths] == ["one_analytic.rrd", "set_analytic.rrd"] and all(p.is_file() for p in paths)
 
 
 def test_relative_bound_against_a_baseline(folder):

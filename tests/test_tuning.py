@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from helpers import write_scenario
 
+from heli_mj import controllers, runner
 from heli_mj.tuning.core import PENALTY, BatchObjective, TuneConfig, TuningError, parse_bounds, tune
 
 
@@ -117,3 +118,42 @@ def test_objective_on_dask_matches_local(short_scenario):
         with Client(cluster) as client:
             remote = BatchObjective(cfg, client)(pos)
     np.testing.assert_array_equal(local, remote)
+
+
+def test_early_stopping_is_exact_and_saves_steps(short_scenario):
+    """Same positions, personal bests and global best every iteration, with and without early stopping."""
+    seen = {}
+    for early in (True, False):
+        trace = []
+        r = tune(
+            _config(short_scenario, particles=10, iters=8, early_stop=early),
+            None,
+            progress=False,
+            on_swarm=lambda i, swarm, t=trace: t.append(
+                (swarm.position.copy(), swarm.pbest_pos.copy(), swarm.pbest_cost.copy(), swarm.best_cost)
+            ),
+        )
+        seen[early] = (r, trace)
+    (fast, a), (full, b) = seen[True], seen[False]
+    assert len(a) == len(b) == 8
+    for (pa, pba, pca, ga), (pb, pbb, pcb, gb) in zip(a, b):
+        np.testing.assert_array_equal(pa, pb)
+        np.testing.assert_array_equal(pba, pbb)
+        np.testing.assert_array_equal(pca, pcb)
+        assert ga == gb
+    np.testing.assert_array_equal(fast.best_position, full.best_position)
+    assert fast.best_cost == full.best_cost
+    assert fast.env_steps_full == full.env_steps_full == full.env_steps == 10 * 8 * 2000
+    assert fast.env_steps < 0.9 * full.env_steps  # stopping saved real work
+
+
+def test_tuning_cost_equals_the_run_metrics(short_scenario):
+    from heli_mj.tuning.core import evaluate
+
+    cfg = _config(short_scenario, chatter_weight=1e-3)
+    pos = np.array([controllers.get("fsmc").default_gains().to_vector() * f for f in (0.5, 1.0, 1.5)])
+    cost, bad, steps = evaluate(cfg, pos)
+    gains = [controllers.get("fsmc").Gains.from_vector(p) for p in pos]
+    r = runner.run(cfg.scenario, controllers.make_controller("fsmc", gains, scenario=cfg.scenario), n=3)
+    np.testing.assert_array_equal(cost, r.metrics["iae_total"] + 1e-3 * r.metrics["tv_total"])
+    assert bad == 0 and steps == 3 * 2000

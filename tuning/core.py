@@ -87,6 +87,9 @@ class TuneConfig:
       optimizer: pso | de.
       checkpoint_every: iterations between checkpoints (PSO).
       nthread: MuJoCo batch threads (0: all cores).
+      early_stop: stop a particle's rollout once its running cost reaches its
+        personal best (PSO): exact, the optimisation is unchanged (DE always
+        evaluates fully).
     """
 
     controller: str = "fsmc"
@@ -101,6 +104,7 @@ class TuneConfig:
     optimizer: str = "pso"
     checkpoint_every: int = 5
     nthread: int = 0
+    early_stop: bool = True
 
     def __post_init__(self, plant):
         controllers.get(self.controller)
@@ -147,20 +151,32 @@ class TuneConfig:
         return cls(**d)
 
 
-def evaluate(config: TuneConfig, positions: np.ndarray) -> tuple[np.ndarray, int]:
-    """Costs of ``positions`` ``(P, d)`` from one batched run, and how many were penalised."""
+def evaluate(config: TuneConfig, positions: np.ndarray, bound: np.ndarray | None = None) -> tuple[np.ndarray, int, int]:
+    """Costs of ``positions`` ``(P, d)`` from one batched run, how many were penalised, and the env-steps simulated.
+
+    The cost is ``{objective}_total + chatter_weight · tv_total``, accumulated
+    during the run (bit-identical to the run's metrics). With ``bound`` ``(P,)``
+    a rollout stops once its running cost reaches its bound: its cost is then a
+    lower bound, which is all a comparison with that bound needs.
+    """
     setup = config.scenario
     cls = controllers.get(config.controller)
     gains = [cls.Gains.from_vector(p) for p in np.clip(positions, 0.0, None)]
     ctrl = controllers.make_controller(config.controller, gains, scenario=setup)
-    res = runner.run(setup, ctrl, n=len(gains), nthread=config.nthread)
-    m = res.metrics
-    cost = m[f"{config.objective}_total"].copy()
-    if config.chatter_weight:
-        cost = cost + config.chatter_weight * m["tv_total"]
+    res = runner.run(
+        setup,
+        ctrl,
+        n=len(gains),
+        nthread=config.nthread,
+        cost=config.objective,
+        chatter_weight=config.chatter_weight,
+        bound=bound,
+        metrics=False,
+    )
+    cost = res.cost.copy()
     bad = res.failed | ~np.isfinite(cost)
     cost[bad] = PENALTY
-    return cost, int(bad.sum())
+    return cost, int(bad.sum()), res.env_steps
 
 
 class BatchObjective:
@@ -182,20 +198,28 @@ class BatchObjective:
         self.client = client
         self.evaluations = 0
         self.failures = 0
+        self.env_steps = 0
 
-    def __call__(self, positions: np.ndarray) -> np.ndarray:
+    def __call__(self, positions: np.ndarray, bound: np.ndarray | None = None) -> np.ndarray:
+        """Costs of ``positions``; with ``bound``, rollouts stop at their bound (costs then lower bounds)."""
         positions = np.atleast_2d(np.asarray(positions, dtype=float))
+        if bound is not None and not np.isfinite(bound).any():
+            bound = None  # nothing to stop at (the first iteration)
         if self.client is None:
-            cost, bad = evaluate(self.config, positions)
+            cost, bad, steps = evaluate(self.config, positions, bound)
         else:
             workers = max(1, len(self.client.scheduler_info().get("workers", {})))
-            chunks = np.array_split(positions, min(workers, len(positions)))
-            futures = self.client.map(evaluate, [self.config] * len(chunks), chunks, pure=False)
+            idx = np.array_split(np.arange(len(positions)), min(workers, len(positions)))
+            bounds = [None if bound is None else bound[i] for i in idx]
+            chunks = [positions[i] for i in idx]
+            futures = self.client.map(evaluate, [self.config] * len(idx), chunks, bounds, pure=False)
             parts = self.client.gather(futures)
-            cost = np.concatenate([c for c, _ in parts])
-            bad = sum(b for _, b in parts)
+            cost = np.concatenate([c for c, _, _ in parts])
+            bad = sum(b for _, b, _ in parts)
+            steps = sum(st for _, _, st in parts)
         self.evaluations += len(positions)
         self.failures += bad
+        self.env_steps += steps
         return cost
 
 
@@ -211,6 +235,7 @@ class TuneResult:
       initial_best: best cost of the first evaluated swarm.
       elapsed: wall time, s (across resumes).
       env_steps: closed-loop environment-steps simulated.
+      env_steps_full: what full evaluations of every particle would have simulated.
     """
 
     config: TuneConfig
@@ -220,6 +245,7 @@ class TuneResult:
     initial_best: float = math.nan
     elapsed: float = 0.0
     env_steps: int = 0
+    env_steps_full: int = 0
 
     @property
     def gains(self):
@@ -291,6 +317,7 @@ def tune(
     stop_after: int | None = None,
     on_iteration: Callable[[int, float], None] | None = None,
     client=None,
+    on_swarm: Callable[[int, object], None] | None = None,
 ) -> TuneResult:
     """Run the tuning; with ``out_dir``, write results and checkpoints there.
 
@@ -303,6 +330,8 @@ def tune(
       stop_after: stop (as if killed) after this many iterations in total; for tests.
       on_iteration: called with ``(iteration, best_cost)`` after each iteration.
       client: a ``distributed.Client`` to evaluate the swarm on (same results).
+      on_swarm: PSO only: called with ``(iteration, swarm)`` after the personal
+        and global bests are updated (pyswarms' ``Swarm``; do not modify it).
     """
     if config.optimizer == "de":
         if resume:
@@ -356,14 +385,19 @@ def tune(
                 initial_best = float(z["initial_best"])
                 objective.failures = int(z["failures"])
                 objective.evaluations = int(z["evaluations"])
+                objective.env_steps = int(z["env_steps"])
         bar = Progress(config.iters, start) if progress else None
         t0 = time.perf_counter()
         last = stop_after if stop_after is not None else config.iters
         for i in range(start, min(config.iters, last)):
             np.random.set_state(run_rng)
-            swarm.current_cost = objective(swarm.position)
+            # pyswarms keeps a particle's new position as its personal best only if its cost is
+            # strictly lower, so a rollout may stop as soon as its running cost reaches pbest
+            swarm.current_cost = objective(swarm.position, swarm.pbest_cost if config.early_stop else None)
             swarm.pbest_pos, swarm.pbest_cost = compute_pbest(swarm)
             swarm.best_pos, swarm.best_cost = opt.top.compute_gbest(swarm)
+            if on_swarm:
+                on_swarm(i, swarm)
             if i == 0:
                 initial_best = float(swarm.best_cost)
             history.append(
@@ -395,7 +429,8 @@ def tune(
             history=history,
             initial_best=initial_best,
             elapsed=elapsed0 + time.perf_counter() - t0,
-            env_steps=objective.evaluations * config.scenario.n_ticks * config.scenario.substeps,
+            env_steps=objective.env_steps,
+            env_steps_full=objective.evaluations * config.scenario.n_ticks * config.scenario.substeps,
         )
     finally:
         np.random.set_state(user_rng)
@@ -424,6 +459,7 @@ def _save_checkpoint(out, config, opt, swarm, rng, done, history, elapsed, initi
         initial_best=np.array(initial_best),
         failures=np.array(objective.failures),
         evaluations=np.array(objective.evaluations),
+        env_steps=np.array(objective.env_steps),
         **_rng_pack(rng),
     )
     hio.atomic_write_bytes(out / CHECKPOINT, buf.getvalue())
@@ -486,7 +522,8 @@ def _tune_de(config: TuneConfig, out_dir, progress: bool, client=None) -> TuneRe
         history=history,
         initial_best=state["initial"],
         elapsed=time.perf_counter() - t0,
-        env_steps=objective.evaluations * config.scenario.n_ticks * config.scenario.substeps,
+        env_steps=objective.env_steps,
+        env_steps_full=objective.evaluations * config.scenario.n_ticks * config.scenario.substeps,
     )
     if out_dir is not None:
         Path(out_dir).mkdir(parents=True, exist_ok=True)
@@ -512,7 +549,9 @@ def write_results(result: TuneResult, out: Path) -> None:
     )
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["iteration", "best_cost", "mean_pbest_cost", "mean_cost", "failed_particles"])
+    # with early stopping a stopped particle's cost is its partial cost: the mean is a lower bound
+    mean = "mean_cost_lower_bound" if cfg.early_stop and cfg.optimizer == "pso" else "mean_cost"
+    w.writerow(["iteration", "best_cost", "mean_pbest_cost", mean, "failed_particles"])
     for i, row in enumerate(result.history, 1):
         w.writerow([i, f"{row[0]:.12g}", f"{row[1]:.12g}", f"{row[2]:.12g}", row[3]])
     hio.atomic_write_text(out / "history.csv", buf.getvalue())
