@@ -1,62 +1,63 @@
-"""Closed-loop cost per environment-step, beside MuJoCo's raw mj_step floor.
+"""Closed-loop cost per environment-step, against MuJoCo's own floor at the same N and thread count.
 
     python benchmarks/bench_closed_loop.py [--out FILE.json] [--quick]
 
-For each controller, plant (thrust, ideal, analytic) and N in (1, 50, 500) it
-times ``heli_mj.runner.run`` on the thesis trajectory and divides by
-N × physics steps. The floor is ``mujoco.rollout`` stepping the same compiled
-model in C (one thread, no Python per step), measured in the same process.
-Prints a Markdown table (µs per environment-step and the ratio to the floor)
-and writes JSON. Not a test: numbers depend on the machine.
+For each controller, plant (thrust, ideal, analytic), N in (1, 50, 500) and
+thread count (1, and 2 from N = 50 on) it times ``heli_mj.run`` on the thesis
+trajectory (µs per environment-step: wall time / (N × physics steps)). The
+floor is ``mujoco.batch.Batch(model, nsim=N, nthread=k).step(nstep=T)``: the
+same compiled model, the same N and threads, all T steps in one C call, no
+Python and no controller. Floor and closed loop are timed alternately in the
+same process (median of the repeats). The analytic plant is compared with the
+thrust model's floor (it is the thrust plant's twin). Prints a Markdown table
+and writes JSON. Not a test: the numbers depend on the machine.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import os
 import platform
 import sys
 import time
-from pathlib import Path
 
 import mujoco
+import mujoco.batch
 import numpy as np
-from mujoco import rollout
 
-from heli_mj import controllers, load_model, runner
-from heli_mj import scenario as S
-from heli_mj.io import atomic_write_text
-from heli_mj.mjcf import MODES
-from heli_mj.plant import PLANTS
+import heli_mj
+from heli_mj import controllers
+from heli_mj.io import atomic_write_json
 
-NS = (1, 50, 500)
+CASES = ((1, 1), (50, 1), (50, 2), (500, 1), (500, 2))  # (N, threads)
 
 
-def floor_us(mode: str, nstep: int = 20000, repeats: int = 5) -> float:
-    """Median µs per mj_step of the model in a C loop (mujoco.rollout, one thread)."""
-    model = load_model(mode)
-    data = mujoco.MjData(model)
-    nstate = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    state0 = np.zeros((1, nstate))
-    mujoco.mj_getState(model, data, state0[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    ctrl = np.tile([12.0, 3.0], (1, nstep, 1))
-    times = []
+def floor_us(mode: str, n: int, nthread: int, nstep: int) -> float:
+    """µs per environment-step of ``Batch(model, nsim=n, nthread=nthread).step(nstep=nstep)``."""
+    batch = mujoco.batch.Batch(heli_mj.load_model(mode), nsim=n, nthread=nthread)
+    t0 = time.perf_counter()
+    batch.step(nstep=nstep)
+    return (time.perf_counter() - t0) / (n * nstep) * 1e6
+
+
+def loop_us(setup, name: str, n: int, nthread: int) -> float:
+    ctrl = heli_mj.make_controller(name, scenario=setup)
+    t0 = time.perf_counter()
+    heli_mj.run(setup, ctrl, n=n, nthread=nthread)
+    return (time.perf_counter() - t0) / (n * setup.n_ticks * setup.substeps) * 1e6
+
+
+def measure(name: str, plant: str, n: int, nthread: int, ticks: int, repeats: int) -> dict:
+    setup = heli_mj.resolve(heli_mj.load_scenario("thesis_sine").replace(duration=ticks / 1000.0), plant=plant)
+    mode = "thrust" if plant == "analytic" else plant
+    loop_us(setup, name, n, nthread)  # warm-up: compiled kernels loaded, caches filled
+    loops, floors = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        rollout.rollout(model, data, state0, ctrl)
-        times.append((time.perf_counter() - t0) / nstep * 1e6)
-    return float(np.median(times))
-
-
-def closed_loop_us(name: str, plant: str, n: int, ticks: int, repeats: int) -> float:
-    sc = S.load("thesis_sine").replace(duration=ticks / 1000.0)
-    times = []
-    for _ in range(repeats):
-        ctrl = controllers.make_controller(name)
-        t0 = time.perf_counter()
-        runner.run(sc, ctrl, n=n, plant=plant)
-        times.append((time.perf_counter() - t0) / (n * sc.n_ticks * sc.substeps) * 1e6)
-    return float(np.median(times))
+        floors.append(floor_us(mode, n, nthread, setup.n_ticks * setup.substeps))
+        loops.append(loop_us(setup, name, n, nthread))
+    us, fl = float(np.median(loops)), float(np.median(floors))
+    return {"controller": name, "plant": plant, "n": n, "threads": nthread, "us_per_env_step": us,
+            "floor_us_per_env_step": fl, "ratio_to_floor": us / fl}  # fmt: skip
 
 
 def main(argv=None) -> int:
@@ -64,44 +65,45 @@ def main(argv=None) -> int:
     ap.add_argument("--out", help="write the results as JSON here")
     ap.add_argument("--quick", action="store_true", help="fewer ticks and repeats (a smoke run)")
     args = ap.parse_args(argv)
-    ticks = {1: 2000, 50: 1000, 500: 300} if not args.quick else {1: 200, 50: 100, 500: 20}
-    repeats = 1 if args.quick else 3
-    floors = {mode: floor_us(mode, repeats=1 if args.quick else 5) for mode in MODES}
+    ticks = {1: 3000, 50: 1000, 500: 300} if not args.quick else {1: 200, 50: 100, 500: 20}
+    repeats = 1 if args.quick else 5
     rows = []
     for name in controllers.NAMES:
-        for plant in PLANTS:
-            for n in NS:
-                us = closed_loop_us(name, plant, n, ticks[n], repeats)
-                floor = floors["ideal" if plant == "analytic" else plant]
-                rows.append(
-                    {"controller": name, "plant": plant, "n": n, "us_per_env_step": us, "ratio_to_floor": us / floor}
+        for plant in heli_mj.PLANTS:
+            for n, k in CASES:
+                row = measure(name, plant, n, k, ticks[n], repeats)
+                rows.append(row)
+                print(
+                    f"{name:7s} {plant:8s} N={n:<4d} threads={k}  {row['us_per_env_step']:8.2f} µs  "
+                    f"floor {row['floor_us_per_env_step']:6.2f}  {row['ratio_to_floor']:5.2f}×",
+                    file=sys.stderr,
                 )
-                print(f"{name:7s} {plant:8s} N={n:<4d} {us:8.2f} µs  {us / floor:6.2f}× floor", file=sys.stderr)
-    print(
-        "MuJoCo floor (mujoco.rollout, RK4, dt 1 ms): " + ", ".join(f"{k} {v:.2f} µs/step" for k, v in floors.items())
-    )
-    print()
-    print("| controller | plant | " + " | ".join(f"N={n} µs (× floor)" for n in NS) + " |")
-    print("|---|---|" + "---|" * len(NS))
+    head = " | ".join(f"N={n}, {k} thr." for n, k in CASES)
+    print("µs per environment-step (× MuJoCo's Batch.step floor at the same N and threads, same run)\n")
+    print(f"| controller | plant | {head} |")
+    print("|---|---|" + "---|" * len(CASES))
     for name in controllers.NAMES:
-        for plant in PLANTS:
+        for plant in heli_mj.PLANTS:
             cells = [r for r in rows if r["controller"] == name and r["plant"] == plant]
-            print(
-                f"| {name} | {plant} | "
-                + " | ".join(f"{r['us_per_env_step']:.2f} ({r['ratio_to_floor']:.2f}×)" for r in cells)
-                + " |"
-            )
+            txt = " | ".join(f"{r['us_per_env_step']:.2f} ({r['ratio_to_floor']:.2f}×)" for r in cells)
+            print(f"| {name} | {plant} | {txt} |")
+    floors = {}
+    for n, k in CASES:
+        same = [r["floor_us_per_env_step"] for r in rows if (r["n"], r["threads"], r["plant"]) == (n, k, "thrust")]
+        floors[f"N={n}, {k} thr."] = float(np.median(same))
+    print("\nthrust floor, µs per env-step: " + ", ".join(f"{c} {v:.2f}" for c, v in floors.items()))
     body = {
         "machine": {
             "python": platform.python_version(),
             "mujoco": mujoco.__version__,
+            "cpus": os.cpu_count(),
             "cpu": platform.processor() or platform.machine(),
-        },
-        "floor_us_per_step": floors,
+        },  # fmt: skip
+        "floor": "mujoco.batch.Batch(model, nsim=N, nthread=k).step(nstep=T), same N and k, same process",
         "rows": rows,
     }
     if args.out:
-        atomic_write_text(Path(args.out), json.dumps(body, indent=2) + "\n")
+        atomic_write_json(args.out, body)
     return 0
 
 

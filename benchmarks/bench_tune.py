@@ -1,28 +1,27 @@
-"""Wall time of the thesis-size PSO tuning (50 particles × 200 iterations, 15 s at 1 kHz).
+"""Wall time of PSO tuning at the thesis' size (50 particles × 200 iterations on thesis_sine, 15 s at 1 kHz).
 
-    python benchmarks/bench_tune.py [--iters N] [--plant thrust|ideal|analytic] [--threads K] [--out FILE.json]
+    python benchmarks/bench_tune.py [--controller fsmc] [--plant thrust] [--particles 50] [--iters 200]
+                                    [--threads 2] [--no-early-stop] [--keep DIR] [--out FILE.json]
 
-1.5·10⁸ environment-steps at the thesis size. With ``--iters N < 200`` it
-measures N iterations and also prints the projection to 200 (the cost per
-iteration is constant: one batched run of the whole swarm). Prints a Markdown
-table with µs per environment-step and the ratio to MuJoCo's raw mj_step floor
-measured in the same process. Not a test.
+Runs ``heli_mj.tuning.core.tune`` and reports the wall time, the environment-
+steps simulated and those full evaluations would have cost (early stopping),
+µs per simulated environment-step and its ratio to MuJoCo's floor at the same
+N (= particles) and thread count, ``Batch(model, nsim=N, nthread=k).step``,
+measured in the same process just before. Not a test.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import tempfile
-from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(__file__))
 
 from bench_closed_loop import floor_us  # noqa: E402
 
-from heli_mj.io import atomic_write_text  # noqa: E402
+from heli_mj.io import atomic_write_json  # noqa: E402
 from heli_mj.plant import PLANTS  # noqa: E402
 from heli_mj.tuning.core import TuneConfig, tune  # noqa: E402
 
@@ -33,7 +32,8 @@ def main(argv=None) -> int:
     ap.add_argument("--particles", type=int, default=50)
     ap.add_argument("--controller", default="fsmc")
     ap.add_argument("--plant", default="thrust", choices=PLANTS)
-    ap.add_argument("--threads", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--no-early-stop", action="store_true")
     ap.add_argument("--out", help="write the figures as JSON here")
     ap.add_argument("--keep", metavar="DIR", help="keep the tuning results (best_gains.json, history.csv, …) here")
     args = ap.parse_args(argv)
@@ -45,40 +45,46 @@ def main(argv=None) -> int:
         iters=args.iters,
         seed=0,
         nthread=args.threads,
+        early_stop=not args.no_early_stop,
     )
-    floor = floor_us("ideal" if args.plant == "analytic" else args.plant)
+    mode = "thrust" if args.plant == "analytic" else args.plant
+    floor = min(floor_us(mode, args.particles, args.threads, 3000) for _ in range(3))
     if args.keep:
         r = tune(cfg, args.keep, progress=True)
     else:
         with tempfile.TemporaryDirectory() as tmp:
             r = tune(cfg, tmp, progress=True)
     per = r.elapsed / r.env_steps * 1e6
-    full_steps = args.particles * 200 * 15000
-    proj = per * full_steps / 1e6
     row = {
         "controller": args.controller,
         "plant": args.plant,
         "particles": args.particles,
-        "iters_measured": args.iters,
-        "threads": args.threads or os.cpu_count(),
+        "iters": args.iters,
+        "threads": args.threads,
+        "early_stop": cfg.early_stop,
         "env_steps": r.env_steps,
+        "env_steps_full": r.env_steps_full,
+        "saved": 1 - r.env_steps / r.env_steps_full,
         "wall_s": r.elapsed,
         "us_per_env_step": per,
-        "floor_us_per_step": floor,
+        "floor_us_per_env_step": floor,
         "ratio_to_floor": per / floor,
-        "projected_wall_s_thesis_size": proj,
+        "floor": f"Batch(nsim={args.particles}, nthread={args.threads}).step, same process",
         "best_cost": r.best_cost,
+        "best_gains": r.gains.as_dict(),
     }
-    head = ["controller", "plant", "particles × iters measured", "env-steps", "wall [s]", "µs/env-step (× floor)"]
-    print("| " + " | ".join(head + ["50 × 200 [min]"]) + " |")
-    print("|---|---|---|---|---|---|---|")
-    kind = "measured" if args.iters == 200 and args.particles == 50 else "projected"
+    head = ["controller", "plant", "particles × iters", "threads", "early stop", "env-steps (of full)", "wall [min]",
+            "µs/env-step (× floor)"]  # fmt: skip
+    print("| " + " | ".join(head) + " |")
+    print("|" + "---|" * len(head))
     print(
-        f"| {args.controller} | {args.plant} | {args.particles} × {args.iters} | {r.env_steps:.3g} | {r.elapsed:.1f} | "
-        f"{per:.2f} ({per / floor:.2f}×) | {proj / 60:.1f} ({kind}) |"
+        f"| {args.controller} | {args.plant} | {args.particles} × {args.iters} | {args.threads} | "
+        f"{'on' if cfg.early_stop else 'off'} | {r.env_steps:.3g} ({100 * r.env_steps / r.env_steps_full:.0f} %) | "
+        f"{r.elapsed / 60:.2f} | {per:.2f} ({per / floor:.2f}×) |"
     )
+    print(f"best cost {r.best_cost:.6g}, gains {r.gains.as_dict()}")
     if args.out:
-        atomic_write_text(Path(args.out), json.dumps(row, indent=2) + "\n")
+        atomic_write_json(args.out, row)
     return 0
 
 
