@@ -276,6 +276,17 @@ class Controller:
             return arr.reshape(1, 2)
         return batch_array(name, arr, 2, self.n)
 
+    def law(self):
+        """``(kernel, args)`` for loops compiled around the controller (:mod:`heli_mj.twin`), or None.
+
+        ``kernel(q, q_dot, q_d, q_d_dot, q_d_ddot, args, out, sig)`` is a numba
+        function doing what :meth:`compute_into` does (the same kernel inside);
+        ``args`` holds the controller's own arrays (its state is updated in
+        place). Call after :meth:`reset`. None: the controller has no compiled
+        law (a user's Python controller), and loops fall back to :meth:`compute_into`.
+        """
+        return None
+
     def compute_into(self, t: float, q, q_dot, q_d, q_d_dot, q_d_ddot, out: np.ndarray) -> None:
         """One tick without checks: the volts into ``out`` ``(N, 2)``, clipped, and the signals into ``signals``.
 

@@ -57,13 +57,17 @@ def interp_table(x, xp, fp):
         return fp[0]
     if x >= xp[n - 1]:
         return fp[n - 1]
-    lo, hi = 0, n - 1
-    while hi - lo > 1:
-        mid = (lo + hi) >> 1
-        if xp[mid] <= x:
-            lo = mid
-        else:
-            hi = mid
+    # the interval xp[lo] <= x < xp[lo + 1]: guessed from the mean spacing (the tables are
+    # uniform), then corrected, so it is the one numpy's binary search finds
+    lo = int((x - xp[0]) / ((xp[n - 1] - xp[0]) / (n - 1)))
+    if lo > n - 2:
+        lo = n - 2
+    elif lo < 0:
+        lo = 0
+    while lo > 0 and xp[lo] > x:
+        lo -= 1
+    while lo < n - 2 and xp[lo + 1] <= x:
+        lo += 1
     if x == xp[lo]:
         return fp[lo]
     slope = (fp[lo + 1] - fp[lo]) / (xp[lo + 1] - xp[lo])
@@ -124,6 +128,14 @@ def _sliding_mode_kernel(kind, q, qd, qr, qrd, qrdd, C, H, P1, P2, width, w, tx,
         out[i, 1] = clip_volts(v1, nom[NOM_VY])
 
 
+@numba.njit(cache=True)
+def sliding_mode_law(q, qd, qr, qrd, qrdd, a, out, sig):
+    """:func:`_sliding_mode_kernel` with its parameters packed in ``a`` (the fused loop's uniform call)."""
+    _sliding_mode_kernel(
+        a[0], q, qd, qr, qrd, qrdd, a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], False, a[10], a[11], out, sig
+    )
+
+
 class _SlidingMode(Controller):
     signal_names = ("s", "switching")
     kind: ClassVar[int] = SMC_SIGN
@@ -144,6 +156,14 @@ class _SlidingMode(Controller):
 
     def _exact_fuzzy(self, q, q_dot, q_d, q_d_dot):
         return None
+
+    def law(self):
+        if (
+            self._exact_fuzzy(np.zeros((self.n, 2)), np.zeros((self.n, 2)), np.zeros((1, 2)), np.zeros((1, 2)))
+            is not None
+        ):
+            return None  # the exact fuzzy engine is numpy code
+        return sliding_mode_law, (self.kind, *self._tail, self._NO_TABLE, self._nom, self.dt)
 
     def compute_into(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot, out):
         f_in = self._exact_fuzzy(q, q_dot, q_d, q_d_dot)

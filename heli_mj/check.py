@@ -756,7 +756,7 @@ class CriterionResult:
     Attributes:
       case: the case's name.
       controller: the controller checked.
-      plant: thrust | ideal | analytic.
+      plant: one of heli_mj.PLANTS (thrust | ideal | analytic | analytic-thrust).
       criterion: the key as the spec wrote it (``iae.total``, ``max_error.pitch@t>=5``).
       unit: the metric's unit (``envs`` for ``diverged``).
       measured: the value, in ``unit`` (NaN when unavailable).

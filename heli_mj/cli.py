@@ -210,6 +210,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         "elapsed_s": result.elapsed,
         "env_steps": result.env_steps,
         "env_steps_full": result.env_steps_full,
+        "plant": config.scenario.plant,
+        "cost_on_thrust": result.thrust_cost,
         "early_stop": config.early_stop,
         "us_per_env_step": per_step,
     }
@@ -219,6 +221,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         vec = ", ".join(f"{v:.6g}" for v in result.gains.to_vector())
         print(f"best {config.objective} {result.best_cost:.6g} (first swarm {result.initial_best:.6g})")
         print(f"gains [{', '.join(result.gains.names())}] = [{vec}]")
+        if result.thrust_cost is not None:
+            print(f"the same gains on the MuJoCo thrust plant: {config.objective} {result.thrust_cost:.6g}")
         saved = 1 - result.env_steps / max(result.env_steps_full, 1)
         print(
             f"{result.env_steps:.3g} environment-steps in {result.elapsed:.1f} s: {per_step:.2f} µs each "

@@ -26,8 +26,11 @@ from heli_mj.errors import InputError
 from heli_mj.mjcf import Mode, load_model, nominal_params
 from heli_mj.params import HeliParams, model_ids, param_writes
 
-PLANTS: tuple[str, ...] = ("thrust", "ideal", "analytic")
-"""Every plant kind: the two MJCF modes and the analytic model."""
+PLANTS: tuple[str, ...] = ("thrust", "ideal", "analytic", "analytic-thrust")
+"""Every plant kind: the two MJCF modes, the thesis' analytic model, and the analytic
+model with the ``cos θ`` yaw projection — the thrust MJCF's twin (``heli-mj validate``
+shows the two agree to round-off in open loop)."""
+ANALYTIC_PLANTS: tuple[str, ...] = ("analytic", "analytic-thrust")
 
 
 @runtime_checkable
@@ -35,7 +38,7 @@ class Plant(Protocol):
     """What the runner needs of a plant: N environments stepped together.
 
     Attributes:
-      kind: ``thrust``, ``ideal`` or ``analytic`` (one of :data:`PLANTS`).
+      kind: ``thrust``, ``ideal``, ``analytic`` or ``analytic-thrust`` (one of :data:`PLANTS`).
       n: number of environments N.
       dt: physics step, s.
       params: the per-environment parameters, a tuple of N records.
@@ -282,12 +285,10 @@ class AnalyticPlant:
       yaw_projection: the ``cos θ`` yaw-thrust projection (off: the thesis model).
 
     Attributes:
-      kind: ``analytic``.
+      kind: ``analytic``, or ``analytic-thrust`` with the yaw projection.
       dynamics: the :class:`~heli_mj.analytic.AnalyticModel` stepped.
       params: the per-environment parameters, a tuple of N records.
     """
-
-    kind = "analytic"
 
     def __init__(
         self,
@@ -298,6 +299,7 @@ class AnalyticPlant:
         yaw_projection: bool = False,
     ) -> None:
         self.n = _check_n(n_envs)
+        self.kind = "analytic-thrust" if yaw_projection else "analytic"
         self.params = _per_env(params, self.n, nominal_params())
         shared = all(p == self.params[0] for p in self.params)
         self.dynamics = AnalyticModel(self.params[0] if shared else self.params, yaw_projection=yaw_projection)

@@ -25,7 +25,10 @@ THESIS_IAE = {"sta": 0.4342, "fsmc": 0.4020}
 LABEL = {"smc": "classical SMC (sign)", "sta": "thesis 'SMC' (super-twisting)", "fsmc": "FSMC"}
 
 
-def tables(plants=PLANTS, scenarios=("thesis_sine", "thesis_sine_wind")) -> str:
+TABLE_PLANTS = tuple(p for p in PLANTS if p != "analytic-thrust")  # the twin matches thrust: no row of its own
+
+
+def tables(plants=TABLE_PLANTS, scenarios=("thesis_sine", "thesis_sine_wind")) -> str:
     """Markdown tables of the thesis' controllers with the thesis' gains on ``scenarios`` × ``plants``."""
     out = []
     for scen in scenarios:

@@ -49,7 +49,7 @@ class RunResult:
     Attributes:
       setup: the resolved scenario run (:class:`~heli_mj.scenario.ResolvedScenario`).
       controller: the controller's name.
-      plant: thrust | ideal | analytic.
+      plant: one of heli_mj.PLANTS (thrust | ideal | analytic | analytic-thrust).
       t: tick times ``(T,)``, s.
       state: measured state at each tick ``(T, N, 4)`` (NaN after a failure).
       reference: ``q_d`` ``(T, 2)``; reference_rate: ``q̇_d`` ``(T, 2)``.

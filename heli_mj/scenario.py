@@ -78,7 +78,7 @@ import numpy as np
 from heli_mj.errors import MissingFileError, ScenarioError
 from heli_mj.mjcf import model_timestep, nominal_params, nose_position
 from heli_mj.params import HeliParams
-from heli_mj.plant import PLANTS
+from heli_mj.plant import ANALYTIC_PLANTS, PLANTS
 from heli_mj.sensors import SensorConfig
 
 REFERENCE_TYPES = ("sine", "step", "square", "smooth_step", "file")
@@ -281,7 +281,7 @@ class Scenario:
       duration: simulated time, s.
       dt: physics step, s (None: the MJCF's timestep).
       control_rate: controller rate, Hz (zero-order hold between ticks).
-      plant: thrust | ideal | analytic.
+      plant: one of heli_mj.PLANTS (thrust | ideal | analytic | analytic-thrust).
       initial_state: ``[θ, θ̇, φ, φ̇]``.
       reference: the pitch and yaw references.
       disturbance: the external torques.
@@ -537,7 +537,7 @@ class ResolvedScenario:
     Attributes:
       scenario: the scenario with every model default filled in (``dt``, the
         voltage limits, the payload position); ``scenario.to_toml()`` writes it.
-      plant: thrust | ideal | analytic (the scenario's, or the override given to :func:`resolve`).
+      plant: one of heli_mj.PLANTS (the scenario's, or the override given to :func:`resolve`).
       nominal: the MJCF's parameters with the scenario's voltage limits (the
         controllers' nominal model and the plant's default parameters).
       dt: physics step, s.
@@ -646,8 +646,8 @@ class ResolvedScenario:
             params = params.replace(**lim)
         else:
             params = [p.replace(**lim) for p in params]
-        if self.plant == "analytic":
-            return AnalyticPlant(n, params=params, timestep=self.dt)
+        if self.plant in ANALYTIC_PLANTS:
+            return AnalyticPlant(n, params=params, timestep=self.dt, yaw_projection=self.plant == "analytic-thrust")
         act, pay = self.scenario.actuator, self.scenario.payload
         return MujocoPlant(
             n,
@@ -701,7 +701,7 @@ def resolve(scenario: Scenario | ResolvedScenario | str | os.PathLike, *, plant:
     n_ticks = int(round(sc.duration / control_dt))
     if n_ticks < 1:
         raise ScenarioError(f"duration {sc.duration} s is shorter than one control tick")
-    if kind == "analytic":
+    if kind in ANALYTIC_PLANTS:
         if act.motor_tau > 0:
             raise ScenarioError("motor lag (actuator.motor_tau) needs a MuJoCo plant: use plant thrust or ideal")
         if pay.mass:

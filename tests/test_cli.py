@@ -76,14 +76,16 @@ def test_report_cli_errors(tmp_path):
 def test_tune_writes_gains_that_run_and_montecarlo_accept(tmp_path):
     scn = write_scenario(tmp_path, duration=0.5)
     out = cli(
-        "tune", "--scenario", scn, "--controller", "sta", "--plant", "analytic", "--particles", 4, "--iters", 2,
+        "tune", "--scenario", scn, "--controller", "sta", "--plant", "analytic-thrust", "--particles", 4, "--iters", 2,
         "--quiet", "--json", "--out", tmp_path / "t", cwd=tmp_path,
     )  # fmt: skip
     assert out.returncode == 0, out.stderr
     body = json.loads(out.stdout)
-    assert body["controller"] == "sta" and body["env_steps"] == 4 * 2 * 500
+    assert body["controller"] == "sta" and body["env_steps_full"] == 4 * 2 * 500 >= body["env_steps"]
+    assert body["plant"] == "analytic-thrust" and body["cost_on_thrust"] > 0  # re-evaluated on MuJoCo
     best = json.loads((tmp_path / "t" / "best_gains.json").read_text())
-    assert best["plant"] == "analytic" and best["scenario"] == scn
+    assert best["plant"] == "analytic-thrust" and best["scenario"] == scn
+    assert best["cost_on_thrust"] == body["cost_on_thrust"]
     gains = tmp_path / "t" / "best_gains.json"
     out = cli("run", "--scenario", scn, "--controller", "sta", "--gains", gains, "--json")
     assert out.returncode == 0, out.stderr

@@ -163,3 +163,15 @@ def test_exact_and_tabulated_fuzzy_agree():
     s = np.random.default_rng(0).uniform(-3, 3, size=(400, 2))
     a, b = FuzzySMC(exact=True), FuzzySMC()
     np.testing.assert_allclose(a.fuzzy(s), b.fuzzy(s), atol=1e-6)
+
+
+@settings(max_examples=200, deadline=None)
+@given(x=st.floats(-3, 3) | st.sampled_from([-1.0, 1.0, 0.0, -0.0]))
+def test_compiled_interpolation_is_numpys(x):
+    from heli_mj.controllers.smc import interp_table
+
+    curve = FuzzySMC()._curves[0]
+    xs = np.r_[x, curve.x[::997], np.nextafter(curve.x[::991], np.inf)]
+    expected = np.interp(xs, curve.x, curve.y)
+    got = np.array([interp_table(v, curve.x, curve.y) for v in xs])
+    np.testing.assert_array_equal(got, expected)

@@ -58,7 +58,7 @@ def test_square_and_file_references(tmp_path):
 @pytest.mark.parametrize(
     "text, fragment",
     [
-        ('name = "x"\nduration = 1\nplant = "real"\n', "plant must be one of thrust, ideal, analytic"),
+        ('name = "x"\nduration = 1\nplant = "real"\n', "plant must be one of thrust, ideal, analytic, analytic-thrust"),
         ('name = "x"\nduration = -1\n', "duration must be a finite number > 0"),
         ('name = "x"\nduration = 1\n[reference.pitch]\ntype = "ramp"\n', "reference.pitch.type must be one of sine"),
         ('name = "x"\nduration = 1\n[reference.roll]\ntype = "sine"\n', r"reference: unknown field\(s\) \['roll'\]"),

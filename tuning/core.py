@@ -159,10 +159,20 @@ def evaluate(config: TuneConfig, positions: np.ndarray, bound: np.ndarray | None
     a rollout stops once its running cost reaches its bound: its cost is then a
     lower bound, which is all a comparison with that bound needs.
     """
+    from heli_mj import twin
+
     setup = config.scenario
     cls = controllers.get(config.controller)
     gains = [cls.Gains.from_vector(p) for p in np.clip(positions, 0.0, None)]
     ctrl = controllers.make_controller(config.controller, gains, scenario=setup)
+    if twin.supports(setup, ctrl):  # an analytic plant: the fused compiled loop, same numbers as the runner
+        tw = twin.evaluate(
+            setup, ctrl, len(gains), cost=config.objective, chatter_weight=config.chatter_weight, bound=bound
+        )
+        cost = tw.cost.copy()
+        bad = tw.failed | ~np.isfinite(cost)
+        cost[bad] = PENALTY
+        return cost, int(bad.sum()), tw.env_steps
     res = runner.run(
         setup,
         ctrl,
@@ -236,6 +246,8 @@ class TuneResult:
       elapsed: wall time, s (across resumes).
       env_steps: closed-loop environment-steps simulated.
       env_steps_full: what full evaluations of every particle would have simulated.
+      thrust_cost: tuned on the ``analytic-thrust`` twin: the best gains' cost
+        re-evaluated on the MuJoCo ``thrust`` plant (else None).
     """
 
     config: TuneConfig
@@ -246,6 +258,7 @@ class TuneResult:
     elapsed: float = 0.0
     env_steps: int = 0
     env_steps_full: int = 0
+    thrust_cost: float | None = None
 
     @property
     def gains(self):
@@ -434,8 +447,10 @@ def tune(
         )
     finally:
         np.random.set_state(user_rng)
-    if out is not None and len(history) == config.iters:
-        write_results(result, out)
+    if len(history) == config.iters:
+        _reevaluate_on_mujoco(result)
+        if out is not None:
+            write_results(result, out)
     return result
 
 
@@ -525,10 +540,22 @@ def _tune_de(config: TuneConfig, out_dir, progress: bool, client=None) -> TuneRe
         env_steps=objective.env_steps,
         env_steps_full=objective.evaluations * config.scenario.n_ticks * config.scenario.substeps,
     )
+    _reevaluate_on_mujoco(result)
     if out_dir is not None:
         Path(out_dir).mkdir(parents=True, exist_ok=True)
         write_results(result, Path(out_dir))
     return result
+
+
+def _reevaluate_on_mujoco(result: TuneResult) -> None:
+    """Gains tuned on the ``analytic-thrust`` twin: their cost on the MuJoCo thrust plant."""
+    cfg = result.config
+    if cfg.scenario.plant != "analytic-thrust":
+        return
+    setup = resolve(cfg.scenario, plant="thrust")
+    ctrl = controllers.make_controller(cfg.controller, result.gains, scenario=setup)
+    res = runner.run(setup, ctrl, cost=cfg.objective, chatter_weight=cfg.chatter_weight, metrics=False)
+    result.thrust_cost = PENALTY if res.failed[0] or not np.isfinite(res.cost[0]) else float(res.cost[0])
 
 
 # ---------------------------------------------------------------- outputs
@@ -542,6 +569,7 @@ def write_results(result: TuneResult, out: Path) -> None:
         plant=cfg.scenario.plant,
         objective=cfg.objective if not cfg.chatter_weight else f"{cfg.objective} + {cfg.chatter_weight:g}*tv",
         best_cost=result.best_cost,
+        **({} if result.thrust_cost is None else {"cost_on_thrust": result.thrust_cost}),
         optimizer=cfg.optimizer,
         seed=cfg.seed,
         particles=cfg.particles,
