@@ -73,6 +73,8 @@ one-line :class:`~heli_mj.errors.FuzzyError` ``"<file>:<line>: <what>"``.
 from __future__ import annotations
 
 import functools
+import hashlib
+import io
 import json
 import os
 import re
@@ -541,10 +543,52 @@ class FuzzyCurve:
 @functools.lru_cache(maxsize=32)
 def _tabulate(system: FuzzySystem, n: int) -> FuzzyCurve:
     xs = np.linspace(*system.inputs[0].range, n)
-    ys = system.evaluate(xs)[:, 0]
+    ys = _cached_curve(system, xs)
     xs.flags.writeable = False
     ys.flags.writeable = False
     return FuzzyCurve(xs, ys)
+
+
+def cache_dir() -> Path:
+    """Where precomputed fuzzy curves are kept between processes: ``$HELI_MJ_CACHE``, else
+    ``$XDG_CACHE_HOME/heli_mj`` (default ``~/.cache/heli_mj``). Never the working directory."""
+    if os.environ.get("HELI_MJ_CACHE"):
+        return Path(os.environ["HELI_MJ_CACHE"])
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "heli_mj"
+
+
+@functools.cache
+def _engine_digest() -> str:
+    return hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
+
+
+def _cached_curve(system: FuzzySystem, xs: np.ndarray) -> np.ndarray:
+    """``system.evaluate(xs)[:, 0]``, from the disk cache when this engine computed it before.
+
+    The key hashes the system, the sample points and this module's source, so
+    a change to either computes the curve anew; an unwritable cache is skipped.
+    """
+    key = hashlib.sha256(
+        json.dumps(system.to_dict(), sort_keys=True).encode() + xs.tobytes() + _engine_digest().encode()
+    ).hexdigest()[:24]
+    path = cache_dir() / f"fuzzy-curve-{key}.npy"
+    try:
+        ys = np.load(path, allow_pickle=False)
+        if ys.shape == xs.shape and ys.dtype == np.float64:
+            return ys
+    except (OSError, ValueError, EOFError):
+        pass
+    ys = np.ascontiguousarray(system.evaluate(xs)[:, 0])
+    try:
+        from heli_mj.io import atomic_write_bytes
+
+        path.parent.mkdir(parents=True, exist_ok=True)
+        buf = io.BytesIO()
+        np.save(buf, ys, allow_pickle=False)
+        atomic_write_bytes(path, buf.getvalue())
+    except OSError:
+        pass  # a read-only home: compute each time
+    return ys
 
 
 # ------------------------------------------------------------ defuzzification

@@ -8,7 +8,6 @@ from typing import ClassVar, Sequence
 
 import numba
 import numpy as np
-from scipy.linalg import solve_continuous_are
 
 from heli_mj.controllers.base import NOM_MGL, NOM_VP, NOM_VY, Controller, Gains, clip_volts, inverse_dynamics_env
 
@@ -204,6 +203,8 @@ class LQR(Controller):
         aa[4, 0] = aa[5, 2] = 1.0
         bb = np.zeros((6, 2))
         bb[:4] = b
+        from scipy.linalg import solve_continuous_are  # scipy.linalg is slow to import: only here
+
         ks = []
         for row in self._G:
             q, r = np.diag(row[:6]), np.diag(row[6:])

@@ -13,6 +13,7 @@ the thesis' minus sign (eq. 3.12), through ``qfrc_applied`` in MuJoCo.
 
 from __future__ import annotations
 
+import copy
 from typing import Protocol, Sequence, runtime_checkable
 
 import mujoco
@@ -24,7 +25,7 @@ from heli_mj.analytic import AnalyticModel, rk4_kernel
 from heli_mj.arrays import batch_array
 from heli_mj.errors import InputError
 from heli_mj.mjcf import Mode, load_model, nominal_params
-from heli_mj.params import HeliParams, model_ids, param_writes
+from heli_mj.params import HeliParams, apply_params, model_ids, param_writes
 
 PLANTS: tuple[str, ...] = ("thrust", "ideal", "analytic", "analytic-thrust")
 """Every plant kind: the two MJCF modes, the thesis' analytic model, and the analytic
@@ -66,7 +67,7 @@ class Plant(Protocol):
 
     @property
     def warnings(self) -> np.ndarray:
-        """Live warning counters ``(N, K, 2)`` int32 (``[..., 1]``: how many of each of K kinds)."""
+        """Live warning counts ``(N, K)``: how many of each of K kinds so far."""
         ...
 
     def reset(self, x0: np.ndarray | None = None) -> np.ndarray:
@@ -151,7 +152,9 @@ class MujocoPlant:
       mj_model: the compiled template model (environments with their own
         parameters: :meth:`get_model`).
       params: the per-environment parameters, a tuple of N records.
-      batch: the ``mujoco.batch.Batch`` behind it.
+      batch: the ``mujoco.batch.Batch`` behind it, or None for one environment:
+        a single ``MjData`` stepped by ``mujoco.mj_step`` (the same arithmetic,
+        without the batch's per-call cost, which at N = 1 exceeds a third of a step).
     """
 
     def __init__(
@@ -181,15 +184,27 @@ class MujocoPlant:
         nominal = HeliParams.from_model(self.mj_model)
         per_env = _per_env(params, self.n, nominal)
         self.params = per_env
-        self.batch = mujoco.batch.Batch(self.mj_model, nsim=self.n, nthread=nthread)
-        if any(p != nominal for p in per_env):
-            self._expand_params(per_env, nominal)
         ids = model_ids(self.mj_model)
-        self._qpos = self.batch.bind("qpos")
-        self._qvel = self.batch.bind("qvel")
-        self._ctrl = self.batch.bind("ctrl")
-        self._qfrc = self.batch.bind("qfrc_applied")
-        self._time = self.batch.bind("time")
+        if self.n == 1:
+            self.batch = None
+            self._model = self.mj_model
+            if per_env[0] != nominal:  # its own parameters, in its own copy of the model
+                self._model = apply_params(copy.copy(self.mj_model), per_env[0])
+            self._data = mujoco.MjData(self._model)
+            d = self._data
+            self._qpos, self._qvel = d.qpos.reshape(1, -1), d.qvel.reshape(1, -1)
+            self._ctrl, self._qfrc = d.ctrl.reshape(1, -1), d.qfrc_applied.reshape(1, -1)
+            self._warnings = d.warning.number.reshape(1, -1)
+        else:
+            self.batch = mujoco.batch.Batch(self.mj_model, nsim=self.n, nthread=nthread)
+            if any(p != nominal for p in per_env):
+                self._expand_params(per_env, nominal)
+            self._qpos = self.batch.bind("qpos")
+            self._qvel = self.batch.bind("qvel")
+            self._ctrl = self.batch.bind("ctrl")
+            self._qfrc = self.batch.bind("qfrc_applied")
+            self._time = self.batch.bind("time")
+            self._warnings = self.batch.warning[:, :, 1]
         self._iq = np.array([ids["pitch_qpos"], ids["yaw_qpos"]])
         self._iv = np.array([ids["pitch_dof"], ids["yaw_dof"]])
         self._act = np.array([ids["Vp"], ids["Vy"]])
@@ -216,11 +231,16 @@ class MujocoPlant:
     @property
     def time(self) -> np.ndarray:
         """Simulation time of each environment, s, shape ``(N,)``."""
+        if self.batch is None:
+            return np.array([self._data.time])
         return np.array(self._time).reshape(self.n)
 
     def reset(self, x0: np.ndarray | None = None) -> np.ndarray:
         """Reset time, controls and actuator states; set the state (default zeros)."""
-        self.batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
+        if self.batch is None:
+            mujoco.mj_resetData(self._model, self._data)
+        else:
+            self.batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
         x0 = np.zeros((self.n, 4)) if x0 is None else batch_array("x0", np.atleast_2d(x0), 4)
         if x0.shape[0] == 1 and self.n > 1:
             x0 = np.repeat(x0, self.n, axis=0)
@@ -248,18 +268,25 @@ class MujocoPlant:
         else:
             self._qfrc[:, self._iv] = -batch_array("disturbance", disturbance, 2, self.n)
         ids = None if active is None else np.flatnonzero(active)
-        self.batch.step(ids=ids, nstep=int(nstep))
+        self._step(ids, int(nstep))
         return self.state
+
+    def _step(self, ids, nstep: int) -> None:
+        if self.batch is not None:
+            self.batch.step(ids=ids, nstep=nstep)
+        elif ids is None or len(ids):
+            for _ in range(nstep):
+                mujoco.mj_step(self._model, self._data)
 
     def advance(self, volts, disturbance, nstep, ids, out) -> None:
         _write_inputs(self._ctrl, self._act, volts, self._qfrc, self._iv, disturbance)
-        self.batch.step(ids=ids, nstep=int(nstep))
+        self._step(ids, int(nstep))
         _gather(self._qpos, self._qvel, self._iq, self._iv, out)
 
     @property
     def warnings(self) -> np.ndarray:
-        """MuJoCo's live warning counters ``(N, mjNWARNING, 2)`` (``[..., 1]``: how many of each kind)."""
-        return self.batch.warning
+        """MuJoCo's live warning counts ``(N, mjNWARNING)``: how many of each kind so far."""
+        return self._warnings
 
     @property
     def warning_count(self) -> np.ndarray:
@@ -268,10 +295,14 @@ class MujocoPlant:
         MuJoCo resets an environment whose state becomes NaN/inf/huge and counts a
         warning: a rising count means that environment diverged.
         """
-        return self.batch.warning[:, :, 1].sum(axis=1)
+        return self._warnings.sum(axis=1)
 
     def get_model(self, env: int) -> mujoco.MjModel:
         """Environment ``env``'s model (with its own parameters), for rendering or analysis."""
+        if self.batch is None:
+            if env != 0:
+                raise InputError(f"env must be 0 for a plant of one environment, got {env}")
+            return self._model
         return self.batch.get_model(env)
 
 
@@ -309,7 +340,7 @@ class AnalyticPlant:
         self._x = np.zeros((self.n, 4))
         self._t = np.zeros(self.n)
         self.warning_count = np.zeros(self.n, dtype=int)  # the analytic model never warns
-        self._warnings = np.zeros((self.n, 1, 2), dtype=np.int32)
+        self._warnings = np.zeros((self.n, 1), dtype=np.int32)
         self._all = np.ones(self.n, dtype=bool)
 
     @property
@@ -352,5 +383,5 @@ class AnalyticPlant:
 
     @property
     def warnings(self) -> np.ndarray:
-        """Warning counters ``(N, 1, 2)`` as MuJoCo's (always zero: the analytic model never warns)."""
+        """Warning counts ``(N, 1)`` as MuJoCo's (always zero: the analytic model never warns)."""
         return self._warnings

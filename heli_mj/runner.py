@@ -270,7 +270,7 @@ def run(
     reason = [""] * n
     code = np.zeros(n, dtype=np.int64)
     warnings = sim.warnings
-    warn0 = warnings[:, :, 1].sum(axis=1).astype(np.int64)
+    warn0 = warnings.sum(axis=1).astype(np.int64)
     lim_p, lim_r = scenario.limits.pitch, scenario.limits.rate
     cost_kind = -1 if cost is None else COSTS.index(cost)
     acc = np.zeros((n, 4))  # running sums per axis: objective, voltage variation
@@ -279,7 +279,6 @@ def run(
     dt_m = float(t[1] - t[0]) if n_t > 1 else 1.0  # the metrics' tick
     duration = n_t * dt_m
     weight = float(chatter_weight)
-    steps = np.zeros(n, dtype=np.int64)
     q_m, qd_m = x[:, 0::2], x[:, 1::2]  # views: the controller reads the state in place
     ctrl_signals = controller._sig
     for k in range(n_t):
@@ -302,7 +301,6 @@ def run(
                 ids = np.flatnonzero(active)
                 if ids.size == 0:
                     break
-        steps[active] += sub
         for j in range(sub):
             sim.advance(applied, dist_phys[k, j], 1, ids, x_new)
         if _check(x_new, x, applied, active, lim_p, lim_r, warnings, warn0, code):
@@ -320,6 +318,8 @@ def run(
         for ft, st in zip(fail_time, stopped_at)
     ]
     valid = ~np.isnan(state[:, :, 0])
+    # every recorded tick was stepped, but the one at which an environment was stopped
+    steps = (valid.sum(axis=0) - ~np.isnan(stopped_at)) * sub
     err = state[:, :, 0::2] - q_d[:, None, :]
     result = RunResult(
         setup=setup,
@@ -438,7 +438,7 @@ def _check(x_new, x, v, active, lim_p, lim_r, warnings, warn0, code):
         if active[i]:
             w = 0
             for j in range(warnings.shape[1]):
-                w += warnings[i, j, 1]
+                w += warnings[i, j]
             finite = True
             for c in range(4):
                 if not math.isfinite(x_new[i, c]):

@@ -130,7 +130,7 @@ def _loop(law, args, x0, t, qr, qrd, qrdd, dist, P, proj, dt, sub, lim_p, lim_r,
     v_prev = np.zeros((n, 2))
     active = np.ones(n, dtype=np.bool_)
     code = np.zeros(n, dtype=np.int64)
-    warnings = np.zeros((n, 1, 2), dtype=np.int32)  # the analytic model never warns
+    warnings = np.zeros((n, 1), dtype=np.int32)  # the analytic model never warns
     warn0 = np.zeros(n, dtype=np.int64)
     left = n
     for k in range(t.shape[0]):
