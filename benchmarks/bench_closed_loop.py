@@ -65,8 +65,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", help="write the results as JSON here")
     ap.add_argument("--quick", action="store_true", help="fewer ticks and repeats (a smoke run)")
     args = ap.parse_args(argv)
-    ticks = {1: 3000, 50: 1000, 500: 300} if not args.quick else {1: 200, 50: 100, 500: 20}
-    repeats = 1 if args.quick else 5
+    ticks = {1: 3000, 50: 500, 500: 100} if not args.quick else {1: 200, 50: 100, 500: 20}
+    repeats = 1 if args.quick else 3
     rows = []
     for name in controllers.NAMES:
         for plant in heli_mj.PLANTS:
