@@ -26,6 +26,7 @@ import mujoco.batch
 import numpy as np
 
 import heli_mj
+import heli_mj.plant
 from heli_mj import controllers
 from heli_mj.io import atomic_write_json
 
@@ -49,7 +50,7 @@ def loop_us(setup, name: str, n: int, nthread: int) -> float:
 
 def measure(name: str, plant: str, n: int, nthread: int, ticks: int, repeats: int) -> dict:
     setup = heli_mj.resolve(heli_mj.load_scenario("thesis_sine").replace(duration=ticks / 1000.0), plant=plant)
-    mode = "thrust" if plant == "analytic" else plant
+    mode = "thrust" if plant in heli_mj.plant.ANALYTIC_PLANTS else plant
     loop_us(setup, name, n, nthread)  # warm-up: compiled kernels loaded, caches filled
     loops, floors = [], []
     for _ in range(repeats):

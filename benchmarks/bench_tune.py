@@ -47,7 +47,7 @@ def main(argv=None) -> int:
         nthread=args.threads,
         early_stop=not args.no_early_stop,
     )
-    mode = "thrust" if args.plant == "analytic" else args.plant
+    mode = "thrust" if args.plant in ("analytic", "analytic-thrust") else args.plant
     floor = min(floor_us(mode, args.particles, args.threads, 3000) for _ in range(3))
     if args.keep:
         r = tune(cfg, args.keep, progress=True)
