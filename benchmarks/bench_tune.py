@@ -71,6 +71,7 @@ def main(argv=None) -> int:
         "ratio_to_floor": per / floor,
         "floor": f"Batch(nsim={args.particles}, nthread={args.threads}).step, same process",
         "best_cost": r.best_cost,
+        "cost_on_thrust": r.thrust_cost,
         "best_gains": r.gains.as_dict(),
     }
     head = ["controller", "plant", "particles × iters", "threads", "early stop", "env-steps (of full)", "wall [min]",
@@ -83,6 +84,8 @@ def main(argv=None) -> int:
         f"{r.elapsed / 60:.2f} | {per:.2f} ({per / floor:.2f}×) |"
     )
     print(f"best cost {r.best_cost:.6g}, gains {r.gains.as_dict()}")
+    if r.thrust_cost is not None:
+        print(f"the best gains on the MuJoCo thrust plant: {r.thrust_cost:.10g} (twin: {r.best_cost:.10g})")
     if args.out:
         atomic_write_json(args.out, row)
     return 0
