@@ -25,13 +25,91 @@ REGISTRY: dict[str, type[Controller]] = {
     cls.name: cls for cls in (SMC, BoundaryLayerSMC, SuperTwistingSMC, FuzzySMC, PID, LQR)
 }
 NAMES: tuple[str, ...] = tuple(REGISTRY)
+"""The built-in controllers' names (installed packages add theirs: :func:`available`)."""
+
+ENTRY_POINT_GROUP = "heli_mj.controllers"
+
+
+def available() -> tuple[str, ...]:
+    """Built-in names, then those installed packages register in the ``heli_mj.controllers`` entry-point group."""
+    return NAMES + tuple(n for n in sorted(_entry_points()) if n not in REGISTRY)
+
+
+def _entry_points() -> dict:
+    from importlib.metadata import entry_points
+
+    return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
 
 
 def get(name: str) -> type[Controller]:
-    """The controller class registered under ``name``."""
-    if name not in REGISTRY:
-        raise GainError(f"unknown controller {name!r}; allowed: {', '.join(NAMES)}")
-    return REGISTRY[name]
+    """The controller class for ``name``.
+
+    ``name`` is a built-in name (:data:`NAMES`), a name an installed package
+    registers in the ``heli_mj.controllers`` entry-point group, or
+    ``module:Class`` / ``path/to/file.py:Class`` naming a
+    :class:`~heli_mj.controllers.base.Controller` subclass.
+    """
+    if isinstance(name, type) and issubclass(name, Controller):
+        return name
+    if not isinstance(name, str) or not name.strip():
+        raise GainError(f"controller must be a name ({', '.join(NAMES)}) or module:Class, got {name!r}")
+    if name in REGISTRY:
+        return REGISTRY[name]
+    eps = _entry_points() if ":" not in name else {}
+    if name in eps:
+        cls, where = _load_entry_point(eps[name]), f"entry point {name!r}"
+    elif ":" in name:
+        cls, where = _import_class(name), repr(name)
+    else:
+        raise GainError(f"unknown controller {name!r}; allowed: {', '.join(available())}, or module:Class")
+    if not (isinstance(cls, type) and issubclass(cls, Controller)):
+        raise GainError(f"controller {where} is not a heli_mj Controller subclass")
+    return cls
+
+
+def _load_entry_point(ep):
+    try:
+        return ep.load()
+    except Exception as exc:  # a broken plug-in: say which
+        raise GainError(f"controller entry point {ep.name!r} ({ep.value}) cannot be loaded: {exc}") from None
+
+
+def _import_class(spec: str):
+    """``module:Class`` (importable) or ``file.py:Class`` (a path, relative to the working directory)."""
+    import importlib
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    module, _, attr = spec.rpartition(":")
+    try:
+        if module.endswith(".py"):
+            path = Path(module).resolve()
+            if not path.is_file():
+                raise GainError(f"controller {spec!r}: file not found: {module}")
+            key = f"heli_mj_user_{abs(hash(str(path)))}"
+            mod = sys.modules.get(key)
+            if mod is None:
+                loader = importlib.util.spec_from_file_location(key, path)
+                mod = importlib.util.module_from_spec(loader)
+                sys.modules[key] = mod
+                try:
+                    loader.loader.exec_module(mod)
+                except BaseException:
+                    del sys.modules[key]
+                    raise
+        else:
+            mod = importlib.import_module(module)
+    except GainError:
+        raise
+    except ImportError as exc:
+        raise GainError(f"controller {spec!r}: cannot import {module!r} ({exc}); is it on PYTHONPATH?") from None
+    except Exception as exc:  # an error inside the user's module
+        raise GainError(f"controller {spec!r}: importing {module!r} failed: {type(exc).__name__}: {exc}") from None
+    try:
+        return getattr(mod, attr)
+    except AttributeError:
+        raise GainError(f"controller {spec!r}: {module!r} has no {attr!r}") from None
 
 
 def make_controller(name: str, gains=None, *, scenario=None, **options) -> Controller:
@@ -74,6 +152,7 @@ __all__ = [
     "SMCGains",
     "SuperTwistingGains",
     "SuperTwistingSMC",
+    "available",
     "get",
     "make_controller",
 ]

@@ -62,7 +62,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib
 import json
 import math
 import os
@@ -375,19 +374,10 @@ def _controller_class(name: Any, where: str) -> tuple[str, type]:
         return label, name
     if not isinstance(name, str) or not name.strip():
         raise SpecError(f"{where}: controller must be a name ({allowed}), got {name!r}")
-    if name in controllers.REGISTRY:
-        return name, controllers.REGISTRY[name]
-    if ":" not in name:
-        raise SpecError(f"{where}: unknown controller {name!r}; allowed: {allowed}")
-    module, _, attr = name.partition(":")
     try:
-        cls = getattr(importlib.import_module(module), attr)
-    except ImportError as exc:
-        raise SpecError(f"{where}: controller {name!r}: cannot import {module!r} ({exc}); on PYTHONPATH?") from None
-    except AttributeError:
-        raise SpecError(f"{where}: controller {name!r}: module {module!r} has no {attr!r}") from None
-    if not (isinstance(cls, type) and issubclass(cls, Controller)):
-        raise SpecError(f"{where}: controller {name!r} is not a heli_mj Controller subclass")
+        cls = controllers.get(name)  # built-in, installed plug-in, module:Class or file.py:Class
+    except HeliMjError as exc:
+        raise SpecError(f"{where}: {exc}") from None
     return name, cls
 
 

@@ -22,15 +22,25 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _controller_names(text: str) -> list[str]:
-    from heli_mj import controllers
 
     names = [t.strip() for t in text.split(",") if t.strip()]
     if not names:
         raise argparse.ArgumentTypeError("expected controller names, e.g. smc,sta,fsmc")
-    bad = [n for n in names if n not in controllers.NAMES]
-    if bad:
-        raise argparse.ArgumentTypeError(f"unknown controller {bad[0]!r}; allowed: {', '.join(controllers.NAMES)}")
+    for n in names:
+        _controller_name(n)
     return names
+
+
+def _controller_name(text: str) -> str:
+    """A controller name the registry resolves (built-in, entry point or module:Class)."""
+    from heli_mj import controllers
+    from heli_mj.errors import HeliMjError
+
+    try:
+        controllers.get(text)
+    except HeliMjError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
 
 
 def _gain_files(items: list[str] | None, names: list[str]) -> dict[str, str]:
@@ -159,10 +169,17 @@ def _add_run_args(p: argparse.ArgumentParser, several: bool = False) -> None:
             "--controller",
             type=_controller_names,
             default=["smc", "sta", "fsmc"],
-            help=f"comma list of {','.join(controllers.NAMES)} (default smc,sta,fsmc)",
+            help=f"comma list of {','.join(controllers.NAMES)} or module:Class (default smc,sta,fsmc)",
         )
     else:
-        p.add_argument("--controller", default="fsmc", choices=controllers.NAMES, help="controller (default fsmc)")
+        p.add_argument(
+            "--controller",
+            default="fsmc",
+            type=_controller_name,
+            metavar="NAME|module:Class",
+            help=f"{', '.join(controllers.NAMES)}, an installed plug-in's name, or module:Class / file.py:Class "
+            "(default fsmc)",
+        )
     from heli_mj.plant import PLANTS
 
     p.add_argument("--plant", choices=PLANTS, default=None, help="override the scenario's plant")

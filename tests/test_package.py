@@ -113,3 +113,39 @@ def test_a_wheel_holds_only_heli_mj(tmp_path):
                    "heli_mj/tuning/data/pyswarms_logging.yaml", "heli_mj/_mjcf/heli2dof.xml",
                    "heli_mj/_scenarios/thesis_sine.toml"):  # fmt: skip
         assert needed in names, needed
+
+
+def test_readme_user_controller_runs_through_run_tune_and_montecarlo(tmp_path):
+    """The README's example controller file and commands, exactly as printed."""
+    text = (ROOT / "README.md").read_text()
+    ((name, code),) = re.findall(r"<!-- file: (\S+) -->\n```python\n(.*?)```", text, flags=re.S)
+    (commands,) = re.findall(r"<!-- run: pd_gravity -->\n```sh\n(.*?)```", text, flags=re.S)
+    (tmp_path / name).write_text(code)
+    for line in commands.strip().splitlines():
+        argv = line.split()
+        assert argv[0] == "heli-mj"
+        out = subprocess.run([sys.executable, "-m", "heli_mj.cli", *argv[1:]], cwd=tmp_path, capture_output=True,
+                             text=True)  # fmt: skip
+        assert out.returncode == 0, (line, out.stderr)
+        if argv[1] == "run":
+            assert "pd-gravity" in out.stdout and " ok " in out.stdout
+    best = (tmp_path / "tuned_pd" / "best_gains.json").read_text()
+    assert '"controller": "pd_gravity.py:PDGravity"' in best
+    assert sorted(p.name for p in tmp_path.iterdir()) == [name, "tuned_pd"]  # nothing else in the cwd
+
+
+def test_unknown_or_broken_user_controllers_are_one_line_errors(tmp_path):
+    from helpers import cli
+
+    (tmp_path / "bad.py").write_text("raise RuntimeError('boom')\n")
+    (tmp_path / "notc.py").write_text("class X: pass\n")
+    for spec, fragment in (
+        ("nope.py:X", "file not found"),
+        ("bad.py:X", "importing 'bad.py' failed: RuntimeError: boom"),
+        ("notc.py:X", "not a heli_mj Controller subclass"),
+        ("notc.py:Y", "has no 'Y'"),
+        ("no_such_module:X", "cannot import 'no_such_module'"),
+        ("pdq", "unknown controller 'pdq'"),
+    ):
+        out = cli("run", "--controller", spec, cwd=tmp_path)
+        assert out.returncode == 2 and fragment in out.stderr and "Traceback" not in out.stderr, (spec, out.stderr)
