@@ -277,13 +277,13 @@ class Controller:
         return batch_array(name, arr, 2, self.n)
 
     def law(self):
-        """``(kernel, args)`` for loops compiled around the controller (:mod:`heli_mj.twin`), or None.
+        """``(family, args)`` for the compiled closed loop (:mod:`heli_mj.loop`), or None.
 
-        ``kernel(q, q_dot, q_d, q_d_dot, q_d_ddot, args, out, sig)`` is a numba
-        function doing what :meth:`compute_into` does (the same kernel inside);
-        ``args`` holds the controller's own arrays (its state is updated in
-        place). Call after :meth:`reset`. None: the controller has no compiled
-        law (a user's Python controller), and loops fall back to :meth:`compute_into`.
+        ``family`` names the kernel (``heli_mj.loop.LAW_SLIDING``, ``LAW_PID``,
+        ``LAW_LQR``) that :meth:`compute_into` calls, and ``args`` its
+        parameters: the controller's own arrays (its state is updated in
+        place). Call after :meth:`reset`. None: no compiled law (a user's
+        Python controller, the exact fuzzy engine); loops call :meth:`compute_into`.
         """
         return None
 

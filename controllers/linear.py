@@ -43,18 +43,6 @@ def _pid_kernel(q, qd, qr, qrd, kp, ki, kd, limit, k_inv, integral, nom, dt, out
 
 
 @numba.njit(cache=True)
-def pid_law(q, qd, qr, qrd, qrdd, a, out, sig):
-    """:func:`_pid_kernel` with its parameters packed in ``a`` (the fused loop's uniform call)."""
-    _pid_kernel(q, qd, qr, qrd, a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], out, sig)
-
-
-@numba.njit(cache=True)
-def lqr_law(q, qd, qr, qrd, qrdd, a, out, sig):
-    """:func:`_lqr_kernel` with its parameters packed in ``a`` (the fused loop's uniform call)."""
-    _lqr_kernel(q, qd, qr, qrd, qrdd, a[0], a[1], a[2], a[3], out, sig)
-
-
-@numba.njit(cache=True)
 def _lqr_kernel(q, qd, qr, qrd, qrdd, feedback, integral, nom, dt, out, sig):
     """One LQR tick: ``V = V_ff − K·z``, ``z = [e_θ, ė_θ, e_φ, ė_φ, ∫e_θ, ∫e_φ]``, clipped.
 
@@ -139,7 +127,7 @@ class PID(Controller):
         kp = self.gain_pair("Kp_theta", "Kp_phi")
         ki = self.gain_pair("Ki_theta", "Ki_phi")
         kd = self.gain_pair("Kd_theta", "Kd_phi")
-        return pid_law, (kp, ki, kd, self._limit, self._k_inv, self.integral, self._nom, self.dt)
+        return 1, (kp, ki, kd, self._limit, self._k_inv, self.integral, self._nom, self.dt)  # heli_mj.loop.LAW_PID
 
     def compute_into(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot, out):
         kp = self.gain_pair("Kp_theta", "Kp_phi")
@@ -240,7 +228,7 @@ class LQR(Controller):
         self.integral = np.zeros((self.n, 2))
 
     def law(self):
-        return lqr_law, (self.feedback, self.integral, self._nom, self.dt)
+        return 2, (self.feedback, self.integral, self._nom, self.dt)  # heli_mj.loop.LAW_LQR
 
     def compute_into(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot, out):
         _lqr_kernel(q, q_dot, q_d, q_d_dot, q_d_ddot, self.feedback, self.integral, self._nom, self.dt, out, self._sig)

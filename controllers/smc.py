@@ -128,14 +128,6 @@ def _sliding_mode_kernel(kind, q, qd, qr, qrd, qrdd, C, H, P1, P2, width, w, tx,
         out[i, 1] = clip_volts(v1, nom[NOM_VY])
 
 
-@numba.njit(cache=True)
-def sliding_mode_law(q, qd, qr, qrd, qrdd, a, out, sig):
-    """:func:`_sliding_mode_kernel` with its parameters packed in ``a`` (the fused loop's uniform call)."""
-    _sliding_mode_kernel(
-        a[0], q, qd, qr, qrd, qrdd, a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], False, a[10], a[11], out, sig
-    )
-
-
 class _SlidingMode(Controller):
     signal_names = ("s", "switching")
     kind: ClassVar[int] = SMC_SIGN
@@ -163,7 +155,7 @@ class _SlidingMode(Controller):
             is not None
         ):
             return None  # the exact fuzzy engine is numpy code
-        return sliding_mode_law, (self.kind, *self._tail, self._NO_TABLE, self._nom, self.dt)
+        return 0, (self.kind, *self._tail, self._NO_TABLE, self._nom, self.dt)  # heli_mj.loop.LAW_SLIDING
 
     def compute_into(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot, out):
         f_in = self._exact_fuzzy(q, q_dot, q_d, q_d_dot)

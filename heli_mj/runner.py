@@ -17,12 +17,26 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
-import numba
 import numpy as np
 
 from heli_mj import metrics as metrics_mod
 from heli_mj.controllers.base import Controller
 from heli_mj.errors import InputError
+from heli_mj.loop import (
+    DIVERGED,
+    MJ_STEP,
+    PLANT_ANALYTIC,
+    PLANT_MUJOCO,
+    STOPPED,
+    _accumulate,
+    _check,
+    _costs,
+    _record,
+    closed_loop,
+    law_args,
+    mujoco_args,
+    plant_args,
+)
 from heli_mj.params import HeliParams
 from heli_mj.scenario import ResolvedScenario, Scenario, resolve
 from heli_mj.sensors import DelayLine, Sensors
@@ -37,6 +51,9 @@ class Status(str, enum.Enum):
     DIVERGED = "diverged"
     STOPPED = "stopped"  # its running cost passed the bound it was given (exact early stopping)
 
+
+FUSED = True
+"""Run the compiled closed loop (:mod:`heli_mj.loop`) where it applies; False: always the Python loop (tests)."""
 
 COSTS = ("iae", "ise", "itae")
 """Running objectives :func:`run` can accumulate per environment (summed over pitch and yaw)."""
@@ -279,40 +296,63 @@ def run(
     dt_m = float(t[1] - t[0]) if n_t > 1 else 1.0  # the metrics' tick
     duration = n_t * dt_m
     weight = float(chatter_weight)
-    q_m, qd_m = x[:, 0::2], x[:, 1::2]  # views: the controller reads the state in place
-    ctrl_signals = controller._sig
-    for k in range(n_t):
-        if sensors is not None:
-            q_m, qd_m = sensors.measure(x[:, 0::2], x[:, 1::2])
-            sig["q_measured"][k, active] = q_m[active]
-            sig["q_dot_estimated"][k, active] = qd_m[active]
-        controller.compute_into(t[k], q_m, qd_m, q_d[k : k + 1], q_d_dot[k : k + 1], q_d_ddot[k : k + 1], v)
-        applied = delay(v) if delayed else v
-        _record(k, x, applied, ctrl_signals, active, state, volts, ctrl_sig)
-        if cost_kind >= 0:
-            stop = _accumulate(
-                k, t[k], x, q_d[k], applied, v_prev, active, cost_kind, dt_m, duration, weight, acc, limit, code
-            )
-            if stop:
+    law = None if (sensing or delayed or not FUSED) else controller.law()
+    plant_kind = _fused_plant(sim)
+    if law is not None and plant_kind is not None:
+        # the whole loop compiled (heli_mj.loop): the same kernels in the same order as below
+        family, args = law
+        if plant_kind == PLANT_ANALYTIC:
+            p_args = (sim.dynamics.table, sim.dynamics.yaw_projection, sim.dt)
+        else:
+            p_args = mujoco_args(sim)
+        codes = np.zeros(n, dtype=np.int64)
+        outcome = np.zeros(n, dtype=np.int64)
+        at_tick = np.full(n, -1, dtype=np.int64)
+        closed_loop(
+            family, *law_args(family, args), plant_kind, *plant_args(plant_kind, p_args), x, t, q_d, q_d_dot,
+            q_d_ddot, dist_phys, lim_p, lim_r, warnings, warn0, cost_kind, weight, dt_m, duration, limit,
+            controller._sig, True, state, volts, ctrl_sig, acc, outcome, codes, at_tick, sub,
+        )  # fmt: skip
+        for i in np.flatnonzero(outcome == DIVERGED):
+            fail_time[i] = t[at_tick[i]] + setup.control_dt
+            reason[i] = _REASONS[codes[i]].format(pitch=lim_p, rate=lim_r)
+        for i in np.flatnonzero(outcome == STOPPED):
+            stopped_at[i] = t[at_tick[i]]
+    else:
+        q_m, qd_m = x[:, 0::2], x[:, 1::2]  # views: the controller reads the state in place
+        ctrl_signals = controller._sig
+        for k in range(n_t):
+            if sensors is not None:
+                q_m, qd_m = sensors.measure(x[:, 0::2], x[:, 1::2])
+                sig["q_measured"][k, active] = q_m[active]
+                sig["q_dot_estimated"][k, active] = qd_m[active]
+            controller.compute_into(t[k], q_m, qd_m, q_d[k : k + 1], q_d_dot[k : k + 1], q_d_ddot[k : k + 1], v)
+            applied = delay(v) if delayed else v
+            _record(k, x, applied, ctrl_signals, active, state, volts, ctrl_sig)
+            if cost_kind >= 0:
+                stop = _accumulate(
+                    k, t[k], x, q_d[k], applied, v_prev, active, cost_kind, dt_m, duration, weight, acc, limit, code
+                )
+                if stop:
+                    for i in np.flatnonzero(code):
+                        stopped_at[i] = t[k]
+                        active[i] = False
+                    code[:] = 0
+                    ids = np.flatnonzero(active)
+                    if ids.size == 0:
+                        break
+            for j in range(sub):
+                sim.advance(applied, dist_phys[k, j], 1, ids, x_new)
+            if _check(x_new, x, applied, active, lim_p, lim_r, warnings, warn0, code):
                 for i in np.flatnonzero(code):
-                    stopped_at[i] = t[k]
+                    fail_time[i] = t[k] + setup.control_dt
+                    reason[i] = _REASONS[code[i]].format(pitch=lim_p, rate=lim_r)
                     active[i] = False
                 code[:] = 0
                 ids = np.flatnonzero(active)
-                if ids.size == 0:
-                    break
-        for j in range(sub):
-            sim.advance(applied, dist_phys[k, j], 1, ids, x_new)
-        if _check(x_new, x, applied, active, lim_p, lim_r, warnings, warn0, code):
-            for i in np.flatnonzero(code):
-                fail_time[i] = t[k] + setup.control_dt
-                reason[i] = _REASONS[code[i]].format(pitch=lim_p, rate=lim_r)
-                active[i] = False
-            code[:] = 0
-            ids = np.flatnonzero(active)
-        x, x_new = x_new, x
-        if sensors is None:
-            q_m, qd_m = x[:, 0::2], x[:, 1::2]
+            x, x_new = x_new, x
+            if sensors is None:
+                q_m, qd_m = x[:, 0::2], x[:, 1::2]
     status = [
         Status.DIVERGED if not np.isnan(ft) else Status.STOPPED if not np.isnan(st) else Status.OK
         for ft, st in zip(fail_time, stopped_at)
@@ -351,6 +391,17 @@ def run(
     return result
 
 
+def _fused_plant(sim) -> int | None:
+    """The compiled loop's plant kind for ``sim``, or None when the Python loop must run it."""
+    from heli_mj.plant import AnalyticPlant, MujocoPlant
+
+    if isinstance(sim, AnalyticPlant):
+        return PLANT_ANALYTIC
+    if isinstance(sim, MujocoPlant) and sim.batch is None and MJ_STEP:
+        return PLANT_MUJOCO  # one environment: mj_step through its C address
+    return None  # a batch: its threads step the environments, the Python loop drives them
+
+
 def _final_costs(acc, dt, duration, weight) -> np.ndarray:
     out = np.empty(acc.shape[0])
     _costs(acc, dt, duration, weight, out)
@@ -364,98 +415,3 @@ _REASONS = {
     4: "|rate| > {rate:g} rad/s",
     5: "non-finite controller output",
 }
-
-
-@numba.njit(cache=True)
-def _record(k, x, v, signals, active, state, volts, recorded):
-    """Store tick ``k``'s state, volts and controller signals of the active environments."""
-    for i in range(x.shape[0]):
-        if not active[i]:
-            continue
-        for c in range(4):
-            state[k, i, c] = x[i, c]
-        for a in range(2):
-            volts[k, i, a] = v[i, a]
-            for j in range(signals.shape[0]):
-                recorded[j, k, i, a] = signals[j, i, a]
-
-
-@numba.njit(cache=True, inline="always")
-def _cost(acc, i, dt, duration, weight):
-    """The cost from the running sums, in :func:`heli_mj.metrics.compute`'s arithmetic."""
-    c = acc[i, 0] * dt + acc[i, 1] * dt
-    if weight != 0.0:
-        c = c + weight * (acc[i, 2] / duration + acc[i, 3] / duration)
-    return c
-
-
-@numba.njit(cache=True)
-def _accumulate(k, t_k, x, qr, v, v_prev, active, kind, dt, duration, weight, acc, limit, code):
-    """Add tick ``k`` to the running cost of the active environments; flag (code 6) those at their bound.
-
-    ``acc[i]`` holds per axis the sums of ``|e|`` (iae), ``e²`` (ise) or
-    ``t·|e|`` (itae) and of the voltage variation ``|Δu|``, added tick by tick
-    as :func:`heli_mj.metrics.compute` sums them, so the final cost equals the
-    metrics' ``{objective}_total + weight·tv_total`` bit for bit. Returns how
-    many environments reached their bound.
-    """
-    hit = 0
-    for i in range(x.shape[0]):
-        if not active[i]:
-            continue
-        for a in range(2):
-            e = abs(x[i, 2 * a] - qr[a])
-            if kind == 0:
-                acc[i, a] = acc[i, a] + e
-            elif kind == 1:
-                acc[i, a] = acc[i, a] + e * e
-            else:
-                acc[i, a] = acc[i, a] + t_k * e
-            if k > 0:
-                acc[i, 2 + a] = acc[i, 2 + a] + abs(v[i, a] - v_prev[i, a])
-            v_prev[i, a] = v[i, a]
-        if _cost(acc, i, dt, duration, weight) >= limit[i]:
-            code[i] = 6
-            hit += 1
-    return hit
-
-
-@numba.njit(cache=True)
-def _costs(acc, dt, duration, weight, out):
-    for i in range(acc.shape[0]):
-        out[i] = _cost(acc, i, dt, duration, weight)
-
-
-@numba.njit(cache=True)
-def _check(x_new, x, v, active, lim_p, lim_r, warnings, warn0, code):
-    """Flag the active environments that failed this tick (``code``: a key of ``_REASONS``); returns how many.
-
-    A failed or stopped environment keeps its last good state: the runner's own
-    copy, whatever the plant holds for it.
-    """
-    bad = 0
-    for i in range(x_new.shape[0]):
-        if active[i]:
-            w = 0
-            for j in range(warnings.shape[1]):
-                w += warnings[i, j]
-            finite = True
-            for c in range(4):
-                if not math.isfinite(x_new[i, c]):
-                    finite = False
-            if not (math.isfinite(v[i, 0]) and math.isfinite(v[i, 1])):
-                code[i] = 5
-            elif w > warn0[i]:
-                code[i] = 1
-            elif not finite:
-                code[i] = 2
-            elif abs(x_new[i, 0]) > lim_p:
-                code[i] = 3
-            elif abs(x_new[i, 1]) > lim_r or abs(x_new[i, 3]) > lim_r:
-                code[i] = 4
-            else:
-                continue
-            bad += 1
-        for c in range(4):
-            x_new[i, c] = x[i, c]
-    return bad

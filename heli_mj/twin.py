@@ -17,17 +17,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
-from heli_mj.analytic import rk4_kernel
 from heli_mj.controllers.base import Controller
 from heli_mj.errors import InputError
+from heli_mj.loop import DIVERGED, NO_RECORDING, PLANT_ANALYTIC, STOPPED, closed_loop, law_args, plant_args
 from heli_mj.plant import ANALYTIC_PLANTS
-from heli_mj.runner import COSTS, _accumulate, _check, _final_costs
+from heli_mj.runner import COSTS, _final_costs
 from heli_mj.scenario import ResolvedScenario, resolve
-
-OK, DIVERGED, STOPPED = 0, 1, 2
 
 
 @dataclass(frozen=True)
@@ -95,7 +92,7 @@ def evaluate(
         raise InputError("controller not built for this scenario: use make_controller(name, scenario=...)")
     plant = setup.make_plant(n, params=params)
     controller.reset(n)
-    law, args = controller.law()
+    family, args = controller.law()
     t = setup.times()
     q_d, q_d_dot, q_d_ddot = setup.reference(t)
     sub = setup.substeps
@@ -109,54 +106,17 @@ def evaluate(
     acc = np.zeros((n, 4))
     status = np.zeros(n, dtype=np.int64)
     reason = np.zeros(n, dtype=np.int64)
-    steps = np.zeros(n, dtype=np.int64)
+    at_tick = np.full(n, -1, dtype=np.int64)
     sig = np.zeros((len(controller.signal_names), n, 2))
-    _loop(
-        law, args, x0, t, q_d, q_d_dot, q_d_ddot, dist, dyn.table, dyn.yaw_projection, setup.dt, sub,
-        lim.pitch, lim.rate, COSTS.index(cost), float(chatter_weight), dt_m, t.size * dt_m, limit, sig,
-        acc, status, reason, steps,
-    )  # fmt: skip
-    return TwinResult(_final_costs(acc, dt_m, t.size * dt_m, float(chatter_weight)), status, reason, int(steps.sum()))
-
-
-@numba.njit(cache=True)
-def _loop(law, args, x0, t, qr, qrd, qrdd, dist, P, proj, dt, sub, lim_p, lim_r, kind, weight, dt_m, duration, limit,
-          sig, acc, status, reason, steps):  # fmt: skip
-    """The runner's tick (controller, cost, RK4 substeps, checks) for every tick, compiled as one loop."""
-    n = x0.shape[0]
-    x = x0.copy()
-    x_new = np.empty_like(x)
-    v = np.empty((n, 2))
-    v_prev = np.zeros((n, 2))
-    active = np.ones(n, dtype=np.bool_)
-    code = np.zeros(n, dtype=np.int64)
     warnings = np.zeros((n, 1), dtype=np.int32)  # the analytic model never warns
-    warn0 = np.zeros(n, dtype=np.int64)
-    left = n
-    for k in range(t.shape[0]):
-        law(x[:, 0::2], x[:, 1::2], qr[k : k + 1], qrd[k : k + 1], qrdd[k : k + 1], args, v, sig)
-        if _accumulate(k, t[k], x, qr[k], v, v_prev, active, kind, dt_m, duration, weight, acc, limit, code):
-            for i in range(n):
-                if code[i] == 6:
-                    active[i] = False
-                    status[i] = STOPPED
-                    code[i] = 0
-                    left -= 1
-            if left == 0:
-                break
-        for i in range(n):
-            if active[i]:
-                steps[i] += sub
-        for j in range(sub):
-            rk4_kernel(x if j == 0 else x_new, v, dist[k, j], P, proj, dt, 1, True, active, x_new)
-        if _check(x_new, x, v, active, lim_p, lim_r, warnings, warn0, code):
-            for i in range(n):
-                if code[i] != 0:
-                    active[i] = False
-                    status[i] = DIVERGED
-                    reason[i] = code[i]
-                    code[i] = 0
-                    left -= 1
-        x, x_new = x_new, x
-        if left == 0:
-            break
+    closed_loop(
+        family, *law_args(family, args), PLANT_ANALYTIC,
+        *plant_args(PLANT_ANALYTIC, (dyn.table, dyn.yaw_projection, setup.dt)), x0, t, q_d, q_d_dot, q_d_ddot, dist,
+        lim.pitch, lim.rate, warnings, np.zeros(n, dtype=np.int64), COSTS.index(cost), float(chatter_weight), dt_m,
+        t.size * dt_m, limit, sig, False, *NO_RECORDING, acc, status, reason, at_tick, sub,
+    )  # fmt: skip
+    # every tick up to the failure or stop was simulated, but the tick at which it stopped
+    ticks = np.where(at_tick < 0, t.size, at_tick + (status == DIVERGED))
+    return TwinResult(
+        _final_costs(acc, dt_m, t.size * dt_m, float(chatter_weight)), status, reason, int(ticks.sum() * sub)
+    )

@@ -1,5 +1,7 @@
 """The fused compiled loop: the runner's numbers on the analytic plants, and a twin of the thrust plant."""
 
+import json
+
 import numpy as np
 import pytest
 from helpers import write_scenario
@@ -54,3 +56,27 @@ def test_fused_loop_refuses_what_it_cannot_run():
     setup = heli_mj.resolve("thesis_sine")  # a MuJoCo plant
     with pytest.raises(InputError, match="analytic plant"):
         twin.evaluate(setup, heli_mj.make_controller("fsmc"), 1, cost="iae")
+
+
+@pytest.mark.parametrize("plant", ["thrust", "analytic-thrust"])
+@pytest.mark.parametrize("name", controllers.NAMES)
+def test_compiled_loop_equals_the_python_loop(windy, plant, name, monkeypatch):
+    """Recorded time series, signals, status and cost: the whole-loop kernel against the runner's Python loop."""
+    setup = heli_mj.resolve(windy, plant=plant)
+    n = 1 if plant == "thrust" else 3  # the compiled loop steps one MuJoCo environment (a batch runs in Python)
+    gains = _gains(name, n)
+    bound = np.array([np.inf, 0.05, np.inf])[:n]
+    runs = []
+    for fused in (True, False):
+        monkeypatch.setattr(runner, "FUSED", fused)
+        ctrl = heli_mj.make_controller(name, gains, scenario=setup)
+        runs.append(runner.run(setup, ctrl, n=n, cost="iae", chatter_weight=1e-3, bound=bound))
+    a, b = runs
+    for field in ("state", "volts"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+    for key in b.signals:
+        np.testing.assert_array_equal(a.signals[key], b.signals[key])
+    np.testing.assert_array_equal(a.cost, b.cost)
+    np.testing.assert_array_equal(a.fail_time, b.fail_time)
+    assert a.status == b.status and a.fail_reason == b.fail_reason and a.env_steps == b.env_steps
+    assert json.dumps(a.summary()) == json.dumps(b.summary())

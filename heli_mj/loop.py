@@ -1,0 +1,264 @@
+"""The closed loop compiled whole: controller law, plant step, recording, divergence checks and running cost.
+
+:func:`closed_loop` is one numba function, cached on disk, that runs every
+tick of a run without returning to Python: the controller's own kernel
+(:meth:`Controller.law`: the sliding-mode, PID or LQR kernel), then the plant:
+the analytic model's RK4 kernel, or ``mj_step`` of a single MuJoCo ``MjData``
+called through its C address, then the runner's recording, checks and cost
+kernels. The same kernels run in the same order as in the runner's Python
+loop, so the results are bit-identical to it (``tests/test_twin.py``). The
+runner uses it when it can (a plant of one MuJoCo environment or an analytic
+plant, no sensor model, a built-in controller); :mod:`heli_mj.twin` uses it
+without recording for tuning on the analytic plants.
+
+Each law family and plant kind has its argument tuple; the ones not in use get
+placeholders of the same types (:func:`law_args`, :func:`plant_args`), so one
+compiled specialisation serves every run.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import glob
+import math
+import os
+
+import mujoco
+import numba
+import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
+
+from heli_mj.analytic import rk4_kernel
+from heli_mj.controllers.linear import _lqr_kernel, _pid_kernel
+from heli_mj.controllers.smc import _sliding_mode_kernel
+from heli_mj.plant import _gather, _write_inputs
+
+LAW_SLIDING, LAW_PID, LAW_LQR = 0, 1, 2
+PLANT_ANALYTIC, PLANT_MUJOCO = 0, 1
+OK, DIVERGED, STOPPED = 0, 1, 2
+
+
+@intrinsic
+def _call_pp(typingctx, fn, a, b):
+    """Call the C function at address ``fn`` as ``void f(void*, void*)`` with addresses ``a``, ``b``."""
+    sig = types.void(fn, a, b)
+
+    def codegen(context, builder, signature, args):
+        f, x, y = args
+        i8p = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [i8p, i8p])
+        builder.call(builder.inttoptr(f, fnty.as_pointer()), [builder.inttoptr(x, i8p), builder.inttoptr(y, i8p)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+def _mj_step_address() -> int:
+    """Address of ``mj_step`` in the MuJoCo library the ``mujoco`` package loaded (0 if not found)."""
+    here = os.path.dirname(mujoco.__file__)
+    for path in sorted(glob.glob(os.path.join(here, "libmujoco*"))) + sorted(
+        glob.glob(os.path.join(here, "mujoco*.dll"))
+    ):
+        try:
+            return int(ctypes.cast(ctypes.CDLL(path).mj_step, ctypes.c_void_p).value or 0)
+        except (OSError, AttributeError):
+            continue
+    return 0
+
+
+MJ_STEP = _mj_step_address()
+
+_Z2 = np.zeros((1, 2))
+_NOM = np.zeros(13)
+_IDX = np.zeros(2, dtype=np.int64)
+_DUMMY_LAW = (
+    (0, _Z2, _Z2, _Z2, _Z2, np.ones(2), _Z2, _Z2, _Z2, _Z2, _NOM, 1.0),  # sliding mode
+    (_Z2, _Z2, _Z2, _Z2, np.zeros((2, 2)), _Z2, _NOM, 1.0),  # PID
+    (np.zeros((1, 2, 6)), _Z2, _NOM, 1.0),  # LQR
+)
+_DUMMY_PLANT = (
+    (np.zeros((1, 12)), False, 1.0),  # analytic: parameter table, yaw projection, dt
+    (0, 0, 0, _Z2, _Z2, _Z2, _Z2, _IDX, _IDX, _IDX, _IDX),  # MuJoCo: mj_step, m, d, ctrl, qfrc, qpos, qvel, ids
+)
+
+
+def law_args(family: int, args: tuple) -> tuple:
+    """The three law tuples of :func:`closed_loop`: ``args`` in its family's place, placeholders elsewhere."""
+    return tuple(args if f == family else _DUMMY_LAW[f] for f in range(3))
+
+
+def plant_args(kind: int, args: tuple) -> tuple:
+    """The two plant tuples of :func:`closed_loop`."""
+    return tuple(args if k == kind else _DUMMY_PLANT[k] for k in range(2))
+
+
+def mujoco_args(plant) -> tuple:
+    """The MuJoCo tuple for a :class:`~heli_mj.plant.MujocoPlant` of one environment (no batch)."""
+    return (
+        MJ_STEP, plant._model._address, plant._data._address, plant._ctrl, plant._qfrc, plant._qpos, plant._qvel,
+        plant._act.astype(np.int64), plant._iv.astype(np.int64), plant._iq.astype(np.int64),
+        plant._iv.astype(np.int64),
+    )  # fmt: skip
+
+
+@numba.njit(cache=True)
+def _record(k, x, v, signals, active, state, volts, recorded):
+    """Store tick ``k``'s state, volts and controller signals of the active environments."""
+    for i in range(x.shape[0]):
+        if not active[i]:
+            continue
+        for c in range(4):
+            state[k, i, c] = x[i, c]
+        for a in range(2):
+            volts[k, i, a] = v[i, a]
+            for j in range(signals.shape[0]):
+                recorded[j, k, i, a] = signals[j, i, a]
+
+
+@numba.njit(cache=True, inline="always")
+def _cost(acc, i, dt, duration, weight):
+    """The cost from the running sums, in :func:`heli_mj.metrics.compute`'s arithmetic."""
+    c = acc[i, 0] * dt + acc[i, 1] * dt
+    if weight != 0.0:
+        c = c + weight * (acc[i, 2] / duration + acc[i, 3] / duration)
+    return c
+
+
+@numba.njit(cache=True)
+def _accumulate(k, t_k, x, qr, v, v_prev, active, kind, dt, duration, weight, acc, limit, code):
+    """Add tick ``k`` to the running cost of the active environments; flag (code 6) those at their bound.
+
+    ``acc[i]`` holds per axis the sums of ``|e|`` (iae), ``e²`` (ise) or
+    ``t·|e|`` (itae) and of the voltage variation ``|Δu|``, added tick by tick
+    as :func:`heli_mj.metrics.compute` sums them, so the final cost equals the
+    metrics' ``{objective}_total + weight·tv_total`` bit for bit. Returns how
+    many environments reached their bound.
+    """
+    hit = 0
+    for i in range(x.shape[0]):
+        if not active[i]:
+            continue
+        for a in range(2):
+            e = abs(x[i, 2 * a] - qr[a])
+            if kind == 0:
+                acc[i, a] = acc[i, a] + e
+            elif kind == 1:
+                acc[i, a] = acc[i, a] + e * e
+            else:
+                acc[i, a] = acc[i, a] + t_k * e
+            if k > 0:
+                acc[i, 2 + a] = acc[i, 2 + a] + abs(v[i, a] - v_prev[i, a])
+            v_prev[i, a] = v[i, a]
+        if _cost(acc, i, dt, duration, weight) >= limit[i]:
+            code[i] = 6
+            hit += 1
+    return hit
+
+
+@numba.njit(cache=True)
+def _costs(acc, dt, duration, weight, out):
+    for i in range(acc.shape[0]):
+        out[i] = _cost(acc, i, dt, duration, weight)
+
+
+@numba.njit(cache=True)
+def _check(x_new, x, v, active, lim_p, lim_r, warnings, warn0, code):
+    """Flag the active environments that failed this tick (``code``: a key of ``_REASONS``); returns how many.
+
+    A failed or stopped environment keeps its last good state: the runner's own
+    copy, whatever the plant holds for it.
+    """
+    bad = 0
+    for i in range(x_new.shape[0]):
+        if active[i]:
+            w = 0
+            for j in range(warnings.shape[1]):
+                w += warnings[i, j]
+            finite = True
+            for c in range(4):
+                if not math.isfinite(x_new[i, c]):
+                    finite = False
+            if not (math.isfinite(v[i, 0]) and math.isfinite(v[i, 1])):
+                code[i] = 5
+            elif w > warn0[i]:
+                code[i] = 1
+            elif not finite:
+                code[i] = 2
+            elif abs(x_new[i, 0]) > lim_p:
+                code[i] = 3
+            elif abs(x_new[i, 1]) > lim_r or abs(x_new[i, 3]) > lim_r:
+                code[i] = 4
+            else:
+                continue
+            bad += 1
+        for c in range(4):
+            x_new[i, c] = x[i, c]
+    return bad
+
+
+NO_RECORDING = (np.zeros((0, 0, 4)), np.zeros((0, 0, 2)), np.zeros((0, 0, 0, 2)))
+
+
+@numba.njit(cache=True)
+def closed_loop(law_id, sl, pid, lqr, plant_id, an, mj, x0, t, qr, qrd, qrdd, dist, lim_p, lim_r, warnings, warn0,
+                kind, weight, dt_m, duration, limit, sig, record, state, volts, sigrec, acc, status, reason, at_tick,
+                sub):  # fmt: skip
+    """Every tick of a run (see the module docstring); fills ``status``, ``reason``, ``at_tick``, ``acc``.
+
+    ``kind`` < 0 accumulates no cost. ``at_tick[i]`` is the tick at which
+    environment i failed or stopped (−1: never).
+    """
+    n = x0.shape[0]
+    x = x0.copy()
+    x_new = np.empty_like(x)
+    v = np.empty((n, 2))
+    v_prev = np.zeros((n, 2))
+    active = np.ones(n, dtype=np.bool_)
+    code = np.zeros(n, dtype=np.int64)
+    left = n
+    for k in range(t.shape[0]):
+        q = x[:, 0::2]
+        qd = x[:, 1::2]
+        if law_id == LAW_SLIDING:
+            _sliding_mode_kernel(sl[0], q, qd, qr[k : k + 1], qrd[k : k + 1], qrdd[k : k + 1], sl[1], sl[2], sl[3],
+                                 sl[4], sl[5], sl[6], sl[7], sl[8], sl[9], False, sl[10], sl[11], v, sig)  # fmt: skip
+        elif law_id == LAW_PID:
+            _pid_kernel(q, qd, qr[k : k + 1], qrd[k : k + 1], pid[0], pid[1], pid[2], pid[3], pid[4], pid[5], pid[6],
+                        pid[7], v, sig)  # fmt: skip
+        else:
+            _lqr_kernel(q, qd, qr[k : k + 1], qrd[k : k + 1], qrdd[k : k + 1], lqr[0], lqr[1], lqr[2], lqr[3], v, sig)
+        if record:
+            _record(k, x, v, sig, active, state, volts, sigrec)
+        if kind >= 0:
+            if _accumulate(k, t[k], x, qr[k], v, v_prev, active, kind, dt_m, duration, weight, acc, limit, code):
+                for i in range(n):
+                    if code[i] == 6:
+                        active[i] = False
+                        status[i] = STOPPED
+                        at_tick[i] = k
+                        code[i] = 0
+                        left -= 1
+                if left == 0:
+                    break
+        for j in range(sub):
+            if plant_id == PLANT_ANALYTIC:
+                rk4_kernel(x if j == 0 else x_new, v, dist[k, j], an[0], an[1], an[2], 1, True, active, x_new)
+            else:
+                _write_inputs(mj[3], mj[7], v, mj[4], mj[8], dist[k, j])
+                if active[0]:
+                    _call_pp(mj[0], mj[1], mj[2])
+                _gather(mj[5], mj[6], mj[9], mj[10], x_new)
+        if _check(x_new, x, v, active, lim_p, lim_r, warnings, warn0, code):
+            for i in range(n):
+                if code[i] != 0:
+                    active[i] = False
+                    status[i] = DIVERGED
+                    reason[i] = code[i]
+                    at_tick[i] = k
+                    code[i] = 0
+                    left -= 1
+        x, x_new = x_new, x
+        if left == 0:
+            break
