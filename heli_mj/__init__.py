@@ -34,6 +34,7 @@ from heli_mj.errors import (
     ParameterError,
     ScenarioError,
 )
+from heli_mj.linear_model import linearize
 from heli_mj.metrics import METRICS, Metric
 from heli_mj.mjcf import MODES, default_mjcf, load_model, nominal_params, scene_mjcf
 from heli_mj.params import HeliParams, torque_matrix
@@ -67,6 +68,7 @@ __all__ = [
     "Status",
     "default_mjcf",
     "load_model",
+    "linearize",
     "load_scenario",
     "make_controller",
     "nominal_params",
