@@ -20,6 +20,7 @@ from typing import Sequence
 import numpy as np
 
 from heli_mj import metrics as metrics_mod
+from heli_mj import mjlog
 from heli_mj.controllers.base import Controller
 from heli_mj.errors import InputError
 from heli_mj.loop import (
@@ -243,6 +244,11 @@ def run(
     if cost is not None and cost not in COSTS:
         raise InputError(f"cost must be one of {', '.join(COSTS)}, got {cost!r}")
     setup = resolve(scenario, plant=plant)
+    with mjlog.quiet():  # MuJoCo's warnings are counted per environment, never printed or logged to the cwd
+        return _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_weight, bound, metrics)
+
+
+def _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_weight, bound, metrics) -> RunResult:
     scenario = setup.scenario
     if not isinstance(controller, Controller):
         raise InputError(f"controller must be a heli_mj Controller, got {type(controller).__name__}")

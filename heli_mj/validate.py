@@ -247,10 +247,13 @@ def run(duration: float = 10.0, seed: int = 0, path: str | None = None) -> Repor
 
     ``path`` validates another MJCF file with the same named elements.
     """
+    from heli_mj import mjlog
+
     report = Report()
-    report.rows += check_terms(seed=seed, path=path)
-    rows, warnings = check_trajectories(duration, seed, path)
-    report.rows += rows
-    report.warnings = warnings
-    report.rows += check_convergence(path=path)
+    with mjlog.quiet():  # MuJoCo's warnings are counted (report.warnings), not printed or logged to the cwd
+        report.rows += check_terms(seed=seed, path=path)
+        rows, warnings = check_trajectories(duration, seed, path)
+        report.rows += rows
+        report.warnings = warnings
+        report.rows += check_convergence(path=path)
     return report

@@ -84,3 +84,24 @@ def test_divergence_is_counted(tmp_path, monkeypatch):
     plant.reset(np.array([[0, 0, 0, 0], [0, 1e200, 0, 0]]))
     plant.step(np.zeros((2, 2)))
     assert plant.warning_count[0] == 0 and plant.warning_count[1] > 0
+
+
+@pytest.mark.parametrize("n, nthread", [(1, 1), (4, 2)])
+def test_mujoco_warnings_are_counted_not_printed_or_logged(tmp_path, monkeypatch, n, nthread):
+    """A run whose MuJoCo state blows up: that environment is diverged, nothing is printed or written to the cwd."""
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np, heli_mj\n"
+        "sc = heli_mj.load_scenario('thesis_sine').replace(duration=0.2)\n"
+        f"x0 = np.zeros(({n}, 4)); x0[0, 1] = 1e11  # beyond MuJoCo's largest value: it warns and resets\n"
+        f"r = heli_mj.run(sc, heli_mj.make_controller('pid', scenario=sc), n={n}, nthread={nthread}, x0=x0)\n"
+        "print([s.value for s in r.status], r.fail_reason[0])\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    statuses, _, reason = out.stdout.strip().partition("] ")
+    assert statuses.startswith("['diverged'") and statuses.count("'ok'") == n - 1
+    assert reason == "MuJoCo reported an unstable simulation"
+    assert out.stderr == "" and list(tmp_path.iterdir()) == []  # no warning text, no MUJOCO_LOG.TXT
