@@ -163,8 +163,9 @@ class LQRGains(Gains):
 class LQR(Controller):
     """LQR with integral action on the linearisation about a trim pitch.
 
-    The nominal model is linearised (central differences) about
-    ``θ = trim_pitch``, zero rates, at the trim voltages that hold it; the
+    The nominal model is linearised about ``θ = trim_pitch``, zero rates, at
+    the trim voltages that hold it (:func:`heli_mj.linear_model.state_matrices`:
+    MuJoCo's finite differences of the MJCF with the nominal parameters); the
     Riccati equation is solved with ``scipy.linalg.solve_continuous_are``.
     Law: ``V = V_ff − K·z``, ``z = [e_θ, ė_θ, e_φ, ė_φ, ∫e_θ, ∫e_φ]``, with the
     feed-forward ``V_ff`` the nominal inverse dynamics along the reference.
@@ -204,25 +205,19 @@ class LQR(Controller):
     def default_gains(cls) -> LQRGains:
         return LQRGains(400.0, 4.0, 200.0, 4.0, 2000.0, 500.0, 0.01, 0.01)
 
-    def linearise(self, theta0: float, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
-        """``(A, B)`` of the nominal model about ``[θ0, 0, 0, 0]`` at trim volts."""
+    def linearise(self, theta0: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(A, B)`` of the nominal model about ``[θ0, 0, 0, 0]`` at trim volts.
+
+        :func:`heli_mj.linear_model.state_matrices`: the MJCF with the nominal
+        parameters written in (``thrust`` mode with the yaw projection, else
+        ``ideal``, the thesis model), linearised by MuJoCo.
+        """
+        from heli_mj.linear_model import state_matrices
+
         x0 = np.array([[theta0, 0.0, 0.0, 0.0]])
-        v0 = self.inverse_dynamics(x0[:, 0::2], x0[:, 1::2], np.zeros((1, 2)))
-        a, b = np.zeros((4, 4)), np.zeros((4, 2))
-        d0 = np.zeros((1, 2))
-
-        def f(x, v):
-            return self.model.derivative(x, v, d0, check=False)[0]
-
-        for j in range(4):
-            dx = np.zeros((1, 4))
-            dx[0, j] = eps
-            a[:, j] = (f(x0 + dx, v0) - f(x0 - dx, v0)) / (2 * eps)
-        for j in range(2):
-            dv = np.zeros((1, 2))
-            dv[0, j] = eps
-            b[:, j] = (f(x0, v0 + dv) - f(x0, v0 - dv)) / (2 * eps)
-        return a, b
+        v0 = self.inverse_dynamics(x0[:, 0::2], x0[:, 1::2], np.zeros((1, 2)))[0]
+        mode = "thrust" if self.model.yaw_projection else "ideal"
+        return state_matrices(mode, x0=x0[0], u0=v0, params=self.nominal)
 
     def _reset_state(self):
         self.integral = np.zeros((self.n, 2))

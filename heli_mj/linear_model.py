@@ -26,7 +26,7 @@ from heli_mj.errors import InputError, MissingDependency
 from heli_mj.mjcf import MODES, load_model
 from heli_mj.params import HeliParams, model_ids
 
-__all__ = ["hover_volts", "linearize"]
+__all__ = ["hover_volts", "linearize", "state_matrices"]
 
 
 def hover_volts(params: HeliParams, pitch: float = 0.0) -> np.ndarray:
@@ -37,41 +37,25 @@ def hover_volts(params: HeliParams, pitch: float = 0.0) -> np.ndarray:
     return np.linalg.solve(params.input_matrix, [params.m * params.g * params.l_cm * np.cos(pitch), 0.0])
 
 
-def linearize(
+def state_matrices(
     plant: str = "thrust",
     *,
     x0=None,
     u0=None,
-    dt: float | None = None,
+    params: HeliParams | None = None,
     path=None,
     step: float = 1e-3,
     eps: float = 1e-6,
-):
-    """``control.StateSpace`` of the MJCF about ``(x0, u0)``.
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(A, B)`` of the MJCF about ``(x0, u0)`` in continuous time (see :func:`linearize`; no python-control needed).
 
-    Args:
-      plant: ``thrust`` or ``ideal`` (the MJCF's modes).
-      x0: operating state ``[θ, θ̇, φ, φ̇]`` (default level: zeros); it should be
-        an equilibrium with ``u0`` (elsewhere the implicit-damping correction
-        leaves an error of order ``step``).
-      u0: operating volts (default: :func:`hover_volts` at ``x0``'s pitch).
-      dt: None for continuous time, else the zero-order-hold discretisation with this period, s.
-      path: an MJCF file other than the shipped one (same named elements).
-      step: Euler step of the differenced copy, s.
-      eps: finite-difference perturbation.
-
-    Raises:
-      MissingDependency: python-control is not installed (``pip install 'heli-mj[control]'``).
+    ``params`` writes other parameters into the model first (a controller's nominal model, say).
     """
-    try:
-        import control
-    except ImportError:
-        raise MissingDependency("linearize needs python-control: pip install 'heli-mj[control]'") from None
     import mujoco
 
     if plant not in MODES:
         raise InputError(f"plant must be one of {', '.join(MODES)} (the MJCF's modes), got {plant!r}")
-    model = load_model(plant, path=path)
+    model = load_model(plant, path=path, params=params)
     params = HeliParams.from_model(model)
     x0 = np.zeros(4) if x0 is None else np.asarray(x0, dtype=float).reshape(4)
     u0 = hover_volts(params, x0[0]) if u0 is None else np.asarray(u0, dtype=float).reshape(2)
@@ -107,6 +91,42 @@ def linearize(
     A[0, 1] = A[2, 3] = 1.0
     A[1], A[3] = acc_x
     B[1], B[3] = acc_u
+    return A, B
+
+
+def linearize(
+    plant: str = "thrust",
+    *,
+    x0=None,
+    u0=None,
+    dt: float | None = None,
+    params: HeliParams | None = None,
+    path=None,
+    step: float = 1e-3,
+    eps: float = 1e-6,
+):
+    """``control.StateSpace`` of the MJCF about ``(x0, u0)``.
+
+    Args:
+      plant: ``thrust`` or ``ideal`` (the MJCF's modes).
+      x0: operating state ``[θ, θ̇, φ, φ̇]`` (default level: zeros); it should be
+        an equilibrium with ``u0`` (elsewhere the implicit-damping correction
+        leaves an error of order ``step``).
+      u0: operating volts (default: :func:`hover_volts` at ``x0``'s pitch).
+      dt: None for continuous time, else the zero-order-hold discretisation with this period, s.
+      params: parameters to write into the model (default: the MJCF's own).
+      path: an MJCF file other than the shipped one (same named elements).
+      step: Euler step of the differenced copy, s.
+      eps: finite-difference perturbation.
+
+    Raises:
+      MissingDependency: python-control is not installed (``pip install 'heli-mj[control]'``).
+    """
+    try:
+        import control
+    except ImportError:
+        raise MissingDependency("linearize needs python-control: pip install 'heli-mj[control]'") from None
+    A, B = state_matrices(plant, x0=x0, u0=u0, params=params, path=path, step=step, eps=eps)
     C = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
     sys = control.ss(A, B, C, np.zeros((2, 2)), inputs=["Vp", "Vy"], outputs=["theta", "phi"],
                      states=["theta", "theta_dot", "phi", "phi_dot"], name=f"heli2dof_{plant}")  # fmt: skip

@@ -56,3 +56,14 @@ def test_comparison_figure(tmp_path):
     path = comparison_figure(tmp_path / "f.png", duration=0.2)
     assert (tmp_path / "f.png").stat().st_size > 10_000 and path.endswith("f.png")
     assert [p.name for p in tmp_path.iterdir()] == ["f.png"]
+
+
+def test_lqr_uses_the_mjcf_linearisation_of_its_nominal_model():
+    """The LQR's A, B: MuJoCo's linearisation of the MJCF with the LQR's nominal parameters (ideal mode)."""
+    from heli_mj import controllers
+
+    nominal = heli_mj.nominal_params().replace(m=1.5, Bp=0.9)
+    lqr = controllers.LQR(nominal=nominal, trim_pitch=0.3)
+    A, B = _jacobian(nominal, False, np.array([0.3, 0, 0, 0]), hover_volts(nominal, 0.3))
+    assert np.abs(lqr.A - A).max() <= 1e-6 * np.abs(A).max()
+    assert np.abs(lqr.B - B).max() <= 1e-6 * np.abs(B).max()
