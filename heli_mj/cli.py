@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import sys
 from typing import Sequence
 
@@ -336,8 +337,9 @@ def _positive_float(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="heli-mj", description="MuJoCo testbed for the 2-DOF laboratory helicopter.")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    parser = _Parser(prog="heli-mj", description="MuJoCo testbed for the 2-DOF laboratory helicopter.")
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an internal error")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
     p = sub.add_parser(
         "validate",
         help="cross-validate the MJCF against the analytic model",
@@ -456,7 +458,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the project's one-line errors (``heli-mj: error: …``, exit 2) instead of usage + error."""
+
+    def error(self, message: str):
+        where = "" if self.prog == "heli-mj" else f"{self.prog.removeprefix('heli-mj ')}: "
+        self.exit(2, f"heli-mj: error: {where}{message} (see {self.prog} --help)\n")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``heli-mj``; returns the exit code: 0 ok, 1 a bound or goal missed, 2 bad input, 3 an internal
+    error (a bug), 130 interrupted, 141 a closed output pipe.
+
+    Every error a user can cause prints one line ``heli-mj: error: …``; anything
+    else (a bug) prints one line too, with a hint that ``--debug`` shows the traceback.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
@@ -467,6 +483,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("heli-mj: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `heli-mj run --json | head -1`: quiet, as Unix tools are
+        with contextlib.suppress(OSError):
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115 (no flush of the closed pipe at exit)
+        return 141
+    except UnicodeDecodeError as exc:
+        print(f"heli-mj: error: a file is not UTF-8 text ({exc.reason} at byte {exc.start})", file=sys.stderr)
+        return 2
+    except OSError as exc:  # an --out or --rrd target that is a file, missing or not writable, …
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"heli-mj: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:
+        if getattr(args, "debug", False):
+            raise
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        print(
+            f"heli-mj: error: internal error {type(exc).__name__}: {first} (a bug: please report it; "
+            "--debug prints the traceback)",
+            file=sys.stderr,
+        )
+        return 3
 
 
 if __name__ == "__main__":

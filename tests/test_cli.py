@@ -93,3 +93,30 @@ def test_tune_writes_gains_that_run_and_montecarlo_accept(tmp_path):
     assert out.returncode == 0 and json.loads(out.stdout)["config"]["gains"] == best["gains"], out.stderr
     out = cli("montecarlo", "--scenario", scn, "--controller", "fsmc", "--gains", gains, "--n", 2)
     assert out.returncode == 2 and "for controller 'sta', not 'fsmc'" in out.stderr
+
+
+def test_errors_are_one_line_with_the_exit_codes_of_the_readme(tmp_path):
+    out = cli("run", "--controller", "nope")
+    assert out.returncode == 2 and out.stderr.count("\n") == 1 and out.stderr.startswith("heli-mj: error: run: ")
+    out = cli("frobnicate")
+    assert out.returncode == 2 and out.stderr.count("\n") == 1 and "invalid choice" in out.stderr
+    (tmp_path / "file").write_text("x")
+    out = cli("run", "--scenario", "step", "--out", tmp_path / "file" / "sub")
+    assert out.returncode == 2 and out.stderr.count("\n") == 1 and "file" in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+def test_an_internal_error_is_one_line_and_debug_shows_the_traceback(monkeypatch, capsys):
+    from heli_mj import cli as cli_mod
+
+    def boom(args):
+        raise ZeroDivisionError("deliberate")
+
+    monkeypatch.setattr(cli_mod, "_cmd_validate", boom)
+    assert cli_mod.main(["validate"]) == 3
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "internal error ZeroDivisionError: deliberate" in err and "--debug" in err
+    import pytest
+
+    with pytest.raises(ZeroDivisionError):
+        cli_mod.main(["--debug", "validate"])
