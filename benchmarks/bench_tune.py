@@ -22,7 +22,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 from bench_closed_loop import floor_us  # noqa: E402
 
 from heli_mj.io import atomic_write_json  # noqa: E402
-from heli_mj.plant import PLANTS  # noqa: E402
+from heli_mj.plant import ANALYTIC_PLANTS, PLANTS  # noqa: E402
 from heli_mj.tuning.core import TuneConfig, tune  # noqa: E402
 
 
@@ -47,7 +47,7 @@ def main(argv=None) -> int:
         nthread=args.threads,
         early_stop=not args.no_early_stop,
     )
-    mode = "thrust" if args.plant in ("analytic", "analytic-thrust") else args.plant
+    mode = "thrust" if args.plant in ANALYTIC_PLANTS else args.plant
     floor = min(floor_us(mode, args.particles, args.threads, 3000) for _ in range(3))
     if args.keep:
         r = tune(cfg, args.keep, progress=True)

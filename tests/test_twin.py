@@ -24,7 +24,9 @@ def _gains(name, n):
 
 @pytest.mark.parametrize("plant", ["analytic", "analytic-thrust"])
 @pytest.mark.parametrize("name", controllers.NAMES)
-def test_fused_loop_equals_the_runner_bit_for_bit(windy, plant, name):
+def test_fused_loop_equals_the_runner_bit_for_bit(windy, plant, name, monkeypatch):
+    # the runner's Python loop on the same plant: the twin's compiled loop is checked against it, not itself
+    monkeypatch.setattr(runner, "FUSED", False)
     setup = heli_mj.resolve(windy, plant=plant)
     gains = _gains(name, 4)
     full = runner.run(
