@@ -81,7 +81,12 @@ def _setup(args: argparse.Namespace):
     from heli_mj.scenario import resolve
 
     if getattr(args, "_setup", None) is None:
-        args._setup = resolve(args.scenario, plant=args.plant)
+        args._setup = resolve(
+            args.scenario,
+            plant=args.plant,
+            mjcf=getattr(args, "mjcf", None),
+            controller_model=getattr(args, "controller_model", None),
+        )
     return args._setup
 
 
@@ -184,6 +189,22 @@ def _add_run_args(p: argparse.ArgumentParser, several: bool = False) -> None:
     from heli_mj.plant import PLANTS
 
     p.add_argument("--plant", choices=PLANTS, default=None, help="override the scenario's plant")
+    p.add_argument(
+        "--mjcf",
+        metavar="FILE.xml",
+        default=None,
+        help="build the plant from this MJCF (e.g. the heli2dof_identified.xml of heli-mj identify) instead of the "
+        "scenario's plant_mjcf or the shipped heli2dof.xml",
+    )
+    from heli_mj.scenario import CONTROLLER_MODELS
+
+    p.add_argument(
+        "--controller-model",
+        choices=CONTROLLER_MODELS,
+        default=None,
+        help="the controllers' nominal model: 'plant' (the plant MJCF's parameters, the default) or 'shipped' "
+        "(Table 5-1 of heli2dof.xml, whatever the plant is)",
+    )
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:

@@ -160,27 +160,51 @@ def _make_ideal(spec: mujoco.MjSpec, k) -> None:
         act.ctrlrange = ctrlrange
 
 
-@functools.lru_cache(maxsize=1)
+@functools.lru_cache(maxsize=8)
+def _model_at(key: tuple) -> mujoco.MjModel:
+    return load_model("thrust", path=key[0])
+
+
+def _model(path: str | os.PathLike | None = None) -> mujoco.MjModel:
+    """The thrust model of ``path`` (default ``heli2dof.xml``), cached while the file is unchanged."""
+    p = Path(path).resolve() if path is not None else default_mjcf()
+    try:
+        st = p.stat()
+    except OSError:
+        raise MissingFileError(f"MJCF file not found: {p}") from None
+    return _model_at((str(p), st.st_mtime_ns, st.st_size))
+
+
 def _default_model() -> mujoco.MjModel:
-    return load_model("thrust")
+    return _model(None)
 
 
-def nominal_params() -> HeliParams:
-    """Table 5-1 as read from ``heli2dof.xml`` (cached)."""
-    return _nominal(_default_model())
+def mjcf_digest(path: str | os.PathLike | None = None) -> str:
+    """SHA-256 of an MJCF file's bytes (default ``heli2dof.xml``): what a checkpoint records of its model."""
+    import hashlib
+
+    p = Path(path) if path is not None else default_mjcf()
+    try:
+        return hashlib.sha256(p.read_bytes()).hexdigest()
+    except OSError as exc:
+        raise MissingFileError(f"MJCF file not readable: {p}: {exc.strerror or exc}") from None
 
 
-@functools.lru_cache(maxsize=1)
+def nominal_params(path: str | os.PathLike | None = None) -> HeliParams:
+    """The parameters an MJCF file carries (default ``heli2dof.xml``: Table 5-1), cached."""
+    return _nominal(_model(path))
+
+
+@functools.lru_cache(maxsize=8)
 def _nominal(model: mujoco.MjModel) -> HeliParams:
     return HeliParams.from_model(model)
 
 
-def model_timestep() -> float:
-    """The physics step of ``heli2dof.xml``, s."""
-    return float(_default_model().opt.timestep)
+def model_timestep(path: str | os.PathLike | None = None) -> float:
+    """The physics step of an MJCF file (default ``heli2dof.xml``), s."""
+    return float(_model(path).opt.timestep)
 
 
-def nose_position() -> float:
+def nose_position(path: str | os.PathLike | None = None) -> float:
     """Distance of the pitch rotor (site ``pitch_rotor``) from the pivot along the beam, m."""
-    model = _default_model()
-    return float(model.site("pitch_rotor").pos[0])
+    return float(_model(path).site("pitch_rotor").pos[0])

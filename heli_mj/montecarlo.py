@@ -93,16 +93,21 @@ class CampaignConfig:
         }
 
 
-def env_seeds(seed: int, n: int) -> list[np.random.SeedSequence]:
-    """Per-environment seed sequences of a campaign."""
-    return np.random.SeedSequence(seed).spawn(n)
+def env_seeds(seed: int, n: int, start: int = 0) -> list[np.random.SeedSequence]:
+    """Seed sequences of environments ``start … start + n - 1`` of a campaign.
+
+    Environment ``i``'s sequence is the ``i``-th child that
+    ``SeedSequence(seed).spawn`` would give (the same ``spawn_key``), built
+    directly: a chunk costs O(chunk), not O(campaign).
+    """
+    return [np.random.SeedSequence(seed, spawn_key=(i,)) for i in range(start, start + n)]
 
 
 def draw(config: CampaignConfig, start: int, stop: int) -> tuple[np.ndarray, list[HeliParams], list]:
     """Factors ``(k, len(PERTURBED))``, plant records and sensor seeds of environments ``start:stop``."""
-    base = config.scenario.nominal
+    base = config.scenario.plant_params
     factors, plants, noise = [], [], []
-    for seq in env_seeds(config.seed, config.n)[start:stop]:
+    for seq in env_seeds(config.seed, stop - start, start):
         param_seq, noise_seq = seq.spawn(2)
         f = 1.0 + config.spread * np.random.default_rng(param_seq).uniform(-1.0, 1.0, len(PERTURBED))
         try:
@@ -225,7 +230,10 @@ class CampaignResult:
 
 
 def _chunk_path(directory: Path, config: CampaignConfig, start: int, stop: int) -> Path:
-    key = json.dumps({**config.as_dict(), "scenario": config.scenario.to_toml()}, sort_keys=True)
+    scenario = config.scenario.to_toml()
+    if config.scenario.mjcf is not None:  # the model's bytes, not only its path
+        scenario += "\n# mjcf_sha256 " + config.scenario.mjcf_sha256
+    key = json.dumps({**config.as_dict(), "scenario": scenario}, sort_keys=True)
     digest = hashlib.sha256(key.encode()).hexdigest()[:12]
     return directory / f"chunk_{digest}_{start:07d}_{stop:07d}.npz"
 

@@ -138,15 +138,20 @@ class RunResult:
         return out
 
     def summary(self) -> dict:
-        return {
+        out = {
             "scenario": self.scenario.name,
             "controller": self.controller,
             "plant": self.plant,
             "duration": self.setup.duration,
             "control_rate": self.setup.control_rate,
             "dt": self.setup.dt,
-            "envs": [self.env_metrics(i) for i in range(self.n)],
         }
+        if self.setup.mjcf is not None:  # a model other than the shipped heli2dof.xml
+            out["mjcf"] = self.setup.mjcf
+            out["mjcf_sha256"] = self.setup.mjcf_sha256
+            out["controller_model"] = self.scenario.controller_model
+        out["envs"] = [self.env_metrics(i) for i in range(self.n)]
+        return out
 
     def save(self, out_dir: str | os.PathLike, prefix: str = "") -> Path:
         """Write the run folder (:func:`heli_mj.io.save_run`): metrics, time series and the resolved scenario."""

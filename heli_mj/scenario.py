@@ -76,13 +76,15 @@ from pathlib import Path
 import numpy as np
 
 from heli_mj.errors import MissingFileError, ScenarioError
-from heli_mj.mjcf import model_timestep, nominal_params, nose_position
+from heli_mj.mjcf import mjcf_digest, model_timestep, nominal_params, nose_position
 from heli_mj.params import HeliParams
 from heli_mj.plant import ANALYTIC_PLANTS, PLANTS
 from heli_mj.sensors import SensorConfig
 
 REFERENCE_TYPES = ("sine", "step", "square", "smooth_step", "file")
 DISTURBANCE_TYPES = ("none", "sine", "constant")
+#: Where the controllers' nominal model comes from (:attr:`Scenario.controller_model`).
+CONTROLLER_MODELS = ("plant", "shipped")
 
 __all__ = [
     "Actuator",
@@ -289,6 +291,12 @@ class Scenario:
       limits: the divergence limits.
       sensors: encoder, noise, delay and estimator settings.
       payload: a point mass on the beam.
+      plant_mjcf: the MJCF file the plant is built from (e.g. one written by
+        ``heli-mj identify``), relative to the scenario file; None: the shipped
+        ``heli2dof.xml``.
+      controller_model: where the controllers' nominal model comes from:
+        ``"plant"`` (the parameters of ``plant_mjcf``) or ``"shipped"``
+        (Table 5-1 of the shipped ``heli2dof.xml``, whatever the plant is).
       source: the file it was read from, if any (not part of the TOML; relative
         reference files are found beside it).
 
@@ -307,6 +315,8 @@ class Scenario:
     limits: Limits = field(default_factory=Limits)
     sensors: SensorConfig = field(default_factory=SensorConfig)
     payload: Payload = field(default_factory=Payload)
+    plant_mjcf: str | None = None
+    controller_model: str = field(default="plant", metadata={"omit_default": True})
     source: str = field(default="", compare=False, metadata={"toml": False})
 
     def __post_init__(self) -> None:
@@ -326,6 +336,20 @@ class Scenario:
             _finite(f"initial_state[{i}]", v)
         if self.dt is not None:
             _check_control_period(self.control_rate, self.dt)
+        if self.plant_mjcf is not None and (not isinstance(self.plant_mjcf, str) or not self.plant_mjcf.strip()):
+            raise ScenarioError(f"plant_mjcf must be the path of an MJCF file, got {self.plant_mjcf!r}")
+        if self.controller_model not in CONTROLLER_MODELS:
+            raise ScenarioError(
+                f"controller_model must be one of {', '.join(CONTROLLER_MODELS)}, got {self.controller_model!r}"
+            )
+
+    @property
+    def mjcf_path(self) -> Path | None:
+        """``plant_mjcf`` as a path (relative ones are beside the scenario file), or None for the shipped model."""
+        if self.plant_mjcf is None:
+            return None
+        path = Path(self.plant_mjcf).expanduser()
+        return path if path.is_absolute() else self.base_dir / path
 
     @property
     def base_dir(self) -> Path:
@@ -453,7 +477,8 @@ def _to_dict(obj) -> dict:
         v = getattr(obj, f.name)
         if v is None:
             continue
-        if skip_defaults and f.name != "type" and f.default is not dataclasses.MISSING and v == f.default:
+        omit = skip_defaults or f.metadata.get("omit_default", False)
+        if omit and f.name != "type" and f.default is not dataclasses.MISSING and v == f.default:
             continue
         if dataclasses.is_dataclass(v):
             v = _to_dict(v)
@@ -538,12 +563,18 @@ class ResolvedScenario:
       scenario: the scenario with every model default filled in (``dt``, the
         voltage limits, the payload position); ``scenario.to_toml()`` writes it.
       plant: one of heli_mj.PLANTS (the scenario's, or the override given to :func:`resolve`).
-      nominal: the MJCF's parameters with the scenario's voltage limits (the
-        controllers' nominal model and the plant's default parameters).
+      nominal: the controllers' nominal model, with the scenario's voltage
+        limits: the plant MJCF's parameters, or the shipped model's when
+        ``scenario.controller_model`` is ``"shipped"``.
       dt: physics step, s.
       substeps: physics steps per control tick.
       control_dt: control period, s.
       n_ticks: control ticks in the run.
+      plant_params: the plant MJCF's parameters with the scenario's voltage
+        limits (the plant's default parameters, and the centre of Monte-Carlo
+        perturbations).
+      mjcf: absolute path of the plant's MJCF, or None for the shipped ``heli2dof.xml``.
+      mjcf_sha256: SHA-256 of that file's bytes (checkpoints refuse a changed model).
     """
 
     scenario: Scenario
@@ -553,14 +584,20 @@ class ResolvedScenario:
     substeps: int
     control_dt: float
     n_ticks: int
+    plant_params: HeliParams
+    mjcf: str | None = None
+    mjcf_sha256: str = ""
+
+    def _key(self) -> tuple:
+        return (self.scenario, self.plant, self.nominal, self.plant_params, self.mjcf_sha256)
 
     def __eq__(self, other) -> bool:
         if not isinstance(other, ResolvedScenario):
             return NotImplemented
-        return (self.scenario, self.plant, self.nominal) == (other.scenario, other.plant, other.nominal)
+        return self._key() == other._key()
 
     def __hash__(self) -> int:
-        return hash((self.scenario, self.plant, self.nominal))
+        return hash(self._key())
 
     # shortcuts to the scenario's own fields
     @property
@@ -617,8 +654,11 @@ class ResolvedScenario:
         return src
 
     def as_dict(self) -> dict:
-        """JSON-ready form (the scenario as TOML text and its source), read back by :meth:`from_dict`."""
-        return {"toml": self.to_toml(), "source": self.scenario.source}
+        """JSON-ready form (scenario TOML, source, the model's digest), read back by :meth:`from_dict`."""
+        out = {"toml": self.to_toml(), "source": self.scenario.source}
+        if self.mjcf is not None:
+            out["mjcf_sha256"] = self.mjcf_sha256
+        return out
 
     @classmethod
     def from_dict(cls, d: dict) -> "ResolvedScenario":
@@ -626,7 +666,11 @@ class ResolvedScenario:
             data = tomllib.loads(d["toml"])
         except (KeyError, TypeError, tomllib.TOMLDecodeError) as exc:
             raise ScenarioError(f"stored scenario unreadable: {exc}") from None
-        return resolve(from_dict(data, source=str(d.get("source", ""))))
+        out = resolve(from_dict(data, source=str(d.get("source", ""))))
+        stored = d.get("mjcf_sha256")
+        if stored is not None and stored != out.mjcf_sha256:
+            raise ScenarioError(f"the plant's MJCF {out.mjcf} changed since this run was stored (SHA-256 differs)")
+        return out
 
     def make_plant(self, n: int, *, params=None, nthread: int = 1):
         """The plant this scenario asks for, with ``n`` environments.
@@ -641,7 +685,7 @@ class ResolvedScenario:
 
         lim = {"Vp_max": self.nominal.Vp_max, "Vy_max": self.nominal.Vy_max}
         if params is None:
-            params = self.nominal
+            params = self.plant_params
         elif isinstance(params, HeliParams):
             params = params.replace(**lim)
         else:
@@ -652,6 +696,7 @@ class ResolvedScenario:
         return MujocoPlant(
             n,
             self.plant,
+            path=self.mjcf,
             params=params,
             motor_tau=act.motor_tau if act.motor_tau > 0 else None,
             timestep=self.dt,
@@ -661,19 +706,32 @@ class ResolvedScenario:
         )
 
 
-def resolve(scenario: Scenario | ResolvedScenario | str | os.PathLike, *, plant: str | None = None) -> ResolvedScenario:
-    """Settle ``scenario`` against the MJCF once (``plant`` overrides its plant).
+def resolve(
+    scenario: Scenario | ResolvedScenario | str | os.PathLike,
+    *,
+    plant: str | None = None,
+    mjcf: str | os.PathLike | None = None,
+    controller_model: str | None = None,
+) -> ResolvedScenario:
+    """Settle ``scenario`` against the MJCF once.
 
     ``scenario`` may also be a preset name or a TOML path (loaded first).
+    ``plant``, ``mjcf`` (the plant's MJCF file) and ``controller_model``
+    (``"plant"`` or ``"shipped"``) override the scenario's ``plant``,
+    ``plant_mjcf`` and ``controller_model``.
 
     Raises:
       ScenarioError: a control period that is not a whole number of physics
         steps, a run shorter than one tick, a setting the plant cannot honour,
         or an unreadable reference file.
+      MissingFileError, ModelFileError: a plant MJCF that is missing or not a
+        helicopter model with the shipped element names.
     """
     if isinstance(scenario, ResolvedScenario):
-        if plant is None or plant == scenario.plant:
+        if plant in (None, scenario.plant) and mjcf is None and controller_model is None:
             return scenario
+        if plant is None:
+            plant = scenario.plant
         scenario = scenario.scenario
     if isinstance(scenario, (str, os.PathLike)):
         scenario = load(scenario)
@@ -682,19 +740,30 @@ def resolve(scenario: Scenario | ResolvedScenario | str | os.PathLike, *, plant:
     kind = scenario.plant if plant is None else plant
     if kind not in PLANTS:
         raise ScenarioError(f"plant must be one of {', '.join(PLANTS)}, got {kind!r}")
+    changes = {}
+    if mjcf is not None:
+        changes["plant_mjcf"] = str(Path(mjcf).expanduser().resolve())
+    if controller_model is not None:
+        changes["controller_model"] = controller_model
+    if changes:
+        scenario = dataclasses.replace(scenario, **changes)
+    path = scenario.mjcf_path
+    if path is not None:
+        path = path.resolve()
+        scenario = dataclasses.replace(scenario, plant_mjcf=str(path))
     act, pay = scenario.actuator, scenario.payload
-    model_params = nominal_params()
+    model_params = nominal_params(path)
     filled = Actuator(
         Vp_max=model_params.Vp_max if act.Vp_max is None else act.Vp_max,
         Vy_max=model_params.Vy_max if act.Vy_max is None else act.Vy_max,
         motor_tau=act.motor_tau,
     )
-    dt = model_timestep() if scenario.dt is None else scenario.dt
+    dt = model_timestep(path) if scenario.dt is None else scenario.dt
     sc = dataclasses.replace(
         scenario,
         dt=dt,
         actuator=filled,
-        payload=pay if pay.position is not None else Payload(pay.mass, nose_position()),
+        payload=pay if pay.position is not None else Payload(pay.mass, nose_position(path)),
     )
     substeps = _check_control_period(sc.control_rate, dt)
     control_dt = substeps * dt
@@ -706,8 +775,21 @@ def resolve(scenario: Scenario | ResolvedScenario | str | os.PathLike, *, plant:
             raise ScenarioError("motor lag (actuator.motor_tau) needs a MuJoCo plant: use plant thrust or ideal")
         if pay.mass:
             raise ScenarioError("a payload needs a MuJoCo plant: use plant thrust or ideal")
-    nominal = model_params.replace(Vp_max=filled.Vp_max, Vy_max=filled.Vy_max)
-    out = ResolvedScenario(sc, kind, nominal, dt, substeps, control_dt, n_ticks)
+    limits = {"Vp_max": filled.Vp_max, "Vy_max": filled.Vy_max}
+    plant_params = model_params.replace(**limits)
+    nominal = plant_params if sc.controller_model == "plant" else nominal_params().replace(**limits)
+    out = ResolvedScenario(
+        sc,
+        kind,
+        nominal,
+        dt,
+        substeps,
+        control_dt,
+        n_ticks,
+        plant_params,
+        None if path is None else str(path),
+        "" if path is None else mjcf_digest(path),
+    )
     if sc.reference.pitch.type == "file" or sc.reference.yaw.type == "file":
         out.reference(np.zeros(1))  # read the files now: a bad one fails here
     return out
