@@ -48,16 +48,22 @@ def load_spec(path: str | os.PathLike | None = None) -> mujoco.MjSpec:
     p = Path(path) if path is not None else default_mjcf()
     if not p.is_file():
         raise MissingFileError(f"MJCF file not found: {p}")
+    from heli_mj.mjlog import quiet
+
     try:
-        return mujoco.MjSpec.from_file(str(p))
+        with quiet():  # MuJoCo would append its parser's warnings to MUJOCO_LOG.TXT in the working directory
+            return mujoco.MjSpec.from_file(str(p))
     except Exception as exc:  # mujoco raises ValueError with a multi-line message
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise ModelFileError(f"cannot parse MJCF {p}: {first}") from None
 
 
 def _compile(spec: mujoco.MjSpec, what: str) -> mujoco.MjModel:
+    from heli_mj.mjlog import quiet
+
     try:
-        return spec.compile()
+        with quiet():
+            return spec.compile()
     except Exception as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise ModelFileError(f"cannot compile {what}: {first}") from None

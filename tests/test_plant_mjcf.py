@@ -102,3 +102,12 @@ def test_cli_mjcf_on_the_plant_building_commands(tmp_path, calibrated):
     for cmd in ("compare", "tune", "montecarlo", "render"):
         r = cli(cmd, "--help")
         assert r.returncode == 0 and "--mjcf" in r.stdout and "--controller-model" in r.stdout, cmd
+
+
+def test_parser_warnings_write_nothing_in_the_working_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    odd = tmp_path / "model"  # no extension: MuJoCo warns before it fails
+    odd.write_bytes(default_mjcf().read_bytes())
+    with pytest.raises(ModelFileError, match="cannot parse MJCF"):
+        resolve("thesis_sine", mjcf=odd)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model"]
