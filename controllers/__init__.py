@@ -1,14 +1,16 @@
 """Controllers for the 2-DOF helicopter, vectorised over N environments.
 
 Installed as ``heli_mj.controllers``. :func:`make_controller` builds one by
-its CLI name: ``smc``, ``bl-smc``, ``sta``, ``fsmc``, ``pid``, ``lqr``
-(:data:`NAMES`); each class carries its own facts (gain record, default tuning
+its CLI name: ``smc``, ``bl-smc``, ``sta``, ``fsmc``, ``fuzzy-pd``, ``pid``,
+``lqr`` (:data:`NAMES`); each class carries its own facts (gain record, default tuning
 bounds, positivity, signals), see :class:`~heli_mj.controllers.base.Controller`.
 """
 
 from __future__ import annotations
 
 from heli_mj.controllers.base import Controller, GainError, Gains
+from heli_mj.controllers.fuzzy import FisOption, FuzzyError
+from heli_mj.controllers.fuzzy_pd import FuzzyPD, FuzzyPDGains
 from heli_mj.controllers.linear import LQR, PID, LQRGains, PIDGains
 from heli_mj.controllers.smc import (
     SMC,
@@ -22,7 +24,7 @@ from heli_mj.controllers.smc import (
 )
 
 REGISTRY: dict[str, type[Controller]] = {
-    cls.name: cls for cls in (SMC, BoundaryLayerSMC, SuperTwistingSMC, FuzzySMC, PID, LQR)
+    cls.name: cls for cls in (SMC, BoundaryLayerSMC, SuperTwistingSMC, FuzzySMC, FuzzyPD, PID, LQR)
 }
 NAMES: tuple[str, ...] = tuple(REGISTRY)
 """The built-in controllers' names (installed packages add theirs: :func:`available`)."""
@@ -122,9 +124,13 @@ def make_controller(name: str, gains=None, *, scenario=None, **options) -> Contr
         :class:`~heli_mj.scenario.ResolvedScenario`: the controller's control
         period and nominal model (with the scenario's voltage limits) come from
         it. Without it: the MJCF's nominal model and a 1 ms period.
-      options: class-specific keyword options (``fuzzy_width=`` …, ``yaw_projection=``).
+      options: class-specific keyword options (``fuzzy_width=`` …, ``yaw_projection=``);
+        ``fis=`` a :class:`~heli_mj.controllers.fuzzy.FisOption` (``--fis``,
+        ``--fis-mode``) for a controller that takes fuzzy systems (:func:`takes_fis`).
     """
     cls = get(name)
+    if options.get("fis") is not None:
+        check_fis(name, options["fis"])
     if scenario is not None:
         from heli_mj.scenario import resolve
 
@@ -132,6 +138,23 @@ def make_controller(name: str, gains=None, *, scenario=None, **options) -> Contr
         options.setdefault("nominal", setup.nominal)
         options.setdefault("dt", setup.control_dt)
     return cls(gains, **options)
+
+
+def takes_fis(name: str) -> int | None:
+    """How many inputs the fuzzy systems of controller ``name`` take (its ``fis_inputs``: fsmc 1,
+    fuzzy-pd 2), or None when it takes no fuzzy system."""
+    n = getattr(get(name), "fis_inputs", None)
+    return n if isinstance(n, int) else None
+
+
+def check_fis(name: str, fis: FisOption) -> None:
+    """One line if controller ``name`` takes no fuzzy system, or ``fis`` holds one of the wrong shape."""
+    n = takes_fis(name)
+    if n is None:
+        takers = ", ".join(f"{k} ({c.fis_inputs}-input)" for k, c in REGISTRY.items() if takes_fis(k))
+        what = "--fis" if fis.paths else "--fis-mode"
+        raise FuzzyError(f"{what}: controller {name!r} takes no fuzzy system; those that do: {takers}")
+    fis.check(n, name, getattr(get(name), "fis_input_names", f"{n} inputs"))
 
 
 __all__ = [
@@ -144,7 +167,10 @@ __all__ = [
     "BoundaryLayerSMC",
     "Controller",
     "FuzzySMC",
+    "FuzzyPD",
+    "FuzzyPDGains",
     "FuzzySMCGains",
+    "FisOption",
     "GainError",
     "Gains",
     "LQRGains",
@@ -153,6 +179,8 @@ __all__ = [
     "SuperTwistingGains",
     "SuperTwistingSMC",
     "available",
+    "check_fis",
     "get",
     "make_controller",
+    "takes_fis",
 ]

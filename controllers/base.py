@@ -100,6 +100,16 @@ def _inverse_dynamics_kernel(q, qd, qdd, nom, out):
         out[i, 0], out[i, 1] = inverse_dynamics_env(q[i, 0], q[i, 1], qd[i, 0], qd[i, 1], qdd[i, 0], qdd[i, 1], nom)
 
 
+def _json_type(v) -> str:
+    """What a parsed JSON value is, for messages (``a string``, ``null``, …)."""
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    kinds = {str: "a string", list: "a list", dict: "an object", int: "a number", float: "a number"}
+    return kinds.get(type(v), type(v).__name__)
+
+
 @dataclass(frozen=True)
 class Gains:
     """Base of the gain records: finite, non-negative floats in a fixed order.
@@ -115,8 +125,8 @@ class Gains:
             v = getattr(self, f.name)
             try:
                 v = float(v)
-            except (TypeError, ValueError):
-                raise GainError(f"{type(self).__name__}.{f.name} must be a number, got {v!r}") from None
+            except (TypeError, ValueError, OverflowError):
+                raise GainError(f"{type(self).__name__}.{f.name} must be a finite number, got {v!r:.60}") from None
             if not np.isfinite(v) or v < 0:
                 raise GainError(f"{type(self).__name__}.{f.name} must be finite and >= 0, got {v}")
             if f.name in self.positive and v == 0:
@@ -146,27 +156,59 @@ class Gains:
 
     @classmethod
     def from_dict(cls, d: dict) -> "Gains":
-        if "gains" in d and isinstance(d["gains"], (dict, list)):
+        """Gains from parsed JSON: ``{"gains": {...}}``, ``{"gains": [...]}``, a plain object or a list.
+
+        Every gain must be a JSON number (not a string, ``true`` or ``null``).
+        """
+        names = list(cls.names())
+        form = f"an object {{name: number}} with {names} or a list of {len(names)} numbers"
+        if isinstance(d, dict) and "gains" in d and "gains" not in names:
             d = d["gains"]
         if isinstance(d, list):
-            return cls.from_vector(d)
-        missing = [n for n in cls.names() if n not in d]
-        extra = [k for k in d if k not in cls.names()]
-        if missing or extra:
-            raise GainError(f"{cls.__name__}: missing {missing}, unknown {extra}; expected {list(cls.names())}")
-        return cls(**{n: d[n] for n in cls.names()})
+            values = d
+        elif isinstance(d, dict):
+            missing = [n for n in names if n not in d]
+            extra = [k for k in d if k not in names]
+            if missing or extra:
+                raise GainError(f"{cls.__name__}: missing {missing}, unknown {extra}; expected {names}")
+            values = [d[n] for n in names]
+        else:
+            raise GainError(f"{cls.__name__}: expected {form}, got {_json_type(d)}")
+        if len(values) != len(names):
+            raise GainError(f"{cls.__name__} takes {len(names)} numbers {names}, got {len(values)}")
+        for name, v in zip(names, values):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise GainError(f"{cls.__name__}.{name} must be a number, got {_json_type(v)}")
+            if isinstance(v, int) and not -1e308 < v < 1e308:
+                raise GainError(f"{cls.__name__}.{name} must be finite and >= 0, got a {len(str(abs(v)))}-digit number")
+        return cls(*(float(v) for v in values))
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Gains":
-        """Read gains from JSON: ``{"gains": {...}}``, a plain object or a list in field order."""
+        """Read gains from JSON: ``{"gains": {...}}``, a plain object or a list in field order.
+
+        Raises:
+          MissingFileError: no such file.
+          GainError: not UTF-8 JSON, or not gains of this controller (the message names the file).
+        """
         p = Path(path)
+        if p.is_dir():
+            raise GainError(f"{p} is a folder; expected a gains JSON file")
         if not p.is_file():
             raise MissingFileError(f"gains file not found: {p}")
+        raw = p.read_bytes()
         try:
-            d = json.loads(p.read_text())
+            d = json.loads(raw.decode("utf-8-sig"))
+        except UnicodeDecodeError as exc:
+            raise GainError(f"{p}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})") from None
         except json.JSONDecodeError as exc:
             raise GainError(f"{p}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
-        return cls.from_dict(d)
+        except RecursionError:
+            raise GainError(f"{p}: not valid JSON (nested too deeply)") from None
+        try:
+            return cls.from_dict(d)
+        except GainError as exc:
+            raise GainError(f"{p}: {exc}") from None
 
     def save(self, path: str | os.PathLike, controller: str | None = None, **extra) -> None:
         """Write ``{"controller": …, "gains": {...}, …}`` atomically."""

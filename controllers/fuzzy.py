@@ -76,9 +76,10 @@ import functools
 import hashlib
 import io
 import json
+import math
 import os
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -408,13 +409,18 @@ class FuzzySystem:
     def _aggregate(self, w: np.ndarray, output: int, mode: str) -> tuple[np.ndarray, np.ndarray]:
         u, grid = self._grids[mode, output]
         agg = np.zeros((w.shape[0], u.size))
-        for r, rule in enumerate(self.rules):
-            idx = rule.consequent[output]
-            if idx == 0:
-                continue
+        terms = [(rule.consequent[output], w[:, r]) for r, rule in enumerate(self.rules) if rule.consequent[output]]
+        if self.agg_method == "max":
+            # max over rules commutes with min or prod implication (both monotone, and exact or monotonically
+            # rounded in floating point): one implication per distinct consequent, the same numbers bit for bit
+            strongest: dict[int, np.ndarray] = {}
+            for idx, wr in terms:
+                strongest[idx] = np.fmax(strongest[idx], wr) if idx in strongest else wr
+            terms = list(strongest.items())
+        for idx, wr in terms:
             mf = grid[abs(idx) - 1]
             mf = 1.0 - mf if idx < 0 else mf
-            imp = np.fmin(w[:, r, None], mf) if self.imp_method == "min" else w[:, r, None] * mf
+            imp = np.fmin(wr[:, None], mf) if self.imp_method == "min" else wr[:, None] * mf
             if self.agg_method == "max":
                 agg = np.fmax(agg, imp)
             elif self.agg_method == "sum":
@@ -482,11 +488,18 @@ class FuzzySystem:
         hi = np.array([v.range[1] for v in self.inputs])
         return np.clip(x, lo, hi)
 
-    def curve(self, n: int = 8001) -> "FuzzyCurve":
-        """The input-output curve of a one-input, one-output system, sampled at ``n`` points (cached)."""
+    def curve(self, n: int = 8001, mode: str = "default") -> "FuzzyCurve":
+        """The input-output curve of a one-input, one-output system, sampled at ``n`` points (cached).
+
+        The samples span :func:`table_domain` of the input for ``mode``: its range
+        (``"default"``: inputs are clipped there, so holding the end values
+        outside is exact), or in ``"matlab"`` mode the range widened to where
+        the sets become flat (at most one range width on each side).
+        """
         if len(self.inputs) != 1 or len(self.outputs) != 1:
             raise FuzzyError("curve() needs a one-input, one-output system")
-        return _tabulate(self, int(n))
+        _check_mode(mode)
+        return _tabulate(self, int(n), mode)
 
     # ---------------------------------------------------------------- data
     def to_dict(self) -> dict:
@@ -525,6 +538,49 @@ class FuzzySystem:
             raise FuzzyError(f"fuzzy system description lacks or mistypes {exc}") from None
 
 
+#: Beyond ``c ± 7.43 σ`` a Gaussian's membership is below 1e-12; beyond ``|a (x − c)| > 27.6`` a
+#: sigmoid is within 1e-12 of 0 or 1 (where :func:`table_domain` treats smooth sets as flat).
+_GAUSS_FLAT = math.sqrt(2.0 * math.log(1e12))
+_SIGMOID_FLAT = math.log(1e12)
+
+
+def _varies_within(mf: MF) -> tuple[float, float]:
+    """An interval outside which ``mf`` is constant: exactly for the piecewise sets, to 1e-12 for smooth ones."""
+    p, k = mf.params, mf.kind
+    if k in ("trimf", "trapmf", "smf", "zmf", "pimf"):
+        return min(p), max(p)
+    if k == "gaussmf":
+        return p[1] - _GAUSS_FLAT * p[0], p[1] + _GAUSS_FLAT * p[0]
+    if k == "gauss2mf":
+        return p[1] - _GAUSS_FLAT * p[0], p[3] + _GAUSS_FLAT * p[2]
+    if k == "gbellmf":  # 1 / (1 + |z|^(2b)) < 1e-12 once |z| > 1e12^(1/(2b))
+        r = abs(p[0]) * 10.0 ** min(6.0 / p[1], 300.0)
+        return p[2] - r, p[2] + r
+    pairs = [(p[0], p[1])] if k == "sigmf" else [(p[0], p[1]), (p[2], p[3])]  # sigmf, dsigmf, psigmf
+    ends = [c + sgn * _SIGMOID_FLAT / abs(a) for a, c in pairs if a != 0 for sgn in (-1.0, 1.0)]
+    ends += [c for _, c in pairs]
+    return min(ends), max(ends)
+
+
+def table_domain(variable: Variable, mode: str = "default") -> tuple[float, float]:
+    """The input interval a table of a system samples for ``mode``; outside it the table holds its end values.
+
+    ``"default"``: the variable's range, where inputs are clipped, so holding
+    the end values is the engine's own semantics. ``"matlab"`` (inputs not
+    clipped): the range widened to where every set of the variable becomes
+    flat (exactly for ``trimf``, ``trapmf``, ``smf``, ``zmf``, ``pimf``; within
+    1e-12 for the smooth sets), by at most one range width on each side; beyond
+    that the held value is this method's approximation of ``evalfis``.
+    """
+    _check_mode(mode)
+    lo, hi = variable.range
+    if mode == "default":
+        return lo, hi
+    width = hi - lo
+    ends = [_varies_within(mf) for mf in variable.mfs]
+    return max(min(lo, *(a for a, _ in ends)), lo - width), min(max(hi, *(b for _, b in ends)), hi + width)
+
+
 @dataclass(frozen=True)
 class FuzzyCurve:
     """A one-input fuzzy system precomputed as a table, evaluated with ``np.interp``.
@@ -541,9 +597,9 @@ class FuzzyCurve:
 
 
 @functools.lru_cache(maxsize=32)
-def _tabulate(system: FuzzySystem, n: int) -> FuzzyCurve:
-    xs = np.linspace(*system.inputs[0].range, n)
-    ys = _cached_curve(system, xs)
+def _tabulate(system: FuzzySystem, n: int, mode: str = "default") -> FuzzyCurve:
+    xs = np.linspace(*table_domain(system.inputs[0], mode), n)
+    ys = cached_evaluate(system, xs[:, None], mode)
     xs.flags.writeable = False
     ys.flags.writeable = False
     return FuzzyCurve(xs, ys)
@@ -562,23 +618,30 @@ def _engine_digest() -> str:
     return hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
 
 
-def _cached_curve(system: FuzzySystem, xs: np.ndarray) -> np.ndarray:
-    """``system.evaluate(xs)[:, 0]``, from the disk cache when this engine computed it before.
+def cached_evaluate(system: FuzzySystem, points: np.ndarray, mode: str = "default") -> np.ndarray:
+    """``system.evaluate(points, mode=mode)[:, 0]`` for ``points`` ``(S, n_in)``, from the disk cache when
+    this engine computed it before (the tables of :meth:`FuzzySystem.curve` and of the fuzzy PD).
 
-    The key hashes the system, the sample points and this module's source, so
-    a change to either computes the curve anew; an unwritable cache is skipped.
+    The key hashes the system, the points, the mode and this module's source,
+    so a change to any of them computes the values anew; an unwritable cache is skipped.
     """
+    _check_mode(mode)
+    points = np.ascontiguousarray(points, dtype=float)
     key = hashlib.sha256(
-        json.dumps(system.to_dict(), sort_keys=True).encode() + xs.tobytes() + _engine_digest().encode()
+        json.dumps(system.to_dict(), sort_keys=True).encode()
+        + points.tobytes()
+        + str(points.shape).encode()
+        + mode.encode()
+        + _engine_digest().encode()
     ).hexdigest()[:24]
-    path = cache_dir() / f"fuzzy-curve-{key}.npy"
+    path = cache_dir() / f"fuzzy-table-{key}.npy"
     try:
         ys = np.load(path, allow_pickle=False)
-        if ys.shape == xs.shape and ys.dtype == np.float64:
+        if ys.shape == points.shape[:1] and ys.dtype == np.float64:
             return ys
     except (OSError, ValueError, EOFError):
         pass
-    ys = np.ascontiguousarray(system.evaluate(xs)[:, 0])
+    ys = np.ascontiguousarray(system.evaluate(points, chunk=256, mode=mode)[:, 0])
     try:
         from heli_mj.io import atomic_write_bytes
 
@@ -676,27 +739,36 @@ def load(path: str | os.PathLike) -> FuzzySystem:
     The file must be UTF-8 (a byte-order mark is allowed); anything else is a
     :class:`FuzzyError` naming the file and the line of the first bad byte.
     """
+    return _parse_text(_read_text(path), str(Path(path)))
+
+
+def _read_text(path: str | os.PathLike) -> str:
+    """The text of a fuzzy-system file (UTF-8, a byte-order mark allowed)."""
     p = Path(path)
     if not p.is_file():
         raise MissingFileError(f"fuzzy system file not found: {p}")
     data = p.read_bytes()
     try:
-        text = data.decode("utf-8-sig")
+        return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         line = data.count(b"\n", 0, exc.start) + 1
         raise FuzzyError(
             f"{p}:{line}: not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start}); save the file as UTF-8"
         ) from None
-    if p.suffix.lower() == ".fis":
-        return parse_fis(text, source=str(p))
+
+
+def _parse_text(text: str, source: str) -> FuzzySystem:
+    """A system from the text of file ``source``: ``.fis`` by its suffix, else this project's JSON."""
+    if Path(source).suffix.lower() == ".fis":
+        return parse_fis(text, source=source)
     try:
         d = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise FuzzyError(f"{p}:{exc.lineno}: not valid JSON ({exc.msg})") from None
+        raise FuzzyError(f"{source}:{exc.lineno}: not valid JSON ({exc.msg})") from None
     try:
         return FuzzySystem.from_dict(d)
     except FuzzyError as exc:
-        raise FuzzyError(f"{p}: {exc}") from None
+        raise FuzzyError(f"{source}: {exc}") from None
 
 
 def save(system: FuzzySystem, path: str | os.PathLike) -> None:
@@ -1024,3 +1096,89 @@ def thesis_system(axis: str) -> FuzzySystem:
     if axis not in files:
         raise FuzzyError(f"axis must be 'pitch' or 'yaw', got {axis!r}")
     return load(data_path(files[axis]))
+
+
+# ------------------------------------------------------ --fis / --fis-mode
+@dataclass(frozen=True)
+class FisOption:
+    """Fuzzy systems given to a controller from files (``--fis``) and their evaluation mode (``--fis-mode``).
+
+    The files' text is what identifies the choice: a tuning configuration or
+    Monte-Carlo campaign holding it refuses a checkpoint or chunk made with
+    other content, whatever the path. The paths are kept for the record.
+
+    Attributes:
+      paths: one file for both axes, or the pitch file then the yaw file;
+        empty: the controller's own (shipped) systems.
+      texts: the files' contents, as read (``.fis``, or this project's JSON
+        for any other suffix).
+      mode: ``"default"`` or ``"matlab"``, as in :meth:`FuzzySystem.evaluate`.
+    """
+
+    paths: tuple[str, ...] = ()
+    texts: tuple[str, ...] = ()
+    mode: str = "default"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "paths", tuple(str(p) for p in self.paths))
+        object.__setattr__(self, "texts", tuple(str(t) for t in self.texts))
+        _check_mode(self.mode)
+        if len(self.paths) != len(self.texts) or len(self.paths) > 2:
+            raise FuzzyError(f"--fis takes one file or two (pitch, yaw), got {len(self.paths)} paths")
+        self.systems()  # parse now: a bad file is an error here, not in a worker
+
+    @classmethod
+    def read(cls, files: str | os.PathLike | Sequence[str | os.PathLike] | None, mode: str = "default") -> "FisOption":
+        """Read ``files``: ``"BOTH.fis"``, ``"PITCH.fis,YAW.fis"``, or a sequence of one or two paths (None: none)."""
+        if files is None:
+            paths: list[str] = []
+        elif isinstance(files, (str, os.PathLike)):
+            paths = [p.strip() for p in str(files).split(",")]
+        else:
+            paths = [str(p).strip() for p in files]
+        if files is not None and (not paths or len(paths) > 2 or not all(paths)):
+            raise FuzzyError(f"--fis takes FILE (both axes) or PITCH_FILE,YAW_FILE, got {files!r}")
+        return cls(tuple(paths), tuple(_read_text(p) for p in paths), mode)
+
+    def systems(self) -> tuple[FuzzySystem, FuzzySystem] | None:
+        """The ``(pitch, yaw)`` systems (the same one twice for a single file), or None for the controller's own."""
+        return _parse_option(self.paths, self.texts)
+
+    def check(self, n_inputs: int, controller: str, inputs: str) -> None:
+        """Each system must have ``n_inputs`` inputs (``inputs`` names them) and one output, else one line."""
+        for path, system in zip(self.paths, self.systems() or ()):
+            n_in, n_out = len(system.inputs), len(system.outputs)
+            if n_in != n_inputs or n_out != 1:
+                s_in, s_out = "" if n_in == 1 else "s", "" if n_out == 1 else "s"
+                raise FuzzyError(
+                    f"{path}: {controller} takes a fuzzy system with {n_inputs} input{'' if n_inputs == 1 else 's'} "
+                    f"({inputs}) and 1 output; this one has {n_in} input{s_in} and {n_out} output{s_out}"
+                )
+
+    def digests(self) -> tuple[str, ...]:
+        """SHA-256 of each file's text (UTF-8)."""
+        return tuple(hashlib.sha256(t.encode()).hexdigest() for t in self.texts)
+
+    def record(self) -> dict:
+        """What a result records: ``{"fis": [{"path", "sha256"}, …] or None, "fis_mode": mode}``."""
+        files = [{"path": p, "sha256": h} for p, h in zip(self.paths, self.digests())]
+        return {"fis": files or None, "fis_mode": self.mode}
+
+    def as_dict(self) -> dict:
+        """JSON-ready, with the texts (a tuning checkpoint); :meth:`from_dict` reads it back."""
+        return {"paths": list(self.paths), "texts": list(self.texts), "mode": self.mode}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "FisOption":
+        try:
+            return cls(tuple(d["paths"]), tuple(d["texts"]), d.get("mode", "default"))
+        except (KeyError, TypeError) as exc:
+            raise FuzzyError(f"fuzzy-system option lacks or mistypes {exc}") from None
+
+
+@functools.lru_cache(maxsize=16)
+def _parse_option(paths: tuple[str, ...], texts: tuple[str, ...]) -> tuple[FuzzySystem, FuzzySystem] | None:
+    if not paths:
+        return None
+    systems = [_parse_text(t, p) for p, t in zip(paths, texts)]
+    return (systems[0], systems[-1])

@@ -24,7 +24,7 @@ import numba
 import numpy as np
 
 from heli_mj.controllers.base import NOM_VP, NOM_VY, Controller, GainError, Gains, clip_volts, inverse_dynamics_env
-from heli_mj.controllers.fuzzy import FuzzyCurve, FuzzySystem, thesis_system
+from heli_mj.controllers.fuzzy import FisOption, FuzzyCurve, FuzzyError, FuzzySystem, thesis_system
 
 # The thesis' PSO results in its order [C1, C2, K1, K2, K3, K4]: the one place they are written.
 TABLE_5_3 = (48.886, 8.0911, 50.0, 46.2291, 50.0, 9.9101)  # super-twisting "SMC"
@@ -315,9 +315,18 @@ class FuzzySMC(_SlidingMode):
     Args:
       fuzzy_width: ``W = (W_θ, W_φ)``, rad/s (default 1, 1: the thesis gives
         no universe, this is this project's reading).
-      systems: ``(pitch, yaw)`` fuzzy systems, default the thesis' files.
+      systems: ``(pitch, yaw)`` one-input, one-output fuzzy systems, default
+        the thesis' files.
+      fis_mode: their evaluation mode, ``"default"`` or ``"matlab"``
+        (:meth:`~heli_mj.controllers.fuzzy.FuzzySystem.evaluate`); the curve
+        is tabulated over :func:`~heli_mj.controllers.fuzzy.table_domain`.
+      fis: a :class:`~heli_mj.controllers.fuzzy.FisOption` (``--fis``,
+        ``--fis-mode``): the systems and mode read from files, instead of
+        ``systems`` and ``fis_mode``.
       exact: evaluate the fuzzy engine each tick instead of its precomputed
-        8001-point curve (``np.interp``; max deviation below 1e-6).
+        8001-point curve (``np.interp``; max deviation below 1e-6 in the
+        default mode, 5e-4 in MATLAB's: ``tests/test_fuzzy_pd.py``,
+        ``docs/fuzzy.md``).
 
     Gains :class:`FuzzySMCGains`; defaults Table 5-5
     (78.1498, 58.5526, 86.2629, 0.0019, 11.3589, 10.4467).
@@ -329,6 +338,8 @@ class FuzzySMC(_SlidingMode):
     kind = SMC_FUZZY
     pairs = (("C_theta", "C_phi"), ("H_theta", "H_phi"), ("", ""), ("F_theta", "F_phi"))
     signal_names = ("s", "switching", "fuzzy")
+    fis_inputs: ClassVar[int] = 1  # --fis takes one-input systems (make_controller checks)
+    fis_input_names: ClassVar[str] = "the sliding surface s/W"
 
     def __init__(
         self,
@@ -336,6 +347,8 @@ class FuzzySMC(_SlidingMode):
         *,
         fuzzy_width: tuple[float, float] = (1.0, 1.0),
         systems: tuple[FuzzySystem, FuzzySystem] | None = None,
+        fis_mode: str = "default",
+        fis: FisOption | None = None,
         exact: bool = False,
         **kw,
     ) -> None:
@@ -344,9 +357,20 @@ class FuzzySMC(_SlidingMode):
         if width.shape != (2,) or not np.all(np.isfinite(width)) or np.any(width <= 0):
             raise GainError(f"fuzzy_width must be two numbers > 0 (rad/s), got {fuzzy_width}")
         self.width = width
+        if fis is not None:
+            fis.check(self.fis_inputs, self.name, self.fis_input_names)
+            systems, fis_mode = fis.systems() or systems, fis.mode
+        self.fis = fis if fis is not None else FisOption(mode=fis_mode)
         self.systems = systems or (thesis_system("pitch"), thesis_system("yaw"))
+        for axis, system in zip(("pitch", "yaw"), self.systems):
+            if len(system.inputs) != 1 or len(system.outputs) != 1:
+                raise FuzzyError(
+                    f"{self.name}: the {axis} fuzzy system {system.name!r} must have 1 input (s/W) and 1 output, "
+                    f"not {len(system.inputs)} and {len(system.outputs)}"
+                )
+        self.fis_mode = fis_mode
         self.exact = bool(exact)
-        self._curves: tuple[FuzzyCurve, ...] = tuple(sys.curve() for sys in self.systems)
+        self._curves: tuple[FuzzyCurve, ...] = tuple(sys.curve(mode=fis_mode) for sys in self.systems)
         if len(self._curves[0].x) != len(self._curves[1].x):
             raise GainError("the pitch and yaw fuzzy curves must have the same number of samples")
         self._tx = np.ascontiguousarray(np.stack([c.x for c in self._curves]))
@@ -362,13 +386,20 @@ class FuzzySMC(_SlidingMode):
         out = np.empty_like(z)
         for axis in range(2):
             if self.exact:
-                out[:, axis] = self.systems[axis].evaluate(z[:, axis])[:, 0]
+                out[:, axis] = self.systems[axis].evaluate(z[:, axis], mode=self.fis_mode)[:, 0]
             else:
                 out[:, axis] = self._curves[axis](z[:, axis])
         return out
 
     def _fuzzy_tables(self):
         return self.width, self._tx, self._ty
+
+    def options_record(self) -> dict:
+        """Which fuzzy systems ran and how (``--fis``, ``--fis-mode``), for the results; {} for the thesis' own."""
+        own = self.systems == (thesis_system("pitch"), thesis_system("yaw"))
+        if own and not self.fis.paths and self.fis_mode == "default":
+            return {}
+        return {**self.fis.record(), "fuzzy_systems": [s.name for s in self.systems]}
 
     def _exact_fuzzy(self, q, q_dot, q_d, q_d_dot):
         if not self.exact:

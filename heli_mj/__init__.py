@@ -23,6 +23,7 @@ Subpackages: :mod:`heli_mj.controllers` (control laws, fuzzy engine),
 :mod:`heli_mj.montecarlo`, :mod:`heli_mj.validate`, :mod:`heli_mj.cli`.
 """
 
+from heli_mj import _mujoco_gl  # noqa: F401  (first: MuJoCo imports whatever MUJOCO_GL says)
 from heli_mj.analytic import AnalyticModel
 from heli_mj.controllers import Controller, Gains, make_controller
 from heli_mj.errors import (
@@ -78,3 +79,8 @@ __all__ = [
     "torque_matrix",
 ]
 __version__ = "0.1.0"
+
+# Gymnasium: heli_mj/Heli2DOF-v0 is registered as soon as gymnasium is imported, without importing it here.
+from heli_mj import _gym_hook  # noqa: E402
+
+_gym_hook.install()

@@ -396,7 +396,7 @@ def _load_gains(cls: type, label: str, gains: Any, base: Path | None, where: str
         raise MissingFileError(f"{where}: gains file not found: {path}")
     try:
         declared = json.loads(path.read_text()).get("controller")
-    except (OSError, ValueError, AttributeError):
+    except (OSError, ValueError, AttributeError, RecursionError):
         declared = None  # Gains.load below gives the precise error
     if declared not in (None, label):
         raise SpecError(f"{where}: {path} holds gains for controller {declared!r}, not {label!r}")
@@ -574,10 +574,16 @@ def load_spec(
         path = Path(spec)
         if not path.is_file():
             raise MissingFileError(f"spec file not found: {path}")
+        raw = path.read_bytes()
         try:
-            data = tomllib.loads(path.read_text())
+            data = tomllib.loads(raw.decode("utf-8"))
+        except UnicodeDecodeError as exc:
+            line = raw.count(b"\n", 0, exc.start) + 1
+            raise SpecError(f"{path}:{line}: not UTF-8 text (byte 0x{raw[exc.start]:02x}); save it as UTF-8") from None
         except tomllib.TOMLDecodeError as exc:
-            raise SpecError(f"{path}: invalid TOML: {exc}") from None
+            raise SpecError(f"{path}: invalid TOML: {' '.join(str(exc).split())}") from None
+        except RecursionError:
+            raise SpecError(f"{path}: invalid TOML: arrays or tables nested too deeply") from None
         source, base, where = str(path), path.resolve().parent, str(path)
     _check_keys(data, SPEC_KEYS, where)
     name = _string(data, "name", where) or (Path(source).stem if source else "spec")
@@ -1118,6 +1124,13 @@ def _cmd_check(args: argparse.Namespace) -> int:
     def progress(line: str) -> None:
         print(f"heli-mj check: {line}", file=sys.stderr, flush=True)
 
+    from heli_mj.io import check_target
+
+    for flag, target in (("--junit", args.junit), ("--summary", args.summary)):
+        if target:  # before running: the results must not be lost to a bad output path
+            check_target(target, flag)
+    if args.rrd_failures:
+        check_target(args.rrd_failures, "--rrd-failures", folder=True)
     result = run_check(args.spec, args.controller, args.gains, progress=None if args.quiet else progress)
     print(result.table())
     if args.junit:

@@ -16,7 +16,12 @@ from heli_mj.errors import HeliMjError
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     from heli_mj import validate
+    from heli_mj.mjcf import model_timestep
+    from heli_mj.runner import check_memory
 
+    # five profiles, each through three plant set-ups and the analytic model: about 160 float64 per physics step
+    steps = args.duration / model_timestep(args.mjcf)
+    check_memory(8.0 * 160 * steps, f"validate --duration {args.duration:g} ({steps:.3g} steps)", "shorten --duration")
     report = validate.run(duration=args.duration, seed=args.seed, path=args.mjcf)
     print(report.table())
     return 0 if report.ok else 1
@@ -69,7 +74,7 @@ def _load_gains(name: str, path: str):
     try:
         with open(path) as fh:
             declared = json.load(fh).get("controller")
-    except (OSError, ValueError, AttributeError):
+    except (OSError, ValueError, AttributeError, RecursionError):
         declared = None  # Gains.load below gives the precise error
     if declared not in (None, name):
         raise HeliMjError(f"{path} holds gains for controller {declared!r}, not {name!r}")
@@ -95,8 +100,37 @@ def _run_one(args: argparse.Namespace, name: str, gains_path: str | None):
 
     setup = _setup(args)
     gains = _load_gains(name, gains_path) if gains_path else None
-    ctrl = controllers.make_controller(name, gains, scenario=setup)
+    ctrl = controllers.make_controller(name, gains, scenario=setup, **_fis_options(args, name))
     return runner.run(setup, ctrl)
+
+
+def _fis_option(args: argparse.Namespace, names: list[str]):
+    """``--fis`` / ``--fis-mode`` read once per command, checked against the controllers ``names`` (None: neither).
+
+    With several controllers (compare) they apply to those that take fuzzy systems; none of them doing so,
+    or a file of the wrong shape for one of them, is a one-line error.
+    """
+    if getattr(args, "fis", None) is None and getattr(args, "fis_mode", None) is None:
+        return None
+    if getattr(args, "_fis", None) is None:
+        from heli_mj.controllers import FisOption
+
+        args._fis = FisOption.read(args.fis, args.fis_mode or "default")
+    from heli_mj import controllers
+
+    takers = [n for n in names if controllers.takes_fis(n)] or names[:1]
+    for n in takers:
+        controllers.check_fis(n, args._fis)
+    return args._fis
+
+
+def _fis_options(args: argparse.Namespace, name: str) -> dict:
+    """``make_controller`` options of controller ``name`` from ``--fis`` / ``--fis-mode``."""
+    from heli_mj import controllers
+
+    names = args.controller if isinstance(args.controller, list) else [args.controller]
+    fis = _fis_option(args, names)
+    return {"fis": fis} if fis is not None and controllers.takes_fis(name) else {}
 
 
 def _table(results) -> str:
@@ -116,9 +150,13 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 def _compare_like(args: argparse.Namespace, names: list[str]) -> int:
     import json
 
-    from heli_mj.io import atomic_write_json, atomic_write_text
+    from heli_mj.io import atomic_write_json, atomic_write_text, check_target
 
     gain_files = _gain_files(args.gains, names)
+    if args.out:  # before simulating: a run must not be lost to a bad output path
+        check_target(args.out, "--out", folder=True)
+    if getattr(args, "rrd", None):
+        check_target(args.rrd, "--rrd", parents=False)
     results = [_run_one(args, name, gain_files.get(name)) for name in names]
     if args.out:
         from pathlib import Path
@@ -190,6 +228,19 @@ def _add_run_args(p: argparse.ArgumentParser, several: bool = False) -> None:
 
     p.add_argument("--plant", choices=PLANTS, default=None, help="override the scenario's plant")
     p.add_argument(
+        "--fis",
+        metavar="FILE|PITCH,YAW",
+        help="fuzzy systems (.fis or JSON) for the controller: one file for both axes or PITCH,YAW; fsmc takes "
+        "one-input systems (s/W), fuzzy-pd two-input ones (Ke·e, Kd·ė)",
+    )
+    p.add_argument(
+        "--fis-mode",
+        choices=("default", "matlab"),
+        default=None,
+        help="fuzzy evaluation: default (inputs clipped to their ranges, 1001-point centroid) or matlab "
+        "(evalfis: inputs not clipped, 101-point sum centroid); default: default",
+    )
+    p.add_argument(
         "--mjcf",
         metavar="FILE.xml",
         default=None,
@@ -207,6 +258,30 @@ def _add_run_args(p: argparse.ArgumentParser, several: bool = False) -> None:
     )
 
 
+def _check_resumed_fis(args: argparse.Namespace, config) -> None:
+    """``tune --resume`` continues with the fuzzy systems stored in the checkpoint: ``--fis`` / ``--fis-mode``
+    naming other content is refused; a stored file edited since is noted."""
+    from pathlib import Path
+
+    from heli_mj.controllers import FisOption
+
+    fis = _fis_option(args, [config.controller])
+    stored = config.fis or FisOption()
+    if fis is not None and (fis.digests(), fis.mode) != (stored.digests(), stored.mode):
+        raise HeliMjError(
+            f"--fis/--fis-mode differ from the checkpoint in {args.resume} (it ran {config.controller} with "
+            f"{', '.join(stored.paths) or 'its own fuzzy systems'}, mode {stored.mode}); resume with the folder alone"
+        )
+    for path, text in zip(stored.paths, stored.texts):
+        try:
+            changed = Path(path).read_text(encoding="utf-8-sig") != text
+        except (OSError, UnicodeDecodeError):
+            changed = True
+        if changed:
+            print(f"heli-mj: note: {path} changed since the run began; resuming with the system stored in the "
+                  "checkpoint", file=sys.stderr)  # fmt: skip
+
+
 def _cmd_tune(args: argparse.Namespace) -> int:
     import json
 
@@ -215,7 +290,10 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     if args.resume:
         config = load_config_from_checkpoint(args.resume)
         out = args.resume
+        _check_resumed_fis(args, config)
     else:
+        if args.rrd and args.optimizer == "nsga2":
+            return _tune_nsga2(args, None, None)  # refuses --rrd before anything runs
         config = TuneConfig(
             controller=args.controller,
             scenario=_setup(args),
@@ -229,10 +307,20 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             checkpoint_every=args.checkpoint_every,
             nthread=args.threads,
             early_stop=not args.no_early_stop,
+            objectives=args.objectives or (),
+            robust_n=args.robust[0] if args.robust else 0,
+            robust_spread=args.robust[1] if args.robust else 0.0,
+            robust_stat=args.robust_stat,
+            robust_seed=args.robust_seed,
+            fis=_fis_option(args, [args.controller]),
         )
         out = args.out
         if out is None:
             print("heli-mj: note: no --out DIR: results and checkpoints are not saved", file=sys.stderr)
+    if config.optimizer == "nsga2":
+        return _tune_nsga2(args, config, out)
+    if config.robust_n and config.optimizer == "pso" and config.early_stop and not args.quiet:
+        print("heli-mj: note: early stopping is off with --robust (see heli-mj tune --help)", file=sys.stderr)
     with _dask(args.dask) as client:
         result = tune(config, out, resume=bool(args.resume), progress=not args.quiet, client=client)
     if args.rrd:
@@ -251,7 +339,9 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         "env_steps_full": result.env_steps_full,
         "plant": config.scenario.plant,
         "cost_on_thrust": result.thrust_cost,
-        "early_stop": config.early_stop,
+        "early_stop": config.stops_early,
+        "robust": config.robust,
+        **({} if config.fis is None else {"controller_options": config.fis.record()}),
         "us_per_env_step": per_step,
     }
     if args.json:
@@ -272,9 +362,70 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def _tune_nsga2(args: argparse.Namespace, config, out) -> int:
+    import json
+
+    from heli_mj.errors import TuningError
+    from heli_mj.tuning.core import tune
+
+    if args.rrd:
+        raise TuningError("--rrd records the cost history of pso and de; nsga2 writes pareto.png and history.csv")
+    with _dask(args.dask) as client:
+        result = tune(config, out, resume=bool(args.resume), progress=not args.quiet, client=client)
+    body = result.summary()
+    if args.json:
+        print(json.dumps(body, indent=2))
+        return 0
+    names = config.objectives
+    robust = f", {config.robust_stat} over {config.robust_n} plants" if config.robust_n else ""
+    print(f"front of {len(result.X)} points ({', '.join(names)}{robust}); knee point:")
+    knee = body["knee"]
+    print("  " + ", ".join(f"{k} {v:.6g}" for k, v in knee["objectives"].items()))
+    if "objectives_on_thrust" in knee:
+        on = knee["objectives_on_thrust"]
+        print("  on the MuJoCo thrust plant: " + ", ".join(f"{k} {v:.6g}" for k, v in on.items()))
+    vec = ", ".join(f"{v:.6g}" for v in result.knee_gains.to_vector())
+    print(f"  gains [{', '.join(result.knee_gains.names())}] = [{vec}]")
+    print(
+        f"{result.env_steps:.3g} environment-steps in {result.elapsed:.1f} s: {body['us_per_env_step']:.2f} µs each "
+        "(every candidate to the end: no early stopping with nsga2)"
+    )
+    if out:
+        print(f"results written to {out} (pareto.csv, pareto.png, knee_gains.json)")
+    return 0
+
+
+def _objective_list(text: str) -> tuple[str, ...]:
+    """``--objectives iae,tv``: two or more distinct metric names."""
+    from heli_mj.tuning.core import check_objectives
+
+    try:
+        return check_objectives(t.strip() for t in text.split(","))
+    except HeliMjError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _robust_spec(text: str) -> tuple[int, float]:
+    """``--robust N,SPREAD``: N ≥ 1 plants perturbed by up to ±SPREAD (0 < SPREAD < 1)."""
+    import math
+
+    parts = text.split(",")
+    try:
+        n, spread = int(parts[0]), float(parts[1])
+        if len(parts) != 2:
+            raise ValueError
+    except (ValueError, IndexError):
+        raise argparse.ArgumentTypeError(f"expected N,SPREAD (e.g. 8,0.2), got {text!r}") from None
+    if n < 1 or not (math.isfinite(spread) and 0 < spread < 1):
+        raise argparse.ArgumentTypeError(f"expected N >= 1 plants and 0 < SPREAD < 1 (e.g. 8,0.2), got {text!r}")
+    return n, spread
+
+
 def _cmd_render(args: argparse.Namespace) -> int:
+    from heli_mj.io import check_target
     from heli_mj.render import render_run
 
+    check_target(args.out, "--out", parents=False)
     result = _run_one(args, args.controller, (_gain_files(args.gains, [args.controller]) or {}).get(args.controller))
     path = render_run(result, args.out, fps=args.fps, width=args.width, height=args.height)
     print(f"video written to {path}")
@@ -286,7 +437,12 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from heli_mj import montecarlo as mc
+    from heli_mj.io import check_target
 
+    if args.out:
+        check_target(args.out, "--out", folder=True)
+    if args.rrd:
+        check_target(args.rrd, "--rrd", parents=False)
     config = mc.CampaignConfig(
         controller=args.controller,
         scenario=_setup(args),
@@ -296,7 +452,9 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
         chunk=args.chunk,
         gains=_load_gains(args.controller, args.gains) if args.gains else None,
         nthread=args.threads,
+        fis=_fis_option(args, [args.controller]),
     )
+    mc.check_campaign_memory(config)  # before connecting to a cluster
     with _dask(args.dask) as client:
         ckpt = Path(args.out) / "chunks" if args.out else None
         result = mc.run_campaign(config, client, checkpoint_dir=ckpt)
@@ -331,7 +489,10 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
 
 def _cmd_report(args: argparse.Namespace) -> int:
     from heli_mj.figures import write_report
+    from heli_mj.io import check_target
 
+    if args.out:
+        check_target(args.out, "--out", folder=True)
     path = write_report(args.results, args.out)
     print(f"report written to {path}")
     return 0
@@ -347,13 +508,24 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _seed(text: str) -> int:
+    """A seed numpy takes: a whole number >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}")
+    return value
+
+
 def _positive_float(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}") from None
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
     return value
 
 
@@ -368,7 +540,7 @@ def build_parser() -> argparse.ArgumentParser:
         "Euler-Lagrange model and print the table; exit 1 when a bound is missed.",
     )
     p.add_argument("--duration", type=_positive_float, default=10.0, help="profile length, s (default 10)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random profiles (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the random profiles (default 0)")
     p.add_argument("--mjcf", metavar="PATH", default=None, help="MJCF file to validate (default: heli2dof.xml)")
     p.set_defaults(func=_cmd_validate)
 
@@ -405,7 +577,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--chatter-weight", type=float, default=0.0, metavar="LAMBDA", help="cost = objective + LAMBDA·TV (V/s)"
     )
-    p.add_argument("--optimizer", choices=("pso", "de"), default="pso", help="pso (pyswarms) or de (scipy)")
+    p.add_argument(
+        "--optimizer",
+        choices=("pso", "de", "nsga2"),
+        default="pso",
+        help="pso (pyswarms), de (scipy) or nsga2 (pymoo, multi-objective: --objectives; --particles is the "
+        "population, --iters the generations)",
+    )
+    p.add_argument(
+        "--objectives",
+        type=_objective_list,
+        metavar="A,B[,…]",
+        help="nsga2's objectives, two or more of iae, ise, itae, tv, energy, hf_share (each summed over both axes, "
+        "hf_share averaged; default iae,tv)",
+    )
+    p.add_argument(
+        "--robust",
+        type=_robust_spec,
+        metavar="N,SPREAD",
+        help="evaluate every candidate on the same N plants perturbed by up to ±SPREAD (the montecarlo "
+        "perturbation, seed --robust-seed) and minimise --robust-stat of their costs; PSO then runs every "
+        "rollout to the end (early stopping needs a bound one plant's cost can reach)",
+    )
+    p.add_argument("--robust-stat", choices=("mean", "p90"), default="mean", help="statistic over the N plants")
+    p.add_argument(
+        "--robust-seed",
+        type=int,
+        default=1,
+        help="seed of the robust plants (default 1; montecarlo's default seed 0 then tests on other plants)",
+    )
     p.add_argument(
         "--checkpoint-every", type=_positive_int, default=5, metavar="K", help="checkpoint period (default 5)"
     )
@@ -416,7 +616,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulate every particle to the end (by default a rollout stops once its running cost reaches the "
         "particle's personal best: the result is the same, for fewer steps)",
     )
-    p.add_argument("--out", metavar="DIR", help="write best_gains.json, history.csv, convergence.png, checkpoints")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="write best_gains.json, history.csv, convergence.png, checkpoints (nsga2: pareto.csv, pareto.png, "
+        "knee_gains.json, history.csv, checkpoints)",
+    )
     p.add_argument("--resume", metavar="DIR", help="continue the run checkpointed in DIR (its settings are used)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -476,6 +681,11 @@ def build_parser() -> argparse.ArgumentParser:
     from heli_mj import check as _check
 
     _check.add_parser(sub)
+    from heli_mj import excite as _excite
+    from heli_mj import identify as _identify
+
+    _identify.add_parser(sub)
+    _excite.add_parser(sub)
     return parser
 
 

@@ -15,6 +15,7 @@ writes it and :func:`load_run` reads it back for figures and reports.
 from __future__ import annotations
 
 import contextlib
+import errno
 import io
 import json
 import os
@@ -36,6 +37,7 @@ __all__ = [
     "atomic_write_json",
     "atomic_write_npz",
     "atomic_write_text",
+    "check_target",
     "load_run",
     "save_run",
 ]
@@ -65,7 +67,12 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     file replaces ``path`` with the umask's permissions, on failure it is removed.
     """
     target = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}")
+    if target.is_dir():
+        raise IsADirectoryError(errno.EISDIR, "is a folder; give a file name", str(target))
+    try:
+        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}")
+    except OSError as exc:  # name the file asked for, not the temporary one
+        raise type(exc)(exc.errno, exc.strerror, str(target)) from None
     os.close(fd)
     try:
         yield Path(tmp)
@@ -86,10 +93,15 @@ def atomic_write(path: str | os.PathLike, mode: str = "w") -> Iterator[IO]:
     if mode not in ("w", "wb"):
         raise ValueError(f"mode must be 'w' or 'wb', got {mode!r}")
     with atomic_path(path) as tmp:
-        with open(tmp, mode, **({"encoding": "utf-8"} if mode == "w" else {})) as fh:
-            yield fh
-            fh.flush()
-            os.fsync(fh.fileno())
+        try:
+            with open(tmp, mode, **({"encoding": "utf-8"} if mode == "w" else {})) as fh:
+                yield fh
+                fh.flush()
+                os.fsync(fh.fileno())
+        except OSError as exc:  # a full disk, a file-size limit: name the file asked for, not the temporary one
+            if exc.filename not in (None, str(tmp)):
+                raise
+            raise type(exc)(exc.errno, exc.strerror or str(exc), os.fspath(path)) from None
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
@@ -115,6 +127,43 @@ def atomic_write_npz(path: str | os.PathLike, compressed: bool = False, **arrays
     buf = io.BytesIO()
     save(buf, **arrays)
     atomic_write_bytes(path, buf.getvalue())
+
+
+def check_target(path: str | os.PathLike, what: str, *, folder: bool = False, parents: bool = True) -> Path:
+    """Check, before any work, that ``path`` can be written; an InputError (one line) says why not.
+
+    Args:
+      path: the output file, or folder with ``folder=True``.
+      what: how the user named it, for the message (``--out``, ``--rrd``).
+      folder: the target is a folder (created with its parents when missing).
+      parents: missing parent folders will be created by the writer; False:
+        the parent must exist.
+
+    Nothing is created here.
+    """
+    target = Path(path)
+    label = f"{what} {os.fspath(path)}"
+    try:
+        if target.exists():
+            if folder and not target.is_dir():
+                raise InputError(f"{label}: is a file, not a folder")
+            if not folder and target.is_dir():
+                raise InputError(f"{label}: is a folder; give a file name")
+            where = target if folder else target.parent
+        else:
+            where, missing = target.parent, []
+            while not where.exists():
+                missing.append(where)
+                where = where.parent
+            if not where.is_dir():
+                raise InputError(f"{label}: {where} is a file, not a folder")
+            if missing and not parents:
+                raise InputError(f"{label}: folder {missing[0]} does not exist; create it first")
+    except ValueError as exc:  # an embedded NUL byte
+        raise InputError(f"{what} {os.fspath(path)!r}: not a valid path ({exc})") from None
+    if not os.access(where, os.W_OK | os.X_OK):
+        raise InputError(f"{label}: cannot write in {where} (permission denied)")
+    return target
 
 
 # ------------------------------------------------------------------ runs
@@ -157,13 +206,98 @@ def load_run(folder: str | os.PathLike) -> LoadedRun:
             raise MissingFileError(f"{root} is not a run folder: {f.name} not found")
     try:
         summary = json.loads(metrics.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{metrics}: not valid JSON ({exc})") from None
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise InputError(f"{metrics}: not valid JSON ({_one_line(exc)})") from None
     if not isinstance(summary, dict):
         raise InputError(f"{metrics}: expected a JSON object")
     try:
         with np.load(series, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
     except Exception as exc:  # zipfile, EOF and format errors all mean a damaged file
-        raise InputError(f"{series}: unreadable ({type(exc).__name__}: {exc})") from None
+        raise InputError(f"{series}: unreadable ({type(exc).__name__}: {_one_line(exc)})") from None
+    _check_summary(metrics, summary)
+    _check_arrays(series, arrays, len(summary["envs"]))
     return LoadedRun(root, summary, arrays)
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())[:300]
+
+
+_STATUS = ("ok", "diverged", "stopped")
+
+
+def _check_summary(path: Path, s: dict) -> None:
+    """The fields of ``metrics.json`` that reports read, with their types (InputError naming the first bad one)."""
+
+    def bad(field: str, want: str):
+        return InputError(f"{path}: {field} must be {want}, got {json.dumps(_get(s, field))[:80]}")
+
+    for key in ("scenario", "controller", "plant"):
+        if not isinstance(s.get(key), str):
+            raise bad(key, "a string")
+    for key in ("duration", "control_rate", "dt"):
+        v = s.get(key)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (0 < v < float("inf")):
+            raise bad(key, "a number > 0")
+    envs = s.get("envs")
+    if not isinstance(envs, list) or not envs:
+        raise bad("envs", "a non-empty list of environments")
+    for i, env in enumerate(envs):
+        where = f"envs[{i}]"
+        if not isinstance(env, dict):
+            raise bad(where, "an object")
+        if env.get("status") not in _STATUS:
+            raise bad(f"{where}.status", " or ".join(_STATUS))
+        ft = env.get("fail_time")
+        if env["status"] == "diverged" and (isinstance(ft, bool) or not isinstance(ft, (int, float))):
+            raise bad(f"{where}.fail_time", "a number for a diverged environment")
+        if env.get("fail_reason") is not None and not isinstance(env["fail_reason"], str):
+            raise bad(f"{where}.fail_reason", "a string or null")
+        for name, value in env.items():
+            if name in ("status", "fail_time", "fail_reason"):
+                continue
+            if not isinstance(value, dict) or not all(
+                v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)) for v in value.values()
+            ):
+                raise bad(f"{where}.{name}", "an object of numbers (or null)")
+
+
+def _get(s: dict, field: str):
+    """``s``'s value at a dotted ``field`` with ``[i]`` indices (None where it is missing)."""
+    cur = s
+    for part in field.replace("[", ".").replace("]", "").split("."):
+        if isinstance(cur, dict):
+            cur = cur.get(part)
+        elif isinstance(cur, list) and part.isdigit() and int(part) < len(cur):
+            cur = cur[int(part)]
+        else:
+            return None
+    return cur
+
+
+def _check_arrays(path: Path, arrays: dict[str, np.ndarray], n: int) -> None:
+    """The arrays of ``timeseries.npz`` reports read, with shapes consistent with ``n`` environments."""
+    t = arrays.get("t")
+    if t is None or t.ndim != 1 or t.size < 1:
+        raise InputError(f"{path}: needs 't', the tick times (T,)")
+    shapes = {
+        "t": (t.size,),
+        "state": (t.size, n, 4),
+        "reference": (t.size, 2),
+        "reference_rate": (t.size, 2),
+        "volts": (t.size, n, 2),
+        "disturbance": (t.size, 2),
+    }
+    for name in list(arrays):
+        if name.startswith("signal_"):
+            shapes[name] = (t.size, n, 2)
+    for name, shape in shapes.items():
+        a = arrays.get(name)
+        if a is None:
+            raise InputError(f"{path}: has no array {name!r}; is it a folder written by heli-mj run --out?")
+        if a.shape != shape or a.dtype.kind not in "fiu":
+            raise InputError(
+                f"{path}: {name} must be numbers of shape {shape} (T ticks, {n} environments as in metrics.json), "
+                f"got {a.dtype} {a.shape}"
+            )

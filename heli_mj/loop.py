@@ -2,7 +2,7 @@
 
 :func:`closed_loop` is one numba function, cached on disk, that runs every
 tick of a run without returning to Python: the controller's own kernel
-(:meth:`Controller.law`: the sliding-mode, PID or LQR kernel), then the plant:
+(:meth:`Controller.law`: the sliding-mode, PID, LQR or fuzzy-PD kernel), then the plant:
 the analytic model's RK4 kernel, or ``mj_step`` of a single MuJoCo ``MjData``
 called through its C address, then the runner's recording, checks and cost
 kernels. The same kernels run in the same order as in the runner's Python
@@ -13,7 +13,8 @@ without recording for tuning on the analytic plants.
 
 Each law family and plant kind has its argument tuple; the ones not in use get
 placeholders of the same types (:func:`law_args`, :func:`plant_args`), so one
-compiled specialisation serves every run.
+compiled specialisation serves every run. It releases the GIL: tuning runs
+chunks of a population on several threads at once.
 """
 
 from __future__ import annotations
@@ -31,11 +32,12 @@ from numba import types
 from numba.extending import intrinsic
 
 from heli_mj.analytic import rk4_kernel
+from heli_mj.controllers.fuzzy_pd import _fuzzy_pd_kernel
 from heli_mj.controllers.linear import _lqr_kernel, _pid_kernel
 from heli_mj.controllers.smc import _sliding_mode_kernel
 from heli_mj.plant import _gather, _write_inputs
 
-LAW_SLIDING, LAW_PID, LAW_LQR = 0, 1, 2
+LAW_SLIDING, LAW_PID, LAW_LQR, LAW_FUZZY_PD = 0, 1, 2, 3
 PLANT_ANALYTIC, PLANT_MUJOCO = 0, 1
 OK, DIVERGED, STOPPED = 0, 1, 2
 
@@ -77,6 +79,7 @@ _DUMMY_LAW = (
     (0, _Z2, _Z2, _Z2, _Z2, np.ones(2), _Z2, _Z2, _Z2, _Z2, _NOM, 1.0),  # sliding mode
     (_Z2, _Z2, _Z2, _Z2, np.zeros((2, 2)), _Z2, _NOM, 1.0),  # PID
     (np.zeros((1, 2, 6)), _Z2, _NOM, 1.0),  # LQR
+    (_Z2, _Z2, _Z2, np.zeros((2, 2, 2)), np.ones((2, 4)), _NOM),  # fuzzy PD: Ke, Kd, Ku, tables, grid, nominal
 )
 _DUMMY_PLANT = (
     (np.zeros((1, 12)), False, 1.0),  # analytic: parameter table, yaw projection, dt
@@ -85,8 +88,8 @@ _DUMMY_PLANT = (
 
 
 def law_args(family: int, args: tuple) -> tuple:
-    """The three law tuples of :func:`closed_loop`: ``args`` in its family's place, placeholders elsewhere."""
-    return tuple(args if f == family else _DUMMY_LAW[f] for f in range(3))
+    """The law tuples of :func:`closed_loop`: ``args`` in its family's place, placeholders elsewhere."""
+    return tuple(args if f == family else _DUMMY_LAW[f] for f in range(len(_DUMMY_LAW)))
 
 
 def plant_args(kind: int, args: tuple) -> tuple:
@@ -126,6 +129,11 @@ def _cost(acc, i, dt, duration, weight):
     return c
 
 
+SUMS = ("iae", "ise", "itae", "energy")
+"""The running sums an accumulator of :data:`N_ACC_SUMS` columns keeps besides the cost (:func:`_accumulate`)."""
+N_ACC, N_ACC_SUMS = 4, 4 + 2 * len(SUMS)
+
+
 @numba.njit(cache=True)
 def _accumulate(k, t_k, x, qr, v, v_prev, active, kind, dt, duration, weight, acc, limit, code):
     """Add tick ``k`` to the running cost of the active environments; flag (code 6) those at their bound.
@@ -134,9 +142,13 @@ def _accumulate(k, t_k, x, qr, v, v_prev, active, kind, dt, duration, weight, ac
     ``t·|e|`` (itae) and of the voltage variation ``|Δu|``, added tick by tick
     as :func:`heli_mj.metrics.compute` sums them, so the final cost equals the
     metrics' ``{objective}_total + weight·tv_total`` bit for bit. Returns how
-    many environments reached their bound.
+    many environments reached their bound. With :data:`N_ACC_SUMS` columns
+    instead of :data:`N_ACC`, ``acc[i, 4:]`` also keeps, per axis, every sum of
+    :data:`SUMS` (``|e|``, ``e²``, ``t·|e|``, ``u²``), whatever ``kind``:
+    :func:`running_totals` turns them into the metrics' totals.
     """
     hit = 0
+    every = acc.shape[1] >= N_ACC_SUMS
     for i in range(x.shape[0]):
         if not active[i]:
             continue
@@ -150,6 +162,11 @@ def _accumulate(k, t_k, x, qr, v, v_prev, active, kind, dt, duration, weight, ac
                 acc[i, a] = acc[i, a] + t_k * e
             if k > 0:
                 acc[i, 2 + a] = acc[i, 2 + a] + abs(v[i, a] - v_prev[i, a])
+            if every:
+                acc[i, 4 + a] = acc[i, 4 + a] + e
+                acc[i, 6 + a] = acc[i, 6 + a] + e * e
+                acc[i, 8 + a] = acc[i, 8 + a] + t_k * e
+                acc[i, 10 + a] = acc[i, 10 + a] + v[i, a] * v[i, a]
             v_prev[i, a] = v[i, a]
         if _cost(acc, i, dt, duration, weight) >= limit[i]:
             code[i] = 6
@@ -161,6 +178,19 @@ def _accumulate(k, t_k, x, qr, v, v_prev, active, kind, dt, duration, weight, ac
 def _costs(acc, dt, duration, weight, out):
     for i in range(acc.shape[0]):
         out[i] = _cost(acc, i, dt, duration, weight)
+
+
+def running_totals(acc: np.ndarray, dt: float, duration: float) -> dict[str, np.ndarray]:
+    """``{name}_total`` of :data:`SUMS` and ``tv`` from an accumulator of :data:`N_ACC_SUMS` columns.
+
+    In :func:`heli_mj.metrics.compute`'s arithmetic (each axis' sum times
+    ``dt``, or divided by ``duration`` for ``tv``, then pitch + yaw), so they
+    equal its ``{name}_total`` bit for bit for an environment that ran to the
+    end (``tests/test_moo.py``).
+    """
+    out = {f"{name}_total": acc[:, 4 + 2 * j] * dt + acc[:, 5 + 2 * j] * dt for j, name in enumerate(SUMS)}
+    out["tv_total"] = acc[:, 2] / duration + acc[:, 3] / duration
+    return out
 
 
 @numba.njit(cache=True)
@@ -201,8 +231,8 @@ def _check(x_new, x, v, active, lim_p, lim_r, warnings, warn0, code):
 NO_RECORDING = (np.zeros((0, 0, 4)), np.zeros((0, 0, 2)), np.zeros((0, 0, 0, 2)))
 
 
-@numba.njit(cache=True)
-def closed_loop(law_id, sl, pid, lqr, plant_id, an, mj, x0, t, qr, qrd, qrdd, dist, lim_p, lim_r, warnings, warn0,
+@numba.njit(cache=True, nogil=True)
+def closed_loop(law_id, sl, pid, lqr, fpd, plant_id, an, mj, x0, t, qr, qrd, qrdd, dist, lim_p, lim_r, warnings, warn0,
                 kind, weight, dt_m, duration, limit, sig, record, state, volts, sigrec, acc, status, reason, at_tick,
                 sub):  # fmt: skip
     """Every tick of a run (see the module docstring); fills ``status``, ``reason``, ``at_tick``, ``acc``.
@@ -227,8 +257,11 @@ def closed_loop(law_id, sl, pid, lqr, plant_id, an, mj, x0, t, qr, qrd, qrdd, di
         elif law_id == LAW_PID:
             _pid_kernel(q, qd, qr[k : k + 1], qrd[k : k + 1], pid[0], pid[1], pid[2], pid[3], pid[4], pid[5], pid[6],
                         pid[7], v, sig)  # fmt: skip
-        else:
+        elif law_id == LAW_LQR:
             _lqr_kernel(q, qd, qr[k : k + 1], qrd[k : k + 1], qrdd[k : k + 1], lqr[0], lqr[1], lqr[2], lqr[3], v, sig)
+        else:
+            _fuzzy_pd_kernel(q, qd, qr[k : k + 1], qrd[k : k + 1], qrdd[k : k + 1], fpd[0], fpd[1], fpd[2], fpd[3],
+                             fpd[4], fpd[0], False, fpd[5], v, sig)  # fmt: skip
         if record:
             _record(k, x, v, sig, active, state, volts, sigrec)
         if kind >= 0:

@@ -17,6 +17,7 @@ import io
 import json
 import math
 import os
+import sys
 from dataclasses import InitVar, dataclass, field
 from pathlib import Path
 
@@ -25,6 +26,7 @@ import numpy as np
 from heli_mj import controllers, runner
 from heli_mj import io as hio
 from heli_mj.controllers.base import Gains
+from heli_mj.controllers.fuzzy import FisOption
 from heli_mj.errors import CampaignError, MissingDependency, ParameterError
 from heli_mj.params import HeliParams
 from heli_mj.plant import PLANTS
@@ -50,6 +52,10 @@ class CampaignConfig:
       gains: the controller's gain record (a gains JSON path given here is
         read once), or None for its defaults.
       nthread: MuJoCo batch threads per chunk.
+      fis: the controller's fuzzy systems and mode (``--fis``, ``--fis-mode``),
+        a :class:`~heli_mj.controllers.fuzzy.FisOption`, or None for its own.
+        The files' SHA-256 is part of :meth:`as_dict`, so of every chunk's key:
+        a chunk computed with another file's content is never taken for this one.
     """
 
     controller: str = "fsmc"
@@ -61,9 +67,12 @@ class CampaignConfig:
     chunk: int = 250
     gains: Gains | str | None = None
     nthread: int = 1
+    fis: FisOption | None = None
 
     def __post_init__(self, plant):
         cls = controllers.get(self.controller)
+        if self.fis is not None:
+            controllers.check_fis(self.controller, self.fis)
         if plant is not None and plant not in PLANTS:
             raise CampaignError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
         object.__setattr__(self, "scenario", resolve(self.scenario, plant=plant))
@@ -75,6 +84,8 @@ class CampaignConfig:
             raise CampaignError(f"n must be a whole number >= 1, got {self.n!r}")
         if not isinstance(self.chunk, int) or self.chunk < 1:
             raise CampaignError(f"chunk must be a whole number >= 1, got {self.chunk!r}")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:  # as SeedSequence takes
+            raise CampaignError(f"seed must be a whole number >= 0, got {self.seed!r}")
         if not (math.isfinite(self.spread) and 0 <= self.spread < 1):
             raise CampaignError(f"spread must be in [0, 1), got {self.spread}")
 
@@ -90,6 +101,7 @@ class CampaignConfig:
             "chunk": self.chunk,
             "gains": None if self.gains is None else self.gains.as_dict(),
             "nthread": self.nthread,
+            **({} if self.fis is None else {"controller_options": self.fis.record()}),
         }
 
 
@@ -105,22 +117,34 @@ def env_seeds(seed: int, n: int, start: int = 0) -> list[np.random.SeedSequence]
 
 def draw(config: CampaignConfig, start: int, stop: int) -> tuple[np.ndarray, list[HeliParams], list]:
     """Factors ``(k, len(PERTURBED))``, plant records and sensor seeds of environments ``start:stop``."""
-    base = config.scenario.plant_params
+    return perturb(config.scenario.plant_params, config.spread, config.seed, start, stop)
+
+
+def perturb(
+    base: HeliParams, spread: float, seed: int, start: int, stop: int
+) -> tuple[np.ndarray, list[HeliParams], list[np.random.SeedSequence]]:
+    """Environments ``start:stop`` of a campaign around ``base``: factors, plant records and sensor seeds.
+
+    The campaign's perturbation (module docstring), usable without a
+    campaign: ``heli-mj tune --robust N,SPREAD`` evaluates every candidate on
+    environments ``0:N`` of the campaign of its ``robust_seed``.
+    """
     factors, plants, noise = [], [], []
-    for seq in env_seeds(config.seed, stop - start, start):
+    for seq in env_seeds(seed, stop - start, start):
         param_seq, noise_seq = seq.spawn(2)
-        f = 1.0 + config.spread * np.random.default_rng(param_seq).uniform(-1.0, 1.0, len(PERTURBED))
+        f = 1.0 + spread * np.random.default_rng(param_seq).uniform(-1.0, 1.0, len(PERTURBED))
         try:
             plants.append(base.replace(**{k: getattr(base, k) * fk for k, fk in zip(PERTURBED, f)}))
         except ParameterError as exc:
-            raise CampaignError(f"spread {config.spread} gives a non-physical plant: {exc}") from None
+            raise CampaignError(f"spread {spread} gives a non-physical plant: {exc}") from None
         factors.append(f)
         noise.append(noise_seq)
     return np.array(factors), plants, noise
 
 
 def _controller(config: CampaignConfig):
-    return controllers.make_controller(config.controller, config.gains, scenario=config.scenario)
+    opts = {} if config.fis is None else {"fis": config.fis}
+    return controllers.make_controller(config.controller, config.gains, scenario=config.scenario, **opts)
 
 
 def run_chunk(config: CampaignConfig, start: int, stop: int) -> dict:
@@ -229,25 +253,100 @@ class CampaignResult:
         return out
 
 
-def _chunk_path(directory: Path, config: CampaignConfig, start: int, stop: int) -> Path:
+def _chunk_digest(config: CampaignConfig) -> str:
+    """The campaign's key in chunk file names: settings, resolved scenario and the model's bytes."""
     scenario = config.scenario.to_toml()
     if config.scenario.mjcf is not None:  # the model's bytes, not only its path
         scenario += "\n# mjcf_sha256 " + config.scenario.mjcf_sha256
     key = json.dumps({**config.as_dict(), "scenario": scenario}, sort_keys=True)
-    digest = hashlib.sha256(key.encode()).hexdigest()[:12]
+    return hashlib.sha256(key.encode()).hexdigest()[:12]
+
+
+def _chunk_path(directory: Path, config: CampaignConfig, start: int, stop: int, digest: str | None = None) -> Path:
+    digest = digest or _chunk_digest(config)
     return directory / f"chunk_{digest}_{start:07d}_{stop:07d}.npz"
 
 
+def _chunk_checksum(arrays: dict) -> str:
+    """SHA-256 of a chunk's arrays (names, dtypes, shapes and bytes), saved with it and checked on loading."""
+    h = hashlib.sha256()
+    for name in sorted(k for k in arrays if k != "checksum"):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
 def _save_chunk(path: Path, part: dict) -> None:
-    hio.atomic_write_npz(path, **{k: (np.asarray(v).astype(str) if k == "fail_reason" else v) for k, v in part.items()})
+    arrays = {k: (np.asarray(v).astype(str) if k == "fail_reason" else np.asarray(v)) for k, v in part.items()}
+    hio.atomic_write_npz(path, **arrays, checksum=np.array(_chunk_checksum(arrays)))
 
 
-def _load_chunk(path: Path) -> dict:
-    with np.load(path, allow_pickle=False) as z:
-        part = {k: z[k] for k in z.files}
-    part["start"] = int(part["start"])
+_CHUNK_FIELDS = {  # name: (dtype kinds, trailing shape)
+    "factors": ("f", (len(PERTURBED),)),
+    "iae": ("f", ()),
+    "tv": ("f", ()),
+    "max_error": ("f", (2,)),
+    "status": ("U", ()),
+    "fail_time": ("f", ()),
+    "fail_reason": ("U", ()),
+}
+
+
+def _load_chunk(path: Path, start: int, stop: int) -> dict:
+    """A saved chunk of environments ``start:stop``; a CampaignError (one line) when it is damaged or not that chunk."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            part = {k: z[k] for k in z.files}
+    except Exception as exc:  # zipfile, EOF, format and pickle errors: all a damaged file
+        raise CampaignError(f"{path}: unreadable ({type(exc).__name__}: {' '.join(str(exc).split())[:200]})") from None
+    k = stop - start
+    stored = part.pop("checksum", None)
+    if stored is None or stored.shape != () or str(stored) != _chunk_checksum(part):
+        raise CampaignError(f"{path}: its checksum does not match its contents")
+    missing = sorted((set(_CHUNK_FIELDS) | {"start"}) - set(part))
+    if missing:
+        raise CampaignError(f"{path}: lacks {', '.join(missing)}")
+    s = part["start"]
+    if s.shape != () or s.dtype.kind not in "iu" or int(s) != start:
+        raise CampaignError(f"{path}: holds environments from {s!r}, not {start}")
+    for name, (kinds, tail) in _CHUNK_FIELDS.items():
+        a = part[name]
+        if a.dtype.kind not in kinds or a.shape != (k, *tail):
+            raise CampaignError(f"{path}: {name} is {a.dtype} {a.shape}, expected shape {(k, *tail)}")
+    statuses = {st.value for st in runner.Status}
+    if not set(part["status"].tolist()) <= statuses:
+        raise CampaignError(f"{path}: status holds values other than {', '.join(sorted(statuses))}")
+    ok = part["status"] == runner.Status.OK.value
+    metrics_ok = all(np.all(np.isfinite(part[name]) & (part[name] >= 0)) for name in ("iae", "tv", "max_error"))
+    if not metrics_ok or not np.array_equal(np.isnan(part["fail_time"]), ok):
+        raise CampaignError(f"{path}: its metrics or failure times are not those of a finished chunk")
+    part["start"] = start
     part["fail_reason"] = part["fail_reason"].astype(object)
     return part
+
+
+def campaign_memory(config: CampaignConfig) -> float:
+    """Bytes a campaign's results hold (per environment: factors, metrics, status and reason), before any chunk runs."""
+    return config.n * (8.0 * (len(PERTURBED) + 6) + 4 * 8 + 64)
+
+
+def check_campaign_memory(config: CampaignConfig) -> None:
+    """A CampaignError (how much, the limit, what to reduce) when the results or one chunk's run would not fit."""
+    runner.check_memory(
+        campaign_memory(config),
+        f"a campaign of {config.n} plants (its per-plant results)",
+        "use a smaller --n",
+        CampaignError,
+    )
+    ctrl = controllers.get(config.controller)
+    needed, how = runner.run_memory(config.scenario, min(config.chunk, config.n), len(ctrl.signal_names))
+    runner.check_memory(
+        needed,
+        f"one chunk ({how})",
+        "use a smaller --chunk, a shorter duration or a lower control_rate",
+        CampaignError,
+    )
 
 
 def run_campaign(
@@ -259,22 +358,27 @@ def run_campaign(
     chunks already saved by an earlier, interrupted run of the same campaign are
     loaded instead of recomputed.
     """
+    check_campaign_memory(config)
     bounds = [(s, min(s + config.chunk, config.n)) for s in range(0, config.n, config.chunk)]
     ckpt = Path(checkpoint_dir) if checkpoint_dir is not None else None
+    digest = _chunk_digest(config)
     if ckpt is not None:
         ckpt.mkdir(parents=True, exist_ok=True)
     parts, todo = [], []
     for a, b in bounds:
-        path = _chunk_path(ckpt, config, a, b) if ckpt is not None else None
+        path = _chunk_path(ckpt, config, a, b, digest) if ckpt is not None else None
         if path is not None and path.is_file():
-            parts.append(_load_chunk(path))
-        else:
-            todo.append((a, b))
+            try:
+                parts.append(_load_chunk(path, a, b))
+                continue
+            except CampaignError as exc:  # a damaged chunk is computed again (and replaced)
+                print(f"heli-mj: note: {exc}: computing environments {a}:{b} again", file=sys.stderr)
+        todo.append((a, b))
     if client is None:
         for a, b in todo:
             part = run_chunk(config, a, b)
             if ckpt is not None:
-                _save_chunk(_chunk_path(ckpt, config, a, b), part)
+                _save_chunk(_chunk_path(ckpt, config, a, b, digest), part)
             parts.append(part)
     elif todo:
         from distributed import as_completed
@@ -284,7 +388,7 @@ def run_campaign(
             part = future.result()
             if ckpt is not None:
                 a = part["start"]
-                _save_chunk(_chunk_path(ckpt, config, a, a + len(part["iae"])), part)
+                _save_chunk(_chunk_path(ckpt, config, a, a + len(part["iae"]), digest), part)
             parts.append(part)
     parts.sort(key=lambda p: p["start"])
     cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0] if k != "start"}
@@ -302,16 +406,111 @@ def rerun_envs(config: CampaignConfig, envs) -> list:
     return out
 
 
-def dask_client(address: str):
-    """A ``distributed.Client``: ``"local"`` starts a two-worker ``LocalCluster`` on this machine."""
+DASK_TIMEOUT_ENV = "HELI_MJ_DASK_TIMEOUT"
+"""Environment variable: seconds allowed for reaching a Dask scheduler and its handshake (default 10)."""
+DASK_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
+
+
+def _dask_timeout() -> float:
+    text = os.environ.get(DASK_TIMEOUT_ENV, "").strip()
+    if not text:
+        return 10.0
     try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise MissingDependency("--dask needs the distributed package: pip install 'heli-mj[dask]'") from None
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise CampaignError(f"{DASK_TIMEOUT_ENV}={text!r} must be a number of seconds > 0")
+    return value
+
+
+def parse_dask_address(address: str) -> tuple[str, str, int]:
+    """``(scheme, host, port)`` of ``[scheme://]host:port``; a CampaignError naming what is wrong otherwise."""
+    form = f"'local' or [{'|'.join(DASK_SCHEMES)}://]HOST:PORT, e.g. tcp://10.0.0.5:8786 or tcp://[::1]:8786"
+    text = address.strip() if isinstance(address, str) else ""
+    scheme, sep, rest = text.partition("://")
+    if not sep:
+        scheme, rest = "tcp", text
+    if scheme not in DASK_SCHEMES:
+        raise CampaignError(f"--dask {address!r}: unknown protocol {scheme!r}; expected {form}")
+    host, colon, port = rest.rpartition(":")
+    if host.startswith("[") and host.endswith("]"):
+        host = host[1:-1]
+    bad_host = not host or any(c.isspace() or c in "/[]@?#" for c in host) or (":" in host and "[" not in rest)
+    if not colon or bad_host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise CampaignError(f"--dask {address!r}: not a scheduler address; expected {form}")
+    return scheme, host, int(port)
+
+
+def _probe_scheduler(address: str, host: str, port: int, deadline: float) -> None:
+    """Connect to ``host:port`` and read a Dask handshake before ``deadline`` (``time.monotonic``).
+
+    A Dask scheduler greets every connection with a framed handshake message;
+    a listener that is not one (or says nothing) is a CampaignError within the
+    deadline instead of a hang.
+    """
+    import socket
+    import struct
+    import time
+
+    def left() -> float:
+        return max(deadline - time.monotonic(), 1e-3)
+
+    def read(sock, n: int) -> bytes:
+        data = b""
+        while len(data) < n:
+            sock.settimeout(left())
+            chunk = sock.recv(n - len(data))
+            if not chunk:
+                raise ConnectionError("the connection was closed")
+            data += chunk
+        return data
+
+    limit = deadline - time.monotonic()
+    try:
+        with socket.create_connection((host, port), timeout=left()) as sock:
+            (size,) = struct.unpack("<Q", read(sock, 8))
+            if not 16 <= size <= 1 << 20:
+                raise ValueError("its first message is not a Dask handshake")
+            body = read(sock, size)
+            (frames,) = struct.unpack("<Q", body[:8])
+            lengths = struct.unpack(f"<{frames}Q", body[8 : 8 + 8 * frames]) if 1 <= frames <= 64 else None
+            if lengths is None or 8 * (frames + 1) + sum(lengths) != size:
+                raise ValueError("its first message is not a Dask handshake")
+    except TimeoutError:
+        raise CampaignError(
+            f"--dask {address}: no Dask scheduler answered within {limit:.3g} s (something may listen there that "
+            f"is not one; {DASK_TIMEOUT_ENV} sets the deadline)"
+        ) from None
+    except (OSError, ValueError, struct.error) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise CampaignError(f"--dask {address}: no Dask scheduler there ({reason})") from None
+
+
+def dask_client(address: str, timeout: float | None = None):
+    """A ``distributed.Client``: ``"local"`` starts a two-worker ``LocalCluster`` on this machine.
+
+    Any other address must read ``[scheme://]host:port``; reaching the scheduler
+    and its handshake have one deadline, ``timeout`` seconds (default:
+    ``$HELI_MJ_DASK_TIMEOUT`` or 10 s), after which a CampaignError says so.
+    """
+    import importlib.util
+    import time
+
+    if importlib.util.find_spec("distributed") is None:
+        raise MissingDependency("--dask needs the distributed package: pip install 'heli-mj[dask]'")
+    if address != "local":
+        scheme, host, port = parse_dask_address(address)
+        timeout = _dask_timeout() if timeout is None else float(timeout)
+        deadline = time.monotonic() + timeout
+        if scheme == "tcp":  # before importing distributed (seconds): a wrong address fails fast
+            _probe_scheduler(address, host, port, deadline)
+    from distributed import Client, LocalCluster
+
     if address == "local":
         cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
         return Client(cluster)
     try:
-        return Client(address, timeout="10s")
-    except (OSError, TimeoutError) as exc:
-        raise CampaignError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+        return Client(address, timeout=max(deadline - time.monotonic(), 1.0))
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise CampaignError(f"cannot reach the Dask scheduler at {address}: {' '.join(str(exc).split())}") from None

@@ -81,6 +81,9 @@ class RunResult:
       cost: per environment, the running cost ``run(cost=…)`` accumulated (the
         partial cost, a lower bound of the full one, for a stopped environment), or None.
       env_steps: physics steps simulated, summed over the environments.
+      controller_options: what the controller records of its options
+        (``Controller.options_record()`` where it has one: the fuzzy systems
+        and mode of ``--fis``), in :meth:`summary` when not empty.
     """
 
     setup: ResolvedScenario
@@ -99,6 +102,7 @@ class RunResult:
     metrics: dict[str, np.ndarray] = field(default_factory=dict)
     cost: np.ndarray | None = None
     env_steps: int = 0
+    controller_options: dict = field(default_factory=dict)
 
     @property
     def scenario(self) -> Scenario:
@@ -141,6 +145,7 @@ class RunResult:
         out = {
             "scenario": self.scenario.name,
             "controller": self.controller,
+            **({"controller_options": self.controller_options} if self.controller_options else {}),
             "plant": self.plant,
             "duration": self.setup.duration,
             "control_rate": self.setup.control_rate,
@@ -253,6 +258,76 @@ def run(
         return _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_weight, bound, metrics)
 
 
+MEMORY_ENV = "HELI_MJ_MAX_MEMORY"
+"""Environment variable capping what one run (or campaign) may allocate: bytes, or with a suffix K, M, G, T."""
+
+
+def _size(nbytes: float) -> str:
+    for unit in ("B", "KB", "MB", "GB", "TB", "PB"):
+        if nbytes < 1000 or unit == "PB":
+            return f"{nbytes:.3g} {unit}"
+        nbytes /= 1000
+    return f"{nbytes:.3g} PB"  # pragma: no cover
+
+
+def memory_limit() -> tuple[int, str]:
+    """Bytes a run may allocate, and where that figure comes from.
+
+    ``$HELI_MJ_MAX_MEMORY`` (``8G``, ``500M``, or bytes) when set; otherwise half
+    of the machine's physical memory (``os.sysconf``), or 4 GB where that is unknown.
+    """
+    text = os.environ.get(MEMORY_ENV, "").strip()
+    if text:
+        scale = {"K": 1e3, "M": 1e6, "G": 1e9, "T": 1e12}
+        head, factor = (text[:-1], scale[text[-1].upper()]) if text[-1].upper() in scale else (text, 1.0)
+        try:
+            value = float(head) * factor
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and value > 0):
+            raise InputError(f"{MEMORY_ENV}={text!r} must be a number of bytes > 0, optionally with K, M, G or T")
+        return int(value), f"{MEMORY_ENV}"
+    try:
+        total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, OSError, ValueError):
+        total = -1
+    if total <= 0:
+        return 4 * 10**9, f"a default; set {MEMORY_ENV} to change it"
+    return total // 2, f"half of this machine's memory; set {MEMORY_ENV} to change it"
+
+
+def check_memory(needed: float, what: str, reduce: str, error: type[Exception] = InputError) -> None:
+    """Raise ``error`` (one line: how much, the limit, what to reduce) if ``needed`` bytes exceed the limit."""
+    limit, source = memory_limit()
+    if not needed <= limit:  # also NaN
+        raise error(
+            f"{what} would need about {_size(needed)} of memory, above the limit of {_size(limit)} ({source}): {reduce}"
+        )
+
+
+def run_memory(setup: ResolvedScenario, n: int, n_signals: int, metrics: bool = True) -> tuple[float, str]:
+    """Bytes :func:`run` allocates for ``n`` environments recording ``n_signals`` controller signals, and how.
+
+    The time series ``(T, N, 4 + 2 + 2·signals)`` and the metrics' temporaries,
+    the disturbance at every physics step, the sensor delay line and noise blocks.
+    """
+    sc = setup.scenario
+    ticks, sub = float(setup.n_ticks), float(setup.substeps)
+    signals = n_signals + (2 if sc.sensors.active else 0)
+    per_tick_env = 6 + 2 * signals + (20 if metrics else 0)  # float64 per tick and environment
+    series = 8.0 * ticks * n * per_tick_env
+    physics = 8.0 * ticks * sub * 4  # time grid and disturbance at every physics step
+    delay = 8.0 * (sc.sensors.delay + 1) * n * 2
+    noise = 8.0 * Sensors._BLOCK * n * 2 if any(sc.sensors.noise) else 0.0
+    total = series + physics + delay + noise + 8.0 * ticks * 12
+    how = f"{setup.n_ticks} control ticks × {n} environment(s) × {per_tick_env} values × 8 B"
+    if physics > series:
+        how += f"; {setup.n_ticks * setup.substeps:.3g} physics steps of dt = {setup.dt:g} s"
+    if delay > series:
+        how += f"; a delay line of sensors.delay = {sc.sensors.delay} ticks"
+    return total, how
+
+
 def _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_weight, bound, metrics) -> RunResult:
     scenario = setup.scenario
     if not isinstance(controller, Controller):
@@ -267,6 +342,12 @@ def _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_wei
             f"controller voltage limits {controller.nominal.v_max.tolist()} V differ from the scenario's "
             f"{setup.v_max.tolist()} V; build it with make_controller(name, scenario=...)"
         )
+    needed, how = run_memory(setup, n, len(controller.signal_names), metrics)
+    check_memory(
+        needed,
+        f"this run ({how})",
+        "shorten duration, lower control_rate, raise dt, use fewer environments or a smaller sensors.delay",
+    )
     sim = setup.make_plant(n, params=params, nthread=nthread)
     kind = setup.plant
     controller.reset(n)
@@ -388,6 +469,7 @@ def _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_wei
         fail_reason=reason,
         cost=None if cost_kind < 0 else _final_costs(acc, dt_m, duration, weight),
         env_steps=int(steps.sum()),
+        controller_options=dict(getattr(controller, "options_record", dict)()),
     )
     if not metrics:
         return result

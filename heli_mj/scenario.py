@@ -65,6 +65,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import functools
+import io
 import math
 import os
 import tomllib
@@ -114,12 +115,20 @@ def presets() -> tuple[str, ...]:
     return tuple(sorted(p.stem for p in scenarios_dir().glob("*.toml")))
 
 
-def _finite(where: str, value: float, *, low: float | None = None, strict: bool = False, unit: str = "") -> None:
-    """Raise unless ``value`` is finite (and above ``low``)."""
-    ok = math.isfinite(value) and (low is None or (value > low if strict else value >= low))
+REFERENCE_LIMIT = 1e6
+"""Largest magnitude of a reference's angles (rad), rates (rad/s) and phases: beyond it, its derivatives overflow."""
+
+
+def _finite(
+    where: str, value: float, *, low: float | None = None, strict: bool = False, unit: str = "", limit: float = math.inf
+) -> None:
+    """Raise unless ``value`` is finite (above ``low``, and within ``±limit``)."""
+    ok = math.isfinite(value) and (low is None or (value > low if strict else value >= low)) and abs(value) <= limit
     if not ok:
         bound = "" if low is None else f" {'>' if strict else '>='} {low:g}"
-        raise ScenarioError(f"{where} must be a finite number{bound}{(' ' + unit) if unit else ''}, got {value}")
+        within = "" if limit == math.inf else f" within ±{limit:g}"
+        unit = f" {unit}" if unit else ""
+        raise ScenarioError(f"{where} must be a finite number{bound}{within}{unit}, got {value}")
 
 
 # ----------------------------------------------------------------- pieces
@@ -157,10 +166,11 @@ class AxisReference:
     def check(self, where: str) -> None:
         if self.type not in REFERENCE_TYPES:
             raise ScenarioError(f"{where}.type must be one of {', '.join(REFERENCE_TYPES)}, got {self.type!r}")
-        for name in ("amplitude", "frequency", "phase", "offset", "value", "time"):
-            _finite(f"{where}.{name}", getattr(self, name))
+        for name in ("amplitude", "frequency", "phase", "offset", "value"):
+            _finite(f"{where}.{name}", getattr(self, name), limit=REFERENCE_LIMIT)
+        _finite(f"{where}.time", self.time)
         if self.type == "smooth_step" or self.rise != 1.0:
-            _finite(f"{where}.rise", self.rise, low=0.0, strict=True, unit="s")
+            _finite(f"{where}.rise", self.rise, low=1e-9, unit="s")
         if self.type == "square" or self.period != 1.0:
             _finite(f"{where}.period", self.period, low=0.0, strict=True, unit="s")
         if self.type == "file" and not self.file:
@@ -424,6 +434,8 @@ def _convert(tp, value, where: str):
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ScenarioError(f"{where} must be a number, got {value!r}")
+        if isinstance(value, int) and not -1e308 < value < 1e308:  # float() would overflow
+            raise ScenarioError(f"{where} must be a finite number, got a {len(str(abs(value)))}-digit integer")
         return float(value)
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
@@ -527,11 +539,24 @@ def load(name_or_path: str | os.PathLike) -> Scenario:
         path = scenarios_dir() / f"{text}.toml"
     if not path.is_file():
         raise MissingFileError(f"scenario file not found: {path}")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: invalid TOML: {exc}") from None
+    data = _read_toml(path, ScenarioError)
     return from_dict(data, source=str(path.resolve()))
+
+
+def _read_toml(path: Path, error: type[Exception]) -> dict:
+    """Parse a TOML file; anything but UTF-8 TOML is one ``error`` line naming the file (and the line)."""
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise error(f"{path}:{line}: not UTF-8 text (byte 0x{raw[exc.start]:02x}); save the file as UTF-8") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: invalid TOML: {' '.join(str(exc).split())}") from None
+    except RecursionError:
+        raise error(f"{path}: invalid TOML: arrays or tables nested too deeply") from None
 
 
 def from_dict(data: dict, source: str = "") -> Scenario:
@@ -549,8 +574,8 @@ def from_dict(data: dict, source: str = "") -> Scenario:
 # ------------------------------------------------------------ resolving
 def _check_control_period(control_rate: float, dt: float) -> int:
     """Physics steps per control tick; a ScenarioError unless 1/control_rate is a whole multiple of dt."""
-    ratio = 1.0 / (control_rate * dt)
-    if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+    ratio = 1.0 / (control_rate * dt) if control_rate * dt > 0 else math.inf  # the product may underflow to 0
+    if not (1 - 1e-9 <= ratio < 2**53) or abs(ratio - round(ratio)) > 1e-6:
         raise ScenarioError(f"1/control_rate = {1 / control_rate:g} s must be a whole multiple of dt = {dt:g} s")
     return int(round(ratio))
 
@@ -767,7 +792,10 @@ def resolve(
     )
     substeps = _check_control_period(sc.control_rate, dt)
     control_dt = substeps * dt
-    n_ticks = int(round(sc.duration / control_dt))
+    ticks = sc.duration / control_dt
+    if not ticks < 2**53:  # inf too: a count no clock or array can hold (heli_mj.runner bounds the memory)
+        raise ScenarioError(f"duration {sc.duration:g} s is {ticks:.3g} control ticks of {control_dt:g} s: too many")
+    n_ticks = int(round(ticks))
     if n_ticks < 1:
         raise ScenarioError(f"duration {sc.duration} s is shorter than one control tick")
     if kind in ANALYTIC_PLANTS:
@@ -829,15 +857,29 @@ def _axis_reference(r: AxisReference, t: np.ndarray, axis: str, base: Path | Non
 def _read_reference_csv(path: Path, axis: str) -> tuple[np.ndarray, np.ndarray]:
     if not path.is_file():
         raise MissingFileError(f"reference.{axis}.file: file not found: {path}")
-    with path.open(newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    if not rows or "t" not in rows[0] or axis not in rows[0]:
-        raise ScenarioError(f"reference.{axis}.file: {path} needs a header with columns 't' and '{axis}'")
+    where = f"reference.{axis}.file: {path}"
+    raw = path.read_bytes()
     try:
-        ts = np.array([float(r["t"]) for r in rows])
-        ys = np.array([float(r[axis]) for r in rows])
-    except (TypeError, ValueError) as exc:
-        raise ScenarioError(f"reference.{axis}.file: {path}: {exc}") from None
-    if ts.size < 2 or np.any(np.diff(ts) <= 0) or not np.all(np.isfinite(ys)):
-        raise ScenarioError(f"reference.{axis}.file: {path}: 't' must increase and values be finite")
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise ScenarioError(f"{where}:{line}: not UTF-8 text (byte 0x{raw[exc.start]:02x}); save it as UTF-8") from None
+    try:
+        rows = list(csv.DictReader(io.StringIO(text, newline="")))
+    except csv.Error as exc:
+        raise ScenarioError(f"{where}: not a readable CSV file ({exc})") from None
+    if not rows or "t" not in rows[0] or axis not in rows[0]:
+        raise ScenarioError(f"{where} needs a header with columns 't' and '{axis}'")
+    ts, ys = np.empty(len(rows)), np.empty(len(rows))
+    for i, r in enumerate(rows):
+        for col, out in (("t", ts), (axis, ys)):
+            try:
+                out[i] = float(r[col])
+            except (TypeError, ValueError, OverflowError):
+                got = "nothing" if r[col] is None else repr(r[col])
+                raise ScenarioError(f"{where}:{i + 2}: column {col!r} must be a number, got {got}") from None
+    if ts.size < 2 or not (np.all(np.isfinite(ts)) and np.all(np.diff(ts) > 0)):
+        raise ScenarioError(f"{where}: needs two rows or more, and 't' must increase and be finite")
+    if not np.all(np.abs(ys) <= REFERENCE_LIMIT):  # NaN too
+        raise ScenarioError(f"{where}: column {axis!r} must be finite numbers within ±{REFERENCE_LIMIT:g} rad")
     return ts, ys

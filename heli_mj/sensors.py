@@ -22,6 +22,16 @@ from heli_mj.errors import SensorError
 ESTIMATORS = ("none", "derivative", "kalman")
 
 
+def _whole(v) -> bool:
+    """A whole number in [0, 2**53] (not a bool): counts that floats still hold exactly."""
+    return isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 2**53
+
+
+def _real(v) -> bool:
+    """A real number (not a bool)."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
 @dataclass(frozen=True)
 class SensorConfig:
     """Measurement and estimation settings (all off by default).
@@ -46,18 +56,24 @@ class SensorConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if not isinstance(self.encoder_counts, int) or self.encoder_counts < 0:
-            raise SensorError(f"sensors.encoder_counts must be a whole number >= 0, got {self.encoder_counts!r}")
-        if len(self.noise) != 2 or not all(math.isfinite(v) and v >= 0 for v in self.noise):
+        if not _whole(self.encoder_counts):
+            raise SensorError(f"sensors.encoder_counts must be a whole number in [0, 2**53], got {self.encoder_counts}")
+        if (
+            not isinstance(self.noise, (tuple, list, np.ndarray))
+            or len(self.noise) != 2
+            or not all(_real(v) and math.isfinite(v) and v >= 0 for v in self.noise)
+        ):
             raise SensorError(f"sensors.noise must be two numbers >= 0 (rad), got {self.noise!r}")
-        if not isinstance(self.delay, int) or self.delay < 0:
-            raise SensorError(f"sensors.delay must be a whole number of ticks >= 0, got {self.delay!r}")
-        if self.estimator not in ESTIMATORS:
+        if not _whole(self.delay):
+            raise SensorError(f"sensors.delay must be a whole number of ticks in [0, 2**53], got {self.delay!r}")
+        if not isinstance(self.estimator, str) or self.estimator not in ESTIMATORS:
             raise SensorError(f"sensors.estimator must be one of {', '.join(ESTIMATORS)}, got {self.estimator!r}")
-        if not self.derivative_tau > 0:
-            raise SensorError(f"sensors.derivative_tau must be > 0 s, got {self.derivative_tau}")
-        if not self.kalman_accel_std > 0:
-            raise SensorError(f"sensors.kalman_accel_std must be > 0, got {self.kalman_accel_std}")
+        if not (_real(self.derivative_tau) and 0 < self.derivative_tau < math.inf):
+            raise SensorError(f"sensors.derivative_tau must be a finite number > 0 s, got {self.derivative_tau!r}")
+        if not (_real(self.kalman_accel_std) and 0 < self.kalman_accel_std < math.inf):
+            raise SensorError(f"sensors.kalman_accel_std must be a finite number > 0, got {self.kalman_accel_std!r}")
+        if not _whole(self.seed):  # numpy's SeedSequence takes whole numbers >= 0 only
+            raise SensorError(f"sensors.seed must be a whole number >= 0, got {self.seed!r}")
 
     @property
     def active(self) -> bool:

@@ -21,7 +21,18 @@ import numpy as np
 
 from heli_mj.controllers.base import Controller
 from heli_mj.errors import InputError
-from heli_mj.loop import DIVERGED, NO_RECORDING, PLANT_ANALYTIC, STOPPED, closed_loop, law_args, plant_args
+from heli_mj.loop import (
+    DIVERGED,
+    N_ACC,
+    N_ACC_SUMS,
+    NO_RECORDING,
+    PLANT_ANALYTIC,
+    STOPPED,
+    closed_loop,
+    law_args,
+    plant_args,
+    running_totals,
+)
 from heli_mj.plant import ANALYTIC_PLANTS
 from heli_mj.runner import COSTS, _final_costs
 from heli_mj.scenario import ResolvedScenario, resolve
@@ -36,12 +47,17 @@ class TwinResult:
       status: per environment, 0 ok, 1 diverged, 2 stopped at its bound.
       reason: per environment, the failure code of the runner (0 none; see ``heli_mj.runner._REASONS``).
       env_steps: physics steps simulated, summed over the environments.
+      totals: with ``evaluate(sums=True)``, the running totals of
+        :func:`heli_mj.loop.running_totals` (``iae_total``, ``ise_total``,
+        ``itae_total``, ``tv_total``, ``energy_total``), each ``(n,)``: the
+        metrics' values for the environments that ran to the end; else None.
     """
 
     cost: np.ndarray
     status: np.ndarray
     reason: np.ndarray
     env_steps: int
+    totals: dict[str, np.ndarray] | None = None
 
     @property
     def failed(self) -> np.ndarray:
@@ -70,6 +86,7 @@ def evaluate(
     chatter_weight: float = 0.0,
     bound: np.ndarray | None = None,
     params=None,
+    sums: bool = False,
 ) -> TwinResult:
     """Run ``controller`` on ``n`` environments of ``scenario`` (an analytic plant) in the fused loop.
 
@@ -79,6 +96,8 @@ def evaluate(
       n: environments.
       cost, chatter_weight, bound: as :func:`heli_mj.run`.
       params: per-environment plant parameters (default: the nominal ones).
+      sums: also keep the running sums of every objective the metrics total
+        (:data:`heli_mj.loop.SUMS` and ``tv``): :attr:`TwinResult.totals`.
     """
     setup = resolve(scenario)
     if not supports(setup, controller):
@@ -103,7 +122,7 @@ def evaluate(
     dt_m = float(t[1] - t[0]) if t.size > 1 else 1.0
     lim = setup.scenario.limits
     dyn = plant.dynamics
-    acc = np.zeros((n, 4))
+    acc = np.zeros((n, N_ACC_SUMS if sums else N_ACC))
     status = np.zeros(n, dtype=np.int64)
     reason = np.zeros(n, dtype=np.int64)
     at_tick = np.full(n, -1, dtype=np.int64)
@@ -118,5 +137,9 @@ def evaluate(
     # every tick up to the failure or stop was simulated, but the tick at which it stopped
     ticks = np.where(at_tick < 0, t.size, at_tick + (status == DIVERGED))
     return TwinResult(
-        _final_costs(acc, dt_m, t.size * dt_m, float(chatter_weight)), status, reason, int(ticks.sum() * sub)
+        _final_costs(acc, dt_m, t.size * dt_m, float(chatter_weight)),
+        status,
+        reason,
+        int(ticks.sum() * sub),
+        running_totals(acc, dt_m, t.size * dt_m) if sums else None,
     )

@@ -35,7 +35,7 @@ def closed_loop(ctrl, x0, duration, dt=1e-3):
 
 
 def test_registry_names():
-    assert set(NAMES) == {"smc", "bl-smc", "sta", "fsmc", "pid", "lqr"}
+    assert set(NAMES) == {"smc", "bl-smc", "sta", "fsmc", "fuzzy-pd", "pid", "lqr"}
     with pytest.raises(GainError, match="allowed: smc"):
         controllers.make_controller("mpc")
 

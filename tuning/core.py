@@ -1,9 +1,17 @@
-"""Gain tuning: PSO (pyswarms ``GlobalBestPSO``) and differential evolution (scipy).
+"""Gain tuning: PSO (pyswarms ``GlobalBestPSO``), differential evolution (scipy) and NSGA-II (pymoo, :mod:`.moo`).
 
 One objective call evaluates the whole swarm as one batched closed-loop run
 (one environment per particle, :func:`heli_mj.runner.run`), so an iteration
 costs one batched simulation. The MuJoCo batch runs on ``nthread`` threads;
-results do not depend on it.
+on the analytic plants the fused compiled loop (:mod:`heli_mj.twin`) runs the
+swarm in ``nthread`` chunks on as many threads. Results depend on neither.
+
+Robust tuning (``robust_n`` > 0): every candidate runs on the same
+``robust_n`` perturbed plants, environments ``0 … robust_n − 1`` of the
+Monte-Carlo campaign of seed ``robust_seed`` and spread ``robust_spread``
+(:func:`heli_mj.montecarlo.perturb`), all in the same batch; its cost is the
+mean or the 90th percentile (numpy's linear interpolation) of the per-plant
+costs, a diverged plant counting :data:`PENALTY`.
 
 Randomness: pyswarms draws from numpy's global generator and has no seed
 argument, so the run seeds it and restores the caller's state afterwards
@@ -32,13 +40,22 @@ import numpy as np
 
 from heli_mj import controllers, runner
 from heli_mj import io as hio
+from heli_mj.controllers.fuzzy import FisOption
 from heli_mj.errors import MissingFileError, TuningError
+from heli_mj.loop import SUMS
 from heli_mj.plant import PLANTS
 from heli_mj.scenario import ResolvedScenario, Scenario, resolve
 from heli_mj.tuning import _pyswarms
 
 OBJECTIVES = ("iae", "ise", "itae")
-OPTIMIZERS = ("pso", "de")
+OPTIMIZERS = ("pso", "de", "nsga2")
+MOO_OBJECTIVES = ("iae", "ise", "itae", "tv", "energy", "hf_share")
+"""Objectives of ``optimizer="nsga2"``: metrics of :data:`heli_mj.metrics.METRICS`, each summed over the two axes
+(``{name}_total``) but ``hf_share``, a share, averaged over Vp and Vy."""
+DEFAULT_MOO_OBJECTIVES = ("iae", "tv")
+SUMMED = (*SUMS, "tv")
+"""The objectives the fused loop accumulates while running (:func:`heli_mj.loop.running_totals`)."""
+ROBUST_STATS = ("mean", "p90")
 PENALTY = 1e6  # cost of a diverged or non-finite particle
 PSO_OPTIONS = {"c1": 0.5, "c2": 0.3, "w": 0.9}  # pyswarms' documented defaults
 
@@ -78,18 +95,28 @@ class TuneConfig:
       scenario: the resolved scenario (a preset name, TOML path or
         :class:`~heli_mj.scenario.Scenario` given here is resolved once).
       plant: (init only) plant override for the scenario, or None for its own.
-      particles: swarm size (PSO) or population (DE).
-      iters: iterations (PSO) or generations (DE).
+      particles: swarm size (PSO) or population (DE, NSGA-II).
+      iters: iterations (PSO) or generations (DE, NSGA-II).
       bounds: per-gain ``(lo, hi)``.
       seed: seed of the run's random stream.
-      objective: iae | ise | itae (summed over pitch and yaw).
-      chatter_weight: λ in ``cost = objective + λ·TV`` (TV in V/s, Vp + Vy).
-      optimizer: pso | de.
-      checkpoint_every: iterations between checkpoints (PSO).
-      nthread: MuJoCo batch threads (0: all cores).
+      objective: iae | ise | itae (summed over pitch and yaw), PSO and DE.
+      chatter_weight: λ in ``cost = objective + λ·TV`` (TV in V/s, Vp + Vy), PSO and DE.
+      optimizer: pso | de | nsga2.
+      checkpoint_every: iterations (generations) between checkpoints (PSO, NSGA-II).
+      nthread: MuJoCo batch threads, or chunks of the fused loop on the analytic plants (0: all cores).
       early_stop: stop a particle's rollout once its running cost reaches its
-        personal best (PSO): exact, the optimisation is unchanged (DE always
-        evaluates fully).
+        personal best (PSO): exact, the optimisation is unchanged (DE and
+        NSGA-II always evaluate fully; see :attr:`stops_early`).
+      objectives: NSGA-II's objectives, two or more of :data:`MOO_OBJECTIVES`
+        (default :data:`DEFAULT_MOO_OBJECTIVES`).
+      robust_n: perturbed plants per candidate (0: the nominal plant only).
+      robust_spread: their relative perturbation half-width (0.2: ±20 %).
+      robust_stat: mean | p90: the statistic of the per-plant costs (objectives) minimised.
+      robust_seed: the Monte-Carlo seed the plants are drawn with.
+      fis: the controller's fuzzy systems and mode (``--fis``, ``--fis-mode``),
+        a :class:`~heli_mj.controllers.fuzzy.FisOption` (or its dict), or None
+        for its own. The files' text is part of the configuration: a checkpoint
+        written with another file's content is refused on resume.
     """
 
     controller: str = "fsmc"
@@ -105,12 +132,27 @@ class TuneConfig:
     checkpoint_every: int = 5
     nthread: int = 0
     early_stop: bool = True
+    objectives: tuple[str, ...] = ()
+    robust_n: int = 0
+    robust_spread: float = 0.0
+    robust_stat: str = "mean"
+    robust_seed: int = 1
+    fis: FisOption | None = None
 
     def __post_init__(self, plant):
         controllers.get(self.controller)
+        if isinstance(self.fis, dict):
+            object.__setattr__(self, "fis", FisOption.from_dict(self.fis))
+        if self.fis is not None:
+            controllers.check_fis(self.controller, self.fis)
         if plant is not None and plant not in PLANTS:
             raise TuningError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
-        object.__setattr__(self, "scenario", resolve(self.scenario, plant=plant))
+        setup = resolve(self.scenario, plant=plant)
+        if setup.scenario.plant != setup.plant:
+            # a plant override: store the scenario with the plant it runs on, as the checkpoint reads it back
+            # (ResolvedScenario compares its scenario's own plant field), so that a resume finds the same config
+            setup = dataclasses.replace(setup, scenario=dataclasses.replace(setup.scenario, plant=setup.plant))
+        object.__setattr__(self, "scenario", setup)
         if not self.bounds:
             object.__setattr__(self, "bounds", default_bounds(self.controller))
         object.__setattr__(self, "bounds", tuple(tuple(map(float, b)) for b in self.bounds))
@@ -135,58 +177,227 @@ class TuneConfig:
             raise TuningError("particles must be at least 2")
         if not (math.isfinite(self.chatter_weight) and self.chatter_weight >= 0):
             raise TuningError(f"chatter weight must be >= 0, got {self.chatter_weight}")
+        object.__setattr__(self, "objectives", tuple(self.objectives))
+        if self.optimizer == "nsga2":
+            if not self.objectives:
+                object.__setattr__(self, "objectives", DEFAULT_MOO_OBJECTIVES)
+            check_objectives(self.objectives)
+            if self.chatter_weight:
+                raise TuningError("the chatter weight is for pso and de; with nsga2 give tv as an objective")
+        elif self.objectives:
+            raise TuningError(
+                f"several objectives need optimizer nsga2; {self.optimizer} minimises objective + chatter weight·TV"
+            )
+        if not isinstance(self.robust_n, int) or self.robust_n < 0:
+            raise TuningError(f"robust_n must be a whole number >= 0, got {self.robust_n!r}")
+        if self.robust_n:
+            if not (math.isfinite(self.robust_spread) and 0 < self.robust_spread < 1):
+                raise TuningError(f"the robust spread must be in (0, 1), got {self.robust_spread}")
+            if self.robust_stat not in ROBUST_STATS:
+                raise TuningError(f"robust stat must be one of {', '.join(ROBUST_STATS)}, got {self.robust_stat!r}")
+            robust_plants(self)  # a spread that gives a non-physical plant fails here, not mid-run
+
+    @property
+    def stops_early(self) -> bool:
+        """Whether rollouts stop at their bound: PSO with ``early_stop`` and no ``robust_n``.
+
+        Exact stopping needs a bound per environment that its own running cost
+        alone can reach. With ``robust_n`` plants per candidate the compared
+        cost is a statistic of N running costs: it never decreases (the mean,
+        and the 90th percentile too: an interpolation with non-negative weights
+        between order statistics, each non-decreasing in every plant's cost),
+        but one plant's cost reaches no bound of it by itself (the mean only at
+        N times the bound, the 90th percentile never for N > 11), and stopping
+        a candidate's plants together would need the kernels to couple
+        environments. So robust PSO evaluates every plant to the end.
+        """
+        return self.early_stop and self.optimizer == "pso" and not self.robust_n
+
+    @property
+    def robust(self) -> dict | None:
+        """JSON-ready description of the robust evaluation, or None."""
+        if not self.robust_n:
+            return None
+        return {"plants": self.robust_n, "spread": self.robust_spread, "stat": self.robust_stat,
+                "seed": self.robust_seed}  # fmt: skip
 
     def as_dict(self) -> dict:
         """JSON-ready form (stored in checkpoints), read back by :meth:`from_dict`."""
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         d["bounds"] = [list(b) for b in self.bounds]
         d["scenario"] = self.scenario.as_dict()
+        d["objectives"] = list(self.objectives)
+        d["fis"] = None if self.fis is None else self.fis.as_dict()
         return d
+
+    def controller_options(self) -> dict:
+        """Keyword options of :func:`~heli_mj.controllers.make_controller` for this run (``fis=``)."""
+        return {} if self.fis is None else {"fis": self.fis}
 
     @classmethod
     def from_dict(cls, d: dict) -> "TuneConfig":
         d = dict(d)
         d["bounds"] = tuple(tuple(b) for b in d["bounds"])
+        d["objectives"] = tuple(d.get("objectives", ()))
         d["scenario"] = ResolvedScenario.from_dict(d["scenario"])
         return cls(**d)
+
+
+def check_objectives(names) -> tuple[str, ...]:
+    """``names`` as NSGA-II objectives: two or more distinct names of :data:`MOO_OBJECTIVES`."""
+    names = tuple(names)
+    bad = [n for n in names if n not in MOO_OBJECTIVES]
+    if bad:
+        raise TuningError(f"unknown objective {bad[0]!r}; choose two or more of {', '.join(MOO_OBJECTIVES)}")
+    if len(set(names)) != len(names):
+        raise TuningError(f"objectives must be distinct, got {','.join(names)}")
+    if len(names) < 2:
+        raise TuningError(f"nsga2 needs two or more objectives of {', '.join(MOO_OBJECTIVES)}, got {','.join(names)}")
+    return names
+
+
+def robust_plants(config: TuneConfig) -> tuple[list, list]:
+    """The ``robust_n`` plant records and sensor seeds every candidate of a robust run is evaluated on."""
+    from heli_mj.montecarlo import perturb
+
+    _, plants, noise = perturb(config.scenario.plant_params, config.robust_spread, config.robust_seed, 0,
+                               config.robust_n)  # fmt: skip
+    return plants, noise
+
+
+def objective_values(metrics: dict, objectives) -> np.ndarray:
+    """``(N, M)`` objectives from :func:`heli_mj.metrics.compute` output (:data:`MOO_OBJECTIVES`' reading)."""
+    return np.column_stack(
+        [metrics["hf_share"].mean(axis=1) if o == "hf_share" else metrics[f"{o}_total"] for o in objectives]
+    )
+
+
+def _simulate(config: TuneConfig, positions: np.ndarray, bound, objectives) -> tuple[np.ndarray, np.ndarray, int]:
+    """One batched run of ``positions`` ``(P, d)``.
+
+    One environment per candidate, or ``robust_n`` (candidate-major). Returns
+    per environment the cost (``objectives`` None) or the objectives ``(E, K)``,
+    whether it failed, and the env-steps simulated.
+    """
+    from heli_mj import twin
+
+    setup = config.scenario
+    cls = controllers.get(config.controller)
+    pos = np.clip(np.asarray(positions, dtype=float), 0.0, None)
+    plants = noise = None
+    if config.robust_n:
+        plants, noise = robust_plants(config)
+        pos = np.repeat(pos, config.robust_n, axis=0)
+        plants, noise = plants * len(positions), noise * len(positions)
+    gains = [cls.Gains.from_vector(p) for p in pos]
+    summed = objectives is None or all(o in SUMMED for o in objectives)
+    opts = config.controller_options()
+    probe = controllers.make_controller(config.controller, gains[:1], scenario=setup, **opts)
+    if summed and twin.supports(setup, probe):
+        return _simulate_twin(config, gains, plants, bound, objectives)
+    ctrl = controllers.make_controller(config.controller, gains, scenario=setup, **opts)
+    res = runner.run(
+        setup,
+        ctrl,
+        n=len(gains),
+        params=plants,
+        env_seeds=noise,
+        nthread=config.nthread,
+        cost=config.objective if objectives is None else None,
+        chatter_weight=config.chatter_weight if objectives is None else 0.0,
+        bound=bound,
+        metrics=objectives is not None,
+    )
+    values = res.cost[:, None] if objectives is None else objective_values(res.metrics, objectives)
+    return values, res.failed, res.env_steps
+
+
+def _simulate_twin(config, gains, plants, bound, objectives):
+    """:func:`_simulate` on an analytic plant: the fused loop (the runner's numbers), in chunks on threads."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from heli_mj import twin
+
+    setup = config.scenario
+    chunks = np.array_split(np.arange(len(gains)), max(1, min(config.nthread or os.cpu_count() or 1, len(gains))))
+    opts = config.controller_options()
+    ctrls = [
+        controllers.make_controller(config.controller, [gains[i] for i in ix], scenario=setup, **opts) for ix in chunks
+    ]
+
+    def one(job):
+        ix, ctrl = job
+        tw = twin.evaluate(
+            setup,
+            ctrl,
+            len(ix),
+            cost=config.objective,
+            chatter_weight=config.chatter_weight if objectives is None else 0.0,
+            bound=None if bound is None else bound[ix],
+            params=None if plants is None else [plants[i] for i in ix],
+            sums=objectives is not None,
+        )
+        values = (
+            tw.cost[:, None] if objectives is None else np.column_stack([tw.totals[f"{o}_total"] for o in objectives])
+        )
+        return values, tw.failed, tw.env_steps
+
+    jobs = list(zip(chunks, ctrls))
+    if len(jobs) == 1:
+        parts = [one(jobs[0])]
+    else:  # the compiled loop releases the GIL
+        with ThreadPoolExecutor(len(jobs)) as pool:
+            parts = list(pool.map(one, jobs))
+    return (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
+            sum(p[2] for p in parts))  # fmt: skip
+
+
+def _reduce(config: TuneConfig, values: np.ndarray, failed: np.ndarray, p: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per candidate ``(P, K)``: failed or non-finite environments at :data:`PENALTY`, then the robust statistic.
+
+    Also returns which candidates had a penalised environment.
+    """
+    values = values.copy()
+    bad = failed | ~np.isfinite(values).all(axis=1)
+    values[bad] = PENALTY
+    n = max(config.robust_n, 1)
+    if n == 1:
+        return values, bad
+    # (P, K, N), plants on the last, contiguous axis: each statistic is numpy's of that candidate's N values
+    per = np.ascontiguousarray(values.reshape(p, n, -1).transpose(0, 2, 1))
+    stat = per.mean(axis=-1) if config.robust_stat == "mean" else np.percentile(per, 90, axis=-1)
+    return stat, bad.reshape(p, n).any(axis=1)
 
 
 def evaluate(config: TuneConfig, positions: np.ndarray, bound: np.ndarray | None = None) -> tuple[np.ndarray, int, int]:
     """Costs of ``positions`` ``(P, d)`` from one batched run, how many were penalised, and the env-steps simulated.
 
     The cost is ``{objective}_total + chatter_weight · tv_total``, accumulated
-    during the run (bit-identical to the run's metrics). With ``bound`` ``(P,)``
-    a rollout stops once its running cost reaches its bound: its cost is then a
-    lower bound, which is all a comparison with that bound needs.
+    during the run (bit-identical to the run's metrics), or with ``robust_n``
+    its statistic over the robust plants. With ``bound`` ``(P,)`` (not with
+    ``robust_n``) a rollout stops once its running cost reaches its bound: its
+    cost is then a lower bound, which is all a comparison with that bound needs.
     """
-    from heli_mj import twin
+    if bound is not None and config.robust_n:
+        raise TuningError("a bound stops one environment per candidate; robust evaluation has robust_n of them")
+    values, failed, steps = _simulate(config, positions, bound, None)
+    cost, bad = _reduce(config, values, failed, len(positions))
+    return cost[:, 0], int(bad.sum()), steps
 
-    setup = config.scenario
-    cls = controllers.get(config.controller)
-    gains = [cls.Gains.from_vector(p) for p in np.clip(positions, 0.0, None)]
-    ctrl = controllers.make_controller(config.controller, gains, scenario=setup)
-    if twin.supports(setup, ctrl):  # an analytic plant: the fused compiled loop, same numbers as the runner
-        tw = twin.evaluate(
-            setup, ctrl, len(gains), cost=config.objective, chatter_weight=config.chatter_weight, bound=bound
-        )
-        cost = tw.cost.copy()
-        bad = tw.failed | ~np.isfinite(cost)
-        cost[bad] = PENALTY
-        return cost, int(bad.sum()), tw.env_steps
-    res = runner.run(
-        setup,
-        ctrl,
-        n=len(gains),
-        nthread=config.nthread,
-        cost=config.objective,
-        chatter_weight=config.chatter_weight,
-        bound=bound,
-        metrics=False,
-    )
-    cost = res.cost.copy()
-    bad = res.failed | ~np.isfinite(cost)
-    cost[bad] = PENALTY
-    return cost, int(bad.sum()), res.env_steps
+
+def evaluate_objectives(config: TuneConfig, positions: np.ndarray, bound: None = None) -> tuple[np.ndarray, int, int]:
+    """NSGA-II's objectives ``(P, M)`` of ``positions`` from one batched run, how many were penalised, the env-steps.
+
+    On an analytic plant (objectives the fused loop sums) the running totals of
+    :func:`heli_mj.twin.evaluate`, equal to the metrics of :func:`heli_mj.run`;
+    otherwise the metrics of that run. With ``robust_n``, each objective's
+    statistic over the robust plants. ``bound`` must be None (no early stopping).
+    """
+    if bound is not None:
+        raise TuningError("NSGA-II compares full objective vectors: no bound to stop a rollout at")
+    values, failed, steps = _simulate(config, positions, None, config.objectives)
+    F, bad = _reduce(config, values, failed, len(positions))
+    return F, int(bad.sum()), steps
 
 
 class BatchObjective:
@@ -197,18 +408,28 @@ class BatchObjective:
       client: a ``distributed.Client``: the swarm is split into one chunk per
         worker; the costs equal the local ones (the arithmetic does not depend
         on the batch size).
+      vector: return NSGA-II's objectives ``(P, M)`` (:func:`evaluate_objectives`)
+        instead of the costs ``(P,)``.
 
     Attributes:
       evaluations: particles evaluated so far.
       failures: particles that diverged or gave a non-finite cost (penalised).
+      env_steps: environment-steps simulated.
     """
 
-    def __init__(self, config: TuneConfig, client=None) -> None:
+    def __init__(self, config: TuneConfig, client=None, vector: bool = False) -> None:
         self.config = config
         self.client = client
+        self.fn = evaluate_objectives if vector else evaluate
         self.evaluations = 0
         self.failures = 0
         self.env_steps = 0
+
+    @property
+    def env_steps_full(self) -> int:
+        """The environment-steps full evaluations of every candidate so far cost."""
+        sc = self.config.scenario
+        return self.evaluations * max(self.config.robust_n, 1) * sc.n_ticks * sc.substeps
 
     def __call__(self, positions: np.ndarray, bound: np.ndarray | None = None) -> np.ndarray:
         """Costs of ``positions``; with ``bound``, rollouts stop at their bound (costs then lower bounds)."""
@@ -216,13 +437,13 @@ class BatchObjective:
         if bound is not None and not np.isfinite(bound).any():
             bound = None  # nothing to stop at (the first iteration)
         if self.client is None:
-            cost, bad, steps = evaluate(self.config, positions, bound)
+            cost, bad, steps = self.fn(self.config, positions, bound)
         else:
             workers = max(1, len(self.client.scheduler_info().get("workers", {})))
             idx = np.array_split(np.arange(len(positions)), min(workers, len(positions)))
             bounds = [None if bound is None else bound[i] for i in idx]
             chunks = [positions[i] for i in idx]
-            futures = self.client.map(evaluate, [self.config] * len(idx), chunks, bounds, pure=False)
+            futures = self.client.map(self.fn, [self.config] * len(idx), chunks, bounds, pure=False)
             parts = self.client.gather(futures)
             cost = np.concatenate([c for c, _, _ in parts])
             bad = sum(b for _, b, _ in parts)
@@ -282,10 +503,10 @@ def _rng_unpack(z) -> tuple:
 
 
 class Progress:
-    """A one-line progress bar on stderr with best cost and ETA (a line per 5 % when not a terminal)."""
+    """A one-line progress bar on stderr with best cost (or ``label``) and ETA (a line per 5 % when not a terminal)."""
 
-    def __init__(self, total: int, start: int = 0, stream=None) -> None:
-        self.total, self.start = total, start
+    def __init__(self, total: int, start: int = 0, stream=None, label: str = "best") -> None:
+        self.total, self.start, self.label = total, start, label
         self.stream = stream or sys.stderr
         self.t0 = time.perf_counter()
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
@@ -298,7 +519,7 @@ class Progress:
         width = 24
         filled = int(width * done / self.total)
         line = (
-            f"[{'#' * filled}{'.' * (width - filled)}] {done}/{self.total}  best {best:.6g}  "
+            f"[{'#' * filled}{'.' * (width - filled)}] {done}/{self.total}  {self.label} {best:.6g}  "
             f"failed {failures}  elapsed {_hms(elapsed)}  ETA {_hms(eta)}"
         )
         pct = 100 * done // self.total
@@ -345,7 +566,16 @@ def tune(
       client: a ``distributed.Client`` to evaluate the swarm on (same results).
       on_swarm: PSO only: called with ``(iteration, swarm)`` after the personal
         and global bests are updated (pyswarms' ``Swarm``; do not modify it).
+
+    Returns a :class:`TuneResult`, or for ``optimizer="nsga2"`` a
+    :class:`heli_mj.tuning.moo.ParetoResult` (``on_iteration`` then gets the
+    front's hypervolume).
     """
+    if config.optimizer == "nsga2":
+        from heli_mj.tuning.moo import tune_nsga2
+
+        return tune_nsga2(config, out_dir, resume=resume, progress=progress, stop_after=stop_after,
+                          on_generation=on_iteration, client=client)  # fmt: skip
     if config.optimizer == "de":
         if resume:
             raise TuningError("--resume is supported for the PSO optimiser only")
@@ -406,7 +636,7 @@ def tune(
             np.random.set_state(run_rng)
             # pyswarms keeps a particle's new position as its personal best only if its cost is
             # strictly lower, so a rollout may stop as soon as its running cost reaches pbest
-            swarm.current_cost = objective(swarm.position, swarm.pbest_cost if config.early_stop else None)
+            swarm.current_cost = objective(swarm.position, swarm.pbest_cost if config.stops_early else None)
             swarm.pbest_pos, swarm.pbest_cost = compute_pbest(swarm)
             swarm.best_pos, swarm.best_cost = opt.top.compute_gbest(swarm)
             if on_swarm:
@@ -443,7 +673,7 @@ def tune(
             initial_best=initial_best,
             elapsed=elapsed0 + time.perf_counter() - t0,
             env_steps=objective.env_steps,
-            env_steps_full=objective.evaluations * config.scenario.n_ticks * config.scenario.substeps,
+            env_steps_full=objective.env_steps_full,
         )
     finally:
         np.random.set_state(user_rng)
@@ -484,11 +714,52 @@ def load_config_from_checkpoint(out_dir: str | os.PathLike) -> TuneConfig:
     path = Path(out_dir) / CHECKPOINT
     if not path.is_file():
         raise MissingFileError(f"no checkpoint to resume: {path} not found")
+    from heli_mj.errors import HeliMjError
+
     try:
         with np.load(path, allow_pickle=False) as z:
-            return TuneConfig.from_dict(json.loads(str(z["config"])))
-    except (OSError, ValueError, KeyError) as exc:
-        raise TuningError(f"unreadable checkpoint {path}: {exc}") from None
+            arrays = {k: z[k] for k in z.files}
+        config = TuneConfig.from_dict(json.loads(str(arrays["config"])))
+    except HeliMjError as exc:
+        raise TuningError(f"checkpoint {path}: {exc}") from None
+    except Exception as exc:  # zip, EOF, format, JSON and layout errors: never trust the bytes
+        what = f"{type(exc).__name__}: {' '.join(str(exc).split())[:200]}"
+        raise TuningError(f"unreadable checkpoint {path} ({what}); delete it to start afresh") from None
+    if config.optimizer == "pso":  # what tune(resume=True) reads back, with its shapes
+        p, d = config.particles, len(config.bounds)
+        want = {
+            "position": (p, d), "velocity": (p, d), "pbest_pos": (p, d), "pbest_cost": (p,), "best_pos": (d,),
+            "current_cost": (p,), "best_cost": (), "iteration": (), "elapsed": (), "initial_best": (),
+            "failures": (), "evaluations": (), "env_steps": (), "rng_name": (), "rng_keys": (624,), "rng_pos": (),
+            "rng_gauss": (2,),
+        }  # fmt: skip
+        for name, shape in want.items():
+            a = arrays.get(name)
+            kinds = "U" if name == "rng_name" else "fiub"
+            if a is None or a.shape != shape or a.dtype.kind not in kinds:
+                got = "nothing" if a is None else f"{a.dtype} {a.shape}"
+                raise TuningError(f"damaged checkpoint {path}: {name} should have shape {shape}, has {got}")
+        for name in ("bh_memory", "vh_memory"):
+            a = arrays.get(name)
+            if a is None or a.dtype.kind != "f" or a.shape not in ((0,), (p, d)):
+                raise TuningError(f"damaged checkpoint {path}: {name} should have shape (0,) or {(p, d)}")
+        counts = ("iteration", "failures", "evaluations", "env_steps", "rng_pos", "rng_keys")
+        for name in counts:  # whole numbers >= 0 (the generator's keys: 32-bit words)
+            a = arrays[name]
+            if a.dtype.kind not in "iu" or np.any(a < 0) or (name == "rng_keys" and np.any(a >= 2**32)):
+                raise TuningError(f"damaged checkpoint {path}: {name} must hold whole numbers >= 0")
+        h = arrays.get("history")
+        it = int(arrays["iteration"])
+        if h is None or h.dtype.kind != "f" or h.shape != (it, 4) or not 0 <= it <= config.iters:
+            raise TuningError(f"damaged checkpoint {path}: iteration {it} and its history do not match")
+        finite = ("position", "velocity", "pbest_pos", "best_pos", "pbest_cost", "current_cost", "best_cost", "elapsed",
+                  "initial_best", "rng_gauss", "bh_memory", "vh_memory", "history")  # fmt: skip
+        for name in finite:
+            if arrays[name].dtype.kind not in "fiu" or not np.all(np.isfinite(arrays[name])):
+                raise TuningError(f"damaged checkpoint {path}: {name} holds non-finite values")
+        if str(arrays["rng_name"]) != "MT19937" or not 0 <= int(arrays["rng_pos"]) <= 624:
+            raise TuningError(f"damaged checkpoint {path}: its random-generator state is not numpy's MT19937")
+    return config
 
 
 # --------------------------------------------------------------------- DE
@@ -538,7 +809,7 @@ def _tune_de(config: TuneConfig, out_dir, progress: bool, client=None) -> TuneRe
         initial_best=state["initial"],
         elapsed=time.perf_counter() - t0,
         env_steps=objective.env_steps,
-        env_steps_full=objective.evaluations * config.scenario.n_ticks * config.scenario.substeps,
+        env_steps_full=objective.env_steps_full,
     )
     _reevaluate_on_mujoco(result)
     if out_dir is not None:
@@ -547,15 +818,18 @@ def _tune_de(config: TuneConfig, out_dir, progress: bool, client=None) -> TuneRe
     return result
 
 
+def on_thrust(config: TuneConfig) -> TuneConfig:
+    """The same run on the MuJoCo thrust plant (the plant the ``analytic-thrust`` twin stands for)."""
+    return dataclasses.replace(config, scenario=resolve(config.scenario, plant="thrust"))
+
+
 def _reevaluate_on_mujoco(result: TuneResult) -> None:
-    """Gains tuned on the ``analytic-thrust`` twin: their cost on the MuJoCo thrust plant."""
+    """Gains tuned on the ``analytic-thrust`` twin: their cost on the MuJoCo thrust plant (robust: its N plants)."""
     cfg = result.config
     if cfg.scenario.plant != "analytic-thrust":
         return
-    setup = resolve(cfg.scenario, plant="thrust")
-    ctrl = controllers.make_controller(cfg.controller, result.gains, scenario=setup)
-    res = runner.run(setup, ctrl, cost=cfg.objective, chatter_weight=cfg.chatter_weight, metrics=False)
-    result.thrust_cost = PENALTY if res.failed[0] or not np.isfinite(res.cost[0]) else float(res.cost[0])
+    cost, _, _ = evaluate(on_thrust(cfg), result.best_position[None])
+    result.thrust_cost = float(cost[0])
 
 
 # ---------------------------------------------------------------- outputs
@@ -568,6 +842,8 @@ def write_results(result: TuneResult, out: Path) -> None:
         scenario=cfg.scenario.label,
         plant=cfg.scenario.plant,
         objective=cfg.objective if not cfg.chatter_weight else f"{cfg.objective} + {cfg.chatter_weight:g}*tv",
+        **({} if cfg.robust is None else {"robust": cfg.robust}),
+        **({} if cfg.fis is None else {"controller_options": cfg.fis.record()}),  # run them with the same --fis
         best_cost=result.best_cost,
         **({} if result.thrust_cost is None else {"cost_on_thrust": result.thrust_cost}),
         optimizer=cfg.optimizer,
@@ -578,7 +854,7 @@ def write_results(result: TuneResult, out: Path) -> None:
     buf = io.StringIO()
     w = csv.writer(buf)
     # with early stopping a stopped particle's cost is its partial cost: the mean is a lower bound
-    mean = "mean_cost_lower_bound" if cfg.early_stop and cfg.optimizer == "pso" else "mean_cost"
+    mean = "mean_cost_lower_bound" if cfg.stops_early else "mean_cost"
     w.writerow(["iteration", "best_cost", "mean_pbest_cost", mean, "failed_particles"])
     for i, row in enumerate(result.history, 1):
         w.writerow([i, f"{row[0]:.12g}", f"{row[1]:.12g}", f"{row[2]:.12g}", row[3]])

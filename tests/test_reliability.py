@@ -1,0 +1,480 @@
+"""Faults and bad input, category by category (issue 11): one clear line, fast, and nothing lost or left behind.
+
+Where the process matters (a closed pipe, the umask, a file-size limit, an
+environment variable read at import, a hang) the command runs in a child
+interpreter; elsewhere in this process through ``heli_mj.cli.main``, which is
+the same code path without the start-up time. The fuzz tests of the readers
+and of every subcommand are in ``tests/test_fuzz.py``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import resource
+import signal
+import socket
+import stat
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+from helpers import cli, write_scenario
+
+from heli_mj import controllers, runner
+from heli_mj import montecarlo as mc
+from heli_mj import scenario as S
+from heli_mj.cli import main
+from heli_mj.errors import CampaignError, InputError, ScenarioError, SensorError
+
+NAN_CONTROLLER = '''
+import numpy as np
+from heli_mj.controllers.smc import SuperTwistingSMC
+
+
+class NaNOne(SuperTwistingSMC):
+    """Super-twisting, but environment 1 of a batch gets NaN volts from t = 0.01 s on."""
+
+    name = "nan-one"
+
+    def compute_into(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot, out):
+        super().compute_into(t, q, q_dot, q_d, q_d_dot, q_d_ddot, out)
+        if t >= 0.01 and out.shape[0] > 1:
+            out[1, 0] = np.nan
+
+    def law(self):  # no compiled law: the runner's loop calls compute_into
+        return None
+'''
+
+
+def run_cli(*argv) -> tuple[int, str, str]:
+    """``heli-mj ARGV`` in this process: (exit code, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main([str(a) for a in argv])
+        except SystemExit as exc:
+            code = exc.code
+    return code, out.getvalue(), err.getvalue()
+
+
+def one_error_line(err: str) -> str:
+    """The error of ``err``, asserting it is exactly one line ``heli-mj: error: …``."""
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("heli-mj: error: "), err
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def ws(tmp_path_factory):
+    d = tmp_path_factory.mktemp("rel")
+    write_scenario(d, "tiny", base="step", duration=0.05, plant="analytic")
+    write_scenario(d, "tiny_thrust", base="step", duration=0.3)
+    write_scenario(d, "long", base="step", duration=3600.0)  # an hour of MuJoCo: minutes to simulate
+    (d / "afile").write_text("a regular file\n")
+    (d / "nan_ctrl.py").write_text(NAN_CONTROLLER)
+    return d
+
+
+# ----------------------------------------------------------- output targets, before simulating
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ("run", "--out", "{f}/sub"),
+        ("run", "--out", "{f}"),
+        ("run", "--rrd", "{f}/x.rrd"),
+        ("run", "--rrd", "{d}/missing/x.rrd"),
+        ("run", "--rrd", "{d}"),
+        ("compare", "--controller", "smc,sta", "--out", "{f}/a/b"),
+        ("montecarlo", "--n", "4", "--out", "{f}/sub"),
+        ("montecarlo", "--n", "4", "--rrd", "{f}/x.rrd"),
+        ("render", "--out", "{f}/v.mp4"),
+        ("render", "--out", "{d}/missing/v.mp4"),
+    ],
+)
+def test_an_impossible_output_target_fails_before_simulating(ws, monkeypatch, argv):
+    calls = []
+    monkeypatch.setattr(runner, "_run", lambda *a, **k: calls.append(a) or pytest.fail("simulated"))
+    argv = [a.format(f=ws / "afile", d=ws) for a in argv]
+    code, _, err = run_cli(argv[0], "--scenario", ws / "long.toml", *argv[1:])
+    assert code == 2 and not calls
+    line = one_error_line(err)
+    assert ("--out" in line or "--rrd" in line) and ("afile" in line or "missing" in line or "folder" in line)
+
+
+def test_check_and_report_targets_are_checked_first(ws, monkeypatch):
+    monkeypatch.setattr(runner, "_run", lambda *a, **k: pytest.fail("simulated"))
+    spec = ws / "spec.toml"
+    spec.write_text(
+        'controller = "sta"\n[[case]]\nname = "a"\nscenario = "long.toml"\n[case.expect]\ndiverged = "== 0"\n'
+    )
+    for flag in ("--junit", "--summary"):
+        code, _, err = run_cli("check", spec, flag, ws / "afile" / "r.xml", "--quiet")
+        assert code == 2 and flag in one_error_line(err)
+    code, _, err = run_cli("check", spec, "--rrd-failures", ws / "afile", "--quiet")
+    assert code == 2 and "is a file, not a folder" in one_error_line(err)
+    code, _, err = run_cli("report", ws, "--out", ws / "afile" / "r")
+    assert code == 2 and "--out" in one_error_line(err)
+
+
+def test_an_unwritable_folder_is_refused_before_simulating(ws, tmp_path, monkeypatch):
+    if os.geteuid() == 0:
+        pytest.skip("root writes anywhere (the path-under-a-file cases above stand in for it)")
+    locked = tmp_path / "locked"
+    locked.mkdir(mode=0o500)
+    monkeypatch.setattr(runner, "_run", lambda *a, **k: pytest.fail("simulated"))
+    code, _, err = run_cli("run", "--scenario", ws / "long.toml", "--out", locked / "o")
+    assert code == 2 and "permission denied" in one_error_line(err)
+
+
+def test_the_check_happens_in_well_under_the_simulation_time(ws):
+    """As a user runs it: an hour of simulated flight into a path under a file fails in seconds (start-up
+    included), one line."""
+    t0 = time.perf_counter()
+    out = cli("run", "--scenario", ws / "long.toml", "--out", ws / "afile" / "sub")
+    elapsed = time.perf_counter() - t0
+    assert out.returncode == 2 and "afile" in one_error_line(out.stderr)
+    assert elapsed < 15, elapsed  # the simulation alone takes minutes
+
+
+# ----------------------------------------------------------- pipes, GL, umask, temporary files
+def test_a_closed_output_pipe_exits_quietly(ws):
+    """``heli-mj run --json | head -1``: the reader is gone before heli-mj writes: exit 141, nothing on stderr."""
+    cmd = [sys.executable, "-m", "heli_mj.cli", "run", "--scenario", str(ws / "tiny.toml"), "--json"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()  # as `head` does once it has its line
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=120) == 141 and err == "", err
+
+
+@pytest.mark.parametrize("backend", ["nonexistent", "osmesa"])  # osmesa: libOSMesa is not installed here
+def test_runs_work_whatever_mujoco_gl_says(ws, backend):
+    """Only ``render`` needs OpenGL: an unknown MUJOCO_GL must not break ``import mujoco`` for everything else."""
+    env = {**os.environ, "MUJOCO_GL": backend}
+    out = cli("run", "--scenario", ws / "tiny_thrust.toml", "--json", env=env)
+    assert out.returncode == 0 and out.stderr == "", out.stderr
+    assert json.loads(out.stdout)["envs"][0]["status"] == "ok"
+
+
+@pytest.fixture
+def umask():
+    old = os.umask(0o022)
+    yield os.umask
+    os.umask(old)
+
+
+@pytest.mark.parametrize("mask, mode", [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664)])
+def test_outputs_follow_the_umask(ws, tmp_path, umask, mask, mode):
+    umask(mask)
+    code, _, err = run_cli("run", "--scenario", ws / "tiny.toml", "--out", tmp_path / "o", "--rrd", tmp_path / "r.rrd")
+    assert code == 0, err
+    code, _, err = run_cli("montecarlo", "--scenario", ws / "tiny.toml", "--n", 2, "--out", tmp_path / "m")
+    assert code == 0, err
+    files = sorted(p for p in tmp_path.rglob("*") if p.is_file())
+    names = {p.name for p in files}
+    assert {"metrics.json", "timeseries.csv", "r.rrd", "campaign.json", "environments.csv", "histogram.png"} <= names
+    assert {f.name: oct(stat.S_IMODE(f.stat().st_mode)) for f in files} == {f.name: oct(mode) for f in files}
+
+
+# several commands in one child interpreter (start-up once), each with its own exit code and stderr
+DRIVER = """
+import contextlib, io, json, sys
+from heli_mj.cli import main
+results = []
+for argv in json.loads(sys.argv[1]):
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        results.append((main(argv), err.getvalue()))
+print(json.dumps(results))
+"""
+
+
+def _file_size_limit(nbytes: int):
+    def setup():  # writes beyond nbytes fail with EFBIG, as on a full disk
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (nbytes, nbytes))
+
+    return setup
+
+
+def test_no_temporary_file_survives_a_failed_write(ws, tmp_path):
+    """A write that fails half-way (a file-size limit in the child stands in for a full disk): one line naming
+    the file, and no ``.*.tmp*`` file left, for a run folder, a tuning checkpoint and a Monte-Carlo chunk."""
+    tiny = ws / "tiny.toml"
+    cases = [
+        (["run", "--scenario", tiny, "--out", tmp_path / "run"], "timeseries.npz"),
+        (["tune", "--scenario", tiny, "--controller", "sta", "--particles", 2, "--iters", 1, "--quiet",
+          "--out", tmp_path / "tune"], "checkpoint.npz"),
+        (["montecarlo", "--scenario", tiny, "--n", 2, "--out", tmp_path / "mc"], "chunk_"),
+    ]  # fmt: skip
+    argv = json.dumps([[str(a) for a in args] for args, _ in cases])
+    child = subprocess.run(
+        [sys.executable, "-c", DRIVER, argv], capture_output=True, text=True, preexec_fn=_file_size_limit(2000)
+    )
+    assert child.returncode == 0, child.stderr
+    for (code, err), (_, name) in zip(json.loads(child.stdout), cases):
+        assert code == 2 and name in one_error_line(err) and "File too large" in err, err
+    left = [p for p in tmp_path.rglob("*") if ".tmp" in p.name]
+    assert not left, left
+
+
+# ----------------------------------------------------------- sizes
+def test_validate_duration_inf_and_huge_are_one_line(monkeypatch):
+    code, _, err = run_cli("validate", "--duration", "inf")
+    assert code == 2 and "expected a finite number > 0" in one_error_line(err)
+    from heli_mj import validate
+
+    monkeypatch.setattr(validate, "run", lambda **kw: pytest.fail("ran"))
+    code, _, err = run_cli("validate", "--duration", "1e300")
+    assert code == 2 and "memory" in one_error_line(err) and "shorten --duration" in err
+
+
+@pytest.mark.parametrize(
+    "changes, words",
+    [
+        ({"duration": 1e7}, ("control ticks", "shorten duration")),
+        ({"duration": 10.0, "dt": 1e-10}, ("physics steps", "raise dt")),
+        ({"duration": 1.0, "sensors.delay": 10**12}, ("sensors.delay",)),
+    ],
+)
+def test_sizes_are_bounded_before_allocating(changes, words):
+    """A huge duration, a tiny dt or a huge delay: one line saying how much memory and what to reduce, at once."""
+    sc = S.load("step").replace(**changes)
+    setup = S.resolve(sc, plant="analytic")
+    ctrl = controllers.make_controller("smc", scenario=setup)
+    t0 = time.perf_counter()
+    with pytest.raises(InputError, match="would need about .* of memory, above the limit") as info:
+        runner.run(setup, ctrl, n=4)
+    assert time.perf_counter() - t0 < 1.0
+    assert "\n" not in str(info.value) and all(w in str(info.value) for w in words), str(info.value)
+
+
+@pytest.mark.parametrize(
+    "changes", [{"duration": 1e7}, {"duration": 10.0, "dt": 1e-10}, {"duration": 1.0, "sensors.delay": 10**12}]
+)
+def test_the_cli_says_how_much_memory_a_run_would_need(tmp_path, changes):
+    path = write_scenario(tmp_path, "big", base="step", plant="analytic", **changes)
+    t0 = time.perf_counter()
+    code, _, err = run_cli("run", "--scenario", path, "--controller", "smc", "--out", tmp_path / "o")
+    assert code == 2 and "of memory, above the limit" in one_error_line(err) and time.perf_counter() - t0 < 2
+    assert not (tmp_path / "o").exists()  # nothing written for a run that did not happen
+
+
+def test_the_memory_limit_is_configurable(monkeypatch):
+    setup = S.resolve(S.load("step").replace(duration=1.0), plant="analytic")
+    ctrl = controllers.make_controller("smc", scenario=setup)
+    monkeypatch.setenv(runner.MEMORY_ENV, "1K")
+    with pytest.raises(InputError, match=f"limit of 1 KB \\({runner.MEMORY_ENV}\\)"):
+        runner.run(setup, ctrl)
+    monkeypatch.setenv(runner.MEMORY_ENV, "lots")
+    with pytest.raises(InputError, match=f"{runner.MEMORY_ENV}='lots' must be a number of bytes"):
+        runner.run(setup, ctrl)
+    monkeypatch.setenv(runner.MEMORY_ENV, "2G")
+    assert runner.memory_limit()[0] == 2 * 10**9
+    assert runner.run(setup, ctrl).status == [runner.Status.OK]
+
+
+def test_durations_beyond_any_clock_are_scenario_errors():
+    with pytest.raises(ScenarioError, match="too many"):
+        S.resolve(S.load("step").replace(duration=1e308))
+    with pytest.raises(SensorError, match="sensors.delay"):
+        S.load("step").replace(**{"sensors.delay": 10**400})
+
+
+def test_a_huge_campaign_is_refused_within_a_second(ws):
+    t0 = time.perf_counter()
+    code, _, err = run_cli("montecarlo", "--scenario", ws / "tiny.toml", "--n", 2_000_000_000)
+    assert time.perf_counter() - t0 < 1.0
+    line = one_error_line(err)
+    assert code == 2 and "2000000000 plants" in line and "GB of memory" in line and "smaller --n" in line
+
+
+# ----------------------------------------------------------- Dask
+@pytest.mark.parametrize("address", ["tcp://::::x", "garbage address", "tcp://host", "foo://a:1", "tcp://a:99999"])
+def test_a_malformed_dask_address_is_one_line(ws, address):
+    for cmd in (["montecarlo", "--n", 2], ["tune", "--particles", 2, "--iters", 1, "--quiet"]):
+        t0 = time.perf_counter()
+        code, _, err = run_cli(*cmd, "--scenario", ws / "tiny.toml", "--dask", address)
+        lines = [ln for ln in err.splitlines() if not ln.startswith("heli-mj: note: ")]
+        assert code == 2 and len(lines) == 1 and "HOST:PORT" in lines[0] and repr(address) in lines[0], err
+        assert time.perf_counter() - t0 < 5
+
+
+@pytest.fixture
+def silent_listener():
+    """A TCP server on a loopback port that accepts connections and never says a word."""
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(8)
+    conns = []
+
+    def serve():
+        with contextlib.suppress(OSError):
+            while True:
+                conns.append(srv.accept()[0])
+
+    threading.Thread(target=serve, daemon=True).start()
+    yield f"tcp://127.0.0.1:{srv.getsockname()[1]}"
+    srv.close()
+    for c in conns:
+        c.close()
+
+
+def test_a_listener_that_is_not_dask_is_a_clear_error_within_the_deadline(ws, silent_listener):
+    pytest.importorskip("distributed")
+    env = {**os.environ, mc.DASK_TIMEOUT_ENV: "1"}
+    t0 = time.perf_counter()
+    out = subprocess.run(
+        [sys.executable, "-m", "heli_mj.cli", "montecarlo", "--scenario", str(ws / "tiny.toml"), "--n", "2",
+         "--dask", silent_listener],
+        capture_output=True, text=True, env=env, timeout=20,
+    )  # fmt: skip
+    assert time.perf_counter() - t0 < 20
+    line = one_error_line(out.stderr)
+    assert out.returncode == 2 and "no Dask scheduler answered within 1 s" in line and mc.DASK_TIMEOUT_ENV in line
+
+
+def test_a_real_scheduler_passes_the_handshake_check():
+    pytest.importorskip("distributed")
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=0, processes=False, protocol="tcp", host="127.0.0.1", dashboard_address=None) as c:
+        client = mc.dask_client(c.scheduler_address, timeout=10)
+        try:
+            assert client.scheduler_info()["address"] == c.scheduler_address
+        finally:
+            client.close()
+
+
+def test_dask_addresses_are_parsed_strictly():
+    assert mc.parse_dask_address("tcp://10.0.0.5:8786") == ("tcp", "10.0.0.5", 8786)
+    assert mc.parse_dask_address("[::1]:8786") == ("tcp", "::1", 8786)
+    assert mc.parse_dask_address("tls://sched.example.org:8786") == ("tls", "sched.example.org", 8786)
+    for bad in ("tcp://::1:8786", "tcp://a b:1", "tcp://a:0", "tcp://a:", "ucx://", "local:8786x"):
+        with pytest.raises(CampaignError, match="expected 'local' or"):
+            mc.parse_dask_address(bad)
+
+
+# ----------------------------------------------------------- one environment never takes the others down
+def test_a_non_finite_controller_output_marks_only_that_environment(ws, monkeypatch):
+    monkeypatch.chdir(ws)
+    cls = controllers.get("nan_ctrl.py:NaNOne")
+    for plant in ("thrust", "analytic"):
+        setup = S.resolve(ws / "tiny_thrust.toml", plant=plant)
+        res = runner.run(setup, controllers.make_controller(cls, scenario=setup), n=3)
+        assert [s.value for s in res.status] == ["ok", "diverged", "ok"], plant
+        assert res.fail_reason[1] == "non-finite controller output" and abs(res.fail_time[1] - 0.011) < 1e-9
+        assert np.all(np.isfinite(res.state[:, [0, 2]])) and np.all(np.isfinite(res.metrics["iae_total"]))
+    code, out, err = run_cli("montecarlo", "--controller", "nan_ctrl.py:NaNOne", "--scenario", ws / "tiny_thrust.toml",
+                             "--n", 4, "--chunk", 4, "--json")  # fmt: skip
+    summary = json.loads(out)
+    assert code == 0 and summary["failed"] == 1, err
+    failure = {"env": 1, "fail_time": pytest.approx(0.011), "reason": "non-finite controller output"}
+    assert summary["failures"][0] == failure
+
+
+def test_tuning_penalises_the_particle_whose_controller_gives_nan(ws, monkeypatch):
+    from heli_mj.tuning.core import PENALTY, TuneConfig, evaluate
+
+    monkeypatch.chdir(ws)
+    cfg = TuneConfig(controller="nan_ctrl.py:NaNOne", scenario=str(ws / "tiny.toml"), particles=3, iters=1, nthread=1)
+    lo = np.array([b[0] for b in cfg.bounds])
+    hi = np.array([b[1] for b in cfg.bounds])
+    cost, bad, _ = evaluate(cfg, np.stack([lo + 0.5 * (hi - lo)] * 3))
+    assert bad == 1 and cost[1] == PENALTY and np.all(cost[[0, 2]] < PENALTY)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="tune writes best_gains.json with best_cost = PENALTY and exits 0 when every particle diverged; "
+    "the fix belongs to tuning/core.py (tune/write_results) and cli._cmd_tune, owned by the multi-objective work",
+)
+def test_a_tuning_in_which_every_particle_diverged_is_not_a_result(ws, tmp_path):
+    tight = write_scenario(tmp_path, "tight", base=str(ws / "tiny.toml"), **{"limits.pitch": 1e-4})
+    code, _, err = run_cli("tune", "--scenario", tight, "--controller", "sta", "--particles", 2, "--iters", 1,
+                           "--quiet", "--out", tmp_path / "t")  # fmt: skip
+    assert code == 1 and "diverged" in err
+    assert not (tmp_path / "t" / "best_gains.json").exists()
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="TuneConfig does not check its seed (numpy's global seed takes 0 .. 2**32-1): tuning/core.py and the "
+    "tune parser are owned by another change",
+)
+def test_a_negative_tuning_seed_is_one_line(ws):
+    code, _, err = run_cli("tune", "--scenario", ws / "tiny.toml", "--particles", 2, "--iters", 1, "--seed", -1)
+    assert code == 2 and "seed" in one_error_line(err)
+
+
+# ----------------------------------------------------------- damaged files through the CLI
+def test_a_corrupt_chunk_is_recomputed_and_said_so(ws, tmp_path):
+    args = ("montecarlo", "--scenario", ws / "tiny.toml", "--n", 4, "--chunk", 2, "--json", "--out", tmp_path / "m")
+    code, first, _ = run_cli(*args)
+    assert code == 0
+    chunk = sorted((tmp_path / "m" / "chunks").glob("chunk_*.npz"))[1]
+    chunk.write_bytes(chunk.read_bytes()[:100])  # truncated, as by a crash of the disk, not of heli-mj
+    code, again, err = run_cli(*args)
+    assert code == 0 and json.loads(again) == json.loads(first)
+    assert err.count("\n") == 1 and err.startswith("heli-mj: note: ") and "computing environments 2:4 again" in err
+    assert np.load(chunk)["start"] == 2  # replaced by a good one
+
+
+def test_a_corrupt_checkpoint_is_a_clear_error(ws, tmp_path):
+    code, _, err = run_cli("tune", "--scenario", ws / "tiny.toml", "--controller", "sta", "--particles", 2,
+                           "--iters", 1, "--quiet", "--out", tmp_path / "t")  # fmt: skip
+    assert code == 0, err
+    ckpt = tmp_path / "t" / "checkpoint.npz"
+    raw = ckpt.read_bytes()
+    for damage in (raw[: len(raw) // 2], b"", raw.replace(b"position", b"pXsition")):
+        ckpt.write_bytes(damage)
+        code, _, err = run_cli("tune", "--resume", tmp_path / "t", "--quiet")
+        assert code == 2 and "checkpoint" in one_error_line(err) and str(ckpt) in err
+
+
+@pytest.mark.parametrize(
+    "what, body",
+    [
+        ("scenario", b'name = "caf\xe9"\nduration = 0.05\n'),
+        ("gains", b'{"gains": [1, 2, "\xff"]}'),
+        ("gains", b"3"),
+        ("gains", b"null"),
+        ("gains", b'["1", "2", "3", "4", "5", "6"]'),
+        ("gains", b"[[1, 2], [3]]"),
+        ("csv", b"t,pitch\n0,\xff\n1,1\n"),
+        ("csv", b"t,pitch\nnan,0\n1,1\n"),
+    ],
+)
+def test_bad_input_files_are_one_line_naming_the_file(ws, tmp_path, what, body):
+    path = tmp_path / {"scenario": "s.toml", "gains": "g.json", "csv": "ref.csv"}[what]
+    path.write_bytes(body)
+    args = ["run", "--scenario", ws / "tiny.toml", "--controller", "sta"]
+    if what == "scenario":
+        args[2] = path
+    elif what == "gains":
+        args += ["--gains", path]
+    else:
+        args[2] = write_scenario(tmp_path, "withcsv", base=str(ws / "tiny.toml"), **{"reference.pitch.type": "file",
+                                 "reference.pitch.file": str(path)})  # fmt: skip
+    code, _, err = run_cli(*args)
+    assert code == 2 and str(path) in one_error_line(err)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="heli_mj/figures.py (write_report, load_runs) reads history.csv and comparison.json unchecked: "
+    "np.loadtxt ValueError / TypeError, exit 3; figures.py is outside this change",
+)
+@pytest.mark.parametrize("name, body", [("history.csv", "iteration,best_cost\n1,x\n"), ("comparison.json", "[1, 2]")])
+def test_report_reads_tuning_and_comparison_files_it_cannot_trust(ws, tmp_path, name, body):
+    folder = tmp_path / "results"
+    code, _, _ = run_cli("run", "--scenario", ws / "tiny.toml", "--out", folder / "sta", "--controller", "sta")
+    assert code == 0
+    (folder / name).write_text(body)
+    code, _, err = run_cli("report", folder, "--out", tmp_path / "report")
+    assert code == 2 and name in one_error_line(err)
