@@ -8,6 +8,8 @@ from typing import Sequence
 
 import numpy as np
 
+from heli_mj.errors import InputError
+
 
 def _pyplot():
     import matplotlib
@@ -52,8 +54,6 @@ def load_runs(results_dir: str | os.PathLike) -> list[dict]:
     One dict per controller with its arrays, ``summary``, ``name`` and ``dir``;
     a ``compare`` folder's runs keep the order of its ``comparison.json``.
     """
-    import json
-
     from heli_mj.io import load_run
 
     root = Path(results_dir)
@@ -62,13 +62,42 @@ def load_runs(results_dir: str | os.PathLike) -> list[dict]:
     else:
         dirs = sorted(p for p in root.iterdir() if (p / "timeseries.npz").is_file())
         if (root / "comparison.json").is_file():  # keep the order of the comparison
-            order = [s["controller"] for s in json.loads((root / "comparison.json").read_text())]
+            order = _comparison_order(root / "comparison.json")
             dirs.sort(key=lambda p: order.index(p.name) if p.name in order else len(order))
     runs = []
     for d in dirs:
         run = load_run(d)
         runs.append({"name": run.controller, "dir": d, "summary": run.summary, **run.arrays})
     return runs
+
+
+def _comparison_order(path: Path) -> list[str]:
+    """The controllers of a ``comparison.json``, in its order (a list of run summaries)."""
+    import json
+
+    try:
+        data = json.loads(path.read_text())
+    except (ValueError, RecursionError) as exc:
+        raise InputError(f"{path}: not a comparison written by heli-mj compare ({type(exc).__name__})") from None
+    named = isinstance(data, list) and all(isinstance(s, dict) and isinstance(s.get("controller"), str) for s in data)
+    if not named:
+        raise InputError(f"{path}: expected a list of run summaries, each with a 'controller' name")
+    return [s["controller"] for s in data]
+
+
+def _read_history(path: Path) -> np.ndarray:
+    """``history.csv`` of a tuning run as numbers: iteration, then at least four cost columns."""
+    import warnings
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # numpy warns on an empty file
+            h = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: not a tuning history written by heli-mj tune: {str(exc).splitlines()[0]}") from None
+    if h.shape[0] < 1 or h.shape[1] < 5:
+        raise InputError(f"{path}: expected a header and rows of at least 5 numbers (iteration, costs), got {h.shape}")
+    return h
 
 
 def _grid(Figure, rows: int, cols: int, height: float = 2.4):
@@ -204,7 +233,7 @@ def write_report(results_dir: str | os.PathLike, out_dir: str | os.PathLike | No
             _save(fig, out / fname)
             lines += [f"## {caption}", "", f"![{caption}]({fname})", ""]
     for k, d in enumerate(tuning):
-        h = np.loadtxt(d / "history.csv", delimiter=",", skiprows=1, ndmin=2)
+        h = _read_history(d / "history.csv")
         hist = h[:, 1:5]
         fname = f"fig5-11_convergence{'' if k == 0 else f'_{k}'}.png"
         convergence_figure(hist, out / fname, title=f"objective minimised ({d.name})")

@@ -50,7 +50,7 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -335,9 +335,7 @@ def _cut(logs: Sequence[RigLog], window: float, period: float) -> _Windows:
     logs_i, starts, lengths = [], [], []
     for i, lg in enumerate(logs):
         if lg.n < MIN_WINDOW_SAMPLES:
-            raise InputError(
-                f"{lg.source}: {lg.n} samples: too short to identify from (at least {MIN_WINDOW_SAMPLES})"
-            )
+            raise InputError(f"{lg.source}: {lg.n} samples: too short to identify from (at least {MIN_WINDOW_SAMPLES})")
         w = max(1, int(round(lg.n / per)))
         edges = np.linspace(0, lg.n, w + 1).round().astype(int)
         logs_i += [i] * w
@@ -520,6 +518,8 @@ def identify(
         raise ParameterError(f"plant must be one of {', '.join(MODES)} (the MuJoCo modes), got {plant!r}")
     if not (isinstance(window, (int, float)) and math.isfinite(window) and window > 0):
         raise ParameterError(f"window must be a number of seconds > 0, got {window!r}")
+    if isinstance(nthread, bool) or not isinstance(nthread, int) or nthread < 0:
+        raise ParameterError(f"nthread must be a whole number >= 0 (0: every CPU), got {nthread!r}")
     if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
         raise ParameterError(f"max_iter must be a whole number >= 1, got {max_iter!r}")
     path = str(mjcf) if mjcf is not None else None
@@ -595,7 +595,9 @@ def identify(
                 x0[p + j, :, j] += STEP_STATE[j]
             ang, ok = jac.run(sets, x0)
             if not ok:
-                raise InputError("the simulation became unstable while differentiating: the logs or base model are far off")
+                raise InputError(
+                    "the simulation became unstable while differentiating: the logs or the base model are far off"
+                )
             rr = ((ang - win.angles[None]) * mask[None]).reshape(p + 4, n_w, -1)
             jg = np.moveaxis((rr[:p] - r[None]) / STEP_Z, 0, -1)
             jl = np.moveaxis((rr[p:] - r[None]) / STEP_STATE[:, None, None], 0, -1)
@@ -1044,9 +1046,8 @@ def _report(res: Identification, figure: Path | None) -> str:
     lines.append("| log | samples | duration [s] | rate [Hz] | rates logged |")
     lines.append("|---|---:|---:|---:|---|")
     for lg in res.logs:
-        lines.append(
-            f"| `{lg.source}` | {lg.n} | {lg.duration:.4g} | {1 / lg.period:.5g} | {'yes' if lg.rates is not None else 'no'} |"
-        )
+        rates = "yes" if lg.rates is not None else "no"
+        lines.append(f"| `{lg.source}` | {lg.n} | {lg.duration:.4g} | {1 / lg.period:.5g} | {rates} |")
     lines.append("")
     if res.params is None:
         lines.append("## Not identifiable")
@@ -1094,8 +1095,10 @@ def _report(res: Identification, figure: Path | None) -> str:
         lines.append("")
         lines.append(
             f"Residual RMS: pitch {1e3 * f['rms'][0]:.4g} mrad, yaw {1e3 * f['rms'][1]:.4g} mrad "
-            f"(base model, windows from the smoothed data: {1e3 * f['rms_base'][0]:.4g}, {1e3 * f['rms_base'][1]:.4g} mrad). "
-            f"{f['windows']} windows of {f['window_s']:.3g} s, {f['samples']} samples every {f['sample_period_s']:.4g} s, "
+            "(base model, windows from the smoothed data: "
+            f"{1e3 * f['rms_base'][0]:.4g}, {1e3 * f['rms_base'][1]:.4g} mrad). "
+            f"{f['windows']} windows of {f['window_s']:.3g} s, {f['samples']} samples every "
+            f"{f['sample_period_s']:.4g} s, "
             f"physics step {f['physics_step_s']:.4g} s; {f['iterations']} Gauss–Newton iterations "
             f"({'converged' if f['converged'] else 'NOT converged'}), {f['env_steps']:.3g} environment-steps "
             f"in {f['elapsed_s']:.1f} s on {f['nthread']} threads."

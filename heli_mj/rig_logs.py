@@ -193,9 +193,7 @@ def _finish(source: str, kind: str, t, cols: dict[str, np.ndarray], rows=None) -
     back = np.flatnonzero(dt <= 0)
     if back.size:
         k = int(back[0]) + 1
-        raise InputError(
-            f"{source}: column 't' must increase: {t[k]:.9g} s at {where(k)} follows {t[k - 1]:.9g} s"
-        )
+        raise InputError(f"{source}: column 't' must increase: {t[k]:.9g} s at {where(k)} follows {t[k - 1]:.9g} s")
     med = float(np.median(dt))
     off = np.flatnonzero(np.abs(dt - med) > JITTER * med)
     if off.size:
@@ -322,7 +320,8 @@ def _choose_env(p: Path, env: int | None, n_env: int) -> int:
             raise InputError(f"{p}: the run has {n_env} environments; choose one with --env (0..{n_env - 1})")
         return 0
     if not 0 <= env < n_env:
-        raise InputError(f"{p}: --env {env}: the run has {n_env} environment{'s' if n_env != 1 else ''} (0..{n_env - 1})")
+        plural = "s" if n_env != 1 else ""
+        raise InputError(f"{p}: --env {env}: the run has {n_env} environment{plural} (0..{n_env - 1})")
     return env
 
 
@@ -417,7 +416,9 @@ def _read_mat(p: Path, columns, variable: str | None) -> RigLog:
             "(a Timeseries-format file is not supported)"
         )
     if m.ndim != 2:
-        raise InputError(f"{src}: has shape {m.shape}: a To File matrix is 2-D, time in the first row, one signal per row")
+        raise InputError(
+            f"{src}: has shape {m.shape}: a To File matrix is 2-D, time in the first row, one signal per row"
+        )
     rows_n = m.shape[0]
     if columns is None:
         if rows_n == 5:

@@ -294,7 +294,11 @@ def _noisy_round_trip(tmp_path, toml, seed: int, duration: float):
 def _check_round_trip(res, truth):
     errs = rel_errors(res, truth)
     assert max(abs(e) for e in errs.values()) < 0.02, errs
-    outside = {n: (res.ci95[n], getattr(truth, n)) for n in res.names if not res.ci95[n][0] <= getattr(truth, n) <= res.ci95[n][1]}
+    outside = {
+        n: (res.ci95[n], getattr(truth, n))
+        for n in res.names
+        if not res.ci95[n][0] <= getattr(truth, n) <= res.ci95[n][1]
+    }
     assert not outside, outside
     widths = {n: res.ci95[n][1] / res.ci95[n][0] - 1 for n in res.names}
     assert max(widths.values()) < 0.1, widths  # informative: no interval wider than ±5 %
@@ -448,11 +452,12 @@ def test_the_identified_mjcf_reads_back_and_validates(written):
     check_written(path, res.params, "thrust")
     # the same named elements as the shipped model
     base, new = load_model("thrust"), load_model("thrust", path=str(path))
-    for obj in (mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_ACTUATOR, mujoco.mjtObj.mjOBJ_SITE):
-        n_obj = {mujoco.mjtObj.mjOBJ_BODY: "nbody", mujoco.mjtObj.mjOBJ_JOINT: "njnt",
-                 mujoco.mjtObj.mjOBJ_ACTUATOR: "nu", mujoco.mjtObj.mjOBJ_SITE: "nsite"}[obj]  # fmt: skip
-        names = lambda m: [mujoco.mj_id2name(m, obj, i) for i in range(getattr(m, n_obj))]  # noqa: E731
-        assert names(new) == names(base)
+    counts = {"body": "nbody", "joint": "njnt", "actuator": "nu", "site": "nsite", "geom": "ngeom"}
+    for kind, count in counts.items():
+        obj = getattr(mujoco.mjtObj, f"mjOBJ_{kind.upper()}")
+        assert [mujoco.mj_id2name(new, obj, i) for i in range(getattr(new, count))] == [
+            mujoco.mj_id2name(base, obj, i) for i in range(getattr(base, count))
+        ], kind
     # the hover key still holds the beam, with the identified parameters
     data = mujoco.MjData(new)
     mujoco.mj_resetDataKeyframe(new, data, new.key("hover").id)

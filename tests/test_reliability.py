@@ -465,11 +465,6 @@ def test_bad_input_files_are_one_line_naming_the_file(ws, tmp_path, what, body):
     assert code == 2 and str(path) in one_error_line(err)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="heli_mj/figures.py (write_report, load_runs) reads history.csv and comparison.json unchecked: "
-    "np.loadtxt ValueError / TypeError, exit 3; figures.py is outside this change",
-)
 @pytest.mark.parametrize("name, body", [("history.csv", "iteration,best_cost\n1,x\n"), ("comparison.json", "[1, 2]")])
 def test_report_reads_tuning_and_comparison_files_it_cannot_trust(ws, tmp_path, name, body):
     folder = tmp_path / "results"
