@@ -36,7 +36,7 @@ import numpy as np
 
 from heli_mj import cli
 from heli_mj.io import atomic_write_text
-from heli_mj.tuning.moo import non_dominated, pareto_figure, read_pareto
+from heli_mj.tuning.moo import log_ticks, non_dominated, pareto_figure, read_pareto
 
 REPO = Path(__file__).resolve().parents[1]
 CONTROLLERS = ("sta", "fsmc")
@@ -197,10 +197,10 @@ def figures(fr: dict, runs: list[tuple[str, str, Path]], img: Path) -> None:
     s = next(iter(fr.values()))["summary"]
     title = (f"NSGA-II fronts on thesis_sine, re-evaluated on MuJoCo thrust (tuned on the twin, "
              f"{s['population']} × {s['generations']})")  # fmt: skip
-    pareto_figure(fronts, marks, ("iae", "tv"), img / "pareto_fronts.png", title=title, log=True)
+    pareto_figure(fronts, marks, ("iae", "tv"), img / "pareto_fronts.png", title=title, log=True, legend_outside=True)
     lo = min(f["F"][:, 0].min() for f in fr.values())
     pareto_figure(fronts, marks, ("iae", "tv"), img / "pareto_fronts_zoom.png", title=title + ": low-IAE end",
-                  log=(False, True), limits=((0.995 * lo, 0.30), None))  # fmt: skip
+                  log=(False, True), limits=((0.995 * lo, 0.30), None), legend_outside=True)  # fmt: skip
     from heli_mj.figures import _pyplot, _save
 
     Figure = _pyplot()
@@ -217,6 +217,7 @@ def figures(fr: dict, runs: list[tuple[str, str, Path]], img: Path) -> None:
         ax.boxplot(data, whis=(5, 95), showfliers=True, flierprops={"markersize": 2})
         ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=7)
         ax.set_yscale("log")
+        log_ticks(ax.yaxis)
         ax.set_title(f"{title}: {len(body)} plants ±20 % (whiskers p5–p95)", fontsize=9)
         ax.grid(True, which="both", axis="y", alpha=0.3)
     _save(fig, img / "pareto_campaigns.png")

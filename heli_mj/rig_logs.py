@@ -25,7 +25,9 @@ measured at each sample, and optionally the rates. :func:`read_log` reads
   ``_`` skips a row); ``variable`` picks the matrix when the file holds several.
 
 Samples must be evenly spaced (within 1 % of the median period: a real-time
-loop's log is); a log that is not is rejected rather than resampled. Every
+loop's log is); a log that is not is rejected rather than resampled. A yaw
+angle logged modulo 2π (a jump of more than π between two samples) is
+unwrapped. Every
 problem is one line naming the file and the column (and the row).
 """
 
@@ -202,6 +204,8 @@ def _finish(source: str, kind: str, t, cols: dict[str, np.ndarray], rows=None) -
             f"{source}: column 't': samples must be evenly spaced (within {100 * JITTER:g} % of the median "
             f"period {med:.6g} s); the interval before {where(k)} is {dt[k - 1]:.6g} s: resample the log"
         )
+    if np.any(np.abs(np.diff(cols["phi"])) > math.pi):  # yaw logged modulo 2π: no rig turns π in one sample
+        cols = dict(cols, phi=np.unwrap(cols["phi"]))
     pair = lambda a, b: np.column_stack([cols[a], cols[b]]).astype(float)  # noqa: E731
     rates = pair("theta_dot", "phi_dot") if "theta_dot" in cols else None
     dist = pair("d_theta", "d_phi") if "d_theta" in cols else None

@@ -91,6 +91,15 @@ def test_rig_csv_round_trip_in_any_column_order_and_separator(tmp_path):
     np.testing.assert_array_equal(back.rates, np.tile([2.0, 1.0], (50, 1)))
 
 
+def test_a_yaw_logged_modulo_two_pi_is_unwrapped(tmp_path):
+    t = np.arange(400) * 0.001
+    phi = 3.0 + 2.0 * t  # passes π at t ≈ 0.07 s
+    wrapped = (phi + np.pi) % (2 * np.pi) - np.pi
+    log = RigLog("x", "csv", t, np.zeros((400, 2)), np.column_stack([np.zeros(400), wrapped]))
+    write_log(tmp_path / "w.csv", log)
+    np.testing.assert_allclose(read_log(tmp_path / "w.csv").angles[:, 1], phi, atol=1e-12)
+
+
 def _csv(tmp_path, header: str, rows: list[str], name: str = "bad.csv") -> Path:
     p = tmp_path / name
     p.write_text(header + "\n" + "\n".join(rows) + "\n")
@@ -270,6 +279,24 @@ def test_noise_free_logs_identify_to_1e_4(tmp_path, excitation):
     errs = rel_errors(res, truth)
     assert max(abs(e) for e in errs.values()) < 1e-4, errs
     assert max(abs(getattr(res.base, n) / getattr(truth, n) - 1) for n in res.names) > 0.05  # it had to move
+
+
+def test_the_ideal_mode_and_another_base_mjcf(tmp_path, excitation, written):
+    """--plant ideal fits the constant coupling; --mjcf starts from another file's values."""
+    _, toml = excitation
+    truth = perturbed(7, spread=0.1)
+    sc = S.load(toml).replace(duration=8.0, plant="ideal")
+    res = runner.run(sc, controllers.make_controller("pid", scenario=sc), params=truth)
+    res.save(tmp_path / "ideal")
+    fit = identify([tmp_path / "ideal"], plant="ideal")
+    assert fit.ok and fit.plant == "ideal", fit.table()
+    assert max(abs(e) for e in rel_errors(fit, truth).values()) < 1e-4
+    # a base model that already is the optimum: nothing to do
+    done, out = written
+    again = identify([LOGS / "rig_session.csv", LOGS / "quarc_tofile.mat"], mjcf=out / "heli2dof_identified.xml")
+    assert again.ok and again.fit["iterations"] <= 1 and again.mjcf == str((out / "heli2dof_identified.xml").resolve())
+    for n in again.names:
+        assert again.value(n) == pytest.approx(done.value(n), rel=1e-6)
 
 
 def test_the_mat_fixture_at_100_hz_identifies_exactly():

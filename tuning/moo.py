@@ -470,6 +470,15 @@ def write_pareto(result: ParetoResult, out: Path) -> None:
 _MARKERS = ("s", "D", "^", "v", "P", "X")
 
 
+def log_ticks(axis) -> None:
+    """Plain-number labels at 1, 2, 5 × 10^k on a logarithmic matplotlib axis (no minor labels)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    axis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
+    axis.set_minor_formatter(NullFormatter())
+
+
 def pareto_figure(
     fronts: list[dict],
     marks: dict,
@@ -478,6 +487,7 @@ def pareto_figure(
     title: str = "",
     log: bool | tuple | None = None,
     limits: tuple | None = None,
+    legend_outside: bool = False,
 ) -> Path:
     """Fronts (``{"label", "F", "knee"?, "hollow"?, "color"?}``) and marked points (``label → objectives``,
     or ``label → {"F", "color"?, "marker"?}``).
@@ -485,9 +495,8 @@ def pareto_figure(
     In objectives 1–2. A front with ``knee`` gets a star there. Axes are
     logarithmic where the values span more than a factor 20 (``log``, one
     bool or one per axis, forces it on or off); ``limits`` ``((x0, x1), (y0, y1))``
-    zooms (either may be None).
+    zooms (either may be None); ``legend_outside`` puts the legend right of the axes.
     """
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
     from heli_mj.figures import _pyplot, _save
     from heli_mj.metrics import METRICS
@@ -504,9 +513,7 @@ def pareto_figure(
         span = v.max() / v.min() if (v > 0).all() else 1.0
         if (logs[j] if logs[j] is not None else span > 20) and (v > 0).all():
             (ax.set_xscale if j == 0 else ax.set_yscale)("log")
-            axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
-            axis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
-            axis.set_minor_formatter(NullFormatter())
+            log_ticks(axis)
     for k, f in enumerate(fronts):
         F = np.asarray(f["F"])
         color = f.get("color", f"C{k}")
@@ -538,7 +545,11 @@ def pareto_figure(
         title += f" — objectives 1–2 of {len(objectives)}"
     ax.set_title(title, fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
+    if legend_outside:
+        fig.set_size_inches(8.6, 4.4)
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    else:
+        ax.legend(fontsize=7)
     return _save(fig, Path(path))
 
 
