@@ -323,6 +323,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         print("heli-mj: note: early stopping is off with --robust (see heli-mj tune --help)", file=sys.stderr)
     with _dask(args.dask) as client:
         result = tune(config, out, resume=bool(args.resume), progress=not args.quiet, client=client)
+    if result.all_diverged:
+        return _all_diverged(config)
     if args.rrd:
         from heli_mj.recording import record_tuning
 
@@ -372,6 +374,8 @@ def _tune_nsga2(args: argparse.Namespace, config, out) -> int:
         raise TuningError("--rrd records the cost history of pso and de; nsga2 writes pareto.png and history.csv")
     with _dask(args.dask) as client:
         result = tune(config, out, resume=bool(args.resume), progress=not args.quiet, client=client)
+    if result.all_diverged:
+        return _all_diverged(config)
     body = result.summary()
     if args.json:
         print(json.dumps(body, indent=2))
@@ -393,6 +397,17 @@ def _tune_nsga2(args: argparse.Namespace, config, out) -> int:
     if out:
         print(f"results written to {out} (pareto.csv, pareto.png, knee_gains.json)")
     return 0
+
+
+def _all_diverged(config) -> int:
+    """Exit 1 (a goal missed): every candidate diverged, so no gains were written."""
+    print(
+        f"heli-mj: error: every {'candidate' if config.optimizer == 'nsga2' else 'particle'} diverged on "
+        f"{config.scenario.label} ({config.scenario.plant}): no gains written; widen the scenario's limits or "
+        "change --bounds",
+        file=sys.stderr,
+    )
+    return 1
 
 
 def _objective_list(text: str) -> tuple[str, ...]:

@@ -212,6 +212,8 @@ def test_threads_do_not_change_the_costs(short):
         (["--robust", "8,1.5"], "0 < SPREAD < 1"),
         (["--robust", "8,0.2", "--robust-stat", "p50"], "invalid choice"),
         (["--robust", "4,0.99"], "non-physical plant"),
+        (["--robust", "2,0.1", "--robust-seed", "-1"], "robust seed must be a whole number"),
+        (["--seed", str(2**32)], "seed must be a whole number"),
         (["--optimizer", "nsga2", "--rrd", "x.rrd"], "--rrd records"),
     ],
 )
@@ -239,3 +241,13 @@ def test_objectives_on_dask_match_local(short):
         with Client(cluster) as client:
             remote = BatchObjective(cfg, client, vector=True)(X)
     np.testing.assert_array_equal(local, remote)
+
+
+def test_a_run_in_which_every_candidate_diverged_writes_no_front(short, tmp_path, capsys):
+    tight = write_scenario(tmp_path, "tight", base=short, **{"limits.pitch": 1e-4})
+    argv = ["tune", "--scenario", tight, "--plant", "analytic", "--controller", "sta", "--optimizer", "nsga2",
+            "--particles", "4", "--iters", "2", "--quiet", "--out", str(tmp_path / "t")]  # fmt: skip
+    assert cli.main(argv) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("heli-mj: error: every candidate diverged") and "\n" not in err
+    assert not (tmp_path / "t" / "pareto.csv").exists() and not (tmp_path / "t" / "knee_gains.json").exists()

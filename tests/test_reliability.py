@@ -389,24 +389,15 @@ def test_tuning_penalises_the_particle_whose_controller_gives_nan(ws, monkeypatc
     assert bad == 1 and cost[1] == PENALTY and np.all(cost[[0, 2]] < PENALTY)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="tune writes best_gains.json with best_cost = PENALTY and exits 0 when every particle diverged; "
-    "the fix belongs to tuning/core.py (tune/write_results) and cli._cmd_tune, owned by the multi-objective work",
-)
 def test_a_tuning_in_which_every_particle_diverged_is_not_a_result(ws, tmp_path):
-    tight = write_scenario(tmp_path, "tight", base=str(ws / "tiny.toml"), **{"limits.pitch": 1e-4})
+    # the tiny step scenario keeps the pitch within ~4e-7 rad: a 1e-9 rad limit is left by every particle
+    tight = write_scenario(tmp_path, "tight", base=str(ws / "tiny.toml"), **{"limits.pitch": 1e-9})
     code, _, err = run_cli("tune", "--scenario", tight, "--controller", "sta", "--particles", 2, "--iters", 1,
                            "--quiet", "--out", tmp_path / "t")  # fmt: skip
     assert code == 1 and "diverged" in err
     assert not (tmp_path / "t" / "best_gains.json").exists()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="TuneConfig does not check its seed (numpy's global seed takes 0 .. 2**32-1): tuning/core.py and the "
-    "tune parser are owned by another change",
-)
 def test_a_negative_tuning_seed_is_one_line(ws):
     code, _, err = run_cli("tune", "--scenario", ws / "tiny.toml", "--particles", 2, "--iters", 1, "--seed", -1)
     assert code == 2 and "seed" in one_error_line(err)

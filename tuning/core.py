@@ -175,6 +175,10 @@ class TuneConfig:
                 raise TuningError(f"{nm} must be a positive integer, got {v!r}")
         if self.particles < 2:
             raise TuningError("particles must be at least 2")
+        for nm in ("seed", "robust_seed"):  # numpy's global seed (pyswarms) takes 0 … 2**32 − 1
+            v = getattr(self, nm)
+            if not isinstance(v, int) or isinstance(v, bool) or not 0 <= v < 2**32:
+                raise TuningError(f"{nm.replace('_', ' ')} must be a whole number in 0 … 2**32 - 1, got {v!r}")
         if not (math.isfinite(self.chatter_weight) and self.chatter_weight >= 0):
             raise TuningError(f"chatter weight must be >= 0, got {self.chatter_weight}")
         object.__setattr__(self, "objectives", tuple(self.objectives))
@@ -485,6 +489,11 @@ class TuneResult:
     def gains(self):
         return controllers.get(self.config.controller).Gains.from_vector(self.best_position)
 
+    @property
+    def all_diverged(self) -> bool:
+        """Whether every particle ever evaluated diverged: no gains to keep (nothing is written)."""
+        return self.best_cost >= PENALTY
+
 
 # --------------------------------------------------------------- helpers
 def _rng_pack(state) -> dict:
@@ -677,7 +686,7 @@ def tune(
         )
     finally:
         np.random.set_state(user_rng)
-    if len(history) == config.iters:
+    if len(history) == config.iters and not result.all_diverged:
         _reevaluate_on_mujoco(result)
         if out is not None:
             write_results(result, out)
@@ -811,6 +820,8 @@ def _tune_de(config: TuneConfig, out_dir, progress: bool, client=None) -> TuneRe
         env_steps=objective.env_steps,
         env_steps_full=objective.env_steps_full,
     )
+    if result.all_diverged:
+        return result
     _reevaluate_on_mujoco(result)
     if out_dir is not None:
         Path(out_dir).mkdir(parents=True, exist_ok=True)

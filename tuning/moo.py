@@ -128,6 +128,11 @@ class ParetoResult:
     def env_steps_full(self) -> int:
         return self.env_steps
 
+    @property
+    def all_diverged(self) -> bool:
+        """Whether every candidate of the final population diverged: no front (nothing is written)."""
+        return bool((self.F >= PENALTY).all())
+
     def gains(self, i: int):
         """The gain record of front point ``i``."""
         return controllers.get(self.config.controller).Gains.from_vector(self.X[i])
@@ -307,7 +312,7 @@ def tune_nsga2(
         failures=objective.failures,
         env_steps=objective.env_steps,
     )
-    if len(history) < config.iters:  # stopped early (a test's "kill"): no results
+    if len(history) < config.iters or result.all_diverged:  # stopped early (a test's "kill"), or no front
         return result
     if config.scenario.plant == "analytic-thrust":
         result.F_thrust = evaluate_objectives(on_thrust(config), X)[0]
