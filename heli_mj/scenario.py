@@ -786,6 +786,7 @@ def resolve(
     dt = model_timestep(path) if scenario.dt is None else scenario.dt
     sc = dataclasses.replace(
         scenario,
+        plant=kind,  # the plant it runs on, so a stored and re-read resolution compares equal
         dt=dt,
         actuator=filled,
         payload=pay if pay.position is not None else Payload(pay.mass, nose_position(path)),

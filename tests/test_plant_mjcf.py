@@ -111,3 +111,9 @@ def test_parser_warnings_write_nothing_in_the_working_directory(tmp_path, monkey
     with pytest.raises(ModelFileError, match="cannot parse MJCF"):
         resolve("thesis_sine", mjcf=odd)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["model"]
+
+
+def test_a_plant_override_survives_a_round_trip():
+    setup = resolve("thesis_sine", plant="analytic-thrust")
+    assert setup.scenario.plant == setup.plant == "analytic-thrust"
+    assert ResolvedScenario.from_dict(setup.as_dict()) == setup
