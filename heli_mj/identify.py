@@ -89,6 +89,8 @@ TOLERANCE = 5e-3
 """Converged when a Gauss–Newton step would lower the cost by less than this × σ² (a step of a tenth of the
 standard errors: ``½·0.1² = 5e-3``)."""
 Z95 = 1.959963984540054  # the normal distribution's 97.5 % quantile
+HAC_LAGS = 0.1
+"""s, the lags over which the residuals' autocorrelation is summed (an encoder count lingers ~50 ms at a turn)."""
 STEP_Z = 1e-6  # finite-difference step of the relative parameters
 STEP_STATE = np.array([1e-6, 1e-5, 1e-6, 1e-5])  # rad, rad/s
 SMOOTH = 0.041  # s, Savitzky–Golay window of the initial-state estimates
@@ -661,7 +663,7 @@ def identify(
     sigma2 = 2 * cost / dof
     rms = np.sqrt(np.sum(r.reshape(n_w, -1, 2) ** 2, axis=(0, 1)) / win.mask.sum())
     rms_base = np.sqrt(np.sum(r_base.reshape(n_w, -1, 2) ** 2, axis=(0, 1)) / win.mask.sum())
-    cov, cov_white, cov_cluster, t_q = _covariance(r, jg, jl, s_mat, b_blk, dinv, sigma2, n_w)
+    cov, cov_white, cov_cluster, t_q, iat = _covariance(r, jg, jl, s_mat, b_blk, dinv, win, dof, period)
     lacking, subset = _identifiability(names, s_mat, cov, t_q)
     std = np.sqrt(np.maximum(np.diag(cov), 0.0))
     corr = cov / np.outer(np.where(std > 0, std, 1), np.where(std > 0, std, 1))
@@ -683,6 +685,7 @@ def identify(
         "nthread": nthread,
         "t_quantile": t_q,
         "std_rel_white": dict(zip(names, map(float, np.sqrt(np.maximum(np.diag(cov_white), 0))))),
+        "residual_autocorrelation_time": [float(v) for v in iat],
         "std_rel_cluster": (
             None if cov_cluster is None else dict(zip(names, map(float, np.sqrt(np.maximum(np.diag(cov_cluster), 0)))))
         ),
@@ -726,24 +729,61 @@ def _check_names(params: Sequence[str] | str, where: str) -> tuple[str, ...]:
     return names
 
 
-def _covariance(r, jg, jl, s_mat, b_blk, dinv, sigma2, n_w):
-    """Covariance of the relative parameters: max(white, window-clustered) per parameter, and the t quantile."""
+def _covariance(r, jg, jl, s_mat, b_blk, dinv, win: _Windows, dof: int, period: float):
+    """Covariance of the relative parameters and the t quantile.
+
+    Returns ``(cov, cov_white, cov_cluster, t, iat)``:
+
+    * ``cov_white``: ``σ²·S⁻¹`` (one residual variance, white residuals);
+    * the correlated-residual estimate: per axis the residual variance times
+      its integrated autocorrelation time (Bartlett weights over
+      :data:`HAC_LAGS` seconds), i.e. a Newey–West sandwich for sensitivities
+      that are smooth on that scale: quantisation errors that linger while an
+      angle turns count as the fewer independent samples they are;
+    * ``cov_cluster``: a sandwich with the windows as independent clusters
+      (None with fewer windows than parameters + 2);
+    * ``cov``: per parameter the largest of the last two standard errors, with
+      the correlations of the autocorrelation estimate.
+    """
     from scipy.special import stdtrit  # scipy.stats takes seconds to import
 
-    s_inv = np.linalg.pinv(s_mat, hermitian=True)
-    cov_white = sigma2 * s_inv
+    n_w, n_l = win.mask.shape
     p = s_mat.shape[0]
-    if n_w < max(5, p + 2):  # too few windows for a clustered estimate
-        return cov_white, cov_white, None, Z95
+    s_inv = np.linalg.pinv(s_mat, hermitian=True)
     jt = jg - np.einsum("wri,wij,wpj->wrp", jl, dinv, b_blk)  # the Jacobian with the window states profiled out
+    r3 = r.reshape(n_w, n_l, 2)
+    jt4 = jt.reshape(n_w, n_l, 2, p)
+    inflate = 2 * int(win.mask.sum()) / dof  # residual variances per degree of freedom
+    sigma2 = 2 * 0.5 * float(np.sum(r * r)) / dof
+    cov_white = sigma2 * s_inv
+    lags = max(1, min(int(round(HAC_LAGS / period)), n_l // 4))
+    meat = np.zeros((p, p))
+    iat = []
+    for a in range(2):
+        ra = r3[:, :, a]
+        n_a = int(win.mask.sum())
+        var_a = float(np.sum(ra * ra)) / n_a * inflate
+        c0 = float(np.sum(ra * ra)) / n_a
+        tau = 1.0
+        for j in range(1, lags + 1):
+            pairs = int(np.sum(win.mask[:, :-j] & win.mask[:, j:]))
+            if pairs == 0 or c0 == 0.0:
+                break
+            cj = float(np.sum(ra[:, :-j] * ra[:, j:])) / pairs
+            tau += 2.0 * (1.0 - j / (lags + 1)) * cj / c0
+        tau = max(1.0, tau)  # never narrower than white residuals
+        iat.append(tau)
+        ja = jt4[:, :, a, :].reshape(-1, p)
+        meat += tau * var_a * (ja.T @ ja)
+    cov_hac = s_inv @ meat @ s_inv
+    if n_w < max(5, p + 2):  # too few windows for a clustered estimate
+        return cov_hac, cov_white, None, Z95, iat
     g = np.einsum("wrp,wr->wp", jt, r)
-    meat = g.T @ g * (n_w / (n_w - 1))
-    cov_cluster = s_inv @ meat @ s_inv
-    scale = np.sqrt(np.maximum(np.maximum(np.diag(cov_white), np.diag(cov_cluster)), 0))
-    base_sd = np.sqrt(np.maximum(np.diag(cov_white), 1e-300))
-    # keep the white-noise correlation structure, with the larger standard error
-    cov = cov_white * np.outer(scale / base_sd, scale / base_sd)
-    return cov, cov_white, cov_cluster, float(stdtrit(n_w - 1, 0.975))
+    cov_cluster = s_inv @ (g.T @ g * (n_w / (n_w - 1))) @ s_inv
+    scale = np.sqrt(np.maximum(np.maximum(np.diag(cov_hac), np.diag(cov_cluster)), 0))
+    base_sd = np.sqrt(np.maximum(np.diag(cov_hac), 1e-300))
+    cov = cov_hac * np.outer(scale / base_sd, scale / base_sd)
+    return cov, cov_white, cov_cluster, float(stdtrit(n_w - 1, 0.975)), iat
 
 
 def _normalised_eigenvalues(s_mat: np.ndarray) -> np.ndarray:
