@@ -12,7 +12,6 @@ seed in every chunk (the old way) would cost over the whole campaign.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import numpy as np
