@@ -85,6 +85,8 @@ NULL_EIGENVALUE = 1e-9
 """An eigenvalue of the normalised information matrix below this is a null direction."""
 MAX_RELATIVE_HALF_WIDTH = 0.5
 """A 95 % interval wider than ±50 % of the value means the logs do not determine the parameter."""
+MAX_CHORD = 8
+"""Largest number of chord steps on the quantised residuals."""
 TOLERANCE = 5e-3
 """Converged when a Gauss–Newton step would lower the cost by less than this × σ² (a step of a tenth of the
 standard errors: ``½·0.1² = 5e-3``)."""
@@ -423,6 +425,38 @@ class _Replay:
         return ang, ok
 
 
+def _quantiser(records: Sequence[RigLog], win: _Windows, counts: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """Per window, the encoder quantum (rad, 0: none) and the grid offset ``[θ, φ]`` of its log.
+
+    The quantum is ``2π / counts`` with ``counts`` given, or each log's own
+    (``RigLog.encoder_counts``). The grid is ``c + k·q``: ``c`` is estimated when
+    the logged angles sit on such a grid (no noise added: a rig's counts scaled
+    to radians), else 0 (heli-mj's sensors quantise ``round(θ/q)·q``).
+    """
+    q_log, c_log = [], []
+    for lg in records:
+        n = counts if counts is not None else lg.encoder_counts
+        q = 2 * math.pi / n if n else 0.0
+        c = np.zeros(2)
+        if q:
+            ph = np.exp(2j * np.pi * lg.angles / q).mean(axis=0)
+            on_grid = np.abs(ph) > 0.99
+            c = np.where(on_grid, np.angle(ph) / (2 * np.pi) * q, 0.0)
+        q_log.append(q)
+        c_log.append(c)
+    return np.array([q_log[i] for i in win.log]), np.array([c_log[i] for i in win.log])
+
+
+def _quantised(r: np.ndarray, win: _Windows, quantum: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """The residual of quantised predictions: ``Q(ŷ) − y`` from ``r = ŷ − y`` ``(W, 2L)``."""
+    n_w, n_l = win.mask.shape
+    pred = r.reshape(n_w, n_l, 2) + win.angles
+    q = quantum[:, None, None]
+    c = offset[:, None, :]
+    qpred = np.where(q > 0, c + np.where(q > 0, q, 1.0) * np.round((pred - c) / np.where(q > 0, q, 1.0)), pred)
+    return ((qpred - win.angles) * win.mask[..., None]).reshape(n_w, -1)
+
+
 def _tr_step(s_mat: np.ndarray, rhs: np.ndarray, radius: float) -> tuple[np.ndarray, float]:
     """Minimise ``½·dᵀSd − rhsᵀd`` subject to ``|d| ≤ radius``: ``(S + μI)·d = rhs``; returns (d, μ).
 
@@ -480,6 +514,7 @@ def identify(
     plant: str = "thrust",
     mjcf: str | os.PathLike | None = None,
     window: float = WINDOW,
+    encoder_counts: int | None = None,
     nthread: int = 2,
     max_iter: int = 30,
     progress: Callable[[str], None] | None = None,
@@ -494,6 +529,10 @@ def identify(
       plant: ``thrust`` (the MJCF as written) or ``ideal`` (constant coupling).
       mjcf: the base MJCF (default ``heli2dof.xml``); the fit starts from its values.
       window: window length, s (see the module docstring).
+      encoder_counts: counts per revolution of the encoders: the predictions are
+        quantised like the measurements (see :func:`_quantiser`); None: what each
+        log says (a heli-mj run's ``[sensors]``), else none; 0: none (quantisation
+        is then one more noise).
       nthread: threads of the MuJoCo batch.
       max_iter: largest number of Gauss–Newton iterations.
       progress: called with one line per iteration.
@@ -524,6 +563,10 @@ def identify(
         raise ParameterError(f"nthread must be a whole number >= 0 (0: every CPU), got {nthread!r}")
     if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
         raise ParameterError(f"max_iter must be a whole number >= 1, got {max_iter!r}")
+    if encoder_counts is not None and (
+        isinstance(encoder_counts, bool) or not isinstance(encoder_counts, int) or encoder_counts < 0
+    ):
+        raise ParameterError(f"encoder_counts must be a whole number >= 0 (0: none), got {encoder_counts!r}")
     path = str(mjcf) if mjcf is not None else None
     model = load_model(plant, path=path)
     base = HeliParams.from_model(model).replace(**{k: float(v) for k, v in fixed.items()})
@@ -560,6 +603,7 @@ def identify(
     n_sub = max(1, math.ceil(period / dt_base - 1e-9))
     dt = period / n_sub
     win = _cut(records, window, period)
+    quantum, q_offset = _quantiser(records, win, encoder_counts)
     v_cover = np.maximum(base.v_max, 1.001 * np.abs(np.concatenate([lg.volts for lg in records])).max(axis=0))
     sim_base = base.replace(Vp_max=float(v_cover[0]), Vy_max=float(v_cover[1]))  # logged volts are never clipped
     b0 = np.array([getattr(base, n) for n in names])
@@ -658,12 +702,38 @@ def identify(
         else:
             jg, jl = jacobian(z, s, r)
             s_mat, rhs, b_blk, dinv, bl = _normal_equations(r, jg, jl)
+        r_fit, chord = r, 0
+        if quantum.any():
+            # the measurement model y = Q(x) + n: compare the angles with quantised predictions (chord steps
+            # with the last Jacobian: the quantised residual has no derivative of its own)
+            r_fit = _quantised(r, win, quantum, q_offset)
+            for _ in range(MAX_CHORD):
+                s_mat, rhs, b_blk, dinv, bl = _normal_equations(r_fit, jg, jl)
+                dz, _ = _tr_step(s_mat, rhs, math.inf)
+                ds = -np.einsum("wij,wj->wi", dinv, bl + np.einsum("wpi,p->wi", b_blk, dz))
+                sigma2_q = max(float(np.sum(r_fit * r_fit)) / dof, 1e-300)
+                r_new = residual(z + dz, s + ds)
+                if r_new is None:
+                    break
+                z, s, r = z + dz, s + ds, r_new
+                r_fit = _quantised(r, win, quantum, q_offset)
+                chord += 1
+                if progress:
+                    rms = np.sqrt(np.sum((r_fit.reshape(n_w, -1, 2) ** 2), axis=(0, 1)) / win.mask.sum())
+                    progress(
+                        f"quantised predictions, step {chord}: residual RMS pitch {1e3 * rms[0]:.4g} mrad, "
+                        f"yaw {1e3 * rms[1]:.4g} mrad, {time.perf_counter() - t_start:.1f} s"
+                    )
+                if float(dz @ s_mat @ dz) <= 2 * TOLERANCE * sigma2_q:
+                    break
+            s_mat, rhs, b_blk, dinv, bl = _normal_equations(r_fit, jg, jl)
+            cost = 0.5 * float(np.sum(r_fit * r_fit))
 
     env_steps = trial.env_steps + jac.env_steps
-    sigma2 = 2 * cost / dof
-    rms = np.sqrt(np.sum(r.reshape(n_w, -1, 2) ** 2, axis=(0, 1)) / win.mask.sum())
+    rms = np.sqrt(np.sum(r_fit.reshape(n_w, -1, 2) ** 2, axis=(0, 1)) / win.mask.sum())
     rms_base = np.sqrt(np.sum(r_base.reshape(n_w, -1, 2) ** 2, axis=(0, 1)) / win.mask.sum())
-    cov, cov_white, cov_cluster, t_q, iat = _covariance(r, jg, jl, s_mat, b_blk, dinv, win, dof, period)
+    floor = (quantum[:, None] ** 2 / 12.0) if quantum.any() else None
+    cov, cov_white, cov_cluster, t_q, iat = _covariance(r_fit, jg, jl, s_mat, b_blk, dinv, win, dof, period, floor)
     lacking, subset = _identifiability(names, s_mat, cov, t_q)
     std = np.sqrt(np.maximum(np.diag(cov), 0.0))
     corr = cov / np.outer(np.where(std > 0, std, 1), np.where(std > 0, std, 1))
@@ -686,6 +756,9 @@ def identify(
         "t_quantile": t_q,
         "std_rel_white": dict(zip(names, map(float, np.sqrt(np.maximum(np.diag(cov_white), 0))))),
         "residual_autocorrelation_time": [float(v) for v in iat],
+        "encoder_counts": sorted({int(round(2 * math.pi / q)) for q in quantum if q > 0}),
+        "quantiser_offset_rad": [float(v) for v in q_offset[0]] if quantum.any() else None,
+        "chord_steps": chord,
         "std_rel_cluster": (
             None if cov_cluster is None else dict(zip(names, map(float, np.sqrt(np.maximum(np.diag(cov_cluster), 0)))))
         ),
@@ -729,7 +802,7 @@ def _check_names(params: Sequence[str] | str, where: str) -> tuple[str, ...]:
     return names
 
 
-def _covariance(r, jg, jl, s_mat, b_blk, dinv, win: _Windows, dof: int, period: float):
+def _covariance(r, jg, jl, s_mat, b_blk, dinv, win: _Windows, dof: int, period: float, floor=None):
     """Covariance of the relative parameters and the t quantile.
 
     Returns ``(cov, cov_white, cov_cluster, t, iat)``:
@@ -744,6 +817,11 @@ def _covariance(r, jg, jl, s_mat, b_blk, dinv, win: _Windows, dof: int, period: 
       (None with fewer windows than parameters + 2);
     * ``cov``: per parameter the largest of the last two standard errors, with
       the correlations of the autocorrelation estimate.
+
+    ``floor`` ``(W, 1)``: with a quantiser model, the per-axis residual variance
+    is taken no lower than a uniform quantisation error's (``q²/12``): exact
+    encoder counts explain the angles to within a count, and their residuals
+    would otherwise promise more than a linearised interval can keep.
     """
     from scipy.special import stdtrit  # scipy.stats takes seconds to import
 
@@ -763,6 +841,8 @@ def _covariance(r, jg, jl, s_mat, b_blk, dinv, win: _Windows, dof: int, period: 
         ra = r3[:, :, a]
         n_a = int(win.mask.sum())
         var_a = float(np.sum(ra * ra)) / n_a * inflate
+        if floor is not None:
+            var_a = max(var_a, float(np.sum(floor[:, 0] * win.mask.sum(axis=1))) / n_a)
         c0 = float(np.sum(ra * ra)) / n_a
         tau = 1.0
         for j in range(1, lags + 1):
@@ -1184,6 +1264,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         plant=args.plant,
         mjcf=args.mjcf,
         window=args.window,
+        encoder_counts=args.encoder_counts,
         nthread=args.threads,
         max_iter=args.max_iter,
         progress=None if quiet else (lambda line: print(line, file=sys.stderr)),
@@ -1230,6 +1311,14 @@ def add_parser(sub) -> None:
     p.add_argument("--mjcf", metavar="BASE.xml", default=None, help="base MJCF (default: heli2dof.xml)")
     p.add_argument("--out", metavar="DIR", help="write the calibrated MJCF, params.json, fit.png and report.md here")
     p.add_argument("--window", type=float, default=WINDOW, metavar="S", help=f"window length, s (default {WINDOW:g})")
+    p.add_argument(
+        "--encoder-counts",
+        type=int,
+        default=None,
+        metavar="N",
+        help="counts per revolution of the rig's encoders: predictions are quantised like the measurements "
+        "(default: what the log says, e.g. a heli-mj run's [sensors]; 0: treat quantisation as noise)",
+    )
     p.add_argument("--columns", metavar="LIST", help="rows of a .mat matrix after time (default Vp,Vy,theta,phi; "
                    "_ skips a row)")  # fmt: skip
     p.add_argument("--variable", metavar="NAME", help="the matrix of a .mat file that holds several")

@@ -73,6 +73,8 @@ class RigLog:
       rates: ``(n, 2)`` ``[θ̇, φ̇]``, rad/s, or None when the log has none.
       disturbance: ``(n, 2)`` known external torques ``[dθ, dφ]`` (N·m, entering as
         ``−d`` as in the scenarios), held like the volts, or None (a rig log has none).
+      encoder_counts: counts per revolution of the encoders that measured the
+        angles, when the log says (a heli-mj run's ``[sensors]``); 0: not known.
     """
 
     source: str
@@ -82,6 +84,7 @@ class RigLog:
     angles: np.ndarray
     rates: np.ndarray | None = None
     disturbance: np.ndarray | None = None
+    encoder_counts: int = 0
 
     @property
     def n(self) -> int:
@@ -175,7 +178,7 @@ def write_log(path: str | os.PathLike, log: RigLog) -> None:
 
 
 # ------------------------------------------------------------------ checks
-def _finish(source: str, kind: str, t, cols: dict[str, np.ndarray], rows=None) -> RigLog:
+def _finish(source: str, kind: str, t, cols: dict[str, np.ndarray], rows=None, encoder_counts: int = 0) -> RigLog:
     """Check the samples and build the log; ``rows[k]`` names sample k in messages (a file line, say)."""
 
     def where(k: int) -> str:
@@ -219,6 +222,7 @@ def _finish(source: str, kind: str, t, cols: dict[str, np.ndarray], rows=None) -
         angles=pair("theta", "phi"),
         rates=rates,
         disturbance=dist,
+        encoder_counts=int(encoder_counts),
     )
 
 
@@ -340,7 +344,20 @@ def _project_log(p: Path, source: str, a: dict[str, np.ndarray], rows) -> RigLog
         cols["theta_dot"], cols["phi_dot"] = a["theta_dot"][:n], a["phi_dot"][:n]
     if "d_theta" in a and "d_phi" in a:
         cols["d_theta"], cols["d_phi"] = a["d_theta"][:n], a["d_phi"][:n]
-    return _finish(source, "heli-mj run", a["t"][:n], cols, None if rows is None else rows[:n])
+    counts = _run_encoder_counts(p) if measured else 0
+    return _finish(source, "heli-mj run", a["t"][:n], cols, None if rows is None else rows[:n], counts)
+
+
+def _run_encoder_counts(p: Path) -> int:
+    """``sensors.encoder_counts`` of the ``scenario.toml`` beside a run's time series (0 when absent)."""
+    import tomllib
+
+    toml = p.parent / (p.name.removesuffix("timeseries.csv").removesuffix("timeseries.npz") + "scenario.toml")
+    try:
+        counts = tomllib.loads(toml.read_text(encoding="utf-8")).get("sensors", {}).get("encoder_counts", 0)
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, AttributeError):
+        return 0
+    return counts if isinstance(counts, int) and not isinstance(counts, bool) and counts > 0 else 0
 
 
 # --------------------------------------------------------------------- NPZ

@@ -224,7 +224,8 @@ def test_the_projects_own_run_files(tmp_path):
     res.save(tmp_path / "noisy")
     log = read_log(tmp_path / "noisy" / "timeseries.npz")
     np.testing.assert_array_equal(log.angles, res.signals["q_measured"][:, 0])
-    assert log.rates is None
+    assert log.rates is None and log.encoder_counts == 4096  # from the run's scenario.toml
+    assert read_log(tmp_path / "clean", env=0).encoder_counts == 0
     # an environment that diverged: the runner's NaN tail is dropped
     bad = S.load("step").replace(duration=2.0, **{"limits.pitch": 0.05})
     res = runner.run(bad, controllers.make_controller("pid", scenario=bad))
@@ -341,17 +342,38 @@ def test_round_trip_with_quantisation_noise_and_delay(tmp_path, excitation):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    reason="issue 13 open: the 95 % intervals under-cover on some seeds (36 of 45 covered in benchmarks/identify.md); "
-    "the estimates are within 2 %",
-    strict=False,
-)
 def test_round_trip_over_five_seeds(tmp_path, excitation):
     """Done-when: every parameter within 2 % and every 95 % interval covering the truth, seeds 1-5."""
     _, toml = excitation
     for seed in range(1, 6):
         res, truth = _noisy_round_trip(tmp_path, toml, seed, 60.0)
         _check_round_trip(res, truth)
+
+
+def test_exact_encoder_counts_on_a_shifted_grid(tmp_path, excitation):
+    """Angles that are whole counts of a 4096-count encoder (no other noise), zeroed off-grid: the grid's offset
+    is found, the predictions are quantised like the measurements, and the intervals stay honest."""
+    _, toml = excitation
+    truth = perturbed(3)
+    sc = S.load(toml).replace(duration=15.0)
+    res = runner.run(sc, controllers.make_controller("pid", scenario=sc), params=truth)
+    q = 2 * math.pi / 4096
+    c = np.array([0.3 * q, -0.2 * q])
+    angles = c + q * np.round((res.state[:, 0, 0::2] - c) / q)
+    log = RigLog("counts", "csv", res.t, res.volts[:, 0], angles)
+    fit = identify([log], encoder_counts=4096)
+    assert fit.ok, fit.table()
+    np.testing.assert_allclose(fit.fit["quantiser_offset_rad"], c, atol=1e-9)
+    assert fit.fit["encoder_counts"] == [4096] and fit.fit["chord_steps"] >= 1
+    errs = rel_errors(fit, truth)
+    assert max(abs(e) for e in errs.values()) < 5e-3, errs
+    for n in fit.names:
+        assert fit.ci95[n][0] <= getattr(truth, n) <= fit.ci95[n][1], n
+    # the same log with quantisation taken as noise: a worse fit of the counts
+    plain = identify([log], encoder_counts=0)
+    assert plain.fit["chord_steps"] == 0 and plain.fit["rms"][0] > fit.fit["rms"][0]
+    with pytest.raises(ParameterError, match="encoder_counts must be"):
+        identify([log], encoder_counts=-1)
 
 
 def test_the_same_logs_give_the_same_numbers():
