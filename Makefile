@@ -33,7 +33,7 @@ lint: $(STAMP)
 # closed loop of every controller on every plant against MuJoCo's floor;
 # writes benchmarks/closed_loop.json (tuning: python benchmarks/bench_tune.py)
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_closed_loop.py --out benchmarks/closed_loop.json
+	$(BIN)/python benchmarks/bench_closed_loop.py --out benchmarks/closed_loop.json --md benchmarks/closed_loop.md
 
 clean:
 	rm -rf $(VENV) build *.egg-info

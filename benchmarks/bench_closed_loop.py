@@ -1,10 +1,13 @@
 """Closed-loop cost per environment-step, against MuJoCo's own floor at the same N and thread count.
 
-    python benchmarks/bench_closed_loop.py [--out FILE.json] [--quick]
+    python benchmarks/bench_closed_loop.py [--out FILE.json] [--quick] [--controllers NAME,…]
 
 For each controller, plant (thrust, ideal, analytic), N in (1, 50, 500) and
 thread count (1, and 2 from N = 50 on) it times ``heli_mj.run`` on the thesis
-trajectory (µs per environment-step: wall time / (N × physics steps)). The
+trajectory (µs per environment-step: wall time / (N × physics steps)), the
+whole 15 s at N = 1, its first 3 s at N = 50 and 0.6 s at N = 500 (each run
+then includes what a user waits for besides the ticks: plant set-up, result
+arrays, metrics). The
 floor is ``mujoco.batch.Batch(model, nsim=N, nthread=k).step(nstep=T)``: the
 same compiled model, the same N and threads, all T steps in one C call, no
 Python and no controller. Floor and closed loop are timed alternately in the
@@ -28,9 +31,26 @@ import numpy as np
 import heli_mj
 import heli_mj.plant
 from heli_mj import controllers
-from heli_mj.io import atomic_write_json
+from heli_mj.io import atomic_write_json, atomic_write_text
 
 CASES = ((1, 1), (50, 1), (50, 2), (500, 1), (500, 2))  # (N, threads)
+
+MD = """# Closed loop against MuJoCo's floor
+
+`python benchmarks/bench_closed_loop.py --out benchmarks/closed_loop.json --md benchmarks/closed_loop.md`
+(`make bench`), {date}, {cpus} CPUs. Every controller on every plant, thesis trajectory, µs per
+environment-step = wall time of `heli_mj.run` / (N × physics steps), including everything the call does
+besides the ticks (plant set-up, result arrays, the metrics after the loop); ticks per run: {ticks}
+(N: ticks). The floor is `mujoco.batch.Batch(model, nsim=N, nthread=k).step(nstep=T)` with the same N
+and thread count and the same T, timed alternately with the closed loop in the same process (median of
+the repeats); the analytic plants are divided by the thrust model's floor (they are its twin). Every run
+here is the whole loop compiled (`heli_mj.loop`): on MuJoCo each of the k worker threads runs whole
+environments on its own `MjData`; the analytic plants step all N environments tick by tick on one thread.
+
+{table}
+
+{tail}
+"""
 
 
 def floor_us(mode: str, n: int, nthread: int, nstep: int) -> float:
@@ -64,12 +84,19 @@ def measure(name: str, plant: str, n: int, nthread: int, ticks: int, repeats: in
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", help="write the results as JSON here")
+    ap.add_argument("--md", help="write the Markdown report (benchmarks/closed_loop.md) here")
     ap.add_argument("--quick", action="store_true", help="fewer ticks and repeats (a smoke run)")
+    ap.add_argument("--controllers", help="comma-separated subset of the controllers (default: all)")
     args = ap.parse_args(argv)
-    ticks = {1: 3000, 50: 500, 500: 100} if not args.quick else {1: 200, 50: 100, 500: 20}
+    ticks = {1: 15000, 50: 3000, 500: 600} if not args.quick else {1: 200, 50: 100, 500: 20}
     repeats = 1 if args.quick else 3
+    names = controllers.NAMES if not args.controllers else tuple(args.controllers.split(","))
+    unknown = sorted(set(names) - set(controllers.NAMES))
+    if unknown:
+        ap.error(f"unknown controller(s) {', '.join(unknown)}; allowed: {', '.join(controllers.NAMES)}")
+    load_before = os.getloadavg()
     rows = []
-    for name in controllers.NAMES:
+    for name in names:
         for plant in heli_mj.PLANTS:
             for n, k in CASES:
                 row = measure(name, plant, n, k, ticks[n], repeats)
@@ -80,19 +107,28 @@ def main(argv=None) -> int:
                     file=sys.stderr,
                 )
     head = " | ".join(f"N={n}, {k} thr." for n, k in CASES)
-    print("µs per environment-step (× MuJoCo's Batch.step floor at the same N and threads, same run)\n")
-    print(f"| controller | plant | {head} |")
-    print("|---|---|" + "---|" * len(CASES))
-    for name in controllers.NAMES:
+    lines = [f"| controller | plant | {head} |", "|---|---|" + "---|" * len(CASES)]
+    for name in names:
         for plant in heli_mj.PLANTS:
             cells = [r for r in rows if r["controller"] == name and r["plant"] == plant]
             txt = " | ".join(f"{r['us_per_env_step']:.2f} ({r['ratio_to_floor']:.2f}×)" for r in cells)
-            print(f"| {name} | {plant} | {txt} |")
+            lines.append(f"| {name} | {plant} | {txt} |")
     floors = {}
     for n, k in CASES:
         same = [r["floor_us_per_env_step"] for r in rows if (r["n"], r["threads"], r["plant"]) == (n, k, "thrust")]
         floors[f"N={n}, {k} thr."] = float(np.median(same))
-    print("\nthrust floor, µs per env-step: " + ", ".join(f"{c} {v:.2f}" for c, v in floors.items()))
+    load_after = os.getloadavg()
+    table = "\n".join(lines)
+    tail = (
+        "thrust floor, µs per env-step: " + ", ".join(f"{c} {v:.2f}" for c, v in floors.items()) + "\n\n"
+        f"load average (1, 5, 15 min) before / after: {', '.join(f'{v:.2f}' for v in load_before)} / "
+        f"{', '.join(f'{v:.2f}' for v in load_after)}"
+    )
+    print("µs per environment-step (× MuJoCo's Batch.step floor at the same N and threads, same run)\n")
+    print(table + "\n\n" + tail)
+    if args.md:
+        atomic_write_text(args.md, MD.format(date=time.strftime("%Y-%m-%d"), cpus=os.cpu_count(), ticks=ticks,
+                                             table=table, tail=tail))  # fmt: skip
     body = {
         "machine": {
             "python": platform.python_version(),
@@ -101,6 +137,9 @@ def main(argv=None) -> int:
             "cpu": platform.processor() or platform.machine(),
         },  # fmt: skip
         "floor": "mujoco.batch.Batch(model, nsim=N, nthread=k).step(nstep=T), same N and k, same process",
+        "ticks": {str(n): t for n, t in ticks.items()},
+        "repeats": repeats,
+        "load_average_before_after": [list(load_before), list(os.getloadavg())],
         "rows": rows,
     }
     if args.out:

@@ -624,7 +624,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--checkpoint-every", type=_positive_int, default=5, metavar="K", help="checkpoint period (default 5)"
     )
-    p.add_argument("--threads", type=int, default=0, help="MuJoCo batch threads (default 0: all cores)")
+    p.add_argument("--threads", type=int, default=0, help="threads (default 0: all cores; results do not depend on it)")
     p.add_argument(
         "--no-early-stop",
         action="store_true",

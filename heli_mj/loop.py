@@ -3,13 +3,17 @@
 :func:`closed_loop` is one numba function, cached on disk, that runs every
 tick of a run without returning to Python: the controller's own kernel
 (:meth:`Controller.law`: the sliding-mode, PID, LQR or fuzzy-PD kernel), then the plant:
-the analytic model's RK4 kernel, or ``mj_step`` of a single MuJoCo ``MjData``
+the analytic model's RK4 kernel, or ``mj_step`` of a MuJoCo ``MjData``
 called through its C address, then the runner's recording, checks and cost
 kernels. The same kernels run in the same order as in the runner's Python
 loop, so the results are bit-identical to it (``tests/test_twin.py``). The
-runner uses it when it can (a plant of one MuJoCo environment or an analytic
-plant, no sensor model, a built-in controller); :mod:`heli_mj.twin` uses it
-without recording for tuning on the analytic plants.
+runner uses it when it can (no sensor model, a built-in controller): the
+analytic plants step their environments tick by tick, a range of them per
+thread (:func:`run_ranges`); on MuJoCo each worker
+thread runs whole environments one after another on its own ``MjData``
+(:func:`run_env_major`), so a tick costs no Python and no synchronisation
+between threads. :mod:`heli_mj.twin` uses it without recording for tuning
+on the analytic plants.
 
 Each law family and plant kind has its argument tuple; the ones not in use get
 placeholders of the same types (:func:`law_args`, :func:`plant_args`), so one
@@ -97,13 +101,108 @@ def plant_args(kind: int, args: tuple) -> tuple:
     return tuple(args if k == kind else _DUMMY_PLANT[k] for k in range(2))
 
 
-def mujoco_args(plant) -> tuple:
-    """The MuJoCo tuple for a :class:`~heli_mj.plant.MujocoPlant` of one environment (no batch)."""
+def mujoco_args(model, data, iq, iv, act) -> tuple:
+    """The MuJoCo tuple of :func:`closed_loop`: ``model`` stepping on ``data`` (one environment at a time).
+
+    ``iq``, ``iv``: the pitch and yaw ``qpos`` / ``dof`` indices; ``act``: the
+    two actuators'. The views are live: ``data`` must outlive the call.
+    """
+    iq, iv, act = (np.asarray(a, dtype=np.int64) for a in (iq, iv, act))
     return (
-        MJ_STEP, plant._model._address, plant._data._address, plant._ctrl, plant._qfrc, plant._qpos, plant._qvel,
-        plant._act.astype(np.int64), plant._iv.astype(np.int64), plant._iq.astype(np.int64),
-        plant._iv.astype(np.int64),
+        MJ_STEP, model._address, data._address, data.ctrl.reshape(1, -1), data.qfrc_applied.reshape(1, -1),
+        data.qpos.reshape(1, -1), data.qvel.reshape(1, -1), act, iv, iq, iv,
     )  # fmt: skip
+
+
+def _workers(n: int, nthread: int) -> int:
+    return max(1, min(n, nthread if nthread > 0 else (os.cpu_count() or 1)))
+
+
+def _on_threads(k: int, work) -> None:
+    """``work(j, stop)`` for j < k, on k threads (the caller's alone for k = 1); the first error is re-raised here.
+
+    ``stop`` is a :class:`threading.Event` set when any thread fails or the
+    caller is interrupted (Ctrl-C): a worker checks it between environments,
+    and the caller waits for every worker before it re-raises, so nothing runs
+    on in the background.
+    """
+    import threading
+
+    stop = threading.Event()
+    if k == 1:
+        work(0, stop)
+        return
+    errors: list[BaseException] = []
+
+    def guarded(j: int) -> None:
+        try:
+            work(j, stop)
+        except BaseException as exc:  # re-raised in the calling thread
+            errors.append(exc)
+            stop.set()
+
+    threads = [threading.Thread(target=guarded, args=(j,), name=f"heli-mj-loop-{j}", daemon=True) for j in range(k)]
+    try:
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join()
+    except BaseException:
+        stop.set()
+        for th in threads:
+            if th.is_alive():
+                th.join()
+        raise
+    if errors:
+        raise errors[0]
+
+
+def run_ranges(n: int, nthread: int, body) -> None:
+    """``body(lo, hi)`` over contiguous ranges of the n environments, one range per thread (``nthread`` 0: every CPU).
+
+    For :func:`closed_loop` on an analytic plant: each range is independent of
+    the others, so the results do not depend on the split.
+    """
+    k = _workers(n, nthread)
+    bounds = np.linspace(0, n, k + 1).round().astype(int)
+    _on_threads(k, lambda j, stop: body(int(bounds[j]), int(bounds[j + 1])))
+
+
+def run_env_major(plant, x0: np.ndarray, nthread: int, body) -> None:
+    """Run each environment of a MuJoCo plant in the compiled loop, one after another on each of ``nthread`` threads.
+
+    ``plant``: a :class:`~heli_mj.plant.MujocoPlant` (built with or without
+    stepping; only its models are used). Every worker thread has one
+    ``MjData``; for environment i it resets it on the environment's model
+    (:meth:`~heli_mj.plant.MujocoPlant.env_model`), sets the state ``x0[i]``
+    and calls ``body(i, mj, warnings, warn0)`` with the MuJoCo tuple of
+    :func:`closed_loop` and the data's live warning counts ``(1, K)`` and their
+    sum ``(1,)``. Environments are independent, and each runs alone on its
+    data, so results do not depend on the thread count or on which thread ran
+    which environment. ``nthread`` 0: every CPU.
+    """
+    import threading
+
+    order = iter(range(plant.n))
+    lock = threading.Lock()
+
+    def work(_j: int, stop) -> None:
+        data = mujoco.MjData(plant.mj_model)
+        qpos, qvel = data.qpos, data.qvel
+        warn = data.warning.number.reshape(1, -1)
+        while not stop.is_set():
+            with lock:
+                i = next(order, None)
+            if i is None:
+                return
+            model = plant.env_model(i)
+            mujoco.mj_resetData(model, data)
+            qpos[plant._iq] = x0[i, 0::2]
+            qvel[plant._iv] = x0[i, 1::2]
+            body(i, mujoco_args(model, data, plant._iq, plant._iv, plant._act), warn,
+                 warn.sum(axis=1).astype(np.int64))  # fmt: skip
+
+    _on_threads(_workers(plant.n, nthread), work)
 
 
 @numba.njit(cache=True)
@@ -231,17 +330,49 @@ def _check(x_new, x, v, active, lim_p, lim_r, warnings, warn0, code):
 NO_RECORDING = (np.zeros((0, 0, 4)), np.zeros((0, 0, 2)), np.zeros((0, 0, 0, 2)))
 
 
+@numba.njit(cache=True, inline="always")
+def _rows(a, lo, hi):
+    """Rows ``lo … hi−1`` of a per-environment array; an array of one row is shared by every environment."""
+    return a[lo:hi] if a.shape[0] > 1 else a[0:1]
+
+
 @numba.njit(cache=True, nogil=True)
 def closed_loop(law_id, sl, pid, lqr, fpd, plant_id, an, mj, x0, t, qr, qrd, qrdd, dist, lim_p, lim_r, warnings, warn0,
                 kind, weight, dt_m, duration, limit, sig, record, state, volts, sigrec, acc, status, reason, at_tick,
-                sub):  # fmt: skip
-    """Every tick of a run (see the module docstring); fills ``status``, ``reason``, ``at_tick``, ``acc``.
+                sub, lo, hi):  # fmt: skip
+    """Every tick of environments ``lo … hi−1`` of a run (see the module docstring).
 
-    ``kind`` < 0 accumulates no cost. ``at_tick[i]`` is the tick at which
-    environment i failed or stopped (−1: never).
+    Fills ``status``, ``reason``, ``at_tick``, ``acc`` (and the recordings) of
+    those environments only, so threads may run disjoint ranges of one run at
+    once. Per-environment arrays have a row per environment of the run; gains
+    and plant parameters one row (shared) or one per environment; the MuJoCo
+    tuple and ``warnings`` / ``warn0`` describe the ``MjData`` that steps these
+    environments (one row: one environment at a time). ``kind`` < 0
+    accumulates no cost. ``at_tick[i]`` is the tick at which environment i
+    failed or stopped (−1: never).
     """
-    n = x0.shape[0]
-    x = x0.copy()
+    n = hi - lo
+    x = x0[lo:hi].copy()
+    limit = limit[lo:hi]
+    acc = acc[lo:hi]
+    status = status[lo:hi]
+    reason = reason[lo:hi]
+    at_tick = at_tick[lo:hi]
+    warnings = _rows(warnings, lo, hi)
+    warn0 = _rows(warn0, lo, hi)
+    sig = sig[:, lo:hi]
+    if record:
+        state = state[:, lo:hi]
+        volts = volts[:, lo:hi]
+        sigrec = sigrec[:, :, lo:hi]
+    # the controllers' per-environment rows (gains of G = N rows, integrator states); see _DUMMY_LAW
+    s_c, s_h, s_p1, s_p2, s_w = (_rows(sl[1], lo, hi), _rows(sl[2], lo, hi), _rows(sl[3], lo, hi),
+                                 _rows(sl[4], lo, hi), _rows(sl[6], lo, hi))  # fmt: skip
+    p_kp, p_ki, p_kd, p_lim, p_int = (_rows(pid[0], lo, hi), _rows(pid[1], lo, hi), _rows(pid[2], lo, hi),
+                                      _rows(pid[3], lo, hi), _rows(pid[5], lo, hi))  # fmt: skip
+    l_fb, l_int = _rows(lqr[0], lo, hi), _rows(lqr[1], lo, hi)
+    f_ke, f_kd, f_ku = _rows(fpd[0], lo, hi), _rows(fpd[1], lo, hi), _rows(fpd[2], lo, hi)
+    table = _rows(an[0], lo, hi)
     x_new = np.empty_like(x)
     v = np.empty((n, 2))
     v_prev = np.zeros((n, 2))
@@ -252,16 +383,16 @@ def closed_loop(law_id, sl, pid, lqr, fpd, plant_id, an, mj, x0, t, qr, qrd, qrd
         q = x[:, 0::2]
         qd = x[:, 1::2]
         if law_id == LAW_SLIDING:
-            _sliding_mode_kernel(sl[0], q, qd, qr[k : k + 1], qrd[k : k + 1], qrdd[k : k + 1], sl[1], sl[2], sl[3],
-                                 sl[4], sl[5], sl[6], sl[7], sl[8], sl[9], False, sl[10], sl[11], v, sig)  # fmt: skip
+            _sliding_mode_kernel(sl[0], q, qd, qr[k : k + 1], qrd[k : k + 1], qrdd[k : k + 1], s_c, s_h, s_p1,
+                                 s_p2, sl[5], s_w, sl[7], sl[8], sl[9], False, sl[10], sl[11], v, sig)  # fmt: skip
         elif law_id == LAW_PID:
-            _pid_kernel(q, qd, qr[k : k + 1], qrd[k : k + 1], pid[0], pid[1], pid[2], pid[3], pid[4], pid[5], pid[6],
+            _pid_kernel(q, qd, qr[k : k + 1], qrd[k : k + 1], p_kp, p_ki, p_kd, p_lim, pid[4], p_int, pid[6],
                         pid[7], v, sig)  # fmt: skip
         elif law_id == LAW_LQR:
-            _lqr_kernel(q, qd, qr[k : k + 1], qrd[k : k + 1], qrdd[k : k + 1], lqr[0], lqr[1], lqr[2], lqr[3], v, sig)
+            _lqr_kernel(q, qd, qr[k : k + 1], qrd[k : k + 1], qrdd[k : k + 1], l_fb, l_int, lqr[2], lqr[3], v, sig)
         else:
-            _fuzzy_pd_kernel(q, qd, qr[k : k + 1], qrd[k : k + 1], qrdd[k : k + 1], fpd[0], fpd[1], fpd[2], fpd[3],
-                             fpd[4], fpd[0], False, fpd[5], v, sig)  # fmt: skip
+            _fuzzy_pd_kernel(q, qd, qr[k : k + 1], qrd[k : k + 1], qrdd[k : k + 1], f_ke, f_kd, f_ku, fpd[3],
+                             fpd[4], f_ke, False, fpd[5], v, sig)  # fmt: skip
         if record:
             _record(k, x, v, sig, active, state, volts, sigrec)
         if kind >= 0:
@@ -277,9 +408,10 @@ def closed_loop(law_id, sl, pid, lqr, fpd, plant_id, an, mj, x0, t, qr, qrd, qrd
                     break
         for j in range(sub):
             if plant_id == PLANT_ANALYTIC:
-                rk4_kernel(x if j == 0 else x_new, v, dist[k, j], an[0], an[1], an[2], 1, True, active, x_new)
+                rk4_kernel(x if j == 0 else x_new, v, _rows(dist[k, j], lo, hi), table, an[1], an[2], 1, True, active,
+                           x_new)  # fmt: skip
             else:
-                _write_inputs(mj[3], mj[7], v, mj[4], mj[8], dist[k, j])
+                _write_inputs(mj[3], mj[7], v, mj[4], mj[8], _rows(dist[k, j], lo, hi))
                 if active[0]:
                     _call_pp(mj[0], mj[1], mj[2])
                 _gather(mj[5], mj[6], mj[9], mj[10], x_new)

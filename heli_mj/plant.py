@@ -127,6 +127,16 @@ def _per_env(params, n: int, default: HeliParams) -> tuple[HeliParams, ...]:
     return per_env
 
 
+def initial_states(x0, n: int) -> np.ndarray:
+    """``x0`` ``(N, 4)`` or ``(4,)`` (or ``(1, 4)``) as N checked initial states ``[θ, θ̇, φ, φ̇]``."""
+    x0 = batch_array("x0", np.atleast_2d(x0), 4)
+    if x0.shape[0] == 1 and n > 1:
+        x0 = np.repeat(x0, n, axis=0)
+    if x0.shape[0] != n:
+        raise InputError(f"x0 must have shape ({n}, 4) or (4,), got {x0.shape}")
+    return x0
+
+
 def _check_n(n_envs) -> int:
     if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
         raise InputError(f"n_envs must be a positive integer, got {n_envs!r}")
@@ -146,6 +156,10 @@ class MujocoPlant:
       nthread: threads of the batch (0: all CPUs). Results do not depend on it.
       path: an MJCF file other than ``heli2dof.xml`` (same named elements).
       payload_mass, payload_position: a point mass on the beam (see :func:`load_model`).
+      stepping: False builds no batch and no ``MjData``: the plant only describes
+        the environments (:meth:`env_model`) for the compiled loop
+        (:mod:`heli_mj.loop`), which steps each one on an ``MjData`` of its worker
+        thread; :meth:`step`, :meth:`reset` and :attr:`state` are then not available.
 
     Attributes:
       kind: the mode, ``thrust`` or ``ideal``.
@@ -154,7 +168,9 @@ class MujocoPlant:
       params: the per-environment parameters, a tuple of N records.
       batch: the ``mujoco.batch.Batch`` behind it, or None for one environment:
         a single ``MjData`` stepped by ``mujoco.mj_step`` (the same arithmetic,
-        without the batch's per-call cost, which at N = 1 exceeds a third of a step).
+        without the batch's per-call cost, which at N = 1 exceeds a third of a step),
+        and None without stepping.
+      stepping: whether the plant can step (see the argument).
     """
 
     def __init__(
@@ -169,6 +185,7 @@ class MujocoPlant:
         path: str | None = None,
         payload_mass: float = 0.0,
         payload_position: float | None = None,
+        stepping: bool = True,
     ) -> None:
         self.n = _check_n(n_envs)
         self.kind = mode
@@ -185,6 +202,16 @@ class MujocoPlant:
         per_env = _per_env(params, self.n, nominal)
         self.params = per_env
         ids = model_ids(self.mj_model)
+        self._nominal = nominal
+        self._iq = np.array([ids["pitch_qpos"], ids["yaw_qpos"]])
+        self._iv = np.array([ids["pitch_dof"], ids["yaw_dof"]])
+        self._act = np.array([ids["Vp"], ids["Vy"]])
+        self.stepping = bool(stepping)
+        if not self.stepping:
+            self.batch = None
+            # one model per distinct parameter record, built now (its errors are the plant's, not a worker's)
+            self._env_models = {p: apply_params(copy.copy(self.mj_model), p) for p in set(per_env) if p != nominal}
+            return
         if self.n == 1:
             self.batch = None
             self._model = self.mj_model
@@ -205,10 +232,28 @@ class MujocoPlant:
             self._qfrc = self.batch.bind("qfrc_applied")
             self._time = self.batch.bind("time")
             self._warnings = self.batch.warning[:, :, 1]
-        self._iq = np.array([ids["pitch_qpos"], ids["yaw_qpos"]])
-        self._iv = np.array([ids["pitch_dof"], ids["yaw_dof"]])
-        self._act = np.array([ids["Vp"], ids["Vy"]])
         self.reset()
+
+    def env_model(self, env: int) -> mujoco.MjModel:
+        """The model environment ``env`` steps on: the template itself, or a copy with the environment's parameters.
+
+        Treat it as read-only: the template is shared by every environment with
+        the file's own parameters.
+        """
+        if isinstance(env, bool) or not isinstance(env, (int, np.integer)) or not 0 <= env < self.n:
+            raise InputError(f"env must be a whole number in [0, {self.n - 1}], got {env!r}")
+        p = self.params[env]
+        if p == self._nominal:
+            return self.mj_model
+        if not self.stepping:
+            return self._env_models[p]
+        return apply_params(copy.copy(self.mj_model), p)
+
+    def _need_stepping(self, what: str) -> None:
+        if not self.stepping:
+            raise InputError(
+                f"{what} needs a plant built with stepping=True (this one only describes its environments)"
+            )
 
     def _expand_params(self, per_env: Sequence[HeliParams], nominal: HeliParams) -> None:
         # environments with the file's own parameters keep its compiled values bit for bit
@@ -223,6 +268,7 @@ class MujocoPlant:
     @property
     def state(self) -> np.ndarray:
         """Copy of the state ``[θ, θ̇, φ, φ̇]``, shape ``(N, 4)``."""
+        self._need_stepping("state")
         x = np.empty((self.n, 4))
         x[:, 0::2] = self._qpos[:, self._iq]
         x[:, 1::2] = self._qvel[:, self._iv]
@@ -231,21 +277,19 @@ class MujocoPlant:
     @property
     def time(self) -> np.ndarray:
         """Simulation time of each environment, s, shape ``(N,)``."""
+        self._need_stepping("time")
         if self.batch is None:
             return np.array([self._data.time])
         return np.array(self._time).reshape(self.n)
 
     def reset(self, x0: np.ndarray | None = None) -> np.ndarray:
         """Reset time, controls and actuator states; set the state (default zeros)."""
+        self._need_stepping("reset")
         if self.batch is None:
             mujoco.mj_resetData(self._model, self._data)
         else:
             self.batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
-        x0 = np.zeros((self.n, 4)) if x0 is None else batch_array("x0", np.atleast_2d(x0), 4)
-        if x0.shape[0] == 1 and self.n > 1:
-            x0 = np.repeat(x0, self.n, axis=0)
-        if x0.shape[0] != self.n:
-            raise InputError(f"x0 must have shape ({self.n}, 4) or (4,), got {x0.shape}")
+        x0 = np.zeros((self.n, 4)) if x0 is None else initial_states(x0, self.n)
         self._qpos[:, self._iq] = x0[:, 0::2]
         self._qvel[:, self._iv] = x0[:, 1::2]
         return self.state
@@ -261,6 +305,7 @@ class MujocoPlant:
 
         ``active`` ``(N,)`` bool steps only those environments (the others keep their state).
         """
+        self._need_stepping("step")
         v = batch_array("volts", volts, 2, self.n)
         self._ctrl[:, self._act] = v
         if disturbance is None:
@@ -286,6 +331,7 @@ class MujocoPlant:
     @property
     def warnings(self) -> np.ndarray:
         """MuJoCo's live warning counts ``(N, mjNWARNING)``: how many of each kind so far."""
+        self._need_stepping("warnings")
         return self._warnings
 
     @property
@@ -295,10 +341,13 @@ class MujocoPlant:
         MuJoCo resets an environment whose state becomes NaN/inf/huge and counts a
         warning: a rising count means that environment diverged.
         """
+        self._need_stepping("warning_count")
         return self._warnings.sum(axis=1)
 
     def get_model(self, env: int) -> mujoco.MjModel:
         """Environment ``env``'s model (with its own parameters), for rendering or analysis."""
+        if not self.stepping:
+            return copy.copy(self.env_model(env))  # the plant's own models stay untouched
         if self.batch is None:
             if env != 0:
                 raise InputError(f"env must be 0 for a plant of one environment, got {env}")

@@ -35,10 +35,12 @@ from heli_mj.loop import (
     _record,
     closed_loop,
     law_args,
-    mujoco_args,
     plant_args,
+    run_env_major,
+    run_ranges,
 )
 from heli_mj.params import HeliParams
+from heli_mj.plant import ANALYTIC_PLANTS, initial_states
 from heli_mj.scenario import ResolvedScenario, Scenario, resolve
 from heli_mj.sensors import DelayLine, Sensors
 
@@ -236,7 +238,9 @@ def run(
       n: number of environments.
       plant: override the scenario's plant (thrust | ideal | analytic).
       params: per-environment plant parameters (default: the MJCF's Table 5-1).
-      nthread: threads of the MuJoCo batch (results do not depend on it).
+      nthread: threads (0: every CPU): the compiled loop's workers, each running
+        whole environments, or the MuJoCo batch's when the Python loop runs
+        (sensors, delay, a Python controller). Results do not depend on it.
       x0: initial states ``(n, 4)`` (default: the scenario's, for all).
       env_seeds: per-environment seeds of the sensor noise (default: spawned
         from ``scenario.sensors.seed``); a campaign passes its own split.
@@ -348,9 +352,14 @@ def _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_wei
         f"this run ({how})",
         "shorten duration, lower control_rate, raise dt, use fewer environments or a smaller sensors.delay",
     )
-    sim = setup.make_plant(n, params=params, nthread=nthread)
-    kind = setup.plant
     controller.reset(n)
+    sensing = scenario.sensors.active
+    delayed = scenario.sensors.delay > 0
+    law = None if (sensing or delayed or not FUSED) else controller.law()
+    # a compiled law on MuJoCo: each environment runs whole in the compiled loop on an MjData of a worker thread
+    env_major = law is not None and setup.plant not in ANALYTIC_PLANTS and MJ_STEP != 0
+    sim = setup.make_plant(n, params=params, nthread=nthread, stepping=not env_major)
+    kind = setup.plant
     t = setup.times()
     q_d, q_d_dot, q_d_ddot = setup.reference(t)
     sub = setup.substeps
@@ -362,15 +371,14 @@ def _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_wei
     ctrl_names = list(controller.signal_names)
     ctrl_sig = np.full((len(ctrl_names), n_t, n, 2), np.nan)  # recorded by one kernel call per tick
     sig = {name: ctrl_sig[j] for j, name in enumerate(ctrl_names)}
-    sensing = scenario.sensors.active
     if sensing:
         sig["q_measured"] = np.full((n_t, n, 2), np.nan)
         sig["q_dot_estimated"] = np.full((n_t, n, 2), np.nan)
     sensors = Sensors(scenario.sensors, n, setup.control_dt, env_seeds) if sensing else None
     delay = DelayLine(scenario.sensors.delay, n)
     stopped_at = np.full(n, np.nan)
-    delayed = scenario.sensors.delay > 0
-    x = np.ascontiguousarray(sim.reset(np.broadcast_to(scenario.initial_state if x0 is None else x0, (n, 4))))
+    x_start = np.broadcast_to(scenario.initial_state if x0 is None else x0, (n, 4))
+    x = np.ascontiguousarray(initial_states(x_start, n) if env_major else sim.reset(x_start))
     x_new = np.empty_like(x)
     v = np.empty((n, 2))
     active = np.ones(n, dtype=bool)
@@ -378,8 +386,8 @@ def _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_wei
     fail_time = np.full(n, np.nan)
     reason = [""] * n
     code = np.zeros(n, dtype=np.int64)
-    warnings = sim.warnings
-    warn0 = warnings.sum(axis=1).astype(np.int64)
+    warnings = None if env_major else sim.warnings
+    warn0 = None if env_major else warnings.sum(axis=1).astype(np.int64)
     lim_p, lim_r = scenario.limits.pitch, scenario.limits.rate
     cost_kind = -1 if cost is None else COSTS.index(cost)
     acc = np.zeros((n, 4))  # running sums per axis: objective, voltage variation
@@ -388,23 +396,27 @@ def _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_wei
     dt_m = float(t[1] - t[0]) if n_t > 1 else 1.0  # the metrics' tick
     duration = n_t * dt_m
     weight = float(chatter_weight)
-    law = None if (sensing or delayed or not FUSED) else controller.law()
-    plant_kind = _fused_plant(sim)
-    if law is not None and plant_kind is not None:
+    plant_kind = None if law is None else PLANT_MUJOCO if env_major else _fused_plant(sim)
+    if plant_kind is not None:
         # the whole loop compiled (heli_mj.loop): the same kernels in the same order as below
         family, args = law
-        if plant_kind == PLANT_ANALYTIC:
-            p_args = (sim.dynamics.table, sim.dynamics.yaw_projection, sim.dt)
-        else:
-            p_args = mujoco_args(sim)
         codes = np.zeros(n, dtype=np.int64)
         outcome = np.zeros(n, dtype=np.int64)
         at_tick = np.full(n, -1, dtype=np.int64)
-        closed_loop(
-            family, *law_args(family, args), plant_kind, *plant_args(plant_kind, p_args), x, t, q_d, q_d_dot,
-            q_d_ddot, dist_phys, lim_p, lim_r, warnings, warn0, cost_kind, weight, dt_m, duration, limit,
-            controller._sig, True, state, volts, ctrl_sig, acc, outcome, codes, at_tick, sub,
-        )  # fmt: skip
+        laws = law_args(family, args)
+
+        def loop(lo, hi, p_args, warn, w0):
+            closed_loop(
+                family, *laws, plant_kind, *plant_args(plant_kind, p_args), x, t, q_d, q_d_dot, q_d_ddot, dist_phys,
+                lim_p, lim_r, warn, w0, cost_kind, weight, dt_m, duration, limit, controller._sig, True, state, volts,
+                ctrl_sig, acc, outcome, codes, at_tick, sub, lo, hi,
+            )  # fmt: skip
+
+        if plant_kind == PLANT_ANALYTIC:
+            an = (sim.dynamics.table, sim.dynamics.yaw_projection, sim.dt)
+            run_ranges(n, nthread, lambda lo, hi: loop(lo, hi, an, warnings, warn0))
+        else:
+            run_env_major(sim, x, nthread, lambda i, mj, warn, w0: loop(i, i + 1, mj, warn, w0))
         for i in np.flatnonzero(outcome == DIVERGED):
             fail_time[i] = t[at_tick[i]] + setup.control_dt
             reason[i] = _REASONS[codes[i]].format(pitch=lim_p, rate=lim_r)
@@ -486,13 +498,11 @@ def _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_wei
 
 def _fused_plant(sim) -> int | None:
     """The compiled loop's plant kind for ``sim``, or None when the Python loop must run it."""
-    from heli_mj.plant import AnalyticPlant, MujocoPlant
+    from heli_mj.plant import AnalyticPlant
 
     if isinstance(sim, AnalyticPlant):
         return PLANT_ANALYTIC
-    if isinstance(sim, MujocoPlant) and sim.batch is None and MJ_STEP:
-        return PLANT_MUJOCO  # one environment: mj_step through its C address
-    return None  # a batch: its threads step the environments, the Python loop drives them
+    return None  # a MuJoCo plant that steps: the Python loop drives it (without stepping: run_env_major)
 
 
 def _final_costs(acc, dt, duration, weight) -> np.ndarray:

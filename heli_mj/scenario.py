@@ -697,7 +697,7 @@ class ResolvedScenario:
             raise ScenarioError(f"the plant's MJCF {out.mjcf} changed since this run was stored (SHA-256 differs)")
         return out
 
-    def make_plant(self, n: int, *, params=None, nthread: int = 1):
+    def make_plant(self, n: int, *, params=None, nthread: int = 1, stepping: bool = True):
         """The plant this scenario asks for, with ``n`` environments.
 
         Args:
@@ -705,6 +705,8 @@ class ResolvedScenario:
           params: None (the nominal parameters), one :class:`HeliParams` or n of
             them; their voltage limits are replaced by the scenario's.
           nthread: MuJoCo batch threads (results do not depend on it).
+          stepping: False: a MuJoCo plant that only describes its environments,
+            for the compiled loop (see :class:`~heli_mj.plant.MujocoPlant`).
         """
         from heli_mj.plant import AnalyticPlant, MujocoPlant
 
@@ -728,6 +730,7 @@ class ResolvedScenario:
             nthread=nthread,
             payload_mass=pay.mass,
             payload_position=pay.position,
+            stepping=stepping,
         )
 
 

@@ -132,7 +132,7 @@ def evaluate(
         family, *law_args(family, args), PLANT_ANALYTIC,
         *plant_args(PLANT_ANALYTIC, (dyn.table, dyn.yaw_projection, setup.dt)), x0, t, q_d, q_d_dot, q_d_ddot, dist,
         lim.pitch, lim.rate, warnings, np.zeros(n, dtype=np.int64), COSTS.index(cost), float(chatter_weight), dt_m,
-        t.size * dt_m, limit, sig, False, *NO_RECORDING, acc, status, reason, at_tick, sub,
+        t.size * dt_m, limit, sig, False, *NO_RECORDING, acc, status, reason, at_tick, sub, 0, n,
     )  # fmt: skip
     # every tick up to the failure or stop was simulated, but the tick at which it stopped
     ticks = np.where(at_tick < 0, t.size, at_tick + (status == DIVERGED))

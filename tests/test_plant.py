@@ -86,7 +86,7 @@ def test_divergence_is_counted(tmp_path, monkeypatch):
     assert plant.warning_count[0] == 0 and plant.warning_count[1] > 0
 
 
-@pytest.mark.parametrize("n, nthread", [(1, 1), (4, 2)])
+@pytest.mark.parametrize("n, nthread", [(1, 1), (4, 1), (4, 2)])  # (4, 1): the next environments reuse its MjData
 def test_mujoco_warnings_are_counted_not_printed_or_logged(tmp_path, monkeypatch, n, nthread):
     """A run whose MuJoCo state blows up: that environment is diverged, nothing is printed or written to the cwd."""
     import subprocess

@@ -14,6 +14,7 @@ import io
 import json
 import os
 import resource
+import shutil
 import signal
 import socket
 import stat
@@ -212,6 +213,12 @@ def test_no_temporary_file_survives_a_failed_write(ws, tmp_path):
           "--out", tmp_path / "tune"], "checkpoint.npz"),
         (["montecarlo", "--scenario", tiny, "--n", 2, "--out", tmp_path / "mc"], "chunk_"),
     ]  # fmt: skip
+    # the same commands once before, elsewhere: numba's on-disk cache of the compiled kernels is then written,
+    # and the limit hits only heli-mj's own files
+    warm = [[str(a).replace(str(tmp_path), str(tmp_path / "warm")) for a in args] for args, _ in cases]
+    child = subprocess.run([sys.executable, "-c", DRIVER, json.dumps(warm)], capture_output=True, text=True)
+    assert child.returncode == 0 and all(code == 0 for code, _ in json.loads(child.stdout)), child.stdout
+    shutil.rmtree(tmp_path / "warm")
     argv = json.dumps([[str(a) for a in args] for args, _ in cases])
     child = subprocess.run(
         [sys.executable, "-c", DRIVER, argv], capture_output=True, text=True, preexec_fn=_file_size_limit(2000)

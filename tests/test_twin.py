@@ -65,14 +65,19 @@ def test_fused_loop_refuses_what_it_cannot_run():
 def test_compiled_loop_equals_the_python_loop(windy, plant, name, monkeypatch):
     """Recorded time series, signals, status and cost: the whole-loop kernel against the runner's Python loop."""
     setup = heli_mj.resolve(windy, plant=plant)
-    n = 1 if plant == "thrust" else 3  # the compiled loop steps one MuJoCo environment (a batch runs in Python)
+    n = 3
     gains = _gains(name, n)
-    bound = np.array([np.inf, 0.05, np.inf])[:n]
+    bound = np.array([np.inf, 0.05, np.inf])
+    # per-environment plants: the compiled loop runs each MuJoCo environment on its own model (the Python loop: a
+    # batch with expanded fields), on two threads
+    nominal = setup.plant_params
+    params = [nominal.replace(Jp=nominal.Jp * f) for f in (1.0, 1.1, 0.9)]
     runs = []
     for fused in (True, False):
         monkeypatch.setattr(runner, "FUSED", fused)
         ctrl = heli_mj.make_controller(name, gains, scenario=setup)
-        runs.append(runner.run(setup, ctrl, n=n, cost="iae", chatter_weight=1e-3, bound=bound))
+        runs.append(runner.run(setup, ctrl, n=n, cost="iae", chatter_weight=1e-3, bound=bound, params=params,
+                               nthread=2))  # fmt: skip
     a, b = runs
     for field in ("state", "volts"):
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
@@ -82,3 +87,25 @@ def test_compiled_loop_equals_the_python_loop(windy, plant, name, monkeypatch):
     np.testing.assert_array_equal(a.fail_time, b.fail_time)
     assert a.status == b.status and a.fail_reason == b.fail_reason and a.env_steps == b.env_steps
     assert json.dumps(a.summary()) == json.dumps(b.summary())
+
+
+@pytest.mark.parametrize("plant", ["thrust", "analytic-thrust"])
+def test_compiled_loop_is_independent_of_threads_and_batch_size(windy, plant):
+    """Each MuJoCo environment runs whole on an MjData of a worker thread, the analytic plants in ranges of
+    environments per thread: one thread, two threads and every environment alone give the same numbers."""
+    setup = heli_mj.resolve(windy, plant=plant)
+    gains = _gains("sta", 5)
+    nominal = setup.plant_params
+    params = [nominal.replace(Bp=nominal.Bp * f) for f in (1.0, 1.2, 0.8, 1.0, 1.1)]
+
+    def go(ids, nthread):
+        ctrl = heli_mj.make_controller("sta", [gains[i] for i in ids], scenario=setup)
+        return runner.run(setup, ctrl, n=len(ids), params=[params[i] for i in ids], nthread=nthread, cost="iae")
+
+    one, two = go(range(5), 1), go(range(5), 2)
+    for field in ("state", "volts", "cost"):
+        np.testing.assert_array_equal(getattr(one, field), getattr(two, field))
+    for i in range(5):
+        alone = go([i], 1)
+        np.testing.assert_array_equal(alone.state[:, 0], one.state[:, i])
+        np.testing.assert_array_equal(alone.cost[0], one.cost[i])
