@@ -19,6 +19,7 @@ and writes JSON. Not a test: the numbers depend on the machine.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import sys
@@ -40,12 +41,14 @@ MD = """# Closed loop against MuJoCo's floor
 `python benchmarks/bench_closed_loop.py --out benchmarks/closed_loop.json --md benchmarks/closed_loop.md`
 (`make bench`), {date}, {cpus} CPUs. Every controller on every plant, thesis trajectory, µs per
 environment-step = wall time of `heli_mj.run` / (N × physics steps), including everything the call does
-besides the ticks (plant set-up, result arrays, the metrics after the loop); ticks per run: {ticks}
-(N: ticks). The floor is `mujoco.batch.Batch(model, nsim=N, nthread=k).step(nstep=T)` with the same N
-and thread count and the same T, timed alternately with the closed loop in the same process (median of
+besides the ticks (plant set-up, result arrays, the metrics after the loop); control ticks per run
+(1 kHz, one physics step each): {ticks}. The floor is
+`mujoco.batch.Batch(model, nsim=N, nthread=k).step(nstep=T)` with the same N and thread count and the
+same T, timed alternately with the closed loop in the same process (median of
 the repeats); the analytic plants are divided by the thrust model's floor (they are its twin). Every run
 here is the whole loop compiled (`heli_mj.loop`): on MuJoCo each of the k worker threads runs whole
-environments on its own `MjData`; the analytic plants step all N environments tick by tick on one thread.
+environments on its own `MjData`; the analytic plants step their environments tick by tick, a contiguous
+range of them per thread.
 
 {table}
 
@@ -87,7 +90,17 @@ def main(argv=None) -> int:
     ap.add_argument("--md", help="write the Markdown report (benchmarks/closed_loop.md) here")
     ap.add_argument("--quick", action="store_true", help="fewer ticks and repeats (a smoke run)")
     ap.add_argument("--controllers", help="comma-separated subset of the controllers (default: all)")
+    ap.add_argument("--render", metavar="JSON", help="only write the Markdown again from a result JSON of this script")
     args = ap.parse_args(argv)
+    if args.render:
+        with open(args.render, encoding="utf-8") as f:
+            body = json.load(f)
+        body.setdefault("date", time.strftime("%Y-%m-%d", time.localtime(os.path.getmtime(args.render))))
+        md = render(body)
+        print(md)
+        if args.md:
+            atomic_write_text(args.md, md)
+        return 0
     ticks = {1: 15000, 50: 3000, 500: 600} if not args.quick else {1: 200, 50: 100, 500: 20}
     repeats = 1 if args.quick else 3
     names = controllers.NAMES if not args.controllers else tuple(args.controllers.split(","))
@@ -106,6 +119,34 @@ def main(argv=None) -> int:
                     f"floor {row['floor_us_per_env_step']:6.2f}  {row['ratio_to_floor']:5.2f}×",
                     file=sys.stderr,
                 )
+    load_after = os.getloadavg()
+    body = {
+        "date": time.strftime("%Y-%m-%d"),
+        "machine": {
+            "python": platform.python_version(),
+            "mujoco": mujoco.__version__,
+            "cpus": os.cpu_count(),
+            "cpu": platform.processor() or platform.machine(),
+        },  # fmt: skip
+        "floor": "mujoco.batch.Batch(model, nsim=N, nthread=k).step(nstep=T), same N and k, same process",
+        "ticks": {str(n): t for n, t in ticks.items()},
+        "repeats": repeats,
+        "load_average_before_after": [list(load_before), list(load_after)],
+        "rows": rows,
+    }
+    md = render(body)
+    print(md)
+    if args.md:
+        atomic_write_text(args.md, md)
+    if args.out:
+        atomic_write_json(args.out, body)
+    return 0
+
+
+def render(body: dict) -> str:
+    """The Markdown report of a result of :func:`main`."""
+    rows = body["rows"]
+    names = list(dict.fromkeys(r["controller"] for r in rows))
     head = " | ".join(f"N={n}, {k} thr." for n, k in CASES)
     lines = [f"| controller | plant | {head} |", "|---|---|" + "---|" * len(CASES)]
     for name in names:
@@ -117,34 +158,15 @@ def main(argv=None) -> int:
     for n, k in CASES:
         same = [r["floor_us_per_env_step"] for r in rows if (r["n"], r["threads"], r["plant"]) == (n, k, "thrust")]
         floors[f"N={n}, {k} thr."] = float(np.median(same))
-    load_after = os.getloadavg()
-    table = "\n".join(lines)
+    before, after = body["load_average_before_after"]
     tail = (
         "thrust floor, µs per env-step: " + ", ".join(f"{c} {v:.2f}" for c, v in floors.items()) + "\n\n"
-        f"load average (1, 5, 15 min) before / after: {', '.join(f'{v:.2f}' for v in load_before)} / "
-        f"{', '.join(f'{v:.2f}' for v in load_after)}"
+        f"load average (1, 5, 15 min) before / after: {', '.join(f'{v:.2f}' for v in before)} / "
+        f"{', '.join(f'{v:.2f}' for v in after)}"
     )
-    print("µs per environment-step (× MuJoCo's Batch.step floor at the same N and threads, same run)\n")
-    print(table + "\n\n" + tail)
-    if args.md:
-        atomic_write_text(args.md, MD.format(date=time.strftime("%Y-%m-%d"), cpus=os.cpu_count(), ticks=ticks,
-                                             table=table, tail=tail))  # fmt: skip
-    body = {
-        "machine": {
-            "python": platform.python_version(),
-            "mujoco": mujoco.__version__,
-            "cpus": os.cpu_count(),
-            "cpu": platform.processor() or platform.machine(),
-        },  # fmt: skip
-        "floor": "mujoco.batch.Batch(model, nsim=N, nthread=k).step(nstep=T), same N and k, same process",
-        "ticks": {str(n): t for n, t in ticks.items()},
-        "repeats": repeats,
-        "load_average_before_after": [list(load_before), list(os.getloadavg())],
-        "rows": rows,
-    }
-    if args.out:
-        atomic_write_json(args.out, body)
-    return 0
+    ticks = ", ".join(f"N = {n}: {t}" for n, t in body["ticks"].items())
+    return MD.format(date=body.get("date", "?"), cpus=body["machine"]["cpus"], ticks=ticks, table="\n".join(lines),
+                     tail=tail)  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
+import json
 import math
 import os
 import platform
@@ -119,7 +120,12 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--seeds", type=int, default=1, help="round trips with seeds 0..K-1 (timing: seed 0)")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--render", metavar="JSON", help="only write the Markdown again from a result JSON of this script")
     args = ap.parse_args(argv)
+    if args.render:
+        body = json.loads(Path(args.render).read_text(encoding="utf-8"))
+        atomic_write_text(args.md, render(body))
+        return 0
 
     load_before = os.getloadavg()
     runs = [one(args.duration, seed, args.threads) for seed in range(args.seeds)]
@@ -141,8 +147,8 @@ def main(argv=None) -> int:
     body = {
         "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
         "commit": commit(),
-        "provisional": True,
-        "why_provisional": "measured while other processes loaded the 2-core machine (see load_average)",
+        # another process was running: the 1-min load average before the start above a quarter of the CPUs
+        "provisional": load_before[0] > 0.25 * (os.cpu_count() or 1),
         "machine": {
             "platform": platform.platform(),
             "python": sys.version.split()[0],
@@ -151,7 +157,7 @@ def main(argv=None) -> int:
             "load_average_before": [round(v, 2) for v in load_before],
             "load_average_after": [round(v, 2) for v in load_after],
         },
-        "settings": {"threads": args.threads, "duration_s": args.duration, "params": names},
+        "settings": {"threads": args.threads, "duration_s": args.duration, "params": names, "seeds": args.seeds},
         "result": {
             "status": first["status"],
             "elapsed_s": elapsed,
@@ -169,34 +175,65 @@ def main(argv=None) -> int:
         "runs": runs,
     }
     atomic_write_json(args.out, body)
+    md = render(body)
+    atomic_write_text(args.md, md)
+    print(md)
+    accuracy = body["accuracy"]
+    ok = all(x["status"] == "identified" for x in runs) and accuracy["intervals_covering"] == accuracy["intervals"]
+    return 0 if ok and elapsed <= 30.0 else 1
+
+
+def render(body: dict) -> str:
+    """The Markdown report of a result of :func:`main`."""
     r = body["result"]
+    runs = body["runs"]
+    first = runs[0]
     log = first["log"]
+    names = first["params"]
+    accuracy = body["accuracy"]
+    threads = body["settings"]["threads"]
+    seeds = body["settings"].get("seeds", len(runs))
+    load = body["machine"]
+    if body.get("provisional"):
+        note = (
+            "**Provisional**: other processes loaded the machine when it started (load average above). The wall "
+            "time scales with the floor: on an idle machine of this kind (floor about 5 µs per environment-step "
+            f"on 2 threads, `benchmarks/closed_loop.md`) the same fit would take about "
+            f"{r['ratio_to_floor'] * r['env_steps'] * 5e-6:.0f} s."
+        )
+    else:
+        note = "Measured on an otherwise idle machine (load average above, before the start)."
     md = [
         "# System identification benchmark",
         "",
-        f"`python benchmarks/bench_identify.py --seeds {args.seeds}` ({body['date']}, commit {body['commit']}, "
+        f"`python benchmarks/bench_identify.py --seeds {seeds}` ({body['date']}, commit {body['commit']}, "
         f"{body['machine']['cpus']} CPUs, MuJoCo {body['machine']['mujoco']}): a {log['duration_s']:.0f} s log at "
         f"{log['rate_hz']:.0f} Hz ({log['samples']} samples; closed loop, perturbed thrust plant, 4096 counts, "
-        f"0.5 mrad noise, one-tick delay) identified with the default settings on {args.threads} threads.",
+        f"0.5 mrad noise, one-tick delay) identified with the default settings on {threads} threads.",
         "",
         "## Time (seed 0)",
         "",
         "| | value |",
         "|---|---|",
-        f"| wall time of `identify` | **{elapsed:.1f} s** (goal ≤ 30 s) |",
+        f"| wall time of `identify` | **{r['elapsed_s']:.1f} s** (goal ≤ {r['goal_s']:g} s) |",
+        *(
+            [f"| wall time over the {len(runs)} seeds (min–max) | {min(x['elapsed_s'] for x in runs):.1f}–"
+             f"{max(x['elapsed_s'] for x in runs):.1f} s, {min(x['iterations'] for x in runs)}–"
+             f"{max(x['iterations'] for x in runs)} iterations |"]
+            if len(runs) > 1 else []
+        ),
         f"| Gauss–Newton iterations | {r['iterations']} |",
         f"| windows | {r['windows']} |",
         f"| environment-steps simulated | {r['env_steps']:.3g} |",
         f"| µs per environment-step | {r['us_per_env_step']:.2f} |",
-        f"| MuJoCo floor, Batch N = {n_jac}, {args.threads} threads, same process | {floor:.2f} µs per env-step |",
+        f"| MuJoCo floor, Batch N = {r['floor_n_envs']}, {threads} threads, same process | "
+        f"{r['floor_us_per_env_step']:.2f} µs per env-step |",
         f"| physics floor of the fit (env-steps × floor) | {r['physics_floor_s']:.1f} s |",
         f"| wall time / physics floor | {r['ratio_to_floor']:.2f}× |",
-        f"| load average before / after (1, 5, 15 min) | {body['machine']['load_average_before']} / "
-        f"{body['machine']['load_average_after']} |",
+        f"| load average before / after (1, 5, 15 min) | {load['load_average_before']} / "
+        f"{load['load_average_after']} |",
         "",
-        "**Provisional**: " + body["why_provisional"] + ". The wall time scales with the floor: on an idle "
-        "machine of this kind (floor about 5 µs per environment-step on 2 threads, `benchmarks/closed_loop.md`) "
-        f"the same fit would take about {r['ratio_to_floor'] * r['env_steps'] * 5e-6:.0f} s.",
+        note,
         "",
         f"## Accuracy ({len(runs)} seed{'s' if len(runs) > 1 else ''}: {', '.join(str(x['seed']) for x in runs)})",
         "",
@@ -213,10 +250,7 @@ def main(argv=None) -> int:
             f"{100 * accuracy['max_ci95_half_width'][n]:.2f} % |"
         )
     md.append("")
-    atomic_write_text(args.md, "\n".join(md))
-    print("\n".join(md))
-    ok = all(x["status"] == "identified" for x in runs) and accuracy["intervals_covering"] == accuracy["intervals"]
-    return 0 if ok and elapsed <= 30.0 else 1
+    return "\n".join(md)
 
 
 if __name__ == "__main__":

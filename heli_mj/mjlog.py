@@ -16,6 +16,7 @@ import contextlib
 import ctypes
 import glob
 import os
+import threading
 from typing import Iterator
 
 import mujoco
@@ -44,15 +45,33 @@ def _slot() -> ctypes.c_void_p | None:
 _SLOT = _slot()
 
 
+_LOCK = threading.Lock()
+_DEPTH = 0  # blocks open in any thread
+_PREVIOUS: int | None = None  # the handler before the first of them
+
+
 @contextlib.contextmanager
 def quiet() -> Iterator[None]:
-    """MuJoCo's warning handler is a no-op inside the block (nesting is fine)."""
+    """MuJoCo's warning handler is a no-op inside the block.
+
+    Blocks may nest and overlap across threads (runs on several threads at
+    once, a Dask worker's threads): the handler is set when the first block
+    opens and the previous one restored when the last closes.
+    """
+    global _DEPTH, _PREVIOUS
     if _SLOT is None:
         yield
         return
-    previous = _SLOT.value
-    _SLOT.value = _ignore.address
+    with _LOCK:
+        if _DEPTH == 0:
+            _PREVIOUS = _SLOT.value
+            _SLOT.value = _ignore.address
+        _DEPTH += 1
     try:
         yield
     finally:
-        _SLOT.value = previous
+        with _LOCK:
+            _DEPTH -= 1
+            if _DEPTH == 0:
+                _SLOT.value = _PREVIOUS
+                _PREVIOUS = None

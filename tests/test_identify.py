@@ -338,7 +338,8 @@ def test_round_trip_with_quantisation_noise_and_delay(tmp_path, excitation):
     _, toml = excitation
     res, truth = _noisy_round_trip(tmp_path, toml, 0, 60.0)
     _check_round_trip(res, truth)
-    assert res.fit["rms"][0] < 1e-3 and res.fit["rms"][1] < 1e-3  # quantisation and noise: ~0.67 mrad
+    # against quantised predictions only the 0.5 mrad noise is left (quantisation as noise: about 0.67 mrad)
+    assert res.fit["rms"][0] < 0.6e-3 and res.fit["rms"][1] < 0.6e-3
 
 
 @pytest.mark.slow

@@ -105,3 +105,37 @@ def test_mujoco_warnings_are_counted_not_printed_or_logged(tmp_path, monkeypatch
     assert statuses.startswith("['diverged'") and statuses.count("'ok'") == n - 1
     assert reason == "MuJoCo reported an unstable simulation"
     assert out.stderr == "" and list(tmp_path.iterdir()) == []  # no warning text, no MUJOCO_LOG.TXT
+
+
+def test_quiet_blocks_overlapping_across_threads_keep_the_handler_until_the_last_closes():
+    """Two runs on two threads: the first to finish must not restore MuJoCo's printing handler under the other."""
+    import threading
+
+    from heli_mj import mjlog
+
+    if mjlog._SLOT is None:
+        pytest.skip("MuJoCo's warning slot is not reachable here")
+    before = mjlog._SLOT.value
+    a_in, b_in, a_out = threading.Event(), threading.Event(), threading.Event()
+    seen = {}
+
+    def a():
+        with mjlog.quiet():
+            a_in.set()
+            b_in.wait()
+        a_out.set()
+
+    def b():
+        a_in.wait()
+        with mjlog.quiet():
+            b_in.set()
+            a_out.wait()
+            seen["after a left"] = mjlog._SLOT.value
+
+    threads = [threading.Thread(target=f) for f in (a, b)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert seen["after a left"] == mjlog._ignore.address
+    assert mjlog._SLOT.value == before
