@@ -19,10 +19,10 @@ demo: $(STAMP)
 	$(BIN)/heli-mj report results/demo
 	@echo "open the recording with: $(BIN)/rerun results/demo/demo.rrd"
 
-# `make test` leaves out the tests marked slow (the full thesis-reproduction
-# comparison, ~3 min); `make test-all` runs them too.
+# `make test` leaves out the tests marked slow (identification round trips over
+# five seeds, ~4 min); `make test-all` runs them too.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q -m "not slow" --durations=15
 
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q

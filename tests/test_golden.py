@@ -7,14 +7,13 @@ the package restructure (commit 0c91a63):
 * ``demo.json`` — ``heli-mj compare --scenario thesis_sine_wind --controller smc,sta,fsmc --json`` (the demo);
 * ``reproduce.md`` — ``python -m heli_mj.reproduce`` (the tables of ``docs/thesis_reproduction.md``).
 
-The full reproduction takes about three minutes and is marked ``slow``
-(``make test-all``); the suite checks its ``thesis_sine`` thrust rows.
+The full reproduction takes a few seconds with the compiled closed loop
+(it took about three minutes with numpy controllers and was ``slow`` then),
+so every ``make test`` compares it whole.
 """
 
 import json
 from pathlib import Path
-
-import pytest
 
 from heli_mj import controllers, reproduce, runner, validate
 from heli_mj import scenario as S
@@ -43,7 +42,6 @@ def test_thesis_sine_thrust_rows_are_unchanged():
         assert row in golden[: golden.index("### `thesis_sine_wind` (30 s)")]
 
 
-@pytest.mark.slow
 def test_reproduction_tables_are_unchanged(capsys):
     reproduce.main([])
     assert capsys.readouterr().out == (GOLDEN / "reproduce.md").read_text()
