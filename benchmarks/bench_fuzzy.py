@@ -58,8 +58,9 @@ def _drive_table(tables, grid, x, y):
 def _drive_law(q, qd, qr, qrd, qrdd, ke, kd, ku, tables, grid, f_in, nom, out, sig):
     """The law kernel once per tick for ``q``, ``qd`` ``(T, N, 2)``, as the fused loop calls it."""
     acc = 0.0
+    on = np.ones(q.shape[1], dtype=np.bool_)
     for k in range(q.shape[0]):
-        _fuzzy_pd_kernel(q[k], qd[k], qr, qrd, qrdd, ke, kd, ku, tables, grid, f_in, False, nom, out, sig)
+        _fuzzy_pd_kernel(q[k], qd[k], qr, qrd, qrdd, ke, kd, ku, tables, grid, f_in, False, nom, out, sig, on)
         acc += out[0, 0]
     return acc
 

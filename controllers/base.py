@@ -268,6 +268,7 @@ class Controller:
         self.n = 0
         self.signals: dict[str, np.ndarray] = {}
         self._sig = np.zeros((len(self.signal_names), 1, 2))
+        self._on = np.ones(1, dtype=np.bool_)  # the kernels' environment mask: every one, from the runner's loop
 
     @classmethod
     def default_gains(cls) -> Gains:
@@ -294,6 +295,7 @@ class Controller:
         self.n = int(n)
         # the kernels write the signals into one (S, N, 2) block; `signals` holds views of it
         self._sig = np.zeros((len(self.signal_names), self.n, 2))
+        self._on = np.ones(self.n, dtype=np.bool_)
         self.signals = {k: self._sig[j] for j, k in enumerate(self.signal_names)}
         self._reset_state()
 

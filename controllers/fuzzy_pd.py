@@ -98,7 +98,7 @@ def _bilinear_many(z, grid, x, y, out):
 
 
 @numba.njit(cache=True)
-def _fuzzy_pd_kernel(q, qd, qr, qrd, qrdd, ke, kd, ku, tables, grid, f_in, exact, nom, out, sig):
+def _fuzzy_pd_kernel(q, qd, qr, qrd, qrdd, ke, kd, ku, tables, grid, f_in, exact, nom, out, sig, active):
     """One fuzzy-PD tick for N environments (see the module docstring).
 
     Per axis ``a``: ``x = Ke·e``, ``y = Kd·ė``, ``f`` from the table
@@ -106,12 +106,14 @@ def _fuzzy_pd_kernel(q, qd, qr, qrd, qrdd, ke, kd, ku, tables, grid, f_in, exact
     (or, with ``exact``, given in ``f_in``), ``q̈_cmd = q̈_d − Ku·f``; volts
     from the nominal inverse dynamics, clipped. Gains ``(G, 2)`` with G = 1
     (shared) or N; references ``(1, 2)`` or ``(N, 2)``; signals into ``sig``
-    ``(3, N, 2)``: f, x, y.
+    ``(3, N, 2)``: f, x, y. Environments with ``active[i]`` False are skipped.
     """
     n = q.shape[0]
     g_all = ke.shape[0] > 1
     r_all = qr.shape[0] > 1
     for i in range(n):
+        if not active[i]:
+            continue  # a stopped or failed environment: its volts are not used
         g = i if g_all else 0
         r = i if r_all else 0
         qdd0 = qdd1 = 0.0
@@ -326,5 +328,5 @@ class FuzzyPD(Controller):
             f_in = self.fuzzy(ke * (q - q_d), kd * (q_dot - q_d_dot))
         _fuzzy_pd_kernel(
             q, q_dot, q_d, q_d_dot, q_d_ddot, ke, kd, ku, self._tables, self._grid, f_in, self.exact, self._nom,
-            out, self._sig,
+            out, self._sig, self._on,
         )  # fmt: skip

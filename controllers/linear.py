@@ -13,16 +13,19 @@ from heli_mj.controllers.base import NOM_MGL, NOM_VP, NOM_VY, Controller, Gains,
 
 
 @numba.njit(cache=True)
-def _pid_kernel(q, qd, qr, qrd, kp, ki, kd, limit, k_inv, integral, nom, dt, out, sig):
+def _pid_kernel(q, qd, qr, qrd, kp, ki, kd, limit, k_inv, integral, nom, dt, out, sig, active):
     """One PID tick for N environments: ``τ = −Kp·e − Ki·∫e − Kd·ė`` (+ gravity on pitch), ``V = K⁻¹·τ``, clipped.
 
     The integral is clamped to ``±limit`` (anti-windup) and written to ``sig[0]``.
+    Environments with ``active[i]`` False are skipped (as in the sliding-mode kernel).
     """
     n = q.shape[0]
     g_all = kp.shape[0] > 1
     r_all = qr.shape[0] > 1
     tau = np.empty(2)
     for i in range(n):
+        if not active[i]:
+            continue  # a stopped or failed environment: its volts are not used
         g = i if g_all else 0
         r = i if r_all else 0
         for a in range(2):
@@ -43,17 +46,20 @@ def _pid_kernel(q, qd, qr, qrd, kp, ki, kd, limit, k_inv, integral, nom, dt, out
 
 
 @numba.njit(cache=True)
-def _lqr_kernel(q, qd, qr, qrd, qrdd, feedback, integral, nom, dt, out, sig):
+def _lqr_kernel(q, qd, qr, qrd, qrdd, feedback, integral, nom, dt, out, sig, active):
     """One LQR tick: ``V = V_ff − K·z``, ``z = [e_θ, ė_θ, e_φ, ė_φ, ∫e_θ, ∫e_φ]``, clipped.
 
     ``V_ff`` is the nominal inverse dynamics along the reference; ``feedback``
-    ``(G, 2, 6)``; the integrals go to ``sig[0]``.
+    ``(G, 2, 6)``; the integrals go to ``sig[0]``. Environments with
+    ``active[i]`` False are skipped.
     """
     n = q.shape[0]
     g_all = feedback.shape[0] > 1
     r_all = qr.shape[0] > 1
     z = np.empty(6)
     for i in range(n):
+        if not active[i]:
+            continue  # a stopped or failed environment: its volts are not used
         g = i if g_all else 0
         r = i if r_all else 0
         for a in range(2):
@@ -135,7 +141,7 @@ class PID(Controller):
         kd = self.gain_pair("Kd_theta", "Kd_phi")
         _pid_kernel(
             q, q_dot, q_d, q_d_dot, kp, ki, kd, self._limit, self._k_inv, self.integral, self._nom, self.dt, out,
-            self._sig,
+            self._sig, self._on,
         )  # fmt: skip
 
 
@@ -226,4 +232,6 @@ class LQR(Controller):
         return 2, (self.feedback, self.integral, self._nom, self.dt)  # heli_mj.loop.LAW_LQR
 
     def compute_into(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot, out):
-        _lqr_kernel(q, q_dot, q_d, q_d_dot, q_d_ddot, self.feedback, self.integral, self._nom, self.dt, out, self._sig)
+        _lqr_kernel(
+            q, q_dot, q_d, q_d_dot, q_d_ddot, self.feedback, self.integral, self._nom, self.dt, out, self._sig, self._on
+        )

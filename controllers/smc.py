@@ -80,7 +80,8 @@ def interp_table(x, xp, fp):
 
 
 @numba.njit(cache=True)
-def _sliding_mode_kernel(kind, q, qd, qr, qrd, qrdd, C, H, P1, P2, width, w, tx, ty, f_in, exact, nom, dt, out, sig):
+def _sliding_mode_kernel(kind, q, qd, qr, qrd, qrdd, C, H, P1, P2, width, w, tx, ty, f_in, exact, nom, dt, out, sig,
+                         active):  # fmt: skip
     """One tick of a sliding-mode law for N environments.
 
     Per axis ``e = q − q_d``, ``s = ė + C·e``, ``q̈_cmd = q̈_d − C·ė − H·s + v`` with
@@ -89,13 +90,17 @@ def _sliding_mode_kernel(kind, q, qd, qr, qrd, qrdd, C, H, P1, P2, width, w, tx,
     fuzzy ``P2·f(s/width)`` (``f`` interpolated from the table ``tx, ty`` or, with
     ``exact``, given in ``f_in``). Volts from the nominal inverse dynamics, clipped.
     Gains ``(G, 2)`` with G = 1 (shared) or N; references ``(1, 2)`` or ``(N, 2)``;
-    signals into ``sig`` ``(S, N, 2)``: s, switching (and fuzzy).
+    signals into ``sig`` ``(S, N, 2)``: s, switching (and fuzzy). Only the
+    environments with ``active[i]`` are computed (the others' outputs, state
+    and signals are left as they are: a stopped environment's volts are unused).
     """
     n = q.shape[0]
     g_all = C.shape[0] > 1
     r_all = qr.shape[0] > 1
     qdd = np.empty(2)
     for i in range(n):
+        if not active[i]:
+            continue  # a stopped or failed environment: its volts are not used
         g = i if g_all else 0
         r = i if r_all else 0
         for a in range(2):
@@ -162,7 +167,7 @@ class _SlidingMode(Controller):
         exact = f_in is not None
         _sliding_mode_kernel(
             self.kind, q, q_dot, q_d, q_d_dot, q_d_ddot, *self._tail, f_in if exact else self._NO_TABLE, exact,
-            self._nom, self.dt, out, self._sig,
+            self._nom, self.dt, out, self._sig, self._on,
         )  # fmt: skip
 
 

@@ -384,15 +384,17 @@ def closed_loop(law_id, sl, pid, lqr, fpd, plant_id, an, mj, x0, t, qr, qrd, qrd
         qd = x[:, 1::2]
         if law_id == LAW_SLIDING:
             _sliding_mode_kernel(sl[0], q, qd, qr[k : k + 1], qrd[k : k + 1], qrdd[k : k + 1], s_c, s_h, s_p1,
-                                 s_p2, sl[5], s_w, sl[7], sl[8], sl[9], False, sl[10], sl[11], v, sig)  # fmt: skip
+                                 s_p2, sl[5], s_w, sl[7], sl[8], sl[9], False, sl[10], sl[11], v, sig,
+                                 active)  # fmt: skip
         elif law_id == LAW_PID:
             _pid_kernel(q, qd, qr[k : k + 1], qrd[k : k + 1], p_kp, p_ki, p_kd, p_lim, pid[4], p_int, pid[6],
-                        pid[7], v, sig)  # fmt: skip
+                        pid[7], v, sig, active)  # fmt: skip
         elif law_id == LAW_LQR:
-            _lqr_kernel(q, qd, qr[k : k + 1], qrd[k : k + 1], qrdd[k : k + 1], l_fb, l_int, lqr[2], lqr[3], v, sig)
+            _lqr_kernel(q, qd, qr[k : k + 1], qrd[k : k + 1], qrdd[k : k + 1], l_fb, l_int, lqr[2], lqr[3], v, sig,
+                        active)  # fmt: skip
         else:
             _fuzzy_pd_kernel(q, qd, qr[k : k + 1], qrd[k : k + 1], qrdd[k : k + 1], f_ke, f_kd, f_ku, fpd[3],
-                             fpd[4], f_ke, False, fpd[5], v, sig)  # fmt: skip
+                             fpd[4], f_ke, False, fpd[5], v, sig, active)  # fmt: skip
         if record:
             _record(k, x, v, sig, active, state, volts, sigrec)
         if kind >= 0:
