@@ -59,6 +59,7 @@ import numpy as np
 from heli_mj.errors import InputError, ModelFileError, ParameterError
 from heli_mj.params import HeliParams, model_ids, param_writes
 from heli_mj.rig_logs import RigLog, read_log
+from heli_mj.sensors import encoder_resolution, quantisation_variance, quantise
 
 __all__ = [
     "DEFAULT_PARAMS",
@@ -435,8 +436,7 @@ def _quantiser(records: Sequence[RigLog], win: _Windows, counts: int | None) -> 
     """
     q_log, c_log = [], []
     for lg in records:
-        n = counts if counts is not None else lg.encoder_counts
-        q = 2 * math.pi / n if n else 0.0
+        q = encoder_resolution(counts if counts is not None else lg.encoder_counts)
         c = np.zeros(2)
         if q:
             ph = np.exp(2j * np.pi * lg.angles / q).mean(axis=0)
@@ -450,10 +450,7 @@ def _quantiser(records: Sequence[RigLog], win: _Windows, counts: int | None) -> 
 def _quantised(r: np.ndarray, win: _Windows, quantum: np.ndarray, offset: np.ndarray) -> np.ndarray:
     """The residual of quantised predictions: ``Q(ŷ) − y`` from ``r = ŷ − y`` ``(W, 2L)``."""
     n_w, n_l = win.mask.shape
-    pred = r.reshape(n_w, n_l, 2) + win.angles
-    q = quantum[:, None, None]
-    c = offset[:, None, :]
-    qpred = np.where(q > 0, c + np.where(q > 0, q, 1.0) * np.round((pred - c) / np.where(q > 0, q, 1.0)), pred)
+    qpred = quantise(r.reshape(n_w, n_l, 2) + win.angles, quantum[:, None, None], offset[:, None, :])
     return ((qpred - win.angles) * win.mask[..., None]).reshape(n_w, -1)
 
 
@@ -732,7 +729,7 @@ def identify(
     env_steps = trial.env_steps + jac.env_steps
     rms = np.sqrt(np.sum(r_fit.reshape(n_w, -1, 2) ** 2, axis=(0, 1)) / win.mask.sum())
     rms_base = np.sqrt(np.sum(r_base.reshape(n_w, -1, 2) ** 2, axis=(0, 1)) / win.mask.sum())
-    floor = (quantum[:, None] ** 2 / 12.0) if quantum.any() else None
+    floor = quantisation_variance(quantum[:, None]) if quantum.any() else None
     cov, cov_white, cov_cluster, t_q, iat = _covariance(r_fit, jg, jl, s_mat, b_blk, dinv, win, dof, period, floor)
     lacking, subset = _identifiability(names, s_mat, cov, t_q)
     std = np.sqrt(np.maximum(np.diag(cov), 0.0))

@@ -19,6 +19,29 @@ import numpy as np
 
 from heli_mj.errors import SensorError
 
+
+def encoder_resolution(counts: int) -> float:
+    """The angle of one count of an encoder of ``counts`` counts per revolution, rad (0: no encoder, 0)."""
+    return 2 * math.pi / counts if counts else 0.0
+
+
+def quantise(q, resolution, offset=None):
+    """Angles ``q`` as an encoder of step ``resolution`` reports them: ``k·resolution`` (+ ``offset``), k whole.
+
+    ``resolution`` and ``offset`` broadcast against ``q``; where the resolution
+    is 0 the angle is returned as it is.
+    """
+    res = np.asarray(resolution, dtype=float)
+    step = np.where(res > 0, res, 1.0)
+    if offset is None:
+        return np.where(res > 0, np.round(q / step) * step, q)
+    return np.where(res > 0, offset + np.round((q - offset) / step) * step, q)
+
+
+def quantisation_variance(resolution):
+    """Variance of a uniform quantisation error, ``resolution² / 12`` (rad²)."""
+    return np.asarray(resolution, dtype=float) ** 2 / 12.0
+
 ESTIMATORS = ("none", "derivative", "kalman")
 
 
@@ -83,7 +106,7 @@ class SensorConfig:
     @property
     def resolution(self) -> float:
         """Encoder resolution, rad (0 without quantisation)."""
-        return 2 * math.pi / self.encoder_counts if self.encoder_counts else 0.0
+        return encoder_resolution(self.encoder_counts)
 
 
 class Sensors:
@@ -110,7 +133,7 @@ class Sensors:
         self._rate = np.zeros((n, 2))
         # Kalman filter per axis: state [q, q̇], constant-velocity model; P, K shared by all
         # environments (they see the same measurement model), x per environment.
-        r = np.array(config.noise, dtype=float) ** 2 + config.resolution**2 / 12.0
+        r = np.array(config.noise, dtype=float) ** 2 + quantisation_variance(config.resolution)
         self._r = np.maximum(r, 1e-12)
         self._P = np.zeros((2, 2, 2))  # (axis, 2, 2)
         self._x = np.zeros((n, 2, 2))  # (env, axis, [q, q̇])
@@ -132,8 +155,7 @@ class Sensors:
         c = self.config
         q = q_true
         if c.encoder_counts:
-            res = c.resolution
-            q = np.round(q / res) * res
+            q = quantise(q, c.resolution)
         q = q + self._draw()
         if c.estimator == "none":
             return q, q_dot_true

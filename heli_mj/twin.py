@@ -31,6 +31,7 @@ from heli_mj.loop import (
     closed_loop,
     law_args,
     plant_args,
+    run_ranges,
     running_totals,
 )
 from heli_mj.plant import ANALYTIC_PLANTS
@@ -87,6 +88,7 @@ def evaluate(
     bound: np.ndarray | None = None,
     params=None,
     sums: bool = False,
+    nthread: int = 1,
 ) -> TwinResult:
     """Run ``controller`` on ``n`` environments of ``scenario`` (an analytic plant) in the fused loop.
 
@@ -98,6 +100,8 @@ def evaluate(
       params: per-environment plant parameters (default: the nominal ones).
       sums: also keep the running sums of every objective the metrics total
         (:data:`heli_mj.loop.SUMS` and ``tv``): :attr:`TwinResult.totals`.
+      nthread: threads, each running a contiguous range of the environments
+        (0: every CPU); the results do not depend on it.
     """
     setup = resolve(scenario)
     if not supports(setup, controller):
@@ -128,12 +132,14 @@ def evaluate(
     at_tick = np.full(n, -1, dtype=np.int64)
     sig = np.zeros((len(controller.signal_names), n, 2))
     warnings = np.zeros((n, 1), dtype=np.int32)  # the analytic model never warns
-    closed_loop(
-        family, *law_args(family, args), PLANT_ANALYTIC,
-        *plant_args(PLANT_ANALYTIC, (dyn.table, dyn.yaw_projection, setup.dt)), x0, t, q_d, q_d_dot, q_d_ddot, dist,
-        lim.pitch, lim.rate, warnings, np.zeros(n, dtype=np.int64), COSTS.index(cost), float(chatter_weight), dt_m,
-        t.size * dt_m, limit, sig, False, *NO_RECORDING, acc, status, reason, at_tick, sub, 0, n,
-    )  # fmt: skip
+    laws = law_args(family, args)
+    plant_tuple = plant_args(PLANT_ANALYTIC, (dyn.table, dyn.yaw_projection, setup.dt))
+    warn0 = np.zeros(n, dtype=np.int64)
+    run_ranges(n, nthread, lambda lo, hi: closed_loop(
+        family, *laws, PLANT_ANALYTIC, *plant_tuple, x0, t, q_d, q_d_dot, q_d_ddot, dist, lim.pitch, lim.rate,
+        warnings, warn0, COSTS.index(cost), float(chatter_weight), dt_m, t.size * dt_m, limit, sig, False,
+        *NO_RECORDING, acc, status, reason, at_tick, sub, lo, hi,
+    ))  # fmt: skip
     # every tick up to the failure or stop was simulated, but the tick at which it stopped
     ticks = np.where(at_tick < 0, t.size, at_tick + (status == DIVERGED))
     return TwinResult(

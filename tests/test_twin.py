@@ -109,3 +109,15 @@ def test_compiled_loop_is_independent_of_threads_and_batch_size(windy, plant):
         alone = go([i], 1)
         np.testing.assert_array_equal(alone.state[:, 0], one.state[:, i])
         np.testing.assert_array_equal(alone.cost[0], one.cost[i])
+
+
+def test_twin_threads_give_the_same_costs(windy):
+    setup = heli_mj.resolve(windy, plant="analytic-thrust")
+    gains = _gains("fsmc", 5)
+    runs = [twin.evaluate(setup, heli_mj.make_controller("fsmc", gains, scenario=setup), 5, cost="iae",
+                          bound=np.array([np.inf, 0.05, np.inf, 0.2, np.inf]), nthread=k) for k in (1, 2, 0)]  # fmt: skip
+    for other in runs[1:]:
+        np.testing.assert_array_equal(other.cost, runs[0].cost)
+        np.testing.assert_array_equal(other.status, runs[0].status)
+        assert other.env_steps == runs[0].env_steps
+    assert runs[0].stopped.any()  # the bounds stopped someone: the ranges hold stopped and running environments

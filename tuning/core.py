@@ -317,43 +317,24 @@ def _simulate(config: TuneConfig, positions: np.ndarray, bound, objectives) -> t
 
 
 def _simulate_twin(config, gains, plants, bound, objectives):
-    """:func:`_simulate` on an analytic plant: the fused loop (the runner's numbers), in chunks on threads."""
-    from concurrent.futures import ThreadPoolExecutor
-
+    """:func:`_simulate` on an analytic plant: the fused loop (the runner's numbers), a range per thread."""
     from heli_mj import twin
 
     setup = config.scenario
-    chunks = np.array_split(np.arange(len(gains)), max(1, min(config.nthread or os.cpu_count() or 1, len(gains))))
-    opts = config.controller_options()
-    ctrls = [
-        controllers.make_controller(config.controller, [gains[i] for i in ix], scenario=setup, **opts) for ix in chunks
-    ]
-
-    def one(job):
-        ix, ctrl = job
-        tw = twin.evaluate(
-            setup,
-            ctrl,
-            len(ix),
-            cost=config.objective,
-            chatter_weight=config.chatter_weight if objectives is None else 0.0,
-            bound=None if bound is None else bound[ix],
-            params=None if plants is None else [plants[i] for i in ix],
-            sums=objectives is not None,
-        )
-        values = (
-            tw.cost[:, None] if objectives is None else np.column_stack([tw.totals[f"{o}_total"] for o in objectives])
-        )
-        return values, tw.failed, tw.env_steps
-
-    jobs = list(zip(chunks, ctrls))
-    if len(jobs) == 1:
-        parts = [one(jobs[0])]
-    else:  # the compiled loop releases the GIL
-        with ThreadPoolExecutor(len(jobs)) as pool:
-            parts = list(pool.map(one, jobs))
-    return (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
-            sum(p[2] for p in parts))  # fmt: skip
+    ctrl = controllers.make_controller(config.controller, list(gains), scenario=setup, **config.controller_options())
+    tw = twin.evaluate(
+        setup,
+        ctrl,
+        len(gains),
+        cost=config.objective,
+        chatter_weight=config.chatter_weight if objectives is None else 0.0,
+        bound=bound,
+        params=plants,
+        sums=objectives is not None,
+        nthread=config.nthread,
+    )
+    values = tw.cost[:, None] if objectives is None else np.column_stack([tw.totals[f"{o}_total"] for o in objectives])
+    return values, tw.failed, tw.env_steps
 
 
 def _reduce(config: TuneConfig, values: np.ndarray, failed: np.ndarray, p: int) -> tuple[np.ndarray, np.ndarray]:
