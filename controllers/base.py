@@ -33,6 +33,7 @@ import numba
 import numpy as np
 
 from heli_mj.analytic import AnalyticModel
+from heli_mj.analytic import clip_limit as clip_volts  # noqa: F401 (the laws import it from here: one clamp for laws and plants)
 from heli_mj.arrays import batch_array
 from heli_mj.errors import GainError, InputError, MissingFileError
 from heli_mj.mjcf import nominal_params
@@ -82,16 +83,6 @@ def inverse_dynamics_env(q0, q1, qd0, qd1, a0, a1, nom):
     if abs(det) < 1e-9:
         det = math.copysign(1e-9, det)
     return (g11 * tau0 - g01 * tau1) / det, (-g10 * tau0 + g00 * tau1) / det
-
-
-@numba.njit(cache=True, inline="always")
-def clip_volts(v, limit):
-    """``v`` within ``±limit`` (NaN stays NaN, as ``np.clip``)."""
-    if v < -limit:
-        return -limit
-    if v > limit:
-        return limit
-    return v
 
 
 @numba.njit(cache=True)

@@ -97,43 +97,50 @@ def _bilinear_many(z, grid, x, y, out):
         out[k] = bilinear(z, grid[0], grid[1], grid[2], grid[3], x[k], y[k])
 
 
-@numba.njit(cache=True)
-def _fuzzy_pd_kernel(q, qd, qr, qrd, qrdd, ke, kd, ku, tables, grid, f_in, exact, nom, out, sig, active):
-    """One fuzzy-PD tick for N environments (see the module docstring).
+@numba.njit(cache=True, inline="always")
+def _fuzzy_pd_axis(a, i, g, e, e_dot, qrdd_a, ke, kd, ku, tables, grid, f_in, exact, sig):
+    """Axis ``a`` of environment ``i``: the commanded acceleration ``q̈_d − Ku·f(Ke·e, Kd·ė)``."""
+    x = ke[g, a] * e
+    y = kd[g, a] * e_dot
+    if exact:
+        f = f_in[i, a]
+    else:
+        f = bilinear(tables[a], grid[a, 0], grid[a, 1], grid[a, 2], grid[a, 3], x, y)
+    sig[0, i, a] = f
+    sig[1, i, a] = x
+    sig[2, i, a] = y
+    return qrdd_a - ku[g, a] * f
+
+
+@numba.njit(cache=True, inline="always")
+def fuzzy_pd_env(i, r, q0, q1, qd0, qd1, qr, qrd, qrdd, ke, kd, ku, tables, grid, f_in, exact, nom, sig):
+    """One fuzzy-PD tick of environment ``i`` (see the module docstring): its volts ``(Vp, Vy)``.
 
     Per axis ``a``: ``x = Ke·e``, ``y = Kd·ė``, ``f`` from the table
     ``tables[a]`` ``(n, n)`` on the grid ``grid[a] = [x0, 1/hx, y0, 1/hy]``
     (or, with ``exact``, given in ``f_in``), ``q̈_cmd = q̈_d − Ku·f``; volts
     from the nominal inverse dynamics, clipped. Gains ``(G, 2)`` with G = 1
-    (shared) or N; references ``(1, 2)`` or ``(N, 2)``; signals into ``sig``
-    ``(3, N, 2)``: f, x, y. Environments with ``active[i]`` False are skipped.
+    (shared) or one row per environment; the reference is row ``r``; signals
+    into ``sig[:, i]``: f, x, y.
     """
-    n = q.shape[0]
-    g_all = ke.shape[0] > 1
+    g = i if ke.shape[0] > 1 else 0
+    a0 = _fuzzy_pd_axis(0, i, g, q0 - qr[r, 0], qd0 - qrd[r, 0], qrdd[r, 0], ke, kd, ku, tables, grid, f_in, exact, sig)
+    a1 = _fuzzy_pd_axis(1, i, g, q1 - qr[r, 1], qd1 - qrd[r, 1], qrdd[r, 1], ke, kd, ku, tables, grid, f_in, exact, sig)
+    v0, v1 = inverse_dynamics_env(q0, q1, qd0, qd1, a0, a1, nom)
+    return clip_volts(v0, nom[NOM_VP]), clip_volts(v1, nom[NOM_VY])
+
+
+@numba.njit(cache=True)
+def _fuzzy_pd_kernel(q, qd, qr, qrd, qrdd, ke, kd, ku, tables, grid, f_in, exact, nom, out, sig, active):
+    """One fuzzy-PD tick (:func:`fuzzy_pd_env`) for N environments; references ``(1, 2)`` or ``(N, 2)``.
+
+    Environments with ``active[i]`` False are skipped.
+    """
     r_all = qr.shape[0] > 1
-    for i in range(n):
-        if not active[i]:
-            continue  # a stopped or failed environment: its volts are not used
-        g = i if g_all else 0
-        r = i if r_all else 0
-        qdd0 = qdd1 = 0.0
-        for a in range(2):
-            x = ke[g, a] * (q[i, a] - qr[r, a])
-            y = kd[g, a] * (qd[i, a] - qrd[r, a])
-            if exact:
-                f = f_in[i, a]
-            else:
-                f = bilinear(tables[a], grid[a, 0], grid[a, 1], grid[a, 2], grid[a, 3], x, y)
-            sig[0, i, a] = f
-            sig[1, i, a] = x
-            sig[2, i, a] = y
-            if a == 0:
-                qdd0 = qrdd[r, 0] - ku[g, 0] * f
-            else:
-                qdd1 = qrdd[r, 1] - ku[g, 1] * f
-        v0, v1 = inverse_dynamics_env(q[i, 0], q[i, 1], qd[i, 0], qd[i, 1], qdd0, qdd1, nom)
-        out[i, 0] = clip_volts(v0, nom[NOM_VP])
-        out[i, 1] = clip_volts(v1, nom[NOM_VY])
+    for i in range(q.shape[0]):
+        if active[i]:
+            out[i, 0], out[i, 1] = fuzzy_pd_env(i, i if r_all else 0, q[i, 0], q[i, 1], qd[i, 0], qd[i, 1], qr, qrd,
+                                                qrdd, ke, kd, ku, tables, grid, f_in, exact, nom, sig)  # fmt: skip
 
 
 # ------------------------------------------------------------------ tables

@@ -12,70 +12,87 @@ import numpy as np
 from heli_mj.controllers.base import NOM_MGL, NOM_VP, NOM_VY, Controller, Gains, clip_volts, inverse_dynamics_env
 
 
+@numba.njit(cache=True, inline="always")
+def _pid_axis(a, i, g, e, e_dot, kp, ki, kd, limit, integral, dt, sig):
+    """Axis ``a`` of environment ``i``: the PID torque before gravity; updates the clamped integral."""
+    j = i if integral.shape[0] > 1 else 0
+    x = integral[j, a] + e * dt
+    lim = limit[g, a]
+    if x < -lim:
+        x = -lim
+    elif x > lim:
+        x = lim
+    integral[j, a] = x
+    sig[0, i, a] = x
+    return -kp[g, a] * e - ki[g, a] * x - kd[g, a] * e_dot
+
+
+@numba.njit(cache=True, inline="always")
+def pid_env(i, r, q0, q1, qd0, qd1, qr, qrd, kp, ki, kd, limit, k_inv, integral, nom, dt, sig):
+    """One PID tick of environment ``i``: ``τ = −Kp·e − Ki·∫e − Kd·ė`` (+ gravity on pitch), ``V = K⁻¹·τ``, clipped.
+
+    The integral is clamped to ``±limit`` (anti-windup) and written to
+    ``sig[0, i]``; the reference is row ``r``; gains ``(G, 2)``, G = 1 or one
+    row per environment.
+    """
+    g = i if kp.shape[0] > 1 else 0
+    tau0 = _pid_axis(0, i, g, q0 - qr[r, 0], qd0 - qrd[r, 0], kp, ki, kd, limit, integral, dt, sig)
+    tau1 = _pid_axis(1, i, g, q1 - qr[r, 1], qd1 - qrd[r, 1], kp, ki, kd, limit, integral, dt, sig)
+    tau0 = tau0 + nom[NOM_MGL] * math.cos(q0)
+    return (
+        clip_volts(k_inv[0, 0] * tau0 + k_inv[0, 1] * tau1, nom[NOM_VP]),
+        clip_volts(k_inv[1, 0] * tau0 + k_inv[1, 1] * tau1, nom[NOM_VY]),
+    )
+
+
 @numba.njit(cache=True)
 def _pid_kernel(q, qd, qr, qrd, kp, ki, kd, limit, k_inv, integral, nom, dt, out, sig, active):
-    """One PID tick for N environments: ``τ = −Kp·e − Ki·∫e − Kd·ė`` (+ gravity on pitch), ``V = K⁻¹·τ``, clipped.
+    """One PID tick (:func:`pid_env`) for N environments; references ``(1, 2)`` or ``(N, 2)``.
 
-    The integral is clamped to ``±limit`` (anti-windup) and written to ``sig[0]``.
     Environments with ``active[i]`` False are skipped (as in the sliding-mode kernel).
     """
-    n = q.shape[0]
-    g_all = kp.shape[0] > 1
     r_all = qr.shape[0] > 1
-    tau = np.empty(2)
-    for i in range(n):
-        if not active[i]:
-            continue  # a stopped or failed environment: its volts are not used
-        g = i if g_all else 0
-        r = i if r_all else 0
-        for a in range(2):
-            e = q[i, a] - qr[r, a]
-            e_dot = qd[i, a] - qrd[r, a]
-            x = integral[i, a] + e * dt
-            lim = limit[g, a]
-            if x < -lim:
-                x = -lim
-            elif x > lim:
-                x = lim
-            integral[i, a] = x
-            sig[0, i, a] = x
-            tau[a] = -kp[g, a] * e - ki[g, a] * x - kd[g, a] * e_dot
-        tau[0] = tau[0] + nom[NOM_MGL] * math.cos(q[i, 0])
-        out[i, 0] = clip_volts(k_inv[0, 0] * tau[0] + k_inv[0, 1] * tau[1], nom[NOM_VP])
-        out[i, 1] = clip_volts(k_inv[1, 0] * tau[0] + k_inv[1, 1] * tau[1], nom[NOM_VY])
+    for i in range(q.shape[0]):
+        if active[i]:
+            out[i, 0], out[i, 1] = pid_env(i, i if r_all else 0, q[i, 0], q[i, 1], qd[i, 0], qd[i, 1], qr, qrd, kp, ki,
+                                           kd, limit, k_inv, integral, nom, dt, sig)  # fmt: skip
+
+
+@numba.njit(cache=True, inline="always")
+def lqr_env(i, r, q0, q1, qd0, qd1, qr, qrd, qrdd, feedback, integral, nom, dt, sig):
+    """One LQR tick of environment ``i``: ``V = V_ff − K·z``, ``z = [e_θ, ė_θ, e_φ, ė_φ, ∫e_θ, ∫e_φ]``, clipped.
+
+    ``V_ff`` is the nominal inverse dynamics along the reference (row ``r``);
+    ``feedback`` ``(G, 2, 6)``; the integrals go to ``sig[0, i]``.
+    """
+    g = i if feedback.shape[0] > 1 else 0
+    j = i if integral.shape[0] > 1 else 0
+    z0 = q0 - qr[r, 0]
+    z1 = qd0 - qrd[r, 0]
+    integral[j, 0] = integral[j, 0] + z0 * dt
+    z4 = integral[j, 0]
+    sig[0, i, 0] = z4
+    z2 = q1 - qr[r, 1]
+    z3 = qd1 - qrd[r, 1]
+    integral[j, 1] = integral[j, 1] + z2 * dt
+    z5 = integral[j, 1]
+    sig[0, i, 1] = z5
+    ff0, ff1 = inverse_dynamics_env(qr[r, 0], qr[r, 1], qrd[r, 0], qrd[r, 1], qrdd[r, 0], qrdd[r, 1], nom)
+    f = feedback
+    fb0 = f[g, 0, 0] * z0 + f[g, 0, 1] * z1 + f[g, 0, 2] * z2 + f[g, 0, 3] * z3 + f[g, 0, 4] * z4 + f[g, 0, 5] * z5
+    fb1 = f[g, 1, 0] * z0 + f[g, 1, 1] * z1 + f[g, 1, 2] * z2 + f[g, 1, 3] * z3 + f[g, 1, 4] * z4 + f[g, 1, 5] * z5
+    return clip_volts(ff0 - fb0, nom[NOM_VP]), clip_volts(ff1 - fb1, nom[NOM_VY])
 
 
 @numba.njit(cache=True)
 def _lqr_kernel(q, qd, qr, qrd, qrdd, feedback, integral, nom, dt, out, sig, active):
-    """One LQR tick: ``V = V_ff − K·z``, ``z = [e_θ, ė_θ, e_φ, ė_φ, ∫e_θ, ∫e_φ]``, clipped.
-
-    ``V_ff`` is the nominal inverse dynamics along the reference; ``feedback``
-    ``(G, 2, 6)``; the integrals go to ``sig[0]``. Environments with
-    ``active[i]`` False are skipped.
-    """
-    n = q.shape[0]
-    g_all = feedback.shape[0] > 1
+    """One LQR tick (:func:`lqr_env`) for N environments; environments with ``active[i]`` False are skipped."""
     r_all = qr.shape[0] > 1
-    z = np.empty(6)
-    for i in range(n):
-        if not active[i]:
-            continue  # a stopped or failed environment: its volts are not used
-        g = i if g_all else 0
-        r = i if r_all else 0
-        for a in range(2):
-            e = q[i, a] - qr[r, a]
-            z[2 * a] = e
-            z[2 * a + 1] = qd[i, a] - qrd[r, a]
-            integral[i, a] = integral[i, a] + e * dt
-            z[4 + a] = integral[i, a]
-            sig[0, i, a] = integral[i, a]
-        ff0, ff1 = inverse_dynamics_env(qr[r, 0], qr[r, 1], qrd[r, 0], qrd[r, 1], qrdd[r, 0], qrdd[r, 1], nom)
-        for j in range(2):
-            fb = feedback[g, j, 0] * z[0]
-            for l in range(1, 6):
-                fb = fb + feedback[g, j, l] * z[l]
-            v = (ff0 if j == 0 else ff1) - fb
-            out[i, j] = clip_volts(v, nom[NOM_VP] if j == 0 else nom[NOM_VY])
+    for i in range(q.shape[0]):
+        if active[i]:
+            out[i, 0], out[i, 1] = lqr_env(i, i if r_all else 0, q[i, 0], q[i, 1], qd[i, 0], qd[i, 1], qr, qrd, qrdd,
+                                           feedback, integral, nom, dt, sig)  # fmt: skip
+
 
 
 @dataclass(frozen=True)

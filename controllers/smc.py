@@ -79,58 +79,73 @@ def interp_table(x, xp, fp):
     return r
 
 
-@numba.njit(cache=True)
-def _sliding_mode_kernel(kind, q, qd, qr, qrd, qrdd, C, H, P1, P2, width, w, tx, ty, f_in, exact, nom, dt, out, sig,
-                         active):  # fmt: skip
-    """One tick of a sliding-mode law for N environments.
+@numba.njit(cache=True, inline="always")
+def _sliding_axis(kind, a, i, g, e, e_dot, qrdd_a, C, H, P1, P2, width, w, tx, ty, f_in, exact, dt, sig):
+    """Axis ``a`` of environment ``i``: the commanded acceleration; updates ``w`` and the signals."""
+    c = C[g, a]
+    s = e_dot + c * e
+    if kind == SMC_SIGN:
+        v = -P1[g, a] * _sign(s)
+    elif kind == SMC_BOUNDARY:
+        z = s / P2[g, a]
+        if z < -1.0:
+            z = -1.0
+        elif z > 1.0:
+            z = 1.0
+        v = -P1[g, a] * z
+    elif kind == SMC_SUPER_TWISTING:
+        wi = i if w.shape[0] > 1 else 0
+        sgn = _sign(s)
+        v = -P1[g, a] * math.sqrt(abs(s)) * sgn + w[wi, a]
+        w[wi, a] = w[wi, a] - P2[g, a] * sgn * dt
+    else:
+        f = f_in[i, a] if exact else interp_table(s / width[a], tx[a], ty[a])
+        sig[2, i, a] = f
+        v = P2[g, a] * f
+    sig[0, i, a] = s
+    sig[1, i, a] = v
+    return qrdd_a - c * e_dot - H[g, a] * s + v
+
+
+@numba.njit(cache=True, inline="always")
+def sliding_mode_env(kind, i, r, q0, q1, qd0, qd1, qr, qrd, qrdd, C, H, P1, P2, width, w, tx, ty, f_in, exact, nom,
+                     dt, sig):  # fmt: skip
+    """One tick of a sliding-mode law for environment ``i``: its volts ``(Vp, Vy)``.
 
     Per axis ``e = q − q_d``, ``s = ė + C·e``, ``q̈_cmd = q̈_d − C·ė − H·s + v`` with
     the switching term ``v`` of ``kind``: sign ``−P1·sign(s)``; boundary layer
     ``−P1·sat(s/P2)``; super-twisting ``−P1·√|s|·sign(s) + w``, ``w ← w − P2·sign(s)·dt``;
     fuzzy ``P2·f(s/width)`` (``f`` interpolated from the table ``tx, ty`` or, with
     ``exact``, given in ``f_in``). Volts from the nominal inverse dynamics, clipped.
-    Gains ``(G, 2)`` with G = 1 (shared) or N; references ``(1, 2)`` or ``(N, 2)``;
-    signals into ``sig`` ``(S, N, 2)``: s, switching (and fuzzy). Only the
+    The state ``(q0, q1, qd0, qd1)`` = ``(θ, φ, θ̇, φ̇)``; the reference is row
+    ``r`` of ``qr``, ``qrd``, ``qrdd``; gains ``(G, 2)`` with G = 1 (shared) or
+    one row per environment; signals into ``sig[:, i]``: s, switching (and fuzzy).
+    """
+    g = i if C.shape[0] > 1 else 0
+    a0 = _sliding_axis(kind, 0, i, g, q0 - qr[r, 0], qd0 - qrd[r, 0], qrdd[r, 0], C, H, P1, P2, width, w, tx, ty,
+                       f_in, exact, dt, sig)  # fmt: skip
+    a1 = _sliding_axis(kind, 1, i, g, q1 - qr[r, 1], qd1 - qrd[r, 1], qrdd[r, 1], C, H, P1, P2, width, w, tx, ty,
+                       f_in, exact, dt, sig)  # fmt: skip
+    v0, v1 = inverse_dynamics_env(q0, q1, qd0, qd1, a0, a1, nom)
+    return clip_volts(v0, nom[NOM_VP]), clip_volts(v1, nom[NOM_VY])
+
+
+@numba.njit(cache=True)
+def _sliding_mode_kernel(kind, q, qd, qr, qrd, qrdd, C, H, P1, P2, width, w, tx, ty, f_in, exact, nom, dt, out, sig,
+                         active):  # fmt: skip
+    """One tick of a sliding-mode law (:func:`sliding_mode_env`) for N environments.
+
+    References ``(1, 2)`` or ``(N, 2)``; volts into ``out``. Only the
     environments with ``active[i]`` are computed (the others' outputs, state
     and signals are left as they are: a stopped environment's volts are unused).
     """
-    n = q.shape[0]
-    g_all = C.shape[0] > 1
     r_all = qr.shape[0] > 1
-    qdd = np.empty(2)
-    for i in range(n):
-        if not active[i]:
-            continue  # a stopped or failed environment: its volts are not used
-        g = i if g_all else 0
-        r = i if r_all else 0
-        for a in range(2):
-            e = q[i, a] - qr[r, a]
-            e_dot = qd[i, a] - qrd[r, a]
-            c = C[g, a]
-            s = e_dot + c * e
-            if kind == SMC_SIGN:
-                v = -P1[g, a] * _sign(s)
-            elif kind == SMC_BOUNDARY:
-                z = s / P2[g, a]
-                if z < -1.0:
-                    z = -1.0
-                elif z > 1.0:
-                    z = 1.0
-                v = -P1[g, a] * z
-            elif kind == SMC_SUPER_TWISTING:
-                sgn = _sign(s)
-                v = -P1[g, a] * math.sqrt(abs(s)) * sgn + w[i, a]
-                w[i, a] = w[i, a] - P2[g, a] * sgn * dt
-            else:
-                f = f_in[i, a] if exact else interp_table(s / width[a], tx[a], ty[a])
-                sig[2, i, a] = f
-                v = P2[g, a] * f
-            qdd[a] = qrdd[r, a] - c * e_dot - H[g, a] * s + v
-            sig[0, i, a] = s
-            sig[1, i, a] = v
-        v0, v1 = inverse_dynamics_env(q[i, 0], q[i, 1], qd[i, 0], qd[i, 1], qdd[0], qdd[1], nom)
-        out[i, 0] = clip_volts(v0, nom[NOM_VP])
-        out[i, 1] = clip_volts(v1, nom[NOM_VY])
+    for i in range(q.shape[0]):
+        if active[i]:
+            out[i, 0], out[i, 1] = sliding_mode_env(
+                kind, i, i if r_all else 0, q[i, 0], q[i, 1], qd[i, 0], qd[i, 1], qr, qrd, qrdd, C, H, P1, P2, width,
+                w, tx, ty, f_in, exact, nom, dt, sig,
+            )  # fmt: skip
 
 
 class _SlidingMode(Controller):

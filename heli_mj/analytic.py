@@ -31,50 +31,60 @@ P_JP, P_JY, P_ML2, P_MGL, P_BP, P_BY, P_KPP, P_KPY, P_KYP, P_KYY, P_VP, P_VY = r
 
 
 @numba.njit(cache=True, inline="always")
-def accel_env(x0, x1, x3, v0, v1, d0, d1, P, proj):
-    """``(θ̈, φ̈)`` of one environment (``x2 = φ`` does not enter); ``P`` its parameter row."""
+def accel_env(x0, x1, x3, v0, v1, d0, d1, P, p, proj):
+    """``(θ̈, φ̈)`` of one environment (``x2 = φ`` does not enter); ``P[p]`` its row of the parameter table."""
     c = math.cos(x0)
     s = math.sin(x0)
-    ml2 = P[P_ML2]
-    tau0 = P[P_KPP] * v0 + P[P_KPY] * v1
-    tau1 = P[P_KYP] * v0 + P[P_KYY] * v1
+    ml2 = P[p, P_ML2]
+    tau0 = P[p, P_KPP] * v0 + P[p, P_KPY] * v1
+    tau1 = P[p, P_KYP] * v0 + P[p, P_KYY] * v1
     if proj:
         tau1 = tau1 * c
-    r0 = tau0 - (P[P_MGL] * c + ml2 * s * c * (x3 * x3)) - d0
+    r0 = tau0 - (P[p, P_MGL] * c + ml2 * s * c * (x3 * x3)) - d0
     r1 = tau1 - -2.0 * ml2 * s * c * x1 * x3 - d1
-    r0 = r0 - P[P_BP] * x1
-    r1 = r1 - P[P_BY] * x3
-    return r0 / (P[P_JP] + ml2), r1 / (P[P_JY] + ml2 * (c * c))
+    r0 = r0 - P[p, P_BP] * x1
+    r1 = r1 - P[p, P_BY] * x3
+    return r0 / (P[p, P_JP] + ml2), r1 / (P[p, P_JY] + ml2 * (c * c))
 
 
 @numba.njit(cache=True, inline="always")
-def rk4_env(x, v0, v1, d0, d1, P, proj, dt, k):
-    """One classic RK4 step of one environment in place (``k`` a (4, 4) scratch array)."""
+def rk4_step(x0, x1, x2, x3, v0, v1, d0, d1, P, p, proj, dt):
+    """One classic RK4 step of one environment: the new ``(θ, θ̇, φ, φ̇)``; ``P[p]`` its parameter row."""
     h2 = 0.5 * dt
-    y0, y1, y3 = x[0], x[1], x[3]  # φ itself does not enter the dynamics
-    for stage in range(4):
-        a0, a1 = accel_env(y0, y1, y3, v0, v1, d0, d1, P, proj)
-        k[stage, 0] = y1
-        k[stage, 1] = a0
-        k[stage, 2] = y3
-        k[stage, 3] = a1
-        h = dt if stage == 2 else h2
-        if stage < 3:
-            y0 = x[0] + h * k[stage, 0]
-            y1 = x[1] + h * k[stage, 1]
-            y3 = x[3] + h * k[stage, 3]
+    # stage k: (θ̇, θ̈, φ̇, φ̈) at the stage's state; φ itself does not enter the dynamics
+    a0, a1 = accel_env(x0, x1, x3, v0, v1, d0, d1, P, p, proj)
+    k00, k01, k02, k03 = x1, a0, x3, a1
+    y0, y1, y3 = x0 + h2 * k00, x1 + h2 * k01, x3 + h2 * k03
+    a0, a1 = accel_env(y0, y1, y3, v0, v1, d0, d1, P, p, proj)
+    k10, k11, k12, k13 = y1, a0, y3, a1
+    y0, y1, y3 = x0 + h2 * k10, x1 + h2 * k11, x3 + h2 * k13
+    a0, a1 = accel_env(y0, y1, y3, v0, v1, d0, d1, P, p, proj)
+    k20, k21, k22, k23 = y1, a0, y3, a1
+    y0, y1, y3 = x0 + dt * k20, x1 + dt * k21, x3 + dt * k23
+    a0, a1 = accel_env(y0, y1, y3, v0, v1, d0, d1, P, p, proj)
+    k30, k31, k32, k33 = y1, a0, y3, a1
     sixth = dt / 6.0
-    for c in range(4):
-        x[c] = x[c] + sixth * (k[0, c] + 2.0 * k[1, c] + 2.0 * k[2, c] + k[3, c])
+    return (
+        x0 + sixth * (k00 + 2.0 * k10 + 2.0 * k20 + k30),
+        x1 + sixth * (k01 + 2.0 * k11 + 2.0 * k21 + k31),
+        x2 + sixth * (k02 + 2.0 * k12 + 2.0 * k22 + k32),
+        x3 + sixth * (k03 + 2.0 * k13 + 2.0 * k23 + k33),
+    )
+
+
+@numba.njit(cache=True, inline="always")
+def clip_limit(v, lim):
+    """``v`` within ``±lim`` (NaN stays NaN), as MuJoCo's ``ctrlrange`` clamps."""
+    return -lim if v < -lim else (lim if v > lim else v)
 
 
 @numba.njit(cache=True)
 def _accel_kernel(x, v, d, P, proj, out):
     shared_p, shared_d = P.shape[0] == 1, d.shape[0] == 1
     for i in range(x.shape[0]):
-        p = P[0] if shared_p else P[i]
+        p = 0 if shared_p else i
         r = 0 if shared_d else i
-        out[i, 0], out[i, 1] = accel_env(x[i, 0], x[i, 1], x[i, 3], v[i, 0], v[i, 1], d[r, 0], d[r, 1], p, proj)
+        out[i, 0], out[i, 1] = accel_env(x[i, 0], x[i, 1], x[i, 3], v[i, 0], v[i, 1], d[r, 0], d[r, 1], P, p, proj)
 
 
 @numba.njit(cache=True)
@@ -85,23 +95,18 @@ def rk4_kernel(x, v, d, P, proj, dt, nstep, clip, active, out):
     ``P`` ``(N, 12)`` or ``(1, 12)``, ``active`` ``(N,)`` bool (inactive rows keep ``x``).
     """
     shared_p, shared_d = P.shape[0] == 1, d.shape[0] == 1
-    k = np.empty((4, 4))
-    y = np.empty(4)
     for i in range(x.shape[0]):
-        for c in range(4):
-            y[c] = x[i, c]
+        y0, y1, y2, y3 = x[i, 0], x[i, 1], x[i, 2], x[i, 3]
         if active[i]:
-            p = P[0] if shared_p else P[i]
+            p = 0 if shared_p else i
             r = 0 if shared_d else i
             v0, v1 = v[i, 0], v[i, 1]
             if clip:
-                lim0, lim1 = p[P_VP], p[P_VY]
-                v0 = -lim0 if v0 < -lim0 else (lim0 if v0 > lim0 else v0)
-                v1 = -lim1 if v1 < -lim1 else (lim1 if v1 > lim1 else v1)
+                v0 = clip_limit(v0, P[p, P_VP])
+                v1 = clip_limit(v1, P[p, P_VY])
             for _ in range(nstep):
-                rk4_env(y, v0, v1, d[r, 0], d[r, 1], p, proj, dt, k)
-        for c in range(4):
-            out[i, c] = y[c]
+                y0, y1, y2, y3 = rk4_step(y0, y1, y2, y3, v0, v1, d[r, 0], d[r, 1], P, p, proj, dt)
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = y0, y1, y2, y3
 
 
 class AnalyticModel:

@@ -35,11 +35,10 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from heli_mj.analytic import rk4_kernel
-from heli_mj.controllers.fuzzy_pd import _fuzzy_pd_kernel
-from heli_mj.controllers.linear import _lqr_kernel, _pid_kernel
-from heli_mj.controllers.smc import _sliding_mode_kernel
-from heli_mj.plant import _gather, _write_inputs
+from heli_mj.analytic import P_VP, P_VY, clip_limit, rk4_step
+from heli_mj.controllers.fuzzy_pd import fuzzy_pd_env
+from heli_mj.controllers.linear import lqr_env, pid_env
+from heli_mj.controllers.smc import sliding_mode_env
 
 LAW_SLIDING, LAW_PID, LAW_LQR, LAW_FUZZY_PD = 0, 1, 2, 3
 PLANT_ANALYTIC, PLANT_MUJOCO = 0, 1
@@ -205,18 +204,22 @@ def run_env_major(plant, x0: np.ndarray, nthread: int, body) -> None:
     _on_threads(_workers(plant.n, nthread), work)
 
 
+@numba.njit(cache=True, inline="always")
+def _record_env(k, i, x0, x1, x2, x3, v0, v1, signals, state, volts, recorded):
+    """Store tick ``k``'s state, volts and controller signals of environment ``i``."""
+    state[k, i, 0], state[k, i, 1], state[k, i, 2], state[k, i, 3] = x0, x1, x2, x3
+    volts[k, i, 0], volts[k, i, 1] = v0, v1
+    for j in range(signals.shape[0]):
+        recorded[j, k, i, 0] = signals[j, i, 0]
+        recorded[j, k, i, 1] = signals[j, i, 1]
+
+
 @numba.njit(cache=True)
 def _record(k, x, v, signals, active, state, volts, recorded):
     """Store tick ``k``'s state, volts and controller signals of the active environments."""
     for i in range(x.shape[0]):
-        if not active[i]:
-            continue
-        for c in range(4):
-            state[k, i, c] = x[i, c]
-        for a in range(2):
-            volts[k, i, a] = v[i, a]
-            for j in range(signals.shape[0]):
-                recorded[j, k, i, a] = signals[j, i, a]
+        if active[i]:
+            _record_env(k, i, x[i, 0], x[i, 1], x[i, 2], x[i, 3], v[i, 0], v[i, 1], signals, state, volts, recorded)
 
 
 @numba.njit(cache=True, inline="always")
@@ -233,41 +236,55 @@ SUMS = ("iae", "ise", "itae", "energy")
 N_ACC, N_ACC_SUMS = 4, 4 + 2 * len(SUMS)
 
 
-@numba.njit(cache=True)
-def _accumulate(k, t_k, x, qr, v, v_prev, active, kind, dt, duration, weight, acc, limit, code):
-    """Add tick ``k`` to the running cost of the active environments; flag (code 6) those at their bound.
+@numba.njit(cache=True, inline="always")
+def _accumulate_axis(k, t_k, i, a, q, qr, v, v_prev, j, kind, acc, every):
+    e = abs(q - qr)
+    if kind == 0:
+        acc[i, a] = acc[i, a] + e
+    elif kind == 1:
+        acc[i, a] = acc[i, a] + e * e
+    else:
+        acc[i, a] = acc[i, a] + t_k * e
+    if k > 0:
+        acc[i, 2 + a] = acc[i, 2 + a] + abs(v - v_prev[j, a])
+    if every:
+        acc[i, 4 + a] = acc[i, 4 + a] + e
+        acc[i, 6 + a] = acc[i, 6 + a] + e * e
+        acc[i, 8 + a] = acc[i, 8 + a] + t_k * e
+        acc[i, 10 + a] = acc[i, 10 + a] + v * v
+    v_prev[j, a] = v
+
+
+@numba.njit(cache=True, inline="always")
+def _accumulate_env(k, t_k, i, q0, q1, qr0, qr1, v0, v1, v_prev, j, kind, dt, duration, weight, acc, limit):
+    """Add tick ``k`` of environment ``i`` (pitch ``q0``, yaw ``q1``, volts ``v0, v1``) to its running cost.
 
     ``acc[i]`` holds per axis the sums of ``|e|`` (iae), ``e²`` (ise) or
-    ``t·|e|`` (itae) and of the voltage variation ``|Δu|``, added tick by tick
-    as :func:`heli_mj.metrics.compute` sums them, so the final cost equals the
-    metrics' ``{objective}_total + weight·tv_total`` bit for bit. Returns how
-    many environments reached their bound. With :data:`N_ACC_SUMS` columns
-    instead of :data:`N_ACC`, ``acc[i, 4:]`` also keeps, per axis, every sum of
-    :data:`SUMS` (``|e|``, ``e²``, ``t·|e|``, ``u²``), whatever ``kind``:
-    :func:`running_totals` turns them into the metrics' totals.
+    ``t·|e|`` (itae) and of the voltage variation ``|Δu|`` (against
+    ``v_prev[j]``, which it then updates), added tick by tick as
+    :func:`heli_mj.metrics.compute` sums them, so the final cost equals the
+    metrics' ``{objective}_total + weight·tv_total`` bit for bit. With
+    :data:`N_ACC_SUMS` columns instead of :data:`N_ACC`, ``acc[i, 4:]`` also
+    keeps, per axis, every sum of :data:`SUMS` (``|e|``, ``e²``, ``t·|e|``,
+    ``u²``), whatever ``kind``: :func:`running_totals` turns them into the
+    metrics' totals. Returns whether the cost reached ``limit``.
+    """
+    every = acc.shape[1] >= N_ACC_SUMS
+    _accumulate_axis(k, t_k, i, 0, q0, qr0, v0, v_prev, j, kind, acc, every)
+    _accumulate_axis(k, t_k, i, 1, q1, qr1, v1, v_prev, j, kind, acc, every)
+    return _cost(acc, i, dt, duration, weight) >= limit
+
+
+@numba.njit(cache=True)
+def _accumulate(k, t_k, x, qr, v, v_prev, active, kind, dt, duration, weight, acc, limit, code):
+    """Add tick ``k`` to the running cost of the active environments (:func:`_accumulate_env`).
+
+    Flags (code 6) those at their bound and returns how many there are.
     """
     hit = 0
-    every = acc.shape[1] >= N_ACC_SUMS
     for i in range(x.shape[0]):
-        if not active[i]:
-            continue
-        for a in range(2):
-            e = abs(x[i, 2 * a] - qr[a])
-            if kind == 0:
-                acc[i, a] = acc[i, a] + e
-            elif kind == 1:
-                acc[i, a] = acc[i, a] + e * e
-            else:
-                acc[i, a] = acc[i, a] + t_k * e
-            if k > 0:
-                acc[i, 2 + a] = acc[i, 2 + a] + abs(v[i, a] - v_prev[i, a])
-            if every:
-                acc[i, 4 + a] = acc[i, 4 + a] + e
-                acc[i, 6 + a] = acc[i, 6 + a] + e * e
-                acc[i, 8 + a] = acc[i, 8 + a] + t_k * e
-                acc[i, 10 + a] = acc[i, 10 + a] + v[i, a] * v[i, a]
-            v_prev[i, a] = v[i, a]
-        if _cost(acc, i, dt, duration, weight) >= limit[i]:
+        if active[i] and _accumulate_env(k, t_k, i, x[i, 0], x[i, 2], qr[0], qr[1], v[i, 0], v[i, 1], v_prev, i, kind,
+                                         dt, duration, weight, acc, limit[i]):  # fmt: skip
             code[i] = 6
             hit += 1
     return hit
@@ -292,6 +309,29 @@ def running_totals(acc: np.ndarray, dt: float, duration: float) -> dict[str, np.
     return out
 
 
+@numba.njit(cache=True, inline="always")
+def _check_env(x0, x1, x2, x3, v0, v1, warnings, w_row, warn0, lim_p, lim_r):
+    """The failure code of an environment after its tick (0: none; a key of the runner's ``_REASONS``).
+
+    ``x*`` its new state, ``v*`` the volts it was given, ``warnings[w_row]``
+    the MuJoCo warning counts of its data and ``warn0`` their sum before the run.
+    """
+    w = 0
+    for j in range(warnings.shape[1]):
+        w += warnings[w_row, j]
+    if not (math.isfinite(v0) and math.isfinite(v1)):
+        return 5
+    if w > warn0:
+        return 1
+    if not (math.isfinite(x0) and math.isfinite(x1) and math.isfinite(x2) and math.isfinite(x3)):
+        return 2
+    if abs(x0) > lim_p:
+        return 3
+    if abs(x1) > lim_r or abs(x3) > lim_r:
+        return 4
+    return 0
+
+
 @numba.njit(cache=True)
 def _check(x_new, x, v, active, lim_p, lim_r, warnings, warn0, code):
     """Flag the active environments that failed this tick (``code``: a key of ``_REASONS``); returns how many.
@@ -302,25 +342,11 @@ def _check(x_new, x, v, active, lim_p, lim_r, warnings, warn0, code):
     bad = 0
     for i in range(x_new.shape[0]):
         if active[i]:
-            w = 0
-            for j in range(warnings.shape[1]):
-                w += warnings[i, j]
-            finite = True
-            for c in range(4):
-                if not math.isfinite(x_new[i, c]):
-                    finite = False
-            if not (math.isfinite(v[i, 0]) and math.isfinite(v[i, 1])):
-                code[i] = 5
-            elif w > warn0[i]:
-                code[i] = 1
-            elif not finite:
-                code[i] = 2
-            elif abs(x_new[i, 0]) > lim_p:
-                code[i] = 3
-            elif abs(x_new[i, 1]) > lim_r or abs(x_new[i, 3]) > lim_r:
-                code[i] = 4
-            else:
+            c = _check_env(x_new[i, 0], x_new[i, 1], x_new[i, 2], x_new[i, 3], v[i, 0], v[i, 1], warnings, i,
+                           warn0[i], lim_p, lim_r)  # fmt: skip
+            if c == 0:
                 continue
+            code[i] = c
             bad += 1
         for c in range(4):
             x_new[i, c] = x[i, c]
@@ -330,16 +356,21 @@ def _check(x_new, x, v, active, lim_p, lim_r, warnings, warn0, code):
 NO_RECORDING = (np.zeros((0, 0, 4)), np.zeros((0, 0, 2)), np.zeros((0, 0, 0, 2)))
 
 
+def loop_scratch(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The working arrays :func:`closed_loop` needs for ``n`` environments (it allocates nothing itself)."""
+    return np.empty((n, 4)), np.empty((n, 2)), np.empty(n, dtype=np.bool_)
+
+
 @numba.njit(cache=True, inline="always")
-def _rows(a, lo, hi):
-    """Rows ``lo … hi−1`` of a per-environment array; an array of one row is shared by every environment."""
-    return a[lo:hi] if a.shape[0] > 1 else a[0:1]
+def _ix(a, i):
+    """The row of environment ``i`` in a per-environment array; an array of one row is shared by every environment."""
+    return i if a.shape[0] > 1 else 0
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, _nrt=False)
 def closed_loop(law_id, sl, pid, lqr, fpd, plant_id, an, mj, x0, t, qr, qrd, qrdd, dist, lim_p, lim_r, warnings, warn0,
                 kind, weight, dt_m, duration, limit, sig, record, state, volts, sigrec, acc, status, reason, at_tick,
-                sub, lo, hi):  # fmt: skip
+                sub, lo, hi, scratch_x, scratch_v, scratch_a):  # fmt: skip
     """Every tick of environments ``lo … hi−1`` of a run (see the module docstring).
 
     Fills ``status``, ``reason``, ``at_tick``, ``acc`` (and the recordings) of
@@ -350,82 +381,89 @@ def closed_loop(law_id, sl, pid, lqr, fpd, plant_id, an, mj, x0, t, qr, qrd, qrd
     environments (one row: one environment at a time). ``kind`` < 0
     accumulates no cost. ``at_tick[i]`` is the tick at which environment i
     failed or stopped (−1: never).
+
+    Tick by tick, each active environment runs its whole tick at once, with
+    its state in registers: the law's per-environment function, the
+    recording, the running cost (it may stop there), the plant's sub-steps
+    and the divergence check. The environments are independent, so this
+    gives what the runner's Python loop gives kernel by kernel over the batch.
+
+    Compiled without numba's reference counting (``_nrt=False``): the law's
+    and the plant's per-environment functions are inlined into the tick, and
+    with counting on, numba increments and decrements every array they are
+    given, every tick and environment (an N = 1 run cost 4× more). So the loop
+    allocates nothing: its working arrays come from :func:`loop_scratch`.
     """
     n = hi - lo
-    x = x0[lo:hi].copy()
-    limit = limit[lo:hi]
-    acc = acc[lo:hi]
-    status = status[lo:hi]
-    reason = reason[lo:hi]
-    at_tick = at_tick[lo:hi]
-    warnings = _rows(warnings, lo, hi)
-    warn0 = _rows(warn0, lo, hi)
-    sig = sig[:, lo:hi]
-    if record:
-        state = state[:, lo:hi]
-        volts = volts[:, lo:hi]
-        sigrec = sigrec[:, :, lo:hi]
-    # the controllers' per-environment rows (gains of G = N rows, integrator states); see _DUMMY_LAW
-    s_c, s_h, s_p1, s_p2, s_w = (_rows(sl[1], lo, hi), _rows(sl[2], lo, hi), _rows(sl[3], lo, hi),
-                                 _rows(sl[4], lo, hi), _rows(sl[6], lo, hi))  # fmt: skip
-    p_kp, p_ki, p_kd, p_lim, p_int = (_rows(pid[0], lo, hi), _rows(pid[1], lo, hi), _rows(pid[2], lo, hi),
-                                      _rows(pid[3], lo, hi), _rows(pid[5], lo, hi))  # fmt: skip
-    l_fb, l_int = _rows(lqr[0], lo, hi), _rows(lqr[1], lo, hi)
-    f_ke, f_kd, f_ku = _rows(fpd[0], lo, hi), _rows(fpd[1], lo, hi), _rows(fpd[2], lo, hi)
-    table = _rows(an[0], lo, hi)
-    x_new = np.empty_like(x)
-    v = np.empty((n, 2))
-    v_prev = np.zeros((n, 2))
-    active = np.ones(n, dtype=np.bool_)
-    code = np.zeros(n, dtype=np.int64)
+    x, v_prev, active = scratch_x, scratch_v, scratch_a
+    for j in range(n):
+        for c in range(4):
+            x[j, c] = x0[lo + j, c]
+        v_prev[j, 0] = 0.0
+        v_prev[j, 1] = 0.0
+        active[j] = True
     left = n
+    table, proj, dt = an[0], an[1], an[2]
+    s_kind, s_c, s_h, s_p1, s_p2, s_width, s_w, s_tx, s_ty, s_f, s_nom, s_dt = sl
+    p_kp, p_ki, p_kd, p_lim, p_kinv, p_int, p_nom, p_dt = pid
+    l_fb, l_int, l_nom, l_dt = lqr
+    f_ke, f_kd, f_ku, f_tab, f_grid, f_nom = fpd
+    ctrl, qfrc, qpos, qvel, act, dofs, iq, iv = mj[3], mj[4], mj[5], mj[6], mj[7], mj[8], mj[9], mj[10]
+    shared_d = dist.shape[2] == 1
     for k in range(t.shape[0]):
-        q = x[:, 0::2]
-        qd = x[:, 1::2]
-        if law_id == LAW_SLIDING:
-            _sliding_mode_kernel(sl[0], q, qd, qr[k : k + 1], qrd[k : k + 1], qrdd[k : k + 1], s_c, s_h, s_p1,
-                                 s_p2, sl[5], s_w, sl[7], sl[8], sl[9], False, sl[10], sl[11], v, sig,
-                                 active)  # fmt: skip
-        elif law_id == LAW_PID:
-            _pid_kernel(q, qd, qr[k : k + 1], qrd[k : k + 1], p_kp, p_ki, p_kd, p_lim, pid[4], p_int, pid[6],
-                        pid[7], v, sig, active)  # fmt: skip
-        elif law_id == LAW_LQR:
-            _lqr_kernel(q, qd, qr[k : k + 1], qrd[k : k + 1], qrdd[k : k + 1], l_fb, l_int, lqr[2], lqr[3], v, sig,
-                        active)  # fmt: skip
-        else:
-            _fuzzy_pd_kernel(q, qd, qr[k : k + 1], qrd[k : k + 1], qrdd[k : k + 1], f_ke, f_kd, f_ku, fpd[3],
-                             fpd[4], f_ke, False, fpd[5], v, sig, active)  # fmt: skip
-        if record:
-            _record(k, x, v, sig, active, state, volts, sigrec)
-        if kind >= 0:
-            if _accumulate(k, t[k], x, qr[k], v, v_prev, active, kind, dt_m, duration, weight, acc, limit, code):
-                for i in range(n):
-                    if code[i] == 6:
-                        active[i] = False
-                        status[i] = STOPPED
-                        at_tick[i] = k
-                        code[i] = 0
-                        left -= 1
-                if left == 0:
-                    break
-        for j in range(sub):
-            if plant_id == PLANT_ANALYTIC:
-                rk4_kernel(x if j == 0 else x_new, v, _rows(dist[k, j], lo, hi), table, an[1], an[2], 1, True, active,
-                           x_new)  # fmt: skip
+        for j in range(n):
+            if not active[j]:
+                continue
+            i = lo + j
+            x0_, x1_, x2_, x3_ = x[j, 0], x[j, 1], x[j, 2], x[j, 3]
+            if law_id == LAW_SLIDING:
+                v0, v1 = sliding_mode_env(s_kind, i, k, x0_, x2_, x1_, x3_, qr, qrd, qrdd, s_c, s_h, s_p1, s_p2,
+                                          s_width, s_w, s_tx, s_ty, s_f, False, s_nom, s_dt, sig)  # fmt: skip
+            elif law_id == LAW_PID:
+                v0, v1 = pid_env(i, k, x0_, x2_, x1_, x3_, qr, qrd, p_kp, p_ki, p_kd, p_lim, p_kinv, p_int, p_nom,
+                                 p_dt, sig)  # fmt: skip
+            elif law_id == LAW_LQR:
+                v0, v1 = lqr_env(i, k, x0_, x2_, x1_, x3_, qr, qrd, qrdd, l_fb, l_int, l_nom, l_dt, sig)
             else:
-                _write_inputs(mj[3], mj[7], v, mj[4], mj[8], _rows(dist[k, j], lo, hi))
-                if active[0]:
+                v0, v1 = fuzzy_pd_env(i, k, x0_, x2_, x1_, x3_, qr, qrd, qrdd, f_ke, f_kd, f_ku, f_tab, f_grid, f_ke,
+                                      False, f_nom, sig)  # fmt: skip
+            if record:
+                _record_env(k, i, x0_, x1_, x2_, x3_, v0, v1, sig, state, volts, sigrec)
+            if kind >= 0 and _accumulate_env(k, t[k], i, x0_, x2_, qr[k, 0], qr[k, 1], v0, v1, v_prev, j, kind, dt_m,
+                                             duration, weight, acc, limit[i]):  # fmt: skip
+                active[j] = False
+                status[i] = STOPPED
+                at_tick[i] = k
+                left -= 1
+                continue
+            y0, y1, y2, y3 = x0_, x1_, x2_, x3_
+            if plant_id == PLANT_ANALYTIC:
+                p = _ix(table, i)
+                u0 = clip_limit(v0, table[p, P_VP])
+                u1 = clip_limit(v1, table[p, P_VY])
+                d = 0 if shared_d else i
+                for m in range(sub):
+                    y0, y1, y2, y3 = rk4_step(y0, y1, y2, y3, u0, u1, dist[k, m, d, 0], dist[k, m, d, 1], table, p,
+                                              proj, dt)  # fmt: skip
+                w_row = _ix(warnings, i)
+            else:
+                d = 0 if shared_d else i
+                for m in range(sub):
+                    ctrl[0, act[0]] = v0
+                    ctrl[0, act[1]] = v1
+                    qfrc[0, dofs[0]] = -dist[k, m, d, 0]
+                    qfrc[0, dofs[1]] = -dist[k, m, d, 1]
                     _call_pp(mj[0], mj[1], mj[2])
-                _gather(mj[5], mj[6], mj[9], mj[10], x_new)
-        if _check(x_new, x, v, active, lim_p, lim_r, warnings, warn0, code):
-            for i in range(n):
-                if code[i] != 0:
-                    active[i] = False
-                    status[i] = DIVERGED
-                    reason[i] = code[i]
-                    at_tick[i] = k
-                    code[i] = 0
-                    left -= 1
-        x, x_new = x_new, x
+                y0, y1, y2, y3 = qpos[0, iq[0]], qvel[0, iv[0]], qpos[0, iq[1]], qvel[0, iv[1]]
+                w_row = 0
+            code = _check_env(y0, y1, y2, y3, v0, v1, warnings, w_row, warn0[_ix(warn0, i)], lim_p, lim_r)
+            if code != 0:  # it keeps its last good state
+                active[j] = False
+                status[i] = DIVERGED
+                reason[i] = code
+                at_tick[i] = k
+                left -= 1
+            else:
+                x[j, 0], x[j, 1], x[j, 2], x[j, 3] = y0, y1, y2, y3
         if left == 0:
             break

@@ -35,6 +35,7 @@ from heli_mj.loop import (
     _record,
     closed_loop,
     law_args,
+    loop_scratch,
     plant_args,
     run_env_major,
     run_ranges,
@@ -409,7 +410,7 @@ def _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_wei
             closed_loop(
                 family, *laws, plant_kind, *plant_args(plant_kind, p_args), x, t, q_d, q_d_dot, q_d_ddot, dist_phys,
                 lim_p, lim_r, warn, w0, cost_kind, weight, dt_m, duration, limit, controller._sig, True, state, volts,
-                ctrl_sig, acc, outcome, codes, at_tick, sub, lo, hi,
+                ctrl_sig, acc, outcome, codes, at_tick, sub, lo, hi, *loop_scratch(hi - lo),
             )  # fmt: skip
 
         if plant_kind == PLANT_ANALYTIC:

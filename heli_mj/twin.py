@@ -30,6 +30,7 @@ from heli_mj.loop import (
     STOPPED,
     closed_loop,
     law_args,
+    loop_scratch,
     plant_args,
     run_ranges,
     running_totals,
@@ -138,7 +139,7 @@ def evaluate(
     run_ranges(n, nthread, lambda lo, hi: closed_loop(
         family, *laws, PLANT_ANALYTIC, *plant_tuple, x0, t, q_d, q_d_dot, q_d_ddot, dist, lim.pitch, lim.rate,
         warnings, warn0, COSTS.index(cost), float(chatter_weight), dt_m, t.size * dt_m, limit, sig, False,
-        *NO_RECORDING, acc, status, reason, at_tick, sub, lo, hi,
+        *NO_RECORDING, acc, status, reason, at_tick, sub, lo, hi, *loop_scratch(hi - lo),
     ))  # fmt: skip
     # every tick up to the failure or stop was simulated, but the tick at which it stopped
     ticks = np.where(at_tick < 0, t.size, at_tick + (status == DIVERGED))
