@@ -36,6 +36,7 @@ from heli_mj.analytic import AnalyticModel
 from heli_mj.analytic import clip_limit as clip_volts  # noqa: F401 (the laws import it from here: one clamp for laws and plants)
 from heli_mj.arrays import batch_array
 from heli_mj.errors import GainError, InputError, MissingFileError
+from heli_mj.jit import KERNEL
 from heli_mj.mjcf import nominal_params
 from heli_mj.params import HeliParams
 
@@ -85,7 +86,7 @@ def inverse_dynamics_env(q0, q1, qd0, qd1, a0, a1, nom):
     return (g11 * tau0 - g01 * tau1) / det, (-g10 * tau0 + g00 * tau1) / det
 
 
-@numba.njit(cache=True)
+@numba.njit(**KERNEL)
 def _inverse_dynamics_kernel(q, qd, qdd, nom, out):
     for i in range(q.shape[0]):
         out[i, 0], out[i, 1] = inverse_dynamics_env(q[i, 0], q[i, 1], qd[i, 0], qd[i, 1], qdd[i, 0], qdd[i, 1], nom)

@@ -54,6 +54,7 @@ from heli_mj.controllers.fuzzy import (
     load,
     table_domain,
 )
+from heli_mj.jit import KERNEL
 
 #: Nodes per input of the tabulated surface: 240 intervals put the shipped sets' corners (a third apart on [-1, 1])
 #: on grid lines.
@@ -91,7 +92,7 @@ def bilinear(z, x0, x_scale, y0, y_scale, x, y):
     return lo + a * (hi - lo)
 
 
-@numba.njit(cache=True)
+@numba.njit(**KERNEL)
 def _bilinear_many(z, grid, x, y, out):
     for k in range(x.shape[0]):
         out[k] = bilinear(z, grid[0], grid[1], grid[2], grid[3], x[k], y[k])
@@ -130,7 +131,7 @@ def fuzzy_pd_env(i, r, q0, q1, qd0, qd1, qr, qrd, qrdd, ke, kd, ku, tables, grid
     return clip_volts(v0, nom[NOM_VP]), clip_volts(v1, nom[NOM_VY])
 
 
-@numba.njit(cache=True)
+@numba.njit(**KERNEL)
 def _fuzzy_pd_kernel(q, qd, qr, qrd, qrdd, ke, kd, ku, tables, grid, f_in, exact, nom, out, sig, active):
     """One fuzzy-PD tick (:func:`fuzzy_pd_env`) for N environments; references ``(1, 2)`` or ``(N, 2)``.
 

@@ -10,6 +10,7 @@ import numba
 import numpy as np
 
 from heli_mj.controllers.base import NOM_MGL, NOM_VP, NOM_VY, Controller, Gains, clip_volts, inverse_dynamics_env
+from heli_mj.jit import KERNEL
 
 
 @numba.njit(cache=True, inline="always")
@@ -45,7 +46,7 @@ def pid_env(i, r, q0, q1, qd0, qd1, qr, qrd, kp, ki, kd, limit, k_inv, integral,
     )
 
 
-@numba.njit(cache=True)
+@numba.njit(**KERNEL)
 def _pid_kernel(q, qd, qr, qrd, kp, ki, kd, limit, k_inv, integral, nom, dt, out, sig, active):
     """One PID tick (:func:`pid_env`) for N environments; references ``(1, 2)`` or ``(N, 2)``.
 
@@ -84,7 +85,7 @@ def lqr_env(i, r, q0, q1, qd0, qd1, qr, qrd, qrdd, feedback, integral, nom, dt, 
     return clip_volts(ff0 - fb0, nom[NOM_VP]), clip_volts(ff1 - fb1, nom[NOM_VY])
 
 
-@numba.njit(cache=True)
+@numba.njit(**KERNEL)
 def _lqr_kernel(q, qd, qr, qrd, qrdd, feedback, integral, nom, dt, out, sig, active):
     """One LQR tick (:func:`lqr_env`) for N environments; environments with ``active[i]`` False are skipped."""
     r_all = qr.shape[0] > 1
@@ -92,7 +93,6 @@ def _lqr_kernel(q, qd, qr, qrd, qrdd, feedback, integral, nom, dt, out, sig, act
         if active[i]:
             out[i, 0], out[i, 1] = lqr_env(i, i if r_all else 0, q[i, 0], q[i, 1], qd[i, 0], qd[i, 1], qr, qrd, qrdd,
                                            feedback, integral, nom, dt, sig)  # fmt: skip
-
 
 
 @dataclass(frozen=True)

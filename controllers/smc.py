@@ -25,6 +25,7 @@ import numpy as np
 
 from heli_mj.controllers.base import NOM_VP, NOM_VY, Controller, GainError, Gains, clip_volts, inverse_dynamics_env
 from heli_mj.controllers.fuzzy import FisOption, FuzzyCurve, FuzzyError, FuzzySystem, thesis_system
+from heli_mj.jit import KERNEL
 
 # The thesis' PSO results in its order [C1, C2, K1, K2, K3, K4]: the one place they are written.
 TABLE_5_3 = (48.886, 8.0911, 50.0, 46.2291, 50.0, 9.9101)  # super-twisting "SMC"
@@ -130,7 +131,7 @@ def sliding_mode_env(kind, i, r, q0, q1, qd0, qd1, qr, qrd, qrdd, C, H, P1, P2, 
     return clip_volts(v0, nom[NOM_VP]), clip_volts(v1, nom[NOM_VY])
 
 
-@numba.njit(cache=True)
+@numba.njit(**KERNEL)
 def _sliding_mode_kernel(kind, q, qd, qr, qrd, qrdd, C, H, P1, P2, width, w, tx, ty, f_in, exact, nom, dt, out, sig,
                          active):  # fmt: skip
     """One tick of a sliding-mode law (:func:`sliding_mode_env`) for N environments.

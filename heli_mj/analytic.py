@@ -24,6 +24,7 @@ import numpy as np
 
 from heli_mj.arrays import batch_array
 from heli_mj.errors import InputError
+from heli_mj.jit import KERNEL
 from heli_mj.params import HeliParams
 
 # A parameter record as a row of the kernels' table (AnalyticModel builds it)
@@ -78,7 +79,7 @@ def clip_limit(v, lim):
     return -lim if v < -lim else (lim if v > lim else v)
 
 
-@numba.njit(cache=True)
+@numba.njit(**KERNEL)
 def _accel_kernel(x, v, d, P, proj, out):
     shared_p, shared_d = P.shape[0] == 1, d.shape[0] == 1
     for i in range(x.shape[0]):
@@ -87,7 +88,7 @@ def _accel_kernel(x, v, d, P, proj, out):
         out[i, 0], out[i, 1] = accel_env(x[i, 0], x[i, 1], x[i, 3], v[i, 0], v[i, 1], d[r, 0], d[r, 1], P, p, proj)
 
 
-@numba.njit(cache=True)
+@numba.njit(**KERNEL)
 def rk4_kernel(x, v, d, P, proj, dt, nstep, clip, active, out):
     """``nstep`` RK4 steps of the active environments, volts held (clipped to the limits when ``clip``).
 

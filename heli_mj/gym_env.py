@@ -43,6 +43,7 @@ except ImportError:
     raise MissingDependency("the Gymnasium interface needs gymnasium>=1.4: pip install 'heli-mj[gym]'") from None
 
 from heli_mj import mjlog
+from heli_mj.jit import KERNEL
 from heli_mj.loop import _check
 from heli_mj.params import HeliParams
 from heli_mj.plant import AnalyticPlant
@@ -261,7 +262,7 @@ class _Delay:
         return out
 
 
-@numba.njit(cache=True)
+@numba.njit(**KERNEL)
 def _finish_tick(x, x_new, q_d, k, u, v_max, w, dt, active, lim_p, lim_r, warnings, warn0, code, tracking, effort):
     """After the physics of a tick: its weighted costs, the runner's divergence check, the tick counter.
 
@@ -288,7 +289,7 @@ def _finish_tick(x, x_new, q_d, k, u, v_max, w, dt, active, lim_p, lim_r, warnin
     return _check(x_new, x, u, active, lim_p, lim_r, warnings, warn0, code)
 
 
-@numba.njit(cache=True)
+@numba.njit(**KERNEL)
 def _observe(m, table, k, low, high, which, obs):
     """Observations of the environments ``which``: measured state ``m`` ``(N, 4)``, then the reference at their
     tick, each entry clipped into the Box."""

@@ -39,6 +39,7 @@ from heli_mj.analytic import P_VP, P_VY, clip_limit, rk4_step
 from heli_mj.controllers.fuzzy_pd import fuzzy_pd_env
 from heli_mj.controllers.linear import lqr_env, pid_env
 from heli_mj.controllers.smc import sliding_mode_env
+from heli_mj.jit import KERNEL
 
 LAW_SLIDING, LAW_PID, LAW_LQR, LAW_FUZZY_PD = 0, 1, 2, 3
 PLANT_ANALYTIC, PLANT_MUJOCO = 0, 1
@@ -214,7 +215,7 @@ def _record_env(k, i, x0, x1, x2, x3, v0, v1, signals, state, volts, recorded):
         recorded[j, k, i, 1] = signals[j, i, 1]
 
 
-@numba.njit(cache=True)
+@numba.njit(**KERNEL)
 def _record(k, x, v, signals, active, state, volts, recorded):
     """Store tick ``k``'s state, volts and controller signals of the active environments."""
     for i in range(x.shape[0]):
@@ -275,7 +276,7 @@ def _accumulate_env(k, t_k, i, q0, q1, qr0, qr1, v0, v1, v_prev, j, kind, dt, du
     return _cost(acc, i, dt, duration, weight) >= limit
 
 
-@numba.njit(cache=True)
+@numba.njit(**KERNEL)
 def _accumulate(k, t_k, x, qr, v, v_prev, active, kind, dt, duration, weight, acc, limit, code):
     """Add tick ``k`` to the running cost of the active environments (:func:`_accumulate_env`).
 
@@ -290,7 +291,7 @@ def _accumulate(k, t_k, x, qr, v, v_prev, active, kind, dt, duration, weight, ac
     return hit
 
 
-@numba.njit(cache=True)
+@numba.njit(**KERNEL)
 def _costs(acc, dt, duration, weight, out):
     for i in range(acc.shape[0]):
         out[i] = _cost(acc, i, dt, duration, weight)
@@ -332,7 +333,7 @@ def _check_env(x0, x1, x2, x3, v0, v1, warnings, w_row, warn0, lim_p, lim_r):
     return 0
 
 
-@numba.njit(cache=True)
+@numba.njit(**KERNEL)
 def _check(x_new, x, v, active, lim_p, lim_r, warnings, warn0, code):
     """Flag the active environments that failed this tick (``code``: a key of ``_REASONS``); returns how many.
 
@@ -367,7 +368,7 @@ def _ix(a, i):
     return i if a.shape[0] > 1 else 0
 
 
-@numba.njit(cache=True, nogil=True, _nrt=False)
+@numba.njit(nogil=True, **KERNEL)
 def closed_loop(law_id, sl, pid, lqr, fpd, plant_id, an, mj, x0, t, qr, qrd, qrdd, dist, lim_p, lim_r, warnings, warn0,
                 kind, weight, dt_m, duration, limit, sig, record, state, volts, sigrec, acc, status, reason, at_tick,
                 sub, lo, hi, scratch_x, scratch_v, scratch_a):  # fmt: skip

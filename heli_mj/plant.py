@@ -24,6 +24,7 @@ import numpy as np
 from heli_mj.analytic import AnalyticModel, rk4_kernel
 from heli_mj.arrays import batch_array
 from heli_mj.errors import InputError
+from heli_mj.jit import KERNEL
 from heli_mj.mjcf import Mode, load_model, nominal_params
 from heli_mj.params import HeliParams, apply_params, model_ids, param_writes
 
@@ -97,7 +98,7 @@ class Plant(Protocol):
         ...
 
 
-@numba.njit(cache=True)
+@numba.njit(**KERNEL)
 def _write_inputs(ctrl, act, volts, qfrc, dofs, disturbance):
     shared = disturbance.shape[0] == 1
     for i in range(volts.shape[0]):
@@ -107,7 +108,7 @@ def _write_inputs(ctrl, act, volts, qfrc, dofs, disturbance):
             qfrc[i, dofs[a]] = -disturbance[r, a]
 
 
-@numba.njit(cache=True)
+@numba.njit(**KERNEL)
 def _gather(qpos, qvel, iq, iv, out):
     for i in range(out.shape[0]):
         out[i, 0] = qpos[i, iq[0]]

@@ -42,6 +42,7 @@ def quantisation_variance(resolution):
     """Variance of a uniform quantisation error, ``resolution² / 12`` (rad²)."""
     return np.asarray(resolution, dtype=float) ** 2 / 12.0
 
+
 ESTIMATORS = ("none", "derivative", "kalman")
 
 

@@ -1,0 +1,24 @@
+"""How heli-mj compiles its kernels with numba: one home for the options.
+
+``KERNEL`` is for every compiled function that Python calls (the batch
+kernels of the laws, the plants and the runner, and the fused loop of
+:mod:`heli_mj.loop`): cached on disk, so a second process does not compile
+again, and without numba's reference counting (``_nrt=False``). The laws' and
+the plants' per-environment functions are inlined (``inline="always"``) into
+the kernels' loops, and with reference counting on, numba increments and
+decrements every array such a function is given, for every environment and
+tick: measured here, the sliding-mode batch kernel cost 390 ns per
+environment with counting and 66 without, and the fused loop at N = 1 four
+times its cost without. No kernel allocates: what they need comes from the
+caller (``heli_mj.loop.loop_scratch``). numba refuses to compile an
+allocation under this option, so a kernel that needs one cannot slip in.
+
+``_nrt`` is an option of ``numba.njit`` that numba's own tests use; if a numba
+release drops it, ``numba.njit`` raises at import and every test fails,
+nothing silently slows down.
+"""
+
+from __future__ import annotations
+
+KERNEL = {"cache": True, "_nrt": False}
+"""Options of ``numba.njit`` for a kernel called from Python (it must not allocate)."""
