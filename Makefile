@@ -11,6 +11,9 @@ $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	# an editable install compiles no bytecode: without it (PYTHONDONTWRITEBYTECODE set) every
+	# heli-mj process would compile the sources again (benchmarks/cli.md)
+	$(BIN)/python -m compileall -q heli_mj controllers tuning
 	touch $(STAMP)
 
 demo: $(STAMP)
