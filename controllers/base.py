@@ -9,13 +9,16 @@ its internal state for N environments; each tick
 ``(N, 2)`` ``[Vp, Vy]`` clipped to the actuator limits. Error convention
 (Appendix B): ``e = q − q_d``. The controller never sees the disturbance.
 
-Each control law is written once, as a numba-compiled kernel over the N
-environments (``_*_kernel`` beside its class); ``__call__`` checks its
-arguments and calls :meth:`Controller.compute_into`, which the runner's loop
-calls directly with trusted arrays. The kernels do the same floating-point
+Each control law is written once, as a numba function of one environment's
+tick (``*_env`` beside its class: ``sliding_mode_env``, ``pid_env``,
+``lqr_env``, ``fuzzy_pd_env``). Its batch kernel (``_*_kernel``) loops over
+it for N environments, and the fused closed loop (:mod:`heli_mj.loop`)
+inlines it into each environment's tick. ``__call__`` checks its arguments
+and calls :meth:`Controller.compute_into`, which the runner's loop calls
+directly with trusted arrays. The functions do the same floating-point
 operations in the same order as the numpy expressions they replaced, so the
 results are bit-identical for any N (``tests/test_controllers.py``).
-Compiled kernels are cached on disk (numba ``cache=True``): only the first
+Compiled kernels are cached on disk (:mod:`heli_mj.jit`): only the first
 process on a machine compiles them.
 """
 

@@ -22,9 +22,10 @@ system (``controllers/data/FuzzyPD.fis``, used on both axes) is the classical
 The hot path does not run the fuzzy engine: each axis' system is tabulated
 once on a uniform ``n × n`` grid (:func:`surface`, cached on disk like the
 one-input :class:`~heli_mj.controllers.fuzzy.FuzzyCurve`) and evaluated by
-bilinear interpolation in the compiled kernel :func:`_fuzzy_pd_kernel`, the
-one implementation the runner's Python loop and the fused loops
-(:mod:`heli_mj.loop`, family ``LAW_FUZZY_PD``) both call. The grid spans
+bilinear interpolation in :func:`fuzzy_pd_env`, the law's one
+implementation: the batch kernel :func:`_fuzzy_pd_kernel` of the runner's
+Python loop loops over it and the fused loop (:mod:`heli_mj.loop`, family
+``LAW_FUZZY_PD``) inlines it. The grid spans
 :func:`~heli_mj.controllers.fuzzy.table_domain` of each input: in
 ``mode="default"`` the input ranges (inputs are clipped there, so holding the
 edge values outside is the engine's own semantics); in ``mode="matlab"``

@@ -16,6 +16,14 @@ allocation under this option, so a kernel that needs one cannot slip in.
 ``_nrt`` is an option of ``numba.njit`` that numba's own tests use; if a numba
 release drops it, ``numba.njit`` raises at import and every test fails,
 nothing silently slows down.
+
+numba keys a cached kernel on the file that defines it, not on the files of
+the functions inlined into it (a limitation its documentation on caching
+states): after editing a law (``controllers/*.py``) or
+the model (``heli_mj/analytic.py``) in a working copy, a kernel of another
+file (the fused loop of ``heli_mj/loop.py``) may load its old compiled code.
+Delete the caches (``find . -name '*.nbi' -delete``) after such an edit; an
+installed release has new files, so it never meets an old cache.
 """
 
 from __future__ import annotations

@@ -1,24 +1,26 @@
 """The closed loop compiled whole: controller law, plant step, recording, divergence checks and running cost.
 
 :func:`closed_loop` is one numba function, cached on disk, that runs every
-tick of a run without returning to Python: the controller's own kernel
-(:meth:`Controller.law`: the sliding-mode, PID, LQR or fuzzy-PD kernel), then the plant:
-the analytic model's RK4 kernel, or ``mj_step`` of a MuJoCo ``MjData``
-called through its C address, then the runner's recording, checks and cost
-kernels. The same kernels run in the same order as in the runner's Python
-loop, so the results are bit-identical to it (``tests/test_twin.py``). The
-runner uses it when it can (no sensor model, a built-in controller): the
-analytic plants step their environments tick by tick, a range of them per
-thread (:func:`run_ranges`); on MuJoCo each worker
-thread runs whole environments one after another on its own ``MjData``
-(:func:`run_env_major`), so a tick costs no Python and no synchronisation
-between threads. :mod:`heli_mj.twin` uses it without recording for tuning
-on the analytic plants.
+tick of a run without returning to Python. Each tick, each active
+environment runs its whole tick with its state in registers: the
+controller's law (the per-environment function of its family, the one its
+batch kernel loops over: :meth:`Controller.law` names the family), the
+recording, the running cost, then the plant (the analytic model's RK4 step,
+or ``mj_step`` of a MuJoCo ``MjData`` called through its C address) and the
+divergence check. These are the functions the runner's Python loop calls
+through the batch kernels, in the same order for each environment, so the
+results are bit-identical to it (``tests/test_twin.py``). The runner uses it
+when it can (no sensor model, a built-in controller): the analytic plants run
+a contiguous range of environments per thread (:func:`run_ranges`); on
+MuJoCo each worker thread runs whole environments one after another on its
+own ``MjData`` (:func:`run_env_major`), so a tick costs no Python and no
+synchronisation between threads. :mod:`heli_mj.twin` uses it without
+recording for tuning on the analytic plants.
 
 Each law family and plant kind has its argument tuple; the ones not in use get
 placeholders of the same types (:func:`law_args`, :func:`plant_args`), so one
 compiled specialisation serves every run. It releases the GIL: tuning runs
-chunks of a population on several threads at once.
+ranges of a population on several threads at once.
 """
 
 from __future__ import annotations

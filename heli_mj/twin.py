@@ -3,12 +3,13 @@
 The analytic model with the ``cos θ`` yaw projection reproduces the thrust
 MJCF to round-off in open loop (``heli-mj validate``), so it serves as a fast
 *twin* of the thrust plant (plant ``analytic-thrust``; ``analytic`` is the
-thesis' model). :func:`evaluate` runs N environments of a scenario on it with
-the controller's own compiled kernel (:meth:`Controller.law`), the RK4 kernel
-of :class:`~heli_mj.analytic.AnalyticModel` and the runner's cost and
-divergence kernels, all inside one numba loop: no Python per tick. It gives
-exactly what :func:`heli_mj.run` gives on the same analytic plant (the same
-kernels in the same order; ``tests/test_twin.py``), without the time series:
+thesis' model). :func:`evaluate` runs N environments of a scenario on it in
+the compiled closed loop (:func:`heli_mj.loop.closed_loop`): the controller's
+own law (:meth:`Controller.law`), the RK4 step of
+:class:`~heli_mj.analytic.AnalyticModel` and the runner's cost and divergence
+checks, all inside one numba loop: no Python per tick. It gives exactly what
+:func:`heli_mj.run` gives on the same analytic plant (the same functions in
+the same order; ``tests/test_twin.py``), without the time series:
 the costs, the status of each environment and the steps simulated. Tuning
 uses it for analytic plants.
 """

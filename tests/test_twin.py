@@ -114,8 +114,9 @@ def test_compiled_loop_is_independent_of_threads_and_batch_size(windy, plant):
 def test_twin_threads_give_the_same_costs(windy):
     setup = heli_mj.resolve(windy, plant="analytic-thrust")
     gains = _gains("fsmc", 5)
+    bound = np.array([np.inf, 0.05, np.inf, 0.2, np.inf])
     runs = [twin.evaluate(setup, heli_mj.make_controller("fsmc", gains, scenario=setup), 5, cost="iae",
-                          bound=np.array([np.inf, 0.05, np.inf, 0.2, np.inf]), nthread=k) for k in (1, 2, 0)]  # fmt: skip
+                          bound=bound, nthread=k) for k in (1, 2, 0)]  # fmt: skip
     for other in runs[1:]:
         np.testing.assert_array_equal(other.cost, runs[0].cost)
         np.testing.assert_array_equal(other.status, runs[0].status)

@@ -1,0 +1,60 @@
+"""The compiled kernels: one set of options (heli_mj.jit), no reference counting, no allocation."""
+
+import importlib
+import pkgutil
+
+import numba
+import numpy as np
+import pytest
+from numba.core.errors import TypingError
+from numba.core.registry import CPUDispatcher
+
+import heli_mj
+import heli_mj.controllers
+import heli_mj.tuning
+from heli_mj.jit import KERNEL
+
+
+def _dispatchers():
+    """Every numba function defined in a heli_mj module (qualified name: dispatcher)."""
+    found = {}
+    for pkg in (heli_mj, heli_mj.controllers, heli_mj.tuning):  # the last two install from their own folders
+        for info in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
+            if info.name.endswith("__main__") or info.name == "heli_mj.render":
+                continue  # a script, and the module a child process imports to render
+            mod = importlib.import_module(info.name)
+            for name, obj in vars(mod).items():
+                if isinstance(obj, CPUDispatcher) and obj.py_func.__module__ == info.name:
+                    found[f"{info.name}.{name}"] = obj
+    return found
+
+
+DISPATCHERS = _dispatchers()
+KERNELS = {k: d for k, d in DISPATCHERS.items() if d.targetoptions.get("inline") != "always"}
+
+
+def test_the_kernels_are_found():
+    # a guard for the test below: the walk sees the laws', the plants' and the loop's kernels
+    for name in ("heli_mj.controllers.smc._sliding_mode_kernel", "heli_mj.loop.closed_loop",
+                 "heli_mj.analytic.rk4_kernel", "heli_mj.plant._gather"):  # fmt: skip
+        assert name in KERNELS
+    assert "heli_mj.controllers.smc.sliding_mode_env" in DISPATCHERS
+
+
+@pytest.mark.parametrize("name", sorted(KERNELS))
+def test_every_kernel_uses_the_shared_options(name):
+    # a kernel Python calls is cached on disk and compiled without reference counting; a function
+    # inlined into the kernels (inline="always") is compiled under its caller's options instead
+    d = KERNELS[name]
+    assert type(d._cache).__name__ == "FunctionCache", f"{name} is not cached on disk"
+    assert d.targetoptions.get("_nrt") is KERNEL["_nrt"] is False, f"{name} counts references"
+
+
+def test_a_kernel_that_allocates_does_not_compile():
+    # what KERNEL promises: without reference counting numba refuses an allocation, so none slips into a kernel
+    @numba.njit(**{**KERNEL, "cache": False})
+    def allocates(n):
+        return np.zeros(n).sum()
+
+    with pytest.raises(TypingError, match="zeros"):
+        allocates(3)
