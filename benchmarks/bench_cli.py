@@ -14,9 +14,7 @@ test: the numbers depend on the machine.
 
 from __future__ import annotations
 
-import argparse
 import datetime
-import json
 import os
 import statistics
 import subprocess
@@ -24,7 +22,9 @@ import sys
 import time
 from pathlib import Path
 
-from heli_mj.io import atomic_write_json, atomic_write_text
+sys.path.insert(0, os.path.dirname(__file__))
+
+from _report import load_note, report_main  # noqa: E402
 
 COMMAND = "python benchmarks/bench_cli.py --out benchmarks/cli.json --md benchmarks/cli.md"
 
@@ -60,8 +60,6 @@ def measure(repeats: int) -> dict:
 
 
 def render(r: dict) -> str:
-    (l1, l5, l15), after = r["load_average_before_after"]
-    loaded = l1 > 0.25 * (r.get("cpus") or 1)
     run_med, imp_med = statistics.median(r["run_s"]), statistics.median(r["import_s"])
     lines = [
         "# `heli-mj run` wall time",
@@ -80,33 +78,17 @@ def render(r: dict) -> str:
         f"| `python -c \"import heli_mj.cli\"` | {imp_med:.2f} s | "
         f"{min(r['import_s']):.2f}–{max(r['import_s']):.2f} s |",
         "",
-        f"Load average (1, 5, 15 min) before / after: {l1:.2f}, {l5:.2f}, {l15:.2f} / "
-        + ", ".join(f"{v:.2f}" for v in after)
-        + (" — the machine was loaded at the start: provisional figures." if loaded else "."),
+        load_note(r),
         "",
     ]
     return "\n".join(lines)
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--out", help="write the results as JSON here")
-    ap.add_argument("--md", help="write the Markdown report here")
-    ap.add_argument("--render", metavar="JSON", help="only write the Markdown again from a result JSON of this script")
-    args = ap.parse_args(argv)
-    if args.render:
-        with open(args.render, encoding="utf-8") as f:
-            result = json.load(f)
-    else:
-        result = measure(max(1, args.repeats))
-        if args.out:
-            atomic_write_json(args.out, result)
-    text = render(result)
-    print(text)
-    if args.md:
-        atomic_write_text(args.md, text)
-    return 0
+    def repeats(ap):
+        ap.add_argument("--repeats", type=int, default=5)
+
+    return report_main(argv, __doc__.splitlines()[0], lambda args: measure(max(1, args.repeats)), render, repeats)
 
 
 if __name__ == "__main__":

@@ -146,6 +146,11 @@ def page(row: dict, table: str) -> str:
     thrust = ", ".join(f"{n} {v:.4g}" for n, v in k.get("objectives_on_thrust", {}).items())
     la0 = ", ".join(f"{v:.1f}" for v in row["load_average_before"])
     la1 = ", ".join(f"{v:.1f}" for v in row["load_average_after"])
+    if row["load_average_before"][0] > 0.25 * row["cpus"]:
+        load_note = (f"**Provisional figures.** Other jobs shared the machine: load average {la0} (1, 5, 15 min) "
+                     f"before the run and {la1} after it, on {row['cpus']} cores.")  # fmt: skip
+    else:
+        load_note = f"Load average (1, 5, 15 min) {la0} before the run and {la1} after it, on {row['cpus']} cores."
     return f"""# NSGA-II at 50 × 100
 
 `heli-mj tune --optimizer nsga2 --objectives iae,tv` with a population of {row["population"]} for
@@ -161,9 +166,7 @@ python benchmarks/bench_nsga2.py --out benchmarks/nsga2.json --md benchmarks/nsg
 
 {table}
 
-* **Provisional figures.** Other jobs shared the machine: load average {la0} (1, 5, 15 min) before
-  the run and {la1} after it, on {row["cpus"]} cores. On an idle machine the twin's 2-thread figure
-  should come close to half its 1-thread cost (`benchmarks/tune.md`: 0.44 µs per env-step on one thread).
+* {load_note}
 * **On the twin: {row["wall_s"]:.0f} s** for the {row["generations"]} generations
   ({row["us_per_env_step"]:.2f} µs per env-step, {row["us_per_env_step"] / row["thrust_floor_us_per_env_step"]:.3f}×
   the MuJoCo floor measured in the same process, a figure the load affects less than the wall time). The

@@ -29,9 +29,10 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(__file__))
 
+from _report import emit, load_note  # noqa: E402
 from bench_closed_loop import floor_us  # noqa: E402
 
-from heli_mj.io import atomic_write_json, atomic_write_text  # noqa: E402
+from heli_mj.io import atomic_write_json  # noqa: E402
 from heli_mj.plant import ANALYTIC_PLANTS, PLANTS  # noqa: E402
 from heli_mj.tuning.core import TuneConfig, tune  # noqa: E402
 
@@ -88,8 +89,6 @@ def _wall(s: float) -> str:
 def render(result: dict) -> str:
     rows = result["rows"]
     ref = result.get("reference")
-    (l1, l5, l15), after = result["load_average_before_after"]
-    loaded = l1 > 0.25 * (result.get("cpus") or 1)
     lines = [
         "# PSO at the thesis' size",
         "",
@@ -140,9 +139,7 @@ def render(result: dict) -> str:
             )
     lines += [
         "",
-        f"Load average (1, 5, 15 min) before / after: {l1:.2f}, {l5:.2f}, {l15:.2f} / "
-        + ", ".join(f"{v:.2f}" for v in after)
-        + (" — the machine was loaded at the start: provisional figures." if loaded else "."),
+        load_note(result),
         "",
     ]
     return "\n".join(lines)
@@ -180,10 +177,7 @@ def main(argv=None) -> int:
             }
             if args.out:
                 atomic_write_json(args.out, result)
-        text = render(result)
-        print(text)
-        if args.md:
-            atomic_write_text(args.md, text)
+        emit(result, render, args.md)
         return 0
     row = one(args.controller, args.plant, args.threads, args.particles, args.iters, not args.no_early_stop,
               args.keep)  # fmt: skip

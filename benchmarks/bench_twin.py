@@ -17,19 +17,20 @@ Not a test: the numbers depend on the machine.
 
 from __future__ import annotations
 
-import argparse
 import datetime
-import json
 import os
 import sys
 import time
 
 import numpy as np
 
-import heli_mj
-from heli_mj import controllers, twin
-from heli_mj.analytic import rk4_kernel
-from heli_mj.io import atomic_write_json, atomic_write_text
+sys.path.insert(0, os.path.dirname(__file__))
+
+from _report import load_note, report_main  # noqa: E402
+
+import heli_mj  # noqa: E402
+from heli_mj import controllers, twin  # noqa: E402
+from heli_mj.analytic import rk4_kernel  # noqa: E402
 
 COMMAND = "python benchmarks/bench_twin.py --out benchmarks/twin.json --md benchmarks/twin.md"
 
@@ -81,8 +82,6 @@ def measure() -> dict:
 
 def render(result: dict) -> str:
     floors = {int(n): f for n, f in result["rk4_floor_us_per_env_step"].items()}
-    (l1, l5, l15), after = result["load_average_before_after"]
-    loaded = l1 > 0.25 * (result.get("cpus") or 1)
     lines = [
         "# The fused analytic twin",
         "",
@@ -110,32 +109,14 @@ def render(result: dict) -> str:
         "",
         f"RK4 alone, µs per env-step: N = 1: {floors[1]:.3f}, N = 50: {floors[50]:.3f}.",
         "",
-        f"Load average (1, 5, 15 min) before / after: {l1:.2f}, {l5:.2f}, {l15:.2f} / "
-        + ", ".join(f"{v:.2f}" for v in after)
-        + (" — the machine was loaded at the start: provisional figures." if loaded else "."),
+        load_note(result),
         "",
     ]
     return "\n".join(lines)
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", help="write the results as JSON here")
-    ap.add_argument("--md", help="write the Markdown report here")
-    ap.add_argument("--render", metavar="JSON", help="only write the Markdown again from a result JSON of this script")
-    args = ap.parse_args(argv)
-    if args.render:
-        with open(args.render, encoding="utf-8") as f:
-            result = json.load(f)
-    else:
-        result = measure()
-        if args.out:
-            atomic_write_json(args.out, result)
-    text = render(result)
-    print(text)
-    if args.md:
-        atomic_write_text(args.md, text)
-    return 0
+    return report_main(argv, __doc__.splitlines()[0], lambda args: measure(), render)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,49 @@
+"""What the benchmarks share: the command line of a measure-and-report script and the line on the machine's load."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from heli_mj.io import atomic_write_json, atomic_write_text
+
+
+def load_note(result: dict) -> str:
+    """The report's sentence on the load average; figures are provisional when the 1-minute load at the start
+    exceeded a quarter of the CPUs (other work was running)."""
+    (l1, l5, l15), after = result["load_average_before_after"]
+    loaded = l1 > 0.25 * (result.get("cpus") or 1)
+    return (
+        f"Load average (1, 5, 15 min) before / after: {l1:.2f}, {l5:.2f}, {l15:.2f} / "
+        + ", ".join(f"{v:.2f}" for v in after)
+        + (" — the machine was loaded at the start: provisional figures." if loaded else ".")
+    )
+
+
+def report_main(argv, description: str, measure, render, add_arguments=None) -> int:
+    """``--out JSON`` / ``--md FILE`` / ``--render JSON``: measure (``measure(args)`` → a JSON-able dict) or read a
+    result again, print its Markdown (``render(result)``) and write both atomically where asked."""
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--out", help="write the results as JSON here")
+    ap.add_argument("--md", help="write the Markdown report here")
+    ap.add_argument("--render", metavar="JSON", help="only write the Markdown again from a result JSON of this script")
+    if add_arguments is not None:
+        add_arguments(ap)
+    args = ap.parse_args(argv)
+    if args.render:
+        with open(args.render, encoding="utf-8") as f:
+            result = json.load(f)
+    else:
+        result = measure(args)
+        if args.out:
+            atomic_write_json(args.out, result)
+    emit(result, render, args.md)
+    return 0
+
+
+def emit(result: dict, render, md: str | None) -> None:
+    """Print the Markdown of ``result`` and write it to ``md`` (atomically) when given."""
+    text = render(result)
+    print(text)
+    if md:
+        atomic_write_text(md, text)
