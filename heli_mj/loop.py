@@ -359,6 +359,33 @@ def _check(x_new, x, v, active, lim_p, lim_r, warnings, warn0, code):
 NO_RECORDING = (np.zeros((0, 0, 4)), np.zeros((0, 0, 2)), np.zeros((0, 0, 0, 2)))
 
 
+def loop_x0(x0: np.ndarray) -> np.ndarray:
+    """The initial states as :func:`closed_loop` is compiled for them: a writable float64 C array (a copy).
+
+    numba compiles one specialisation per distinct argument type (read-only
+    is another type), about 15 s each on a cold cache.
+    """
+    return np.array(x0, dtype=np.float64, order="C")
+
+
+def loop_warnings(counts: np.ndarray) -> np.ndarray:
+    """Warning counts ``(N, K)`` as the loop's one type for them: int32, 2-D, strided (layout ``A``).
+
+    A MuJoCo ``MjData``'s live counts are a strided field of its warning
+    records; the analytic plants' zeros get the same layout, so the loop has
+    one specialisation for both (see :func:`loop_x0`).
+    """
+    counts = np.asarray(counts, dtype=np.int32)
+    if not (counts.flags.c_contiguous or counts.flags.f_contiguous):
+        return counts
+    # a copy in every second column of a wider buffer; two columns at least (zeros added: the loop sums
+    # the columns), or numpy calls a (1, 1) view contiguous
+    k = max(counts.shape[-1], 2)
+    buf = np.zeros(counts.shape[:-1] + (2 * k,), dtype=np.int32)
+    buf[..., : 2 * counts.shape[-1] : 2] = counts
+    return buf[..., ::2]
+
+
 def loop_scratch(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The working arrays :func:`closed_loop` needs for ``n`` environments (it allocates nothing itself)."""
     return np.empty((n, 4)), np.empty((n, 2)), np.empty(n, dtype=np.bool_)

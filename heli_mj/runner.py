@@ -36,6 +36,8 @@ from heli_mj.loop import (
     closed_loop,
     law_args,
     loop_scratch,
+    loop_warnings,
+    loop_x0,
     plant_args,
     run_env_major,
     run_ranges,
@@ -405,17 +407,19 @@ def _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_wei
         outcome = np.zeros(n, dtype=np.int64)
         at_tick = np.full(n, -1, dtype=np.int64)
         laws = law_args(family, args)
+        x_in = loop_x0(x)
 
         def loop(lo, hi, p_args, warn, w0):
             closed_loop(
-                family, *laws, plant_kind, *plant_args(plant_kind, p_args), x, t, q_d, q_d_dot, q_d_ddot, dist_phys,
+                family, *laws, plant_kind, *plant_args(plant_kind, p_args), x_in, t, q_d, q_d_dot, q_d_ddot, dist_phys,
                 lim_p, lim_r, warn, w0, cost_kind, weight, dt_m, duration, limit, controller._sig, True, state, volts,
                 ctrl_sig, acc, outcome, codes, at_tick, sub, lo, hi, *loop_scratch(hi - lo),
             )  # fmt: skip
 
         if plant_kind == PLANT_ANALYTIC:
             an = (sim.dynamics.table, sim.dynamics.yaw_projection, sim.dt)
-            run_ranges(n, nthread, lambda lo, hi: loop(lo, hi, an, warnings, warn0))
+            warn_in = loop_warnings(warnings)
+            run_ranges(n, nthread, lambda lo, hi: loop(lo, hi, an, warn_in, warn0))
         else:
             run_env_major(sim, x, nthread, lambda i, mj, warn, w0: loop(i, i + 1, mj, warn, w0))
         for i in np.flatnonzero(outcome == DIVERGED):

@@ -32,6 +32,8 @@ from heli_mj.loop import (
     closed_loop,
     law_args,
     loop_scratch,
+    loop_warnings,
+    loop_x0,
     plant_args,
     run_ranges,
     running_totals,
@@ -123,7 +125,7 @@ def evaluate(
     sub = setup.substeps
     phys_t = (t[:, None] + np.arange(sub)[None, :] * setup.dt).ravel()
     dist = np.ascontiguousarray(setup.disturbance_at(phys_t).reshape(t.size, sub, 1, 2))
-    x0 = np.ascontiguousarray(np.broadcast_to(np.asarray(setup.scenario.initial_state, dtype=float), (n, 4)))
+    x0 = loop_x0(np.broadcast_to(np.asarray(setup.scenario.initial_state, dtype=float), (n, 4)))
     limit = np.full(n, np.inf) if bound is None else np.array(np.broadcast_to(bound, (n,)), dtype=float)
     dt_m = float(t[1] - t[0]) if t.size > 1 else 1.0
     lim = setup.scenario.limits
@@ -133,7 +135,7 @@ def evaluate(
     reason = np.zeros(n, dtype=np.int64)
     at_tick = np.full(n, -1, dtype=np.int64)
     sig = np.zeros((len(controller.signal_names), n, 2))
-    warnings = np.zeros((n, 1), dtype=np.int32)  # the analytic model never warns
+    warnings = loop_warnings(np.zeros((n, 1), dtype=np.int32))  # the analytic model never warns
     laws = law_args(family, args)
     plant_tuple = plant_args(PLANT_ANALYTIC, (dyn.table, dyn.yaw_projection, setup.dt))
     warn0 = np.zeros(n, dtype=np.int64)
