@@ -7,15 +7,16 @@ again, and without numba's reference counting (``_nrt=False``). The laws' and
 the plants' per-environment functions are inlined (``inline="always"``) into
 the kernels' loops, and with reference counting on, numba increments and
 decrements every array such a function is given, for every environment and
-tick: measured here, the sliding-mode batch kernel cost 390 ns per
-environment with counting and 66 without, and the fused loop at N = 1 four
-times its cost without. No kernel allocates: what they need comes from the
+tick: ``python benchmarks/bench_nrt.py`` compiles the same kernels both ways
+(here the fuzzy SMC's batch kernel took about six times as long per
+environment with counting, and the fused loop at N = 1 twice as long per
+step). No kernel allocates: what they need comes from the
 caller (``heli_mj.loop.loop_scratch``). numba refuses to compile an
 allocation under this option, so a kernel that needs one cannot slip in.
 
 ``_nrt`` is an option of ``numba.njit`` that numba's own tests use; if a numba
-release drops it, ``numba.njit`` raises at import and every test fails,
-nothing silently slows down.
+release drops it, the first call of every kernel raises ("Unrecognized
+options") and every test fails: nothing silently slows down.
 
 numba keys a cached kernel on the file that defines it, not on the files of
 the functions inlined into it (a limitation its documentation on caching
