@@ -159,6 +159,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", help="write the figures as JSON here")
     ap.add_argument("--keep", metavar="DIR", help="keep the tuning results (best_gains.json, history.csv, …) here")
     args = ap.parse_args(argv)
+    if args.md and not (args.render or args.suite):
+        ap.error("--md writes the report of --suite or --render; a single run prints one line")
     if args.render or args.suite:
         if args.render:
             with open(args.render, encoding="utf-8") as f:

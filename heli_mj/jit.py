@@ -18,13 +18,16 @@ allocation under this option, so a kernel that needs one cannot slip in.
 release drops it, the first call of every kernel raises ("Unrecognized
 options") and every test fails: nothing silently slows down.
 
-numba keys a cached kernel on the file that defines it, not on the files of
-the functions inlined into it (a limitation its documentation on caching
-states): after editing a law (``controllers/*.py``) or
-the model (``heli_mj/analytic.py``) in a working copy, a kernel of another
-file (the fused loop of ``heli_mj/loop.py``) may load its old compiled code.
-Delete the caches (``find . -name '*.nbi' -delete``) after such an edit; an
-installed release has new files, so it never meets an old cache.
+numba keys a cached kernel on its own file (time stamp and size) and its own
+bytecode, not on the files of the functions inlined into it, nor on the
+options below (a limitation its documentation on caching states). So after
+editing, in a working copy, any file whose numba functions others inline
+(``controllers/*.py``, ``heli_mj/analytic.py``, ``heli_mj/loop.py``) or the
+options here, a kernel of another file can load its old compiled code: the
+fused loop of ``heli_mj/loop.py`` and the laws' batch kernels (which inline
+``controllers/base.py`` and ``heli_mj/analytic.py``). Delete the caches
+after such an edit (``find . -name '*.nbi' -delete``). An installed release
+has new files, so it never meets an old cache.
 """
 
 from __future__ import annotations

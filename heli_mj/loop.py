@@ -372,8 +372,11 @@ def loop_warnings(counts: np.ndarray) -> np.ndarray:
     """Warning counts ``(N, K)`` as the loop's one type for them: int32, 2-D, strided (layout ``A``).
 
     A MuJoCo ``MjData``'s live counts are a strided field of its warning
-    records; the analytic plants' zeros get the same layout, so the loop has
-    one specialisation for both (see :func:`loop_x0`).
+    records and come back unchanged (the same live view). Contiguous counts
+    (the analytic plants' zeros, which never change) come back as a strided
+    copy ``(N, max(K, 2))`` whose row sums are the counts' (zeros added), so
+    the loop has one specialisation for both (see :func:`loop_x0`). Never
+    give it contiguous counts that must stay live.
     """
     counts = np.asarray(counts, dtype=np.int32)
     if not (counts.flags.c_contiguous or counts.flags.f_contiguous):
@@ -425,6 +428,8 @@ def closed_loop(law_id, sl, pid, lqr, fpd, plant_id, an, mj, x0, t, qr, qrd, qrd
     allocates nothing: its working arrays come from :func:`loop_scratch`.
     """
     n = hi - lo
+    if scratch_x.shape[0] < n or scratch_v.shape[0] < n or scratch_a.shape[0] < n:
+        raise ValueError("closed_loop: the scratch arrays are smaller than the range (use loop_scratch(hi - lo))")
     x, v_prev, active = scratch_x, scratch_v, scratch_a
     for j in range(n):
         for c in range(4):

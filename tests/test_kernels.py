@@ -12,6 +12,7 @@ from numba.core.registry import CPUDispatcher
 import heli_mj
 import heli_mj.controllers
 import heli_mj.tuning
+from heli_mj.errors import MissingDependency
 from heli_mj.jit import KERNEL
 
 
@@ -22,7 +23,10 @@ def _dispatchers():
         for info in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
             if info.name.endswith("__main__") or info.name == "heli_mj.render":
                 continue  # a script, and the module a child process imports to render
-            mod = importlib.import_module(info.name)
+            try:
+                mod = importlib.import_module(info.name)
+            except MissingDependency:
+                continue  # an optional extra that is not installed (gymnasium for heli_mj.gym_env)
             for name, obj in vars(mod).items():
                 if isinstance(obj, CPUDispatcher) and obj.py_func.__module__ == info.name:
                     found[f"{info.name}.{name}"] = obj
@@ -58,3 +62,13 @@ def test_a_kernel_that_allocates_does_not_compile():
 
     with pytest.raises(TypingError, match="zeros"):
         allocates(3)
+
+
+def test_the_loop_refuses_scratch_arrays_smaller_than_its_range(monkeypatch):
+    # the loop writes its working arrays unchecked (no bounds checks in the kernels): a short one is an error
+    from heli_mj import loop, twin
+
+    setup = heli_mj.resolve("thesis_sine", plant="analytic-thrust")
+    monkeypatch.setattr(twin, "loop_scratch", lambda n: loop.loop_scratch(n - 1))
+    with pytest.raises(ValueError, match="scratch"):
+        twin.evaluate(setup, heli_mj.make_controller("sta", scenario=setup), 3, cost="iae")
