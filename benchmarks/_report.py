@@ -7,16 +7,23 @@ import json
 
 from heli_mj.io import atomic_write_json, atomic_write_text
 
+LOADED_SHARE = 0.25
+"""Figures are provisional when the 1-minute load average at the start exceeded this share of the CPUs."""
+
+
+def loaded(load_1min: float, cpus: int | None) -> bool:
+    """Whether other work was running when a benchmark started (see :data:`LOADED_SHARE`)."""
+    return load_1min > LOADED_SHARE * (cpus or 1)
+
 
 def load_note(result: dict) -> str:
-    """The report's sentence on the load average; figures are provisional when the 1-minute load at the start
-    exceeded a quarter of the CPUs (other work was running)."""
+    """The report's sentence on the load average, saying when the figures are provisional (:func:`loaded`)."""
     (l1, l5, l15), after = result["load_average_before_after"]
-    loaded = l1 > 0.25 * (result.get("cpus") or 1)
+    is_loaded = loaded(l1, result.get("cpus"))
     return (
         f"Load average (1, 5, 15 min) before / after: {l1:.2f}, {l5:.2f}, {l15:.2f} / "
         + ", ".join(f"{v:.2f}" for v in after)
-        + (" — the machine was loaded at the start: provisional figures." if loaded else ".")
+        + (" — the machine was loaded at the start: provisional figures." if is_loaded else ".")
     )
 
 

@@ -28,6 +28,7 @@ import time
 import mujoco
 import mujoco.batch
 import numpy as np
+from _report import load_note  # benchmarks/: the script's own folder
 
 import heli_mj
 import heli_mj.plant
@@ -158,11 +159,9 @@ def render(body: dict) -> str:
     for n, k in CASES:
         same = [r["floor_us_per_env_step"] for r in rows if (r["n"], r["threads"], r["plant"]) == (n, k, "thrust")]
         floors[f"N={n}, {k} thr."] = float(np.median(same))
-    before, after = body["load_average_before_after"]
     tail = (
         "thrust floor, µs per env-step: " + ", ".join(f"{c} {v:.2f}" for c, v in floors.items()) + "\n\n"
-        f"load average (1, 5, 15 min) before / after: {', '.join(f'{v:.2f}' for v in before)} / "
-        f"{', '.join(f'{v:.2f}' for v in after)}"
+        + load_note({"load_average_before_after": body["load_average_before_after"], "cpus": body["machine"]["cpus"]})
     )
     ticks = ", ".join(f"N = {n}: {t}" for n, t in body["ticks"].items())
     return MD.format(date=body.get("date", "?"), cpus=body["machine"]["cpus"], ticks=ticks, table="\n".join(lines),

@@ -37,6 +37,7 @@ from pathlib import Path
 import mujoco
 import mujoco.batch
 import numpy as np
+from _report import loaded  # benchmarks/: the script's own folder
 
 from heli_mj import controllers, excite, runner
 from heli_mj import scenario as S
@@ -148,7 +149,7 @@ def main(argv=None) -> int:
         "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
         "commit": commit(),
         # another process was running: the 1-min load average before the start above a quarter of the CPUs
-        "provisional": load_before[0] > 0.25 * (os.cpu_count() or 1),
+        "provisional": loaded(load_before[0], os.cpu_count()),
         "machine": {
             "platform": platform.platform(),
             "python": sys.version.split()[0],

@@ -1,6 +1,6 @@
 """Why the kernels compile without numba's reference counting (``heli_mj/jit.py``): the same kernels both ways.
 
-    python benchmarks/bench_nrt.py
+    python benchmarks/bench_nrt.py --out benchmarks/nrt.json --md benchmarks/nrt.md
 
 Compiles the fuzzy SMC's batch kernel (``_sliding_mode_kernel``) and the
 fused closed loop (``heli_mj.loop.closed_loop``, through ``twin.evaluate`` at
@@ -12,15 +12,21 @@ environment-tick of each. Best of 5 after a warm-up. Not a test.
 
 from __future__ import annotations
 
+import datetime
+import os
 import sys
 import time
 
 import numba
 import numpy as np
 
-import heli_mj
-from heli_mj import twin
-from heli_mj.controllers import smc
+sys.path.insert(0, os.path.dirname(__file__))
+
+from _report import load_note, report_main  # noqa: E402
+
+import heli_mj  # noqa: E402
+from heli_mj import twin  # noqa: E402
+from heli_mj.controllers import smc  # noqa: E402
 
 
 def kernel_ns(kernel, n: int = 1000, calls: int = 300) -> float:
@@ -61,20 +67,46 @@ def loop_ns(loop) -> float:
     return best / (setup.n_ticks * setup.substeps) * 1e9
 
 
-def main() -> int:
+def measure() -> dict:
     from heli_mj import loop
 
+    load_before = os.getloadavg()
     rows = []
     for label, opts in (("with reference counting", {}), ("without (heli_mj.jit.KERNEL)", {"_nrt": False})):
         k = numba.njit(**opts)(smc._sliding_mode_kernel.py_func)
         cl = numba.njit(nogil=True, **opts)(loop.closed_loop.py_func)
-        rows.append((label, kernel_ns(k), loop_ns(cl)))
+        rows.append({"compiled": label, "kernel_ns_per_env": kernel_ns(k), "loop_ns_per_env_step": loop_ns(cl)})
         print(f"compiled {label}", file=sys.stderr)
-    print("| compiled | fsmc batch kernel, ns per environment (N = 1000) | fused loop, ns per env-step (N = 1) |")
-    print("|---|---|---|")
-    for label, a, b in rows:
-        print(f"| {label} | {a:.0f} | {b:.0f} |")
-    return 0
+    return {
+        "date": datetime.date.today().isoformat(),
+        "cpus": os.cpu_count(),
+        "rows": rows,
+        "load_average_before_after": [load_before, os.getloadavg()],
+    }
+
+
+def render(result: dict) -> str:
+    lines = [
+        "# Kernels with and without numba's reference counting",
+        "",
+        f"`python benchmarks/bench_nrt.py --out benchmarks/nrt.json --md benchmarks/nrt.md`, {result['date']}, "
+        f"{result['cpus']} CPUs, one thread.",
+        "",
+        "The same Python source compiled both ways in one process, uncached; best of 5 after a warm-up. The fused",
+        "loop's figure is a whole `twin.evaluate` of `thesis_sine` at N = 1 (15 000 steps) on `analytic-thrust`,",
+        "its set-up included.",
+        "",
+        "| compiled | fsmc batch kernel, ns per environment (N = 1000) | fused loop, ns per env-step (N = 1) |",
+        "|---|---|---|",
+    ]
+    for r in result["rows"]:
+        lines.append(f"| {r['compiled']} | {r['kernel_ns_per_env']:.0f} | {r['loop_ns_per_env_step']:.0f} |")
+    lines += ["", load_note(result), ""]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    return report_main(argv, __doc__.splitlines()[0], lambda args: measure(), render)
 
 
 if __name__ == "__main__":

@@ -31,6 +31,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
 
+from _report import loaded  # noqa: E402
 from bench_closed_loop import floor_us  # noqa: E402
 
 from heli_mj.io import atomic_write_json, atomic_write_text  # noqa: E402
@@ -146,7 +147,7 @@ def page(row: dict, table: str) -> str:
     thrust = ", ".join(f"{n} {v:.4g}" for n, v in k.get("objectives_on_thrust", {}).items())
     la0 = ", ".join(f"{v:.1f}" for v in row["load_average_before"])
     la1 = ", ".join(f"{v:.1f}" for v in row["load_average_after"])
-    if row["load_average_before"][0] > 0.25 * row["cpus"]:
+    if loaded(row["load_average_before"][0], row["cpus"]):
         load_note = (f"**Provisional figures.** Other jobs shared the machine: load average {la0} (1, 5, 15 min) "
                      f"before the run and {la1} after it, on {row['cpus']} cores.")  # fmt: skip
     else:

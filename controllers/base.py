@@ -36,7 +36,6 @@ import numba
 import numpy as np
 
 from heli_mj.analytic import AnalyticModel
-from heli_mj.analytic import clip_limit as clip_volts  # noqa: F401 (the laws import it from here: one clamp for laws and plants)
 from heli_mj.arrays import batch_array
 from heli_mj.errors import GainError, InputError, MissingFileError
 from heli_mj.jit import KERNEL

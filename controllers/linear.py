@@ -9,7 +9,8 @@ from typing import ClassVar, Sequence
 import numba
 import numpy as np
 
-from heli_mj.controllers.base import NOM_MGL, NOM_VP, NOM_VY, Controller, Gains, clip_volts, inverse_dynamics_env
+from heli_mj.analytic import clip_volts
+from heli_mj.controllers.base import NOM_MGL, NOM_VP, NOM_VY, Controller, Gains, inverse_dynamics_env
 from heli_mj.jit import KERNEL
 
 

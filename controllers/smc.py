@@ -23,7 +23,8 @@ from typing import ClassVar, Sequence
 import numba
 import numpy as np
 
-from heli_mj.controllers.base import NOM_VP, NOM_VY, Controller, GainError, Gains, clip_volts, inverse_dynamics_env
+from heli_mj.analytic import clip_volts
+from heli_mj.controllers.base import NOM_VP, NOM_VY, Controller, GainError, Gains, inverse_dynamics_env
 from heli_mj.controllers.fuzzy import FisOption, FuzzyCurve, FuzzyError, FuzzySystem, thesis_system
 from heli_mj.jit import KERNEL
 

@@ -74,8 +74,8 @@ def rk4_step(x0, x1, x2, x3, v0, v1, d0, d1, P, p, proj, dt):
 
 
 @numba.njit(cache=True, inline="always")
-def clip_limit(v, lim):
-    """``v`` within ``±lim`` (NaN stays NaN), as MuJoCo's ``ctrlrange`` clamps."""
+def clip_volts(v, lim):
+    """``v`` within ``±lim`` (NaN stays NaN), as MuJoCo's ``ctrlrange`` clamps: the laws' and the plants' one clamp."""
     return -lim if v < -lim else (lim if v > lim else v)
 
 
@@ -103,8 +103,8 @@ def rk4_kernel(x, v, d, P, proj, dt, nstep, clip, active, out):
             r = 0 if shared_d else i
             v0, v1 = v[i, 0], v[i, 1]
             if clip:
-                v0 = clip_limit(v0, P[p, P_VP])
-                v1 = clip_limit(v1, P[p, P_VY])
+                v0 = clip_volts(v0, P[p, P_VP])
+                v1 = clip_volts(v1, P[p, P_VY])
             for _ in range(nstep):
                 y0, y1, y2, y3 = rk4_step(y0, y1, y2, y3, v0, v1, d[r, 0], d[r, 1], P, p, proj, dt)
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = y0, y1, y2, y3

@@ -7,10 +7,10 @@ again, and without numba's reference counting (``_nrt=False``). The laws' and
 the plants' per-environment functions are inlined (``inline="always"``) into
 the kernels' loops, and with reference counting on, numba increments and
 decrements every array such a function is given, for every environment and
-tick: ``python benchmarks/bench_nrt.py`` compiles the same kernels both ways
-(here the fuzzy SMC's batch kernel took about six times as long per
-environment with counting, and the fused loop at N = 1 twice as long per
-step). No kernel allocates: what they need comes from the
+tick: ``benchmarks/nrt.md`` (``python benchmarks/bench_nrt.py``) compiles the
+same kernels both ways (there the fuzzy SMC's batch kernel took six times as
+long per environment with counting, and the fused loop at N = 1 twice as
+long per step). No kernel allocates: what they need comes from the
 caller (``heli_mj.loop.loop_scratch``). numba refuses to compile an
 allocation under this option, so a kernel that needs one cannot slip in.
 

@@ -26,7 +26,6 @@ ranges of a population on several threads at once.
 from __future__ import annotations
 
 import ctypes
-import glob
 import math
 import os
 
@@ -37,11 +36,12 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from heli_mj.analytic import P_VP, P_VY, clip_limit, rk4_step
+from heli_mj.analytic import P_VP, P_VY, clip_volts, rk4_step
 from heli_mj.controllers.fuzzy_pd import fuzzy_pd_env
 from heli_mj.controllers.linear import lqr_env, pid_env
 from heli_mj.controllers.smc import sliding_mode_env
 from heli_mj.jit import KERNEL
+from heli_mj.mjlog import library_symbol
 
 LAW_SLIDING, LAW_PID, LAW_LQR, LAW_FUZZY_PD = 0, 1, 2, 3
 PLANT_ANALYTIC, PLANT_MUJOCO = 0, 1
@@ -65,15 +65,7 @@ def _call_pp(typingctx, fn, a, b):
 
 def _mj_step_address() -> int:
     """Address of ``mj_step`` in the MuJoCo library the ``mujoco`` package loaded (0 if not found)."""
-    here = os.path.dirname(mujoco.__file__)
-    for path in sorted(glob.glob(os.path.join(here, "libmujoco*"))) + sorted(
-        glob.glob(os.path.join(here, "mujoco*.dll"))
-    ):
-        try:
-            return int(ctypes.cast(ctypes.CDLL(path).mj_step, ctypes.c_void_p).value or 0)
-        except (OSError, AttributeError):
-            continue
-    return 0
+    return library_symbol(lambda lib: int(ctypes.cast(lib.mj_step, ctypes.c_void_p).value or 0)) or 0
 
 
 MJ_STEP = _mj_step_address()
@@ -363,7 +355,7 @@ def loop_x0(x0: np.ndarray) -> np.ndarray:
     """The initial states as :func:`closed_loop` is compiled for them: a writable float64 C array (a copy).
 
     numba compiles one specialisation per distinct argument type (read-only
-    is another type), about 15 s each on a cold cache.
+    is another type), compiled anew on a cold cache.
     """
     return np.array(x0, dtype=np.float64, order="C")
 
@@ -474,8 +466,8 @@ def closed_loop(law_id, sl, pid, lqr, fpd, plant_id, an, mj, x0, t, qr, qrd, qrd
             y0, y1, y2, y3 = x0_, x1_, x2_, x3_
             if plant_id == PLANT_ANALYTIC:
                 p = _ix(table, i)
-                u0 = clip_limit(v0, table[p, P_VP])
-                u1 = clip_limit(v1, table[p, P_VY])
+                u0 = clip_volts(v0, table[p, P_VP])
+                u1 = clip_volts(v1, table[p, P_VY])
                 d = 0 if shared_d else i
                 for m in range(sub):
                     y0, y1, y2, y3 = rk4_step(y0, y1, y2, y3, u0, u1, dist[k, m, d, 0], dist[k, m, d, 1], table, p,

@@ -29,17 +29,27 @@ def _ignore(message):  # pragma: no cover - called from C
     return
 
 
-def _slot() -> ctypes.c_void_p | None:
-    """The library's ``mju_user_warning`` pointer, or None where it cannot be found."""
+def library_symbol(find):
+    """``find(lib)`` for the MuJoCo shared library the ``mujoco`` package loaded, or None where it cannot be found.
+
+    ``find`` returns what it looks up in the ``ctypes.CDLL`` (a symbol's
+    address or an exported variable) and may raise ``OSError``,
+    ``ValueError`` or ``AttributeError`` for a library that lacks it.
+    """
     here = os.path.dirname(mujoco.__file__)
     for path in sorted(glob.glob(os.path.join(here, "libmujoco*"))) + sorted(
         glob.glob(os.path.join(here, "mujoco*.dll"))
     ):
         try:
-            return ctypes.c_void_p.in_dll(ctypes.CDLL(path), "mju_user_warning")
-        except (OSError, ValueError):
+            return find(ctypes.CDLL(path))
+        except (OSError, ValueError, AttributeError):
             continue
     return None
+
+
+def _slot() -> ctypes.c_void_p | None:
+    """The library's ``mju_user_warning`` pointer, or None where it cannot be found."""
+    return library_symbol(lambda lib: ctypes.c_void_p.in_dll(lib, "mju_user_warning"))
 
 
 _SLOT = _slot()
