@@ -1,13 +1,14 @@
-"""Why the kernels compile without numba's reference counting (``heli_mj/jit.py``): the same kernels both ways.
+"""Why the kernels compile with ``heli_mj.jit.KERNEL``'s options: the same kernels with and without them.
 
     python benchmarks/bench_nrt.py --out benchmarks/nrt.json --md benchmarks/nrt.md
 
 Compiles the fuzzy SMC's batch kernel (``_sliding_mode_kernel``) and the
 fused closed loop (``heli_mj.loop.closed_loop``, through ``twin.evaluate`` at
-N = 1 on the ``analytic-thrust`` plant) from their Python source twice in
-this process: with reference counting (numba's default) and with
-``heli_mj.jit.KERNEL``'s ``_nrt=False``, uncached, and prints ns per
-environment-tick of each. Best of 5 after a warm-up. Not a test.
+N = 1 and 50 on the ``analytic-thrust`` plant) from their Python source three
+times in this process, uncached: with numba's defaults (reference counting,
+Python's error model), without reference counting (``_nrt=False``), and with
+numpy's error model as well (``KERNEL``), and prints ns per environment-tick
+of each. Best of 5 after a warm-up. Not a test.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from _report import load_note, report_main  # noqa: E402
 import heli_mj  # noqa: E402
 from heli_mj import twin  # noqa: E402
 from heli_mj.controllers import smc  # noqa: E402
+from heli_mj.jit import KERNEL  # noqa: E402
 
 
 def kernel_ns(kernel, n: int = 1000, calls: int = 300) -> float:
@@ -50,21 +52,21 @@ def kernel_ns(kernel, n: int = 1000, calls: int = 300) -> float:
     return best / (calls * n) * 1e9
 
 
-def loop_ns(loop) -> float:
+def loop_ns(loop, n: int) -> float:
     setup = heli_mj.resolve("thesis_sine", plant="analytic-thrust")
     saved = twin.closed_loop
     twin.closed_loop = loop
     try:
-        twin.evaluate(setup, heli_mj.make_controller("fsmc", scenario=setup), 1, cost="iae")
+        twin.evaluate(setup, heli_mj.make_controller("fsmc", scenario=setup), n, cost="iae")
         best = float("inf")
         for _ in range(5):
             ctrl = heli_mj.make_controller("fsmc", scenario=setup)
             t0 = time.perf_counter()
-            twin.evaluate(setup, ctrl, 1, cost="iae")
+            twin.evaluate(setup, ctrl, n, cost="iae")
             best = min(best, time.perf_counter() - t0)
     finally:
         twin.closed_loop = saved
-    return best / (setup.n_ticks * setup.substeps) * 1e9
+    return best / (n * setup.n_ticks * setup.substeps) * 1e9
 
 
 def measure() -> dict:
@@ -72,10 +74,18 @@ def measure() -> dict:
 
     load_before = os.getloadavg()
     rows = []
-    for label, opts in (("with reference counting", {}), ("without (heli_mj.jit.KERNEL)", {"_nrt": False})):
+    variants = (
+        ("numba's defaults", {}),
+        ("without reference counting", {"_nrt": False}),
+        ("and numpy's error model (heli_mj.jit.KERNEL)", {**KERNEL, "cache": False}),
+    )
+    for label, opts in variants:
         k = numba.njit(**opts)(smc._sliding_mode_kernel.py_func)
         cl = numba.njit(nogil=True, **opts)(loop.closed_loop.py_func)
-        rows.append({"compiled": label, "kernel_ns_per_env": kernel_ns(k), "loop_ns_per_env_step": loop_ns(cl)})
+        rows.append({
+            "compiled": label, "options": opts, "kernel_ns_per_env": kernel_ns(k),
+            "loop_ns_per_env_step": {str(n): loop_ns(cl, n) for n in (1, 50)},
+        })  # fmt: skip
         print(f"compiled {label}", file=sys.stderr)
     return {
         "date": datetime.date.today().isoformat(),
@@ -87,20 +97,26 @@ def measure() -> dict:
 
 def render(result: dict) -> str:
     lines = [
-        "# Kernels with and without numba's reference counting",
+        "# Kernels with and without heli_mj.jit.KERNEL's options",
         "",
         f"`python benchmarks/bench_nrt.py --out benchmarks/nrt.json --md benchmarks/nrt.md`, {result['date']}, "
         f"{result['cpus']} CPUs, one thread.",
         "",
-        "The same Python source compiled both ways in one process, uncached; best of 5 after a warm-up. The fused",
-        "loop's figure is a whole `twin.evaluate` of `thesis_sine` at N = 1 (15 000 steps) on `analytic-thrust`,",
-        "its set-up included.",
+        "The same Python source compiled three ways in one process, uncached: numba's defaults (reference",
+        "counting, Python's error model, which tests every divisor for zero), without reference counting",
+        "(`_nrt=False`), and with numpy's error model as well (`error_model=\"numpy\"`: `KERNEL`). Best of 5",
+        "after a warm-up. The fused loop's figures are a whole `twin.evaluate` of `thesis_sine` (15 000 steps)",
+        "with fsmc on `analytic-thrust`, its set-up included.",
         "",
-        "| compiled | fsmc batch kernel, ns per environment (N = 1000) | fused loop, ns per env-step (N = 1) |",
-        "|---|---|---|",
+        "| compiled | fsmc batch kernel, ns per environment (N = 1000) | fused loop, ns per env-step, N = 1 | N = 50 |",
+        "|---|---|---|---|",
     ]
     for r in result["rows"]:
-        lines.append(f"| {r['compiled']} | {r['kernel_ns_per_env']:.0f} | {r['loop_ns_per_env_step']:.0f} |")
+        loop_ns = r["loop_ns_per_env_step"]
+        if not isinstance(loop_ns, dict):  # a result of the two-way version
+            loop_ns = {"1": loop_ns}
+        n50 = f"{loop_ns['50']:.0f}" if "50" in loop_ns else "—"
+        lines.append(f"| {r['compiled']} | {r['kernel_ns_per_env']:.0f} | {loop_ns['1']:.0f} | {n50} |")
     lines += ["", load_note(result), ""]
     return "\n".join(lines)
 

@@ -67,8 +67,12 @@ def inverse_dynamics_env(q0, q1, qd0, qd1, a0, a1, nom):
     ``M(θ)·q̈ + h(q, q̇) + B·q̇ = G(θ)·V`` solved with the 2×2 input matrix
     (a determinant below 1e-9 is held at ±1e-9). Unclipped.
     """
-    c = math.cos(q0)
-    s = math.sin(q0)
+    return inverse_dynamics_cs(math.cos(q0), math.sin(q0), qd0, qd1, a0, a1, nom)
+
+
+@numba.njit(cache=True, inline="always")
+def inverse_dynamics_cs(c, s, qd0, qd1, a0, a1, nom):
+    """:func:`inverse_dynamics_env` given ``c = cos q0`` and ``s = sin q0`` (the pitch enters through them alone)."""
     ml2 = nom[NOM_ML2]
     m11 = nom[NOM_JY] + ml2 * (c * c)
     tau0 = nom[NOM_M00] * a0 + nom[NOM_BP] * qd0

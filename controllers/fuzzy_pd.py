@@ -9,7 +9,7 @@ Law, per axis with ``e = q − q_d`` (Appendix B's sign)::
 ``f`` is a two-input, one-output fuzzy system (input 1 the scaled error, input
 2 the scaled rate). The volts come from the controller's nominal model
 through the same inverse dynamics as the sliding-mode laws
-(:func:`~heli_mj.controllers.base.inverse_dynamics_env`): gravity
+(:func:`~heli_mj.controllers.base.inverse_dynamics_cs`): gravity
 ``m·g·l·cos θ``, the centripetal and Coriolis terms, viscous damping, the
 reference's feed-forward acceleration and both rotors' cross-coupling are
 compensated from the nominal model, so on the nominal plant
@@ -39,6 +39,7 @@ engine each tick instead (numpy, the runner's Python loop: slow).
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from typing import ClassVar, Sequence
 
@@ -46,7 +47,7 @@ import numba
 import numpy as np
 
 from heli_mj.analytic import clip_volts
-from heli_mj.controllers.base import NOM_VP, NOM_VY, Controller, Gains, inverse_dynamics_env
+from heli_mj.controllers.base import NOM_VP, NOM_VY, Controller, Gains, inverse_dynamics_cs
 from heli_mj.controllers.fuzzy import (
     FisOption,
     FuzzyError,
@@ -116,20 +117,21 @@ def _fuzzy_pd_axis(a, i, g, e, e_dot, qrdd_a, ke, kd, ku, tables, grid, f_in, ex
 
 
 @numba.njit(cache=True, inline="always")
-def fuzzy_pd_env(i, r, q0, q1, qd0, qd1, qr, qrd, qrdd, ke, kd, ku, tables, grid, f_in, exact, nom, sig):
+def fuzzy_pd_env(i, r, q0, q1, qd0, qd1, cq, sq, qr, qrd, qrdd, ke, kd, ku, tables, grid, f_in, exact, nom, sig):
     """One fuzzy-PD tick of environment ``i`` (see the module docstring): its volts ``(Vp, Vy)``.
 
     Per axis ``a``: ``x = Ke·e``, ``y = Kd·ė``, ``f`` from the table
     ``tables[a]`` ``(n, n)`` on the grid ``grid[a] = [x0, 1/hx, y0, 1/hy]``
     (or, with ``exact``, given in ``f_in``), ``q̈_cmd = q̈_d − Ku·f``; volts
-    from the nominal inverse dynamics, clipped. Gains ``(G, 2)`` with G = 1
+    from the nominal inverse dynamics at ``cq, sq`` = ``cos q0, sin q0`` (the
+    caller's: the closed loop shares them with the plant), clipped. Gains ``(G, 2)`` with G = 1
     (shared) or one row per environment; the reference is row ``r``; signals
     into ``sig[:, i]``: f, x, y.
     """
     g = i if ke.shape[0] > 1 else 0
     a0 = _fuzzy_pd_axis(0, i, g, q0 - qr[r, 0], qd0 - qrd[r, 0], qrdd[r, 0], ke, kd, ku, tables, grid, f_in, exact, sig)
     a1 = _fuzzy_pd_axis(1, i, g, q1 - qr[r, 1], qd1 - qrd[r, 1], qrdd[r, 1], ke, kd, ku, tables, grid, f_in, exact, sig)
-    v0, v1 = inverse_dynamics_env(q0, q1, qd0, qd1, a0, a1, nom)
+    v0, v1 = inverse_dynamics_cs(cq, sq, qd0, qd1, a0, a1, nom)
     return clip_volts(v0, nom[NOM_VP]), clip_volts(v1, nom[NOM_VY])
 
 
@@ -142,8 +144,10 @@ def _fuzzy_pd_kernel(q, qd, qr, qrd, qrdd, ke, kd, ku, tables, grid, f_in, exact
     r_all = qr.shape[0] > 1
     for i in range(q.shape[0]):
         if active[i]:
-            out[i, 0], out[i, 1] = fuzzy_pd_env(i, i if r_all else 0, q[i, 0], q[i, 1], qd[i, 0], qd[i, 1], qr, qrd,
-                                                qrdd, ke, kd, ku, tables, grid, f_in, exact, nom, sig)  # fmt: skip
+            q0 = q[i, 0]
+            out[i, 0], out[i, 1] = fuzzy_pd_env(i, i if r_all else 0, q0, q[i, 1], qd[i, 0], qd[i, 1], math.cos(q0),
+                                                math.sin(q0), qr, qrd, qrdd, ke, kd, ku, tables, grid, f_in, exact,
+                                                nom, sig)  # fmt: skip
 
 
 # ------------------------------------------------------------------ tables

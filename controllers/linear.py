@@ -30,9 +30,10 @@ def _pid_axis(a, i, g, e, e_dot, kp, ki, kd, limit, integral, dt, sig):
 
 
 @numba.njit(cache=True, inline="always")
-def pid_env(i, r, q0, q1, qd0, qd1, qr, qrd, kp, ki, kd, limit, k_inv, integral, nom, dt, sig):
+def pid_env(i, r, q0, q1, qd0, qd1, cq, qr, qrd, kp, ki, kd, limit, k_inv, integral, nom, dt, sig):
     """One PID tick of environment ``i``: ``τ = −Kp·e − Ki·∫e − Kd·ė`` (+ gravity on pitch), ``V = K⁻¹·τ``, clipped.
 
+    ``cq = cos q0`` (the caller's: the closed loop shares it with the plant).
     The integral is clamped to ``±limit`` (anti-windup) and written to
     ``sig[0, i]``; the reference is row ``r``; gains ``(G, 2)``, G = 1 or one
     row per environment.
@@ -40,7 +41,7 @@ def pid_env(i, r, q0, q1, qd0, qd1, qr, qrd, kp, ki, kd, limit, k_inv, integral,
     g = i if kp.shape[0] > 1 else 0
     tau0 = _pid_axis(0, i, g, q0 - qr[r, 0], qd0 - qrd[r, 0], kp, ki, kd, limit, integral, dt, sig)
     tau1 = _pid_axis(1, i, g, q1 - qr[r, 1], qd1 - qrd[r, 1], kp, ki, kd, limit, integral, dt, sig)
-    tau0 = tau0 + nom[NOM_MGL] * math.cos(q0)
+    tau0 = tau0 + nom[NOM_MGL] * cq
     return (
         clip_volts(k_inv[0, 0] * tau0 + k_inv[0, 1] * tau1, nom[NOM_VP]),
         clip_volts(k_inv[1, 0] * tau0 + k_inv[1, 1] * tau1, nom[NOM_VY]),
@@ -56,8 +57,9 @@ def _pid_kernel(q, qd, qr, qrd, kp, ki, kd, limit, k_inv, integral, nom, dt, out
     r_all = qr.shape[0] > 1
     for i in range(q.shape[0]):
         if active[i]:
-            out[i, 0], out[i, 1] = pid_env(i, i if r_all else 0, q[i, 0], q[i, 1], qd[i, 0], qd[i, 1], qr, qrd, kp, ki,
-                                           kd, limit, k_inv, integral, nom, dt, sig)  # fmt: skip
+            out[i, 0], out[i, 1] = pid_env(i, i if r_all else 0, q[i, 0], q[i, 1], qd[i, 0], qd[i, 1],
+                                           math.cos(q[i, 0]), qr, qrd, kp, ki, kd, limit, k_inv, integral, nom, dt,
+                                           sig)  # fmt: skip
 
 
 @numba.njit(cache=True, inline="always")

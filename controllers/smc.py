@@ -24,7 +24,7 @@ import numba
 import numpy as np
 
 from heli_mj.analytic import clip_volts
-from heli_mj.controllers.base import NOM_VP, NOM_VY, Controller, GainError, Gains, inverse_dynamics_env
+from heli_mj.controllers.base import NOM_VP, NOM_VY, Controller, GainError, Gains, inverse_dynamics_cs
 from heli_mj.controllers.fuzzy import FisOption, FuzzyCurve, FuzzyError, FuzzySystem, thesis_system
 from heli_mj.jit import KERNEL
 
@@ -110,8 +110,8 @@ def _sliding_axis(kind, a, i, g, e, e_dot, qrdd_a, C, H, P1, P2, width, w, tx, t
 
 
 @numba.njit(cache=True, inline="always")
-def sliding_mode_env(kind, i, r, q0, q1, qd0, qd1, qr, qrd, qrdd, C, H, P1, P2, width, w, tx, ty, f_in, exact, nom,
-                     dt, sig):  # fmt: skip
+def sliding_mode_env(kind, i, r, q0, q1, qd0, qd1, cq, sq, qr, qrd, qrdd, C, H, P1, P2, width, w, tx, ty, f_in, exact,
+                     nom, dt, sig):  # fmt: skip
     """One tick of a sliding-mode law for environment ``i``: its volts ``(Vp, Vy)``.
 
     Per axis ``e = q − q_d``, ``s = ė + C·e``, ``q̈_cmd = q̈_d − C·ė − H·s + v`` with
@@ -119,7 +119,8 @@ def sliding_mode_env(kind, i, r, q0, q1, qd0, qd1, qr, qrd, qrdd, C, H, P1, P2, 
     ``−P1·sat(s/P2)``; super-twisting ``−P1·√|s|·sign(s) + w``, ``w ← w − P2·sign(s)·dt``;
     fuzzy ``P2·f(s/width)`` (``f`` interpolated from the table ``tx, ty`` or, with
     ``exact``, given in ``f_in``). Volts from the nominal inverse dynamics, clipped.
-    The state ``(q0, q1, qd0, qd1)`` = ``(θ, φ, θ̇, φ̇)``; the reference is row
+    The state ``(q0, q1, qd0, qd1)`` = ``(θ, φ, θ̇, φ̇)``, ``cq, sq`` = ``cos θ, sin θ``
+    (the caller's: the closed loop shares them with the plant); the reference is row
     ``r`` of ``qr``, ``qrd``, ``qrdd``; gains ``(G, 2)`` with G = 1 (shared) or
     one row per environment; signals into ``sig[:, i]``: s, switching (and fuzzy).
     """
@@ -128,7 +129,7 @@ def sliding_mode_env(kind, i, r, q0, q1, qd0, qd1, qr, qrd, qrdd, C, H, P1, P2, 
                        f_in, exact, dt, sig)  # fmt: skip
     a1 = _sliding_axis(kind, 1, i, g, q1 - qr[r, 1], qd1 - qrd[r, 1], qrdd[r, 1], C, H, P1, P2, width, w, tx, ty,
                        f_in, exact, dt, sig)  # fmt: skip
-    v0, v1 = inverse_dynamics_env(q0, q1, qd0, qd1, a0, a1, nom)
+    v0, v1 = inverse_dynamics_cs(cq, sq, qd0, qd1, a0, a1, nom)
     return clip_volts(v0, nom[NOM_VP]), clip_volts(v1, nom[NOM_VY])
 
 
@@ -144,9 +145,10 @@ def _sliding_mode_kernel(kind, q, qd, qr, qrd, qrdd, C, H, P1, P2, width, w, tx,
     r_all = qr.shape[0] > 1
     for i in range(q.shape[0]):
         if active[i]:
+            q0 = q[i, 0]
             out[i, 0], out[i, 1] = sliding_mode_env(
-                kind, i, i if r_all else 0, q[i, 0], q[i, 1], qd[i, 0], qd[i, 1], qr, qrd, qrdd, C, H, P1, P2, width,
-                w, tx, ty, f_in, exact, nom, dt, sig,
+                kind, i, i if r_all else 0, q0, q[i, 1], qd[i, 0], qd[i, 1], math.cos(q0), math.sin(q0), qr, qrd, qrdd,
+                C, H, P1, P2, width, w, tx, ty, f_in, exact, nom, dt, sig,
             )  # fmt: skip
 
 

@@ -34,8 +34,12 @@ P_JP, P_JY, P_ML2, P_MGL, P_BP, P_BY, P_KPP, P_KPY, P_KYP, P_KYY, P_VP, P_VY = r
 @numba.njit(cache=True, inline="always")
 def accel_env(x0, x1, x3, v0, v1, d0, d1, P, p, proj):
     """``(θ̈, φ̈)`` of one environment (``x2 = φ`` does not enter); ``P[p]`` its row of the parameter table."""
-    c = math.cos(x0)
-    s = math.sin(x0)
+    return accel_cs(math.cos(x0), math.sin(x0), x1, x3, v0, v1, d0, d1, P, p, proj)
+
+
+@numba.njit(cache=True, inline="always")
+def accel_cs(c, s, x1, x3, v0, v1, d0, d1, P, p, proj):
+    """:func:`accel_env` given ``c = cos θ`` and ``s = sin θ`` (θ enters through them alone)."""
     ml2 = P[p, P_ML2]
     tau0 = P[p, P_KPP] * v0 + P[p, P_KPY] * v1
     tau1 = P[p, P_KYP] * v0 + P[p, P_KYY] * v1
@@ -51,9 +55,19 @@ def accel_env(x0, x1, x3, v0, v1, d0, d1, P, p, proj):
 @numba.njit(cache=True, inline="always")
 def rk4_step(x0, x1, x2, x3, v0, v1, d0, d1, P, p, proj, dt):
     """One classic RK4 step of one environment: the new ``(θ, θ̇, φ, φ̇)``; ``P[p]`` its parameter row."""
+    return rk4_step_cs(math.cos(x0), math.sin(x0), x0, x1, x2, x3, v0, v1, d0, d1, P, p, proj, dt)
+
+
+@numba.njit(cache=True, inline="always")
+def rk4_step_cs(c0, s0, x0, x1, x2, x3, v0, v1, d0, d1, P, p, proj, dt):
+    """:func:`rk4_step` given ``c0 = cos x0`` and ``s0 = sin x0``, which a caller may already hold.
+
+    The closed loop computes them once a tick for the controller's nominal
+    model and the first stage here (the same values: results do not change).
+    """
     h2 = 0.5 * dt
     # stage k: (θ̇, θ̈, φ̇, φ̈) at the stage's state; φ itself does not enter the dynamics
-    a0, a1 = accel_env(x0, x1, x3, v0, v1, d0, d1, P, p, proj)
+    a0, a1 = accel_cs(c0, s0, x1, x3, v0, v1, d0, d1, P, p, proj)
     k00, k01, k02, k03 = x1, a0, x3, a1
     y0, y1, y3 = x0 + h2 * k00, x1 + h2 * k01, x3 + h2 * k03
     a0, a1 = accel_env(y0, y1, y3, v0, v1, d0, d1, P, p, proj)

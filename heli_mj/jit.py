@@ -14,6 +14,16 @@ long per step). No kernel allocates: what they need comes from the
 caller (``heli_mj.loop.loop_scratch``). numba refuses to compile an
 allocation under this option, so a kernel that needs one cannot slip in.
 
+They also use numpy's error model (``error_model="numpy"``): a float
+division by zero gives IEEE ±inf or NaN, as numpy gives, instead of
+raising ``ZeroDivisionError``. The default (Python's model) tests every
+divisor for zero before dividing and can raise, which no divisor of these
+kernels should (masses, inertias, widths, the run's duration are positive;
+the inverse dynamics holds its determinant away from zero): results are the
+same bit for bit, and a non-finite result is what the divergence checks
+catch, for that environment alone. Without the tests the fused loop ran
+about 10 % faster (``benchmarks/twin.md``).
+
 ``_nrt`` is an option of ``numba.njit`` that numba's own tests use; if a numba
 release drops it, the first call of every kernel raises ("Unrecognized
 options") and every test fails: nothing silently slows down.
@@ -32,5 +42,5 @@ has new files, so it never meets an old cache.
 
 from __future__ import annotations
 
-KERNEL = {"cache": True, "_nrt": False}
+KERNEL = {"cache": True, "_nrt": False, "error_model": "numpy"}
 """Options of ``numba.njit`` for a kernel called from Python (it must not allocate)."""

@@ -1,15 +1,19 @@
 """The closed loop compiled whole: controller law, plant step, recording, divergence checks and running cost.
 
 :func:`closed_loop` is one numba function, cached on disk, that runs every
-tick of a run without returning to Python. Each tick, each active
-environment runs its whole tick with its state in registers: the
-controller's law (the per-environment function of its family, the one its
-batch kernel loops over: :meth:`Controller.law` names the family), the
+tick of a run without returning to Python. It runs one environment after
+another, each through all its ticks with its state in registers; each tick:
+the controller's law (the per-environment function of its family, the one
+its batch kernel loops over: :meth:`Controller.law` names the family), the
 recording, the running cost, then the plant (the analytic model's RK4 step,
 or ``mj_step`` of a MuJoCo ``MjData`` called through its C address) and the
 divergence check. These are the functions the runner's Python loop calls
 through the batch kernels, in the same order for each environment, so the
-results are bit-identical to it (``tests/test_twin.py``). The runner uses it
+results are bit-identical to it (``tests/test_twin.py``): environments are
+independent, so the order in which they run changes nothing. ``cos θ`` and
+``sin θ`` are computed once a tick for the law's nominal model and the
+analytic model's first RK4 stage, which the batch kernels compute each on
+their own: the same values. The runner uses it
 when it can (no sensor model, a built-in controller): the analytic plants run
 a contiguous range of environments per thread (:func:`run_ranges`); on
 MuJoCo each worker thread runs whole environments one after another on its
@@ -36,7 +40,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from heli_mj.analytic import P_VP, P_VY, clip_volts, rk4_step
+from heli_mj.analytic import P_VP, P_VY, clip_volts, rk4_step_cs
 from heli_mj.controllers.fuzzy_pd import fuzzy_pd_env
 from heli_mj.controllers.linear import lqr_env, pid_env
 from heli_mj.controllers.smc import sliding_mode_env
@@ -305,18 +309,24 @@ def running_totals(acc: np.ndarray, dt: float, duration: float) -> dict[str, np.
 
 
 @numba.njit(cache=True, inline="always")
-def _check_env(x0, x1, x2, x3, v0, v1, warnings, w_row, warn0, lim_p, lim_r):
-    """The failure code of an environment after its tick (0: none; a key of the runner's ``_REASONS``).
-
-    ``x*`` its new state, ``v*`` the volts it was given, ``warnings[w_row]``
-    the MuJoCo warning counts of its data and ``warn0`` their sum before the run.
-    """
+def _warned(warnings, w_row, warn0):
+    """Whether MuJoCo warned during the run: the warning counts ``warnings[w_row]`` of its data sum above ``warn0``."""
     w = 0
     for j in range(warnings.shape[1]):
         w += warnings[w_row, j]
+    return w > warn0
+
+
+@numba.njit(cache=True, inline="always")
+def _check_env(x0, x1, x2, x3, v0, v1, warned, lim_p, lim_r):
+    """The failure code of an environment after its tick (0: none; a key of the runner's ``_REASONS``).
+
+    ``x*`` its new state, ``v*`` the volts it was given, ``warned`` whether
+    its MuJoCo data warned (:func:`_warned`; never for the analytic model).
+    """
     if not (math.isfinite(v0) and math.isfinite(v1)):
         return 5
-    if w > warn0:
+    if warned:
         return 1
     if not (math.isfinite(x0) and math.isfinite(x1) and math.isfinite(x2) and math.isfinite(x3)):
         return 2
@@ -337,8 +347,8 @@ def _check(x_new, x, v, active, lim_p, lim_r, warnings, warn0, code):
     bad = 0
     for i in range(x_new.shape[0]):
         if active[i]:
-            c = _check_env(x_new[i, 0], x_new[i, 1], x_new[i, 2], x_new[i, 3], v[i, 0], v[i, 1], warnings, i,
-                           warn0[i], lim_p, lim_r)  # fmt: skip
+            c = _check_env(x_new[i, 0], x_new[i, 1], x_new[i, 2], x_new[i, 3], v[i, 0], v[i, 1],
+                           _warned(warnings, i, warn0[i]), lim_p, lim_r)  # fmt: skip
             if c == 0:
                 continue
             code[i] = c
@@ -381,9 +391,12 @@ def loop_warnings(counts: np.ndarray) -> np.ndarray:
     return buf[..., ::2]
 
 
-def loop_scratch(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The working arrays :func:`closed_loop` needs for ``n`` environments (it allocates nothing itself)."""
-    return np.empty((n, 4)), np.empty((n, 2)), np.empty(n, dtype=np.bool_)
+def loop_scratch(n: int) -> tuple[np.ndarray]:
+    """The working arrays :func:`closed_loop` needs for ``n`` environments (it allocates nothing itself).
+
+    One: each environment's volts of the previous tick, for the running cost's voltage variation.
+    """
+    return (np.empty((n, 2)),)
 
 
 @numba.njit(cache=True, inline="always")
@@ -395,7 +408,7 @@ def _ix(a, i):
 @numba.njit(nogil=True, **KERNEL)
 def closed_loop(law_id, sl, pid, lqr, fpd, plant_id, an, mj, x0, t, qr, qrd, qrdd, dist, lim_p, lim_r, warnings, warn0,
                 kind, weight, dt_m, duration, limit, sig, record, state, volts, sigrec, acc, status, reason, at_tick,
-                sub, lo, hi, scratch_x, scratch_v, scratch_a):  # fmt: skip
+                sub, lo, hi, v_prev):  # fmt: skip
     """Every tick of environments ``lo … hi−1`` of a run (see the module docstring).
 
     Fills ``status``, ``reason``, ``at_tick``, ``acc`` (and the recordings) of
@@ -407,29 +420,25 @@ def closed_loop(law_id, sl, pid, lqr, fpd, plant_id, an, mj, x0, t, qr, qrd, qrd
     accumulates no cost. ``at_tick[i]`` is the tick at which environment i
     failed or stopped (−1: never).
 
-    Tick by tick, each active environment runs its whole tick at once, with
-    its state in registers: the law's per-environment function, the
-    recording, the running cost (it may stop there), the plant's sub-steps
-    and the divergence check. The environments are independent, so this
-    gives what the runner's Python loop gives kernel by kernel over the batch.
+    Environment by environment, each through its ticks with its state in
+    registers, until it ends, stops or fails; each tick: the law's
+    per-environment function, the recording, the running cost (it may stop
+    there), the plant's sub-steps and the divergence check. The environments
+    are independent, so this gives what the runner's Python loop gives tick
+    by tick, kernel by kernel over the batch.
 
     Compiled without numba's reference counting (``_nrt=False``): the law's
     and the plant's per-environment functions are inlined into the tick, and
     with counting on, numba increments and decrements every array they are
     given, every tick and environment (an N = 1 run cost 4× more). So the loop
-    allocates nothing: its working arrays come from :func:`loop_scratch`.
+    allocates nothing: its working array ``v_prev`` comes from :func:`loop_scratch`.
     """
     n = hi - lo
-    if scratch_x.shape[0] < n or scratch_v.shape[0] < n or scratch_a.shape[0] < n:
-        raise ValueError("closed_loop: the scratch arrays are smaller than the range (use loop_scratch(hi - lo))")
-    x, v_prev, active = scratch_x, scratch_v, scratch_a
+    if v_prev.shape[0] < n:
+        raise ValueError("closed_loop: the scratch array v_prev is smaller than the range (use loop_scratch(hi - lo))")
     for j in range(n):
-        for c in range(4):
-            x[j, c] = x0[lo + j, c]
         v_prev[j, 0] = 0.0
         v_prev[j, 1] = 0.0
-        active[j] = True
-    left = n
     table, proj, dt = an[0], an[1], an[2]
     s_kind, s_c, s_h, s_p1, s_p2, s_width, s_w, s_tx, s_ty, s_f, s_nom, s_dt = sl
     p_kp, p_ki, p_kd, p_lim, p_kinv, p_int, p_nom, p_dt = pid
@@ -437,44 +446,44 @@ def closed_loop(law_id, sl, pid, lqr, fpd, plant_id, an, mj, x0, t, qr, qrd, qrd
     f_ke, f_kd, f_ku, f_tab, f_grid, f_nom = fpd
     ctrl, qfrc, qpos, qvel, act, dofs, iq, iv = mj[3], mj[4], mj[5], mj[6], mj[7], mj[8], mj[9], mj[10]
     shared_d = dist.shape[2] == 1
-    for k in range(t.shape[0]):
-        for j in range(n):
-            if not active[j]:
-                continue
-            i = lo + j
-            x0_, x1_, x2_, x3_ = x[j, 0], x[j, 1], x[j, 2], x[j, 3]
+    for j in range(n):
+        i = lo + j
+        x0_, x1_, x2_, x3_ = x0[i, 0], x0[i, 1], x0[i, 2], x0[i, 3]
+        p = _ix(table, i)
+        d = 0 if shared_d else i
+        w0 = warn0[_ix(warn0, i)]
+        lim_i = limit[i]
+        for k in range(t.shape[0]):
+            c, s = math.cos(x0_), math.sin(x0_)  # the law's and the plant's first stage
             if law_id == LAW_SLIDING:
-                v0, v1 = sliding_mode_env(s_kind, i, k, x0_, x2_, x1_, x3_, qr, qrd, qrdd, s_c, s_h, s_p1, s_p2,
+                v0, v1 = sliding_mode_env(s_kind, i, k, x0_, x2_, x1_, x3_, c, s, qr, qrd, qrdd, s_c, s_h, s_p1, s_p2,
                                           s_width, s_w, s_tx, s_ty, s_f, False, s_nom, s_dt, sig)  # fmt: skip
             elif law_id == LAW_PID:
-                v0, v1 = pid_env(i, k, x0_, x2_, x1_, x3_, qr, qrd, p_kp, p_ki, p_kd, p_lim, p_kinv, p_int, p_nom,
+                v0, v1 = pid_env(i, k, x0_, x2_, x1_, x3_, c, qr, qrd, p_kp, p_ki, p_kd, p_lim, p_kinv, p_int, p_nom,
                                  p_dt, sig)  # fmt: skip
             elif law_id == LAW_LQR:
                 v0, v1 = lqr_env(i, k, x0_, x2_, x1_, x3_, qr, qrd, qrdd, l_fb, l_int, l_nom, l_dt, sig)
             else:
-                v0, v1 = fuzzy_pd_env(i, k, x0_, x2_, x1_, x3_, qr, qrd, qrdd, f_ke, f_kd, f_ku, f_tab, f_grid, f_ke,
-                                      False, f_nom, sig)  # fmt: skip
+                v0, v1 = fuzzy_pd_env(i, k, x0_, x2_, x1_, x3_, c, s, qr, qrd, qrdd, f_ke, f_kd, f_ku, f_tab, f_grid,
+                                      f_ke, False, f_nom, sig)  # fmt: skip
             if record:
                 _record_env(k, i, x0_, x1_, x2_, x3_, v0, v1, sig, state, volts, sigrec)
             if kind >= 0 and _accumulate_env(k, t[k], i, x0_, x2_, qr[k, 0], qr[k, 1], v0, v1, v_prev, j, kind, dt_m,
-                                             duration, weight, acc, limit[i]):  # fmt: skip
-                active[j] = False
+                                             duration, weight, acc, lim_i):  # fmt: skip
                 status[i] = STOPPED
                 at_tick[i] = k
-                left -= 1
-                continue
+                break
             y0, y1, y2, y3 = x0_, x1_, x2_, x3_
             if plant_id == PLANT_ANALYTIC:
-                p = _ix(table, i)
                 u0 = clip_volts(v0, table[p, P_VP])
                 u1 = clip_volts(v1, table[p, P_VY])
-                d = 0 if shared_d else i
                 for m in range(sub):
-                    y0, y1, y2, y3 = rk4_step(y0, y1, y2, y3, u0, u1, dist[k, m, d, 0], dist[k, m, d, 1], table, p,
-                                              proj, dt)  # fmt: skip
-                w_row = _ix(warnings, i)
+                    if m > 0:
+                        c, s = math.cos(y0), math.sin(y0)
+                    y0, y1, y2, y3 = rk4_step_cs(c, s, y0, y1, y2, y3, u0, u1, dist[k, m, d, 0], dist[k, m, d, 1],
+                                                 table, p, proj, dt)  # fmt: skip
+                warned = False  # the analytic model never warns
             else:
-                d = 0 if shared_d else i
                 for m in range(sub):
                     ctrl[0, act[0]] = v0
                     ctrl[0, act[1]] = v1
@@ -482,15 +491,11 @@ def closed_loop(law_id, sl, pid, lqr, fpd, plant_id, an, mj, x0, t, qr, qrd, qrd
                     qfrc[0, dofs[1]] = -dist[k, m, d, 1]
                     _call_pp(mj[0], mj[1], mj[2])
                 y0, y1, y2, y3 = qpos[0, iq[0]], qvel[0, iv[0]], qpos[0, iq[1]], qvel[0, iv[1]]
-                w_row = 0
-            code = _check_env(y0, y1, y2, y3, v0, v1, warnings, w_row, warn0[_ix(warn0, i)], lim_p, lim_r)
+                warned = _warned(warnings, 0, w0)
+            code = _check_env(y0, y1, y2, y3, v0, v1, warned, lim_p, lim_r)
             if code != 0:  # it keeps its last good state
-                active[j] = False
                 status[i] = DIVERGED
                 reason[i] = code
                 at_tick[i] = k
-                left -= 1
-            else:
-                x[j, 0], x[j, 1], x[j, 2], x[j, 3] = y0, y1, y2, y3
-        if left == 0:
-            break
+                break
+            x0_, x1_, x2_, x3_ = y0, y1, y2, y3

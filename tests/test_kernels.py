@@ -52,6 +52,7 @@ def test_every_kernel_uses_the_shared_options(name):
     d = KERNELS[name]
     assert type(d._cache).__name__ == "FunctionCache", f"{name} is not cached on disk"
     assert d.targetoptions.get("_nrt") is KERNEL["_nrt"] is False, f"{name} counts references"
+    assert d.targetoptions.get("error_model") == KERNEL["error_model"] == "numpy", f"{name} tests every divisor"
 
 
 def test_a_kernel_that_allocates_does_not_compile():
@@ -62,6 +63,16 @@ def test_a_kernel_that_allocates_does_not_compile():
 
     with pytest.raises(TypingError, match="zeros"):
         allocates(3)
+
+
+def test_a_kernel_divides_by_zero_as_numpy_does():
+    # numpy's error model: no zero test before each division, IEEE results (the divergence checks catch them)
+    @numba.njit(**{**KERNEL, "cache": False})
+    def ratio(a, b):
+        return a / b
+
+    assert ratio(1.0, 0.0) == np.inf and ratio(-1.0, 0.0) == -np.inf and np.isnan(ratio(0.0, 0.0))
+    assert ratio(1.0, 3.0) == 1.0 / 3.0
 
 
 def test_the_loop_refuses_scratch_arrays_smaller_than_its_range(monkeypatch):
