@@ -7,6 +7,20 @@ import json
 
 from heli_mj.io import atomic_write_json, atomic_write_text
 
+GOALS = {
+    "mujoco_n1_ratio": 1.6,  # fsmc, thrust, N = 1, per tick against the floor
+    "mujoco_n50_ratio": 1.25,  # every controller, thrust, N = 50, two threads
+    "mujoco_n500_ratio": 1.2,  # the same at N = 500
+    "twin_us": 0.15,  # the fused twin, µs per env-step, one thread
+    "pso_mujoco_min": 4.5,  # thesis-size PSO on the MuJoCo thrust plant, two cores, minutes
+    "pso_twin_s": 20.0,  # the same on the twin plus the MuJoCo re-evaluation, seconds
+    "cli_s": 1.5,  # `heli-mj run --scenario thesis_sine`, warm cache, seconds
+}
+"""Issue 12's speed goals, which the reports and the README compare their figures with."""
+
+GOAL_MACHINE_FLOOR_US = 2.82
+"""MuJoCo's floor (µs per RK4 step, N = 50, two threads) on the machine issue 12's goals were set on (its field notes)."""
+
 LOADED_SHARE = 0.25
 """Figures are provisional when the 1-minute load average at the start exceeded this share of the CPUs."""
 

@@ -24,7 +24,7 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(__file__))
 
-from _report import load_note, report_main  # noqa: E402
+from _report import GOALS, load_note, report_main  # noqa: E402
 
 COMMAND = "python benchmarks/bench_cli.py --out benchmarks/cli.json --md benchmarks/cli.md"
 
@@ -69,7 +69,7 @@ def render(r: dict) -> str:
            r["pythondontwritebytecode"] else "") + ".",  # fmt: skip
         "",
         f"Fresh processes after one warm-up, {len(r['run_s'])} repeats (median, min–max). The goal of issue 12 is",
-        "1.5 s for the run.",
+        f"{GOALS['cli_s']:g} s for the run.",
         "",
         "| process | median | min–max |",
         "|---|---|---|",

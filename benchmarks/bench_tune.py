@@ -29,7 +29,7 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(__file__))
 
-from _report import emit, load_note  # noqa: E402
+from _report import GOAL_MACHINE_FLOOR_US, GOALS, emit, load_note  # noqa: E402
 from bench_closed_loop import floor_us  # noqa: E402
 
 from heli_mj.io import atomic_write_json  # noqa: E402
@@ -132,10 +132,10 @@ def render(result: dict) -> str:
             physics = r["env_steps"] * r["floor_us_per_env_step"] * 1e-6
             lines.append(
                 f"* {r['plant']}, {r['threads']} thread(s): the physics alone of the {r['env_steps']:.3g} steps "
-                f"simulated costs {_wall(physics)} at the floor. The goal of issue 12 (4.5 min) was set on the "
-                f"machine the issue was measured on, whose floor was 2.82 µs per step (N = 50, two threads); "
-                f"at this ratio that floor gives "
-                f"{_wall(r['env_steps'] * 2.82e-6 * r['ratio_to_floor'])}."
+                f"simulated costs {_wall(physics)} at the floor. The goal of issue 12 ({GOALS['pso_mujoco_min']:g} "
+                f"min) was set on the machine the issue was measured on, whose floor was {GOAL_MACHINE_FLOOR_US} "
+                f"µs per step (N = 50, two threads); at this ratio that floor gives "
+                f"{_wall(r['env_steps'] * GOAL_MACHINE_FLOOR_US * 1e-6 * r['ratio_to_floor'])}."
             )
     lines += [
         "",

@@ -26,7 +26,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
 
-from _report import load_note, report_main  # noqa: E402
+from _report import GOALS, load_note, report_main  # noqa: E402
 
 import heli_mj  # noqa: E402
 from heli_mj import controllers, twin  # noqa: E402
@@ -92,7 +92,7 @@ def render(result: dict) -> str:
         "of 3 after a warm-up, including the call's set-up (reference, plant, arrays). In brackets, the ratio",
         "to the twin's own floor: the analytic model's RK4 kernel alone on the same N environments for the",
         "same steps with the volts held (the kernel the loop inlines), in the same process. The goal of",
-        "issue 12 is 0.15 µs on one thread.",
+        f"issue 12 is {GOALS['twin_us']:g} µs on one thread.",
         "",
         "| controller | N = 1 | N = 50 |",
         "|---|---|---|",

@@ -149,3 +149,11 @@ def test_unknown_or_broken_user_controllers_are_one_line_errors(tmp_path):
     ):
         out = cli("run", "--controller", spec, cwd=tmp_path)
         assert out.returncode == 2 and fragment in out.stderr and "Traceback" not in out.stderr, (spec, out.stderr)
+
+
+def test_readme_speed_figures_are_the_committed_benchmark_results():
+    # the README's list of speed figures is rendered from benchmarks/*.json (benchmarks/readme.py); after a
+    # benchmark is re-run, `python benchmarks/readme.py` rewrites it, and this fails until it does
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "readme.py"), "--check"], capture_output=True,
+                          text=True, timeout=60)  # fmt: skip
+    assert done.returncode == 0, done.stderr

@@ -1,0 +1,228 @@
+"""The README's list of speed figures, rendered from the benchmarks' committed results.
+
+    python benchmarks/readme.py            # rewrite the list in README.md
+    python benchmarks/readme.py --check    # exit 1 if README.md's list differs from the results
+
+The list sits between the two ``benchmarks:`` markers of the README's Speed
+section. Every figure in it is read from ``benchmarks/closed_loop.json``,
+``twin.json``, ``cli.json`` and ``tune.json`` (each rewritten by the command
+named beside it) and compared with issue 12's goals (``_report.GOALS``), so
+re-running a benchmark and then this script is all the README needs
+(``tests/test_package.py`` runs ``--check``). It measures nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import textwrap
+from pathlib import Path
+
+sys.path.insert(0, os.path.dirname(__file__))
+
+from _report import GOAL_MACHINE_FLOOR_US, GOALS  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+README = HERE.parent / "README.md"
+BEGIN = "<!-- benchmarks: begin (python benchmarks/readme.py writes this list from benchmarks/*.json) -->"
+END = "<!-- benchmarks: end -->"
+MUJOCO_PLANTS = ("thrust", "ideal")
+
+
+def _load(name: str) -> dict:
+    with open(HERE / f"{name}.json", encoding="utf-8") as f:
+        return json.load(f)
+
+
+def _span(values, fmt: str = ".2f") -> str:
+    lo, hi = min(values), max(values)
+    return f"{lo:{fmt}}" if f"{lo:{fmt}}" == f"{hi:{fmt}}" else f"{lo:{fmt}}–{hi:{fmt}}"
+
+
+def _wall(seconds: float) -> str:
+    return f"{seconds / 60:.1f} minutes" if seconds >= 120 else f"{seconds:.1f} s"
+
+
+def _para(text: str, first: str = "* ") -> list[str]:
+    """``text`` as the README's wrapped lines: a list item (``first`` = ``"* "``) or its continuation (``"  "``)."""
+    return textwrap.wrap(text, 100, initial_indent=first, subsequent_indent="  ", break_on_hyphens=False,
+                         break_long_words=False)  # fmt: skip
+
+
+def _threads(k: int) -> str:
+    return "one thread" if k == 1 else f"{k} threads"
+
+
+def _verdict(met: bool) -> str:
+    return "met" if met else "**not met** on this machine"
+
+
+def closed_loop(r: dict) -> list[str]:
+    rows = r["rows"]
+
+    def pick(controller, plant, n, threads):
+        for row in rows:
+            if (row["controller"], row["plant"], row["n"], row["threads"]) == (controller, plant, n, threads):
+                return row
+        return None
+
+    def mujoco(n, threads):
+        return [row for row in rows if row["plant"] in MUJOCO_PLANTS and row["n"] == n and row["threads"] == threads]
+
+    floor1, floor2 = (pick("fsmc", "thrust", 50, k)["floor_us_per_env_step"] for k in (1, 2))
+    cols = ((1, 1), (50, 1), (50, 2), (500, 1), (500, 2))
+    head = " | ".join(f"N = {n}" + ("" if n == 1 else f", {k} thr.") for n, k in cols)
+    table = [f"  | fuzzy SMC, µs per env-step (× floor) | {head} |", "  |" + "---|" * (len(cols) + 1)]
+    for plant, label in (("thrust", "MuJoCo thrust plant"), ("analytic-thrust", "`analytic-thrust` twin")):
+        cells = []
+        for n, k in cols:
+            row = pick("fsmc", plant, n, k)
+            cells.append("—" if row is None else f"{row['us_per_env_step']:.2f} ({row['ratio_to_floor']:.2f}×)")
+        table.append(f"  | {label} | {' | '.join(cells)} |")
+    n1, n50, n500 = mujoco(1, 1), mujoco(50, 2), mujoco(500, 2)
+    ticks = r["ticks"]["1"]
+    run_s = [row["us_per_env_step"] * ticks * 1e-6 for row in n1]
+    realtime = [ticks * 1e-3 / s for s in run_s]  # the scenario's 1 kHz physics: ticks ms of simulated time
+    goals = (
+        max(row["ratio_to_floor"] for row in n1) <= GOALS["mujoco_n1_ratio"],
+        max(row["ratio_to_floor"] for row in n50) <= GOALS["mujoco_n50_ratio"],
+        max(row["ratio_to_floor"] for row in n500) <= GOALS["mujoco_n500_ratio"],
+    )
+    controllers = len({row["controller"] for row in rows})
+    return [
+        *_para(
+            "**Closed loop against MuJoCo's floor**, `make bench` "
+            "([`benchmarks/closed_loop.md`](benchmarks/closed_loop.md)): every controller on every plant against "
+            "`Batch(model, nsim=N, nthread=k).step(nstep=T)` at the same N, thread count and T, in the same run "
+            f"(floor that day, N = 50: {floor1:.1f} µs per RK4 step on one thread, {floor2:.1f} on two). Each figure "
+            "is a whole `heli_mj.run` (15 s at N = 1, 3 s at N = 50, 0.6 s at N = 500) including the plant's set-up "
+            "and the metrics:"
+        ),
+        "",
+        *table,
+        "",
+        *_para(
+            f"Over all {controllers} controllers on the MuJoCo plants: {_span([x['ratio_to_floor'] for x in n1])}× "
+            f"at N = 1 (a 15 s run takes {_span(run_s)} s, {_span(realtime, '.0f')}× real time), "
+            f"{_span([x['ratio_to_floor'] for x in n50])}× at N = 50 and "
+            f"{_span([x['ratio_to_floor'] for x in n500])}× at N = 500 on two threads (goals "
+            f"≤ {GOALS['mujoco_n1_ratio']:g}×, ≤ {GOALS['mujoco_n50_ratio']:g}×, ≤ {GOALS['mujoco_n500_ratio']:g}×: "
+            f"{', '.join(_verdict(g) for g in goals)}).",
+            "  ",
+        ),
+    ]
+
+
+def twin(r: dict) -> list[str]:
+    at = {n: [row for row in r["rows"] if row["n"] == n] for n in (1, 50)}
+    floor = r["rk4_floor_us_per_env_step"]["50"]
+    goal = GOALS["twin_us"]
+    n50 = sorted(at[50], key=lambda row: row["us_per_env_step"])
+    met = [row["controller"] for row in n50 if row["us_per_env_step"] <= goal]
+    if len(met) == len(n50):
+        verdict = f"the goal of {goal:g} µs is met"
+    elif met:
+        verdict = f"the goal of {goal:g} µs is met by {', '.join(met)} and **not met** by the others on this machine"
+    else:
+        verdict = f"the goal of {goal:g} µs is **not met** on this machine"
+    return _para(
+        "**The twin alone** (`python benchmarks/bench_twin.py`, [`benchmarks/twin.md`](benchmarks/twin.md)): "
+        f"{_span([x['us_per_env_step'] for x in n50], '.3f')} µs per env-step at N = 50 on one thread "
+        f"({n50[0]['controller']} … {n50[-1]['controller']}), {_span([x['us_per_env_step'] for x in at[1]], '.2f')} "
+        f"at N = 1 (the call's set-up included), where the analytic model's RK4 step alone costs {floor:.3f} µs: "
+        f"{verdict}."
+    )
+
+
+def cli(r: dict) -> list[str]:
+    run, imp = statistics.median(r["run_s"]), statistics.median(r["import_s"])
+    return _para(
+        "**`heli-mj run --scenario thesis_sine`** (`python benchmarks/bench_cli.py`, "
+        f"[`benchmarks/cli.md`](benchmarks/cli.md)): {run:.2f} s from start to exit in a fresh process (goal "
+        f"{GOALS['cli_s']:g} s: {_verdict(run <= GOALS['cli_s'])}); a process that only imports `heli_mj.cli` takes "
+        f"{imp:.2f} s."
+    )
+
+
+def tune(r: dict) -> list[str]:
+    ref = r.get("reference")
+    rows = r["rows"]
+    mj = next(row for row in rows if row["plant"] == "thrust")
+    twins = sorted((row for row in rows if row["plant"] == "analytic-thrust"), key=lambda row: -row["threads"])
+    physics = mj["env_steps"] * mj["floor_us_per_env_step"] * 1e-6
+    on_goal_machine = mj["env_steps"] * GOAL_MACHINE_FLOOR_US * 1e-6 * mj["ratio_to_floor"]
+    met_mj = mj["wall_s"] <= GOALS["pso_mujoco_min"] * 60
+    if met_mj:
+        mj_verdict = f"within the goal of {GOALS['pso_mujoco_min']:g} minutes"
+    elif physics > GOALS["pso_mujoco_min"] * 60:
+        mj_verdict = (
+            f"the physics alone of those steps takes {_wall(physics)}, so the goal of {GOALS['pso_mujoco_min']:g} "
+            f"minutes, set on a machine whose floor was {GOAL_MACHINE_FLOOR_US} µs per step, is out of reach on this "
+            f"one; at this ratio that floor gives {_wall(on_goal_machine)}"
+        )
+    else:
+        mj_verdict = f"the goal of {GOALS['pso_mujoco_min']:g} minutes is **not met**"
+    twin_walls = " and ".join(f"{_wall(row['wall_s'])} on {_threads(row['threads'])}" for row in twins)
+    twin_met = all(row["wall_s"] <= GOALS["pso_twin_s"] for row in twins)
+    if ref is None:
+        same = "No reference result was given to compare the gains with."
+    else:
+        equal = all(row["best_gains"] == ref["gains"] and row["best_cost"] == ref["best_cost"] for row in rows)
+        same = (
+            "Every run ends with the gains and the cost of `docs/tuned/fsmc/best_gains.json`, an earlier "
+            "full-evaluation run, to the last digit."
+            if equal
+            else "**Not every run ends with the gains of `docs/tuned/fsmc/best_gains.json`** (see the report)."
+        )
+    return _para(
+        "**PSO at the thesis' size** (50 particles × 200 iterations on `thesis_sine`, 1.5·10⁸ environment-steps if "
+        "every rollout ran to the end; `python benchmarks/bench_tune.py --suite`, "
+        f"[`benchmarks/tune.md`](benchmarks/tune.md)): {_wall(mj['wall_s'])} on the MuJoCo thrust plant on "
+        f"{_threads(mj['threads'])} ({mj['ratio_to_floor']:.2f}× the floor measured just before, "
+        f"{mj['us_per_env_step']:.2f} against {mj['floor_us_per_env_step']:.2f} µs per step, for the "
+        f"{100 * (1 - mj['saved']):.0f} % of the steps that early stopping leaves; {mj_verdict}); {twin_walls} on "
+        f"the twin, each including the MuJoCo re-evaluation of the best gains (goal {GOALS['pso_twin_s']:g} s: "
+        f"{_verdict(twin_met)}). {same}"
+    )
+
+
+def render() -> str:
+    lines = [BEGIN]
+    for part in (closed_loop(_load("closed_loop")), twin(_load("twin")), cli(_load("cli")), tune(_load("tune"))):
+        lines += part
+    lines.append(END)
+    return "\n".join(lines)
+
+
+def replaced(text: str, block: str) -> str:
+    """``text`` with its list between the markers replaced by ``block`` (markers included)."""
+    start, end = text.find(BEGIN), text.find(END)
+    if start < 0 or end < start:
+        raise SystemExit(f"{README}: the markers {BEGIN!r} … {END!r} are missing")
+    return text[:start] + block + text[end + len(END) :]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--check", action="store_true", help="exit 1 if README.md's list differs from the results")
+    args = ap.parse_args(argv)
+    text = README.read_text(encoding="utf-8")
+    new = replaced(text, render())
+    if args.check:
+        if new != text:
+            print("README.md's speed figures differ from benchmarks/*.json: run python benchmarks/readme.py",
+                  file=sys.stderr)  # fmt: skip
+            return 1
+        return 0
+    if new != text:
+        from heli_mj.io import atomic_write_text
+
+        atomic_write_text(str(README), new)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
