@@ -19,7 +19,7 @@ GOALS = {
 """Issue 12's speed goals, which the reports and the README compare their figures with."""
 
 GOAL_MACHINE_FLOOR_US = 2.82
-"""MuJoCo's floor (µs per RK4 step, N = 50, two threads) on the machine issue 12's goals were set on (its field notes)."""
+"""MuJoCo's floor, µs per RK4 step (N = 50, two threads), on the machine of issue 12's goals (its field notes)."""
 
 LOADED_SHARE = 0.25
 """Figures are provisional when the 1-minute load average at the start exceeded this share of the CPUs."""
