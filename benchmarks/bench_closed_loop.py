@@ -48,8 +48,8 @@ besides the ticks (plant set-up, result arrays, the metrics after the loop); con
 same T, timed alternately with the closed loop in the same process (median of
 the repeats); the analytic plants are divided by the thrust model's floor (they are its twin). Every run
 here is the whole loop compiled (`heli_mj.loop`): on MuJoCo each of the k worker threads runs whole
-environments on its own `MjData`; the analytic plants step their environments tick by tick, a contiguous
-range of them per thread.
+environments on its own `MjData`; on the analytic plants each thread runs a contiguous range of the
+environments, one after another through all its ticks.
 
 {table}
 

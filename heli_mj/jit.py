@@ -17,12 +17,14 @@ allocation under this option, so a kernel that needs one cannot slip in.
 They also use numpy's error model (``error_model="numpy"``): a float
 division by zero gives IEEE ±inf or NaN, as numpy gives, instead of
 raising ``ZeroDivisionError``. The default (Python's model) tests every
-divisor for zero before dividing and can raise, which no divisor of these
-kernels should (masses, inertias, widths, the run's duration are positive;
-the inverse dynamics holds its determinant away from zero): results are the
-same bit for bit, and a non-finite result is what the divergence checks
-catch, for that environment alone. Without the tests the fused loop ran
-about 10 % faster (``benchmarks/twin.md``).
+divisor for zero before dividing. No divisor of these kernels is zero for
+inputs that pass the checks (masses, inertias, widths and the run's
+duration are positive; the inverse dynamics holds its determinant away
+from zero), so results are the same bit for bit; and where a non-finite
+value does arise, the divergence checks catch it, for that environment
+alone, instead of an exception ending the whole batch. Without the tests the fused loop of the
+fuzzy SMC costs 190 ns per env-step at N = 50 instead of 207
+(``benchmarks/nrt.md``).
 
 ``_nrt`` is an option of ``numba.njit`` that numba's own tests use; if a numba
 release drops it, the first call of every kernel raises ("Unrecognized
