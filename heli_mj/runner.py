@@ -335,6 +335,43 @@ def run_memory(setup: ResolvedScenario, n: int, n_signals: int, metrics: bool = 
     return total, how
 
 
+@dataclass(frozen=True)
+class LoopInputs:
+    """What a scenario feeds every run's tick loop, the same for every environment (:func:`loop_inputs`).
+
+    The runner and the fused twin (:func:`heli_mj.twin.evaluate`) both take them from here.
+
+    Attributes:
+      t: the control ticks ``(T,)``, s.
+      q_d, q_d_dot, q_d_ddot: the reference and its first two derivatives at the ticks, ``(T, 2)``.
+      disturbance: the disturbance torques ``[dθ, dφ]`` at every physics step, ``(T, substeps, 1, 2)``
+        (N·m; one row, shared by the environments), C-contiguous.
+      substeps: physics steps per control tick.
+      dt_m: the metrics' tick, s (1 for a run of one tick).
+      duration: ``T · dt_m``, what the metrics divide the voltage variation by.
+    """
+
+    t: np.ndarray
+    q_d: np.ndarray
+    q_d_dot: np.ndarray
+    q_d_ddot: np.ndarray
+    disturbance: np.ndarray
+    substeps: int
+    dt_m: float
+    duration: float
+
+
+def loop_inputs(setup: ResolvedScenario) -> LoopInputs:
+    """The :class:`LoopInputs` of a resolved scenario (its ticks, reference and disturbance)."""
+    t = setup.times()
+    q_d, q_d_dot, q_d_ddot = setup.reference(t)
+    sub = setup.substeps
+    phys_t = (t[:, None] + np.arange(sub)[None, :] * setup.dt).ravel()
+    dist = np.ascontiguousarray(setup.disturbance_at(phys_t).reshape(t.size, sub, 1, 2))
+    dt_m = float(t[1] - t[0]) if t.size > 1 else 1.0
+    return LoopInputs(t, q_d, q_d_dot, q_d_ddot, dist, sub, dt_m, t.size * dt_m)
+
+
 def _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_weight, bound, metrics) -> RunResult:
     scenario = setup.scenario
     if not isinstance(controller, Controller):
@@ -363,11 +400,9 @@ def _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_wei
     env_major = law is not None and setup.plant not in ANALYTIC_PLANTS and MJ_STEP != 0
     sim = setup.make_plant(n, params=params, nthread=nthread, stepping=not env_major)
     kind = setup.plant
-    t = setup.times()
-    q_d, q_d_dot, q_d_ddot = setup.reference(t)
-    sub = setup.substeps
-    phys_t = (t[:, None] + np.arange(sub)[None, :] * setup.dt).ravel()
-    dist_phys = setup.disturbance_at(phys_t).reshape(t.size, sub, 1, 2)  # [k, j] is a shared (1, 2) row
+    inputs = loop_inputs(setup)
+    t, q_d, q_d_dot, q_d_ddot = inputs.t, inputs.q_d, inputs.q_d_dot, inputs.q_d_ddot
+    sub, dist_phys = inputs.substeps, inputs.disturbance  # dist_phys[k, j]: a shared (1, 2) row
     n_t = t.size
     state = np.full((n_t, n, 4), np.nan)
     volts = np.full((n_t, n, 2), np.nan)
@@ -396,8 +431,7 @@ def _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_wei
     acc = np.zeros((n, 4))  # running sums per axis: objective, voltage variation
     v_prev = np.zeros((n, 2))
     limit = np.full(n, np.inf) if bound is None else np.array(np.broadcast_to(bound, (n,)), dtype=float)
-    dt_m = float(t[1] - t[0]) if n_t > 1 else 1.0  # the metrics' tick
-    duration = n_t * dt_m
+    dt_m, duration = inputs.dt_m, inputs.duration
     weight = float(chatter_weight)
     plant_kind = None if law is None else PLANT_MUJOCO if env_major else _fused_plant(sim)
     if plant_kind is not None:

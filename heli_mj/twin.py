@@ -39,7 +39,7 @@ from heli_mj.loop import (
     running_totals,
 )
 from heli_mj.plant import ANALYTIC_PLANTS
-from heli_mj.runner import COSTS, _final_costs
+from heli_mj.runner import COSTS, _final_costs, loop_inputs
 from heli_mj.scenario import ResolvedScenario, resolve
 
 
@@ -120,14 +120,10 @@ def evaluate(
     plant = setup.make_plant(n, params=params)
     controller.reset(n)
     family, args = controller.law()
-    t = setup.times()
-    q_d, q_d_dot, q_d_ddot = setup.reference(t)
-    sub = setup.substeps
-    phys_t = (t[:, None] + np.arange(sub)[None, :] * setup.dt).ravel()
-    dist = np.ascontiguousarray(setup.disturbance_at(phys_t).reshape(t.size, sub, 1, 2))
+    inputs = loop_inputs(setup)
+    t, sub, dt_m, duration = inputs.t, inputs.substeps, inputs.dt_m, inputs.duration
     x0 = loop_x0(np.broadcast_to(np.asarray(setup.scenario.initial_state, dtype=float), (n, 4)))
     limit = np.full(n, np.inf) if bound is None else np.array(np.broadcast_to(bound, (n,)), dtype=float)
-    dt_m = float(t[1] - t[0]) if t.size > 1 else 1.0
     lim = setup.scenario.limits
     dyn = plant.dynamics
     acc = np.zeros((n, N_ACC_SUMS if sums else N_ACC))
@@ -140,16 +136,17 @@ def evaluate(
     plant_tuple = plant_args(PLANT_ANALYTIC, (dyn.table, dyn.yaw_projection, setup.dt))
     warn0 = np.zeros(n, dtype=np.int64)
     run_ranges(n, nthread, lambda lo, hi: closed_loop(
-        family, *laws, PLANT_ANALYTIC, *plant_tuple, x0, t, q_d, q_d_dot, q_d_ddot, dist, lim.pitch, lim.rate,
-        warnings, warn0, COSTS.index(cost), float(chatter_weight), dt_m, t.size * dt_m, limit, sig, False,
+        family, *laws, PLANT_ANALYTIC, *plant_tuple, x0, t, inputs.q_d, inputs.q_d_dot, inputs.q_d_ddot,
+        inputs.disturbance, lim.pitch, lim.rate, warnings, warn0, COSTS.index(cost), float(chatter_weight), dt_m,
+        duration, limit, sig, False,
         *NO_RECORDING, acc, status, reason, at_tick, sub, lo, hi, *loop_scratch(hi - lo),
     ))  # fmt: skip
     # every tick up to the failure or stop was simulated, but the tick at which it stopped
     ticks = np.where(at_tick < 0, t.size, at_tick + (status == DIVERGED))
     return TwinResult(
-        _final_costs(acc, dt_m, t.size * dt_m, float(chatter_weight)),
+        _final_costs(acc, dt_m, duration, float(chatter_weight)),
         status,
         reason,
         int(ticks.sum() * sub),
-        running_totals(acc, dt_m, t.size * dt_m) if sums else None,
+        running_totals(acc, dt_m, duration) if sums else None,
     )
