@@ -19,7 +19,7 @@ a contiguous range of environments per thread (:func:`run_ranges`); on
 MuJoCo each worker thread runs whole environments one after another on its
 own ``MjData`` (:func:`run_env_major`), so a tick costs no Python and no
 synchronisation between threads. :mod:`heli_mj.twin` uses it without
-recording for tuning on the analytic plants.
+recording, for tuning.
 
 Each law family and plant kind has its argument tuple; the ones not in use get
 placeholders of the same types (:func:`law_args`, :func:`plant_args`), so one

@@ -1,17 +1,22 @@
-"""The fused closed loop: analytic model, controller law and running cost in one compiled loop.
+"""The fused closed loop without the time series: what tuning evaluates, and the fast analytic twin.
+
+:func:`evaluate` runs N environments of a scenario in the compiled closed
+loop (:func:`heli_mj.loop.closed_loop`): the controller's own law
+(:meth:`Controller.law`), the plant's step and the runner's cost and
+divergence checks, all inside one numba loop: no Python per tick, and no
+recording. It gives exactly what :func:`heli_mj.run` gives on the same plant
+(the same functions in the same order; ``tests/test_twin.py``), without the
+time series: the costs, the status of each environment and the steps
+simulated. Tuning evaluates every candidate with it when it can (no sensor
+model, a compiled law), so a swarm costs neither the memory nor the time of
+arrays nobody reads.
 
 The analytic model with the ``cos θ`` yaw projection reproduces the thrust
 MJCF to round-off in open loop (``heli-mj validate``), so it serves as a fast
 *twin* of the thrust plant (plant ``analytic-thrust``; ``analytic`` is the
-thesis' model). :func:`evaluate` runs N environments of a scenario on it in
-the compiled closed loop (:func:`heli_mj.loop.closed_loop`): the controller's
-own law (:meth:`Controller.law`), the RK4 step of
-:class:`~heli_mj.analytic.AnalyticModel` and the runner's cost and divergence
-checks, all inside one numba loop: no Python per tick. It gives exactly what
-:func:`heli_mj.run` gives on the same analytic plant (the same functions in
-the same order; ``tests/test_twin.py``), without the time series:
-the costs, the status of each environment and the steps simulated. Tuning
-uses it for analytic plants.
+thesis' model): there the loop steps a contiguous range of the environments
+per thread. On a MuJoCo plant each worker thread runs whole environments on
+its own ``MjData``, as the runner does.
 """
 
 from __future__ import annotations
@@ -24,10 +29,12 @@ from heli_mj.controllers.base import Controller
 from heli_mj.errors import InputError
 from heli_mj.loop import (
     DIVERGED,
+    MJ_STEP,
     N_ACC,
     N_ACC_SUMS,
     NO_RECORDING,
     PLANT_ANALYTIC,
+    PLANT_MUJOCO,
     STOPPED,
     closed_loop,
     law_args,
@@ -35,10 +42,11 @@ from heli_mj.loop import (
     loop_warnings,
     loop_x0,
     plant_args,
+    run_env_major,
     run_ranges,
     running_totals,
 )
-from heli_mj.plant import ANALYTIC_PLANTS
+from heli_mj.plant import ANALYTIC_PLANTS, initial_states
 from heli_mj.runner import COSTS, _final_costs, loop_inputs
 from heli_mj.scenario import ResolvedScenario, resolve
 
@@ -74,9 +82,11 @@ class TwinResult:
 
 
 def supports(setup: ResolvedScenario, controller: Controller) -> bool:
-    """Whether the fused loop can run this: an analytic plant, no sensor model, a compiled law."""
+    """Whether the fused loop can run this: no sensor model or delay, a compiled law (and, on MuJoCo, ``mj_step``)."""
     sc = setup.scenario
-    if setup.plant not in ANALYTIC_PLANTS or sc.sensors.active or sc.sensors.delay:
+    if sc.sensors.active or sc.sensors.delay:
+        return False
+    if setup.plant not in ANALYTIC_PLANTS and MJ_STEP == 0:
         return False
     controller.reset(controller._G.shape[0])
     return controller.law() is not None
@@ -94,10 +104,10 @@ def evaluate(
     sums: bool = False,
     nthread: int = 1,
 ) -> TwinResult:
-    """Run ``controller`` on ``n`` environments of ``scenario`` (an analytic plant) in the fused loop.
+    """Run ``controller`` on ``n`` environments of ``scenario`` in the fused loop (:func:`supports` must hold).
 
     Args:
-      scenario: resolved or not; its plant must be ``analytic`` or ``analytic-thrust``.
+      scenario: resolved or not, on any plant (the twin: ``analytic-thrust``).
       controller: built for the scenario; reset here.
       n: environments.
       cost, chatter_weight, bound: as :func:`heli_mj.run`.
@@ -105,42 +115,50 @@ def evaluate(
       sums: also keep the running sums of every objective the metrics total
         (:data:`heli_mj.loop.SUMS` and ``tv``): :attr:`TwinResult.totals`.
       nthread: threads, each running a contiguous range of the environments
-        (0: every CPU); the results do not depend on it.
+        (analytic) or whole environments one after another (MuJoCo); 0: every
+        CPU. The results do not depend on it.
     """
     setup = resolve(scenario)
     if not supports(setup, controller):
         raise InputError(
-            "the fused loop needs an analytic plant (analytic, analytic-thrust), no sensors or delay, "
-            f"and a controller with a compiled law; got plant {setup.plant!r}, controller {controller.name!r}"
+            "the fused loop needs a scenario without sensors or delay and a controller with a compiled law; "
+            f"got plant {setup.plant!r}, controller {controller.name!r}"
         )
     if cost not in COSTS:
         raise InputError(f"cost must be one of {', '.join(COSTS)}, got {cost!r}")
     if abs(controller.dt - setup.control_dt) > 1e-12 or not np.array_equal(controller.nominal.v_max, setup.v_max):
         raise InputError("controller not built for this scenario: use make_controller(name, scenario=...)")
-    plant = setup.make_plant(n, params=params)
+    analytic = setup.plant in ANALYTIC_PLANTS
+    plant = setup.make_plant(n, params=params) if analytic else setup.make_plant(n, params=params, stepping=False)
     controller.reset(n)
     family, args = controller.law()
     inputs = loop_inputs(setup)
     t, sub, dt_m, duration = inputs.t, inputs.substeps, inputs.dt_m, inputs.duration
-    x0 = loop_x0(np.broadcast_to(np.asarray(setup.scenario.initial_state, dtype=float), (n, 4)))
+    x0 = loop_x0(initial_states(setup.scenario.initial_state, n))
     limit = np.full(n, np.inf) if bound is None else np.array(np.broadcast_to(bound, (n,)), dtype=float)
     lim = setup.scenario.limits
-    dyn = plant.dynamics
     acc = np.zeros((n, N_ACC_SUMS if sums else N_ACC))
     status = np.zeros(n, dtype=np.int64)
     reason = np.zeros(n, dtype=np.int64)
     at_tick = np.full(n, -1, dtype=np.int64)
     sig = np.zeros((len(controller.signal_names), n, 2))
-    warnings = loop_warnings(np.zeros((n, 1), dtype=np.int32))  # the analytic model never warns
     laws = law_args(family, args)
-    plant_tuple = plant_args(PLANT_ANALYTIC, (dyn.table, dyn.yaw_projection, setup.dt))
-    warn0 = np.zeros(n, dtype=np.int64)
-    run_ranges(n, nthread, lambda lo, hi: closed_loop(
-        family, *laws, PLANT_ANALYTIC, *plant_tuple, x0, t, inputs.q_d, inputs.q_d_dot, inputs.q_d_ddot,
-        inputs.disturbance, lim.pitch, lim.rate, warnings, warn0, COSTS.index(cost), float(chatter_weight), dt_m,
-        duration, limit, sig, False,
-        *NO_RECORDING, acc, status, reason, at_tick, sub, lo, hi, *loop_scratch(hi - lo),
-    ))  # fmt: skip
+
+    def loop(lo, hi, kind, p_args, warnings, warn0):
+        closed_loop(
+            family, *laws, kind, *plant_args(kind, p_args), x0, t, inputs.q_d, inputs.q_d_dot, inputs.q_d_ddot,
+            inputs.disturbance, lim.pitch, lim.rate, warnings, warn0, COSTS.index(cost), float(chatter_weight), dt_m,
+            duration, limit, sig, False, *NO_RECORDING, acc, status, reason, at_tick, sub, lo, hi,
+            *loop_scratch(hi - lo),
+        )  # fmt: skip
+
+    if analytic:
+        dyn = plant.dynamics
+        an = (dyn.table, dyn.yaw_projection, setup.dt)
+        no_warnings = loop_warnings(np.zeros((n, 1), dtype=np.int32))  # the analytic model never warns
+        run_ranges(n, nthread, lambda lo, hi: loop(lo, hi, PLANT_ANALYTIC, an, no_warnings, np.zeros(n, np.int64)))
+    else:
+        run_env_major(plant, x0, nthread, lambda i, mj, warn, w0: loop(i, i + 1, PLANT_MUJOCO, mj, warn, w0))
     # every tick up to the failure or stop was simulated, but the tick at which it stopped
     ticks = np.where(at_tick < 0, t.size, at_tick + (status == DIVERGED))
     return TwinResult(

@@ -107,7 +107,7 @@ def test_knee_and_dominance_helpers():
     assert knee_index(np.array([[3.0, 5.0]])) == 0
 
 
-@pytest.mark.parametrize("plant", ["analytic", "analytic-thrust"])
+@pytest.mark.parametrize("plant", ["analytic", "analytic-thrust", "thrust"])
 def test_the_fused_loops_running_totals_equal_the_runners_metrics(short, plant, monkeypatch):
     """Bit for bit, every summed objective, against the runner's Python loop (not the compiled loop itself)."""
     setup = heli_mj.resolve(short, plant=plant)

@@ -22,10 +22,10 @@ def _gains(name, n):
     return [cls.Gains.from_vector(d * f) for f in np.random.default_rng(3).uniform(0.3, 2.0, (n, d.size))]
 
 
-@pytest.mark.parametrize("plant", ["analytic", "analytic-thrust"])
+@pytest.mark.parametrize("plant", ["analytic", "analytic-thrust", "thrust"])
 @pytest.mark.parametrize("name", controllers.NAMES)
 def test_fused_loop_equals_the_runner_bit_for_bit(windy, plant, name, monkeypatch):
-    # the runner's Python loop on the same plant: the twin's compiled loop is checked against it, not itself
+    # the runner's Python loop on the same plant: the evaluation's compiled loop is checked against it, not itself
     monkeypatch.setattr(runner, "FUSED", False)
     setup = heli_mj.resolve(windy, plant=plant)
     gains = _gains(name, 4)
@@ -54,10 +54,12 @@ def test_twin_tracks_the_thrust_plant_in_closed_loop(name):
     assert abs(twin_iae - mujoco_iae) <= 1e-9 * mujoco_iae, (twin_iae, mujoco_iae)
 
 
-def test_fused_loop_refuses_what_it_cannot_run():
-    setup = heli_mj.resolve("thesis_sine")  # a MuJoCo plant
-    with pytest.raises(InputError, match="analytic plant"):
-        twin.evaluate(setup, heli_mj.make_controller("fsmc"), 1, cost="iae")
+def test_fused_loop_refuses_what_it_cannot_run(tmp_path):
+    delayed = write_scenario(tmp_path, base="thesis_sine", duration=0.1, **{"sensors.delay": 2})
+    noisy = heli_mj.resolve(heli_mj.load_scenario(delayed))
+    assert not twin.supports(noisy, heli_mj.make_controller("fsmc", scenario=noisy))
+    with pytest.raises(InputError, match="without sensors or delay"):
+        twin.evaluate(noisy, heli_mj.make_controller("fsmc", scenario=noisy), 1, cost="iae")
 
 
 @pytest.mark.parametrize("plant", ["thrust", "analytic-thrust"])

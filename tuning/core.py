@@ -1,10 +1,13 @@
 """Gain tuning: PSO (pyswarms ``GlobalBestPSO``), differential evolution (scipy) and NSGA-II (pymoo, :mod:`.moo`).
 
 One objective call evaluates the whole swarm as one batched closed-loop run
-(one environment per particle, :func:`heli_mj.runner.run`), so an iteration
-costs one batched simulation. The MuJoCo batch runs on ``nthread`` threads;
-on the analytic plants the fused compiled loop (:mod:`heli_mj.twin`) runs the
-swarm in ``nthread`` chunks on as many threads. Results depend on neither.
+(one environment per particle), so an iteration costs one batched
+simulation. With a compiled law and no sensor model that run is the fused
+compiled loop without recording (:func:`heli_mj.twin.evaluate`): on the
+analytic plants in ``nthread`` ranges of the swarm, on MuJoCo whole
+environments on each of ``nthread`` threads; otherwise
+:func:`heli_mj.runner.run` (its MuJoCo batch on ``nthread`` threads).
+Results depend on neither.
 
 Robust tuning (``robust_n`` > 0): every candidate runs on the same
 ``robust_n`` perturbed plants, environments ``0 … robust_n − 1`` of the
@@ -103,7 +106,7 @@ class TuneConfig:
       chatter_weight: λ in ``cost = objective + λ·TV`` (TV in V/s, Vp + Vy), PSO and DE.
       optimizer: pso | de | nsga2.
       checkpoint_every: iterations (generations) between checkpoints (PSO, NSGA-II).
-      nthread: MuJoCo batch threads, or chunks of the fused loop on the analytic plants (0: all cores).
+      nthread: threads of the fused loop or of the MuJoCo batch (0: all cores).
       early_stop: stop a particle's rollout once its running cost reaches its
         personal best (PSO): exact, the optimisation is unchanged (DE and
         NSGA-II always evaluate fully; see :attr:`stops_early`).
@@ -317,7 +320,7 @@ def _simulate(config: TuneConfig, positions: np.ndarray, bound, objectives) -> t
 
 
 def _simulate_twin(config, gains, plants, bound, objectives):
-    """:func:`_simulate` on an analytic plant: the fused loop (the runner's numbers), a range per thread."""
+    """:func:`_simulate` in the fused loop without recording (:func:`heli_mj.twin.evaluate`: the runner's numbers)."""
     from heli_mj import twin
 
     setup = config.scenario
@@ -373,9 +376,9 @@ def evaluate(config: TuneConfig, positions: np.ndarray, bound: np.ndarray | None
 def evaluate_objectives(config: TuneConfig, positions: np.ndarray, bound: None = None) -> tuple[np.ndarray, int, int]:
     """NSGA-II's objectives ``(P, M)`` of ``positions`` from one batched run, how many were penalised, the env-steps.
 
-    On an analytic plant (objectives the fused loop sums) the running totals of
-    :func:`heli_mj.twin.evaluate`, equal to the metrics of :func:`heli_mj.run`;
-    otherwise the metrics of that run. With ``robust_n``, each objective's
+    In the fused loop (objectives it sums, a compiled law, no sensor model) the
+    running totals of :func:`heli_mj.twin.evaluate`, equal to the metrics of
+    :func:`heli_mj.run`; otherwise the metrics of that run. With ``robust_n``, each objective's
     statistic over the robust plants. ``bound`` must be None (no early stopping).
     """
     if bound is not None:

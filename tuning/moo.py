@@ -4,9 +4,9 @@
 conventions of :mod:`heli_mj.tuning.core`: ``particles`` is the population and
 ``iters`` the generations; each generation is one batched evaluation of the
 whole offspring population (:func:`~heli_mj.tuning.core.evaluate_objectives`:
-on the analytic plants the fused compiled loop, in ``nthread`` chunks on as
-many threads, whose running totals equal :func:`heli_mj.run`'s metrics bit for
-bit); ``--robust N,SPREAD`` evaluates every candidate on the same N perturbed
+the fused compiled loop where it can run, on ``nthread`` threads, whose
+running totals equal :func:`heli_mj.run`'s metrics bit for bit);
+``--robust N,SPREAD`` evaluates every candidate on the same N perturbed
 plants; the run is seeded, checkpointed atomically every
 ``checkpoint_every`` generations, and ``resume`` continues it to the same
 front as an uninterrupted run, byte for byte.
