@@ -833,7 +833,8 @@ def _axis_reference(r: AxisReference, t: np.ndarray, axis: str, base: Path | Non
     if r.type == "sine":
         w = r.frequency
         arg = w * t + r.phase
-        return r.offset + r.amplitude * np.sin(arg), r.amplitude * w * np.cos(arg), -r.amplitude * w * w * np.sin(arg)
+        sin = np.sin(arg)
+        return r.offset + r.amplitude * sin, r.amplitude * w * np.cos(arg), -r.amplitude * w * w * sin
     if r.type == "step":
         return r.offset + np.where(t >= r.time, r.value, 0.0), z, z.copy()
     if r.type == "square":
