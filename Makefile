@@ -37,6 +37,7 @@ lint: $(STAMP)
 # writes benchmarks/closed_loop.json (tuning: python benchmarks/bench_tune.py)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_closed_loop.py --out benchmarks/closed_loop.json --md benchmarks/closed_loop.md
+	$(BIN)/python benchmarks/readme.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

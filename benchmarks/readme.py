@@ -4,11 +4,14 @@
     python benchmarks/readme.py --check    # exit 1 if README.md's list differs from the results
 
 The list sits between the two ``benchmarks:`` markers of the README's Speed
-section. Every figure in it is read from ``benchmarks/closed_loop.json``,
+section. Its measured figures are read from ``benchmarks/closed_loop.json``,
 ``twin.json``, ``cli.json`` and ``tune.json`` (each rewritten by the command
-named beside it) and compared with issue 12's goals (``_report.GOALS``), so
-re-running a benchmark and then this script is all the README needs
-(``tests/test_package.py`` runs ``--check``). It measures nothing.
+named beside it) and compared with issue 12's goals (``_report.GOALS``) as
+printed (rounded), so re-running a benchmark and then this script is all the
+README needs (``make bench`` runs it; ``tests/test_package.py`` runs
+``--check``). The words around them describe the benchmarks' fixed set-up:
+``thesis_sine`` (15 s), at 1 kHz with one physics step per tick, which
+``bench_closed_loop.py`` and ``bench_tune.py`` run. It measures nothing.
 """
 
 from __future__ import annotations
@@ -52,8 +55,28 @@ def _para(text: str, first: str = "* ") -> list[str]:
                          break_long_words=False)  # fmt: skip
 
 
+def _sci(x: float) -> str:
+    """``1.5·10⁸`` for 1.5e8."""
+    mantissa, exponent = f"{x:.2g}".split("e") if "e" in f"{x:.2g}" else (f"{x:.2g}", "0")
+    sup = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+    return f"{mantissa}·10{str(int(exponent)).translate(sup)}"
+
+
 def _threads(k: int) -> str:
     return "one thread" if k == 1 else f"{k} threads"
+
+
+def _within(value: float, goal: float, fmt: str) -> bool:
+    """Whether ``value``, as the list prints it (``fmt``), is within ``goal``."""
+    return float(f"{value:{fmt}}") <= goal
+
+
+def _one(rows: list[dict], what: str, **match) -> dict:
+    """The row of ``rows`` matching every ``match``; a missing one is an error naming the result file."""
+    for row in rows:
+        if all(row.get(k) == v for k, v in match.items()):
+            return row
+    raise SystemExit(f"benchmarks/{what}.json has no row with {match}: re-run its benchmark")
 
 
 def _verdict(met: bool) -> str:
@@ -72,7 +95,12 @@ def closed_loop(r: dict) -> list[str]:
     def mujoco(n, threads):
         return [row for row in rows if row["plant"] in MUJOCO_PLANTS and row["n"] == n and row["threads"] == threads]
 
-    floor1, floor2 = (pick("fsmc", "thrust", 50, k)["floor_us_per_env_step"] for k in (1, 2))
+    # the floor as closed_loop.md gives it: the median over the thrust rows at N = 50
+    floor1, floor2 = (
+        statistics.median(row["floor_us_per_env_step"] for row in rows if (row["plant"], row["n"], row["threads"])
+                          == ("thrust", 50, k))
+        for k in (1, 2)
+    )  # fmt: skip
     cols = ((1, 1), (50, 1), (50, 2), (500, 1), (500, 2))
     head = " | ".join(f"N = {n}" + ("" if n == 1 else f", {k} thr.") for n, k in cols)
     table = [f"  | fuzzy SMC, µs per env-step (× floor) | {head} |", "  |" + "---|" * (len(cols) + 1)]
@@ -84,13 +112,16 @@ def closed_loop(r: dict) -> list[str]:
         table.append(f"  | {label} | {' | '.join(cells)} |")
     n1, n50, n500 = mujoco(1, 1), mujoco(50, 2), mujoco(500, 2)
     ticks = r["ticks"]["1"]
-    run_s = [row["us_per_env_step"] * ticks * 1e-6 for row in n1]
-    realtime = [ticks * 1e-3 / s for s in run_s]  # the scenario's 1 kHz physics: ticks ms of simulated time
+    run_s = [row["us_per_env_step"] * ticks * 1e-6 for row in n1]  # one physics step per tick
+    realtime = [ticks * 1e-3 / s for s in run_s]  # 1 kHz: ticks ms of simulated time
+    # the goals as issue 12 sets them: fsmc on thrust at N = 1, every controller on thrust at N = 50 and 500
+    thrust = [[row for row in group if row["plant"] == "thrust"] for group in (n50, n500)]
     goals = (
-        max(row["ratio_to_floor"] for row in n1) <= GOALS["mujoco_n1_ratio"],
-        max(row["ratio_to_floor"] for row in n50) <= GOALS["mujoco_n50_ratio"],
-        max(row["ratio_to_floor"] for row in n500) <= GOALS["mujoco_n500_ratio"],
-    )
+        _within(_one(rows, "closed_loop", controller="fsmc", plant="thrust", n=1, threads=1)["ratio_to_floor"],
+                GOALS["mujoco_n1_ratio"], ".2f"),
+        all(_within(row["ratio_to_floor"], GOALS["mujoco_n50_ratio"], ".2f") for row in thrust[0]),
+        all(_within(row["ratio_to_floor"], GOALS["mujoco_n500_ratio"], ".2f") for row in thrust[1]),
+    )  # fmt: skip
     controllers = len({row["controller"] for row in rows})
     return [
         *_para(
@@ -108,7 +139,7 @@ def closed_loop(r: dict) -> list[str]:
             f"Over all {controllers} controllers on the MuJoCo plants: {_span([x['ratio_to_floor'] for x in n1])}× "
             f"at N = 1 (a 15 s run takes {_span(run_s)} s, {_span(realtime, '.0f')}× real time), "
             f"{_span([x['ratio_to_floor'] for x in n50])}× at N = 50 and "
-            f"{_span([x['ratio_to_floor'] for x in n500])}× at N = 500 on two threads (goals "
+            f"{_span([x['ratio_to_floor'] for x in n500])}× at N = 500 on two threads (goals on thrust "
             f"≤ {GOALS['mujoco_n1_ratio']:g}×, ≤ {GOALS['mujoco_n50_ratio']:g}×, ≤ {GOALS['mujoco_n500_ratio']:g}×: "
             f"{', '.join(_verdict(g) for g in goals)}).",
             "  ",
@@ -117,11 +148,11 @@ def closed_loop(r: dict) -> list[str]:
 
 
 def twin(r: dict) -> list[str]:
-    at = {n: [row for row in r["rows"] if row["n"] == n] for n in (1, 50)}
+    at = {n: [row for row in r["rows"] if row["n"] == n and row["threads"] == 1] for n in (1, 50)}
     floor = r["rk4_floor_us_per_env_step"]["50"]
     goal = GOALS["twin_us"]
     n50 = sorted(at[50], key=lambda row: row["us_per_env_step"])
-    met = [row["controller"] for row in n50 if row["us_per_env_step"] <= goal]
+    met = [row["controller"] for row in n50 if _within(row["us_per_env_step"], goal, ".3f")]
     if len(met) == len(n50):
         verdict = f"the goal of {goal:g} µs is met"
     elif met:
@@ -142,7 +173,8 @@ def cli(r: dict) -> list[str]:
     return _para(
         "**`heli-mj run --scenario thesis_sine`** (`python benchmarks/bench_cli.py`, "
         f"[`benchmarks/cli.md`](benchmarks/cli.md)): {run:.2f} s from start to exit in a fresh process (goal "
-        f"{GOALS['cli_s']:g} s: {_verdict(run <= GOALS['cli_s'])}); a process that only imports `heli_mj.cli` takes "
+        f"{GOALS['cli_s']:g} s: {_verdict(_within(run, GOALS['cli_s'], '.2f'))}); a process that only imports "
+        "`heli_mj.cli` takes "
         f"{imp:.2f} s."
     )
 
@@ -150,11 +182,12 @@ def cli(r: dict) -> list[str]:
 def tune(r: dict) -> list[str]:
     ref = r.get("reference")
     rows = r["rows"]
-    mj = next(row for row in rows if row["plant"] == "thrust")
+    mj = _one(rows, "tune", plant="thrust", threads=2)  # the goal's two cores
     twins = sorted((row for row in rows if row["plant"] == "analytic-thrust"), key=lambda row: -row["threads"])
+    twin2 = _one(rows, "tune", plant="analytic-thrust", threads=2)
     physics = mj["env_steps"] * mj["floor_us_per_env_step"] * 1e-6
     on_goal_machine = mj["env_steps"] * GOAL_MACHINE_FLOOR_US * 1e-6 * mj["ratio_to_floor"]
-    met_mj = mj["wall_s"] <= GOALS["pso_mujoco_min"] * 60
+    met_mj = _within(mj["wall_s"] / 60, GOALS["pso_mujoco_min"], ".1f")
     if met_mj:
         mj_verdict = f"within the goal of {GOALS['pso_mujoco_min']:g} minutes"
     elif physics > GOALS["pso_mujoco_min"] * 60:
@@ -166,7 +199,7 @@ def tune(r: dict) -> list[str]:
     else:
         mj_verdict = f"the goal of {GOALS['pso_mujoco_min']:g} minutes is **not met**"
     twin_walls = " and ".join(f"{_wall(row['wall_s'])} on {_threads(row['threads'])}" for row in twins)
-    twin_met = all(row["wall_s"] <= GOALS["pso_twin_s"] for row in twins)
+    twin_met = _within(twin2["wall_s"], GOALS["pso_twin_s"], ".1f")  # the goal's two cores
     if ref is None:
         same = "No reference result was given to compare the gains with."
     else:
@@ -178,14 +211,15 @@ def tune(r: dict) -> list[str]:
             else "**Not every run ends with the gains of `docs/tuned/fsmc/best_gains.json`** (see the report)."
         )
     return _para(
-        "**PSO at the thesis' size** (50 particles × 200 iterations on `thesis_sine`, 1.5·10⁸ environment-steps if "
-        "every rollout ran to the end; `python benchmarks/bench_tune.py --suite`, "
+        f"**PSO at the thesis' size** ({mj['particles']} particles × {mj['iters']} iterations on `thesis_sine`, "
+        f"{_sci(mj['env_steps_full'])} environment-steps if every rollout ran to the end; "
+        "`python benchmarks/bench_tune.py --suite`, "
         f"[`benchmarks/tune.md`](benchmarks/tune.md)): {_wall(mj['wall_s'])} on the MuJoCo thrust plant on "
         f"{_threads(mj['threads'])} ({mj['ratio_to_floor']:.2f}× the floor measured just before, "
         f"{mj['us_per_env_step']:.2f} against {mj['floor_us_per_env_step']:.2f} µs per step, for the "
         f"{100 * (1 - mj['saved']):.0f} % of the steps that early stopping leaves; {mj_verdict}); {twin_walls} on "
-        f"the twin, each including the MuJoCo re-evaluation of the best gains (goal {GOALS['pso_twin_s']:g} s: "
-        f"{_verdict(twin_met)}). {same}"
+        f"the twin, each including the MuJoCo re-evaluation of the best gains (goal {GOALS['pso_twin_s']:g} s on "
+        f"two threads: {_verdict(twin_met)}). {same}"
     )
 
 

@@ -8,7 +8,7 @@ the plants' per-environment functions are inlined (``inline="always"``) into
 the kernels' loops, and with reference counting on, numba increments and
 decrements every array such a function is given, for every environment and
 tick: ``benchmarks/nrt.md`` (``python benchmarks/bench_nrt.py``) compiles the
-same kernels both ways (there the fuzzy SMC's batch kernel took six times as
+same kernels with and without these options (there the fuzzy SMC's batch kernel took six times as
 long per environment with counting, and the fused loop at N = 1 twice as
 long per step). No kernel allocates: what they need comes from the
 caller (``heli_mj.loop.loop_scratch``). numba refuses to compile an

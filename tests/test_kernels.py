@@ -76,7 +76,7 @@ def test_a_kernel_divides_by_zero_as_numpy_does():
 
 
 def test_the_loop_refuses_scratch_arrays_smaller_than_its_range(monkeypatch):
-    # the loop writes its working arrays unchecked (no bounds checks in the kernels): a short one is an error
+    # the loop writes its working array unchecked (no bounds checks in the kernels): a short one is an error
     from heli_mj import loop, twin
 
     setup = heli_mj.resolve("thesis_sine", plant="analytic-thrust")
