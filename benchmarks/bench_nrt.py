@@ -8,7 +8,9 @@ N = 1 and 50 on the ``analytic-thrust`` plant) from their Python source three
 times in this process, uncached: with numba's defaults (reference counting,
 Python's error model), without reference counting (``_nrt=False``), and with
 numpy's error model as well (``KERNEL``), and prints ns per environment-tick
-of each. Best of 5 after a warm-up. Not a test.
+of each, and the whole cost of one call of the batch kernel from Python at
+N = 1 (its 21 arguments unboxed, one environment computed). Best of 5 after
+a warm-up. Not a test.
 """
 
 from __future__ import annotations
@@ -84,6 +86,7 @@ def measure() -> dict:
         cl = numba.njit(nogil=True, **opts)(loop.closed_loop.py_func)
         rows.append({
             "compiled": label, "options": opts, "kernel_ns_per_env": kernel_ns(k),
+            "kernel_call_ns_n1": kernel_ns(k, n=1, calls=20000),
             "loop_ns_per_env_step": {str(n): loop_ns(cl, n) for n in (1, 50)},
         })  # fmt: skip
         print(f"compiled {label}", file=sys.stderr)
@@ -108,15 +111,17 @@ def render(result: dict) -> str:
         "after a warm-up. The fused loop's figures are a whole `twin.evaluate` of `thesis_sine` (15 000 steps)",
         "with fsmc on `analytic-thrust`, its set-up included.",
         "",
-        "| compiled | fsmc batch kernel, ns per environment (N = 1000) | fused loop, ns per env-step, N = 1 | N = 50 |",
-        "|---|---|---|---|",
+        "| compiled | fsmc batch kernel, ns per environment (N = 1000) | one call of it from Python at N = 1, ns "
+        "| fused loop, ns per env-step, N = 1 | N = 50 |",
+        "|---|---|---|---|---|",
     ]
     for r in result["rows"]:
         loop_ns = r["loop_ns_per_env_step"]
         if not isinstance(loop_ns, dict):  # a result of the two-way version
             loop_ns = {"1": loop_ns}
         n50 = f"{loop_ns['50']:.0f}" if "50" in loop_ns else "—"
-        lines.append(f"| {r['compiled']} | {r['kernel_ns_per_env']:.0f} | {loop_ns['1']:.0f} | {n50} |")
+        call = f"{r['kernel_call_ns_n1']:.0f}" if "kernel_call_ns_n1" in r else "—"
+        lines.append(f"| {r['compiled']} | {r['kernel_ns_per_env']:.0f} | {call} | {loop_ns['1']:.0f} | {n50} |")
     lines += ["", load_note(result), ""]
     return "\n".join(lines)
 

@@ -23,7 +23,7 @@ duration are positive; the inverse dynamics holds its determinant away
 from zero), so results are the same bit for bit; and where a non-finite
 value does arise, the divergence checks catch it, for that environment
 alone, instead of an exception ending the whole batch. Without the tests the fused loop of the
-fuzzy SMC costs 190 ns per env-step at N = 50 instead of 207
+fuzzy SMC costs 189 ns per env-step at N = 50 instead of 206
 (``benchmarks/nrt.md``).
 
 ``_nrt`` is an option of ``numba.njit`` that numba's own tests use; if a numba
