@@ -28,11 +28,14 @@ sys.path.insert(0, os.path.dirname(__file__))
 
 from _report import GOAL_MACHINE_FLOOR_US, GOALS  # noqa: E402
 
+from heli_mj.plant import ANALYTIC_PLANTS, PLANTS  # noqa: E402
+
 HERE = Path(__file__).resolve().parent
 README = HERE.parent / "README.md"
 BEGIN = "<!-- benchmarks: begin (python benchmarks/readme.py writes this list from benchmarks/*.json) -->"
 END = "<!-- benchmarks: end -->"
-MUJOCO_PLANTS = ("thrust", "ideal")
+MUJOCO_PLANTS = tuple(p for p in PLANTS if p not in ANALYTIC_PLANTS)
+TICK_S = 1e-3  # the benchmarks' control tick (thesis_sine at 1 kHz, one physics step per tick)
 
 
 def _load(name: str) -> dict:
@@ -113,7 +116,8 @@ def closed_loop(r: dict) -> list[str]:
     n1, n50, n500 = mujoco(1, 1), mujoco(50, 2), mujoco(500, 2)
     ticks = r["ticks"]["1"]
     run_s = [row["us_per_env_step"] * ticks * 1e-6 for row in n1]  # one physics step per tick
-    realtime = [ticks * 1e-3 / s for s in run_s]  # 1 kHz: ticks ms of simulated time
+    realtime = [ticks * TICK_S / s for s in run_s]
+    spans = ", ".join(f"{int(k) * TICK_S:g} s at N = {n}" for n, k in r["ticks"].items())
     # the goals as issue 12 sets them: fsmc on thrust at N = 1, every controller on thrust at N = 50 and 500
     thrust = [[row for row in group if row["plant"] == "thrust"] for group in (n50, n500)]
     goals = (
@@ -129,7 +133,7 @@ def closed_loop(r: dict) -> list[str]:
             "([`benchmarks/closed_loop.md`](benchmarks/closed_loop.md)): every controller on every plant against "
             "`Batch(model, nsim=N, nthread=k).step(nstep=T)` at the same N, thread count and T, in the same run "
             f"(floor that day, N = 50: {floor1:.1f} µs per RK4 step on one thread, {floor2:.1f} on two). Each figure "
-            "is a whole `heli_mj.run` (15 s at N = 1, 3 s at N = 50, 0.6 s at N = 500) including the plant's set-up "
+            f"is a whole `heli_mj.run` ({spans}) including the plant's set-up "
             "and the metrics:"
         ),
         "",
@@ -137,7 +141,7 @@ def closed_loop(r: dict) -> list[str]:
         "",
         *_para(
             f"Over all {controllers} controllers on the MuJoCo plants: {_span([x['ratio_to_floor'] for x in n1])}× "
-            f"at N = 1 (a 15 s run takes {_span(run_s)} s, {_span(realtime, '.0f')}× real time), "
+            f"at N = 1 (a {ticks * TICK_S:g} s run takes {_span(run_s)} s, {_span(realtime, '.0f')}× real time), "
             f"{_span([x['ratio_to_floor'] for x in n50])}× at N = 50 and "
             f"{_span([x['ratio_to_floor'] for x in n500])}× at N = 500 on two threads (goals on thrust "
             f"≤ {GOALS['mujoco_n1_ratio']:g}×, ≤ {GOALS['mujoco_n50_ratio']:g}×, ≤ {GOALS['mujoco_n500_ratio']:g}×: "

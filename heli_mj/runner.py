@@ -26,6 +26,7 @@ from heli_mj.errors import InputError
 from heli_mj.loop import (
     DIVERGED,
     MJ_STEP,
+    NO_RECORDING,
     PLANT_ANALYTIC,
     PLANT_MUJOCO,
     STOPPED,
@@ -372,6 +373,52 @@ def loop_inputs(setup: ResolvedScenario) -> LoopInputs:
     return LoopInputs(t, q_d, q_d_dot, q_d_ddot, dist, sub, dt_m, t.size * dt_m)
 
 
+def run_fused(sim, law, x0, inputs: LoopInputs, limits, cost_kind, weight, limit, sig, recording, acc, nthread):
+    """Every environment of ``sim`` through the compiled loop (:func:`heli_mj.loop.closed_loop`).
+
+    The runner's compiled path and :func:`heli_mj.twin.evaluate` both run
+    through here. On an analytic plant each of ``nthread`` threads runs a
+    contiguous range of the environments; on a MuJoCo plant (built without
+    stepping) each runs whole environments on its own ``MjData``.
+
+    Args:
+      sim: the plant; law: ``(family, args)`` of :meth:`Controller.law`;
+      x0: initial states ``(N, 4)``; inputs: :func:`loop_inputs`;
+      limits: the scenario's divergence limits; cost_kind: index into
+        :data:`COSTS` (−1: no running cost); weight: the voltage variation's
+        weight; limit: per environment, the bound at which it stops;
+      sig: the controller's signal buffer; recording: ``(state, volts,
+        signals)`` arrays to fill, or None; acc: the running sums, filled.
+
+    Returns ``(status, reason, at_tick)`` per environment (``heli_mj.loop``'s
+    codes; ``at_tick`` −1 when it ran to the end).
+    """
+    n = x0.shape[0]
+    family, args = law
+    laws = law_args(family, args)
+    x_in = loop_x0(x0)
+    status = np.zeros(n, dtype=np.int64)
+    reason = np.zeros(n, dtype=np.int64)
+    at_tick = np.full(n, -1, dtype=np.int64)
+    rec = NO_RECORDING if recording is None else recording
+
+    def loop(lo, hi, kind, p_args, warnings, warn0):
+        closed_loop(
+            family, *laws, kind, *plant_args(kind, p_args), x_in, inputs.t, inputs.q_d, inputs.q_d_dot,
+            inputs.q_d_ddot, inputs.disturbance, limits.pitch, limits.rate, warnings, warn0, cost_kind, weight,
+            inputs.dt_m, inputs.duration, limit, sig, recording is not None, *rec, acc, status, reason, at_tick,
+            inputs.substeps, lo, hi, *loop_scratch(hi - lo),
+        )  # fmt: skip
+
+    if _fused_plant(sim) == PLANT_ANALYTIC:
+        an = (sim.dynamics.table, sim.dynamics.yaw_projection, sim.dt)
+        no_warnings = loop_warnings(np.zeros((n, 1), dtype=np.int32))  # the analytic model never warns
+        run_ranges(n, nthread, lambda lo, hi: loop(lo, hi, PLANT_ANALYTIC, an, no_warnings, np.zeros(n, np.int64)))
+    else:
+        run_env_major(sim, x_in, nthread, lambda i, mj, warn, w0: loop(i, i + 1, PLANT_MUJOCO, mj, warn, w0))
+    return status, reason, at_tick
+
+
 def _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_weight, bound, metrics) -> RunResult:
     scenario = setup.scenario
     if not isinstance(controller, Controller):
@@ -433,29 +480,10 @@ def _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_wei
     limit = np.full(n, np.inf) if bound is None else np.array(np.broadcast_to(bound, (n,)), dtype=float)
     dt_m, duration = inputs.dt_m, inputs.duration
     weight = float(chatter_weight)
-    plant_kind = None if law is None else PLANT_MUJOCO if env_major else _fused_plant(sim)
-    if plant_kind is not None:
+    if law is not None and (env_major or _fused_plant(sim) is not None):
         # the whole loop compiled (heli_mj.loop): the same kernels in the same order as below
-        family, args = law
-        codes = np.zeros(n, dtype=np.int64)
-        outcome = np.zeros(n, dtype=np.int64)
-        at_tick = np.full(n, -1, dtype=np.int64)
-        laws = law_args(family, args)
-        x_in = loop_x0(x)
-
-        def loop(lo, hi, p_args, warn, w0):
-            closed_loop(
-                family, *laws, plant_kind, *plant_args(plant_kind, p_args), x_in, t, q_d, q_d_dot, q_d_ddot, dist_phys,
-                lim_p, lim_r, warn, w0, cost_kind, weight, dt_m, duration, limit, controller._sig, True, state, volts,
-                ctrl_sig, acc, outcome, codes, at_tick, sub, lo, hi, *loop_scratch(hi - lo),
-            )  # fmt: skip
-
-        if plant_kind == PLANT_ANALYTIC:
-            an = (sim.dynamics.table, sim.dynamics.yaw_projection, sim.dt)
-            warn_in = loop_warnings(warnings)
-            run_ranges(n, nthread, lambda lo, hi: loop(lo, hi, an, warn_in, warn0))
-        else:
-            run_env_major(sim, x, nthread, lambda i, mj, warn, w0: loop(i, i + 1, mj, warn, w0))
+        outcome, codes, at_tick = run_fused(sim, law, x, inputs, scenario.limits, cost_kind, weight, limit,
+                                            controller._sig, (state, volts, ctrl_sig), acc, nthread)  # fmt: skip
         for i in np.flatnonzero(outcome == DIVERGED):
             fail_time[i] = t[at_tick[i]] + setup.control_dt
             reason[i] = _REASONS[codes[i]].format(pitch=lim_p, rate=lim_r)

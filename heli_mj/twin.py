@@ -27,27 +27,9 @@ import numpy as np
 
 from heli_mj.controllers.base import Controller
 from heli_mj.errors import InputError
-from heli_mj.loop import (
-    DIVERGED,
-    MJ_STEP,
-    N_ACC,
-    N_ACC_SUMS,
-    NO_RECORDING,
-    PLANT_ANALYTIC,
-    PLANT_MUJOCO,
-    STOPPED,
-    closed_loop,
-    law_args,
-    loop_scratch,
-    loop_warnings,
-    loop_x0,
-    plant_args,
-    run_env_major,
-    run_ranges,
-    running_totals,
-)
+from heli_mj.loop import DIVERGED, MJ_STEP, N_ACC, N_ACC_SUMS, STOPPED, running_totals
 from heli_mj.plant import ANALYTIC_PLANTS, initial_states
-from heli_mj.runner import COSTS, _final_costs, loop_inputs
+from heli_mj.runner import COSTS, _final_costs, loop_inputs, run_fused
 from heli_mj.scenario import ResolvedScenario, resolve
 
 
@@ -131,34 +113,14 @@ def evaluate(
     analytic = setup.plant in ANALYTIC_PLANTS
     plant = setup.make_plant(n, params=params) if analytic else setup.make_plant(n, params=params, stepping=False)
     controller.reset(n)
-    family, args = controller.law()
     inputs = loop_inputs(setup)
     t, sub, dt_m, duration = inputs.t, inputs.substeps, inputs.dt_m, inputs.duration
-    x0 = loop_x0(initial_states(setup.scenario.initial_state, n))
+    x0 = initial_states(setup.scenario.initial_state, n)
     limit = np.full(n, np.inf) if bound is None else np.array(np.broadcast_to(bound, (n,)), dtype=float)
-    lim = setup.scenario.limits
     acc = np.zeros((n, N_ACC_SUMS if sums else N_ACC))
-    status = np.zeros(n, dtype=np.int64)
-    reason = np.zeros(n, dtype=np.int64)
-    at_tick = np.full(n, -1, dtype=np.int64)
     sig = np.zeros((len(controller.signal_names), n, 2))
-    laws = law_args(family, args)
-
-    def loop(lo, hi, kind, p_args, warnings, warn0):
-        closed_loop(
-            family, *laws, kind, *plant_args(kind, p_args), x0, t, inputs.q_d, inputs.q_d_dot, inputs.q_d_ddot,
-            inputs.disturbance, lim.pitch, lim.rate, warnings, warn0, COSTS.index(cost), float(chatter_weight), dt_m,
-            duration, limit, sig, False, *NO_RECORDING, acc, status, reason, at_tick, sub, lo, hi,
-            *loop_scratch(hi - lo),
-        )  # fmt: skip
-
-    if analytic:
-        dyn = plant.dynamics
-        an = (dyn.table, dyn.yaw_projection, setup.dt)
-        no_warnings = loop_warnings(np.zeros((n, 1), dtype=np.int32))  # the analytic model never warns
-        run_ranges(n, nthread, lambda lo, hi: loop(lo, hi, PLANT_ANALYTIC, an, no_warnings, np.zeros(n, np.int64)))
-    else:
-        run_env_major(plant, x0, nthread, lambda i, mj, warn, w0: loop(i, i + 1, PLANT_MUJOCO, mj, warn, w0))
+    status, reason, at_tick = run_fused(plant, controller.law(), x0, inputs, setup.scenario.limits,
+                                        COSTS.index(cost), float(chatter_weight), limit, sig, None, acc, nthread)
     # every tick up to the failure or stop was simulated, but the tick at which it stopped
     ticks = np.where(at_tick < 0, t.size, at_tick + (status == DIVERGED))
     return TwinResult(

@@ -77,9 +77,9 @@ def test_a_kernel_divides_by_zero_as_numpy_does():
 
 def test_the_loop_refuses_scratch_arrays_smaller_than_its_range(monkeypatch):
     # the loop writes its working array unchecked (no bounds checks in the kernels): a short one is an error
-    from heli_mj import loop, twin
+    from heli_mj import loop, runner, twin
 
     setup = heli_mj.resolve("thesis_sine", plant="analytic-thrust")
-    monkeypatch.setattr(twin, "loop_scratch", lambda n: loop.loop_scratch(n - 1))
+    monkeypatch.setattr(runner, "loop_scratch", lambda n: loop.loop_scratch(n - 1))
     with pytest.raises(ValueError, match="scratch"):
         twin.evaluate(setup, heli_mj.make_controller("sta", scenario=setup), 3, cost="iae")

@@ -113,8 +113,10 @@ def test_compiled_loop_is_independent_of_threads_and_batch_size(windy, plant):
         np.testing.assert_array_equal(alone.cost[0], one.cost[i])
 
 
-def test_twin_threads_give_the_same_costs(windy):
-    setup = heli_mj.resolve(windy, plant="analytic-thrust")
+@pytest.mark.parametrize("plant", ["analytic-thrust", "thrust"])
+def test_evaluation_threads_give_the_same_costs(windy, plant):
+    # analytic: ranges of the environments per thread; MuJoCo: whole environments per MjData of each thread
+    setup = heli_mj.resolve(windy, plant=plant)
     gains = _gains("fsmc", 5)
     bound = np.array([np.inf, 0.05, np.inf, 0.2, np.inf])
     runs = [twin.evaluate(setup, heli_mj.make_controller("fsmc", gains, scenario=setup), 5, cost="iae",
