@@ -22,11 +22,12 @@ from heli_mj.controllers.smc import (
     SuperTwistingGains,
     SuperTwistingSMC,
 )
+from heli_mj.names import CONTROLLERS
 
 REGISTRY: dict[str, type[Controller]] = {
     cls.name: cls for cls in (SMC, BoundaryLayerSMC, SuperTwistingSMC, FuzzySMC, FuzzyPD, PID, LQR)
 }
-NAMES: tuple[str, ...] = tuple(REGISTRY)
+NAMES: tuple[str, ...] = CONTROLLERS
 """The built-in controllers' names (installed packages add theirs: :func:`available`)."""
 
 ENTRY_POINT_GROUP = "heli_mj.controllers"

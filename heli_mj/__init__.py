@@ -23,9 +23,12 @@ Subpackages: :mod:`heli_mj.controllers` (control laws, fuzzy engine),
 :mod:`heli_mj.montecarlo`, :mod:`heli_mj.validate`, :mod:`heli_mj.cli`.
 """
 
-from heli_mj import _mujoco_gl  # noqa: F401  (first: MuJoCo imports whatever MUJOCO_GL says)
-from heli_mj.analytic import AnalyticModel
-from heli_mj.controllers import Controller, Gains, make_controller
+import importlib
+
+# Nothing heavy is imported here: ``import heli_mj`` (and so ``heli-mj --help``) costs about what numpy's
+# import does. Each public name is imported from its module on first use (PEP 562), and MuJoCo, wherever
+# it is first imported, goes through :mod:`heli_mj._mujoco_gl` (whatever ``MUJOCO_GL`` says).
+from heli_mj import _mujoco_gl
 from heli_mj.errors import (
     HeliMjError,
     InputError,
@@ -35,14 +38,51 @@ from heli_mj.errors import (
     ParameterError,
     ScenarioError,
 )
-from heli_mj.linear_model import linearize
-from heli_mj.metrics import METRICS, Metric
-from heli_mj.mjcf import MODES, default_mjcf, load_model, nominal_params, scene_mjcf
-from heli_mj.params import HeliParams, torque_matrix
-from heli_mj.plant import PLANTS, AnalyticPlant, MujocoPlant, Plant
-from heli_mj.runner import RunResult, Status, run
-from heli_mj.scenario import ResolvedScenario, Scenario, resolve
-from heli_mj.scenario import load as load_scenario
+
+_mujoco_gl.install()
+
+_LAZY = {
+    "AnalyticModel": "heli_mj.analytic",
+    "Controller": "heli_mj.controllers",
+    "Gains": "heli_mj.controllers",
+    "make_controller": "heli_mj.controllers",
+    "linearize": "heli_mj.linear_model",
+    "METRICS": "heli_mj.metrics",
+    "Metric": "heli_mj.metrics",
+    "MODES": "heli_mj.mjcf",
+    "default_mjcf": "heli_mj.mjcf",
+    "load_model": "heli_mj.mjcf",
+    "nominal_params": "heli_mj.mjcf",
+    "scene_mjcf": "heli_mj.mjcf",
+    "HeliParams": "heli_mj.params",
+    "torque_matrix": "heli_mj.params",
+    "PLANTS": "heli_mj.plant",
+    "AnalyticPlant": "heli_mj.plant",
+    "MujocoPlant": "heli_mj.plant",
+    "Plant": "heli_mj.plant",
+    "RunResult": "heli_mj.runner",
+    "Status": "heli_mj.runner",
+    "run": "heli_mj.runner",
+    "ResolvedScenario": "heli_mj.scenario",
+    "Scenario": "heli_mj.scenario",
+    "resolve": "heli_mj.scenario",
+    "load_scenario": ("heli_mj.scenario", "load"),
+}
+
+
+def __getattr__(name: str):
+    target = _LAZY.get(name)
+    if target is None:
+        raise AttributeError(f"module 'heli_mj' has no attribute {name!r}")
+    module, attr = target if isinstance(target, tuple) else (target, name)
+    value = getattr(importlib.import_module(module), attr)
+    globals()[name] = value  # once: later look-ups are plain attribute reads
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __all__ = [
     "METRICS",

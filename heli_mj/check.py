@@ -94,7 +94,7 @@ __all__ = [
     "MonteCarlo",
     "Spec",
     "Window",
-    "add_parser",
+    "command",
     "load_spec",
     "run_check",
 ]
@@ -1120,7 +1120,9 @@ def _write(path: str, text: str) -> None:
     atomic_write_text(path, text)
 
 
-def _cmd_check(args: argparse.Namespace) -> int:
+def command(args: argparse.Namespace) -> int:
+    """``heli-mj check`` (its options: :func:`heli_mj.cli.build_parser`)."""
+
     def progress(line: str) -> None:
         print(f"heli-mj check: {line}", file=sys.stderr, flush=True)
 
@@ -1143,23 +1145,3 @@ def _cmd_check(args: argparse.Namespace) -> int:
         for path in result.record_failures(args.rrd_failures):
             print(f"recording of a failing case written to {path}")
     return 0 if result.passed else 1
-
-
-def add_parser(sub) -> None:
-    """Add ``heli-mj check`` to the CLI's subcommands."""
-    p = sub.add_parser(
-        "check",
-        help="acceptance check: run a spec's cases and check every criterion (exit 1 if any fails)",
-        description="Run the cases of an acceptance spec (TOML: controller, cases of scenario × plants, optional "
-        "Monte-Carlo set, bounds on metrics) and print every criterion with its measured value, bound and margin. "
-        "Exit 0 when all hold, 1 when any fails, 2 for a bad spec. The format is described in heli_mj/check.py "
-        "and the README.",
-    )
-    p.add_argument("spec", metavar="SPEC.toml", help="the acceptance spec")
-    p.add_argument("--controller", metavar="NAME|module:Class", help="the controller under test (default: the spec's)")
-    p.add_argument("--gains", metavar="FILE", help="gains JSON for the controller under test (default: the spec's)")
-    p.add_argument("--junit", metavar="FILE.xml", help="write a JUnit XML report (one test case per criterion)")
-    p.add_argument("--summary", metavar="FILE.md", help="write a Markdown table (e.g. for a pull-request comment)")
-    p.add_argument("--rrd-failures", metavar="DIR", help="write a rerun recording of each failing case to DIR")
-    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    p.set_defaults(func=_cmd_check)

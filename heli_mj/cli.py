@@ -39,6 +39,10 @@ def _controller_names(text: str) -> list[str]:
 
 def _controller_name(text: str) -> str:
     """A controller name the registry resolves (built-in, entry point or module:Class)."""
+    from heli_mj.names import CONTROLLERS
+
+    if text in CONTROLLERS:  # resolved when the command runs: parsing imports no controller
+        return text
     from heli_mj import controllers
     from heli_mj.errors import HeliMjError
 
@@ -156,7 +160,7 @@ def _compare_like(args: argparse.Namespace, names: list[str]) -> int:
     if args.out:  # before simulating: a run must not be lost to a bad output path
         check_target(args.out, "--out", folder=True)
     if getattr(args, "rrd", None):
-        check_target(args.rrd, "--rrd", parents=False)
+        check_target(args.rrd, "--rrd")
     results = [_run_one(args, name, gain_files.get(name)) for name in names]
     if args.out:
         from pathlib import Path
@@ -201,7 +205,7 @@ def _dask(address: str | None):
 
 def _add_run_args(p: argparse.ArgumentParser, several: bool = False) -> None:
     """--scenario, --controller (one, or a comma list), --plant: what every simulating command takes."""
-    from heli_mj import controllers
+    from heli_mj.names import CONTROLLER_MODELS, CONTROLLERS, PLANTS
 
     p.add_argument(
         "--scenario",
@@ -213,7 +217,7 @@ def _add_run_args(p: argparse.ArgumentParser, several: bool = False) -> None:
             "--controller",
             type=_controller_names,
             default=["smc", "sta", "fsmc"],
-            help=f"comma list of {','.join(controllers.NAMES)} or module:Class (default smc,sta,fsmc)",
+            help=f"comma list of {','.join(CONTROLLERS)} or module:Class (default smc,sta,fsmc)",
         )
     else:
         p.add_argument(
@@ -221,11 +225,9 @@ def _add_run_args(p: argparse.ArgumentParser, several: bool = False) -> None:
             default="fsmc",
             type=_controller_name,
             metavar="NAME|module:Class",
-            help=f"{', '.join(controllers.NAMES)}, an installed plug-in's name, or module:Class / file.py:Class "
+            help=f"{', '.join(CONTROLLERS)}, an installed plug-in's name, or module:Class / file.py:Class "
             "(default fsmc)",
         )
-    from heli_mj.plant import PLANTS
-
     p.add_argument("--plant", choices=PLANTS, default=None, help="override the scenario's plant")
     p.add_argument(
         "--fis",
@@ -247,8 +249,6 @@ def _add_run_args(p: argparse.ArgumentParser, several: bool = False) -> None:
         help="build the plant from this MJCF (e.g. the heli2dof_identified.xml of heli-mj identify) instead of the "
         "scenario's plant_mjcf or the shipped heli2dof.xml",
     )
-    from heli_mj.scenario import CONTROLLER_MODELS
-
     p.add_argument(
         "--controller-model",
         choices=CONTROLLER_MODELS,
@@ -440,7 +440,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from heli_mj.io import check_target
     from heli_mj.render import render_run
 
-    check_target(args.out, "--out", parents=False)
+    check_target(args.out, "--out")
     result = _run_one(args, args.controller, (_gain_files(args.gains, [args.controller]) or {}).get(args.controller))
     path = render_run(result, args.out, fps=args.fps, width=args.width, height=args.height)
     print(f"video written to {path}")
@@ -457,7 +457,7 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
     if args.out:
         check_target(args.out, "--out", folder=True)
     if args.rrd:
-        check_target(args.rrd, "--rrd", parents=False)
+        check_target(args.rrd, "--rrd")
     config = mc.CampaignConfig(
         controller=args.controller,
         scenario=_setup(args),
@@ -693,15 +693,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("results", metavar="RESULTS_DIR", help="folder written by heli-mj run|compare|tune --out")
     p.add_argument("--out", metavar="DIR", help="write the report here instead of RESULTS_DIR")
     p.set_defaults(func=_cmd_report)
-    from heli_mj import check as _check
-
-    _check.add_parser(sub)
+    _add_check_parser(sub)
     from heli_mj import excite as _excite
     from heli_mj import identify as _identify
 
     _identify.add_parser(sub)
     _excite.add_parser(sub)
     return parser
+
+
+def _add_check_parser(sub) -> None:
+    """``heli-mj check``: its options here, its work in :func:`heli_mj.check.command`."""
+    p = sub.add_parser(
+        "check",
+        help="acceptance check: run a spec's cases and check every criterion (exit 1 if any fails)",
+        description="Run the cases of an acceptance spec (TOML: controller, cases of scenario × plants, optional "
+        "Monte-Carlo set, bounds on metrics) and print every criterion with its measured value, bound and margin. "
+        "Exit 0 when all hold, 1 when any fails, 2 for a bad spec. The format is described in heli_mj/check.py "
+        "and the README.",
+    )
+    p.add_argument("spec", metavar="SPEC.toml", help="the acceptance spec")
+    p.add_argument("--controller", metavar="NAME|module:Class", help="the controller under test (default: the spec's)")
+    p.add_argument("--gains", metavar="FILE", help="gains JSON for the controller under test (default: the spec's)")
+    p.add_argument("--junit", metavar="FILE.xml", help="write a JUnit XML report (one test case per criterion)")
+    p.add_argument("--summary", metavar="FILE.md", help="write a Markdown table (e.g. for a pull-request comment)")
+    p.add_argument("--rrd-failures", metavar="DIR", help="write a rerun recording of each failing case to DIR")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.set_defaults(func=_cmd_check)
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from heli_mj.check import command
+
+    return command(args)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -52,14 +52,16 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence
 
 import numpy as np
 
 from heli_mj.errors import InputError, ModelFileError, ParameterError
-from heli_mj.params import HeliParams, model_ids, param_writes
 from heli_mj.rig_logs import RigLog, read_log
 from heli_mj.sensors import encoder_resolution, quantisation_variance, quantise
+
+if TYPE_CHECKING:  # MuJoCo is imported where a fit first needs it: `heli-mj identify --help` needs none
+    from heli_mj.params import HeliParams
 
 __all__ = [
     "DEFAULT_PARAMS",
@@ -406,6 +408,7 @@ class _Replay:
         model = self.plant.mj_model
         for s, p in enumerate(sets):
             sl = slice(s * w, (s + 1) * w if s < n_s - 1 else self.n_env)
+            from heli_mj.params import param_writes
             for fld, index, value in param_writes(model, p):
                 self.batch.expand(fld)[(sl,) + tuple(index)] = value
         self.batch.set_const()
@@ -566,6 +569,7 @@ def identify(
         raise ParameterError(f"encoder_counts must be a whole number >= 0 (0: none), got {encoder_counts!r}")
     path = str(mjcf) if mjcf is not None else None
     model = load_model(plant, path=path)
+    from heli_mj.params import HeliParams
     base = HeliParams.from_model(model).replace(**{k: float(v) for k, v in fixed.items()})
     zero = [n for n in names if getattr(base, n) == 0.0]
     if zero:
@@ -968,6 +972,7 @@ def identified_xml(
 
     src = Path(base) if base is not None else default_mjcf()
     model = load_model("thrust", path=str(src))
+    from heli_mj.params import model_ids, param_writes
     ids = model_ids(model)
     writes = {(f, tuple(i)): v for f, i, v in param_writes(model, params)}
     text = src.read_text(encoding="utf-8")
@@ -1072,7 +1077,7 @@ def _absolute_files(root, folder: Path) -> None:
 def check_written(path: str | os.PathLike, params: HeliParams, mode: str) -> None:
     """Load a written MJCF and read its parameters back; a ModelFileError when one differs by more than 1e-9."""
     from heli_mj.mjcf import load_model
-
+    from heli_mj.params import HeliParams
     back = HeliParams.from_model(load_model(mode, path=str(path)))
     for f in dataclasses.fields(HeliParams):
         want, got = getattr(params, f.name), getattr(back, f.name)
@@ -1281,7 +1286,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 
 def add_parser(sub) -> None:
     """Add ``heli-mj identify`` to the CLI's subcommands."""
-    from heli_mj.mjcf import MODES
+    from heli_mj.names import MODES
 
     p = sub.add_parser(
         "identify",

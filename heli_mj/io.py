@@ -65,10 +65,13 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
 
     It keeps ``path``'s suffix (writers pick the format from it); on success the
     file replaces ``path`` with the umask's permissions, on failure it is removed.
+    Missing parent folders are created; a ``path`` that is a symbolic link is
+    written through: the file it points to is replaced and the link stays.
     """
-    target = Path(path)
+    target = _through_link(Path(path))
     if target.is_dir():
         raise IsADirectoryError(errno.EISDIR, "is a folder; give a file name", str(target))
+    target.parent.mkdir(parents=True, exist_ok=True)  # missing folders check_target let through
     try:
         fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}")
     except OSError as exc:  # name the file asked for, not the temporary one
@@ -129,21 +132,33 @@ def atomic_write_npz(path: str | os.PathLike, compressed: bool = False, **arrays
     atomic_write_bytes(path, buf.getvalue())
 
 
-def check_target(path: str | os.PathLike, what: str, *, folder: bool = False, parents: bool = True) -> Path:
+def _through_link(path: Path) -> Path:
+    """Where writing ``path`` lands: the file a symbolic link points to (the link stays a link)."""
+    return Path(os.path.realpath(path)) if path.is_symlink() else path
+
+
+def check_target(path: str | os.PathLike, what: str, *, folder: bool = False) -> Path:
     """Check, before any work, that ``path`` can be written; an InputError (one line) says why not.
 
     Args:
       path: the output file, or folder with ``folder=True``.
       what: how the user named it, for the message (``--out``, ``--rrd``).
-      folder: the target is a folder (created with its parents when missing).
-      parents: missing parent folders will be created by the writer; False:
-        the parent must exist.
+      folder: the target is a folder.
 
+    Missing folders on the way are fine: the writers create them, so a file inside
+    an ``--out`` folder the same command creates passes. What can never be written
+    is refused: a parent that is a file, a folder without write permission, a file
+    where a folder is wanted (or the reverse), a folder target that is a dangling
+    symbolic link. A file target that is a symbolic link is checked where it points.
     Nothing is created here.
     """
-    target = Path(path)
     label = f"{what} {os.fspath(path)}"
     try:
+        given = Path(path)
+        if given.is_symlink() and not given.exists():
+            if folder:
+                raise InputError(f"{label}: is a symbolic link to {os.readlink(given)}, which does not exist")
+        target = _through_link(given)
         if target.exists():
             if folder and not target.is_dir():
                 raise InputError(f"{label}: is a file, not a folder")
@@ -151,19 +166,29 @@ def check_target(path: str | os.PathLike, what: str, *, folder: bool = False, pa
                 raise InputError(f"{label}: is a folder; give a file name")
             where = target if folder else target.parent
         else:
-            where, missing = target.parent, []
-            while not where.exists():
-                missing.append(where)
+            where = target.parent
+            while not where.exists() and where != where.parent:
                 where = where.parent
             if not where.is_dir():
                 raise InputError(f"{label}: {where} is a file, not a folder")
-            if missing and not parents:
-                raise InputError(f"{label}: folder {missing[0]} does not exist; create it first")
     except ValueError as exc:  # an embedded NUL byte
         raise InputError(f"{what} {os.fspath(path)!r}: not a valid path ({exc})") from None
-    if not os.access(where, os.W_OK | os.X_OK):
+    if not _writable(where):
         raise InputError(f"{label}: cannot write in {where} (permission denied)")
-    return target
+    return given
+
+
+def _writable(folder: Path) -> bool:
+    """Whether a new file can be made in ``folder``: tried, as permission bits say nothing to root or ACLs."""
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return False
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".heli-mj-probe.")
+    except OSError:
+        return False
+    os.close(fd)
+    os.unlink(probe)
+    return True
 
 
 # ------------------------------------------------------------------ runs

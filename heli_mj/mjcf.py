@@ -18,10 +18,10 @@ from typing import Literal
 import mujoco
 
 from heli_mj.errors import MissingFileError, ModelFileError, ParameterError
+from heli_mj.names import MODES  # noqa: F401  (re-exported)
 from heli_mj.params import ACTUATORS, PITCH, YAW, HeliParams, apply_params, model_ids, torque_matrix
 
 Mode = Literal["thrust", "ideal"]
-MODES: tuple[str, ...] = ("thrust", "ideal")
 
 
 def mjcf_dir() -> Path:

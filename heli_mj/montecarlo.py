@@ -442,8 +442,9 @@ def parse_dask_address(address: str) -> tuple[str, str, int]:
     return scheme, host, int(port)
 
 
-def _probe_scheduler(address: str, host: str, port: int, deadline: float) -> None:
-    """Connect to ``host:port`` and read a Dask handshake before ``deadline`` (``time.monotonic``).
+def _probe_scheduler(address: str, host: str, port: int, deadline: float, allowed: float) -> None:
+    """Connect to ``host:port`` and read a Dask handshake before ``deadline`` (``time.monotonic``), which is
+    ``allowed`` seconds (the setting, for the message) after the connection attempt began.
 
     A Dask scheduler greets every connection with a framed handshake message;
     a listener that is not one (or says nothing) is a CampaignError within the
@@ -466,7 +467,6 @@ def _probe_scheduler(address: str, host: str, port: int, deadline: float) -> Non
             data += chunk
         return data
 
-    limit = deadline - time.monotonic()
     try:
         with socket.create_connection((host, port), timeout=left()) as sock:
             (size,) = struct.unpack("<Q", read(sock, 8))
@@ -479,7 +479,7 @@ def _probe_scheduler(address: str, host: str, port: int, deadline: float) -> Non
                 raise ValueError("its first message is not a Dask handshake")
     except TimeoutError:
         raise CampaignError(
-            f"--dask {address}: no Dask scheduler answered within {limit:.3g} s (something may listen there that "
+            f"--dask {address}: no Dask scheduler answered within {allowed:.3g} s (something may listen there that "
             f"is not one; {DASK_TIMEOUT_ENV} sets the deadline)"
         ) from None
     except (OSError, ValueError, struct.error) as exc:
@@ -504,7 +504,7 @@ def dask_client(address: str, timeout: float | None = None):
         timeout = _dask_timeout() if timeout is None else float(timeout)
         deadline = time.monotonic() + timeout
         if scheme == "tcp":  # before importing distributed (seconds): a wrong address fails fast
-            _probe_scheduler(address, host, port, deadline)
+            _probe_scheduler(address, host, port, deadline, timeout)
     from distributed import Client, LocalCluster
 
     if address == "local":

@@ -26,13 +26,8 @@ from heli_mj.arrays import batch_array
 from heli_mj.errors import InputError
 from heli_mj.jit import KERNEL
 from heli_mj.mjcf import Mode, load_model, nominal_params
+from heli_mj.names import ANALYTIC_PLANTS, PLANTS  # noqa: F401  (re-exported)
 from heli_mj.params import HeliParams, apply_params, model_ids, param_writes
-
-PLANTS: tuple[str, ...] = ("thrust", "ideal", "analytic", "analytic-thrust")
-"""Every plant kind: the two MJCF modes, the thesis' analytic model, and the analytic
-model with the ``cos θ`` yaw projection — the thrust MJCF's twin (``heli-mj validate``
-shows the two agree to round-off in open loop)."""
-ANALYTIC_PLANTS: tuple[str, ...] = ("analytic", "analytic-thrust")
 
 
 @runtime_checkable

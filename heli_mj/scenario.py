@@ -78,14 +78,12 @@ import numpy as np
 
 from heli_mj.errors import MissingFileError, ScenarioError
 from heli_mj.mjcf import mjcf_digest, model_timestep, nominal_params, nose_position
+from heli_mj.names import ANALYTIC_PLANTS, CONTROLLER_MODELS, PLANTS
 from heli_mj.params import HeliParams
-from heli_mj.plant import ANALYTIC_PLANTS, PLANTS
 from heli_mj.sensors import SensorConfig
 
 REFERENCE_TYPES = ("sine", "step", "square", "smooth_step", "file")
 DISTURBANCE_TYPES = ("none", "sine", "constant")
-#: Where the controllers' nominal model comes from (:attr:`Scenario.controller_model`).
-CONTROLLER_MODELS = ("plant", "shipped")
 
 __all__ = [
     "Actuator",

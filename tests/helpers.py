@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import threading
 
 from heli_mj import scenario as S
 
@@ -33,8 +34,37 @@ def write_scenario(directory, name: str = "short", base: str = "thesis_sine", **
     return str(path)
 
 
-def cli(*args, cwd=None, env=None) -> subprocess.CompletedProcess:
-    """``heli-mj ARGS…`` in a child interpreter, output captured as text."""
+def cli(*args, cwd=None, env=None, timeout: float = 600) -> subprocess.CompletedProcess:
+    """``heli-mj ARGS…`` in a child interpreter, output captured as text; a run past ``timeout`` s is a hang
+    (``subprocess.TimeoutExpired``), never a figure the test compares."""
     return subprocess.run(
-        [sys.executable, "-m", "heli_mj.cli", *map(str, args)], capture_output=True, text=True, cwd=cwd, env=env
+        [sys.executable, "-m", "heli_mj.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=env,
+        timeout=timeout,
     )
+
+
+def within(timeout: float, fn, *args, **kwargs):
+    """``fn(*args, **kwargs)`` in a thread; still running after ``timeout`` s is a hang (AssertionError).
+
+    For in-process calls whose promise is "answers at once, never hangs": the bound catches a hang
+    without turning the machine's speed into a pass or a failure.
+    """
+    box: dict = {}
+
+    def target():
+        try:
+            box["value"] = fn(*args, **kwargs)
+        except BaseException as exc:  # re-raised in the caller's thread
+            box["error"] = exc
+
+    worker = threading.Thread(target=target, daemon=True)
+    worker.start()
+    worker.join(timeout)
+    assert not worker.is_alive(), f"{getattr(fn, '__name__', fn)} still running after {timeout} s: a hang"
+    if "error" in box:
+        raise box["error"]
+    return box.get("value")

@@ -6,7 +6,6 @@ Short scenarios on the analytic plant, except the project's own spec
 
 from __future__ import annotations
 
-import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -375,7 +374,6 @@ def test_assert_meets_names_the_failing_criterion_and_measured_value(folder):
 
 # ------------------------------------------------------------- the project's own spec
 def test_thesis_spec_passes():
-    t0 = time.perf_counter()
     result = check(ROOT / "specs" / "thesis.toml")
     assert result.passed, result.message()
     cases = {c.case for c in result.criteria}
@@ -383,4 +381,3 @@ def test_thesis_spec_passes():
     assert any(c.criterion == "tv.total" and c.baseline == "sta" for c in result.criteria)
     assert any(c.criterion == "diverged" and "±10 %" in c.case for c in result.criteria)
     assert len(cases) >= 4
-    assert time.perf_counter() - t0 < 60

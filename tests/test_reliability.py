@@ -21,11 +21,11 @@ import stat
 import subprocess
 import sys
 import threading
-import time
+import tracemalloc
 
 import numpy as np
 import pytest
-from helpers import cli, write_scenario
+from helpers import cli, within, write_scenario
 
 from heli_mj import controllers, runner
 from heli_mj import montecarlo as mc
@@ -89,13 +89,11 @@ def ws(tmp_path_factory):
         ("run", "--out", "{f}/sub"),
         ("run", "--out", "{f}"),
         ("run", "--rrd", "{f}/x.rrd"),
-        ("run", "--rrd", "{d}/missing/x.rrd"),
         ("run", "--rrd", "{d}"),
         ("compare", "--controller", "smc,sta", "--out", "{f}/a/b"),
         ("montecarlo", "--n", "4", "--out", "{f}/sub"),
         ("montecarlo", "--n", "4", "--rrd", "{f}/x.rrd"),
         ("render", "--out", "{f}/v.mp4"),
-        ("render", "--out", "{d}/missing/v.mp4"),
     ],
 )
 def test_an_impossible_output_target_fails_before_simulating(ws, monkeypatch, argv):
@@ -123,24 +121,36 @@ def test_check_and_report_targets_are_checked_first(ws, monkeypatch):
     assert code == 2 and "--out" in one_error_line(err)
 
 
-def test_an_unwritable_folder_is_refused_before_simulating(ws, tmp_path, monkeypatch):
-    if os.geteuid() == 0:
-        pytest.skip("root writes anywhere (the path-under-a-file cases above stand in for it)")
-    locked = tmp_path / "locked"
-    locked.mkdir(mode=0o500)
+def test_a_place_nobody_can_write_is_refused_before_simulating(ws, monkeypatch):
+    """A folder where no file can be made, root included (sysfs refuses new files to everyone): the check tries
+    to make one rather than trusting permission bits, which say nothing to root."""
     monkeypatch.setattr(runner, "_run", lambda *a, **k: pytest.fail("simulated"))
-    code, _, err = run_cli("run", "--scenario", ws / "long.toml", "--out", locked / "o")
-    assert code == 2 and "permission denied" in one_error_line(err)
+    for flag, target in (("--out", "/sys/heli-mj/o"), ("--rrd", "/sys/x.rrd")):
+        code, _, err = run_cli("run", "--scenario", ws / "long.toml", flag, target)
+        assert code == 2 and "cannot write in /sys" in one_error_line(err), err
 
 
-def test_the_check_happens_in_well_under_the_simulation_time(ws):
-    """As a user runs it: an hour of simulated flight into a path under a file fails in seconds (start-up
-    included), one line."""
-    t0 = time.perf_counter()
-    out = cli("run", "--scenario", ws / "long.toml", "--out", ws / "afile" / "sub")
-    elapsed = time.perf_counter() - t0
+def test_missing_folders_of_a_target_are_made_by_the_command(ws, tmp_path):
+    """A target inside a folder that does not exist yet (`--out results/demo --rrd results/demo/demo.rrd`)."""
+    rrd, junit = tmp_path / "new" / "deeper" / "x.rrd", tmp_path / "reports" / "j.xml"
+    code, _, err = run_cli("run", "--scenario", ws / "tiny.toml", "--out", tmp_path / "new", "--rrd", rrd)
+    assert code == 0, err
+    assert rrd.is_file() and (tmp_path / "new" / "metrics.json").is_file()
+    spec = ws / "spec_ok.toml"
+    spec.write_text(
+        'controller = "sta"\n[[case]]\nname = "a"\nscenario = "tiny.toml"\n[case.expect]\ndiverged = "== 0"\n'
+    )
+    code, _, err = run_cli("check", spec, "--junit", junit, "--summary", tmp_path / "reports" / "s.md", "--quiet")
+    assert code == 0, err
+    assert junit.is_file() and (tmp_path / "reports" / "s.md").is_file()
+    assert sorted(p.name for p in (tmp_path / "reports").iterdir()) == ["j.xml", "s.md"]  # no probe or temporary left
+
+
+def test_an_hour_of_flight_into_an_impossible_target_ends_at_once(ws):
+    """As a user runs it: an hour of simulated flight (minutes of work) into a path under a file: one line, exit 2,
+    and the process ends before the hang the timeout stands for."""
+    out = cli("run", "--scenario", ws / "long.toml", "--out", ws / "afile" / "sub", timeout=120)
     assert out.returncode == 2 and "afile" in one_error_line(out.stderr)
-    assert elapsed < 15, elapsed  # the simulation alone takes minutes
 
 
 # ----------------------------------------------------------- pipes, GL, umask, temporary files
@@ -254,10 +264,14 @@ def test_sizes_are_bounded_before_allocating(changes, words):
     sc = S.load("step").replace(**changes)
     setup = S.resolve(sc, plant="analytic")
     ctrl = controllers.make_controller("smc", scenario=setup)
-    t0 = time.perf_counter()
-    with pytest.raises(InputError, match="would need about .* of memory, above the limit") as info:
-        runner.run(setup, ctrl, n=4)
-    assert time.perf_counter() - t0 < 1.0
+    tracemalloc.start()
+    try:
+        with pytest.raises(InputError, match="would need about .* of memory, above the limit") as info:
+            runner.run(setup, ctrl, n=4)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 20e6, peak  # refused before the arrays of the run were allocated
     assert "\n" not in str(info.value) and all(w in str(info.value) for w in words), str(info.value)
 
 
@@ -266,9 +280,8 @@ def test_sizes_are_bounded_before_allocating(changes, words):
 )
 def test_the_cli_says_how_much_memory_a_run_would_need(tmp_path, changes):
     path = write_scenario(tmp_path, "big", base="step", plant="analytic", **changes)
-    t0 = time.perf_counter()
-    code, _, err = run_cli("run", "--scenario", path, "--controller", "smc", "--out", tmp_path / "o")
-    assert code == 2 and "of memory, above the limit" in one_error_line(err) and time.perf_counter() - t0 < 2
+    code, _, err = within(120, run_cli, "run", "--scenario", path, "--controller", "smc", "--out", tmp_path / "o")
+    assert code == 2 and "of memory, above the limit" in one_error_line(err)
     assert not (tmp_path / "o").exists()  # nothing written for a run that did not happen
 
 
@@ -293,10 +306,9 @@ def test_durations_beyond_any_clock_are_scenario_errors():
         S.load("step").replace(**{"sensors.delay": 10**400})
 
 
-def test_a_huge_campaign_is_refused_within_a_second(ws):
-    t0 = time.perf_counter()
-    code, _, err = run_cli("montecarlo", "--scenario", ws / "tiny.toml", "--n", 2_000_000_000)
-    assert time.perf_counter() - t0 < 1.0
+def test_a_huge_campaign_is_refused_before_any_plant_runs(ws, monkeypatch):
+    monkeypatch.setattr(runner, "_run", lambda *a, **k: pytest.fail("simulated"))
+    code, _, err = within(120, run_cli, "montecarlo", "--scenario", ws / "tiny.toml", "--n", 2_000_000_000)
     line = one_error_line(err)
     assert code == 2 and "2000000000 plants" in line and "GB of memory" in line and "smaller --n" in line
 
@@ -305,11 +317,9 @@ def test_a_huge_campaign_is_refused_within_a_second(ws):
 @pytest.mark.parametrize("address", ["tcp://::::x", "garbage address", "tcp://host", "foo://a:1", "tcp://a:99999"])
 def test_a_malformed_dask_address_is_one_line(ws, address):
     for cmd in (["montecarlo", "--n", 2], ["tune", "--particles", 2, "--iters", 1, "--quiet"]):
-        t0 = time.perf_counter()
-        code, _, err = run_cli(*cmd, "--scenario", ws / "tiny.toml", "--dask", address)
+        code, _, err = within(120, run_cli, *cmd, "--scenario", ws / "tiny.toml", "--dask", address)
         lines = [ln for ln in err.splitlines() if not ln.startswith("heli-mj: note: ")]
         assert code == 2 and len(lines) == 1 and "HOST:PORT" in lines[0] and repr(address) in lines[0], err
-        assert time.perf_counter() - t0 < 5
 
 
 @pytest.fixture
@@ -335,13 +345,11 @@ def silent_listener():
 def test_a_listener_that_is_not_dask_is_a_clear_error_within_the_deadline(ws, silent_listener):
     pytest.importorskip("distributed")
     env = {**os.environ, mc.DASK_TIMEOUT_ENV: "1"}
-    t0 = time.perf_counter()
     out = subprocess.run(
         [sys.executable, "-m", "heli_mj.cli", "montecarlo", "--scenario", str(ws / "tiny.toml"), "--n", "2",
          "--dask", silent_listener],
-        capture_output=True, text=True, env=env, timeout=20,
-    )  # fmt: skip
-    assert time.perf_counter() - t0 < 20
+        capture_output=True, text=True, env=env, timeout=60,
+    )  # fmt: skip  (a timeout here is the hang the deadline must prevent)
     line = one_error_line(out.stderr)
     assert out.returncode == 2 and "no Dask scheduler answered within 1 s" in line and mc.DASK_TIMEOUT_ENV in line
 

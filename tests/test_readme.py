@@ -1,0 +1,133 @@
+"""What a newcomer types: the README's shell blocks and ``make demo``, run in an empty folder.
+
+Every ```sh block of the README carries a marker on the line before it:
+``<!-- run -->`` (this file runs each line in a temporary folder that holds the
+repository's data folders, as a clone's root does), ``<!-- run: NAME -->`` (a
+named test runs it: ``demo`` here, ``pd_gravity`` in ``tests/test_package.py``)
+or ``<!-- not run: REASON -->`` (it needs what this machine lacks: a rig, a display).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+# the folders a command typed in a clone's root may name (read only here)
+DATA = ("tests", "specs", "scenarios", "mjcf", "docs", "controllers")
+MARKER = re.compile(r"<!-- (run|run: (\w+)|not run: ([^>]+)) -->")
+BLOCK = re.compile(r"^```(\w*)\n(.*?)^```", re.S | re.M)
+
+
+def _blocks() -> list[tuple[int, str, str, str]]:
+    """(line, language, marker line before it or '', body) of every fenced block of the README."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    out = []
+    for m in BLOCK.finditer(text):
+        before = text[: m.start()].rstrip("\n").rsplit("\n", 1)[-1]
+        out.append((text[: m.start()].count("\n") + 1, m.group(1), before, m.group(2)))
+    return out
+
+
+def _commands(body: str) -> list[str]:
+    """The commands of a shell block: comment-only lines dropped, ``\\`` continuations joined."""
+    lines, pending = [], ""
+    for raw in body.splitlines():
+        line = raw.rstrip()
+        if not pending and (not line.strip() or line.lstrip().startswith("#")):
+            continue
+        if line.endswith("\\"):
+            pending += line[:-1] + " "
+            continue
+        lines.append(pending + line)
+        pending = ""
+    assert not pending, f"a continued line ends the block: {pending!r}"
+    return lines
+
+
+def _env(home: Path) -> dict:
+    env = dict(os.environ)
+    env["HOME"] = str(home)  # rerun's CLI writes its analytics settings under the home folder
+    env["PATH"] = f"{BIN}{os.pathsep}{env.get('PATH', '')}"  # the environment's heli-mj and rerun first
+    return env
+
+
+def _clone_root(tmp_path: Path) -> Path:
+    """An empty folder with the repository's data folders linked in, standing in for a clone's root."""
+    work = tmp_path / "work"
+    work.mkdir()
+    for name in DATA:
+        (work / name).symlink_to(ROOT / name, target_is_directory=True)
+    return work
+
+
+def _run(line: str, cwd: Path, env: dict) -> subprocess.CompletedProcess:
+    argv = shlex.split(line, comments=True)
+    return subprocess.run(argv, cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+
+
+def test_every_block_has_a_language_and_every_shell_block_a_marker():
+    blocks = _blocks()
+    assert blocks
+    for line, lang, before, _ in blocks:
+        assert lang, f"README line {line}: a fenced block without a language (sh, text, toml, python, …)"
+        if lang == "sh":
+            assert MARKER.fullmatch(before.strip()), f"README line {line}: a shell block without a run marker"
+
+
+@pytest.mark.parametrize("line", [b[0] for b in _blocks() if b[1] == "sh" and b[2].strip() == "<!-- run -->"])
+def test_readme_shell_block_runs(line, tmp_path):
+    (body,) = [b[3] for b in _blocks() if b[0] == line]
+    work, env = _clone_root(tmp_path), _env(tmp_path / "home")
+    for command in _commands(body):
+        done = _run(command, work, env)
+        assert done.returncode == 0, (command, done.stderr[-2000:])
+        assert "Traceback" not in done.stderr, (command, done.stderr[-2000:])
+    assert not (work / "MUJOCO_LOG.TXT").exists()
+
+
+def _demo_recipe() -> list[str]:
+    """The commands of the Makefile's ``demo`` target, with ``$(BIN)/`` standing for this environment."""
+    text = (ROOT / "Makefile").read_text()
+    (recipe,) = re.findall(r"^demo:[^\n]*\n((?:\t[^\n]*\n)+)", text, flags=re.M)
+    out = []
+    for raw in recipe.splitlines():
+        line = raw.strip().lstrip("@")
+        if line.startswith("echo "):
+            continue
+        assert "$(" not in line.replace("$(BIN)/", ""), f"a Makefile variable this test cannot expand: {line}"
+        out.append(line.replace("$(BIN)/", f"{BIN}/"))
+    return out
+
+
+def test_make_demo_runs_in_an_empty_folder(tmp_path):
+    """``make demo``'s commands, as the Makefile writes them, from an empty folder: what a fresh clone runs."""
+    (block,) = [b for b in _blocks() if b[2].strip() == "<!-- run: demo -->"]
+    assert _commands(block[3])[0].split()[:2] == ["make", "demo"]
+    work = tmp_path / "clone"
+    work.mkdir()
+    env = _env(tmp_path / "home")
+    commands = _demo_recipe()
+    assert any("compare" in c and "--rrd" in c for c in commands)
+    for command in commands:
+        done = _run(command, work, env)
+        assert done.returncode == 0, (command, done.stderr[-2000:])
+    demo = work / "results" / "demo"
+    report = (demo / "report.md").read_text(encoding="utf-8")
+    assert "fsmc" in report and "![" in report  # the metrics table and its figures
+    for figure in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report):
+        assert (demo / figure).is_file(), figure
+    rows = json.loads((demo / "comparison.json").read_text())
+    assert [r["controller"] for r in rows] == ["smc", "sta", "fsmc"]
+    verify = _run(f"{BIN}/rerun rrd verify {demo / 'demo.rrd'}", work, env)
+    assert verify.returncode == 0, verify.stderr
+    assert "1 file verified without error" in verify.stdout + verify.stderr  # it also exits 0 on no file at all
+    assert sorted(p.name for p in work.iterdir()) == ["results"]  # nothing else in the working directory
