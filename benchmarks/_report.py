@@ -3,7 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import datetime
 import json
+import os
+import platform
+import subprocess
+from pathlib import Path
 
 from heli_mj.io import atomic_write_json, atomic_write_text
 
@@ -15,14 +20,88 @@ GOALS = {
     "pso_mujoco_min": 4.5,  # thesis-size PSO on the MuJoCo thrust plant, two cores, minutes
     "pso_twin_s": 20.0,  # the same on the twin plus the MuJoCo re-evaluation, seconds
     "cli_s": 1.5,  # `heli-mj run --scenario thesis_sine`, warm cache, seconds
+    "help_ratio": 2.5,  # `heli-mj --help`, `COMMAND --help`, a bad option: at most this × `python -c "import numpy"`
 }
-"""Issue 12's speed goals, which the reports and the README compare their figures with."""
+"""The project's speed goals, which the reports and the README compare their figures with."""
 
 GOAL_MACHINE_FLOOR_US = 2.82
-"""MuJoCo's floor, µs per RK4 step (N = 50, two threads), on the machine of issue 12's goals (its field notes)."""
+"""MuJoCo's floor, µs per RK4 step (N = 50, two threads), on the machine the goals were set on (a 2-core
+machine of this project's kind, 2026-12-14): a goal in minutes holds for that floor."""
 
 LOADED_SHARE = 0.25
 """Figures are provisional when the 1-minute load average at the start exceeded this share of the CPUs."""
+
+
+ROOT = Path(__file__).resolve().parents[1]
+MEASURED_CODE = ("heli_mj", "controllers", "tuning", "mjcf", "scenarios", "pyproject.toml")
+"""What every benchmark measures: the package's code and models. A result is older than the code when any of
+these changed after the commit it was measured on."""
+
+
+def _git(*args: str) -> str | None:
+    try:
+        done = subprocess.run(["git", "-C", str(ROOT), *args], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return done.stdout.strip() if done.returncode == 0 else None
+
+
+def cpu_model() -> str:
+    """The processor's model name as the kernel reports it (``platform.machine()`` where it does not)."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            for line in fh:
+                if line.lower().startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def provenance() -> dict:
+    """Where and on what a result was measured: the commit (and whether the measured code differed from it), the
+    machine's cores and processor, Python, the date."""
+    commit = _git("rev-parse", "HEAD")
+    dirty = _git("status", "--porcelain", "--", *MEASURED_CODE)
+    return {
+        "commit": commit,
+        "code_differs_from_commit": bool(dirty) if dirty is not None else None,
+        "cpus": os.cpu_count(),
+        "cpu_model": cpu_model(),
+        "python": platform.python_version(),
+        "date": datetime.date.today().isoformat(),
+    }
+
+
+def write_result(path: str, result: dict) -> None:
+    """Write a benchmark's result as JSON (atomically), with its :func:`provenance` when it has none."""
+    result.setdefault("provenance", provenance())
+    atomic_write_json(path, result)
+
+
+def stale(result: dict) -> bool | None:
+    """Whether the measured code changed after the result's commit (None: no commit, or git cannot tell)."""
+    prov = result.get("provenance") or {}
+    commit = prov.get("commit")
+    if not commit or _git("cat-file", "-e", f"{commit}^{{commit}}") is None:
+        return None
+    try:
+        done = subprocess.run(["git", "-C", str(ROOT), "diff", "--quiet", commit, "--", *MEASURED_CODE],
+                              capture_output=True, timeout=30)  # fmt: skip
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return {0: bool(prov.get("code_differs_from_commit")), 1: True}.get(done.returncode)
+
+
+def provenance_note(result: dict) -> str:
+    """The report's sentence on where the figures come from (commit, machine)."""
+    prov = result.get("provenance") or {}
+    if not prov.get("commit"):
+        return "Commit and processor not recorded."
+    how = " (backfilled: the commit that added this result)" if prov.get("backfilled") else ""
+    dirty = " with uncommitted changes to the measured code" if prov.get("code_differs_from_commit") else ""
+    cpu = prov.get("cpu_model") or "processor not recorded"
+    return f"Measured at commit {prov['commit'][:10]}{how}{dirty}, {prov.get('cpus', '?')} CPUs ({cpu})."
 
 
 def loaded(load_1min: float, cpus: int | None) -> bool:
@@ -38,6 +117,8 @@ def load_note(result: dict) -> str:
         f"Load average (1, 5, 15 min) before / after: {l1:.2f}, {l5:.2f}, {l15:.2f} / "
         + ", ".join(f"{v:.2f}" for v in after)
         + (" — the machine was loaded at the start: provisional figures." if is_loaded else ".")
+        + " "
+        + provenance_note(result)
     )
 
 
@@ -56,8 +137,9 @@ def report_main(argv, description: str, measure, render, add_arguments=None) -> 
             result = json.load(f)
     else:
         result = measure(args)
+        result.setdefault("provenance", provenance())
         if args.out:
-            atomic_write_json(args.out, result)
+            write_result(args.out, result)
     emit(result, render, args.md)
     return 0
 

@@ -28,12 +28,12 @@ import time
 import mujoco
 import mujoco.batch
 import numpy as np
-from _report import load_note  # benchmarks/: the script's own folder
+from _report import load_note, provenance, write_result  # benchmarks/: the script's own folder
 
 import heli_mj
 import heli_mj.plant
 from heli_mj import controllers
-from heli_mj.io import atomic_write_json, atomic_write_text
+from heli_mj.io import atomic_write_text
 
 CASES = ((1, 1), (50, 1), (50, 2), (500, 1), (500, 2))  # (N, threads)
 
@@ -129,6 +129,7 @@ def main(argv=None) -> int:
             "cpus": os.cpu_count(),
             "cpu": platform.processor() or platform.machine(),
         },  # fmt: skip
+        "provenance": provenance(),
         "floor": "mujoco.batch.Batch(model, nsim=N, nthread=k).step(nstep=T), same N and k, same process",
         "ticks": {str(n): t for n, t in ticks.items()},
         "repeats": repeats,
@@ -140,7 +141,7 @@ def main(argv=None) -> int:
     if args.md:
         atomic_write_text(args.md, md)
     if args.out:
-        atomic_write_json(args.out, body)
+        write_result(args.out, body)
     return 0
 
 
@@ -161,7 +162,7 @@ def render(body: dict) -> str:
         floors[f"N={n}, {k} thr."] = float(np.median(same))
     tail = (
         "thrust floor, µs per env-step: " + ", ".join(f"{c} {v:.2f}" for c, v in floors.items()) + "\n\n"
-        + load_note({"load_average_before_after": body["load_average_before_after"], "cpus": body["machine"]["cpus"]})
+        + load_note({**body, "cpus": body["machine"]["cpus"]})
     )
     ticks = ", ".join(f"N = {n}: {t}" for n, t in body["ticks"].items())
     return MD.format(date=body.get("date", "?"), cpus=body["machine"]["cpus"], ticks=ticks, table="\n".join(lines),

@@ -35,10 +35,10 @@ from pathlib import Path
 
 import numba
 import numpy as np
+from _report import write_result  # benchmarks/: the script's own folder
 
 from heli_mj.controllers import fuzzy
 from heli_mj.controllers.fuzzy_pd import FuzzyPD, _fuzzy_pd_kernel, bilinear, default_system, surface
-from heli_mj.io import atomic_write_json
 
 NS = (1, 500)
 
@@ -181,7 +181,7 @@ def main(argv=None) -> int:
         "rows": rows,
         "accuracy": acc,
     }
-    atomic_write_json(args.out, body)
+    write_result(args.out, body)
     print(f"written to {args.out}", file=sys.stderr)
     return 0
 

@@ -37,12 +37,12 @@ from pathlib import Path
 import mujoco
 import mujoco.batch
 import numpy as np
-from _report import loaded  # benchmarks/: the script's own folder
+from _report import loaded, write_result  # benchmarks/: the script's own folder
 
 from heli_mj import controllers, excite, runner
 from heli_mj import scenario as S
 from heli_mj.identify import DEFAULT_PARAMS, identify
-from heli_mj.io import atomic_write_json, atomic_write_text
+from heli_mj.io import atomic_write_text
 from heli_mj.mjcf import load_model, nominal_params
 from heli_mj.rig_logs import read_log
 from heli_mj.sensors import SensorConfig
@@ -175,7 +175,7 @@ def main(argv=None) -> int:
         "accuracy": accuracy,
         "runs": runs,
     }
-    atomic_write_json(args.out, body)
+    write_result(args.out, body)
     md = render(body)
     atomic_write_text(args.md, md)
     print(md)

@@ -31,10 +31,10 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
 
-from _report import loaded  # noqa: E402
+from _report import loaded, write_result  # noqa: E402
 from bench_closed_loop import floor_us  # noqa: E402
 
-from heli_mj.io import atomic_write_json, atomic_write_text  # noqa: E402
+from heli_mj.io import atomic_write_text  # noqa: E402
 from heli_mj.tuning.core import TuneConfig, evaluate_objectives, on_thrust, tune  # noqa: E402
 
 
@@ -117,7 +117,7 @@ def main(argv=None) -> int:
     table = bench_table(row)
     print(table)
     if args.out:
-        atomic_write_json(args.out, row)
+        write_result(args.out, row)
     if args.md:
         atomic_write_text(args.md, page(row, table))
     return 0

@@ -15,8 +15,8 @@ import argparse
 import time
 
 import numpy as np
+from _report import write_result  # benchmarks/: the script's own folder
 
-from heli_mj.io import atomic_write_json
 from heli_mj.montecarlo import env_seeds
 
 
@@ -60,7 +60,7 @@ def main() -> None:
     print(f"all {n} seeds: {whole:.2f} s; re-spawning all of them in each of {n // chunk} chunks: "
           f"{res['old_whole_campaign_s'] / 3600:.1f} h")  # fmt: skip
     if a.out:
-        atomic_write_json(a.out, res)
+        write_result(a.out, res)
 
 
 if __name__ == "__main__":

@@ -29,10 +29,9 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(__file__))
 
-from _report import GOAL_MACHINE_FLOOR_US, GOALS, emit, load_note  # noqa: E402
+from _report import GOAL_MACHINE_FLOOR_US, GOALS, emit, load_note, write_result  # noqa: E402
 from bench_closed_loop import floor_us  # noqa: E402
 
-from heli_mj.io import atomic_write_json  # noqa: E402
 from heli_mj.plant import ANALYTIC_PLANTS, PLANTS  # noqa: E402
 from heli_mj.tuning.core import TuneConfig, tune  # noqa: E402
 
@@ -132,8 +131,8 @@ def render(result: dict) -> str:
             physics = r["env_steps"] * r["floor_us_per_env_step"] * 1e-6
             lines.append(
                 f"* {r['plant']}, {r['threads']} thread(s): the physics alone of the {r['env_steps']:.3g} steps "
-                f"simulated costs {_wall(physics)} at the floor. The goal of issue 12 ({GOALS['pso_mujoco_min']:g} "
-                f"min) was set on the machine the issue was measured on, whose floor was {GOAL_MACHINE_FLOOR_US} "
+                f"simulated costs {_wall(physics)} at the floor. The project's goal "
+                f"({GOALS['pso_mujoco_min']:g} min) was set on a machine whose floor was {GOAL_MACHINE_FLOOR_US} "
                 f"µs per step (N = 50, two threads); at this ratio that floor gives "
                 f"{_wall(r['env_steps'] * GOAL_MACHINE_FLOOR_US * 1e-6 * r['ratio_to_floor'])}."
             )
@@ -178,7 +177,7 @@ def main(argv=None) -> int:
                 "load_average_before_after": [load_before, os.getloadavg()],
             }
             if args.out:
-                atomic_write_json(args.out, result)
+                write_result(args.out, result)
         emit(result, render, args.md)
         return 0
     row = one(args.controller, args.plant, args.threads, args.particles, args.iters, not args.no_early_stop,
@@ -192,7 +191,7 @@ def main(argv=None) -> int:
     if row["cost_on_thrust"] is not None:
         print(f"the best gains on the MuJoCo thrust plant: {row['cost_on_thrust']:.10g}")
     if args.out:
-        atomic_write_json(args.out, row)
+        write_result(args.out, row)
     return 0
 
 

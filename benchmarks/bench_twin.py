@@ -6,7 +6,7 @@
 For every controller with a compiled law, N = 1 and 50, one thread: a whole
 ``thesis_sine`` run (15 s, 1 kHz) on the ``analytic-thrust`` plant with the
 running IAE and no recording or metrics, as PSO evaluates a swarm. Best of 3
-after a warm-up. The goal of issue 12 is 0.15 µs per env-step on one thread.
+after a warm-up. The project's goal is 0.15 µs per env-step on one thread.
 
 Beside it, the twin's own floor: the analytic model's RK4 kernel
 (``AnalyticModel.step``'s compiled kernel, whose RK4 step the loop inlines) alone on
@@ -91,8 +91,8 @@ def render(result: dict) -> str:
         "a whole `thesis_sine` run (15 s at 1 kHz) with the running IAE, no recording and no metrics, best",
         "of 3 after a warm-up, including the call's set-up (reference, plant, arrays). In brackets, the ratio",
         "to the twin's own floor: the analytic model's RK4 kernel alone on the same N environments for the",
-        "same steps with the volts held (its RK4 step is the one the loop inlines), in the same process. The goal of",
-        f"issue 12 is {GOALS['twin_us']:g} µs on one thread.",
+        "same steps with the volts held (its RK4 step is the one the loop inlines), in the same process. The",
+        f"project's goal is {GOALS['twin_us']:g} µs on one thread.",
         "",
         "| controller | N = 1 | N = 50 |",
         "|---|---|---|",

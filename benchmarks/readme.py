@@ -6,7 +6,7 @@
 The list sits between the two ``benchmarks:`` markers of the README's Speed
 section. Its measured figures are read from ``benchmarks/closed_loop.json``,
 ``twin.json``, ``cli.json`` and ``tune.json`` (each rewritten by the command
-named beside it) and compared with issue 12's goals (``_report.GOALS``) as
+named beside it) and compared with the project's speed goals (``_report.GOALS``) as
 printed (rounded), so re-running a benchmark and then this script is all the
 README needs (``make bench`` runs it; ``tests/test_package.py`` runs
 ``--check``). The words around them describe the benchmarks' fixed set-up:
@@ -26,7 +26,7 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(__file__))
 
-from _report import GOAL_MACHINE_FLOOR_US, GOALS  # noqa: E402
+from _report import GOAL_MACHINE_FLOOR_US, GOALS, stale  # noqa: E402
 
 from heli_mj.plant import ANALYTIC_PLANTS, PLANTS  # noqa: E402
 
@@ -82,11 +82,27 @@ def _one(rows: list[dict], what: str, **match) -> dict:
     raise SystemExit(f"benchmarks/{what}.json has no row with {match}: re-run its benchmark")
 
 
+STALE = "The code it measures has changed since that commit: re-run the benchmark for today's figures."
+"""The sentence that marks a result older than the code (``_report.stale``)."""
+
+
+def _measured(r: dict, unknown: list) -> str:
+    """Where a result comes from (date, commit, processor), and :data:`STALE` when the code changed after it."""
+    prov = r.get("provenance") or {}
+    commit = (prov.get("commit") or "")[:10] or "an unrecorded commit"
+    cpu = f"{prov.get('cpus', '?')} CPUs" + (f", {prov['cpu_model']}" if prov.get("cpu_model") else "")
+    text = f"Measured on {str(prov.get('date', '?'))[:10]} at commit {commit} ({cpu})."
+    is_stale = stale(r)
+    if is_stale is None:
+        unknown.append(commit)
+    return f"{text} {STALE}" if is_stale else text
+
+
 def _verdict(met: bool) -> str:
     return "met" if met else "**not met** on this machine"
 
 
-def closed_loop(r: dict) -> list[str]:
+def closed_loop(r: dict, unknown: list) -> list[str]:
     rows = r["rows"]
 
     def pick(controller, plant, n, threads):
@@ -118,7 +134,7 @@ def closed_loop(r: dict) -> list[str]:
     run_s = [row["us_per_env_step"] * ticks * 1e-6 for row in n1]  # one physics step per tick
     realtime = [ticks * TICK_S / s for s in run_s]
     spans = ", ".join(f"{int(k) * TICK_S:g} s at N = {n}" for n, k in r["ticks"].items())
-    # the goals as issue 12 sets them: fsmc on thrust at N = 1, every controller on thrust at N = 50 and 500
+    # the goals: fsmc on thrust at N = 1, every controller on thrust at N = 50 and 500
     thrust = [[row for row in group if row["plant"] == "thrust"] for group in (n50, n500)]
     goals = (
         _within(_one(rows, "closed_loop", controller="fsmc", plant="thrust", n=1, threads=1)["ratio_to_floor"],
@@ -145,13 +161,13 @@ def closed_loop(r: dict) -> list[str]:
             f"{_span([x['ratio_to_floor'] for x in n50])}× at N = 50 and "
             f"{_span([x['ratio_to_floor'] for x in n500])}× at N = 500 on two threads (goals on thrust "
             f"≤ {GOALS['mujoco_n1_ratio']:g}×, ≤ {GOALS['mujoco_n50_ratio']:g}×, ≤ {GOALS['mujoco_n500_ratio']:g}×: "
-            f"{', '.join(_verdict(g) for g in goals)}).",
+            f"{', '.join(_verdict(g) for g in goals)}). {_measured(r, unknown)}",
             "  ",
         ),
     ]
 
 
-def twin(r: dict) -> list[str]:
+def twin(r: dict, unknown: list) -> list[str]:
     at = {n: [row for row in r["rows"] if row["n"] == n and row["threads"] == 1] for n in (1, 50)}
     floor = r["rk4_floor_us_per_env_step"]["50"]
     goal = GOALS["twin_us"]
@@ -168,22 +184,31 @@ def twin(r: dict) -> list[str]:
         f"{_span([x['us_per_env_step'] for x in n50], '.3f')} µs per env-step at N = 50 on one thread "
         f"({n50[0]['controller']} … {n50[-1]['controller']}), {_span([x['us_per_env_step'] for x in at[1]], '.2f')} "
         f"at N = 1 (the call's set-up included), where the analytic model's RK4 step alone costs {floor:.3f} µs: "
-        f"{verdict}."
+        f"{verdict}. {_measured(r, unknown)}"
     )
 
 
-def cli(r: dict) -> list[str]:
+def cli(r: dict, unknown: list) -> list[str]:
     run, imp = statistics.median(r["run_s"]), statistics.median(r["import_s"])
+    if "help_s" in r:
+        from bench_cli import help_ratio
+
+        ratio, goal = help_ratio(r), GOALS["help_ratio"]
+        quick = (
+            f"`heli-mj --help`, `heli-mj run --help` and a bad option answer in at most {ratio:.2f}× the time of "
+            f"`python -c \"import numpy\"` (goal {goal:g}×: {_verdict(_within(ratio, goal, '.2f'))})"
+        )
+    else:
+        quick = "the help's start-up time was not measured"
     return _para(
         "**`heli-mj run --scenario thesis_sine`** (`python benchmarks/bench_cli.py`, "
         f"[`benchmarks/cli.md`](benchmarks/cli.md)): {run:.2f} s from start to exit in a fresh process (goal "
-        f"{GOALS['cli_s']:g} s: {_verdict(_within(run, GOALS['cli_s'], '.2f'))}); a process that only imports "
-        "`heli_mj.cli` takes "
-        f"{imp:.2f} s."
+        f"{GOALS['cli_s']:g} s: {_verdict(_within(run, GOALS['cli_s'], '.2f'))}); {quick}; a process that only "
+        f"imports `heli_mj.cli` takes {imp:.2f} s. {_measured(r, unknown)}"
     )
 
 
-def tune(r: dict) -> list[str]:
+def tune(r: dict, unknown: list) -> list[str]:
     ref = r.get("reference")
     rows = r["rows"]
     mj = _one(rows, "tune", plant="thrust", threads=2)  # the goal's two cores
@@ -223,16 +248,24 @@ def tune(r: dict) -> list[str]:
         f"{mj['us_per_env_step']:.2f} against {mj['floor_us_per_env_step']:.2f} µs per step, for the "
         f"{100 * (1 - mj['saved']):.0f} % of the steps that early stopping leaves; {mj_verdict}); {twin_walls} on "
         f"the twin, each including the MuJoCo re-evaluation of the best gains (goal {GOALS['pso_twin_s']:g} s on "
-        f"two threads: {_verdict(twin_met)}). {same}"
+        f"two threads: {_verdict(twin_met)}). {same} {_measured(r, unknown)}"
     )
 
 
-def render() -> str:
+def render(unknown: list | None = None) -> str:
+    """The list; the commits whose age git could not tell (a shallow clone, no git) are appended to ``unknown``."""
+    unknown = [] if unknown is None else unknown
     lines = [BEGIN]
-    for part in (closed_loop(_load("closed_loop")), twin(_load("twin")), cli(_load("cli")), tune(_load("tune"))):
-        lines += part
+    for part in (closed_loop, twin, cli, tune):
+        lines += part(_load(part.__name__), unknown)
     lines.append(END)
     return "\n".join(lines)
+
+
+def _without_age(text: str) -> str:
+    """``text`` with its line breaks and :data:`STALE` sentences gone: what --check compares where git cannot tell
+    a result's age."""
+    return " ".join(text.split()).replace(" " + STALE, "")
 
 
 def replaced(text: str, block: str) -> str:
@@ -248,9 +281,10 @@ def main(argv=None) -> int:
     ap.add_argument("--check", action="store_true", help="exit 1 if README.md's list differs from the results")
     args = ap.parse_args(argv)
     text = README.read_text(encoding="utf-8")
-    new = replaced(text, render())
+    unknown: list = []
+    new = replaced(text, render(unknown))
     if args.check:
-        if new != text:
+        if new != text and not (unknown and _without_age(new) == _without_age(text)):
             print("README.md's speed figures differ from benchmarks/*.json: run python benchmarks/readme.py",
                   file=sys.stderr)  # fmt: skip
             return 1

@@ -28,7 +28,11 @@ max/sum/probor aggregation, and ``centroid``, ``bisector``, ``mom``, ``som`` or
 ``lom`` defuzzification over a sampled output universe; Sugeno systems use the
 weighted average (``wtaver``) or weighted sum (``wtsum``) of the rule outputs.
 A rule's antecedent index is 1-based, negative for NOT (``1 - mu``) and 0 for
-"don't care".
+"don't care". A hedge raises a membership grade to a power before any NOT, as
+Octave's fuzzy-logic toolkit writes it in ``.fis`` rules: the fractional part
+of an index, to two digits, times ten is the power (``2.2``: "very", squared;
+``-2.3``: NOT "extremely" MF 2, ``1 - mu**3``; ``1.05``: "somewhat", ``mu**0.5``),
+on antecedents and Mamdani consequents alike.
 
 Two evaluation modes, chosen per call: ``FuzzySystem.evaluate(x, mode=...)``
 (likewise ``firing``, ``aggregate`` and :func:`defuzzify`):
@@ -271,16 +275,38 @@ class Rule:
       consequent: per output, the 1-based MF index (negative: NOT), 0 for none.
       weight: rule weight in [0, 1].
       connection: ``"and"`` or ``"or"``.
+      hedges: per antecedent then consequent entry, the power a hedge raises the grade to
+        before any NOT (0 or 1: none); empty for a rule without hedges.
     """
 
     antecedent: tuple[int, ...]
     consequent: tuple[int, ...]
     weight: float = 1.0
     connection: str = "and"
+    hedges: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "antecedent", tuple(int(i) for i in self.antecedent))
         object.__setattr__(self, "consequent", tuple(int(i) for i in self.consequent))
+        hedges = tuple(float(h) for h in self.hedges)
+        if hedges and len(hedges) != len(self.antecedent) + len(self.consequent):
+            raise FuzzyError(f"rule hedges must number {len(self.antecedent) + len(self.consequent)}, got {hedges}")
+        if not all(math.isfinite(h) and h >= 0 for h in hedges):
+            raise FuzzyError(f"rule hedges must be finite powers >= 0, got {list(hedges)}")
+        object.__setattr__(self, "hedges", hedges if any(h not in (0.0, 1.0) for h in hedges) else ())
+
+    def hedge(self, k: int) -> float:
+        """The power of entry ``k`` (antecedents first, then consequents); 1 where there is no hedge."""
+        h = self.hedges[k] if self.hedges else 0.0
+        return 1.0 if h == 0.0 else h
+
+    def index_text(self, k: int) -> str:
+        """Entry ``k`` as a ``.fis`` rule writes it: the signed index, with its hedge as the fraction."""
+        idx = (*self.antecedent, *self.consequent)[k]
+        h = self.hedges[k] if self.hedges else 0.0
+        if h in (0.0, 1.0) or idx == 0:
+            return str(idx)
+        return f"{'-' if idx < 0 else ''}{abs(idx)}.{round(10 * h):02d}"
         if not 0.0 <= float(self.weight) <= 1.0:
             raise FuzzyError(f"rule weight must be in [0, 1], got {self.weight}")
         if self.connection not in ("and", "or"):
@@ -387,6 +413,8 @@ class FuzzySystem:
                 if idx == 0:
                     continue
                 g = grades[j][abs(idx) - 1]
+                power = rule.hedge(j)
+                g = g if power == 1.0 else g**power
                 g = 1.0 - g if idx < 0 else g
                 if acc is None:
                     acc = g
@@ -409,7 +437,12 @@ class FuzzySystem:
     def _aggregate(self, w: np.ndarray, output: int, mode: str) -> tuple[np.ndarray, np.ndarray]:
         u, grid = self._grids[mode, output]
         agg = np.zeros((w.shape[0], u.size))
-        terms = [(rule.consequent[output], w[:, r]) for r, rule in enumerate(self.rules) if rule.consequent[output]]
+        n_in = len(self.inputs)
+        terms = [
+            ((rule.consequent[output], rule.hedge(n_in + output)), w[:, r])
+            for r, rule in enumerate(self.rules)
+            if rule.consequent[output]
+        ]
         if self.agg_method == "max":
             # max over rules commutes with min or prod implication (both monotone, and exact or monotonically
             # rounded in floating point): one implication per distinct consequent, the same numbers bit for bit
@@ -417,8 +450,9 @@ class FuzzySystem:
             for idx, wr in terms:
                 strongest[idx] = np.fmax(strongest[idx], wr) if idx in strongest else wr
             terms = list(strongest.items())
-        for idx, wr in terms:
+        for (idx, power), wr in terms:
             mf = grid[abs(idx) - 1]
+            mf = mf if power == 1.0 else mf**power
             mf = 1.0 - mf if idx < 0 else mf
             imp = np.fmin(wr[:, None], mf) if self.imp_method == "min" else wr[:, None] * mf
             if self.agg_method == "max":
@@ -528,7 +562,11 @@ class FuzzySystem:
                 outputs=tuple(var(v) for v in d["outputs"]),
                 rules=tuple(
                     Rule(
-                        tuple(r["antecedent"]), tuple(r["consequent"]), r.get("weight", 1.0), r.get("connection", "and")
+                        tuple(r["antecedent"]),
+                        tuple(r["consequent"]),
+                        r.get("weight", 1.0),
+                        r.get("connection", "and"),
+                        tuple(r.get("hedges", ())),
                     )
                     for r in d["rules"]
                 ),
@@ -820,8 +858,9 @@ def to_fis(system: FuzzySystem) -> str:
                 lines.append(f"MF{k}={_quoted(mf.name, 'membership function name')}:'{mf.kind}',[{params}]")
     lines += ["", "[Rules]"]
     for r in system.rules:
-        ante = " ".join(str(i) for i in r.antecedent)
-        cons = " ".join(str(i) for i in r.consequent)
+        n_in = len(r.antecedent)
+        ante = " ".join(r.index_text(k) for k in range(n_in))
+        cons = " ".join(r.index_text(n_in + k) for k in range(len(r.consequent)))
         lines.append(f"{ante}, {cons} ({_fmt(r.weight)}) : {1 if r.connection == 'and' else 2}")
     return "\n".join(lines) + "\n"
 
@@ -983,8 +1022,12 @@ class _FisReader:
         for n, k, label_mf, mf_kind, ptext in sec.mfs:
             if k in mfs or not 1 <= k <= len(sec.mfs):
                 raise self.fail(n, f"MF{k} is repeated or out of sequence in {label} (it has {len(sec.mfs)} MFs)")
+            params = self._numbers(n, ptext, f"parameters of MF{k}")
+            want = _MF_PARAMS.get(mf_kind.strip().lower() if isinstance(mf_kind, str) else mf_kind)
+            if want is not None and len(params) > want and not any(params[want:]):
+                params = params[:want]  # older MATLAB files pad every MF's parameters with zeros to one length
             try:
-                mf = MF(label_mf, mf_kind, tuple(self._numbers(n, ptext, f"parameters of MF{k}")))
+                mf = MF(label_mf, mf_kind, tuple(params))
             except FuzzyError as exc:
                 raise self.fail(n, f"{label} {name!r}: {exc}") from None
             if head == "input" and not mf.is_set:
@@ -1019,15 +1062,20 @@ class _FisReader:
             raise self.fail(n, f"rule has {len(body.split(',')[0].split())} antecedent indices; expected {n_in}")
         if len(vals) != n_in + n_out:
             raise self.fail(n, f"rule lists {len(vals)} indices; the system has {n_in} inputs and {n_out} outputs")
-        if not all(np.isfinite(vals)) or any(v != round(v) for v in vals):
-            raise self.fail(
-                n, f"rule indices must be whole numbers (fuzzylite hedges like 1.2 are not supported): {line!r}"
-            )
+        if not all(np.isfinite(vals)):
+            raise self.fail(n, f"rule indices must be finite numbers: {line!r}")
+        # Octave's hedges: the fraction of |index|, to two digits, times ten is the power (2.3: MF 2 cubed)
+        whole = [math.trunc(v) for v in vals]
+        hedges = [round(100 * (abs(v) - abs(w))) / 10 if w != 0 else 0.0 for v, w in zip(vals, whole)]
+        if any(w == 0 and v != 0 for v, w in zip(vals, whole)):
+            raise self.fail(n, f"rule index between -1 and 1 names no membership function: {line!r}")
+        if any(not mf.is_set for v in outputs for mf in v.mfs) and any(hedges[n_in:]):
+            raise self.fail(n, f"a Sugeno rule's consequent takes no hedge (a fraction of its index): {line!r}")
         if not (np.isfinite(weight) and 0.0 <= weight <= 1.0):
             raise self.fail(n, f"rule weight must be in [0, 1], got {m.group(2).strip()}")
         if conn not in (1.0, 2.0):
             raise self.fail(n, f"rule connection must be 1 (AND) or 2 (OR), got {m.group(3)}")
-        idx = [int(round(v)) for v in vals]
+        idx = whole
         for k, (i, var) in enumerate(zip(idx, (*inputs, *outputs))):
             if abs(i) > len(var.mfs):
                 what = f"input {k + 1}" if k < n_in else f"output {k - n_in + 1}"
@@ -1035,7 +1083,7 @@ class _FisReader:
                     n,
                     f"rule refers to MF {abs(i)} of {what} {var.name!r}, which has {len(var.mfs)} membership functions",
                 )
-        return Rule(tuple(idx[:n_in]), tuple(idx[n_in:]), weight, "and" if conn == 1.0 else "or")
+        return Rule(tuple(idx[:n_in]), tuple(idx[n_in:]), weight, "and" if conn == 1.0 else "or", tuple(hedges))
 
     # --------------------------------------------------------------- read
     def read(self) -> FuzzySystem:

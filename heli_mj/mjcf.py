@@ -181,10 +181,6 @@ def _model(path: str | os.PathLike | None = None) -> mujoco.MjModel:
     return _model_at((str(p), st.st_mtime_ns, st.st_size))
 
 
-def _default_model() -> mujoco.MjModel:
-    return _model(None)
-
-
 def mjcf_digest(path: str | os.PathLike | None = None) -> str:
     """SHA-256 of an MJCF file's bytes (default ``heli2dof.xml``): what a checkpoint records of its model."""
     import hashlib

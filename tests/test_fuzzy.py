@@ -421,6 +421,11 @@ def test_bad_membership_parameters_name_the_function(kind, params, fragment):
 
 
 # ----------------------------------------------------------- MATLAB-compatible mode
+MATLAB_AGREEMENT = 1e-12
+"""docs/fuzzy.md: the matlab mode agrees with the reference reading of evalfis to 1e-12 of the output range (the
+two sum the same samples in other orders: round-off only)."""
+
+
 @pytest.mark.parametrize("path", ALL_FIS, ids=lambda p: p.name)
 def test_every_fixture_agrees_with_the_matlab_reference(path):
     system = load(path)
@@ -429,7 +434,7 @@ def test_every_fixture_agrees_with_the_matlab_reference(path):
     ref = np.array([_ref_evalfis(system, row) for row in x])
     width = np.array([v.range[1] - v.range[0] for v in system.outputs])
     err = np.abs(ours - ref) / width
-    assert err.max() <= 0.002, f"{path.name}: worst {err.max():.2e} of the output range at {x[err.argmax(axis=0)]}"
+    assert err.max() <= MATLAB_AGREEMENT, f"{path.name}: worst {err.max():.2e} of the range at {x[err.argmax(axis=0)]}"
 
 
 @pytest.mark.parametrize("method", DEFUZZ_MAMDANI)
@@ -440,7 +445,7 @@ def test_matlab_defuzzifiers_agree_with_the_reference(name, method):
     ours = system.evaluate(x, mode="matlab")
     ref = np.array([_ref_evalfis(system, row) for row in x])
     width = np.array([v.range[1] - v.range[0] for v in system.outputs])
-    assert (np.abs(ours - ref) / width).max() <= 0.002
+    assert (np.abs(ours - ref) / width).max() <= MATLAB_AGREEMENT
 
 
 def test_matlab_mode_does_not_clip_inputs_and_default_mode_does():
@@ -570,8 +575,9 @@ def _expect_error(tmp_path, text, line, fragment, name="broken.fis"):
     assert msg.startswith(f"{path}:{line}: "), msg
     assert fragment in msg, msg
     assert "\n" not in msg
-    assert info.value.__cause__ is None and info.value.__suppress_context__ in (True, False)
-    assert info.value.__context__ is None or info.value.__suppress_context__
+    # one line, and no chained exception behind it: neither a cause, nor a context shown in a traceback
+    assert info.value.__cause__ is None
+    assert info.value.__context__ is None or info.value.__suppress_context__ is True
     return msg
 
 
@@ -621,7 +627,8 @@ def test_error_rule_refers_to_missing_mf(tmp_path):
         ("2 0, 2 2 (1) : 1", "lists 4 indices"),
         ("2 0, 2 (1.5) : 1", "weight must be in [0, 1]"),
         ("2 0, 2 (1) : 3", "connection must be 1 (AND) or 2 (OR)"),
-        ("2.2 0, 2 (1) : 1", "hedges"),
+        ("0.2 0, 2 (1) : 1", "names no membership function"),
+        ("inf 0, 2 (1) : 1", "must be finite numbers"),
         ("2 0, 2 : 1", "rule must read"),
     ],
 )
@@ -674,3 +681,87 @@ def test_parse_fis_names_its_source():
         parse_fis(text, source="my.fis")
     with pytest.raises(FuzzyError, match=r"^<fis text>:1: text before"):
         parse_fis("junk")
+
+
+# ----------------------------------------------------------- files as other tools write them
+_TWO_SETS = """[System]
+Name='hedged'
+Type='mamdani'
+NumInputs=1
+NumOutputs=1
+NumRules=2
+AndMethod='min'
+OrMethod='max'
+ImpMethod='min'
+AggMethod='max'
+DefuzzMethod='centroid'
+
+[Input1]
+Name='x'
+Range=[0 10]
+NumMFs=2
+MF1='low':{mf1}
+MF2='high':{mf2}
+
+[Output1]
+Name='y'
+Range=[0 10]
+NumMFs=2
+MF1='small':'trimf',[0 2.5 5]
+MF2='large':'trimf',[5 7.5 10]
+
+[Rules]
+{rules}
+"""
+
+
+def test_zero_padded_parameters_of_older_matlab_files_read_as_matlab_does(tmp_path):
+    """MathWorks' juggler.fis writes gbellmf [2 4 -4 0]: older files pad every MF's parameters with zeros to one
+    length, and MATLAB uses the first ones. A non-zero extra number is still an error."""
+    rules = "1, 1 (1) : 1\n2, 2 (1) : 1"
+    padded = tmp_path / "padded.fis"
+    padded.write_text(_TWO_SETS.format(mf1="'gbellmf',[2 4 -4 0]", mf2="'trimf',[2 6 10 0]", rules=rules))
+    plain = tmp_path / "plain.fis"
+    plain.write_text(_TWO_SETS.format(mf1="'gbellmf',[2 4 -4]", mf2="'trimf',[2 6 10]", rules=rules))
+    a, b = load(padded), load(plain)
+    assert a.inputs[0].mfs[0].params == (2.0, 4.0, -4.0) and a.inputs[0].mfs[1].params == (2.0, 6.0, 10.0)
+    x = np.linspace(-1, 11, 57)[:, None]
+    for mode in ("default", "matlab"):
+        np.testing.assert_array_equal(a.evaluate(x, mode=mode), b.evaluate(x, mode=mode))
+    bad = tmp_path / "bad.fis"
+    bad.write_text(_TWO_SETS.format(mf1="'gbellmf',[2 4 -4 1]", mf2="'trimf',[2 6 10]", rules=rules))
+    with pytest.raises(FuzzyError, match="takes 3 parameters, got 4"):
+        load(bad)
+
+
+def test_octave_hedges_in_rule_indices_read_as_the_toolkit_does(tmp_path):
+    """Octave's fuzzy-logic toolkit: the fraction of |index| (two digits) times ten is a power applied before
+    NOT: -2.3 is NOT (high cubed), 1.2 is low squared, 2.05 is large square-rooted (a consequent hedge)."""
+    path = tmp_path / "octave.fis"
+    path.write_text(_TWO_SETS.format(mf1="'trimf',[0 0 10]", mf2="'trimf',[0 10 10]",
+                                     rules="-2.3, 1 (1) : 1\n1.2, 2.05 (0.5) : 1"))  # fmt: skip
+    fis = load(path)
+    assert [r.antecedent for r in fis.rules] == [(-2,), (1,)] and [r.consequent for r in fis.rules] == [(1,), (2,)]
+    x = np.array([[2.0], [5.0], [7.5]])
+    low, high = 1 - x[:, 0] / 10, x[:, 0] / 10
+    for mode in ("default", "matlab"):
+        np.testing.assert_allclose(fis.firing(x, mode=mode), np.stack([1 - high**3, 0.5 * low**2], axis=1),
+                                   rtol=0, atol=1e-15)  # fmt: skip
+    # the consequent's hedge shapes the aggregated set: min(w2, large(u)**0.5) beside min(w1, small(u))
+    u, agg = fis.aggregate(x, mode="matlab")
+    small = np.clip(np.minimum(u / 2.5, (5 - u) / 2.5), 0, 1)
+    large = np.clip(np.minimum((u - 5) / 2.5, (10 - u) / 2.5), 0, 1)
+    w = fis.firing(x, mode="matlab")
+    expect = np.maximum(np.minimum(w[:, :1], small), np.minimum(w[:, 1:], np.sqrt(large)))
+    np.testing.assert_allclose(agg, expect, rtol=0, atol=1e-12)
+    # written back with the hedges as two-digit fractions, and read to the same system
+    again = tmp_path / "again.fis"
+    save(fis, again)
+    assert "-2.30, 1 (1) : 1" in again.read_text() and "1.20, 2.05 (0.5) : 1" in again.read_text()
+    assert load(again).rules == fis.rules
+    # through this project's JSON too
+    assert FuzzySystem.from_dict(fis.to_dict()).rules == fis.rules
+    bad = tmp_path / "half.fis"
+    bad.write_text(_TWO_SETS.format(mf1="'trimf',[0 0 10]", mf2="'trimf',[0 10 10]", rules="0.5, 1 (1) : 1\n1, 1 (1) : 1"))
+    with pytest.raises(FuzzyError, match="names no membership function"):
+        load(bad)

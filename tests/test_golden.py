@@ -1,15 +1,14 @@
-"""The restructure changes no result: outputs compared with files captured before it.
+"""Fixed outputs: what the project prints for its models, its demo and the thesis' experiments.
 
-``tests/data/golden/`` holds, byte for byte, what the project printed before
-the package restructure (commit 0c91a63):
+``tests/data/golden/`` holds, byte for byte, the reference outputs every change is compared with:
 
-* ``validate.txt`` — ``heli-mj validate``;
-* ``demo.json`` — ``heli-mj compare --scenario thesis_sine_wind --controller smc,sta,fsmc --json`` (the demo);
+* ``validate.txt`` — ``heli-mj validate`` (MuJoCo against the analytic model);
+* ``demo.json`` — ``heli-mj compare --scenario thesis_sine_wind --controller smc,sta,fsmc --json`` (the demo's
+  metrics);
 * ``reproduce.md`` — ``python -m heli_mj.reproduce`` (the tables of ``docs/thesis_reproduction.md``).
 
-The full reproduction takes a few seconds with the compiled closed loop
-(it took about three minutes with numpy controllers and was ``slow`` then),
-so every ``make test`` compares it whole.
+A change that moves any of these numbers must say why and write the files again; the whole reproduction takes
+a few seconds with the compiled closed loop, so every ``make test`` compares it whole.
 """
 
 import json

@@ -1,4 +1,4 @@
-"""Faults and bad input, category by category (issue 11): one clear line, fast, and nothing lost or left behind.
+"""Faults and bad input, category by category: one clear line, fast, and nothing lost or left behind.
 
 Where the process matters (a closed pipe, the umask, a file-size limit, an
 environment variable read at import, a hang) the command runs in a child

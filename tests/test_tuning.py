@@ -1,3 +1,4 @@
+import json
 import subprocess
 import sys
 
@@ -6,7 +7,7 @@ import pytest
 from helpers import write_scenario
 
 from heli_mj import controllers, runner
-from heli_mj.tuning.core import PENALTY, BatchObjective, TuneConfig, TuningError, parse_bounds, tune
+from heli_mj.tuning.core import PENALTY, BatchObjective, TuneConfig, TuningError, evaluate, parse_bounds, tune
 
 
 @pytest.fixture(scope="module")
@@ -72,9 +73,22 @@ def test_diverged_particles_get_a_finite_penalty(short_scenario, tmp_path):
 
 
 def test_differential_evolution_behind_the_same_interface(short_scenario, tmp_path):
-    r = tune(_config(short_scenario, optimizer="de", particles=12, iters=3, controller="sta"), tmp_path, progress=False)
+    cfg = _config(short_scenario, optimizer="de", particles=12, iters=3, controller="sta")
+    r = tune(cfg, tmp_path, progress=False)
     assert np.isfinite(r.best_cost) and r.best_cost <= r.initial_best
-    assert (tmp_path / "best_gains.json").is_file()
+    assert len(r.history) == cfg.iters
+    assert [h[0] for h in r.history] == sorted((h[0] for h in r.history), reverse=True)  # the best never worsens
+    # the reported cost is that of the reported gains, evaluated again from scratch
+    again, _, _ = evaluate(cfg, r.best_position[None, :])
+    assert again[0] == r.best_cost
+    saved = json.loads((tmp_path / "best_gains.json").read_text())
+    assert [saved["gains"][k] for k in r.gains.names()] == list(r.gains.to_vector())
+    np.testing.assert_array_equal(r.gains.to_vector(), r.best_position)
+    # seeded: the same seed gives the same search, another seed another one
+    np.testing.assert_array_equal(tune(cfg, None, progress=False).best_position, r.best_position)
+    other = tune(_config(short_scenario, optimizer="de", particles=12, iters=3, controller="sta", seed=8), None,
+                 progress=False)  # fmt: skip
+    assert not np.array_equal(other.best_position, r.best_position)
 
 
 def test_bad_configurations(short_scenario):

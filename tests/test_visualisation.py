@@ -66,11 +66,20 @@ def test_recording_holds_the_runs(runs, tmp_path):
     assert code == 0 and "1 file verified without error" in text, text
 
 
-def test_verify_rejects_an_empty_file(tmp_path):
-    empty = tmp_path / "empty.rrd"
-    empty.write_bytes(b"")
-    code, text = _verify(empty, tmp_path)
-    assert "1 file verified without error" not in text
+def test_verify_tells_a_recording_from_an_empty_a_garbage_or_a_cut_file(runs, tmp_path):
+    """Why ``_verify`` reads the text: rerun's verify exits 0 on an empty or garbage file ("0 files verified"),
+    and fails only on a recording cut short. Each must read as not verified."""
+    good = record_runs(runs, tmp_path / "good.rrd")
+    cut = tmp_path / "cut.rrd"
+    cut.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    (tmp_path / "empty.rrd").write_bytes(b"")
+    (tmp_path / "garbage.rrd").write_bytes(b"not a recording\n")
+    for name in ("empty.rrd", "garbage.rrd", "cut.rrd"):
+        code, text = _verify(tmp_path / name, tmp_path)
+        assert "1 file verified without error" not in text, (name, text)
+    assert _verify(cut, tmp_path)[0] != 0
+    code, text = _verify(good, tmp_path)
+    assert code == 0 and "1 file verified without error" in text, text
 
 
 def test_tuning_recording(tmp_path):
