@@ -762,6 +762,7 @@ def test_octave_hedges_in_rule_indices_read_as_the_toolkit_does(tmp_path):
     # through this project's JSON too
     assert FuzzySystem.from_dict(fis.to_dict()).rules == fis.rules
     bad = tmp_path / "half.fis"
-    bad.write_text(_TWO_SETS.format(mf1="'trimf',[0 0 10]", mf2="'trimf',[0 10 10]", rules="0.5, 1 (1) : 1\n1, 1 (1) : 1"))
+    rules = "0.5, 1 (1) : 1\n1, 1 (1) : 1"
+    bad.write_text(_TWO_SETS.format(mf1="'trimf',[0 0 10]", mf2="'trimf',[0 10 10]", rules=rules))
     with pytest.raises(FuzzyError, match="names no membership function"):
         load(bad)
