@@ -49,7 +49,8 @@ def get(name: str) -> type[Controller]:
     ``name`` is a built-in name (:data:`NAMES`), a name an installed package
     registers in the ``heli_mj.controllers`` entry-point group, or
     ``module:Class`` / ``path/to/file.py:Class`` naming a
-    :class:`~heli_mj.controllers.base.Controller` subclass.
+    :class:`~heli_mj.controllers.base.Controller` subclass, or ``c:DIR``: the C
+    that ``heli-mj export`` wrote into DIR (:mod:`heli_mj.controllers.compiled`).
     """
     if isinstance(name, type) and issubclass(name, Controller):
         return name
@@ -57,6 +58,10 @@ def get(name: str) -> type[Controller]:
         raise GainError(f"controller must be a name ({', '.join(NAMES)}) or module:Class, got {name!r}")
     if name in REGISTRY:
         return REGISTRY[name]
+    if name.startswith("c:"):  # C written by heli-mj export, compiled and loaded through ctypes
+        from heli_mj.controllers.compiled import controller_class
+
+        return controller_class(name)
     eps = _entry_points() if ":" not in name else {}
     if name in eps:
         cls, where = _load_entry_point(eps[name]), f"entry point {name!r}"

@@ -696,6 +696,9 @@ def build_parser() -> argparse.ArgumentParser:
     from heli_mj import check as _check
 
     _check.add_parser(sub)
+    from heli_mj import export as _export
+
+    _export.add_parser(sub)
     from heli_mj import excite as _excite
     from heli_mj import identify as _identify
 

@@ -1,0 +1,283 @@
+"""A controller exported to C (``heli-mj export``) and run back in heli-mj's loops: ``--controller c:DIR``.
+
+``DIR`` holds ``heli_ctrl.h`` and ``heli_ctrl.c`` (as :mod:`heli_mj.export`
+writes them, or edited). :func:`controller_class` gives the
+:class:`~heli_mj.controllers.base.Controller` subclass for ``DIR``; building
+one compiles ``DIR/heli_ctrl.c`` with the system's C compiler (``$CC``, else
+``cc``, ``gcc`` or ``clang``) and the flags of
+:data:`heli_mj.export.STRICT_FLAGS`, together with a small batch wrapper
+(:data:`BATCH_C`: one call steps N environments), into a shared library kept
+in the cache (:func:`heli_mj.controllers.fuzzy.cache_dir` ``/c``, never the
+working directory), named by the SHA-256 of the sources, the compiler and
+the flags, and written atomically (a concurrent build of the same sources
+writes the same file). It is loaded with ctypes; each tick steps every
+environment's ``heli_ctrl_state`` through ``heli_ctrl_step``. So the code
+that goes onto the rig is the code ``heli-mj check`` holds to account.
+
+The gains, control period and voltage limits are compiled in: the scenario
+must have the period and limits the C was exported for (else one line), and
+``--gains`` is refused. The law's internal signals are not visible through
+the C interface: a run records none.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import shlex
+import shutil
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+
+from heli_mj.controllers.base import Controller, Gains
+from heli_mj.errors import GainError, InputError, MissingDependency, MissingFileError
+
+PREFIX = "c:"
+"""``--controller c:DIR``: the exported C in folder DIR."""
+
+BATCH_C = r"""/* heli-mj's batch wrapper around an exported controller (compiled with it; not part of the export) */
+#include <stddef.h>
+
+#include "heli_ctrl.h"
+
+void heli_ctrl_batch_reset(size_t n, heli_ctrl_state *s)
+{
+    size_t i;
+    for (i = 0; i < n; ++i) {
+        heli_ctrl_reset(&s[i]);
+    }
+}
+
+/* n environments: q, q_dot, volts (n x 2) row-major; the references (n x 2), or (1 x 2) shared: ref_stride 0 */
+void heli_ctrl_batch_step(size_t n, heli_ctrl_state *s, double t, const double *q, const double *q_dot,
+                          const double *q_d, const double *q_d_dot, const double *q_d_ddot, size_t ref_stride,
+                          double *volts)
+{
+    size_t i;
+    for (i = 0; i < n; ++i) {
+        heli_ctrl_step(&s[i], t, q + 2 * i, q_dot + 2 * i, q_d + ref_stride * i, q_d_dot + ref_stride * i,
+                       q_d_ddot + ref_stride * i, volts + 2 * i);
+    }
+}
+
+/* one environment through n_ticks recorded ticks: x (n_ticks x 4) = [theta, theta_dot, phi, phi_dot] */
+void heli_ctrl_replay(size_t n_ticks, heli_ctrl_state *s, const double *t, const double *x, const double *q_d,
+                      const double *q_d_dot, const double *q_d_ddot, double *volts)
+{
+    size_t k;
+    for (k = 0; k < n_ticks; ++k) {
+        const double q[2] = {x[4 * k], x[4 * k + 2]};
+        const double q_dot[2] = {x[4 * k + 1], x[4 * k + 3]};
+        heli_ctrl_step(s, t[k], q, q_dot, q_d + 2 * k, q_d_dot + 2 * k, q_d_ddot + 2 * k, volts + 2 * k);
+    }
+}
+"""
+
+
+def compiler() -> list[str]:
+    """The C compiler command: ``$CC`` (split like a shell), else the first of ``cc``, ``gcc``, ``clang`` found."""
+    env = os.environ.get("CC", "").strip()
+    if env:
+        cmd = shlex.split(env)
+        if shutil.which(cmd[0]) is None:
+            raise MissingDependency(f"CC={env!r}: {cmd[0]} not found; set CC to a C compiler or unset it")
+        return cmd
+    for name in ("cc", "gcc", "clang"):
+        if shutil.which(name):
+            return [name]
+    raise MissingDependency("no C compiler found (cc, gcc or clang, or $CC): --controller c:DIR compiles DIR with one")
+
+
+def _compiler_id(cmd: list[str]) -> str:
+    try:
+        out = subprocess.run([*cmd, "--version"], capture_output=True, text=True, timeout=60)
+        return out.stdout.splitlines()[0] if out.stdout else " ".join(cmd)
+    except (OSError, subprocess.SubprocessError):
+        return " ".join(cmd)
+
+
+def sources(folder: Path) -> tuple[Path, Path]:
+    """``folder``'s ``heli_ctrl.c`` and ``heli_ctrl.h``, or one line naming what is missing."""
+    from heli_mj.export import HEADER, SOURCE
+
+    if not folder.is_dir():
+        raise MissingFileError(f"controller c:{folder}: no such folder (write one with heli-mj export --out)")
+    missing = [n for n in (SOURCE, HEADER) if not (folder / n).is_file()]
+    if missing:
+        raise MissingFileError(f"controller c:{folder}: {' and '.join(missing)} missing (heli-mj export writes them)")
+    return folder / SOURCE, folder / HEADER
+
+
+def build(folder: str | os.PathLike) -> Path:
+    """Compile ``folder``'s exported C with :data:`BATCH_C` into the cache; the shared library's path.
+
+    Raises:
+      MissingDependency: no C compiler.
+      InputError: the C does not compile (the compiler's first error line).
+    """
+    from heli_mj.controllers.fuzzy import cache_dir
+    from heli_mj.export import SOURCE, STRICT_FLAGS
+
+    folder = Path(folder).resolve()
+    src, hdr = sources(folder)
+    cmd = compiler()
+    flags = [*STRICT_FLAGS, "-fPIC", "-shared"]
+    digest = hashlib.sha256()
+    for part in (src.read_bytes(), hdr.read_bytes(), BATCH_C.encode(), _compiler_id(cmd).encode(), " ".join(flags).encode()):
+        digest.update(hashlib.sha256(part).digest())
+    root = cache_dir() / "c"
+    lib = root / f"heli_ctrl_{digest.hexdigest()[:32]}.so"
+    if lib.is_file():
+        return lib
+    root.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=root, prefix=".build.") as tmp:
+        batch = Path(tmp) / "heli_ctrl_batch.c"
+        batch.write_text(BATCH_C)
+        out = Path(tmp) / "lib.so"
+        try:
+            done = subprocess.run(
+                [*cmd, *flags, "-I", str(folder), "-o", str(out), str(src), str(batch), "-lm"],
+                capture_output=True, text=True, timeout=600,
+            )  # fmt: skip
+        except subprocess.TimeoutExpired:
+            raise InputError(f"controller c:{folder}: the C compiler did not finish in 600 s") from None
+        if done.returncode != 0:
+            lines = [ln for ln in (done.stderr or done.stdout).splitlines() if "error" in ln] or [""]
+            raise InputError(f"controller c:{folder}: {SOURCE} does not compile: {lines[0].strip()}")
+        os.replace(out, lib)
+    return lib
+
+
+@dataclass(frozen=True)
+class CompiledGains(Gains):
+    """An exported controller's gains are compiled into its C: the record has no fields."""
+
+    @classmethod
+    def load(cls, path) -> "CompiledGains":
+        raise GainError(f"--gains {path}: an exported controller has its gains compiled in; export again with --gains")
+
+
+class _Library:
+    """The loaded shared library of one folder and its functions' signatures."""
+
+    def __init__(self, path: Path) -> None:
+        lib = ctypes.CDLL(str(path))
+        vp, sz, dbl = ctypes.c_void_p, ctypes.c_size_t, ctypes.c_double
+        lib.heli_ctrl_period.restype = dbl
+        lib.heli_ctrl_period.argtypes = []
+        lib.heli_ctrl_state_size.restype = sz
+        lib.heli_ctrl_state_size.argtypes = []
+        lib.heli_ctrl_limits.restype = None
+        lib.heli_ctrl_limits.argtypes = [vp]
+        lib.heli_ctrl_batch_reset.restype = None
+        lib.heli_ctrl_batch_reset.argtypes = [sz, vp]
+        lib.heli_ctrl_batch_step.restype = None
+        lib.heli_ctrl_batch_step.argtypes = [sz, vp, dbl, vp, vp, vp, vp, vp, sz, vp]
+        lib.heli_ctrl_replay.restype = None
+        lib.heli_ctrl_replay.argtypes = [sz, vp, vp, vp, vp, vp, vp, vp]
+        self.lib = lib
+        self.path = path
+        self.period = float(lib.heli_ctrl_period())
+        limits = np.zeros(2)
+        lib.heli_ctrl_limits(limits.ctypes.data)
+        self.v_max = limits
+        self.state_size = int(lib.heli_ctrl_state_size())
+
+
+@functools.lru_cache(maxsize=32)
+def _load(path: Path) -> _Library:
+    return _Library(path)
+
+
+class CompiledController(Controller):
+    """The law compiled from an exported folder (``--controller c:DIR``), stepped through ctypes.
+
+    Subclassed per folder by :func:`controller_class` (class attribute ``folder``).
+    """
+
+    name: ClassVar[str] = PREFIX
+    Gains = CompiledGains
+    folder: ClassVar[Path] = Path()
+
+    def __init__(self, gains=None, *, nominal=None, dt: float | None = None, **options) -> None:
+        label = f"{PREFIX}{self.folder}"
+        if gains is not None and not isinstance(gains, CompiledGains) and gains != [CompiledGains()]:
+            raise GainError(f"controller {label} has its gains compiled in; export again with --gains")
+        if options:
+            raise GainError(f"controller {label} takes no options ({', '.join(sorted(options))}): they are compiled in")
+        lib = _load(build(self.folder))
+        if dt is not None and abs(float(dt) - lib.period) > 1e-12:
+            raise InputError(
+                f"controller {label} was exported for a control period of {lib.period:g} s, the scenario's is "
+                f"{float(dt):g} s; export it with that scenario (heli-mj export --scenario …)"
+            )
+        if nominal is not None and not np.array_equal(nominal.v_max, lib.v_max):
+            raise InputError(
+                f"controller {label} clamps to ±{lib.v_max.tolist()} V, the scenario's limits are "
+                f"±{np.asarray(nominal.v_max).tolist()} V; export it with that scenario (heli-mj export --scenario …)"
+            )
+        super().__init__(CompiledGains(), nominal=nominal, dt=lib.period)
+        self._lib = lib
+        self._states = np.zeros((1, -(-lib.state_size // 8)))
+
+    @classmethod
+    def default_gains(cls) -> CompiledGains:
+        return CompiledGains()
+
+    def _reset_state(self) -> None:
+        words = -(-self._lib.state_size // 8)  # the state holds doubles: float64 rows keep it aligned
+        self._states = np.zeros((self.n, words))
+        self._lib.lib.heli_ctrl_batch_reset(self.n, self._states.ctypes.data)
+
+    def compute_into(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot, out) -> None:
+        q, q_dot = np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(q_dot, dtype=float)
+        refs = [np.ascontiguousarray(r, dtype=float) for r in (q_d, q_d_dot, q_d_ddot)]
+        stride = 0 if refs[0].shape[0] == 1 else 2
+        target = out if out.flags.c_contiguous else np.empty((self.n, 2))
+        self._lib.lib.heli_ctrl_batch_step(
+            self.n, self._states.ctypes.data, float(t), q.ctypes.data, q_dot.ctypes.data, refs[0].ctypes.data,
+            refs[1].ctypes.data, refs[2].ctypes.data, stride, target.ctypes.data,
+        )  # fmt: skip
+        if target is not out:
+            out[:] = target
+
+    def replay(self, t, state, q_d, q_d_dot, q_d_ddot) -> np.ndarray:
+        """One environment from its start through recorded ticks: ``state`` ``(T, 4)`` ``[θ, θ̇, φ, φ̇]``,
+        the references ``(T, 2)``, times ``(T,)`` s; the volts ``(T, 2)``."""
+        arrays = [np.ascontiguousarray(a, dtype=float) for a in (t, state, q_d, q_d_dot, q_d_ddot)]
+        n_t = arrays[0].shape[0]
+        if arrays[1].shape != (n_t, 4) or any(a.shape != (n_t, 2) for a in arrays[2:]):
+            raise InputError("replay takes t (T,), state (T, 4) and references (T, 2)")
+        s = np.zeros((1, -(-self._lib.state_size // 8)))
+        self._lib.lib.heli_ctrl_batch_reset(1, s.ctypes.data)
+        volts = np.empty((n_t, 2))
+        self._lib.lib.heli_ctrl_replay(n_t, s.ctypes.data, *(a.ctypes.data for a in arrays), volts.ctypes.data)
+        return volts
+
+
+@functools.lru_cache(maxsize=32)
+def _class_for(folder: Path) -> type[CompiledController]:
+    return type(
+        "CompiledController",
+        (CompiledController,),
+        {"name": f"{PREFIX}{folder}", "folder": folder, "__module__": __name__},
+    )
+
+
+def controller_class(spec: str) -> type[CompiledController]:
+    """The controller class of ``c:DIR`` (one per folder); the folder must hold ``heli_ctrl.c`` and ``.h``."""
+    text = spec[len(PREFIX) :] if spec.startswith(PREFIX) else spec
+    if not text.strip():
+        raise GainError("controller c:DIR needs a folder, e.g. c:exported (written by heli-mj export --out)")
+    folder = Path(text).expanduser()
+    sources(folder)
+    cls = _class_for(folder.resolve())
+    cls.name = f"{PREFIX}{text}"  # as the user wrote it: the run's label
+    return cls
