@@ -95,7 +95,8 @@ def compiler() -> list[str]:
     raise MissingDependency("no C compiler found (cc, gcc or clang, or $CC): --controller c:DIR compiles DIR with one")
 
 
-def _compiler_id(cmd: list[str]) -> str:
+@functools.lru_cache(maxsize=8)
+def _compiler_id(cmd: tuple[str, ...]) -> str:
     try:
         out = subprocess.run([*cmd, "--version"], capture_output=True, text=True, timeout=60)
         return out.stdout.splitlines()[0] if out.stdout else " ".join(cmd)
@@ -130,7 +131,9 @@ def build(folder: str | os.PathLike) -> Path:
     cmd = compiler()
     flags = [*STRICT_FLAGS, "-fPIC", "-shared"]
     digest = hashlib.sha256()
-    for part in (src.read_bytes(), hdr.read_bytes(), BATCH_C.encode(), _compiler_id(cmd).encode(), " ".join(flags).encode()):
+    compiler_id = _compiler_id(tuple(cmd))
+    parts = (src.read_bytes(), hdr.read_bytes(), BATCH_C.encode(), compiler_id.encode(), " ".join(flags).encode())
+    for part in parts:
         digest.update(hashlib.sha256(part).digest())
     root = cache_dir() / "c"
     lib = root / f"heli_ctrl_{digest.hexdigest()[:32]}.so"
@@ -161,7 +164,9 @@ class CompiledGains(Gains):
 
     @classmethod
     def load(cls, path) -> "CompiledGains":
-        raise GainError(f"--gains {path}: an exported controller has its gains compiled in; export again with --gains")
+        raise GainError(
+            f"--gains {path}: an exported controller has its gains compiled into heli_ctrl.c; export again with --gains"
+        )
 
 
 class _Library:
@@ -209,7 +214,10 @@ class CompiledController(Controller):
     def __init__(self, gains=None, *, nominal=None, dt: float | None = None, **options) -> None:
         label = f"{PREFIX}{self.folder}"
         if gains is not None and not isinstance(gains, CompiledGains) and gains != [CompiledGains()]:
-            raise GainError(f"controller {label} has its gains compiled in; export again with --gains")
+            raise GainError(
+                f"controller {label} has its gains compiled into heli_ctrl.c and takes none; export again with "
+                "--gains to change them"
+            )
         if options:
             raise GainError(f"controller {label} takes no options ({', '.join(sorted(options))}): they are compiled in")
         lib = _load(build(self.folder))

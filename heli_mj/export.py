@@ -91,7 +91,7 @@ class Provenance:
         out.append(f"fuzzy mode: {self.fis_mode}")
         scen = f"{self.scenario} (SHA-256 {self.scenario_sha256})" if self.scenario_sha256 else self.scenario
         out.append(f"scenario: {scen}")
-        out.append(f"rig: {self.rig} (SHA-256 {self.rig_sha256}), controller model: {self.controller_model}")
+        out.append(f"rig: {self.rig}, SHA-256 {self.rig_sha256}; controller model: {self.controller_model}")
         return out
 
 
@@ -360,9 +360,7 @@ def _sliding(ctrl, args) -> tuple[str, str, str]:
     body = (
         f"    const double a0 = axis_accel(0, q[0] - q_d[0], q_dot[0] - q_d_dot[0], q_d_ddot[0]{w_arg}{fa[0]});\n"
         f"    const double a1 = axis_accel(1, q[1] - q_d[1], q_dot[1] - q_d_dot[1], q_d_ddot[1]{w_arg}{fa[1]});\n"
-        "    double v[2];\n"
-        + ("    (void)s;\n" if kind != smc.SMC_SUPER_TWISTING else "")
-        + "    (void)t;\n"
+        "    double v[2];\n" + ("    (void)s;\n" if kind != smc.SMC_SUPER_TWISTING else "") + "    (void)t;\n"
         "    inverse_dynamics(cos(q[0]), sin(q[0]), q_dot[0], q_dot[1], a0, a1, v);\n"
         "    volts[0] = clip_volts(v[0], NOM[NOM_VP]);\n    volts[1] = clip_volts(v[1], NOM[NOM_VY]);\n"
     )
@@ -436,15 +434,20 @@ def _fuzzy_pd(ctrl, args) -> tuple[str, str, str]:
         names.append(axis)
     state = "    double unused; /* this law keeps no state between ticks */\n"
     helpers = (
-        _CLIP + _INVERSE_DYNAMICS + _BILINEAR + "\n/* axis a: the commanded acceleration qdd_d - Ku f(Ke e, Kd e_dot) */\n"
+        _CLIP
+        + _INVERSE_DYNAMICS
+        + _BILINEAR
+        + "\n/* axis a: the commanded acceleration qdd_d - Ku f(Ke e, Kd e_dot) */\n"
         "static double axis_accel(int a, double e, double e_dot, double qdd_d, const double *table, "
         "const double grid[4])\n{\n    const double x = GAIN_KE[a] * e;\n    const double y = GAIN_KD[a] * e_dot;\n"
         "    const double f = bilinear(table, TABLE_POINTS, grid, x, y);\n    return qdd_d - GAIN_KU[a] * f;\n}\n"
     )
     p, y = names
     body = (
-        f"    const double a0 = axis_accel(0, q[0] - q_d[0], q_dot[0] - q_d_dot[0], q_d_ddot[0], TABLE_{p}, GRID_{p});\n"
-        f"    const double a1 = axis_accel(1, q[1] - q_d[1], q_dot[1] - q_d_dot[1], q_d_ddot[1], TABLE_{y}, GRID_{y});\n"
+        "    const double a0 = axis_accel(0, q[0] - q_d[0], q_dot[0] - q_d_dot[0], q_d_ddot[0],\n"
+        f"                                 TABLE_{p}, GRID_{p});\n"
+        "    const double a1 = axis_accel(1, q[1] - q_d[1], q_dot[1] - q_d_dot[1], q_d_ddot[1],\n"
+        f"                                 TABLE_{y}, GRID_{y});\n"
         "    double v[2];\n    (void)s;\n    (void)t;\n"
         "    inverse_dynamics(cos(q[0]), sin(q[0]), q_dot[0], q_dot[1], a0, a1, v);\n"
         "    volts[0] = clip_volts(v[0], NOM[NOM_VP]);\n    volts[1] = clip_volts(v[1], NOM[NOM_VY]);\n"
@@ -514,10 +517,11 @@ def generate(ctrl, provenance: Provenance) -> dict[str, str]:
     )
     nom_enum = "enum {\n    " + ",\n    ".join(f"NOM_{n}" for n in NOMINAL_LAYOUT) + "\n};\n"
     source = (
-        top + "#include <math.h>\n#include <stddef.h>\n#include <string.h>\n\n#include \"heli_ctrl.h\"\n\n"
+        top + '#include <math.h>\n#include <stddef.h>\n#include <string.h>\n\n#include "heli_ctrl.h"\n\n'
         f"#define CONTROL_PERIOD {c_double(ctrl.dt)} /* s: {ctrl.dt!r} */\n\n"
-        "/* The controller's nominal model (heli_mj.controllers.base.nominal_vector): Jp + m l^2, Jy, m l^2,\n"
-        " * m g l, Bp, By, Kpp, Kpy, Kyp, Kyy, yaw projection (1: the yaw column carries cos theta), Vp_max, Vy_max */\n"
+        "/* The controller's nominal model (heli_mj.controllers.base.nominal_vector): Jp + m l^2, Jy,\n"
+        " * m l^2, m g l, Bp, By, Kpp, Kpy, Kyp, Kyy, yaw projection (1: the yaw column carries cos theta),\n"
+        " * Vp_max, Vy_max */\n"
         + nom_enum
         + _array("NOM", nom, "the nominal model: " + ", ".join(f"{k} = {float(v)!r}" for k, v in zip(layout, nom)))
         + "\n"
@@ -730,5 +734,7 @@ def add_parser(sub) -> None:
         default=None,
         help="the nominal model: the MJCF's (plant, default) or the shipped Table 5-1 (shipped)",
     )
-    p.add_argument("--out", required=True, metavar="DIR", help="the folder for heli_ctrl.h, heli_ctrl.c, example_main.c")
+    p.add_argument(
+        "--out", required=True, metavar="DIR", help="the folder for heli_ctrl.h, heli_ctrl.c and example_main.c"
+    )
     p.set_defaults(func=_cmd_export)

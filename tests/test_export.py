@@ -281,7 +281,7 @@ def test_refusals_are_one_line(tmp_path, exported, capsys, monkeypatch):
     assert not out.exists()
     folder = exported("sta")
     assert _code(["run", "--controller", f"c:{folder}", "--gains", str(tmp_path / "g.json")]) == 2
-    assert "gains compiled in" in _one_line(capsys)
+    assert "gains compiled into heli_ctrl.c" in _one_line(capsys)
     assert _code(["run", "--controller", f"c:{tmp_path / 'empty'}"]) == 2
     assert "no such folder" in _one_line(capsys)
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
