@@ -32,7 +32,7 @@ import subprocess
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ClassVar
+from typing import ClassVar, Sequence
 
 import numpy as np
 
@@ -116,8 +116,11 @@ def sources(folder: Path) -> tuple[Path, Path]:
     return folder / SOURCE, folder / HEADER
 
 
-def build(folder: str | os.PathLike) -> Path:
+def build(folder: str | os.PathLike, extra_flags: Sequence[str] = ()) -> Path:
     """Compile ``folder``'s exported C with :data:`BATCH_C` into the cache; the shared library's path.
+
+    ``extra_flags`` come after :data:`heli_mj.export.STRICT_FLAGS` (a later flag overrides an earlier one):
+    for studies of other builds (``benchmarks/export_c.py``), never in heli-mj's loops.
 
     Raises:
       MissingDependency: no C compiler.
@@ -129,7 +132,7 @@ def build(folder: str | os.PathLike) -> Path:
     folder = Path(folder).resolve()
     src, hdr = sources(folder)
     cmd = compiler()
-    flags = [*STRICT_FLAGS, "-fPIC", "-shared"]
+    flags = [*STRICT_FLAGS, *extra_flags, "-fPIC", "-shared"]
     digest = hashlib.sha256()
     compiler_id = _compiler_id(tuple(cmd))
     parts = (src.read_bytes(), hdr.read_bytes(), BATCH_C.encode(), compiler_id.encode(), " ".join(flags).encode())
@@ -257,17 +260,26 @@ class CompiledController(Controller):
             out[:] = target
 
     def replay(self, t, state, q_d, q_d_dot, q_d_ddot) -> np.ndarray:
-        """One environment from its start through recorded ticks: ``state`` ``(T, 4)`` ``[θ, θ̇, φ, φ̇]``,
-        the references ``(T, 2)``, times ``(T,)`` s; the volts ``(T, 2)``."""
-        arrays = [np.ascontiguousarray(a, dtype=float) for a in (t, state, q_d, q_d_dot, q_d_ddot)]
-        n_t = arrays[0].shape[0]
-        if arrays[1].shape != (n_t, 4) or any(a.shape != (n_t, 2) for a in arrays[2:]):
-            raise InputError("replay takes t (T,), state (T, 4) and references (T, 2)")
-        s = np.zeros((1, -(-self._lib.state_size // 8)))
-        self._lib.lib.heli_ctrl_batch_reset(1, s.ctypes.data)
-        volts = np.empty((n_t, 2))
-        self._lib.lib.heli_ctrl_replay(n_t, s.ctypes.data, *(a.ctypes.data for a in arrays), volts.ctypes.data)
-        return volts
+        """:func:`replay` through this controller's library."""
+        return replay(self._lib.path, t, state, q_d, q_d_dot, q_d_ddot)
+
+
+def replay(library: str | os.PathLike, t, state, q_d, q_d_dot, q_d_ddot) -> np.ndarray:
+    """One environment from the start of a run through recorded ticks, in the compiled ``library`` (:func:`build`).
+
+    ``state`` ``(T, 4)`` ``[θ, θ̇, φ, φ̇]`` (rad, rad/s), the references ``(T, 2)``, times ``(T,)`` s;
+    returns the volts ``(T, 2)``.
+    """
+    lib = _load(Path(library))
+    arrays = [np.ascontiguousarray(a, dtype=float) for a in (t, state, q_d, q_d_dot, q_d_ddot)]
+    n_t = arrays[0].shape[0]
+    if arrays[1].shape != (n_t, 4) or any(a.shape != (n_t, 2) for a in arrays[2:]):
+        raise InputError("replay takes t (T,), state (T, 4) and references (T, 2)")
+    s = np.zeros((1, -(-lib.state_size // 8)))
+    lib.lib.heli_ctrl_batch_reset(1, s.ctypes.data)
+    volts = np.empty((n_t, 2))
+    lib.lib.heli_ctrl_replay(n_t, s.ctypes.data, *(a.ctypes.data for a in arrays), volts.ctypes.data)
+    return volts
 
 
 @functools.lru_cache(maxsize=32)

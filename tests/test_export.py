@@ -13,6 +13,7 @@ headers and globals, the provenance comment and the one-line refusals.
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import hashlib
 import json
 import math
@@ -32,7 +33,8 @@ from heli_mj.check import run_check
 from heli_mj.cli import main
 from heli_mj.controllers.compiled import build, controller_class
 from heli_mj.errors import GainError, HeliMjError
-from heli_mj.mjcf import default_mjcf
+from heli_mj.identify import identified_xml
+from heli_mj.mjcf import default_mjcf, nominal_params
 from heli_mj.scenario import resolve
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -102,6 +104,24 @@ def test_exported_volts_equal_the_run(name, setup, runs, exported, tmp_path):
     run = runs(name)
     assert run.status[0] is runner.Status.OK and run.t.size == 15000
     assert_bit_equal(replay(folder, setup, run), run.volts[:, 0, :])
+
+
+@pytest.mark.parametrize("name", ["fsmc", "lqr"])
+def test_another_rig_from_mjcf(name, exported, tmp_path):
+    """--mjcf: the nominal model in the C is the one the controller built from that file."""
+    p = nominal_params()
+    rig = tmp_path / "rig.xml"
+    rig.write_text(identified_xml(dataclasses.replace(p, Jp=1.1 * p.Jp, Bp=0.9 * p.Bp, Kpy=1.3 * p.Kpy)))
+    ex.export(name, tmp_path / "out", mjcf=rig)
+    setup = resolve("thesis_sine", mjcf=rig)
+    run = runner.run(setup, controllers.make_controller(name, scenario=setup))
+    assert_bit_equal(replay(tmp_path / "out", setup, run), run.volts[:, 0, :])
+    source = (tmp_path / "out" / "heli_ctrl.c").read_text()
+    assert f"rig: {rig.resolve()}, SHA-256 {hashlib.sha256(rig.read_bytes()).hexdigest()}" in source
+    nom = re.search(r"static const double NOM\[13\] = \{([^}]*)\}", source).group(1)
+    shipped = re.search(r"static const double NOM\[13\] = \{([^}]*)\}", (exported(name) / "heli_ctrl.c").read_text())
+    assert nom != shipped.group(1)
+    assert float(setup.nominal.Bp).hex() in nom and float(p.Bp).hex() not in nom
 
 
 def test_gains_file_round_trip(setup, tmp_path):
