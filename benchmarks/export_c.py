@@ -18,8 +18,10 @@ volts and how many of the 30 000 volts differ at all:
   ``sin`` result moved one ulp up (``nextafter``), what a libm that is not
   correctly rounded where glibc is may give (newlib, vendor libms).
 
-and the time of one ``heli_ctrl_step`` in the strict build (median of five
-replays of the 15 000 ticks, through the batch wrapper's replay loop).
+the time of one ``heli_ctrl_step`` in the strict build (median of five
+replays of the 15 000 ticks, through the batch wrapper's replay loop), and
+the size of ``heli_ctrl.c``'s object (``size``: code and read-only data,
+the tables included).
 Writes JSON and Markdown with the machine and the commit. Not a test: the
 figures depend on the compiler, the libm and the machine.
 """
@@ -58,6 +60,18 @@ def _builds(tmp: Path) -> dict[str, list[str]]:
         h.write_text(ULP_HEADER.format(f=f))
         out[f"{f}+1ulp"] = ["-include", str(h)]
     return out
+
+
+def _object_bytes(folder: Path, tmp: Path) -> int | None:
+    """Code plus read-only data of the strict build's object file (binutils ``size``), or None without it."""
+    obj = tmp / f"{folder.name}.o"
+    cc = compiled.compiler()
+    subprocess.run([*cc, *ex.STRICT_FLAGS, "-c", str(folder / ex.SOURCE), "-o", str(obj)], check=True, timeout=600)
+    try:
+        out = subprocess.run(["size", str(obj)], capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return int(out.splitlines()[1].split()[0])  # Berkeley format: text (code + rodata), data, bss, …
 
 
 def _commit() -> str:
@@ -102,6 +116,7 @@ def measure(_args) -> dict:
                         compiled.replay(lib, run.t, run.state[:, 0, :], q_d, q_d_dot, q_d_ddot)
                         times.append(time.perf_counter() - t0)
                     row["step_ns"] = float(np.median(times)) / run.t.size * 1e9
+            row["object_bytes"] = _object_bytes(folder, tmp)
             rows.append(row)
     cc = compiled.compiler()
     version = subprocess.run([*cc, "--version"], capture_output=True, text=True).stdout.splitlines()[0]
@@ -120,7 +135,7 @@ def render(result: dict) -> str:
 
     m = result["machine"]
     builds = result["builds"]
-    head = "| controller | " + " | ".join(builds) + " | step (strict) |"
+    head = "| controller | " + " | ".join(builds) + " | step (strict) | object |"
     lines = [
         "# The exported C against heli-mj's volts",
         "",
@@ -131,17 +146,19 @@ def render(result: dict) -> str:
         "replayed through the C built each way: the largest |ΔV| over the run's volts, and how many of them "
         "differ (of 2 × ticks). `strict` is `-std=c99 -O2 -ffp-contract=off`; `fma` adds `-ffp-contract=fast "
         "-mfma`; `ofast` is `-Ofast`; `cos+1ulp` / `sin+1ulp` move every cos / sin result one ulp up. "
-        "Step: one `heli_ctrl_step`, strict build, median of five replays.",
+        "Step: one `heli_ctrl_step`, strict build, median of five replays. Object: code and read-only data of "
+        "`heli_ctrl.c` compiled strict (`size`), tables included.",
         "",
         head,
-        "|" + "---|" * (len(builds) + 2),
+        "|" + "---|" * (len(builds) + 3),
     ]
     for r in result["rows"]:
         cells = []
         for b in builds:
             d = r[b]
             cells.append("0 (bit-equal)" if d["differ"] == 0 else f"{d['max_abs_dv']:.2g} V ({d['differ']})")
-        lines.append(f"| {r['controller']} | " + " | ".join(cells) + f" | {r['step_ns']:.0f} ns |")
+        size = "–" if r.get("object_bytes") is None else f"{r['object_bytes'] / 1024:.1f} KiB"
+        lines.append(f"| {r['controller']} | " + " | ".join(cells) + f" | {r['step_ns']:.0f} ns | {size} |")
     lines += ["", load_note(result), ""]
     return "\n".join(lines)
 

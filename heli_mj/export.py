@@ -49,8 +49,9 @@ ALLOWED_HEADERS = ("math.h", "stddef.h", "stdint.h", "string.h")
 STRICT_FLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-pedantic")
 """The flags the exported C compiles cleanly with (and that ``--controller c:DIR`` compiles it with)."""
 
-# The nominal-model vector layout the C inverse dynamics implements (heli_mj.controllers.base NOM_*).
 NOMINAL_LAYOUT = ("M00", "JY", "ML2", "MGL", "BP", "BY", "KPP", "KPY", "KYP", "KYY", "PROJ", "VP", "VY")
+"""The nominal-model vector (``heli_mj.controllers.base`` ``NOM_*``, in order) that :data:`INVERSE_DYNAMICS`
+holds the C of; a rig model whose controllers hold another vector adds its layout and C there."""
 
 
 @dataclass(frozen=True)
@@ -166,6 +167,9 @@ static void inverse_dynamics(double c, double s, double qd0, double qd1, double 
     v[1] = (-g10 * tau0 + g00 * tau1) / det;
 }
 """
+
+INVERSE_DYNAMICS = {NOMINAL_LAYOUT: _INVERSE_DYNAMICS}
+"""The C ``inverse_dynamics(c, s, qd0, qd1, a0, a1, v)`` per nominal-vector layout (its entries are ``NOM_*``)."""
 
 _SIGN = """
 /* np.sign: +-1, 0 at +-0, NaN at NaN */
@@ -364,7 +368,7 @@ def _sliding(ctrl, args) -> tuple[str, str, str]:
         "    inverse_dynamics(cos(q[0]), sin(q[0]), q_dot[0], q_dot[1], a0, a1, v);\n"
         "    volts[0] = clip_volts(v[0], NOM[NOM_VP]);\n    volts[1] = clip_volts(v[1], NOM[NOM_VY]);\n"
     )
-    return state, consts + _CLIP + _INVERSE_DYNAMICS + helpers, body
+    return state, consts + _CLIP + _inverse_dynamics() + helpers, body
 
 
 def _pid(ctrl, args) -> tuple[str, str, str]:
@@ -412,7 +416,7 @@ def _lqr(ctrl, args) -> tuple[str, str, str]:
         f"    fb0 = {terms[0]};\n    fb1 = {terms[1]};\n"
         "    volts[0] = clip_volts(ff[0] - fb0, NOM[NOM_VP]);\n    volts[1] = clip_volts(ff[1] - fb1, NOM[NOM_VY]);\n"
     )
-    return state, consts + _CLIP + _INVERSE_DYNAMICS, body
+    return state, consts + _CLIP + _inverse_dynamics(), body
 
 
 def _fuzzy_pd(ctrl, args) -> tuple[str, str, str]:
@@ -435,7 +439,7 @@ def _fuzzy_pd(ctrl, args) -> tuple[str, str, str]:
     state = "    double unused; /* this law keeps no state between ticks */\n"
     helpers = (
         _CLIP
-        + _INVERSE_DYNAMICS
+        + _inverse_dynamics()
         + _BILINEAR
         + "\n/* axis a: the commanded acceleration qdd_d - Ku f(Ke e, Kd e_dot) */\n"
         "static double axis_accel(int a, double e, double e_dot, double qdd_d, const double *table, "
@@ -474,6 +478,10 @@ def _law(ctrl) -> tuple[int, tuple]:
     return law
 
 
+def _inverse_dynamics() -> str:
+    return INVERSE_DYNAMICS[_nominal_names()]
+
+
 def _nominal_names() -> tuple[str, ...]:
     """The names of the nominal vector's entries, in order, as heli_mj.controllers.base defines them."""
     from heli_mj.controllers import base
@@ -494,10 +502,11 @@ def generate(ctrl, provenance: Provenance) -> dict[str, str]:
     family, args = _law(ctrl)
     nom = args[-2] if family != LAW_FUZZY_PD else args[-1]
     layout = _nominal_names()
-    if layout != NOMINAL_LAYOUT or len(nom) != len(NOMINAL_LAYOUT):
+    if layout not in INVERSE_DYNAMICS or len(nom) != len(layout):
+        known = "; ".join(f"[{', '.join(k)}]" for k in INVERSE_DYNAMICS)
         raise InputError(
-            f"{ctrl.name}: the nominal model [{', '.join(layout)}] ({len(nom)} numbers) is not the one the exported "
-            f"inverse dynamics implements [{', '.join(NOMINAL_LAYOUT)}]"
+            f"{ctrl.name}: no exported inverse dynamics for the nominal model [{', '.join(layout)}] "
+            f"({len(nom)} numbers); the exporter has {known}"
         )
     build = {LAW_SLIDING: _sliding, LAW_PID: _pid, LAW_LQR: _lqr, LAW_FUZZY_PD: _fuzzy_pd}[family]
     state, code, body = build(ctrl, args)
@@ -515,9 +524,11 @@ def generate(ctrl, provenance: Provenance) -> dict[str, str]:
         " * Writes volts = [Vp, Vy], clamped to +-heli_ctrl_limits. Error convention e = q - q_d. */\n"
         f"{_STEP_SIGNATURE};\n\n#endif /* {guard} */\n"
     )
-    nom_enum = "enum {\n    " + ",\n    ".join(f"NOM_{n}" for n in NOMINAL_LAYOUT) + "\n};\n"
+    nom_enum = "enum {\n    " + ",\n    ".join(f"NOM_{n}" for n in layout) + "\n};\n"
     source = (
         top + '#include <math.h>\n#include <stddef.h>\n#include <string.h>\n\n#include "heli_ctrl.h"\n\n'
+        "/* The constants below are IEEE binary64 doubles: refuse to compile where double is narrower (AVR). */\n"
+        "typedef char heli_ctrl_needs_64_bit_double[sizeof(double) == 8 ? 1 : -1];\n\n"
         f"#define CONTROL_PERIOD {c_double(ctrl.dt)} /* s: {ctrl.dt!r} */\n\n"
         "/* The controller's nominal model (heli_mj.controllers.base.nominal_vector): Jp + m l^2, Jy,\n"
         " * m l^2, m g l, Bp, By, Kpp, Kpy, Kyp, Kyy, yaw projection (1: the yaw column carries cos theta),\n"
@@ -650,6 +661,8 @@ def export(
     from heli_mj.mjcf import default_mjcf
     from heli_mj.scenario import presets, resolve
 
+    if str(controller).startswith("c:"):
+        raise GainError(f"controller {controller!r} is C exported already: copy its folder instead")
     cls = controllers.get(controller)
     if cls not in controllers.REGISTRY.values():
         raise GainError(

@@ -300,6 +300,8 @@ def test_refusals_are_one_line(tmp_path, exported, capsys, monkeypatch):
     assert "--out" in _one_line(capsys)
     assert not out.exists()
     folder = exported("sta")
+    assert _code(["export", "--controller", f"c:{folder}", "--out", str(out)]) == 2
+    assert "is C exported already" in _one_line(capsys)
     assert _code(["run", "--controller", f"c:{folder}", "--gains", str(tmp_path / "g.json")]) == 2
     assert "gains compiled into heli_ctrl.c" in _one_line(capsys)
     assert _code(["run", "--controller", f"c:{tmp_path / 'empty'}"]) == 2
@@ -316,3 +318,11 @@ def test_exact_fuzzy_engine_is_refused(setup):
     ctrl = controllers.make_controller("fsmc", scenario=setup, exact=True)
     with pytest.raises(GainError, match="nothing to export"):
         ex.generate(ctrl, ex.Provenance(__version__, "fsmc"))
+
+
+def test_a_nominal_model_without_exported_inverse_dynamics_is_refused(setup, monkeypatch):
+    """A rig model whose nominal vector has another layout is refused, not exported with the wrong dynamics."""
+    ctrl = controllers.make_controller("sta", scenario=setup)
+    monkeypatch.setattr(ex, "INVERSE_DYNAMICS", {("M00", "JY"): ""})
+    with pytest.raises(HeliMjError, match=r"no exported inverse dynamics for the nominal model \[M00, JY, ML2"):
+        ex.generate(ctrl, ex.Provenance(__version__, "sta"))
