@@ -23,6 +23,7 @@ the C interface: a run records none.
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import functools
 import hashlib
 import os
@@ -38,6 +39,7 @@ import numpy as np
 
 from heli_mj.controllers.base import Controller, Gains
 from heli_mj.errors import GainError, InputError, MissingDependency, MissingFileError
+from heli_mj.mjcf import nominal_params
 
 PREFIX = "c:"
 """``--controller c:DIR``: the exported C in folder DIR."""
@@ -234,6 +236,8 @@ class CompiledController(Controller):
                 f"controller {label} clamps to ±{lib.v_max.tolist()} V, the scenario's limits are "
                 f"±{np.asarray(nominal.v_max).tolist()} V; export it with that scenario (heli-mj export --scenario …)"
             )
+        if nominal is None:  # the MJCF's model, with the limits the C clamps to
+            nominal = dataclasses.replace(nominal_params(), Vp_max=float(lib.v_max[0]), Vy_max=float(lib.v_max[1]))
         super().__init__(CompiledGains(), nominal=nominal, dt=lib.period)
         self._lib = lib
         self._states = np.zeros((1, -(-lib.state_size // 8)))

@@ -101,6 +101,9 @@ def test_exported_volts_equal_the_run(name, setup, runs, exported, tmp_path):
     folder = exported(name)
     for f in ("heli_ctrl.c", "example_main.c"):
         strict_compile(folder / f, out=tmp_path / f"{f}.o")
+    # the example is a whole program with the controller (linked, not run: its loop never ends)
+    objects = [str(tmp_path / f"{f}.o") for f in ("heli_ctrl.c", "example_main.c")]
+    subprocess.run([CC, *objects, "-lm", "-o", str(tmp_path / "main")], check=True, timeout=120)
     run = runs(name)
     assert run.status[0] is runner.Status.OK and run.t.size == 15000
     assert_bit_equal(replay(folder, setup, run), run.volts[:, 0, :])
