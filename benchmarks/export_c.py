@@ -18,11 +18,13 @@ volts and how many of the 30 000 volts differ at all:
   ``sin`` result moved one ulp up (``nextafter``), what a libm that is not
   correctly rounded where glibc is may give (newlib, vendor libms).
 
+Then the closed loop: the same 15 s run with the ``fma`` build's C in the
+loop (``--controller c:DIR`` compiled that way) against the built-in
+controller's run, the largest difference of pitch and yaw over the run. And
 the time of one ``heli_ctrl_step`` in the strict build (median of five
 replays of the 15 000 ticks, through the batch wrapper's replay loop), and
 the size of ``heli_ctrl.c``'s object (``size``: code and read-only data,
-the tables included).
-Writes JSON and Markdown with the machine and the commit. Not a test: the
+the tables included). Writes JSON and Markdown with the machine and the commit. Not a test: the
 figures depend on the compiler, the libm and the machine.
 """
 
@@ -117,6 +119,10 @@ def measure(_args) -> dict:
                         times.append(time.perf_counter() - t0)
                     row["step_ns"] = float(np.median(times)) / run.t.size * 1e9
             row["object_bytes"] = _object_bytes(folder, tmp)
+            fma = type("FmaBuild", (compiled.controller_class(f"c:{folder}"),), {"extra_flags": tuple(builds["fma"])})
+            closed = runner.run(setup, fma(nominal=setup.nominal, dt=setup.control_dt))
+            dq = np.abs(closed.state[:, 0, 0::2] - run.state[:, 0, 0::2])
+            row["fma_closed_loop_max_dq"] = [float(dq[:, 0].max()), float(dq[:, 1].max())]
             rows.append(row)
     cc = compiled.compiler()
     version = subprocess.run([*cc, "--version"], capture_output=True, text=True).stdout.splitlines()[0]
@@ -159,6 +165,17 @@ def render(result: dict) -> str:
             cells.append("0 (bit-equal)" if d["differ"] == 0 else f"{d['max_abs_dv']:.2g} V ({d['differ']})")
         size = "–" if r.get("object_bytes") is None else f"{r['object_bytes'] / 1024:.1f} KiB"
         lines.append(f"| {r['controller']} | " + " | ".join(cells) + f" | {r['step_ns']:.0f} ns | {size} |")
+    lines += [
+        "",
+        "Closed loop with the `fma` build's C in the 15 s run (`--controller c:DIR` built that way) against the "
+        "built-in controller's run on the thrust plant: the largest difference over the run.",
+        "",
+        "| controller | max abs Δθ [rad] | max abs Δφ [rad] |",
+        "|---|---|---|",
+    ]
+    for r in result["rows"]:
+        a, b = r["fma_closed_loop_max_dq"]
+        lines.append(f"| {r['controller']} | {a:.2g} | {b:.2g} |")
     lines += ["", load_note(result), ""]
     return "\n".join(lines)
 

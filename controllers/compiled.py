@@ -215,6 +215,7 @@ class CompiledController(Controller):
     name: ClassVar[str] = PREFIX
     Gains = CompiledGains
     folder: ClassVar[Path] = Path()
+    extra_flags: ClassVar[tuple[str, ...]] = ()  # build()'s: for studies of other builds, never set by heli-mj
 
     def __init__(self, gains=None, *, nominal=None, dt: float | None = None, **options) -> None:
         label = f"{PREFIX}{self.folder}"
@@ -225,7 +226,7 @@ class CompiledController(Controller):
             )
         if options:
             raise GainError(f"controller {label} takes no options ({', '.join(sorted(options))}): they are compiled in")
-        lib = _load(build(self.folder))
+        lib = _load(build(self.folder, self.extra_flags))
         if dt is not None and abs(float(dt) - lib.period) > 1e-12:
             raise InputError(
                 f"controller {label} was exported for a control period of {lib.period:g} s, the scenario's is "
