@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -230,6 +231,16 @@ static double interp_table(double x, const double *xp, const double *fp, int n)
 }
 """
 
+_INTERP_UNIFORM = """
+/* node i of n uniform nodes x = [start, step, stop], as np.linspace computes it */
+static double node_x(const double x[3], int i, int n)
+{
+    return i == n - 1 ? x[2] : (double)i * x[1] + x[0];
+}
+""" + re.sub(r"xp\[([^\]]+)\]", r"node_x(xp, \1, n)", _INTERP).replace(
+    "on n increasing nodes", "on n uniform nodes xp = [start, step, stop]"
+)
+
 _BILINEAR = """
 /* cell index and fraction of the table coordinate u (node units) on n nodes, held at the ends */
 static int table_cell(double u, int n, double *frac)
@@ -300,6 +311,8 @@ _STEP_SIGNATURE = """void heli_ctrl_step(heli_ctrl_state *s, double t, const dou
 # --------------------------------------------------------------- families
 def _sliding(ctrl, args) -> tuple[str, str, str]:
     """(state members, constants + helpers, step body) of a sliding-mode law."""
+    import numpy as np
+
     from heli_mj.controllers import smc
 
     kind, C, H, P1, P2, width, _w, tx, ty, _f, _nom, dt = args
@@ -332,19 +345,27 @@ def _sliding(ctrl, args) -> tuple[str, str, str]:
         n = tx.shape[1]
         consts += _pair("FUZZY_WIDTH", width, "normalisation width W of s, rad/s")
         consts += f"#define FUZZY_POINTS {n}\n"
+        # inputs on a uniform grid (np.linspace: node i is i * step + start, the last one stop, bit for bit)
+        # are written as their three numbers and computed, which halves the tables
+        uniform = all(_linspace(tx[a]) is not None for a in range(2))
         tables = {}
         for a, axis in enumerate(("PITCH", "YAW")):
             for kind_name, arr in (("X", tx[a]), ("Y", ty[a])):
+                if kind_name == "X" and uniform:
+                    arr = np.array(_linspace(arr))
                 same = tables.get((kind_name, "PITCH"))
                 if a == 1 and same is not None and same[1].tobytes() == arr.tobytes():
                     tables[(kind_name, axis)] = same
                     continue
                 tables[(kind_name, axis)] = (f"FUZZY_{kind_name}_{axis}", arr)
-                what = "inputs s/W" if kind_name == "X" else "outputs f"
+                if kind_name == "X" and uniform:
+                    what = "input nodes s/W: [start, step, stop], node i = i * step + start, the last stop"
+                else:
+                    what = "inputs s/W" if kind_name == "X" else "outputs f"
                 consts += _array(f"FUZZY_{kind_name}_{axis}", arr, f"the {axis.lower()} fuzzy curve's {what}")
         fuzzy_params = ", const double *tx, const double *ty"
         fuzzy_args = [f", {tables[('X', ax)][0]}, {tables[('Y', ax)][0]}" for ax in ("PITCH", "YAW")]
-        helpers += _INTERP
+        helpers += _INTERP_UNIFORM if uniform else _INTERP
         switch = "    f = interp_table(s / FUZZY_WIDTH[a], tx, ty, FUZZY_POINTS);\n    v = GAIN_P2[a] * f;\n"
     local = {
         smc.SMC_SIGN: "",
@@ -369,6 +390,20 @@ def _sliding(ctrl, args) -> tuple[str, str, str]:
         "    volts[0] = clip_volts(v[0], NOM[NOM_VP]);\n    volts[1] = clip_volts(v[1], NOM[NOM_VY]);\n"
     )
     return state, consts + _CLIP + _inverse_dynamics() + helpers, body
+
+
+def _linspace(x) -> tuple[float, float, float] | None:
+    """``(start, step, stop)`` when ``x`` is ``np.linspace(start, stop, len(x))`` bit for bit, else None."""
+    import numpy as np
+
+    n = len(x)
+    if n < 3:
+        return None
+    start, stop = float(x[0]), float(x[-1])
+    step = (stop - start) / (n - 1)
+    nodes = np.arange(n - 1, dtype=float) * step + start
+    same = nodes.tobytes() == np.ascontiguousarray(x[:-1], dtype=float).tobytes()
+    return (start, step, stop) if same and step > 0 else None
 
 
 def _pid(ctrl, args) -> tuple[str, str, str]:

@@ -127,6 +127,19 @@ def test_another_rig_from_mjcf(name, exported, tmp_path):
     assert float(setup.nominal.Bp).hex() in nom and float(p.Bp).hex() not in nom
 
 
+def test_fuzzy_curve_inputs_as_a_table_or_computed(setup, runs, tmp_path, monkeypatch):
+    """The fuzzy SMC's curve inputs are np.linspace nodes, written as start, step and stop; a curve on other
+    nodes is written as a table, and both give the run's volts."""
+    ex.export("fsmc", tmp_path / "uniform")
+    monkeypatch.setattr(ex, "_linspace", lambda x: None)
+    ex.export("fsmc", tmp_path / "table")
+    uniform, table = ((tmp_path / d / "heli_ctrl.c").read_text() for d in ("uniform", "table"))
+    assert "FUZZY_X_PITCH[3]" in uniform and "node_x" in uniform
+    assert "FUZZY_X_PITCH[8001]" in table and "node_x" not in table
+    for d in ("uniform", "table"):
+        assert_bit_equal(replay(tmp_path / d, setup, runs("fsmc")), runs("fsmc").volts[:, 0, :])
+
+
 def test_gains_file_round_trip(setup, tmp_path):
     gains = controllers.SuperTwistingSMC.default_gains().to_vector() * np.array([0.9, 1.1, 0.8, 1.2, 1.05, 0.7])
     path = tmp_path / "best_gains.json"
