@@ -694,6 +694,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="write the report here instead of RESULTS_DIR")
     p.set_defaults(func=_cmd_report)
     _add_check_parser(sub)
+    from heli_mj import export as _export
+
+    _export.add_parser(sub)
     from heli_mj import excite as _excite
     from heli_mj import identify as _identify
 
