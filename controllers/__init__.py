@@ -8,6 +8,7 @@ bounds, positivity, signals), see :class:`~heli_mj.controllers.base.Controller`.
 
 from __future__ import annotations
 
+from heli_mj import usercode
 from heli_mj.controllers.base import Controller, GainError, Gains
 from heli_mj.controllers.fuzzy import FisOption, FuzzyError
 from heli_mj.controllers.fuzzy_pd import FuzzyPD, FuzzyPDGains
@@ -77,6 +78,17 @@ def _load_entry_point(ep):
         raise GainError(f"controller entry point {ep.name!r} ({ep.value}) cannot be loaded: {exc}") from None
 
 
+def _module_files(module: str) -> set[str]:
+    """The source file of importable ``module`` (where its import would raise), found without importing it."""
+    import importlib.util
+
+    try:
+        found = importlib.util.find_spec(module)
+    except (ImportError, ValueError):
+        return set()
+    return {found.origin} if found is not None and found.origin and found.origin.endswith(".py") else set()
+
+
 def _import_class(spec: str):
     """``module:Class`` (importable) or ``file.py:Class`` (a path, relative to the working directory)."""
     import importlib
@@ -97,13 +109,15 @@ def _import_class(spec: str):
                 mod = importlib.util.module_from_spec(loader)
                 sys.modules[key] = mod
                 try:
-                    loader.loader.exec_module(mod)
+                    with usercode.boundary(None, f"{spec!r}", files={str(path)}):
+                        loader.loader.exec_module(mod)
                 except BaseException:
                     del sys.modules[key]
                     raise
         else:
-            mod = importlib.import_module(module)
-    except GainError:
+            with usercode.boundary(None, f"{spec!r}", files=_module_files(module)):
+                mod = importlib.import_module(module)
+    except (GainError, usercode.UserCodeError):
         raise
     except ImportError as exc:
         raise GainError(f"controller {spec!r}: cannot import {module!r} ({exc}); is it on PYTHONPATH?") from None
@@ -138,7 +152,8 @@ def make_controller(name: str, gains=None, *, scenario=None, **options) -> Contr
         setup = resolve(scenario)
         options.setdefault("nominal", setup.nominal)
         options.setdefault("dt", setup.control_dt)
-    return cls(gains, **options)
+    with usercode.boundary(cls):
+        return cls(gains, **options)
 
 
 def takes_fis(name: str) -> int | None:

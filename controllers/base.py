@@ -329,6 +329,19 @@ class Controller:
         """
         return None
 
+    def compiled_law(self):
+        """:meth:`law` where the compiled loop computes what :meth:`compute_into` does, else None.
+
+        A subclass that overrides ``compute_into`` (a user's variant of a built-in
+        law) keeps its parent's ``law``, which no longer describes its tick: its
+        Python ``compute_into`` runs instead.
+        """
+        law = self.law()
+        if law is None:
+            return None
+        owner = next(k for k in type(self).__mro__ if "law" in vars(k))
+        return law if type(self).compute_into is owner.compute_into else None
+
     def compute_into(self, t: float, q, q_dot, q_d, q_d_dot, q_d_ddot, out: np.ndarray) -> None:
         """One tick without checks: the volts into ``out`` ``(N, 2)``, clipped, and the signals into ``signals``.
 

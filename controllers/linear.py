@@ -10,7 +10,8 @@ import numba
 import numpy as np
 
 from heli_mj.analytic import clip_volts
-from heli_mj.controllers.base import NOM_MGL, NOM_VP, NOM_VY, Controller, Gains, inverse_dynamics_env
+from heli_mj.controllers.base import NOM_MGL, NOM_VP, NOM_VY, Controller, GainError, Gains, inverse_dynamics_env
+from heli_mj.errors import InputError
 from heli_mj.jit import KERNEL
 
 
@@ -210,7 +211,10 @@ class LQR(Controller):
     def __init__(self, gains: LQRGains | Sequence[LQRGains] | None = None, *, trim_pitch: float = 0.0, **kw):
         super().__init__(gains, **kw)
         self.trim_pitch = float(trim_pitch)
-        a, b = self.linearise(self.trim_pitch)
+        try:
+            a, b = self.linearise(self.trim_pitch)
+        except InputError as exc:  # a nominal model MuJoCo cannot evaluate (damping of 1e20, …)
+            raise GainError(f"lqr: no gain for this nominal model: {exc}") from None
         self.A, self.B = a, b
         # augment with the integrals of the pitch and yaw errors
         aa = np.zeros((6, 6))
@@ -223,8 +227,15 @@ class LQR(Controller):
         ks = []
         for row in self._G:
             q, r = np.diag(row[:6]), np.diag(row[6:])
-            p = solve_continuous_are(aa, bb, q, r)
-            ks.append(np.linalg.solve(r, bb.T @ p))
+            try:
+                p = solve_continuous_are(aa, bb, q, r)
+                k = np.linalg.solve(r, bb.T @ p)
+            except (np.linalg.LinAlgError, ValueError) as exc:
+                raise GainError(f"lqr: no gain for this nominal model and weights: the Riccati equation has no "
+                                f"stabilising solution ({exc}); check the model's parameters") from None  # fmt: skip
+            if not np.all(np.isfinite(k)):
+                raise GainError("lqr: no gain for this nominal model and weights: the Riccati solution is not finite")
+            ks.append(k)
         self.feedback = np.array(ks)  # (N or 1, 2, 6): V = V_ff − feedback·z
 
     @classmethod

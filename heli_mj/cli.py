@@ -11,7 +11,7 @@ import os
 import sys
 from typing import Sequence
 
-from heli_mj.errors import HeliMjError
+from heli_mj.errors import HeliMjError, Terminated
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
@@ -738,42 +738,82 @@ class _Parser(argparse.ArgumentParser):
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``heli-mj``; returns the exit code: 0 ok, 1 a bound or goal missed, 2 bad input, 3 an internal
-    error (a bug), 130 interrupted, 141 a closed output pipe.
+    error (a bug), 130 interrupted (Ctrl-C), 141 a closed output pipe, 143 terminated (SIGTERM).
 
     Every error a user can cause prints one line ``heli-mj: error: …``; anything
     else (a bug) prints one line too, with a hint that ``--debug`` shows the traceback.
+    While a command runs, a user's controller prints to stderr (stdout is the command's),
+    and SIGTERM is handled as Ctrl-C is.
     """
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    args = None
+    with _signals(), _user_output():
+        try:
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            return int(args.func(args))
+        except HeliMjError as exc:
+            print(f"heli-mj: error: {exc}", file=sys.stderr)
+            return 2
+        except Terminated:
+            print("heli-mj: terminated", file=sys.stderr)
+            return 143
+        except KeyboardInterrupt:
+            print("heli-mj: interrupted", file=sys.stderr)
+            return 130
+        except BrokenPipeError:  # `heli-mj run --json | head -1`: quiet, as Unix tools are
+            with contextlib.suppress(OSError):
+                sys.stdout = open(os.devnull, "w")  # noqa: SIM115 (no flush of the closed pipe at exit)
+            return 141
+        except UnicodeDecodeError as exc:
+            print(f"heli-mj: error: a file is not UTF-8 text ({exc.reason} at byte {exc.start})", file=sys.stderr)
+            return 2
+        except OSError as exc:  # an --out or --rrd target that is a file, missing or not writable, …
+            where = f"{exc.filename}: " if exc.filename else ""
+            print(f"heli-mj: error: {where}{exc.strerror or exc}", file=sys.stderr)
+            return 2
+        except Exception as exc:
+            if getattr(args, "debug", False):
+                raise
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+            print(
+                f"heli-mj: error: internal error {type(exc).__name__}: {first} (a bug: please report it; "
+                "--debug prints the traceback)",
+                file=sys.stderr,
+            )
+            return 3
+
+
+@contextlib.contextmanager
+def _signals():
+    """SIGTERM raises :class:`~heli_mj.errors.Terminated` in the main thread for the command's duration (the
+    previous handler is restored after); elsewhere (a thread) nothing changes."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def terminate(signum, frame):
+        raise Terminated()
+
+    previous = signal.signal(signal.SIGTERM, terminate)
     try:
-        return int(args.func(args))
-    except HeliMjError as exc:
-        print(f"heli-mj: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("heli-mj: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:  # `heli-mj run --json | head -1`: quiet, as Unix tools are
-        with contextlib.suppress(OSError):
-            sys.stdout = open(os.devnull, "w")  # noqa: SIM115 (no flush of the closed pipe at exit)
-        return 141
-    except UnicodeDecodeError as exc:
-        print(f"heli-mj: error: a file is not UTF-8 text ({exc.reason} at byte {exc.start})", file=sys.stderr)
-        return 2
-    except OSError as exc:  # an --out or --rrd target that is a file, missing or not writable, …
-        where = f"{exc.filename}: " if exc.filename else ""
-        print(f"heli-mj: error: {where}{exc.strerror or exc}", file=sys.stderr)
-        return 2
-    except Exception as exc:
-        if getattr(args, "debug", False):
-            raise
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-        print(
-            f"heli-mj: error: internal error {type(exc).__name__}: {first} (a bug: please report it; "
-            "--debug prints the traceback)",
-            file=sys.stderr,
-        )
-        return 3
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def _user_output():
+    """A user's controller prints to stderr while a command runs: stdout carries the command's output."""
+    from heli_mj import usercode
+
+    previous, usercode.stdout = usercode.stdout, sys.stderr
+    try:
+        yield
+    finally:
+        usercode.stdout = previous
 
 
 if __name__ == "__main__":

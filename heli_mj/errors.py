@@ -20,6 +20,8 @@ class                       also a                     raised for
 :class:`MissingFileError`   ``FileNotFoundError``      a file named by the user that does not exist
 :class:`MissingDependency`  ``ImportError``            an optional dependency that is not installed
 :class:`RenderUnavailable`  ``RuntimeError``           no headless OpenGL for ``heli-mj render``
+:class:`UserCodeError`      ``RuntimeError``           a user's controller that raised, exited or failed
+:class:`Terminated`         ``KeyboardInterrupt``      SIGTERM, as the command line turns it into an exception
 ==========================  =========================  ==========================================
 
 Each message names what was wrong and what is allowed.
@@ -82,3 +84,12 @@ class RenderUnavailable(HeliMjError, RuntimeError):
 
 class SpecError(InputError):
     """An acceptance spec (``heli-mj check``) with an unknown key, metric or controller, or a malformed bound."""
+
+
+class UserCodeError(HeliMjError, RuntimeError):
+    """A user's controller (``--controller file.py:Class``) raised, or called ``sys.exit``: its file and line."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (``kill``, ``timeout``, a scheduler ending a job) while ``heli-mj`` runs: handled as Ctrl-C is,
+    so every checkpoint and atomic write is left as an interrupt leaves it; exit 143."""

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from heli_mj import mjlog
 from heli_mj.errors import InputError, MissingDependency
 from heli_mj.mjcf import MODES, load_model
 from heli_mj.params import HeliParams, model_ids
@@ -35,6 +36,17 @@ def hover_volts(params: HeliParams, pitch: float = 0.0) -> np.ndarray:
     The same on either plant: the thrust plant's ``cos θ`` scales only the yaw row, whose torque is zero.
     """
     return np.linalg.solve(params.input_matrix, [params.m * params.g * params.l_cm * np.cos(pitch), 0.0])
+
+
+def _vector(name: str, value, size: int, what: str) -> np.ndarray:
+    """``value`` as a float vector of ``size`` numbers, or an InputError naming what is expected."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be {size} numbers {what}, got {value!r}") from None
+    if arr.size != size:
+        raise InputError(f"{name} must be {size} numbers {what}, got shape {arr.shape}")
+    return arr.reshape(size)
 
 
 def state_matrices(
@@ -55,14 +67,15 @@ def state_matrices(
 
     if plant not in MODES:
         raise InputError(f"plant must be one of {', '.join(MODES)} (the MJCF's modes), got {plant!r}")
-    model = load_model(plant, path=path, params=params)
-    params = HeliParams.from_model(model)
-    x0 = np.zeros(4) if x0 is None else np.asarray(x0, dtype=float).reshape(4)
-    u0 = hover_volts(params, x0[0]) if u0 is None else np.asarray(u0, dtype=float).reshape(2)
-    if not (np.all(np.isfinite(x0)) and np.all(np.isfinite(u0))):
-        raise InputError(f"x0 and u0 must be finite, got {x0.tolist()} and {u0.tolist()}")
+    x0 = np.zeros(4) if x0 is None else _vector("x0", x0, 4, "[θ, θ̇, φ, φ̇] (rad, rad/s)")
+    u0 = None if u0 is None else _vector("u0", u0, 2, "[Vp, Vy] (V)")
+    if not (np.all(np.isfinite(x0)) and (u0 is None or np.all(np.isfinite(u0)))):
+        raise InputError(f"x0 and u0 must be finite, got {x0.tolist()} and {None if u0 is None else u0.tolist()}")
     if not (np.isfinite(step) and step > 0 and np.isfinite(eps) and eps > 0):
         raise InputError(f"step and eps must be finite numbers > 0, got {step} and {eps}")
+    model = load_model(plant, path=path, params=params)
+    params = HeliParams.from_model(model)
+    u0 = hover_volts(params, x0[0]) if u0 is None else u0
     model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
     model.opt.timestep = float(step)
     ids = model_ids(model)
@@ -73,11 +86,19 @@ def state_matrices(
     data.qpos[qp] = x0[0::2]
     data.qvel[dof] = x0[1::2]
     data.ctrl[act] = u0
-    mujoco.mj_forward(model, data)
     nv = model.nv
     a = np.zeros((2 * nv + model.na, 2 * nv + model.na))
     b = np.zeros((2 * nv + model.na, model.nu))
-    mujoco.mjd_transitionFD(model, data, eps, True, a, b, None, None)
+    with mjlog.quiet():  # MuJoCo's warnings are read below, never printed or logged to the working directory
+        mujoco.mj_forward(model, data)
+        mujoco.mjd_transitionFD(model, data, eps, True, a, b, None, None)
+    warned = [mujoco.mjtWarning(i).name for i in range(len(data.warning)) if data.warning[i].number > 0]
+    if warned or not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        raise InputError(
+            f"the model cannot be linearised about x0={x0.tolist()}, u0={np.asarray(u0).tolist()}: MuJoCo reports "
+            f"{', '.join(warned) or 'non-finite derivatives'}; give a state and volts of a physical operating point "
+            "(|values| far below 1e10) and a model with finite, physical parameters"
+        )
     # MuJoCo's state is [qpos tangent (nv), qvel (nv)]; ours [θ, θ̇, φ, φ̇]
     cols = [dof[0], nv + dof[0], dof[1], nv + dof[1]]
     rows_v = [nv + dof[0], nv + dof[1]]

@@ -473,6 +473,11 @@ def closed_loop(law_id, sl, pid, lqr, fpd, plant_id, an, mj, x0, t, qr, qrd, qrd
                 status[i] = STOPPED
                 at_tick[i] = k
                 break
+            if not (math.isfinite(v0) and math.isfinite(v1)):  # never handed to the plant: stopped here
+                status[i] = DIVERGED
+                reason[i] = 5
+                at_tick[i] = k
+                break
             y0, y1, y2, y3 = x0_, x1_, x2_, x3_
             if plant_id == PLANT_ANALYTIC:
                 u0 = clip_volts(v0, table[p, P_VP])

@@ -14,6 +14,7 @@ the thesis' minus sign (eq. 3.12), through ``qfrc_applied`` in MuJoCo.
 from __future__ import annotations
 
 import copy
+import math
 from typing import Protocol, Sequence, runtime_checkable
 
 import mujoco
@@ -95,12 +96,18 @@ class Plant(Protocol):
 
 @numba.njit(**KERNEL)
 def _write_inputs(ctrl, act, volts, qfrc, dofs, disturbance):
+    """Volts and disturbance into MuJoCo's inputs; an environment whose volts are not finite gets 0 V instead
+    (it must not be stepped: MuJoCo would warn). Returns how many such environments there are."""
     shared = disturbance.shape[0] == 1
+    bad = 0
     for i in range(volts.shape[0]):
         r = 0 if shared else i
+        ok = math.isfinite(volts[i, 0]) and math.isfinite(volts[i, 1])
+        bad += 0 if ok else 1
         for a in range(2):
-            ctrl[i, act[a]] = volts[i, a]
+            ctrl[i, act[a]] = volts[i, a] if ok else 0.0
             qfrc[i, dofs[a]] = -disturbance[r, a]
+    return bad
 
 
 @numba.njit(**KERNEL)
@@ -320,7 +327,10 @@ class MujocoPlant:
                 mujoco.mj_step(self._model, self._data)
 
     def advance(self, volts, disturbance, nstep, ids, out) -> None:
-        _write_inputs(self._ctrl, self._act, volts, self._qfrc, self._iv, disturbance)
+        if _write_inputs(self._ctrl, self._act, volts, self._qfrc, self._iv, disturbance):
+            # a non-finite volt never reaches MuJoCo: its environment holds still (the caller flags it)
+            finite = np.isfinite(volts).all(axis=1)
+            ids = np.flatnonzero(finite) if ids is None else ids[finite[ids]]
         self._step(ids, int(nstep))
         _gather(self._qpos, self._qvel, self._iq, self._iv, out)
 

@@ -20,7 +20,7 @@ from typing import Sequence
 import numpy as np
 
 from heli_mj import metrics as metrics_mod
-from heli_mj import mjlog
+from heli_mj import mjlog, usercode
 from heli_mj.controllers.base import Controller
 from heli_mj.errors import InputError
 from heli_mj.loop import (
@@ -262,7 +262,9 @@ def run(
     if cost is not None and cost not in COSTS:
         raise InputError(f"cost must be one of {', '.join(COSTS)}, got {cost!r}")
     setup = resolve(scenario, plant=plant)
-    with mjlog.quiet():  # MuJoCo's warnings are counted per environment, never printed or logged to the cwd
+    # MuJoCo's warnings are counted per environment, never printed or logged to the cwd; a user's controller
+    # runs inside its boundary (its errors and exits name its file and line, its prints follow the command line)
+    with mjlog.quiet(), usercode.boundary(type(controller)):
         return _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_weight, bound, metrics)
 
 
@@ -393,6 +395,11 @@ def run_fused(sim, law, x0, inputs: LoopInputs, limits, cost_kind, weight, limit
     Returns ``(status, reason, at_tick)`` per environment (``heli_mj.loop``'s
     codes; ``at_tick`` −1 when it ran to the end).
     """
+    with mjlog.quiet():  # MuJoCo's warnings (mj_step from the compiled threads too) are counted, never printed
+        return _run_fused(sim, law, x0, inputs, limits, cost_kind, weight, limit, sig, recording, acc, nthread)
+
+
+def _run_fused(sim, law, x0, inputs, limits, cost_kind, weight, limit, sig, recording, acc, nthread):
     n = x0.shape[0]
     family, args = law
     laws = law_args(family, args)
@@ -442,7 +449,7 @@ def _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_wei
     controller.reset(n)
     sensing = scenario.sensors.active
     delayed = scenario.sensors.delay > 0
-    law = None if (sensing or delayed or not FUSED) else controller.law()
+    law = None if (sensing or delayed or not FUSED) else controller.compiled_law()
     # a compiled law on MuJoCo: each environment runs whole in the compiled loop on an MjData of a worker thread
     env_major = law is not None and setup.plant not in ANALYTIC_PLANTS and MJ_STEP != 0
     sim = setup.make_plant(n, params=params, nthread=nthread, stepping=not env_major)
@@ -583,5 +590,5 @@ _REASONS = {
     2: "non-finite state",
     3: "|pitch| > {pitch:g} rad",
     4: "|rate| > {rate:g} rad/s",
-    5: "non-finite controller output",
+    5: "controller output not finite",
 }

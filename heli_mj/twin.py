@@ -71,7 +71,7 @@ def supports(setup: ResolvedScenario, controller: Controller) -> bool:
     if setup.plant not in ANALYTIC_PLANTS and MJ_STEP == 0:
         return False
     controller.reset(controller._G.shape[0])
-    return controller.law() is not None
+    return controller.compiled_law() is not None
 
 
 def evaluate(
@@ -119,7 +119,7 @@ def evaluate(
     limit = np.full(n, np.inf) if bound is None else np.array(np.broadcast_to(bound, (n,)), dtype=float)
     acc = np.zeros((n, N_ACC_SUMS if sums else N_ACC))
     sig = np.zeros((len(controller.signal_names), n, 2))
-    status, reason, at_tick = run_fused(plant, controller.law(), x0, inputs, setup.scenario.limits,
+    status, reason, at_tick = run_fused(plant, controller.compiled_law(), x0, inputs, setup.scenario.limits,
                                         COSTS.index(cost), float(chatter_weight), limit, sig, None, acc, nthread)
     # every tick up to the failure or stop was simulated, but the tick at which it stopped
     ticks = np.where(at_tick < 0, t.size, at_tick + (status == DIVERGED))

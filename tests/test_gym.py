@@ -281,7 +281,7 @@ def test_a_non_finite_action_terminates():
     env = Heli2DOFEnv(_short(0.1))
     env.reset(seed=0)
     obs, reward, terminated, truncated, info = env.step(np.array([np.nan, 0.0]))
-    assert terminated and info["fail_reason"] == "non-finite controller output" and np.isfinite(reward)
+    assert terminated and info["fail_reason"] == "controller output not finite" and np.isfinite(reward)
 
 
 def test_truncated_at_the_scenario_end():

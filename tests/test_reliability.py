@@ -21,6 +21,7 @@ import stat
 import subprocess
 import sys
 import threading
+import time
 import tracemalloc
 
 import numpy as np
@@ -31,7 +32,9 @@ from heli_mj import controllers, runner
 from heli_mj import montecarlo as mc
 from heli_mj import scenario as S
 from heli_mj.cli import main
+from heli_mj.controllers.smc import SuperTwistingSMC
 from heli_mj.errors import CampaignError, InputError, ScenarioError, SensorError
+from heli_mj.mjcf import default_mjcf
 
 NAN_CONTROLLER = '''
 import numpy as np
@@ -383,13 +386,13 @@ def test_a_non_finite_controller_output_marks_only_that_environment(ws, monkeypa
         setup = S.resolve(ws / "tiny_thrust.toml", plant=plant)
         res = runner.run(setup, controllers.make_controller(cls, scenario=setup), n=3)
         assert [s.value for s in res.status] == ["ok", "diverged", "ok"], plant
-        assert res.fail_reason[1] == "non-finite controller output" and abs(res.fail_time[1] - 0.011) < 1e-9
+        assert res.fail_reason[1] == "controller output not finite" and abs(res.fail_time[1] - 0.011) < 1e-9
         assert np.all(np.isfinite(res.state[:, [0, 2]])) and np.all(np.isfinite(res.metrics["iae_total"]))
     code, out, err = run_cli("montecarlo", "--controller", "nan_ctrl.py:NaNOne", "--scenario", ws / "tiny_thrust.toml",
                              "--n", 4, "--chunk", 4, "--json")  # fmt: skip
     summary = json.loads(out)
     assert code == 0 and summary["failed"] == 1, err
-    failure = {"env": 1, "fail_time": pytest.approx(0.011), "reason": "non-finite controller output"}
+    failure = {"env": 1, "fail_time": pytest.approx(0.011), "reason": "controller output not finite"}
     assert summary["failures"][0] == failure
 
 
@@ -479,3 +482,179 @@ def test_report_reads_tuning_and_comparison_files_it_cannot_trust(ws, tmp_path, 
     (folder / name).write_text(body)
     code, _, err = run_cli("report", folder, "--out", tmp_path / "report")
     assert code == 2 and name in one_error_line(err)
+
+
+# ----------------------------------------------------------- MuJoCo's log never escapes
+def _no_mujoco_output(folder, err: str) -> None:
+    assert not (folder / "MUJOCO_LOG.TXT").exists(), "MuJoCo wrote its log into the working directory"
+    assert "WARNING" not in err and "Nan, Inf or huge" not in err, err
+
+
+def test_tuning_on_mujoco_with_absurd_gains_keeps_mujoco_quiet(ws, tmp_path):
+    """The compiled evaluation calls mj_step from its threads: MuJoCo's handler is silenced there too, and the
+    volts that are not finite (inf·0 at gains of 1e300) never reach MuJoCo."""
+    out = cli("tune", "--scenario", ws / "tiny_thrust.toml", "--controller", "sta", "--bounds", "1e300,1e301",
+              "--particles", "4", "--iters", "2", "--quiet", cwd=tmp_path, timeout=300)  # fmt: skip
+    assert out.returncode == 1 and "every particle diverged" in out.stderr, out.stderr
+    _no_mujoco_output(tmp_path, out.stderr)
+
+
+def test_a_volt_that_is_not_finite_never_reaches_mujoco(ws):
+    """Compiled loop (absurd gains give inf·0) and Python loop (a user's controller returning NaN) alike: that
+    environment stops as diverged with its reason, and MuJoCo counts no warning for it."""
+    setup = S.resolve(S.load(str(ws / "tiny_thrust.toml")))
+    huge = SuperTwistingSMC.Gains(*([1e300] * 6))
+    fused = runner.run(setup, controllers.make_controller("sta", huge, scenario=setup), n=2)
+    python = runner.run(setup, controllers.make_controller(f"{ws / 'nan_ctrl.py'}:NaNOne", scenario=setup), n=2)
+    for res, which in ((fused, [0, 1]), (python, [1])):
+        for i in which:
+            assert res.status[i] == runner.Status.DIVERGED and res.fail_reason[i] == "controller output not finite"
+    assert python.status[0] == runner.Status.OK
+
+
+def test_linearize_refuses_states_mujoco_cannot_evaluate(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    from heli_mj import HeliMjError, linearize
+    from heli_mj.linear_model import state_matrices
+
+    with pytest.raises(InputError, match="cannot be linearised about") as info:
+        state_matrices(x0=[0, 1e200, 0, 1e200])
+    assert "\n" not in str(info.value)
+    for bad in ([0, 0, 0], [[0, 0], [0, 0], [0, 0]], "abc"):
+        with pytest.raises(HeliMjError, match="x0 must be 4 numbers"):
+            state_matrices(x0=bad)
+    pytest.importorskip("control")
+    with pytest.raises(InputError, match="x0 must be 4 numbers"):
+        linearize(x0=[0, 0, 0])
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_lqr_on_a_model_it_cannot_stabilise_is_one_line(tmp_path):
+    xml = default_mjcf().read_text().replace('axis="0 -1 0" damping="0.8"', 'axis="0 -1 0" damping="1e20"')
+    (tmp_path / "stiff.xml").write_text(xml)
+    out = cli("run", "--controller", "lqr", "--mjcf", tmp_path / "stiff.xml", "--scenario", "step", cwd=tmp_path)
+    assert out.returncode == 2 and "lqr" in one_error_line(out.stderr), out.stderr
+    _no_mujoco_output(tmp_path, out.stderr)
+
+
+# ----------------------------------------------------------- signals
+def _started(cmd, cwd, until):
+    """``heli-mj CMD…`` in a child; returns it once ``until()`` holds (polling), a hang bounded by 120 s."""
+    p = subprocess.Popen([sys.executable, "-m", "heli_mj.cli", *map(str, cmd)], cwd=cwd, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)  # fmt: skip
+    for _ in range(12000):
+        if until() or p.poll() is not None:
+            break
+        time.sleep(0.01)
+    return p
+
+
+@pytest.mark.parametrize("sig, code, word", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")])
+def test_a_signal_while_a_users_module_imports_is_one_line(tmp_path, sig, code, word):
+    marker = tmp_path / "started"
+    (tmp_path / "slow.py").write_text(f"import pathlib, time\npathlib.Path({str(marker)!r}).touch()\ntime.sleep(30)\n")
+    p = _started(["run", "--controller", "slow.py:X"], tmp_path, marker.exists)
+    p.send_signal(sig)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == code and err.strip() == f"heli-mj: {word}", err
+
+
+def test_sigterm_ends_tuning_with_a_valid_checkpoint_that_resumes_to_the_same_result(ws, tmp_path):
+    args = ["tune", "--scenario", ws / "tiny_thrust.toml", "--controller", "sta", "--particles", "4", "--iters", "400",
+            "--checkpoint-every", "1", "--seed", "5", "--quiet", "--json"]  # fmt: skip
+    ckpt = tmp_path / "killed" / "checkpoint.npz"
+    p = _started([*args, "--out", tmp_path / "killed"], tmp_path, ckpt.exists)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 143 and err.strip().splitlines()[-1] == "heli-mj: terminated", err
+    assert "Traceback" not in err
+    resumed = cli("tune", "--resume", tmp_path / "killed", "--quiet", "--json", timeout=600)
+    full = cli(*args, "--out", tmp_path / "full", timeout=600)
+    assert resumed.returncode == 0 and full.returncode == 0, resumed.stderr + full.stderr
+    assert json.loads(resumed.stdout)["gains"] == json.loads(full.stdout)["gains"]
+    assert not [p.name for p in (tmp_path / "killed").iterdir() if p.name.startswith(".")]  # no temporary left
+
+
+def test_sigterm_ends_a_campaign_with_one_line(ws, tmp_path):
+    chunks = tmp_path / "mc" / "chunks"
+    p = _started(["montecarlo", "--scenario", ws / "tiny_thrust.toml", "--n", "4000", "--chunk", "20", "--out",
+                  tmp_path / "mc"], tmp_path, lambda: chunks.is_dir() and any(chunks.iterdir()))  # fmt: skip
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 143 and err.strip().splitlines()[-1] == "heli-mj: terminated", err
+
+
+# ----------------------------------------------------------- a user's code is the user's
+USER_CODE = '''
+import sys
+
+import numpy as np
+from heli_mj.controllers.linear import PID
+
+
+class Raises(PID):
+    name = "raises"
+
+    def compute_into(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot, out):
+        super().compute_into(t, q, q_dot, q_d, q_d_dot, q_d_ddot, out)
+        if t > 0.005:
+            raise ZeroDivisionError("my own bug")
+
+
+class Exits(PID):
+    name = "exits"
+
+    def compute_into(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot, out):
+        sys.exit(0)
+
+
+class Prints(PID):
+    name = "prints"
+
+    def compute_into(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot, out):
+        print("debug", t)
+        super().compute_into(t, q, q_dot, q_d, q_d_dot, q_d_ddot, out)
+
+
+class Zero(PID):
+    name = "zero"
+
+    def compute_into(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot, out):
+        out[:] = 0.0
+'''
+
+
+@pytest.fixture
+def user_code(tmp_path):
+    (tmp_path / "mine.py").write_text(USER_CODE)
+    return tmp_path
+
+
+def test_an_exception_in_a_users_controller_is_the_controllers_with_its_line(ws, user_code):
+    out = cli("run", "--controller", "mine.py:Raises", "--scenario", ws / "tiny_thrust.toml", cwd=user_code)
+    line = one_error_line(out.stderr)
+    assert out.returncode == 2 and "mine.py:Raises raised ZeroDivisionError: my own bug" in line, line
+    assert "mine.py, line 14, in compute_into" in line and "internal error" not in line
+
+
+def test_sys_exit_in_a_users_controller_is_an_error_not_a_finished_run(ws, user_code):
+    out = cli("run", "--controller", "mine.py:Exits", "--scenario", ws / "tiny_thrust.toml", "--out", "o",
+              cwd=user_code)  # fmt: skip
+    assert out.returncode == 2 and "called sys.exit(0)" in one_error_line(out.stderr)
+    assert not (user_code / "o").exists()
+
+
+def test_a_users_prints_stay_off_the_json(ws, user_code):
+    out = cli("run", "--controller", "mine.py:Prints", "--scenario", ws / "tiny_thrust.toml", "--json",
+              cwd=user_code)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["controller"] == "prints" and "debug 0.0" in out.stderr
+
+
+def test_a_subclass_that_changes_the_tick_runs_its_own_tick(ws, user_code):
+    """Overriding compute_into of a built-in law: the compiled loop (which would run the parent's law) is not
+    used, so the subclass's volts are the ones applied."""
+    out = cli("run", "--controller", "mine.py:Zero", "--scenario", ws / "tiny_thrust.toml", "--json", cwd=user_code)
+    pid = cli("run", "--controller", "pid", "--scenario", ws / "tiny_thrust.toml", "--json", cwd=user_code)
+    mine, theirs = json.loads(out.stdout)["envs"][0], json.loads(pid.stdout)["envs"][0]
+    assert mine["energy"]["total"] == 0.0 and theirs["energy"]["total"] > 0
