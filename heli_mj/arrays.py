@@ -13,7 +13,10 @@ def batch_array(name: str, value: object, width: int, n: int | None = None) -> n
     Raises:
       InputError: on a wrong shape, a batch size other than ``n`` or a NaN/inf entry.
     """
-    arr = np.asarray(value, dtype=np.float64)
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be an array of numbers of shape (N, {width}), got {value!r:.80}") from None
     if arr.ndim != 2 or arr.shape[1] != width:
         raise InputError(f"{name} must have shape (N, {width}), got {arr.shape}")
     if n is not None and arr.shape[0] != n:

@@ -527,6 +527,12 @@ def _case(i: int, table: Any, spec_ctrl: ControllerRef | None, base: Path | None
     elif "baseline_gains" in table:
         raise SpecError(f"{here}: baseline_gains without baseline")
     montecarlo = _montecarlo(table["montecarlo"], f"{here}: montecarlo") if "montecarlo" in table else None
+    for setup in setups if montecarlo is not None else ():  # the limits `heli-mj montecarlo` applies, at once
+        try:
+            mc.check_campaign_memory(mc.CampaignConfig(controller=controllers.NAMES[0], scenario=setup, n=montecarlo.n,
+                                                       spread=montecarlo.spread, seed=montecarlo.seed, chunk=_CHUNK))
+        except HeliMjError as exc:  # fmt: skip
+            raise SpecError(f"{here}: montecarlo: {exc}") from None
     expect = table.get("expect")
     if not isinstance(expect, Mapping) or not expect:
         raise SpecError(f'{here}: needs an [case.expect] table of criteria, e.g. "iae.total" = "<= 0.35"')

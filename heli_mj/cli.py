@@ -11,6 +11,9 @@ import os
 import sys
 from typing import Sequence
 
+from heli_mj.argtypes import positive_float as _positive_float
+from heli_mj.argtypes import positive_int as _positive_int
+from heli_mj.argtypes import seed as _seed
 from heli_mj.errors import HeliMjError, Terminated
 
 
@@ -154,23 +157,22 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 def _compare_like(args: argparse.Namespace, names: list[str]) -> int:
     import json
 
-    from heli_mj.io import atomic_write_json, atomic_write_text, check_target
+    from heli_mj.io import atomic_write_json, atomic_write_text, check_run_folder, check_target, result_folder
 
     gain_files = _gain_files(args.gains, names)
     if args.out:  # before simulating: a run must not be lost to a bad output path
         check_target(args.out, "--out", folder=True)
+        check_run_folder(args.out)
     if getattr(args, "rrd", None):
         check_target(args.rrd, "--rrd")
     results = [_run_one(args, name, gain_files.get(name)) for name in names]
     if args.out:
-        from pathlib import Path
-
-        out = Path(args.out)
-        for r in results:
-            r.save(out / r.controller if len(results) > 1 else out)
-        if len(results) > 1:
-            atomic_write_json(out / "comparison.json", [r.summary() for r in results])
-            atomic_write_text(out / "comparison.txt", _table(results) + "\n")
+        with result_folder(args.out) as out:  # the folder holds this run whole, or the earlier one
+            for r in results:
+                r.save(out / r.controller if len(results) > 1 else out)
+            if len(results) > 1:
+                atomic_write_json(out / "comparison.json", [r.summary() for r in results])
+                atomic_write_text(out / "comparison.txt", _table(results) + "\n")
     if getattr(args, "rrd", None):
         from heli_mj.recording import record_runs
 
@@ -322,7 +324,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     if config.robust_n and config.optimizer == "pso" and config.early_stop and not args.quiet:
         print("heli-mj: note: early stopping is off with --robust (see heli-mj tune --help)", file=sys.stderr)
     with _dask(args.dask) as client:
-        result = tune(config, out, resume=bool(args.resume), progress=not args.quiet, client=client)
+        result = tune(config, out, resume=bool(args.resume), progress=not args.quiet, client=client,
+                      overwrite=args.overwrite)  # fmt: skip
     if result.all_diverged:
         return _all_diverged(config)
     if args.rrd:
@@ -373,7 +376,8 @@ def _tune_nsga2(args: argparse.Namespace, config, out) -> int:
     if args.rrd:
         raise TuningError("--rrd records the cost history of pso and de; nsga2 writes pareto.png and history.csv")
     with _dask(args.dask) as client:
-        result = tune(config, out, resume=bool(args.resume), progress=not args.quiet, client=client)
+        result = tune(config, out, resume=bool(args.resume), progress=not args.quiet, client=client,
+                      overwrite=args.overwrite)  # fmt: skip
     if result.all_diverged:
         return _all_diverged(config)
     body = result.summary()
@@ -470,12 +474,14 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
         fis=_fis_option(args, [args.controller]),
     )
     mc.check_campaign_memory(config)  # before connecting to a cluster
-    with _dask(args.dask) as client:
+    from heli_mj.io import folder_lock
+
+    with folder_lock(args.out, "--out") if args.out else contextlib.nullcontext(), _dask(args.dask) as client:
         ckpt = Path(args.out) / "chunks" if args.out else None
         result = mc.run_campaign(config, client, checkpoint_dir=ckpt)
-    summary = result.summary()
-    if args.out:
-        result.save(args.out)
+        summary = result.summary()
+        if args.out:
+            result.save(args.out)
     if args.rrd:
         from heli_mj.recording import record_runs
 
@@ -511,37 +517,6 @@ def _cmd_report(args: argparse.Namespace) -> int:
     path = write_report(args.results, args.out)
     print(f"report written to {path}")
     return 0
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number > 0, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number > 0, got {text!r}")
-    return value
-
-
-def _seed(text: str) -> int:
-    """A seed numpy takes: a whole number >= 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}") from None
-    if not 0 < value < float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -587,7 +562,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--particles", type=_positive_int, default=50, help="swarm size (default 50)")
     p.add_argument("--iters", type=_positive_int, default=200, help="iterations (default 200)")
     p.add_argument("--bounds", help="'LO,HI' for every gain or 'lo:hi,…' per gain (default: thesis Tables 5-2/5-4)")
-    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed (default 0)")
     p.add_argument("--objective", choices=("iae", "ise", "itae"), default="iae", help="summed over both axes")
     p.add_argument(
         "--chatter-weight", type=float, default=0.0, metavar="LAMBDA", help="cost = objective + LAMBDA·TV (V/s)"
@@ -617,7 +592,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robust-stat", choices=("mean", "p90"), default="mean", help="statistic over the N plants")
     p.add_argument(
         "--robust-seed",
-        type=int,
+        type=_seed,
         default=1,
         help="seed of the robust plants (default 1; montecarlo's default seed 0 then tests on other plants)",
     )
@@ -638,6 +613,11 @@ def build_parser() -> argparse.ArgumentParser:
         "knee_gains.json, history.csv, checkpoints)",
     )
     p.add_argument("--resume", metavar="DIR", help="continue the run checkpointed in DIR (its settings are used)")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the run checkpointed in --out DIR (without it, a folder holding a checkpoint is refused)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--rrd", metavar="FILE", help="write the cost history as a rerun recording")
@@ -668,7 +648,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_args(p)
     p.add_argument("--n", type=_positive_int, default=1000, help="number of plants (default 1000)")
     p.add_argument("--spread", type=float, default=0.2, help="relative perturbation half-width (default 0.2)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--chunk", type=_positive_int, default=250, help="environments per batched run / Dask task")
     p.add_argument("--gains", metavar="FILE", help="gains JSON (default: the controller's defaults)")
     p.add_argument("--threads", type=int, default=1, help="MuJoCo threads per chunk (default 1)")

@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from heli_mj.argtypes import seed
 from heli_mj.errors import InputError
 
 __all__ = ["Excitation", "FADE", "PITCH_LIMIT", "design", "scenario_toml", "write"]
@@ -177,6 +178,10 @@ def design(
 
     if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration >= 4 * FADE):
         raise InputError(f"--duration must be at least {4 * FADE:g} s (fade in and out), got {duration!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InputError(f"--seed must be a whole number >= 0, got {seed!r}")
+    # the references, the closed-loop check (one run with its metrics) and the files: ~60 float64 a sample
+    runner.check_memory(8.0 * 60 * duration * RATE, f"excite --duration {duration:g}", "shorten --duration")
     if not (isinstance(pitch_limit, (int, float)) and 0 < pitch_limit < math.pi / 2):
         raise InputError(f"--pitch-limit must be in (0, π/2) rad, got {pitch_limit!r}")
     pitch_peak = min(PITCH_PEAK, 0.9 * pitch_limit)
@@ -244,6 +249,13 @@ def write(exc: Excitation, csv_path: str | os.PathLike) -> Path:
 
 
 def _cmd_excite(args: argparse.Namespace) -> int:
+    from heli_mj.io import check_target
+
+    out = Path(args.out)
+    if out.suffix.lower() != ".csv":
+        raise InputError(f"--out must name a .csv file, got {out}")
+    for target, what in ((out, "--out"), (out.with_suffix(".toml"), "--out's scenario")):
+        check_target(target, what)  # both, before any work: never the profile without the scenario that replays it
     exc = design(args.duration, seed=args.seed, pitch_limit=args.pitch_limit, controller=args.controller)
     toml = write(exc, args.out)
     print(
@@ -272,7 +284,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--duration", type=float, default=60.0, metavar="S", help="length, s (default 60)")
     p.add_argument("--out", default="excite.csv", metavar="FILE.csv", help="the profile (default excite.csv)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the multisine phases (default 0)")
+    p.add_argument("--seed", type=seed, default=0, help="seed of the multisine phases (default 0)")
     p.add_argument(
         "--pitch-limit", type=float, default=PITCH_LIMIT, metavar="RAD",
         help=f"largest |pitch| on the nominal model, rad (default {PITCH_LIMIT:g})",

@@ -85,19 +85,51 @@ def _comparison_order(path: Path) -> list[str]:
     return [s["controller"] for s in data]
 
 
-def _read_history(path: Path) -> np.ndarray:
-    """``history.csv`` of a tuning run as numbers: iteration, then at least four cost columns."""
+PSO_HISTORY = ("iteration", "best_cost", "mean_pbest_cost")
+"""The first columns of a PSO or DE run's ``history.csv``."""
+NSGA2_HISTORY = ("generation", "front_size", "hypervolume")
+"""The first columns of an NSGA-II run's ``history.csv``."""
+
+
+def _read_history(path: Path) -> tuple[str, np.ndarray]:
+    """``history.csv`` of a tuning run: ``("pso", rows)`` (iteration, then the cost columns) or ``("nsga2", rows)``
+    (generation, front size, hypervolume, …), told apart by the header."""
     import warnings
 
     try:
+        with open(path, encoding="utf-8") as fh:
+            header = tuple(c.strip() for c in fh.readline().split(","))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # numpy warns on an empty file
             h = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     except (ValueError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: not a tuning history written by heli-mj tune: {str(exc).splitlines()[0]}") from None
-    if h.shape[0] < 1 or h.shape[1] < 5:
-        raise InputError(f"{path}: expected a header and rows of at least 5 numbers (iteration, costs), got {h.shape}")
-    return h
+    kind = "pso" if header[:3] == PSO_HISTORY else "nsga2" if header[:3] == NSGA2_HISTORY else None
+    if kind is None:
+        raise InputError(
+            f"{path}: not a tuning history written by heli-mj tune (its header starts {','.join(header[:3])!r}; "
+            f"expected {','.join(PSO_HISTORY)} or {','.join(NSGA2_HISTORY)})"
+        )
+    width = 5 if kind == "pso" else 3
+    if h.shape[0] < 1 or h.shape[1] < width:
+        raise InputError(f"{path}: expected a header and rows of at least {width} numbers, got {h.shape}")
+    return kind, h
+
+
+def hypervolume_figure(history: np.ndarray, path: str | os.PathLike, title: str = "") -> Path:
+    """An NSGA-II run's front: its hypervolume and size per generation."""
+    Figure = _pyplot()
+    fig = Figure(figsize=(6.4, 3.6))
+    ax = fig.add_subplot()
+    ax.plot(history[:, 0], history[:, 2], lw=2, label="hypervolume")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("hypervolume of the front")
+    ax.set_title(title or "NSGA-II front")
+    ax.grid(True, alpha=0.3)
+    size = ax.twinx()
+    size.step(history[:, 0], history[:, 1], where="post", color="0.5", lw=1, label="front size")
+    size.set_ylabel("points on the front")
+    return _save(fig, Path(path))
 
 
 def _grid(Figure, rows: int, cols: int, height: float = 2.4):
@@ -233,13 +265,22 @@ def write_report(results_dir: str | os.PathLike, out_dir: str | os.PathLike | No
             _save(fig, out / fname)
             lines += [f"## {caption}", "", f"![{caption}]({fname})", ""]
     for k, d in enumerate(tuning):
-        h = _read_history(d / "history.csv")
-        hist = h[:, 1:5]
-        fname = f"fig5-11_convergence{'' if k == 0 else f'_{k}'}.png"
-        convergence_figure(hist, out / fname, title=f"objective minimised ({d.name})")
-        lines += [f"## PSO convergence (Figures 5-11, 5-12): `{d.name}`", "", f"![convergence]({fname})", ""]
-        if (d / "best_gains.json").is_file():
-            lines += ["```json", (d / "best_gains.json").read_text().strip(), "```", ""]
+        kind, h = _read_history(d / "history.csv")
+        tag = "" if k == 0 else f"_{k}"
+        if kind == "pso":
+            fname = f"fig5-11_convergence{tag}.png"
+            convergence_figure(h[:, 1:5], out / fname, title=f"objective minimised ({d.name})")
+            lines += [f"## Tuning convergence (Figures 5-11, 5-12): `{d.name}`", "", f"![convergence]({fname})", ""]
+        else:
+            fname = f"nsga2_hypervolume{tag}.png"
+            hypervolume_figure(h, out / fname, title=f"NSGA-II front ({d.name})")
+            lines += [f"## NSGA-II front: `{d.name}`", "", f"![hypervolume and front size]({fname})", ""]
+            if (d / "pareto.png").is_file():
+                front = os.path.relpath(d / "pareto.png", out)
+                lines += [f"![the front]({front})", ""]
+        for gains in ("best_gains.json", "knee_gains.json"):
+            if (d / gains).is_file():
+                lines += [f"`{gains}`:", "", "```json", (d / gains).read_text().strip(), "```", ""]
     atomic_write_text(out / "report.md", "\n".join(lines))
     return out / "report.md"
 

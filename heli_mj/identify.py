@@ -1106,20 +1106,19 @@ def _provenance(res: Identification) -> str:
 
 def write_results(res: Identification, out_dir: str | os.PathLike) -> Path:
     """Write ``params.json``, ``report.md``, ``fit.png`` and (when identified) ``heli2dof_identified.xml``."""
-    from heli_mj.io import atomic_write_json, atomic_write_text
+    from heli_mj.io import atomic_write_json, atomic_write_text, result_folder
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    if res.params is not None:
-        text = identified_xml(res.params, base=res.mjcf, provenance=_provenance(res))
-        atomic_write_text(out / "heli2dof_identified.xml", text)
-        check_written(out / "heli2dof_identified.xml", res.params, res.plant)
-    atomic_write_json(out / "params.json", res.as_dict())
-    figure = None
-    if res.measured:
-        figure = _figure(res, out / "fit.png")
-    atomic_write_text(out / "report.md", _report(res, figure))
-    return out
+    with result_folder(out_dir) as out:  # whole, or the earlier result stays (kill -9 included)
+        if res.params is not None:
+            text = identified_xml(res.params, base=res.mjcf, provenance=_provenance(res))
+            atomic_write_text(out / "heli2dof_identified.xml", text)
+            check_written(out / "heli2dof_identified.xml", res.params, res.plant)
+        atomic_write_json(out / "params.json", res.as_dict())
+        figure = None
+        if res.measured:
+            figure = _figure(res, out / "fit.png")
+        atomic_write_text(out / "report.md", _report(res, figure))
+    return Path(out_dir)
 
 
 def _figure(res: Identification, path: Path) -> Path:

@@ -59,6 +59,37 @@ def _umask() -> int:
     return mask
 
 
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` exists (this machine; a process of another user counts as alive)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return True
+    return True
+
+
+def remove_stale_temporaries(folder: Path, prefix: str, suffix: str) -> None:
+    """Delete ``prefix<pid>.<random><suffix>`` files in ``folder`` whose writing process no longer exists.
+
+    Temporary files carry their writer's process id: one left by a process killed
+    (``kill -9``, a power cut) before it could remove it is deleted by the next
+    run that writes the same target; a live writer's is left alone.
+    """
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return
+    for name in names:
+        if not (name.startswith(prefix) and name.endswith(suffix)):
+            continue
+        pid = name[len(prefix):].split(".", 1)[0]
+        if pid.isdigit() and not _alive(int(pid)):
+            with contextlib.suppress(OSError):
+                os.unlink(os.path.join(folder, name))
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """A temporary path beside ``path`` for a writer that takes a file name (matplotlib, rerun, ffmpeg).
@@ -72,8 +103,10 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     if target.is_dir():
         raise IsADirectoryError(errno.EISDIR, "is a folder; give a file name", str(target))
     target.parent.mkdir(parents=True, exist_ok=True)  # missing folders check_target let through
+    prefix = f".{target.stem}.{os.getpid()}."
+    remove_stale_temporaries(target.parent, f".{target.stem}.", f".tmp{target.suffix}")
     try:
-        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}")
+        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=prefix, suffix=f".tmp{target.suffix}")
     except OSError as exc:  # name the file asked for, not the temporary one
         raise type(exc)(exc.errno, exc.strerror, str(target)) from None
     os.close(fd)
@@ -189,6 +222,134 @@ def _writable(folder: Path) -> bool:
     os.close(fd)
     os.unlink(probe)
     return True
+
+
+# ------------------------------------------------------------------ result folders
+def _is_stale_temp(name: str, prefix: str, suffix: str) -> int | None:
+    pid = name[len(prefix):].split(".", 1)[0] if name.startswith(prefix) and name.endswith(suffix) else ""
+    return int(pid) if pid.isdigit() else None
+
+
+def check_result_folder(path: str | os.PathLike, what: str, known: Callable[[Path], bool]) -> None:
+    """Before any work: ``path`` is missing, empty, or holds an earlier result (every entry ``known``), so a new
+    result may take its place whole; a folder holding anything else is refused, one line, nothing removed."""
+    folder = _through_link(Path(path))
+    if not folder.is_dir():
+        return
+    foreign = sorted(p.name for p in folder.iterdir() if not known(p))
+    if foreign:
+        shown = ", ".join(foreign[:3]) + (", …" if len(foreign) > 3 else "")
+        raise InputError(
+            f"{what} {os.fspath(path)}: holds files heli-mj did not write there ({shown}); a result replaces its "
+            "folder whole, so give a new or empty folder, or the folder of an earlier result"
+        )
+
+
+@contextlib.contextmanager
+def result_folder(path: str | os.PathLike) -> Iterator[Path]:
+    """Write a result folder whole or not at all.
+
+    Yields a new folder beside ``path`` to write into. On success it takes
+    ``path``'s place (an earlier result there is moved aside, then deleted); on
+    any failure, or ``kill -9``, the earlier result stays as it was and the
+    half-written folder is deleted (now, or by the next run writing ``path``:
+    it carries its writer's process id). Two runs writing the same ``path`` at
+    once each leave a whole folder; the last to finish is the one kept.
+    Check ``path`` first with :func:`check_target` and :func:`check_result_folder`.
+    """
+    import shutil
+
+    target = _through_link(Path(path))
+    target.parent.mkdir(parents=True, exist_ok=True)
+    stem = f".{target.name}."
+    for name in os.listdir(target.parent):
+        for suffix in (".tmp", ".old"):
+            pid = _is_stale_temp(name, stem, suffix)
+            if pid is not None and not _alive(pid):
+                shutil.rmtree(target.parent / name, ignore_errors=True)
+    new = Path(tempfile.mkdtemp(dir=target.parent, prefix=f"{stem}{os.getpid()}.", suffix=".tmp"))
+    try:
+        yield new
+        os.chmod(new, 0o777 & ~_umask())
+        for _ in range(100):  # another run may put its folder in place between our two renames: again
+            old = None
+            if target.exists():
+                old = Path(tempfile.mkdtemp(dir=target.parent, prefix=f"{stem}{os.getpid()}.", suffix=".old"))
+                os.rmdir(old)
+                os.rename(target, old)
+            try:
+                os.rename(new, target)
+            except OSError as exc:
+                if exc.errno not in (errno.ENOTEMPTY, errno.EEXIST):
+                    if old is not None:
+                        os.rename(old, target)
+                    raise
+                continue
+            finally:
+                if old is not None and old.exists():
+                    shutil.rmtree(old, ignore_errors=True)
+            break
+        else:
+            raise OSError(errno.EBUSY, "other runs keep replacing this folder", str(target))
+    except BaseException:
+        shutil.rmtree(new, ignore_errors=True)
+        raise
+
+
+@contextlib.contextmanager
+def folder_lock(path: str | os.PathLike, what: str) -> Iterator[None]:
+    """Hold ``path`` (a folder a long job writes over time: checkpoints, chunks) for this process alone.
+
+    A second heli-mj run on the same folder while this one holds it is refused
+    with one line naming the process that holds it. The lock is the kernel's
+    (``flock``): it ends with the process, however it ends.
+    """
+    import fcntl
+
+    folder = Path(path)
+    folder.mkdir(parents=True, exist_ok=True)
+    lock = folder / ".heli-mj.lock"
+    for _ in range(100):
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+            os.close(fd)
+            raise InputError(
+                f"{what} {os.fspath(path)}: another heli-mj run (process {holder}) is writing this folder; wait "
+                "for it or give another folder"
+            ) from None
+        try:
+            same = os.fstat(fd).st_ino == os.stat(lock).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:  # not a file its last holder removed after we opened it
+            break
+        os.close(fd)
+    else:
+        raise InputError(f"{what} {os.fspath(path)}: could not take the folder's lock")
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(lock)  # nothing left behind; a waiting opener sees the inode change and takes a new file
+        os.close(fd)
+
+
+def _run_folder_entry(p: Path) -> bool:
+    """What heli-mj writes in a run or comparison folder: the run files, the comparison, ``report``'s figures and
+    report, recordings, and per-controller run folders."""
+    if p.is_dir():
+        return (p / "metrics.json").is_file()
+    return p.name in (*RUN_FILES, "comparison.json", "comparison.txt", "report.md") or p.suffix in (".png", ".rrd")
+
+
+def check_run_folder(path: str | os.PathLike, what: str = "--out") -> None:
+    """:func:`check_result_folder` for a ``run`` / ``compare`` folder."""
+    check_result_folder(path, what, _run_folder_entry)
 
 
 # ------------------------------------------------------------------ runs

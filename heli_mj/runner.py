@@ -21,6 +21,7 @@ import numpy as np
 
 from heli_mj import metrics as metrics_mod
 from heli_mj import mjlog, usercode
+from heli_mj.arrays import batch_array
 from heli_mj.controllers.base import Controller
 from heli_mj.errors import InputError
 from heli_mj.loop import (
@@ -469,7 +470,10 @@ def _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_wei
     sensors = Sensors(scenario.sensors, n, setup.control_dt, env_seeds) if sensing else None
     delay = DelayLine(scenario.sensors.delay, n)
     stopped_at = np.full(n, np.nan)
-    x_start = np.broadcast_to(scenario.initial_state if x0 is None else x0, (n, 4))
+    x_start = np.atleast_2d(scenario.initial_state) if x0 is None else batch_array("x0", np.atleast_2d(x0), 4)
+    if x_start.shape[0] not in (1, n):
+        raise InputError(f"x0 must have shape ({n}, 4) or (4,) for n={n}, got {np.shape(x0)}")
+    x_start = np.broadcast_to(x_start, (n, 4))
     x = np.ascontiguousarray(initial_states(x_start, n) if env_major else sim.reset(x_start))
     x_new = np.empty_like(x)
     v = np.empty((n, 2))

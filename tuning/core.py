@@ -202,6 +202,14 @@ class TuneConfig:
                 raise TuningError(f"the robust spread must be in (0, 1), got {self.robust_spread}")
             if self.robust_stat not in ROBUST_STATS:
                 raise TuningError(f"robust stat must be one of {', '.join(ROBUST_STATS)}, got {self.robust_stat!r}")
+        # one evaluation runs particles × plants environments at once, each holding its gains, parameters, seeds
+        # and plant state (about 2 KB; the compiled evaluation records no time series): refused here when that
+        # cannot fit, before a plant is drawn
+        envs = self.particles * max(self.robust_n, 1)
+        what = f"one evaluation of {self.particles} candidates on {max(self.robust_n, 1)} plant(s)"
+        reduce = "use fewer --particles or a smaller N of --robust N,SPREAD"
+        runner.check_memory(2048.0 * envs, what, reduce, TuningError)
+        if self.robust_n:
             robust_plants(self)  # a spread that gives a non-physical plant fails here, not mid-run
 
     @property
@@ -545,6 +553,7 @@ def tune(
     on_iteration: Callable[[int, float], None] | None = None,
     client=None,
     on_swarm: Callable[[int, object], None] | None = None,
+    overwrite: bool = False,
 ) -> TuneResult:
     """Run the tuning; with ``out_dir``, write results and checkpoints there.
 
@@ -560,10 +569,34 @@ def tune(
       on_swarm: PSO only: called with ``(iteration, swarm)`` after the personal
         and global bests are updated (pyswarms' ``Swarm``; do not modify it).
 
+    The folder belongs to this run while it goes on (a second run on it is
+    refused), and a folder holding another run's checkpoint is refused unless
+    ``resume`` continues it or ``overwrite`` replaces it.
+
     Returns a :class:`TuneResult`, or for ``optimizer="nsga2"`` a
     :class:`heli_mj.tuning.moo.ParetoResult` (``on_iteration`` then gets the
     front's hypervolume).
     """
+    if out_dir is None:
+        return _tune(config, None, resume, progress, stop_after, on_iteration, client, on_swarm)
+    from heli_mj.io import folder_lock
+
+    with folder_lock(out_dir, "--resume" if resume else "--out"):
+        if not resume and not overwrite:
+            _refuse_another_runs_checkpoint(out_dir)
+        return _tune(config, out_dir, resume, progress, stop_after, on_iteration, client, on_swarm)
+
+
+def _refuse_another_runs_checkpoint(out_dir) -> None:
+    """A folder holding a checkpoint is another run's to resume: never replaced silently."""
+    if (Path(out_dir) / CHECKPOINT).exists():  # PSO and NSGA-II both checkpoint there
+        raise TuningError(
+            f"--out {os.fspath(out_dir)} holds the checkpoint of another tuning run ({CHECKPOINT}); continue it "
+            f"with --resume {os.fspath(out_dir)}, or replace it with --overwrite"
+        )
+
+
+def _tune(config, out_dir, resume, progress, stop_after, on_iteration, client, on_swarm) -> TuneResult:
     if config.optimizer == "nsga2":
         from heli_mj.tuning.moo import tune_nsga2
 
