@@ -23,6 +23,7 @@ import sys
 import threading
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -34,8 +35,10 @@ from heli_mj import scenario as S
 from heli_mj.cli import main
 from heli_mj.controllers.smc import SuperTwistingSMC
 from heli_mj.errors import CampaignError, InputError, ScenarioError, SensorError
+from heli_mj.io import RUN_FILES
 from heli_mj.mjcf import default_mjcf
 
+ROOT = Path(__file__).resolve().parents[1]
 NAN_CONTROLLER = '''
 import numpy as np
 from heli_mj.controllers.smc import SuperTwistingSMC
@@ -82,6 +85,9 @@ def ws(tmp_path_factory):
     write_scenario(d, "long", base="step", duration=3600.0)  # an hour of MuJoCo: minutes to simulate
     (d / "afile").write_text("a regular file\n")
     (d / "nan_ctrl.py").write_text(NAN_CONTROLLER)
+    (d / "spec_ok.toml").write_text(
+        'controller = "sta"\n[[case]]\nname = "a"\nscenario = "tiny.toml"\n[case.expect]\ndiverged = "== 0"\n'
+    )
     return d
 
 
@@ -658,3 +664,145 @@ def test_a_subclass_that_changes_the_tick_runs_its_own_tick(ws, user_code):
     pid = cli("run", "--controller", "pid", "--scenario", ws / "tiny_thrust.toml", "--json", cwd=user_code)
     mine, theirs = json.loads(out.stdout)["envs"][0], json.loads(pid.stdout)["envs"][0]
     assert mine["energy"]["total"] == 0.0 and theirs["energy"]["total"] > 0
+
+
+# ----------------------------------------------------------- a result folder is one run's, whole
+def test_a_result_folder_is_replaced_whole_never_mixed(ws, tmp_path):
+    out = tmp_path / "r"
+    code, _, err = run_cli("compare", "--controller", "smc,sta", "--scenario", ws / "tiny.toml", "--out", out)
+    assert code == 0, err
+    code, _, err = run_cli("run", "--controller", "pid", "--scenario", ws / "tiny.toml", "--out", out)
+    assert code == 0, err
+    assert sorted(p.name for p in out.iterdir()) == sorted(RUN_FILES)  # the comparison is gone, not mixed in
+    assert json.loads((out / "metrics.json").read_text())["controller"] == "pid"
+    assert [p.name for p in tmp_path.iterdir()] == ["r"]  # no staging folder left beside it
+
+
+def test_a_folder_of_someone_elses_files_is_refused_before_simulating(ws, tmp_path, monkeypatch):
+    (tmp_path / "notes.txt").write_text("mine\n")
+    monkeypatch.setattr(runner, "_run", lambda *a, **k: pytest.fail("simulated"))
+    code, _, err = run_cli("run", "--scenario", ws / "long.toml", "--out", tmp_path)
+    assert code == 2 and "holds files heli-mj did not write there (notes.txt)" in one_error_line(err)
+    assert (tmp_path / "notes.txt").read_text() == "mine\n"
+
+
+def test_two_runs_into_one_folder_at_once_leave_one_whole_run(ws, tmp_path):
+    out = tmp_path / "same"
+    cmds = [[sys.executable, "-m", "heli_mj.cli", "run", "--scenario", str(ws / "tiny.toml"), "--controller", c,
+             "--out", str(out)] for c in ("smc", "sta", "pid", "lqr")]  # fmt: skip
+    procs = [subprocess.Popen(c, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) for c in cmds]
+    errs = [p.communicate(timeout=300)[1] for p in procs]
+    assert all(p.returncode == 0 for p in procs), errs
+    which = json.loads((out / "metrics.json").read_text())["controller"]
+    arrays = np.load(out / "timeseries.npz")
+    csv_volts = np.loadtxt(out / "timeseries.csv", delimiter=",", skiprows=1, usecols=(8, 9), ndmin=2)
+    np.testing.assert_allclose(csv_volts, arrays["volts"][:, 0], rtol=1e-6, atol=1e-9)  # one run's files together
+    assert which in ("smc", "sta", "pid", "lqr") and sorted(p.name for p in tmp_path.iterdir()) == ["same"]
+
+
+def test_kill_9_while_writing_leaves_the_earlier_result_and_the_next_run_cleans_up(ws, tmp_path):
+    """A writer killed half-way leaves its staging folder (named with its process id) beside the target; the
+    earlier result is untouched, and the next run writing there removes the leftover."""
+    out = tmp_path / "r"
+    assert run_cli("run", "--scenario", ws / "tiny.toml", "--controller", "smc", "--out", out)[0] == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    leftover = tmp_path / f".r.{dead.pid}.abc123.tmp"
+    leftover.mkdir()
+    (leftover / "metrics.json").write_text("{half")
+    stale_tmp = tmp_path / f".junit.{dead.pid}.xyz.tmp.xml"
+    stale_tmp.write_text("<half")
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert run_cli("run", "--scenario", ws / "tiny.toml", "--controller", "sta", "--out", out)[0] == 0
+    assert not leftover.exists()
+    spec = ws / "spec_ok.toml"
+    assert run_cli("check", spec, "--junit", tmp_path / "junit.xml", "--quiet")[0] == 0
+    assert not stale_tmp.exists() and (tmp_path / "junit.xml").is_file()
+
+
+def test_a_symlinked_target_is_written_through_and_stays_a_link(ws, tmp_path):
+    real = tmp_path / "real.md"
+    real.write_text("old\n")
+    (tmp_path / "link.md").symlink_to(real)
+    spec = ws / "spec_ok.toml"
+    assert run_cli("check", spec, "--summary", tmp_path / "link.md", "--quiet")[0] == 0
+    assert (tmp_path / "link.md").is_symlink() and real.read_text() != "old\n" and "diverged" in real.read_text()
+
+
+def test_a_dangling_symlink_as_out_is_refused_before_simulating(ws, tmp_path, monkeypatch):
+    (tmp_path / "gone").symlink_to(tmp_path / "nowhere")
+    monkeypatch.setattr(runner, "_run", lambda *a, **k: pytest.fail("simulated"))
+    code, _, err = run_cli("run", "--scenario", ws / "long.toml", "--out", tmp_path / "gone")
+    assert code == 2 and "symbolic link" in one_error_line(err)
+
+
+def test_tuning_into_another_runs_checkpoint_is_refused_unless_resumed_or_overwritten(ws, tmp_path):
+    args = ["tune", "--scenario", ws / "tiny.toml", "--controller", "sta", "--particles", "2", "--iters", "2",
+            "--quiet", "--out", tmp_path / "t"]  # fmt: skip
+    assert run_cli(*args, "--iters", "1")[0] == 0
+    ckpt = (tmp_path / "t" / "checkpoint.npz").read_bytes()
+    code, _, err = run_cli(*args, "--seed", "9")
+    assert code == 2 and "--resume" in one_error_line(err) and "--overwrite" in one_error_line(err)
+    assert (tmp_path / "t" / "checkpoint.npz").read_bytes() == ckpt
+    assert run_cli(*args, "--seed", "9", "--overwrite")[0] == 0
+
+
+def test_a_folder_a_running_job_holds_is_refused(ws, tmp_path):
+    from heli_mj.io import folder_lock
+
+    with folder_lock(tmp_path / "busy", "--out"):
+        code, _, err = within(120, run_cli, "montecarlo", "--scenario", ws / "tiny.toml", "--n", "2", "--out",
+                              tmp_path / "busy")  # fmt: skip
+        assert code == 2 and "another heli-mj run" in one_error_line(err)
+    assert list((tmp_path / "busy").iterdir()) == []  # the lock leaves nothing behind
+
+
+def test_excite_checks_both_of_its_files_before_writing_either(tmp_path):
+    (tmp_path / "x.toml").mkdir()  # the scenario's name is taken by a folder
+    code, _, err = within(120, run_cli, "excite", "--out", tmp_path / "x.csv")
+    assert code == 2 and "x.toml" in one_error_line(err) and not (tmp_path / "x.csv").exists()
+
+
+def test_report_on_an_nsga2_folder_draws_its_front_not_a_convergence(tmp_path):
+    code, _, err = run_cli("report", ROOT / "docs" / "tuned" / "fsmc_nsga2", "--out", tmp_path / "rep")
+    assert code == 0, err
+    text = (tmp_path / "rep" / "report.md").read_text()
+    assert "NSGA-II front" in text and "convergence" not in text
+    assert (tmp_path / "rep" / "nsga2_hypervolume.png").is_file()
+
+
+# ----------------------------------------------------------- sizes refused where they are refused elsewhere
+def test_a_check_spec_campaign_too_large_is_refused_at_once(tmp_path, monkeypatch):
+    monkeypatch.setattr(runner, "_run", lambda *a, **k: pytest.fail("simulated"))
+    spec = tmp_path / "huge.toml"
+    spec.write_text('controller = "sta"\n[[case]]\nname = "a"\nscenario = "step"\n[case.montecarlo]\n'
+                    'n = 1000000000000\nspread = 0.1\n[case.expect]\ndiverged = "== 0"\n')  # fmt: skip
+    code, _, err = within(120, run_cli, "check", spec, "--quiet")
+    assert code == 2 and "1000000000000 plants" in one_error_line(err)
+
+
+def test_robust_tuning_too_large_is_refused_at_once(ws):
+    code, _, err = within(120, run_cli, "tune", "--scenario", ws / "tiny.toml", "--robust", "1000000000,0.2")
+    assert code == 2 and "of memory, above the limit" in one_error_line(err)
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["excite", "--duration", "1e9"], "of memory, above the limit"),
+    (["excite", "--seed", "-1"], "--seed"),
+    (["tune", "--seed", "-3"], "--seed"),
+    (["montecarlo", "--seed", str(2**40)], "--seed"),
+])  # fmt: skip
+def test_sizes_and_seeds_out_of_range_are_input_errors(tmp_path, argv, words):
+    code, _, err = within(120, run_cli, *argv, *(["--out", tmp_path / "e.csv"] if argv[0] == "excite" else []))
+    assert code == 2 and words in one_error_line(err) and "internal error" not in err
+
+
+def test_python_api_shape_errors_are_the_projects(ws):
+    from heli_mj import HeliMjError
+
+    setup = S.resolve(S.load(str(ws / "tiny.toml")))
+    ctrl = controllers.make_controller("sta", scenario=setup)
+    for x0 in (np.zeros((1, 3)), np.zeros((3, 4)), "abc"):
+        with pytest.raises(HeliMjError, match="x0 must"):
+            runner.run(setup, ctrl, n=2, x0=x0)
