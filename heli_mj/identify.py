@@ -1104,10 +1104,15 @@ def _provenance(res: Identification) -> str:
     )
 
 
+RESULT_FILES = ("heli2dof_identified.xml", "params.json", "fit.png", "report.md")
+"""What ``identify --out DIR`` writes: the folder is replaced whole by the next result."""
+
+
 def write_results(res: Identification, out_dir: str | os.PathLike) -> Path:
     """Write ``params.json``, ``report.md``, ``fit.png`` and (when identified) ``heli2dof_identified.xml``."""
-    from heli_mj.io import atomic_write_json, atomic_write_text, result_folder
+    from heli_mj.io import atomic_write_json, atomic_write_text, check_result_folder, result_folder
 
+    check_result_folder(out_dir, "--out", lambda p: p.name in RESULT_FILES)  # never someone else's files
     with result_folder(out_dir) as out:  # whole, or the earlier result stays (kill -9 included)
         if res.params is not None:
             text = identified_xml(res.params, base=res.mjcf, provenance=_provenance(res))

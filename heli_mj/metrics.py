@@ -101,7 +101,16 @@ def compute(
     cutoff_hz: float = 20.0,
     reach_eps: float = 0.05,
 ) -> dict[str, np.ndarray]:
-    """All metrics; ``v_max`` is ``(2,)`` or ``(N, 2)``; ``valid`` ``(T, N)`` marks ticks before failure."""
+    """All metrics; ``v_max`` is ``(2,)`` or ``(N, 2)``; ``valid`` ``(T, N)`` marks ticks before failure.
+
+    An environment whose last valid tick holds a volt that is not finite (a controller's NaN: it diverged
+    there) gets NaN or inf for the metrics that read it, without numpy's warnings.
+    """
+    with np.errstate(invalid="ignore", over="ignore"):
+        return _compute(t, error, volts, v_max, surface, valid, cutoff_hz, reach_eps)
+
+
+def _compute(t, error, volts, v_max, surface, valid, cutoff_hz, reach_eps) -> dict[str, np.ndarray]:
     t = np.asarray(t, dtype=float)
     n_t, n = error.shape[:2]
     dt = float(t[1] - t[0]) if n_t > 1 else 1.0

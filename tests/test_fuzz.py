@@ -688,7 +688,7 @@ def test_cli_tune(ws, data):
         "--particles": _number("2", "3", "1"),
         "--iters": _number("1", "2"),
         "--bounds": st.sampled_from(("0,10", "1:2,3:4", "10,0", "nan,inf", "a,b", "0:1", "-1,5")),
-        "--seed": st.sampled_from(("0", "3", "x")),  # a negative seed: tests/test_reliability.py (xfail)
+        "--seed": st.sampled_from(("0", "3", "x", "-3", "4294967296")),
         "--objective": st.sampled_from(("iae", "ise", "itae", "mse")),
         "--chatter-weight": st.sampled_from(("0", "0.01", "-1", "nan", "inf", "x")),
         "--optimizer": st.sampled_from(("pso", "de", "ga")),
@@ -773,3 +773,94 @@ def test_fuzz_helpers_mutate():
     assert ("case", 0, "expect", "x") in _paths(table)
     _set(table, ("case", 0, "name"), 5)
     assert table["case"][0]["name"] == 5
+
+
+# ----------------------------------------------------------- users' controllers that misbehave
+USER_BEHAVIOURS = {
+    "import_raises": ("raise ValueError('at import')", "", ""),
+    "init_raises": ("", "raise KeyError('in init')", ""),
+    "tick_raises": ("", "", "if t > {at}: raise RuntimeError('in tick')"),
+    "nan": ("", "", "if t > {at}: out[{env}] = float('nan')"),
+    "inf": ("", "", "if t > {at}: out[:] = float('inf')"),
+    "exits": ("", "", "if t > {at}: sys.exit({code})"),
+    "prints": ("print('at import')", "print('in init')", "print('tick', t)"),
+    "fine": ("", "", ""),
+}
+
+
+def user_controller(kind: str, at: float, env: int, code: int) -> str:
+    top, init, tick = (s.format(at=at, env=env, code=code) for s in USER_BEHAVIOURS[kind])
+    lines = ["import sys", "", "from heli_mj.controllers.linear import PID", "", top, "", "", "class Mine(PID):",
+             "    name = 'mine'", "", "    def __init__(self, *a, **k):", "        super().__init__(*a, **k)",
+             f"        {init}", "", "    def compute_into(self, t, q, q_dot, q_d, q_d_dot, q_d_ddot, out):",
+             "        super().compute_into(t, q, q_dot, q_d, q_d_dot, q_d_ddot, out)", f"        {tick}"]  # fmt: skip
+    return "\n".join(line for line in lines if line.strip() or not line) + "\n"
+
+
+@fuzz(25)
+@given(kind=st.sampled_from(sorted(USER_BEHAVIOURS)), at=st.sampled_from((-1.0, 0.0, 0.004, 0.03)),
+       env=st.integers(0, 1), code=st.sampled_from((0, 1, 2, 3, None)),
+       cmd=st.sampled_from(("run", "run-json", "montecarlo", "tune")))  # fmt: skip
+def test_cli_user_controllers_that_raise_return_nan_exit_or_print(ws, kind, at, env, code, cmd):
+    """Whatever a user's controller does, the contract holds: exit 0, 1 or 2 (one line), never 3, never a
+    traceback, never the controller's own exit code for a half-finished run, and --json stays parseable."""
+    path = fresh(ws / "out", "user").with_suffix(".py")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(user_controller(kind, at, env, code))
+    spec = f"{path}:Mine"
+    argv = {
+        "run": ["run", "--controller", spec, "--scenario", ws / "tiny.toml"],
+        "run-json": ["run", "--controller", spec, "--scenario", ws / "tiny.toml", "--json"],
+        "montecarlo": ["montecarlo", "--controller", spec, "--scenario", ws / "tiny.toml", "--n", "2"],
+        "tune": ["tune", "--controller", spec, "--scenario", ws / "tiny.toml", "--particles", "2", "--iters", "1",
+                 "--quiet", "--bounds", "0,10"],  # fmt: skip
+    }[cmd]
+    err, out = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+        try:
+            got = main([str(a) for a in argv])
+        except SystemExit as exc:
+            got = exc.code if isinstance(exc.code, int) else 2
+    assert_contract(argv, got, err.getvalue())
+    if kind in ("import_raises", "init_raises", "tick_raises", "exits"):  # every tick of tiny.toml is < 0.05 s
+        assert got == 2, (kind, at, err.getvalue())
+    if cmd == "run-json" and got == 0:
+        json.loads(out.getvalue())  # the user's prints went to stderr
+
+
+# ----------------------------------------------------------- sizes beyond any machine, everywhere
+HUGE = ("1000000000000", "99999999999999999999", "1e12", "4294967296")
+
+
+@fuzz(30)
+@given(data=st.data())
+def test_huge_sizes_are_refused_at_once_everywhere(ws, data):
+    """Counts and durations far beyond memory, through every door that takes one: options, scenario fields,
+    a check spec's campaign. One line, at once (a hang is caught by the bound), never an allocation attempt."""
+    from helpers import within
+
+    huge = data.draw(st.sampled_from(HUGE))
+    door = data.draw(st.sampled_from(("montecarlo", "tune-particles", "tune-robust", "excite", "check", "scenario")))
+    if door == "montecarlo":
+        argv = ["montecarlo", "--scenario", ws / "tiny.toml", "--n", huge, "--chunk", data.draw(st.sampled_from(
+            ("1", "250", huge)))]  # fmt: skip
+    elif door == "tune-particles":
+        argv = ["tune", "--scenario", ws / "tiny.toml", "--particles", huge, "--iters", "1", "--quiet"]
+    elif door == "tune-robust":
+        argv = ["tune", "--scenario", ws / "tiny.toml", "--robust", f"{huge},0.2", "--particles", "2", "--iters", "1",
+                "--quiet"]  # fmt: skip
+    elif door == "excite":
+        argv = ["excite", "--duration", huge, "--out", fresh(ws / "out", "exc").with_suffix(".csv")]
+    elif door == "check":
+        spec = fresh(ws / "out", "spec").with_suffix(".toml")
+        spec.parent.mkdir(parents=True, exist_ok=True)
+        spec.write_text(f'controller = "sta"\n[[case]]\nname = "a"\nscenario = "{ws / "tiny.toml"}"\n'
+                        f'[case.montecarlo]\nn = {huge}\nspread = 0.1\n[case.expect]\ndiverged = "== 0"\n')  # fmt: skip
+        argv = ["check", spec, "--quiet"]
+    else:
+        path = write_scenario(ws / "out", fresh(ws / "out", "big").name, base="step", plant="analytic",
+                              duration=float(huge))  # fmt: skip
+        argv = ["run", "--scenario", path, "--controller", "smc"]
+    code, err = within(120, run_cli, argv)
+    assert_contract(argv, code, err)
+    assert code == 2, (argv, err)

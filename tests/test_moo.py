@@ -212,8 +212,8 @@ def test_threads_do_not_change_the_costs(short):
         (["--robust", "8,1.5"], "0 < SPREAD < 1"),
         (["--robust", "8,0.2", "--robust-stat", "p50"], "invalid choice"),
         (["--robust", "4,0.99"], "non-physical plant"),
-        (["--robust", "2,0.1", "--robust-seed", "-1"], "robust seed must be a whole number"),
-        (["--seed", str(2**32)], "seed must be a whole number"),
+        (["--robust", "2,0.1", "--robust-seed", "-1"], "--robust-seed: expected a whole number from 0"),
+        (["--seed", str(2**32)], "--seed: expected a whole number from 0 to 4294967295"),
         (["--optimizer", "nsga2", "--rrd", "x.rrd"], "--rrd records"),
     ],
 )

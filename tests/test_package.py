@@ -141,7 +141,7 @@ def test_unknown_or_broken_user_controllers_are_one_line_errors(tmp_path):
     (tmp_path / "notc.py").write_text("class X: pass\n")
     for spec, fragment in (
         ("nope.py:X", "file not found"),
-        ("bad.py:X", "importing 'bad.py' failed: RuntimeError: boom"),
+        ("bad.py:X", "'bad.py:X' raised RuntimeError: boom (" + str(tmp_path / "bad.py") + ", line 1, in <module>)"),
         ("notc.py:X", "not a heli_mj Controller subclass"),
         ("notc.py:Y", "has no 'Y'"),
         ("no_such_module:X", "cannot import 'no_such_module'"),
