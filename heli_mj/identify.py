@@ -1104,22 +1104,26 @@ def _provenance(res: Identification) -> str:
     )
 
 
+RESULT_FILES = ("heli2dof_identified.xml", "params.json", "fit.png", "report.md")
+"""What ``identify --out DIR`` writes: the folder is replaced whole by the next result."""
+
+
 def write_results(res: Identification, out_dir: str | os.PathLike) -> Path:
     """Write ``params.json``, ``report.md``, ``fit.png`` and (when identified) ``heli2dof_identified.xml``."""
-    from heli_mj.io import atomic_write_json, atomic_write_text
+    from heli_mj.io import atomic_write_json, atomic_write_text, check_result_folder, result_folder
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    if res.params is not None:
-        text = identified_xml(res.params, base=res.mjcf, provenance=_provenance(res))
-        atomic_write_text(out / "heli2dof_identified.xml", text)
-        check_written(out / "heli2dof_identified.xml", res.params, res.plant)
-    atomic_write_json(out / "params.json", res.as_dict())
-    figure = None
-    if res.measured:
-        figure = _figure(res, out / "fit.png")
-    atomic_write_text(out / "report.md", _report(res, figure))
-    return out
+    check_result_folder(out_dir, "--out", lambda p: p.name in RESULT_FILES)  # never someone else's files
+    with result_folder(out_dir) as out:  # whole, or the earlier result stays (kill -9 included)
+        if res.params is not None:
+            text = identified_xml(res.params, base=res.mjcf, provenance=_provenance(res))
+            atomic_write_text(out / "heli2dof_identified.xml", text)
+            check_written(out / "heli2dof_identified.xml", res.params, res.plant)
+        atomic_write_json(out / "params.json", res.as_dict())
+        figure = None
+        if res.measured:
+            figure = _figure(res, out / "fit.png")
+        atomic_write_text(out / "report.md", _report(res, figure))
+    return Path(out_dir)
 
 
 def _figure(res: Identification, path: Path) -> Path:
