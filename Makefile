@@ -23,12 +23,13 @@ demo: $(STAMP)
 	@echo "open the recording with: $(BIN)/rerun results/demo/demo.rrd"
 
 # `make test` leaves out the tests marked slow (identification round trips over
-# five seeds, ~4 min); `make test-all` runs them too.
+# five seeds, ~4 min); `make test-all` runs them too. Both spread the tests over
+# the machine's cores (pytest-xdist): every test is independent of the others.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow" --durations=15
+	$(BIN)/python -m pytest -q -n auto -m "not slow" --durations=15
 
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto
 
 lint: $(STAMP)
 	$(BIN)/ruff check heli_mj controllers tuning tests benchmarks
