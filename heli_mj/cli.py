@@ -696,6 +696,11 @@ def build_parser() -> argparse.ArgumentParser:
     from heli_mj import check as _check
 
     _check.add_parser(sub)
+    from heli_mj import emulate as _emulate
+    from heli_mj import hil as _hil
+
+    _hil.add_parser(sub)
+    _emulate.add_parser(sub)
     from heli_mj import excite as _excite
     from heli_mj import identify as _identify
 

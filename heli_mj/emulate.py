@@ -1,0 +1,454 @@
+"""The rig emulator: a scenario's plant served in real time behind the rig protocol (``heli-mj emulate``).
+
+It behaves as a lab rig does (``docs/hil.md``): it streams a measurement frame
+every control period, applies the volts of the newest valid command (zero-order
+hold over the physics substeps) and, with no valid command for ``watchdog`` ms,
+applies 0 V and holds it until the loop re-arms (a command with ``C_ARM``
+clear, then one with it set). The plant is held at the scenario's initial state
+until it is first armed, as a rig rests until the loop starts.
+
+``--lockstep`` advances the plant only when an armed command arrives, one
+control period each, and answers it with one measurement: the loop then runs
+exactly the arithmetic of ``heli-mj run`` (the same plant steps, disturbance and
+reference at the same ticks).
+
+Latency, jitter and loss are seeded: every measurement frame is held
+``latency + U(0, jitter)`` and every frame (either way) is dropped with
+probability ``loss``, each draw from one generator in frame order.
+"""
+
+from __future__ import annotations
+
+import argparse
+import heapq
+import json
+import math
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from heli_mj.errors import InputError
+
+__all__ = ["EmulatorConfig", "add_parser", "emulate"]
+
+
+@dataclass(frozen=True)
+class EmulatorConfig:
+    """How the emulator behaves.
+
+    Attributes:
+      listen: the URL it listens on (``udp://HOST:PORT`` or ``serial:///dev/…``).
+      latency: hold of every measurement frame, s; jitter: a further uniform hold in [0, jitter], s.
+      loss: probability of dropping a frame, each way.
+      seed: seed of latency, jitter and loss draws.
+      watchdog: s without a valid command after which 0 V is applied and held (0: no watchdog).
+      duration: s of wall time to run (inf: until SIGINT/SIGTERM).
+      lockstep: advance one control period per armed command.
+      counts: encoder counts per revolution ``(pitch, yaw)`` (0: the angle unquantised).
+    """
+
+    listen: str
+    latency: float = 0.0
+    jitter: float = 0.0
+    loss: float = 0.0
+    seed: int = 0
+    watchdog: float = 0.1
+    duration: float = math.inf
+    lockstep: bool = False
+    counts: tuple[int, int] = (0, 0)
+
+    def __post_init__(self) -> None:
+        for name in ("latency", "jitter", "watchdog"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise InputError(f"--{name} must be a finite number >= 0 ms, got {v * 1000:g}")
+        if not 0 <= self.loss < 1:
+            raise InputError(f"--loss must be a probability in [0, 1), got {self.loss:g}")
+        if not self.duration > 0:
+            raise InputError(f"--duration must be > 0 s, got {self.duration:g}")
+        if len(self.counts) != 2 or min(self.counts) < 0:
+            raise InputError(f"--counts must be two whole numbers >= 0 (pitch,yaw), got {self.counts}")
+
+
+class _Stop:
+    def __init__(self) -> None:
+        self.signal: int | None = None
+
+    def __call__(self, signum, frame) -> None:
+        self.signal = signum
+
+
+def emulate(setup, config: EmulatorConfig, transport=None, announce=None, should_stop=None) -> dict:
+    """Serve ``setup``'s plant on ``config.listen`` until ``config.duration`` passes or a signal; returns the report.
+
+    Args:
+      setup: the resolved scenario (plant, physics step, control period, disturbance, initial state, sensors).
+      config: the emulator's behaviour.
+      transport: an open transport to use instead of opening ``config.listen`` (tests).
+      announce: called with the bound URL once listening (default: one line on stderr).
+      should_stop: polled every loop turn; True ends the run (a thread's stop; SIGINT/SIGTERM do it
+        in the main thread).
+
+    Returns the JSON-ready report: frames in and out, bad/duplicated/stale frames,
+    losses, watchdog trips and the volts applied after the last trip.
+    """
+    from heli_mj import mjlog, rigio
+    from heli_mj.runner import loop_inputs
+    from heli_mj.sensors import Sensors, quantise
+
+    sc = setup.scenario
+    if config.watchdog > 0 and config.watchdog < setup.control_dt:
+        raise InputError(
+            f"--watchdog {config.watchdog * 1000:g} ms is shorter than the control period "
+            f"{setup.control_dt * 1000:g} ms"
+        )
+    own = transport is None
+    if own:
+        transport = rigio.open_transport(config.listen, server=True)
+    url = config.listen
+    if isinstance(transport, rigio.UdpTransport):
+        host, port = transport.address[:2]
+        url = f"udp://{host}:{port}"
+    stats = rigio.LinkStats()
+    decoder = rigio.Decoder(stats)
+    rng = np.random.default_rng(config.seed)
+    period, sub, dt = setup.control_dt, setup.substeps, setup.dt
+    v_max = np.asarray(setup.v_max, dtype=float)
+    counts = np.array([c if c else sc.sensors.encoder_counts for c in config.counts], dtype=float)
+    res = np.where(counts > 0, 2 * math.pi / np.where(counts > 0, counts, 1.0), 0.0)
+    noisy = any(sc.sensors.noise)
+    if noisy:  # the scenario's angle noise, seeded as heli-mj run seeds it
+        import dataclasses
+
+        noise = Sensors(dataclasses.replace(sc.sensors, encoder_counts=0, estimator="none"), 1, period)
+    stop = _Stop()
+    main = threading.current_thread() is threading.main_thread()
+    old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)} if main else {}
+    with mjlog.quiet():
+        sim = setup.make_plant(1)
+        inputs = loop_inputs(setup)  # the disturbance at every physics step, as heli-mj run computes it
+        x0 = np.atleast_2d(np.asarray(sc.initial_state, dtype=float))
+        x_new = np.empty((1, 4))
+        sim.advance(np.zeros((1, 2)), np.zeros((1, 2)), 1, None, x_new)  # compile and load before serving
+        x = np.ascontiguousarray(sim.reset(x0)).copy()
+    volts = np.zeros((1, 2))
+    armed = tripped = started = False
+    last_cmd_seq, last_seq = 0, None
+    last_valid = -math.inf
+    seq = 0
+    k = 0  # periods advanced
+    trips, armed_periods, overruns, lost_in, lost_out, rejected = 0, 0, 0, 0, 0, 0
+    after_trip: float | None = None
+    sample: list = [-1, None]  # the period k of the noisy angles last drawn, and those angles
+    queue: list = []  # (due, n, frame)
+    n_queued = 0
+
+    def dist(kk: int) -> np.ndarray:
+        if kk < inputs.disturbance.shape[0]:
+            return inputs.disturbance[kk]
+        phys = kk * period + np.arange(sub) * dt
+        return setup.disturbance_at(phys).reshape(sub, 1, 2)
+
+    def advance() -> None:
+        nonlocal x, x_new, k, armed_periods, after_trip
+        d = dist(k)
+        with mjlog.quiet():
+            for j in range(sub):
+                sim.advance(volts, d[j], 1, None, x_new)
+        x, x_new = x_new, x
+        k += 1
+        if armed:
+            armed_periods += 1
+        if tripped:
+            after_trip = max(after_trip or 0.0, float(np.abs(volts).max()))
+
+    def measure(now: float) -> None:
+        nonlocal seq, lost_out, n_queued
+        q = quantise(x[:, 0::2], res)  # as heli_mj.sensors does: the encoder's step, then the noise
+        c = np.where(res > 0, np.round(q[0] / np.where(res > 0, res, 1.0)), 0.0)
+        if noisy:  # one noise draw per period of the plant: a poll between periods gets the same sample
+            if sample[0] != k:
+                sample[:] = [k, noise.measure(q, x[:, 1::2])[0].copy()]
+            q = sample[1]
+        flags = rigio.M_RATES | (rigio.M_ARMED if armed else 0) | (rigio.M_TRIPPED if tripped else 0)
+        flags |= (rigio.M_LOCKSTEP if config.lockstep else 0) | (rigio.M_COUNTS if (res > 0).all() else 0)
+        seq = (seq + 1) & 0xFFFFFFFF or 1
+        frame = rigio.encode_measurement(
+            rigio.Measurement(
+                seq,
+                rigio.now_us(),
+                last_cmd_seq,
+                flags,
+                (int(c[0]), int(c[1])),
+                (float(q[0, 0]), float(q[0, 1])),
+                (float(x[0, 1]), float(x[0, 3])),
+                (float(volts[0, 0]), float(volts[0, 1])),
+            )
+        )
+        if config.loss and rng.random() < config.loss:
+            lost_out += 1
+            return
+        hold = config.latency + (rng.uniform(0.0, config.jitter) if config.jitter else 0.0)
+        if hold <= 0:
+            transport.send(frame)
+            stats.frames_out += 1
+        else:
+            n_queued += 1
+            heapq.heappush(queue, (now + hold, n_queued, frame))
+
+    def trip_check(now: float) -> None:
+        nonlocal armed, tripped, trips, after_trip
+        if armed and config.watchdog > 0 and now - last_valid > config.watchdog:
+            armed, tripped = False, True
+            volts[:] = 0.0
+            trips += 1
+            after_trip = None
+
+    def receive(now: float) -> None:
+        nonlocal armed, tripped, started, last_cmd_seq, last_seq, last_valid, lost_in, rejected
+        for f in decoder.feed(transport.recv(), now):
+            if not isinstance(f, rigio.Command):
+                stats.bad_frames += 1
+                continue
+            if config.loss and rng.random() < config.loss:
+                lost_in += 1
+                continue
+            if f.seq == last_seq:
+                stats.duplicates += 1
+                continue
+            if not rigio.newer(f.seq, last_seq):
+                stats.stale += 1
+                continue
+            v = np.array(f.volts, dtype=float)
+            if not np.isfinite(v).all():
+                rejected += 1  # not a valid command: the watchdog is not reloaded
+                continue
+            last_seq = f.seq
+            stats.frames_in += 1
+            if hasattr(transport, "accept_peer"):
+                transport.accept_peer()
+            last_valid = now
+            last_cmd_seq = f.seq
+            if f.flags & rigio.C_ARM:
+                if not tripped:
+                    armed = started = True
+                    volts[0] = np.clip(v, -v_max, v_max)  # the amplifiers saturate
+            else:
+                armed, tripped = False, False
+                volts[:] = 0.0
+            if config.lockstep:
+                if f.flags & rigio.C_ARM:
+                    advance()
+                measure(now)
+
+    t_start = time.monotonic()
+    end = t_start + config.duration
+    next_tick = t_start + period
+    reason = "duration"
+    (announce or (lambda u: print(f"heli-mj emulate: listening on {u}", file=sys.stderr, flush=True)))(url)
+    try:
+        while True:
+            now = time.monotonic()
+            if stop.signal is not None:
+                reason = signal.Signals(stop.signal).name
+                break
+            if now >= end or (should_stop is not None and should_stop()):
+                break
+            wake = now + 0.01 if config.lockstep else next_tick
+            if queue:
+                wake = min(wake, queue[0][0])
+            if transport.wait(min(wake, end) - now):
+                receive(time.monotonic())
+            now = time.monotonic()
+            while queue and queue[0][0] <= now:
+                transport.send(heapq.heappop(queue)[2])
+                stats.frames_out += 1
+            trip_check(now)
+            if not config.lockstep and now >= next_tick:
+                if started:
+                    advance()
+                measure(now)
+                next_tick += period
+                if now - next_tick > period:  # late by more than a period: skip, never catch up in a burst
+                    missed = math.floor((now - next_tick) / period)
+                    overruns += missed
+                    next_tick += missed * period
+        if transport.wait(0.0):  # frames that arrived before the stop still count (a last disarm)
+            receive(time.monotonic())
+        trip_check(time.monotonic())  # a loop killed just before the end still trips the watchdog
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        if own:
+            transport.close()
+    return {
+        "listen": url,
+        "scenario": sc.name,
+        "plant": setup.plant,
+        "lockstep": config.lockstep,
+        "rate_hz": 1.0 / period,
+        "stop": reason,
+        "packets_in": stats.frames_in,
+        "packets_out": stats.frames_out,
+        "bad_frames": stats.bad_frames,
+        "duplicates": stats.duplicates,
+        "stale": stats.stale,
+        "rejected": rejected,
+        "lost_in": lost_in,
+        "lost_out": lost_out,
+        "periods": k,
+        "armed_periods": armed_periods,
+        "overruns": overruns,
+        "watchdog_ms": config.watchdog * 1000,
+        "watchdog_trips": trips,
+        "tripped_at_exit": tripped,
+        "volts_after_trip": None if trips == 0 else (float(np.abs(volts).max()) if after_trip is None else after_trip),
+        "armed_at_exit": armed,
+        "volts_at_exit": [float(v) for v in volts[0]],
+        "state": [float(v) for v in x[0]],
+        "seed": config.seed,
+    }
+
+
+def _ms(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number of ms >= 0, got {text!r}")
+    return v / 1000.0
+
+
+def _probability(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not 0 <= v < 1:
+        raise argparse.ArgumentTypeError(f"expected a probability in [0, 1), got {text!r}")
+    return v
+
+
+def _seconds(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (v > 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"expected a finite number of seconds > 0, got {text!r}")
+    return v
+
+
+def _counts(text: str) -> tuple[int, int]:
+    parts = text.split(",")
+    if len(parts) == 1:
+        parts = parts * 2
+    try:
+        out = tuple(int(p) for p in parts)
+    except ValueError:
+        out = ()
+    if len(out) != 2 or min(out) < 0:
+        raise argparse.ArgumentTypeError(f"expected N or PITCH,YAW whole numbers >= 0, got {text!r}")
+    return out  # type: ignore[return-value]
+
+
+def _rate(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (v > 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"expected a rate in Hz > 0, got {text!r}")
+    return v
+
+
+def add_scenario_args(p: argparse.ArgumentParser) -> None:
+    """--scenario, --plant, --mjcf, --rate: what both ends of the rig link take."""
+    p.add_argument(
+        "--scenario",
+        default="thesis_sine",
+        help="a preset (thesis_sine, thesis_sine_wind, step, square) or a TOML path (default thesis_sine)",
+    )
+    p.add_argument(
+        "--plant",
+        choices=("thrust", "ideal", "analytic", "analytic-thrust"),
+        default=None,
+        help="override the scenario's plant",
+    )
+    p.add_argument("--mjcf", metavar="PATH", default=None, help="the plant's MJCF (default: heli2dof.xml)")
+    p.add_argument("--rate", type=_rate, default=None, metavar="HZ", help="control rate (default: the scenario's)")
+
+
+def setup_from_args(args: argparse.Namespace):
+    """The resolved scenario of --scenario/--plant/--mjcf with --rate as its control rate."""
+    from heli_mj.scenario import resolve
+
+    setup = resolve(args.scenario, plant=args.plant, mjcf=args.mjcf)
+    if args.rate is not None and args.rate != setup.control_rate:
+        setup = resolve(setup.scenario.replace(control_rate=args.rate), plant=setup.plant)
+    return setup
+
+
+def _cmd_emulate(args: argparse.Namespace) -> int:
+    setup = setup_from_args(args)
+    config = EmulatorConfig(
+        listen=args.listen,
+        latency=args.latency,
+        jitter=args.jitter,
+        loss=args.loss,
+        seed=args.seed,
+        watchdog=args.watchdog,
+        duration=args.duration if args.duration is not None else math.inf,
+        lockstep=args.lockstep,
+        counts=args.counts,
+    )
+    report = emulate(setup, config)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(
+            f"{report['packets_in']} commands in, {report['packets_out']} measurements out, "
+            f"{report['bad_frames']} bad, {report['duplicates']} duplicated, {report['stale']} stale; "
+            f"watchdog trips: {report['watchdog_trips']}"
+        )
+    return 0
+
+
+def add_parser(sub) -> None:
+    """Register ``heli-mj emulate``."""
+    p = sub.add_parser(
+        "emulate",
+        help="serve a scenario's plant in real time as a rig (the protocol of docs/hil.md)",
+        description="Serve a scenario's plant in real time behind the rig protocol (docs/hil.md): a "
+        "measurement every control period, the newest command's volts held, 0 V after --watchdog ms "
+        "without a valid command until the loop re-arms. The plant rests at the initial state until first armed.",
+    )
+    p.add_argument("--listen", required=True, metavar="URL", help="udp://HOST:PORT (PORT 0: any) or serial:///dev/X")
+    add_scenario_args(p)
+    p.add_argument("--latency", type=_ms, default=0.0, metavar="MS", help="hold every measurement MS ms (default 0)")
+    p.add_argument("--jitter", type=_ms, default=0.0, metavar="MS", help="a further hold, uniform in [0, MS] ms")
+    p.add_argument("--loss", type=_probability, default=0.0, metavar="P", help="drop each frame with probability P")
+    p.add_argument("--seed", type=int, default=0, help="seed of latency, jitter and loss (default 0)")
+    p.add_argument(
+        "--watchdog",
+        type=_ms,
+        default=0.1,
+        metavar="MS",
+        help="0 V after MS ms without a valid command, held until re-armed (default 100; 0: off)",
+    )
+    p.add_argument("--duration", type=_seconds, default=None, metavar="S", help="stop after S s (default: a signal)")
+    p.add_argument("--lockstep", action="store_true", help="advance one control period per armed command")
+    p.add_argument(
+        "--counts",
+        type=_counts,
+        default=(0, 0),
+        metavar="N|PITCH,YAW",
+        help="encoder counts per revolution (default: the scenario's sensors.encoder_counts; the Aero 2: 2880,4096)",
+    )
+    p.add_argument("--json", action="store_true", help="print the report as JSON on exit")
+    p.set_defaults(func=_cmd_emulate)

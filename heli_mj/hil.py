@@ -1,0 +1,603 @@
+"""The real-time loop: any heli-mj controller against a rig (``heli-mj hil --connect URL``).
+
+One loop owns the clock. Tick k is due at ``t0 + k·period`` on the monotonic
+clock; the loop sleeps to that absolute deadline, takes the newest fresh
+measurement, computes the controller's volts for the scenario's reference at
+``t = k·period``, clamps them to the rig's limits and sends them. A tick that
+starts after the next one was due makes the loop skip the missed ticks and
+count them (``overruns``); it never runs them in a burst. Against an emulator in
+``--lockstep`` (the measurements say so) there are no deadlines: each tick waits
+for the measurement answering the previous command, so the loop runs
+``heli-mj run``'s arithmetic exactly.
+
+Safety: the motors are armed only after a first fresh measurement; every way
+out (the end, an exception, a signal) sends 0 V with the amplifiers off. It
+stops, with one line and its own exit code (:data:`EXIT`), when the measured
+state leaves the envelope (the scenario's ``[limits]``), when no fresh
+measurement came for ``link_timeout``, when the rig reports its watchdog
+tripped, when the controller's output is not finite, and on SIGINT / SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import ctypes
+import ctypes.util
+import dataclasses
+import enum
+import json
+import math
+import os
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from heli_mj.errors import InputError
+
+__all__ = ["EXIT", "HilConfig", "HilResult", "Stop", "add_parser", "run_hil"]
+
+
+class Stop(str, enum.Enum):
+    """Why the loop ended."""
+
+    COMPLETED = "completed"
+    ENVELOPE = "envelope"
+    LINK_LOST = "link_lost"
+    RIG_WATCHDOG = "rig_watchdog"
+    CONTROLLER = "controller_output"
+    SIGINT = "sigint"
+    SIGTERM = "sigterm"
+
+
+EXIT = {
+    Stop.COMPLETED: 0,
+    Stop.ENVELOPE: 4,
+    Stop.LINK_LOST: 5,
+    Stop.RIG_WATCHDOG: 6,
+    Stop.CONTROLLER: 7,
+    Stop.SIGINT: 130,
+    Stop.SIGTERM: 143,
+}
+"""The exit code of each way the loop ends (2 stays bad input, 3 an internal error)."""
+
+LATE = 0.1
+"""A tick is late when it starts more than this fraction of a period after its deadline."""
+
+
+@dataclass(frozen=True)
+class HilConfig:
+    """Settings of the loop.
+
+    Attributes:
+      link_timeout: s without a fresh measurement after which the link is lost.
+      connect_timeout: s to wait for the first measurement before arming.
+      realtime: try SCHED_FIFO and mlockall (each is used only where permitted, and reported).
+      priority: the SCHED_FIFO priority.
+      cpu: pin the loop to this CPU (None: leave the affinity alone).
+      estimator: ``none`` | ``derivative`` | ``kalman`` (None: the scenario's ``[sensors] estimator``;
+        ``derivative`` when that is ``none`` but the rig sends no rates).
+    """
+
+    link_timeout: float = 0.05
+    connect_timeout: float = 5.0
+    realtime: bool = True
+    priority: int = 50
+    cpu: int | None = None
+    estimator: str | None = None
+
+    def __post_init__(self) -> None:
+        if not (0 < self.link_timeout < math.inf):
+            raise InputError(f"--link-timeout must be a finite number > 0 ms, got {self.link_timeout * 1000:g}")
+        if not (0 < self.connect_timeout < math.inf):
+            raise InputError(f"--connect-timeout must be a finite number > 0 s, got {self.connect_timeout:g}")
+        if self.estimator not in (None, "none", "derivative", "kalman"):
+            raise InputError(f"estimator must be none, derivative or kalman, got {self.estimator!r}")
+
+
+@dataclass
+class HilResult:
+    """What a session gave.
+
+    Attributes:
+      run: the run as :class:`heli_mj.runner.RunResult` (measured state, commanded volts; plant ``rig``).
+      stop: why it ended; message: the one line saying so ('' when completed).
+      timing: ``rate_hz``, ``period_ms`` (p50/p99/max), ``exec_ms``, ``overruns``, ``late_fraction``, ``ticks``,
+        ``lockstep`` and ``realtime`` (which of SCHED_FIFO / mlockall / affinity were in effect).
+      latency_ms: command-to-measurement latency (p50/p99/max, n), ms.
+      link: the loop end's :class:`heli_mj.rigio.LinkStats` as a dict.
+      executed: ``(T,)`` bool, the ticks that ran (the others were skipped or after the stop).
+      rates_source: ``rig`` or the estimator the loop ran.
+    """
+
+    run: object
+    stop: Stop
+    message: str
+    timing: dict
+    latency_ms: dict
+    link: dict
+    executed: np.ndarray
+    rates_source: str
+    rig: str = ""
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def exit_code(self) -> int:
+        return EXIT[self.stop]
+
+    def summary(self) -> dict:
+        """``heli-mj run --json``'s document plus ``rig``, ``timing``, ``latency_ms``, ``link`` and ``stop``."""
+        out = self.run.summary()
+        out["rig"] = self.rig
+        out["rates"] = self.rates_source
+        out["timing"] = self.timing
+        out["latency_ms"] = self.latency_ms
+        out["link"] = self.link
+        out["stop"] = self.stop.value
+        if self.message:
+            out["stop_message"] = self.message
+        return out
+
+
+def _stats_ms(values) -> dict:
+    a = np.asarray(values, dtype=float) * 1000.0
+    if a.size == 0:
+        return {"p50": None, "p99": None, "max": None, "n": 0}
+    return {
+        "p50": float(np.percentile(a, 50)),
+        "p99": float(np.percentile(a, 99)),
+        "max": float(a.max()),
+        "n": int(a.size),
+    }
+
+
+def realtime_setup(want: bool, priority: int, cpu: int | None) -> tuple[dict, object]:
+    """Ask for SCHED_FIFO, mlockall and CPU affinity; returns what is in effect and how to undo it."""
+    info: dict = {"sched_fifo": False, "mlockall": False, "affinity": None}
+    undo: list = []
+    if cpu is not None:
+        try:
+            before = os.sched_getaffinity(0)
+            os.sched_setaffinity(0, {cpu})
+            undo.append(lambda: os.sched_setaffinity(0, before))
+            info["affinity"] = [cpu]
+        except (OSError, AttributeError) as exc:
+            raise InputError(f"--cpu {cpu}: {getattr(exc, 'strerror', None) or exc}") from None
+    if want:
+        try:
+            policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            undo.append(lambda: os.sched_setscheduler(0, policy, param))
+            info["sched_fifo"] = True
+        except (OSError, AttributeError):
+            pass
+        try:
+            libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+            if libc.mlockall(3) == 0:  # MCL_CURRENT | MCL_FUTURE
+                undo.append(libc.munlockall)
+                info["mlockall"] = True
+        except (OSError, AttributeError):
+            pass
+
+    def restore() -> None:
+        for f in reversed(undo):
+            with contextlib.suppress(OSError):
+                f()
+
+    return info, restore
+
+
+class _Signals:
+    """SIGINT / SIGTERM set a flag the loop reads each tick (no exception in the middle of a write)."""
+
+    def __init__(self) -> None:
+        self.got: int | None = None
+        self._old: dict = {}
+
+    def __enter__(self) -> "_Signals":
+        for s in (signal.SIGINT, signal.SIGTERM):
+            self._old[s] = signal.signal(s, self._handle)
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        self.got = signum
+
+    def __exit__(self, *exc) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+def run_hil(
+    setup, controller, rig, config: HilConfig = HilConfig(), duration: float | None = None, announce=None
+) -> HilResult:
+    """Run ``controller`` against ``rig`` (an unopened :class:`heli_mj.rigio.Rig`) for ``setup``'s duration.
+
+    Args:
+      setup: the resolved scenario: control period, reference, limits (the envelope), voltage limits, sensors.
+      controller: built for ``setup`` (``make_controller(name, scenario=setup)``); reset here.
+      rig: the rig; opened, and always closed (0 V, amplifiers off) before this returns.
+      config: the loop's settings.
+      duration: s to run instead of the scenario's duration (ticks beyond its reference are not allowed).
+      announce: called with one line once armed (default: stderr).
+    """
+    from heli_mj import metrics as metrics_mod
+    from heli_mj import rigio
+    from heli_mj.runner import RunResult, Status
+    from heli_mj.sensors import Sensors
+
+    sc = setup.scenario
+    period = setup.control_dt
+    n_t = setup.n_ticks
+    if duration is not None:
+        if duration > setup.duration + 1e-12:
+            raise InputError(f"--duration {duration:g} s is longer than the scenario's {setup.duration:g} s")
+        n_t = max(1, int(round(duration / period)))
+    t = setup.times()[:n_t]
+    q_d, q_d_dot, q_d_ddot = setup.reference(setup.times())
+    v_max = np.asarray(setup.v_max, dtype=float)
+    lim_p, lim_r = sc.limits.pitch, sc.limits.rate
+    controller.reset(1)
+    names = list(controller.signal_names)
+    state = np.full((n_t, 1, 4), np.nan)
+    volts = np.full((n_t, 1, 2), np.nan)
+    ctrl_sig = np.full((len(names), n_t, 1, 2), np.nan)
+    q = np.zeros((1, 2))
+    qd = np.zeros((1, 2))
+    v = np.zeros((1, 2))
+    controller.compute_into(float(t[0]), q, qd, q_d[:1], q_d_dot[:1], q_d_ddot[:1], v)  # compile before arming
+    controller.reset(1)
+    executed = np.zeros(n_t, dtype=bool)
+    wakes = np.full(n_t, np.nan)
+    execs = np.full(n_t, np.nan)
+    stop, message = Stop.COMPLETED, ""
+    overruns = late = 0
+    lockstep = False
+    estimator = config.estimator if config.estimator is not None else sc.sensors.estimator
+    sensors = None
+    sensing = sc.sensors.active
+    sig = {name: ctrl_sig[j] for j, name in enumerate(names)}
+    if sensing:
+        sig["q_measured"] = np.full((n_t, 1, 2), np.nan)
+        sig["q_dot_estimated"] = np.full((n_t, 1, 2), np.nan)
+    rt_info, restore = realtime_setup(config.realtime, config.priority, config.cpu)
+    fail_time, fail_reason = math.nan, ""
+    rates_source = "rig"
+    try:
+        with _Signals() as signals:
+            rig.open()
+            deadline = time.monotonic() + config.connect_timeout
+            m = None
+            while m is None and signals.got is None:
+                rig.disarm()  # 0 V, amplifiers off; also acknowledges a tripped watchdog
+                m = rig.read(timeout=0.02)
+                if m is None and time.monotonic() > deadline:
+                    stop = Stop.LINK_LOST
+                    message = f"no measurement from {rig.url} within {config.connect_timeout:g} s; nothing armed"
+                    break
+            if m is not None and m.flags & rigio.M_LOCKSTEP:  # start from the answer to one last poll
+                m = _answer(rig, rig.disarm(), config.connect_timeout)
+                if m is None:
+                    stop = Stop.LINK_LOST
+                    message = f"no answer from {rig.url} in lockstep within {config.connect_timeout:g} s; nothing armed"
+            if m is not None:
+                lockstep = bool(m.flags & rigio.M_LOCKSTEP)
+                if estimator == "none" and not m.flags & rigio.M_RATES:
+                    estimator = "derivative"
+                if estimator != "none":
+                    rates_source = estimator
+                if sensing or estimator != "none":  # the estimator alone: the rig's encoders and noise are real
+                    cfg = dataclasses.replace(sc.sensors, encoder_counts=0, noise=(0.0, 0.0), estimator=estimator)
+                    sensors = Sensors(cfg, 1, period)
+                    if not sensing:
+                        sig["q_measured"] = np.full((n_t, 1, 2), np.nan)
+                        sig["q_dot_estimated"] = np.full((n_t, 1, 2), np.nan)
+                        sensing = True
+                rig.arm()
+                armed_seq = None
+                say = announce or (lambda s: print(s, file=sys.stderr, flush=True))
+                last_fresh = m.received
+                fresh = True
+                t0 = time.monotonic()
+                k = seq = 0
+                while k < n_t:
+                    if signals.got is not None:
+                        stop = Stop.SIGINT if signals.got == signal.SIGINT else Stop.SIGTERM
+                        message = f"{signal.Signals(signals.got).name} at t = {t[k]:.3f} s; 0 V sent"
+                        break
+                    if lockstep:
+                        wake = time.monotonic()
+                        if k > 0:
+                            m_new = _answer(rig, seq, max(config.link_timeout, 1.0))
+                            if m_new is None:
+                                stop = Stop.LINK_LOST
+                                message = f"no measurement from {rig.url} for 1 s in lockstep at t = {t[k]:.3f} s"
+                                break
+                            m = m_new
+                    else:
+                        due = t0 + k * period
+                        left = due - time.monotonic()
+                        if left > 0:
+                            time.sleep(left)
+                        wake = time.monotonic()
+                        if wake - due > LATE * period:
+                            late += 1
+                        m_new = rig.read(0.0)
+                        if m_new is not None:
+                            m, fresh = m_new, True
+                            last_fresh = m.received
+                        else:
+                            fresh = False
+                            if wake - last_fresh > config.link_timeout:
+                                stop = Stop.LINK_LOST
+                                message = (
+                                    f"no fresh measurement from {rig.url} for "
+                                    f"{(wake - last_fresh) * 1000:.0f} ms at t = {t[k]:.3f} s; 0 V sent"
+                                )
+                                break
+                    if armed_seq is not None and m.flags & rigio.M_TRIPPED and rigio.newer(m.cmd_seq, armed_seq - 1):
+                        stop = Stop.RIG_WATCHDOG
+                        message = f"the rig's watchdog tripped (0 V held) at t = {t[k]:.3f} s"
+                        break
+                    q[0] = m.q
+                    qd[0] = m.q_dot
+                    if sensors is not None:
+                        if fresh or lockstep:
+                            q_m, qd_m = sensors.measure(q, qd)
+                        sig["q_measured"][k] = q_m
+                        sig["q_dot_estimated"][k] = qd_m
+                    else:
+                        q_m, qd_m = q, qd
+                    state[k, 0, 0], state[k, 0, 2] = m.q
+                    state[k, 0, 1], state[k, 0, 3] = m.q_dot if sensors is None or m.flags & rigio.M_RATES else qd_m[0]
+                    if not (np.isfinite(q_m).all() and np.isfinite(qd_m).all()):
+                        why = "non-finite measurement"
+                    elif abs(q_m[0, 0]) > lim_p:
+                        why = f"|pitch| = {abs(q_m[0, 0]):.3f} rad > {lim_p:g} rad"
+                    elif np.abs(qd_m).max() > lim_r:
+                        why = f"|rate| = {np.abs(qd_m).max():.3f} rad/s > {lim_r:g} rad/s"
+                    else:
+                        why = ""
+                    if why:
+                        stop, fail_time, fail_reason = Stop.ENVELOPE, float(t[k]), why
+                        message = f"left the envelope: {why} at t = {t[k]:.3f} s; 0 V sent"
+                        executed[k] = True
+                        break
+                    controller.compute_into(
+                        float(t[k]), q_m, qd_m, q_d[k : k + 1], q_d_dot[k : k + 1], q_d_ddot[k : k + 1], v
+                    )
+                    if not np.isfinite(v).all():
+                        stop = Stop.CONTROLLER
+                        message = f"the controller's output is not finite at t = {t[k]:.3f} s; 0 V sent"
+                        break
+                    np.clip(v, -v_max, v_max, out=v)
+                    seq = rig.write((float(v[0, 0]), float(v[0, 1])))
+                    if armed_seq is None:  # the first armed command is out
+                        armed_seq = seq
+                        say(f"heli-mj hil: armed on {rig.url} ({'lockstep' if lockstep else f'{1 / period:g} Hz'})")
+                    volts[k] = v
+                    ctrl_sig[:, k] = controller._sig
+                    executed[k] = True
+                    wakes[k] = wake
+                    execs[k] = time.monotonic() - wake
+                    k += 1
+                    if not lockstep:
+                        now = time.monotonic()
+                        if now >= t0 + k * period:  # the next deadline has passed: skip, never burst
+                            missed = min(math.floor((now - t0) / period) + 1, n_t) - k
+                            overruns += missed
+                            k += missed
+    finally:
+        try:
+            rig.close()
+        finally:
+            restore()
+    from heli_mj.io import save_run  # noqa: F401  (imported here so a broken install fails before a session)
+
+    valid = executed[:, None] & np.isfinite(state[:, :, 0])
+    err = state[:, :, 0::2] - q_d[:n_t, None, :]
+    result = RunResult(
+        setup=setup,
+        controller=controller.name,
+        plant="rig",
+        t=t,
+        state=state,
+        reference=q_d[:n_t],
+        reference_rate=q_d_dot[:n_t],
+        volts=volts,
+        signals=sig,
+        disturbance=np.full((n_t, 2), np.nan),  # the rig's disturbance is not measured
+        status=[Status.DIVERGED if stop is Stop.ENVELOPE else Status.OK],
+        fail_time=np.array([fail_time]),
+        fail_reason=[fail_reason],
+        env_steps=int(executed.sum()) * setup.substeps,
+        controller_options=dict(getattr(controller, "options_record", dict)()),
+    )
+    if valid.any():
+        ok_v = valid & np.isfinite(volts[:, :, 0])
+        result.metrics = metrics_mod.compute(
+            t,
+            np.where(valid[:, :, None], err, 0.0),
+            np.where(ok_v[:, :, None], volts, 0.0),
+            setup.v_max,
+            surface=np.where(valid[:, :, None], sig["s"], 0.0) if "s" in sig else None,
+            valid=valid,
+        )
+    ran = np.flatnonzero(np.isfinite(wakes))
+    periods = np.diff(wakes[ran]) / np.diff(ran) if ran.size > 1 and not lockstep else np.array([])
+    scheduled = int(ran[-1] + 1) if ran.size else 0
+    timing = {
+        "rate_hz": 1.0 / period,
+        "lockstep": lockstep,
+        "ticks": int(executed.sum()),
+        "scheduled": scheduled,
+        "period_ms": _stats_ms(periods),
+        "exec_ms": _stats_ms(execs[ran]),
+        "overruns": int(overruns),
+        "late": int(late),
+        "late_fraction": (late + overruns) / scheduled if scheduled and not lockstep else 0.0,
+        "realtime": rt_info,
+    }
+    lat = getattr(rig, "latencies", [])
+    return HilResult(
+        result, stop, message, timing, _stats_ms(lat), rig.stats.as_dict(), executed, rates_source, rig.url
+    )
+
+
+def _answer(rig, seq: int, timeout: float):
+    """The first measurement answering command ``seq`` (lockstep), or None after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return None
+        m = rig.read(timeout=left)
+        if m is not None and m.cmd_seq == seq:
+            return m
+
+
+def write_outputs(res: HilResult, out) -> None:
+    """``out``/log.csv (the rig-log format), timing.json, metrics.json, and the run folder's timeseries and scenario."""
+    from pathlib import Path
+
+    from heli_mj.io import atomic_write_json, save_run
+    from heli_mj.rig_logs import RigLog, write_log
+
+    out = Path(out)
+    run = res.run
+    save_run(run, out)
+    rows = res.executed & np.isfinite(run.volts[:, 0, 0])
+    if rows.sum() >= 1:
+        write_log(
+            out / "log.csv",
+            RigLog(
+                source=str(out / "log.csv"),
+                kind="csv",
+                t=run.t[rows],
+                volts=run.volts[rows, 0],
+                angles=run.state[rows, 0][:, 0::2],
+                rates=run.state[rows, 0][:, 1::2],
+            ),
+        )
+    atomic_write_json(out / "timing.json", {**res.timing, "latency_ms": res.latency_ms, "link": res.link})
+    atomic_write_json(out / "metrics.json", res.summary())
+
+
+def _cmd_hil(args: argparse.Namespace) -> int:
+    from heli_mj import controllers, rigio
+    from heli_mj.emulate import setup_from_args
+    from heli_mj.io import check_target
+
+    if args.out:
+        check_target(args.out, "--out", folder=True)
+    if args.rrd:
+        check_target(args.rrd, "--rrd", parents=False)
+    setup = setup_from_args(args)
+    gains = None
+    if args.gains:
+        from heli_mj.cli import _load_gains
+
+        gains = _load_gains(args.controller, args.gains)
+    fis = {}
+    if args.fis is not None or args.fis_mode is not None:
+        from heli_mj.cli import _fis_options
+
+        fis = _fis_options(args, args.controller)
+    ctrl = controllers.make_controller(args.controller, gains, scenario=setup, **fis)
+    rig = rigio.open_rig(args.connect)
+    config = HilConfig(
+        link_timeout=args.link_timeout,
+        connect_timeout=args.connect_timeout,
+        realtime=not args.no_realtime,
+        cpu=args.cpu,
+        estimator=args.estimator,
+    )
+    res = run_hil(setup, ctrl, rig, config, duration=args.duration)
+    if args.out:
+        write_outputs(res, args.out)
+    if args.rrd:
+        from heli_mj.recording import record_runs
+
+        record_runs([res.run], args.rrd)
+    if args.json:
+        print(json.dumps(res.summary(), indent=2))
+    else:
+        from heli_mj.report import metrics_table
+
+        if res.run.metrics:
+            print(metrics_table([res.run.summary()]))
+        tm = res.timing
+        p = tm["period_ms"]
+        print(
+            f"{tm['ticks']} ticks at {tm['rate_hz']:g} Hz"
+            + (
+                " (lockstep)"
+                if tm["lockstep"]
+                else f": period p50 {p['p50']} ms, p99 {p['p99']} ms, max {p['max']} ms; overruns {tm['overruns']}, "
+                f"late {100 * tm['late_fraction']:.2f} %"
+            )
+        )
+    if res.message:
+        print(f"heli-mj hil: stopped: {res.message}", file=sys.stderr)
+    return res.exit_code
+
+
+def _ms(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (v > 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"expected a finite number of ms > 0, got {text!r}")
+    return v / 1000.0
+
+
+def add_parser(sub) -> None:
+    """Register ``heli-mj hil``."""
+    from heli_mj.emulate import _seconds, add_scenario_args
+
+    p = sub.add_parser(
+        "hil",
+        help="run a controller in real time against a rig (udp://, serial://, quanser://)",
+        description="Run a controller in real time against a rig: absolute deadlines on a monotonic clock, "
+        "missed periods skipped and counted, 0 V on every way out. Exit 0 completed, 4 left the envelope, "
+        "5 link lost, 6 the rig's watchdog tripped, 7 non-finite controller output, 130 SIGINT, 143 SIGTERM.",
+    )
+    p.add_argument(
+        "--connect", required=True, metavar="URL", help="udp://HOST:PORT, serial:///dev/X?baud=N or quanser://BOARD/ID"
+    )
+    add_scenario_args(p)
+    p.add_argument(
+        "--controller",
+        default="fsmc",
+        metavar="NAME|module:Class",
+        help="a built-in controller, an installed plug-in's name, or module:Class / file.py:Class",
+    )
+    p.add_argument("--gains", metavar="FILE", help="gains JSON")
+    p.add_argument("--fis", metavar="FILE|PITCH,YAW", help="fuzzy systems, as heli-mj run takes them")
+    p.add_argument("--fis-mode", choices=("default", "matlab"), default=None, help="fuzzy evaluation mode")
+    p.add_argument("--duration", type=_seconds, default=None, metavar="S", help="run S s (default: the scenario's)")
+    p.add_argument(
+        "--link-timeout",
+        type=_ms,
+        default=0.05,
+        metavar="MS",
+        help="stop when no fresh measurement came for MS ms (default 50)",
+    )
+    p.add_argument(
+        "--connect-timeout", type=float, default=5.0, metavar="S", help="wait S s for the first measurement (default 5)"
+    )
+    p.add_argument(
+        "--estimator",
+        choices=("none", "derivative", "kalman"),
+        default=None,
+        help="rate estimator (default: the scenario's; derivative when the rig sends no rates)",
+    )
+    p.add_argument("--no-realtime", action="store_true", help="do not ask for SCHED_FIFO and mlockall")
+    p.add_argument("--cpu", type=int, default=None, help="pin the loop to this CPU")
+    p.add_argument("--out", metavar="DIR", help="write log.csv (rig-log format), timing.json, metrics.json here")
+    p.add_argument("--json", action="store_true", help="print heli-mj run's JSON plus timing, latency and stop")
+    p.add_argument("--rrd", metavar="FILE", help="write a rerun recording (.rrd) of the session")
+    p.set_defaults(func=_cmd_hil)

@@ -1,0 +1,679 @@
+"""Rig I/O: the wire protocol of ``docs/hil.md`` and one small interface to a rig, chosen by URL.
+
+A :class:`Rig` is what the real-time loop (``heli-mj hil``) talks to; it never
+knows which backend it has:
+
+=================================  ==========================================================
+URL                                backend
+=================================  ==========================================================
+``udp://HOST:PORT``                :class:`FrameRig` over UDP (the rig, or ``heli-mj emulate``, listens)
+``serial:///dev/ttyX?baud=N``      :class:`FrameRig` over a serial line (raw, 8N1, termios)
+``quanser://BOARD/ID``             :class:`QuanserRig`: the Quanser HIL SDK (``quanser.hardware``)
+=================================  ==========================================================
+
+The frames (:func:`encode_measurement`, :func:`encode_command`, :class:`Decoder`)
+are little-endian, start with ``A5 5A``, carry a sequence number and a
+microsecond timestamp, and end with a CRC-16/CCITT-FALSE; ``docs/hil.md`` is
+their specification and the tests build frames from it, not from this code.
+Only the standard library (``socket``, ``termios``, ``binascii``) is used.
+"""
+
+from __future__ import annotations
+
+import binascii
+import os
+import select
+import socket
+import struct
+import time
+from dataclasses import dataclass
+from urllib.parse import parse_qs, urlsplit
+
+from heli_mj.errors import InputError, MissingDependency
+
+__all__ = [
+    "Command",
+    "Decoder",
+    "LinkStats",
+    "Measurement",
+    "Rig",
+    "RigLinkError",
+    "crc16",
+    "encode_command",
+    "encode_measurement",
+    "newer",
+    "open_rig",
+    "open_transport",
+]
+
+SYNC = b"\xa5\x5a"
+VERSION = 1
+TYPE_MEASUREMENT = 0x01
+TYPE_COMMAND = 0x02
+
+# measurement flags (rig → loop)
+M_ARMED = 1 << 0  # the amplifiers are enabled and the last command's volts are applied
+M_TRIPPED = 1 << 1  # the watchdog expired: 0 V held until a command with C_ARM clear, then one with it set
+M_RATES = 1 << 2  # theta_dot / phi_dot hold the rig's rates (otherwise they are 0 and the loop estimates them)
+M_LOCKSTEP = 1 << 3  # the rig advances one control period per armed command (an emulator)
+M_COUNTS = 1 << 4  # the angles are encoder counts times a resolution (the counts fields are the raw counts)
+# command flags (loop → rig)
+C_ARM = 1 << 0  # enable the amplifiers and apply the volts; clear: 0 V, amplifiers off
+
+HEADER = struct.Struct("<2sBBH")  # sync, version, type, payload length
+MEASUREMENT = struct.Struct("<IQIHHii6d")  # seq, t_us, cmd_seq, flags, reserved, counts ×2, θ φ θ̇ φ̇ Vp Vy
+COMMAND = struct.Struct("<IQHH2d")  # seq, t_us, flags, reserved, Vp, Vy
+CRC = struct.Struct("<H")
+MAX_PAYLOAD = 256
+"""Longest payload a receiver accepts; a longer length field is a bad frame (resynchronise)."""
+
+
+class RigLinkError(InputError):
+    """A rig URL that cannot be opened or is malformed."""
+
+
+def crc16(data: bytes) -> int:
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor) of ``data``."""
+    return binascii.crc_hqx(data, 0xFFFF)
+
+
+def newer(seq: int, last: int | None) -> bool:
+    """True when 32-bit sequence number ``seq`` comes after ``last`` (serial-number arithmetic, RFC 1982)."""
+    if last is None:
+        return True
+    d = (seq - last) & 0xFFFFFFFF
+    return 0 < d < 0x80000000
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One measurement frame (rig → loop).
+
+    Attributes:
+      seq: its sequence number; t_us: the rig's monotonic clock, µs.
+      cmd_seq: sequence number of the last command the rig applied (0: none yet).
+      flags: ``M_*`` bits.
+      counts: raw encoder counts ``(pitch, yaw)`` (0 when the rig has none).
+      q: ``(θ, φ)``, rad; q_dot: ``(θ̇, φ̇)``, rad/s (valid with ``M_RATES``).
+      volts: the volts the rig applies now ``(Vp, Vy)``, V.
+      received: the loop's monotonic clock when it arrived, s (not on the wire).
+    """
+
+    seq: int
+    t_us: int
+    cmd_seq: int
+    flags: int
+    counts: tuple[int, int]
+    q: tuple[float, float]
+    q_dot: tuple[float, float]
+    volts: tuple[float, float]
+    received: float = 0.0
+
+
+@dataclass(frozen=True)
+class Command:
+    """One command frame (loop → rig): ``seq``, ``t_us`` (µs), ``flags`` (``C_*``), ``volts`` ``(Vp, Vy)`` V."""
+
+    seq: int
+    t_us: int
+    flags: int
+    volts: tuple[float, float]
+    received: float = 0.0
+
+
+def _frame(kind: int, payload: bytes) -> bytes:
+    body = HEADER.pack(SYNC, VERSION, kind, len(payload))[2:] + payload
+    return SYNC + body + CRC.pack(crc16(body))
+
+
+def encode_measurement(m: Measurement) -> bytes:
+    """The 84-byte frame of ``m``."""
+    payload = MEASUREMENT.pack(
+        m.seq & 0xFFFFFFFF, m.t_us & 0xFFFFFFFFFFFFFFFF, m.cmd_seq & 0xFFFFFFFF, m.flags, 0,
+        *m.counts, *m.q, *m.q_dot, *m.volts,
+    )  # fmt: skip
+    return _frame(TYPE_MEASUREMENT, payload)
+
+
+def encode_command(c: Command) -> bytes:
+    """The 40-byte frame of ``c``."""
+    payload = COMMAND.pack(c.seq & 0xFFFFFFFF, c.t_us & 0xFFFFFFFFFFFFFFFF, c.flags, 0, *c.volts)
+    return _frame(TYPE_COMMAND, payload)
+
+
+@dataclass
+class LinkStats:
+    """What one end of a link received and sent (counts).
+
+    Attributes:
+      frames_in: valid frames accepted; frames_out: frames sent;
+      bad_frames: frames dropped for a wrong CRC, version, type or length (and bytes skipped resynchronising);
+      duplicates: frames whose sequence number was the last accepted one;
+      stale: frames older than the last accepted one (reordered or replayed).
+    """
+
+    frames_in: int = 0
+    frames_out: int = 0
+    bad_frames: int = 0
+    duplicates: int = 0
+    stale: int = 0
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+class Decoder:
+    """Frames out of a byte stream (serial) or datagrams (UDP), resynchronising on ``A5 5A`` after a bad frame."""
+
+    def __init__(self, stats: LinkStats | None = None) -> None:
+        self.stats = stats if stats is not None else LinkStats()
+        self._buf = bytearray()
+        self._skipping = False  # bytes skipped after a bad frame belong to it: counted once
+
+    def _bad(self, frame: bool = False) -> None:
+        """One bad frame: a rejected header or CRC (``frame``), or bytes skipped that follow no rejected frame."""
+        if frame or not self._skipping:
+            self.stats.bad_frames += 1
+        self._skipping = True
+
+    def feed(self, data: bytes, received: float = 0.0) -> list[Measurement | Command]:
+        """Every complete valid frame in ``data`` (and what was buffered before), in order."""
+        self._buf += data
+        out: list[Measurement | Command] = []
+        buf = self._buf
+        while True:
+            at = buf.find(SYNC)
+            if at < 0:
+                if buf:
+                    keep = 1 if buf[-1] == SYNC[0] else 0
+                    if len(buf) > keep:
+                        self._bad()
+                    del buf[: len(buf) - keep]
+                break
+            if at > 0:
+                self._bad()
+                del buf[:at]
+            if len(buf) < HEADER.size:
+                break
+            _, version, kind, length = HEADER.unpack_from(buf)
+            size = {TYPE_MEASUREMENT: MEASUREMENT.size, TYPE_COMMAND: COMMAND.size}.get(kind)
+            if version != VERSION or size is None or length != size:
+                self._bad(frame=True)
+                del buf[:2]
+                continue
+            end = HEADER.size + length + CRC.size
+            if len(buf) < end:
+                break
+            body = bytes(buf[2 : HEADER.size + length])
+            (crc,) = CRC.unpack_from(buf, HEADER.size + length)
+            if crc != crc16(body):
+                self._bad(frame=True)
+                del buf[:2]
+                continue
+            self._skipping = False
+            payload = body[HEADER.size - 2 :]
+            if kind == TYPE_MEASUREMENT:
+                seq, t_us, cmd_seq, flags, _, c0, c1, *vals = MEASUREMENT.unpack(payload)
+                out.append(Measurement(seq, t_us, cmd_seq, flags, (c0, c1), tuple(vals[0:2]), tuple(vals[2:4]),
+                                       tuple(vals[4:6]), received))  # fmt: skip
+            else:
+                seq, t_us, flags, _, v0, v1 = COMMAND.unpack(payload)
+                out.append(Command(seq, t_us, flags, (v0, v1), received))
+            del buf[:end]
+        return out
+
+
+def now_us() -> int:
+    """This process's monotonic clock, µs (the frames' timestamps)."""
+    return time.monotonic_ns() // 1000
+
+
+# ------------------------------------------------------------------ transports
+class Transport:
+    """Bytes to and from the other end: ``send``, ``recv`` (non-blocking), ``wait`` (select), ``close``."""
+
+    url: str
+
+    def fileno(self) -> int:
+        raise NotImplementedError
+
+    def send(self, data: bytes) -> None:
+        raise NotImplementedError
+
+    def recv(self) -> bytes:
+        """Whatever has arrived (b'' when nothing)."""
+        raise NotImplementedError
+
+    def wait(self, timeout: float) -> bool:
+        """Block up to ``timeout`` s for data; True when some is there."""
+        r, _, _ = select.select([self.fileno()], [], [], max(0.0, timeout))
+        return bool(r)
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+
+class UdpTransport(Transport):
+    """UDP: the loop sends to HOST:PORT; the rig (``server``) binds it and answers whoever sent the last valid frame."""
+
+    def __init__(self, url: str, host: str, port: int, server: bool) -> None:
+        self.url = url
+        family = socket.AF_INET6 if ":" in host else socket.AF_INET
+        self.sock = socket.socket(family, socket.SOCK_DGRAM)
+        self.sock.setblocking(False)
+        self.peer: tuple | None = None
+        try:
+            if server:
+                self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                self.sock.bind((host, port))
+            else:
+                self.sock.connect((host, port))
+                self.peer = (host, port)
+        except OSError as exc:
+            self.sock.close()
+            raise RigLinkError(f"{url}: {exc.strerror or exc}") from None
+        self.server = server
+        self._last_from: tuple | None = None
+
+    @property
+    def address(self) -> tuple:
+        """The bound (server) or local (client) address."""
+        return self.sock.getsockname()
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def send(self, data: bytes) -> None:
+        try:
+            if self.server:
+                if self.peer is not None:
+                    self.sock.sendto(data, self.peer)
+            else:
+                self.sock.send(data)
+        except (BlockingIOError, ConnectionRefusedError, OSError):
+            pass  # a datagram lost: the protocol tolerates it (sequence numbers, watchdog)
+
+    def recv(self) -> bytes:
+        chunks = []
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(4096)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:  # ECONNREFUSED of a previous send to a port nobody listens on yet
+                break
+            self._last_from = addr
+            chunks.append(data)
+        return b"".join(chunks)
+
+    def accept_peer(self) -> None:
+        """Answer the sender of the datagram just decoded (the server learns its loop from valid frames only)."""
+        if self.server and self._last_from is not None:
+            self.peer = self._last_from
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+_BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600, 1000000, 2000000, 4000000)
+
+
+class SerialTransport(Transport):
+    """A serial line (or one end of a pseudo-terminal) in raw mode, 8N1, no flow control, at ``baud``."""
+
+    def __init__(self, url: str, path: str, baud: int) -> None:
+        import termios
+        import tty
+
+        self.url = url
+        speed = getattr(termios, f"B{baud}", None)
+        if baud not in _BAUDS or speed is None:
+            raise RigLinkError(f"{url}: baud must be one of {', '.join(map(str, _BAUDS))}, got {baud}")
+        try:
+            self.fd = os.open(path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        except OSError as exc:
+            raise RigLinkError(f"{url}: {path}: {exc.strerror}") from None
+        try:
+            tty.setraw(self.fd)
+            attr = termios.tcgetattr(self.fd)
+            attr[2] = (attr[2] & ~(termios.CSIZE | termios.PARENB | termios.CSTOPB)) | termios.CS8 | termios.CLOCAL
+            attr[2] |= termios.CREAD
+            attr[2] &= ~getattr(termios, "CRTSCTS", 0)
+            attr[0] &= ~(termios.IXON | termios.IXOFF | termios.IXANY)
+            attr[4] = attr[5] = speed
+            termios.tcsetattr(self.fd, termios.TCSANOW, attr)
+        except termios.error as exc:
+            os.close(self.fd)
+            raise RigLinkError(f"{url}: {path} is not a serial line ({exc.args[-1]})") from None
+
+    def fileno(self) -> int:
+        return self.fd
+
+    def send(self, data: bytes) -> None:
+        view = memoryview(data)
+        deadline = time.monotonic() + 0.05
+        while view:
+            try:
+                n = os.write(self.fd, view)
+            except BlockingIOError:
+                n = 0
+            except OSError:
+                return  # the other end closed: the loop's link timeout notices
+            view = view[n:]
+            if view and time.monotonic() > deadline:
+                return  # the line is full: drop the rest (the receiver resynchronises)
+            if view:
+                select.select([], [self.fd], [], 0.005)
+
+    def recv(self) -> bytes:
+        chunks = []
+        while True:
+            try:
+                data = os.read(self.fd, 4096)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:  # EIO: the other end of a pty is closed
+                break
+            if not data:
+                break
+            chunks.append(data)
+        return b"".join(chunks)
+
+    def close(self) -> None:
+        os.close(self.fd)
+
+
+def _parse(url: str) -> tuple[str, object]:
+    """``(scheme, details)`` of a rig URL, or a RigLinkError naming what is allowed."""
+    allowed = "udp://HOST:PORT, serial:///dev/ttyX?baud=N or quanser://BOARD/ID"
+    parts = urlsplit(url)
+    scheme = parts.scheme
+    if scheme == "udp":
+        try:
+            port = parts.port
+        except ValueError:
+            port = None
+        if not parts.hostname or port is None or not 0 <= port <= 65535:
+            raise RigLinkError(f"{url}: expected udp://HOST:PORT with a port in 0..65535")
+        return scheme, (parts.hostname, port)
+    if scheme == "serial":
+        if not parts.path:
+            raise RigLinkError(f"{url}: expected serial:///dev/ttyX?baud=N")
+        query = parse_qs(parts.query)
+        unknown = set(query) - {"baud"}
+        if unknown:
+            raise RigLinkError(f"{url}: unknown option {sorted(unknown)[0]!r}; serial:// takes baud=N")
+        try:
+            baud = int(query.get("baud", ["115200"])[-1])
+        except ValueError:
+            raise RigLinkError(f"{url}: baud must be a whole number, e.g. 115200") from None
+        return scheme, (parts.path, baud)
+    if scheme == "quanser":
+        ident = parts.path.strip("/")
+        if not parts.netloc or not ident:
+            raise RigLinkError(f"{url}: expected quanser://BOARD/ID, e.g. quanser://quanser_aero2_usb/0")
+        return scheme, (parts.netloc, ident, parse_qs(parts.query))
+    raise RigLinkError(f"unknown rig URL {url!r}: expected {allowed}")
+
+
+def open_transport(url: str, server: bool) -> Transport:
+    """The byte transport of a ``udp://`` or ``serial://`` URL (``server``: the rig's end, which listens)."""
+    scheme, details = _parse(url)
+    if scheme == "udp":
+        host, port = details
+        return UdpTransport(url, host, port, server)
+    if scheme == "serial":
+        path, baud = details
+        return SerialTransport(url, path, baud)
+    raise RigLinkError(f"{url}: the rig emulator listens on udp:// or serial:// only")
+
+
+# ------------------------------------------------------------------ the rig interface
+class Rig:
+    """One rig: ``open``, ``read``, ``write``, ``arm``, ``disarm``, ``close``.
+
+    ``read`` returns the newest fresh measurement (newer than any before) or
+    None; ``write`` sends volts (applied only while armed); ``disarm`` sends
+    0 V with the amplifiers off. ``close`` disarms first, always.
+    """
+
+    url: str = ""
+    stats: LinkStats
+
+    def open(self) -> None:
+        raise NotImplementedError
+
+    def read(self, timeout: float = 0.0) -> Measurement | None:
+        raise NotImplementedError
+
+    def write(self, volts: tuple[float, float]) -> int:
+        """Send ``volts`` (V); returns the command's sequence number."""
+        raise NotImplementedError
+
+    def arm(self) -> None:
+        raise NotImplementedError
+
+    def disarm(self) -> int:
+        """0 V, amplifiers off; returns the sequence number of the command that said so."""
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    @property
+    def last_sent(self) -> float:
+        """Monotonic time of the last command sent, s."""
+        return 0.0
+
+
+class FrameRig(Rig):
+    """A rig speaking the frames of ``docs/hil.md`` over UDP or a serial line."""
+
+    def __init__(self, url: str) -> None:
+        self.url = url
+        self.stats = LinkStats()
+        self._decoder = Decoder(self.stats)
+        self._transport: Transport | None = None
+        self._seq = 0
+        self._last: int | None = None
+        self._armed = False
+        self._sent_at: dict[int, float] = {}
+        self.latencies: list[float] = []
+        self._t_sent = 0.0
+
+    def open(self) -> None:
+        self._transport = open_transport(self.url, server=False)
+
+    def _drain(self) -> Measurement | None:
+        assert self._transport is not None
+        data = self._transport.recv()
+        if not data:
+            return None
+        now = time.monotonic()
+        best = None
+        for f in self._decoder.feed(data, now):
+            if not isinstance(f, Measurement):
+                self.stats.bad_frames += 1  # a command frame coming back: not ours to take
+                continue
+            if f.seq == self._last:
+                self.stats.duplicates += 1
+            elif not newer(f.seq, self._last):
+                self.stats.stale += 1
+            else:
+                self._last = f.seq
+                self.stats.frames_in += 1
+                best = f
+                sent = self._sent_at.pop(f.cmd_seq, None)
+                if sent is not None:
+                    self.latencies.append(now - sent)
+        return best
+
+    def read(self, timeout: float = 0.0) -> Measurement | None:
+        assert self._transport is not None
+        deadline = time.monotonic() + timeout
+        best = self._drain()
+        while best is None:
+            left = deadline - time.monotonic()
+            if left <= 0 or not self._transport.wait(left):
+                return self._drain()
+            best = self._drain()
+        while True:  # anything newer already queued
+            more = self._drain()
+            if more is None:
+                return best
+            best = more
+
+    def _send(self, flags: int, volts: tuple[float, float]) -> int:
+        assert self._transport is not None
+        self._seq = (self._seq + 1) & 0xFFFFFFFF or 1
+        self._t_sent = time.monotonic()
+        self._transport.send(encode_command(Command(self._seq, now_us(), flags, volts)))
+        self.stats.frames_out += 1
+        if flags & C_ARM:
+            self._sent_at[self._seq] = self._t_sent
+            if len(self._sent_at) > 4096:  # commands never acknowledged (lost): forget the oldest
+                for k in list(self._sent_at)[:2048]:
+                    del self._sent_at[k]
+        return self._seq
+
+    def write(self, volts: tuple[float, float]) -> int:
+        return self._send(C_ARM if self._armed else 0, volts if self._armed else (0.0, 0.0))
+
+    def arm(self) -> None:
+        self._armed = True
+
+    def disarm(self) -> int:
+        self._armed = False
+        if self._transport is not None:
+            return self._send(0, (0.0, 0.0))
+        return self._seq
+
+    @property
+    def last_sent(self) -> float:
+        return self._t_sent
+
+    def close(self) -> None:
+        if self._transport is None:
+            return
+        try:
+            for _ in range(3):  # a datagram may be lost: say it three times
+                self.disarm()
+        finally:
+            self._transport.close()
+            self._transport = None
+
+
+class QuanserRig(Rig):
+    """The Quanser HIL SDK (``quanser.hardware.HIL``): untested here, the SDK is not on PyPI.
+
+    Encoders ``pitch`` and ``yaw`` (URL options, default channels 0 and 1,
+    counts per revolution ``counts=PITCH,YAW``, default 2880,4096: the Aero 2),
+    analog outputs 0 and 1 (V), digital outputs 0 and 1 (amplifier enable). On
+    open the board's watchdog is set to drive both outputs to 0 V and the
+    enables low when it is not reloaded within ``watchdog`` ms (default 100).
+    The board gives no rates: the loop estimates them.
+    """
+
+    def __init__(self, url: str, board: str, ident: str, options: dict) -> None:
+        self.url = url
+        self.stats = LinkStats()
+        self.board, self.ident = board, ident
+        try:
+            from quanser.hardware import HIL  # noqa: F401
+        except ImportError:
+            raise MissingDependency(
+                f"{url}: the Quanser HIL SDK (quanser.hardware) is not installed; it comes with QUARC or the "
+                "Quanser SDK (not on PyPI)"
+            ) from None
+        known = {"pitch", "yaw", "counts", "watchdog"}
+        unknown = set(options) - known
+        if unknown:
+            raise RigLinkError(f"{url}: unknown option {sorted(unknown)[0]!r}; quanser:// takes {', '.join(known)}")
+        try:
+            self.channels = [int(options.get("pitch", ["0"])[-1]), int(options.get("yaw", ["1"])[-1])]
+            self.cpr = [int(c) for c in options.get("counts", ["2880,4096"])[-1].split(",")]
+            self.watchdog_s = float(options.get("watchdog", ["100"])[-1]) / 1000
+        except ValueError:
+            raise RigLinkError(f"{url}: pitch, yaw and counts are whole numbers, watchdog milliseconds") from None
+        if len(self.cpr) != 2 or min(self.cpr) <= 0:
+            raise RigLinkError(f"{url}: counts must be two whole numbers > 0 (pitch,yaw)")
+        self._card = None
+        self._seq = 0
+        self._armed = False
+        self._t_sent = 0.0
+
+    def open(self) -> None:
+        import array
+
+        from quanser.hardware import HIL
+
+        card = HIL()
+        card.open(self.board, self.ident)
+        self._card = card
+        out = array.array("I", [0, 1])
+        card.watchdog_set_analog_expiration_state(out, 2, array.array("d", [0.0, 0.0]))
+        from quanser.hardware import DigitalState
+
+        card.watchdog_set_digital_expiration_state(out, 2, array.array("i", [DigitalState.LOW, DigitalState.LOW]))
+        card.watchdog_start(self.watchdog_s)
+
+    def read(self, timeout: float = 0.0) -> Measurement | None:
+        import array
+        import math
+
+        counts = array.array("i", [0, 0])
+        self._card.read_encoder(array.array("I", self.channels), 2, counts)
+        self._seq += 1
+        q = tuple(2 * math.pi * c / n for c, n in zip(counts, self.cpr))
+        self.stats.frames_in += 1
+        return Measurement(self._seq, now_us(), self._seq, (M_ARMED if self._armed else 0) | M_COUNTS,
+                           (counts[0], counts[1]), q, (0.0, 0.0), (0.0, 0.0), time.monotonic())  # fmt: skip
+
+    def write(self, volts: tuple[float, float]) -> int:
+        import array
+
+        v = volts if self._armed else (0.0, 0.0)
+        self._card.write_analog(array.array("I", [0, 1]), 2, array.array("d", v))
+        self._card.watchdog_reload()
+        self._t_sent = time.monotonic()
+        self.stats.frames_out += 1
+        return self._seq
+
+    def _enable(self, on: bool) -> None:
+        import array
+
+        self._card.write_digital(array.array("I", [0, 1]), 2, array.array("b", [int(on), int(on)]))
+
+    def arm(self) -> None:
+        self._enable(True)
+        self._armed = True
+
+    def disarm(self) -> int:
+        self._armed = False
+        if self._card is not None:
+            self.write((0.0, 0.0))
+            self._enable(False)
+        return self._seq
+
+    @property
+    def last_sent(self) -> float:
+        return self._t_sent
+
+    def close(self) -> None:
+        if self._card is None:
+            return
+        try:
+            self.disarm()
+            self._card.watchdog_stop()
+        finally:
+            self._card.close()
+            self._card = None
+
+
+def open_rig(url: str) -> Rig:
+    """The :class:`Rig` of ``url`` (not yet opened); a one-line error for a bad URL or a missing SDK."""
+    scheme, details = _parse(url)
+    if scheme == "quanser":
+        board, ident, options = details
+        return QuanserRig(url, board, ident, options)
+    return FrameRig(url)

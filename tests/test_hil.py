@@ -1,0 +1,498 @@
+"""The rig link, the emulator and the real-time loop.
+
+Frames here are built from the byte table of docs/hil.md with ``struct`` and
+``binascii``, not with heli_mj.rigio's encoders. Every wait is bounded by a
+thread join or subprocess timeout; nothing asserts on wall-clock time.
+"""
+
+from __future__ import annotations
+
+import binascii
+import json
+import os
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import heli_mj
+from heli_mj import controllers, rigio, runner
+from heli_mj.emulate import EmulatorConfig, emulate
+from heli_mj.hil import EXIT, HilConfig, Stop, run_hil
+from heli_mj.scenario import Limits, Scenario, load, resolve
+from heli_mj.sensors import SensorConfig
+
+TIMEOUT = 60  # s: the bound of every thread and subprocess here
+
+
+# ------------------------------------------------------------- frames from the document
+def doc_crc(body: bytes) -> int:
+    """CRC-16/CCITT-FALSE as docs/hil.md specifies it, bit by bit."""
+    crc = 0xFFFF
+    for byte in body:
+        crc ^= byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else crc << 1
+            crc &= 0xFFFF
+    return crc
+
+
+def doc_frame(kind: int, payload: bytes) -> bytes:
+    body = bytes([1, kind]) + len(payload).to_bytes(2, "little") + payload
+    return b"\xa5\x5a" + body + doc_crc(body).to_bytes(2, "little")
+
+
+def doc_command(seq: int, flags: int, vp: float, vy: float, t_us: int = 0) -> bytes:
+    # offset 0 seq u32 | 4 t_us u64 | 12 flags u16 | 14 reserved u16 | 16 Vp f64 | 24 Vy f64
+    return doc_frame(0x02, struct.pack("<IQHHdd", seq, t_us, flags, 0, vp, vy))
+
+
+def doc_measurement(seq: int, cmd_seq: int, flags: int, q=(0.0, 0.0), qd=(0.0, 0.0)) -> bytes:
+    # 0 seq u32 | 4 t_us u64 | 12 cmd_seq u32 | 16 flags u16 | 18 reserved u16 | 20 counts i32 ×2 |
+    # 28 θ f64 | 36 φ f64 | 44 θ̇ f64 | 52 φ̇ f64 | 60 Vp f64 | 68 Vy f64
+    payload = struct.pack("<IQIHHii6d", seq, 123, cmd_seq, flags, 0, 0, 0, *q, *qd, 0.0, 0.0)
+    return doc_frame(0x01, payload)
+
+
+def parse_doc_measurement(frame: bytes) -> dict:
+    assert frame[:2] == b"\xa5\x5a" and frame[2] == 1 and frame[3] == 0x01
+    length = int.from_bytes(frame[4:6], "little")
+    assert length == 76 and len(frame) == 6 + length + 2
+    assert int.from_bytes(frame[-2:], "little") == doc_crc(frame[2:-2])
+    seq, t_us, cmd_seq, flags, _, c0, c1, th, ph, thd, phd, vp, vy = struct.unpack("<IQIHHii6d", frame[6:-2])
+    return {"seq": seq, "cmd_seq": cmd_seq, "flags": flags, "q": (th, ph), "qd": (thd, phd), "volts": (vp, vy)}
+
+
+def test_crc_is_ccitt_false_and_the_frames_match_the_document():
+    assert rigio.crc16(b"123456789") == 0x29B1 == doc_crc(b"123456789")  # the catalogued check value
+    assert binascii.crc_hqx(b"", 0xFFFF) == 0xFFFF
+    c = rigio.Command(7, 99, rigio.C_ARM, (1.5, -2.25))
+    assert rigio.encode_command(c) == doc_command(7, 1, 1.5, -2.25, 99)
+    (m,) = rigio.Decoder().feed(doc_measurement(5, 4, rigio.M_RATES, (0.1, -0.2), (1.0, 2.0)))
+    assert (m.seq, m.cmd_seq, m.q, m.q_dot) == (5, 4, (0.1, -0.2), (1.0, 2.0))
+
+
+def test_decoder_drops_corrupted_frames_and_resynchronises():
+    good = doc_measurement(1, 0, 0)
+    bad = bytearray(doc_measurement(2, 0, 0))
+    bad[30] ^= 0x01  # one bit of θ flipped: the CRC no longer matches
+    wrong_len = doc_frame(0x01, b"\x00" * 10)  # a measurement must be 76 bytes
+    stats = rigio.LinkStats()
+    dec = rigio.Decoder(stats)
+    stream = b"\x00\x13garbage" + good + bytes(bad) + wrong_len + doc_measurement(3, 0, 0)
+    frames = []
+    for i in range(0, len(stream), 7):  # a serial line delivers arbitrary chunks
+        frames += dec.feed(stream[i : i + 7])
+    assert [f.seq for f in frames] == [1, 3]
+    assert stats.bad_frames >= 3
+
+
+def test_sequence_numbers_wrap():
+    assert rigio.newer(0, 0xFFFFFFFF) and rigio.newer(1, None) and not rigio.newer(5, 5) and not rigio.newer(4, 5)
+
+
+def _fake_rig():
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(TIMEOUT)
+    return sock, f"udp://127.0.0.1:{sock.getsockname()[1]}"
+
+
+def test_loop_end_keeps_only_fresh_measurements():
+    sock, url = _fake_rig()
+    rig = rigio.open_rig(url)
+    rig.open()
+    try:
+        rig.disarm()
+        _, peer = sock.recvfrom(4096)  # where the loop listens
+        bad = bytearray(doc_measurement(9, 1, 0))
+        bad[-1] ^= 0xFF
+        for frame in (
+            doc_measurement(5, 1, 0, (0.5, 0.0)),
+            doc_measurement(5, 1, 0),
+            doc_measurement(4, 1, 0),
+            bytes(bad),
+        ):
+            sock.sendto(frame, peer)
+        m = rig.read(timeout=5.0)
+        while rig.stats.frames_in + rig.stats.duplicates + rig.stats.stale + rig.stats.bad_frames < 4:
+            assert rig.read(timeout=1.0) is None
+        assert m.seq == 5 and m.q == (0.5, 0.0)
+        assert (rig.stats.duplicates, rig.stats.stale, rig.stats.bad_frames) == (1, 1, 1)
+    finally:
+        rig.close()
+        sock.close()
+
+
+# ------------------------------------------------------------- emulator threads
+@pytest.fixture(scope="module")
+def short() -> Scenario:
+    return load("thesis_sine").replace(name="short", duration=0.3)
+
+
+class EmulatorThread:
+    """``emulate`` on a UDP port (or a given transport) in a thread, stopped and joined at the end."""
+
+    def __init__(self, setup, transport=None, **kw) -> None:
+        self.done = threading.Event()
+        self.ready = threading.Event()
+        self.report: dict | None = None
+        self.error: BaseException | None = None
+        listen = kw.pop("listen", "udp://127.0.0.1:0")
+        self.config = EmulatorConfig(listen=listen, **kw)
+        self.transport = transport
+        self.url = ""
+
+        def body():
+            try:
+                self.report = emulate(
+                    setup, self.config, transport=self.transport, announce=self._announce, should_stop=self.done.is_set
+                )
+            except BaseException as exc:  # noqa: BLE001 - surfaced by stop()
+                self.error = exc
+                self.ready.set()
+
+        self.thread = threading.Thread(target=body, daemon=True)
+
+    def _announce(self, url: str) -> None:
+        self.url = url
+        self.ready.set()
+
+    def __enter__(self) -> "EmulatorThread":
+        self.thread.start()
+        assert self.ready.wait(TIMEOUT)
+        if self.error:
+            raise self.error
+        return self
+
+    def stop(self) -> dict:
+        self.done.set()
+        self.thread.join(TIMEOUT)
+        assert not self.thread.is_alive()
+        if self.error:
+            raise self.error
+        return self.report
+
+    def __exit__(self, *exc) -> None:
+        if self.thread.is_alive():
+            self.stop()
+
+
+NO_RT = HilConfig(realtime=False, connect_timeout=20.0)
+
+
+@pytest.mark.parametrize("name", controllers.NAMES)
+def test_lockstep_is_heli_mj_run_bit_for_bit(short, name):
+    setup = resolve(short)
+    ref = runner.run(setup, heli_mj.make_controller(name, scenario=setup))
+    with EmulatorThread(setup, lockstep=True, watchdog=1.0) as emu:
+        res = run_hil(setup, heli_mj.make_controller(name, scenario=setup), rigio.open_rig(emu.url), NO_RT)
+        report = emu.stop()
+    assert res.stop is Stop.COMPLETED and res.timing["lockstep"]
+    np.testing.assert_array_equal(res.run.state, ref.state)
+    np.testing.assert_array_equal(res.run.volts, ref.volts)
+    for key in ref.signals:
+        np.testing.assert_array_equal(res.run.signals[key], ref.signals[key])
+    assert json.dumps(res.run.summary()["envs"]) == json.dumps(ref.summary()["envs"])
+    assert report["watchdog_trips"] == 0 and report["bad_frames"] == 0 and not report["armed_at_exit"]
+    assert report["volts_at_exit"] == [0.0, 0.0]  # the loop disarmed on its way out
+
+
+def test_lockstep_with_encoders_and_an_estimator_is_heli_mj_run(short):
+    sc = short.replace(sensors=SensorConfig(encoder_counts=2048, noise=(1e-3, 2e-3), estimator="derivative", seed=3))
+    setup = resolve(sc)
+    ref = runner.run(setup, heli_mj.make_controller("sta", scenario=setup))
+    with EmulatorThread(setup, lockstep=True, watchdog=1.0) as emu:
+        res = run_hil(setup, heli_mj.make_controller("sta", scenario=setup), rigio.open_rig(emu.url), NO_RT)
+    np.testing.assert_array_equal(res.run.volts, ref.volts)
+    np.testing.assert_array_equal(res.run.signals["q_measured"], ref.signals["q_measured"])
+    np.testing.assert_array_equal(res.run.signals["q_dot_estimated"], ref.signals["q_dot_estimated"])
+    assert res.rates_source == "derivative"
+
+
+class PtyTransport(rigio.SerialTransport):
+    """The master end of a pseudo-terminal as the emulator's serial line."""
+
+    def __init__(self, fd: int) -> None:  # noqa: D107 - no termios set-up on the master
+        self.fd, self.url = fd, "pty master"
+
+
+def test_serial_round_trip_on_a_pty(short):
+    master, slave = os.openpty()
+    path = os.ttyname(slave)
+    os.set_blocking(master, False)
+    setup = resolve(short.replace(duration=0.1))
+    ref = runner.run(setup, heli_mj.make_controller("fsmc", scenario=setup))
+    try:
+        with EmulatorThread(
+            setup, transport=PtyTransport(master), lockstep=True, watchdog=1.0, listen=f"serial://{path}"
+        ) as emu:
+            res = run_hil(
+                setup,
+                heli_mj.make_controller("fsmc", scenario=setup),
+                rigio.open_rig(f"serial://{path}?baud=115200"),
+                NO_RT,
+            )
+            report = emu.stop()
+    finally:
+        os.close(slave)
+        os.close(master)
+    assert res.stop is Stop.COMPLETED
+    np.testing.assert_array_equal(res.run.volts, ref.volts)
+    assert report["packets_in"] >= setup.n_ticks and report["bad_frames"] == 0
+
+
+def test_emulator_over_a_pty_answers_frames_built_from_the_document(short):
+    master, slave = os.openpty()
+    path = os.ttyname(slave)
+    setup = resolve(short)
+    try:
+        with EmulatorThread(setup, lockstep=True, watchdog=0.0, listen=f"serial://{path}") as emu:
+            os.write(master, doc_command(1, 0, 0.0, 0.0))  # a poll: answered without advancing
+            bad = bytearray(doc_command(2, 1, 5.0, 5.0))
+            bad[20] ^= 0x40
+            os.write(master, bytes(bad))  # corrupted: ignored
+            os.write(master, doc_command(3, 1, 5.0, 1.0))  # armed: one period at 5 V, 1 V
+            os.write(master, doc_command(3, 1, 9.0, 9.0))  # duplicated: ignored
+            os.write(master, doc_command(2, 1, 9.0, 9.0))  # stale: ignored
+            frames, buf = [], b""
+            deadline_reads = 0
+            while len(frames) < 2 and deadline_reads < 200:
+                import select
+
+                if select.select([master], [], [], 0.1)[0]:
+                    buf += os.read(master, 4096)
+                while len(buf) >= 84:
+                    frames.append(parse_doc_measurement(buf[:84]))
+                    buf = buf[84:]
+                deadline_reads += 1
+            report = emu.stop()
+    finally:
+        os.close(slave)
+        os.close(master)
+    assert [f["cmd_seq"] for f in frames] == [1, 3]
+    assert frames[0]["q"] == (0.0, 0.0) and frames[1]["volts"] == (5.0, 1.0)
+    assert frames[1]["flags"] & 0x01 and frames[1]["flags"] & 0x08  # armed, lockstep
+    sim = setup.make_plant(1)  # one control period of the plant at 5 V, 1 V from the initial state
+    x = sim.reset(np.zeros((1, 4)))
+    for _ in range(setup.substeps):
+        x = sim.step(np.array([[5.0, 1.0]]))
+    assert frames[1]["q"] == (x[0, 0], x[0, 2]) and frames[1]["qd"] == (x[0, 1], x[0, 3])
+    assert (report["bad_frames"], report["duplicates"], report["stale"]) == (1, 1, 1)
+    assert report["periods"] == 1
+
+
+# ------------------------------------------------------------- safety stops
+def _realtime(short, **changes):
+    return resolve(short.replace(**{"duration": 3.0, **changes}))
+
+
+def test_leaving_the_envelope_stops_with_zero_volts(short):
+    setup = _realtime(short, limits=Limits(pitch=0.05, rate=50.0))
+    with EmulatorThread(setup) as emu:
+        res = run_hil(setup, heli_mj.make_controller("fsmc", scenario=setup), rigio.open_rig(emu.url), NO_RT)
+        time.sleep(0.05)  # let the last frames arrive before the report is taken (no assertion on time)
+        report = emu.stop()
+    assert res.stop is Stop.ENVELOPE and res.exit_code == EXIT[Stop.ENVELOPE] == 4
+    assert "|pitch|" in res.message and "\n" not in res.message
+    assert res.run.status[0].value == "diverged"
+    assert report["volts_at_exit"] == [0.0, 0.0] and not report["armed_at_exit"]
+
+
+def test_losing_the_link_stops(short):
+    setup = _realtime(short)
+    with EmulatorThread(setup, duration=0.6) as emu:  # the rig goes silent after 0.6 s
+        res = run_hil(setup, heli_mj.make_controller("fsmc", scenario=setup), rigio.open_rig(emu.url), NO_RT)
+        emu.stop()
+    assert res.stop is Stop.LINK_LOST and res.exit_code == 5
+    assert 0 < res.executed.sum() < setup.n_ticks
+
+
+def test_the_rigs_watchdog_stops_a_loop_too_slow_for_it(short):
+    emu_setup = _realtime(short)  # the rig at 1 kHz with a 5 ms watchdog
+    loop_setup = _realtime(short, control_rate=100.0)  # a loop sending every 10 ms
+    with EmulatorThread(emu_setup, watchdog=0.005) as emu:
+        res = run_hil(
+            loop_setup,
+            heli_mj.make_controller("fsmc", scenario=loop_setup),
+            rigio.open_rig(emu.url),
+            HilConfig(realtime=False, link_timeout=0.5, connect_timeout=20.0),
+        )
+        report = emu.stop()
+    assert res.stop is Stop.RIG_WATCHDOG and res.exit_code == 6
+    assert report["watchdog_trips"] >= 1 and report["volts_after_trip"] == 0.0
+
+
+def test_a_non_finite_controller_output_stops(short):
+    setup = _realtime(short)
+    ctrl = heli_mj.make_controller("pid", scenario=setup)
+    real = ctrl.compute_into
+    calls = []
+
+    def broken(t, q, qd, a, b, c, out):
+        real(t, q, qd, a, b, c, out)
+        calls.append(t)
+        if len(calls) > 50:
+            out[0, 0] = np.nan
+
+    ctrl.compute_into = broken
+    with EmulatorThread(setup) as emu:
+        res = run_hil(setup, ctrl, rigio.open_rig(emu.url), NO_RT)
+        time.sleep(0.05)
+        report = emu.stop()
+    assert res.stop is Stop.CONTROLLER and res.exit_code == 7
+    assert report["volts_at_exit"] == [0.0, 0.0]
+
+
+@pytest.mark.parametrize("sig, stop", [(signal.SIGINT, Stop.SIGINT), (signal.SIGTERM, Stop.SIGTERM)])
+def test_a_signal_stops_with_zero_volts(short, sig, stop):
+    setup = _realtime(short, duration=10.0)
+    armed = threading.Event()
+
+    def killer():
+        if armed.wait(TIMEOUT):
+            os.kill(os.getpid(), sig)
+
+    threading.Thread(target=killer, daemon=True).start()
+    with EmulatorThread(setup) as emu:
+        res = run_hil(
+            setup,
+            heli_mj.make_controller("sta", scenario=setup),
+            rigio.open_rig(emu.url),
+            NO_RT,
+            announce=lambda line: armed.set(),
+        )
+        time.sleep(0.05)
+        report = emu.stop()
+    assert res.stop is stop and res.exit_code == {Stop.SIGINT: 130, Stop.SIGTERM: 143}[stop]
+    assert report["volts_at_exit"] == [0.0, 0.0] and not report["armed_at_exit"]
+
+
+def test_no_rig_means_nothing_is_armed(short):
+    sock, url = _fake_rig()  # a port that answers nothing
+    setup = resolve(short)
+    res = run_hil(
+        setup,
+        heli_mj.make_controller("fsmc", scenario=setup),
+        rigio.open_rig(url),
+        HilConfig(realtime=False, connect_timeout=0.3),
+    )
+    frames = []
+    sock.settimeout(0.5)
+    try:
+        while True:
+            frames.append(sock.recv(4096))
+    except TimeoutError:
+        pass
+    sock.close()
+    assert res.stop is Stop.LINK_LOST and res.executed.sum() == 0
+    assert frames and all(f[16] & rigio.C_ARM == 0 for f in frames)  # every command said: disarmed (flags at 6+12)
+
+
+# ------------------------------------------------------------- the command line
+def _cli(*args: str, **kw) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "heli_mj.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw
+    )
+
+
+def test_missing_quanser_sdk_and_bad_urls_are_one_line(capsys):
+    from heli_mj.cli import main
+
+    assert main(["hil", "--connect", "quanser://quanser_aero2_usb/0", "--scenario", "step"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Quanser HIL SDK" in err and err.startswith("heli-mj: error: ")
+    assert main(["hil", "--connect", "tcp://x:1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "udp://HOST:PORT" in err
+    assert main(["emulate", "--listen", "udp://127.0.0.1:99999"]) == 2
+    assert capsys.readouterr().err.count("\n") == 1
+
+
+def _wait_line(stream, text: str) -> str:
+    out = []
+    for line in stream:  # bounded by the subprocess timeout of the caller (the process ends)
+        out.append(line)
+        if text in line:
+            return line
+    raise AssertionError("".join(out))
+
+
+def test_kill_9_of_the_loop_makes_the_emulators_watchdog_apply_zero_volts(tmp_path):
+    emu = _cli("emulate", "--listen", "udp://127.0.0.1:0", "--scenario", "step", "--json")
+    try:
+        url = _wait_line(emu.stderr, "listening on").split()[-1]
+        loop = _cli(
+            "hil",
+            "--connect",
+            url,
+            "--scenario",
+            "step",
+            "--controller",
+            "fsmc",
+            "--no-realtime",
+            "--out",
+            str(tmp_path / "run"),
+        )
+        try:
+            _wait_line(loop.stderr, "armed")
+            loop.send_signal(signal.SIGKILL)
+            loop.wait(TIMEOUT)
+        finally:
+            loop.kill()
+        time.sleep(0.3)  # more than the 100 ms watchdog (the emulator also checks it once more on exit)
+        emu.send_signal(signal.SIGTERM)
+        out, _ = emu.communicate(timeout=TIMEOUT)
+    finally:
+        emu.kill()
+    report = json.loads(out)
+    assert report["watchdog_trips"] == 1 and report["volts_after_trip"] == 0.0
+    assert report["volts_at_exit"] == [0.0, 0.0] and report["tripped_at_exit"]
+    assert not (tmp_path / "run" / "log.csv").exists()  # killed: no log (files are written at the end, atomically)
+
+
+def test_sigterm_of_the_cli_loop_is_one_line_and_its_log_is_a_rig_log(tmp_path):
+    emu = _cli("emulate", "--listen", "udp://127.0.0.1:0", "--scenario", "step", "--duration", str(TIMEOUT))
+    try:
+        url = _wait_line(emu.stderr, "listening on").split()[-1]
+        loop = _cli(
+            "hil",
+            "--connect",
+            url,
+            "--scenario",
+            "step",
+            "--controller",
+            "sta",
+            "--no-realtime",
+            "--rate",
+            "200",
+            "--out",
+            str(tmp_path / "run"),
+            "--json",
+        )
+        try:
+            _wait_line(loop.stderr, "armed")
+            time.sleep(0.5)
+            loop.send_signal(signal.SIGTERM)
+            out, err = loop.communicate(timeout=TIMEOUT)
+        finally:
+            loop.kill()
+    finally:
+        emu.kill()
+        emu.communicate(timeout=TIMEOUT)
+    assert loop.returncode == 143
+    assert err.strip().count("\n") == 0 and err.startswith("heli-mj hil: stopped: SIGTERM")
+    doc = json.loads(out)
+    assert doc["stop"] == "sigterm" and doc["envs"][0]["iae"]["total"] > 0
+    assert set(doc["timing"]["period_ms"]) == {"p50", "p99", "max", "n"}
+    from heli_mj.rig_logs import read_log
+
+    log = read_log(tmp_path / "run" / "log.csv")
+    assert log.n == doc["timing"]["ticks"] and log.rates is not None
+    assert json.loads((tmp_path / "run" / "timing.json").read_text())["ticks"] == log.n
