@@ -136,6 +136,7 @@ def emulate(setup, config: EmulatorConfig, transport=None, announce=None, should
         sim.advance(np.zeros((1, 2)), np.zeros((1, 2)), 1, None, x_new)  # compile and load before serving
         x = np.ascontiguousarray(sim.reset(x0)).copy()
     volts = np.zeros((1, 2))
+    applied = np.zeros(2)  # the volts of the last period advanced
     armed = tripped = started = False
     last_cmd_seq, last_seq = 0, None
     last_valid = -math.inf
@@ -160,6 +161,7 @@ def emulate(setup, config: EmulatorConfig, transport=None, announce=None, should
             for j in range(sub):
                 sim.advance(volts, d[j], 1, None, x_new)
         x, x_new = x_new, x
+        applied[:] = volts[0]
         k += 1
         if armed:
             armed_periods += 1
@@ -180,13 +182,13 @@ def emulate(setup, config: EmulatorConfig, transport=None, announce=None, should
         frame = rigio.encode_measurement(
             rigio.Measurement(
                 seq,
-                rigio.now_us(),
+                round(k * period * 1e6),  # the rig's sample clock: the plant's time
                 last_cmd_seq,
                 flags,
                 (int(c[0]), int(c[1])),
                 (float(q[0, 0]), float(q[0, 1])),
                 (float(x[0, 1]), float(x[0, 3])),
-                (float(volts[0, 0]), float(volts[0, 1])),
+                (float(applied[0]), float(applied[1])),  # over the period that ended at this sample
             )
         )
         if config.loss and rng.random() < config.loss:

@@ -111,6 +111,8 @@ class HilResult:
       link: the loop end's :class:`heli_mj.rigio.LinkStats` as a dict.
       executed: ``(T,)`` bool, the ticks that ran (the others were skipped or after the stop).
       rates_source: ``rig`` or the estimator the loop ran.
+      rig: the rig's URL.
+      samples: every fresh :class:`heli_mj.rigio.Measurement` the rig sent (a streaming rig's own log).
     """
 
     run: object
@@ -122,7 +124,7 @@ class HilResult:
     executed: np.ndarray
     rates_source: str
     rig: str = ""
-    extra: dict = field(default_factory=dict)
+    samples: list = field(default_factory=list)
 
     @property
     def exit_code(self) -> int:
@@ -389,6 +391,8 @@ def run_hil(
                             missed = min(math.floor((now - t0) / period) + 1, n_t) - k
                             overruns += missed
                             k += missed
+                if lockstep and stop is Stop.COMPLETED:  # the answer to the last command: the rig's last sample
+                    _answer(rig, seq, max(config.link_timeout, 1.0))
     finally:
         try:
             rig.close()
@@ -442,7 +446,16 @@ def run_hil(
     }
     lat = getattr(rig, "latencies", [])
     return HilResult(
-        result, stop, message, timing, _stats_ms(lat), rig.stats.as_dict(), executed, rates_source, rig.url
+        result,
+        stop,
+        message,
+        timing,
+        _stats_ms(lat),
+        rig.stats.as_dict(),
+        executed,
+        rates_source,
+        rig.url,
+        list(getattr(rig, "samples", [])),
     )
 
 
@@ -458,31 +471,84 @@ def _answer(rig, seq: int, timeout: float):
             return m
 
 
-def write_outputs(res: HilResult, out) -> None:
-    """``out``/log.csv (the rig-log format), timing.json, metrics.json, and the run folder's timeseries and scenario."""
+def rig_log(res: HilResult):
+    """The session as a rig log (:class:`heli_mj.rig_logs.RigLog`), and where its rows came from.
+
+    A rig that streams its samples on its own clock (the frames' ``t_us``) gives
+    the log at its own rate: sample k's angles with the volts its next sample
+    says were applied in between, over the longest stretch without a lost or
+    repeated sample (a sample period within 0.5 % of the median). Otherwise the
+    loop's ticks: the measurement each tick used and the volts it sent, over the
+    longest stretch without a skipped tick. Returns ``(log or None, info)``.
+    """
+    from heli_mj.rig_logs import RigLog
+    from heli_mj.rigio import M_RATES
+
+    def longest(ok: np.ndarray) -> tuple[int, int]:
+        """``[i, j)`` of the longest run of True in ``ok``."""
+        best, at, start = 0, 0, None
+        for i, v in enumerate(np.append(ok, False)):
+            if v and start is None:
+                start = i
+            elif not v and start is not None:
+                if i - start > best:
+                    best, at = i - start, start
+                start = None
+        return at, at + best
+
+    s = res.samples
+    if len(s) >= 3:
+        t_us = np.array([m.t_us for m in s], dtype=np.int64)
+        seq = np.array([m.seq for m in s], dtype=np.int64)
+        dt = np.diff(t_us)
+        step = ((np.diff(seq) & 0xFFFFFFFF) == 1) & (dt > 0)
+        if step.any():
+            med = float(np.median(dt[step]))
+            i, j = longest(step & (np.abs(dt - med) <= 0.005 * med))  # pairs (i, i+1) … (j-1, j)
+            if j - i >= 2:
+                rows = s[i:j]
+                rates = all(m.flags & M_RATES for m in rows)
+                log = RigLog(
+                    source="rig samples",
+                    kind="csv",
+                    t=(t_us[i:j] - t_us[i]) / 1e6,
+                    volts=np.array([m.volts for m in s[i + 1 : j + 1]]),
+                    angles=np.array([m.q for m in rows]),
+                    rates=np.array([m.q_dot for m in rows]) if rates else None,
+                )
+                return log, {"source": "rig samples", "rows": j - i, "of": len(s) - 1}
+    run = res.run
+    ran = res.executed & np.isfinite(run.volts[:, 0, 0])
+    i, j = longest(ran)
+    if j - i < 2:
+        return None, {"source": None, "rows": 0, "of": int(ran.sum())}
+    log = RigLog(
+        source="loop ticks",
+        kind="csv",
+        t=run.t[i:j] - run.t[i],
+        volts=run.volts[i:j, 0],
+        angles=run.state[i:j, 0][:, 0::2],
+        rates=run.state[i:j, 0][:, 1::2],
+    )
+    return log, {"source": "loop ticks", "rows": j - i, "of": int(ran.sum())}
+
+
+def write_outputs(res: HilResult, out) -> dict:
+    """``out``/log.csv (the rig-log format, :func:`rig_log`), timing.json, metrics.json, and the run folder's
+    timeseries and scenario (``heli-mj report`` reads it); returns what the log holds."""
     from pathlib import Path
 
     from heli_mj.io import atomic_write_json, save_run
-    from heli_mj.rig_logs import RigLog, write_log
+    from heli_mj.rig_logs import write_log
 
     out = Path(out)
-    run = res.run
-    save_run(run, out)
-    rows = res.executed & np.isfinite(run.volts[:, 0, 0])
-    if rows.sum() >= 1:
-        write_log(
-            out / "log.csv",
-            RigLog(
-                source=str(out / "log.csv"),
-                kind="csv",
-                t=run.t[rows],
-                volts=run.volts[rows, 0],
-                angles=run.state[rows, 0][:, 0::2],
-                rates=run.state[rows, 0][:, 1::2],
-            ),
-        )
-    atomic_write_json(out / "timing.json", {**res.timing, "latency_ms": res.latency_ms, "link": res.link})
+    save_run(res.run, out)
+    log, info = rig_log(res)
+    if log is not None:
+        write_log(out / "log.csv", log)
+    atomic_write_json(out / "timing.json", {**res.timing, "latency_ms": res.latency_ms, "link": res.link, "log": info})
     atomic_write_json(out / "metrics.json", res.summary())
+    return info
 
 
 def _cmd_hil(args: argparse.Namespace) -> int:
@@ -529,16 +595,16 @@ def _cmd_hil(args: argparse.Namespace) -> int:
         if res.run.metrics:
             print(metrics_table([res.run.summary()]))
         tm = res.timing
-        p = tm["period_ms"]
-        print(
-            f"{tm['ticks']} ticks at {tm['rate_hz']:g} Hz"
-            + (
-                " (lockstep)"
-                if tm["lockstep"]
-                else f": period p50 {p['p50']} ms, p99 {p['p99']} ms, max {p['max']} ms; overruns {tm['overruns']}, "
+        p = {k: ("-" if v is None else f"{v:.3f}") for k, v in tm["period_ms"].items()}
+        how = (
+            " (lockstep)"
+            if tm["lockstep"]
+            else (
+                f": period p50 {p['p50']} ms, p99 {p['p99']} ms, max {p['max']} ms; overruns {tm['overruns']}, "
                 f"late {100 * tm['late_fraction']:.2f} %"
             )
         )
+        print(f"{tm['ticks']} ticks at {tm['rate_hz']:g} Hz{how}")
     if res.message:
         print(f"heli-mj hil: stopped: {res.message}", file=sys.stderr)
     return res.exit_code

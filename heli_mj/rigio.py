@@ -90,12 +90,12 @@ class Measurement:
     """One measurement frame (rig → loop).
 
     Attributes:
-      seq: its sequence number; t_us: the rig's monotonic clock, µs.
-      cmd_seq: sequence number of the last command the rig applied (0: none yet).
+      seq: its sequence number; t_us: the rig's sample clock at this sample, µs.
+      cmd_seq: sequence number of the last command the rig accepted (0: none yet).
       flags: ``M_*`` bits.
       counts: raw encoder counts ``(pitch, yaw)`` (0 when the rig has none).
       q: ``(θ, φ)``, rad; q_dot: ``(θ̇, φ̇)``, rad/s (valid with ``M_RATES``).
-      volts: the volts the rig applies now ``(Vp, Vy)``, V.
+      volts: the volts the rig applied over the period that ended at this sample ``(Vp, Vy)``, V.
       received: the loop's monotonic clock when it arrived, s (not on the wire).
     """
 
@@ -479,6 +479,7 @@ class FrameRig(Rig):
         self._armed = False
         self._sent_at: dict[int, float] = {}
         self.latencies: list[float] = []
+        self.samples: list[Measurement] = []  # every fresh measurement, superseded or not (the rig's log)
         self._t_sent = 0.0
 
     def open(self) -> None:
@@ -503,6 +504,7 @@ class FrameRig(Rig):
                 self._last = f.seq
                 self.stats.frames_in += 1
                 best = f
+                self.samples.append(f)
                 sent = self._sent_at.pop(f.cmd_seq, None)
                 if sent is not None:
                     self.latencies.append(now - sent)

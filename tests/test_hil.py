@@ -24,7 +24,7 @@ import pytest
 import heli_mj
 from heli_mj import controllers, rigio, runner
 from heli_mj.emulate import EmulatorConfig, emulate
-from heli_mj.hil import EXIT, HilConfig, Stop, run_hil
+from heli_mj.hil import EXIT, HilConfig, Stop, rig_log, run_hil
 from heli_mj.scenario import Limits, Scenario, load, resolve
 from heli_mj.sensors import SensorConfig
 
@@ -202,6 +202,11 @@ def test_lockstep_is_heli_mj_run_bit_for_bit(short, name):
     assert json.dumps(res.run.summary()["envs"]) == json.dumps(ref.summary()["envs"])
     assert report["watchdog_trips"] == 0 and report["bad_frames"] == 0 and not report["armed_at_exit"]
     assert report["volts_at_exit"] == [0.0, 0.0]  # the loop disarmed on its way out
+    log, info = rig_log(res)  # in lockstep the rig's samples are the run's ticks
+    assert info["rows"] == setup.n_ticks
+    np.testing.assert_array_equal(log.volts, ref.volts[:, 0])
+    np.testing.assert_array_equal(log.angles, ref.state[:, 0, 0::2])
+    np.testing.assert_allclose(log.t, ref.t, rtol=0, atol=1e-12)
 
 
 def test_lockstep_with_encoders_and_an_estimator_is_heli_mj_run(short):
@@ -493,6 +498,7 @@ def test_sigterm_of_the_cli_loop_is_one_line_and_its_log_is_a_rig_log(tmp_path):
     assert set(doc["timing"]["period_ms"]) == {"p50", "p99", "max", "n"}
     from heli_mj.rig_logs import read_log
 
-    log = read_log(tmp_path / "run" / "log.csv")
-    assert log.n == doc["timing"]["ticks"] and log.rates is not None
-    assert json.loads((tmp_path / "run" / "timing.json").read_text())["ticks"] == log.n
+    log = read_log(tmp_path / "run" / "log.csv")  # the rig's own samples: at its 1 kHz, the loop at 200 Hz
+    timing = json.loads((tmp_path / "run" / "timing.json").read_text())
+    assert timing["log"]["source"] == "rig samples" and timing["log"]["rows"] == log.n > 2 * timing["ticks"]
+    assert abs(log.period - 1e-3) < 1e-9 and log.rates is not None
