@@ -5,7 +5,10 @@ every control period, applies the volts of the newest valid command (zero-order
 hold over the physics substeps) and, with no valid command for ``watchdog`` ms,
 applies 0 V and holds it until the loop re-arms (a command with ``C_ARM``
 clear, then one with it set). The plant is held at the scenario's initial state
-until it is first armed, as a rig rests until the loop starts.
+until it is first armed, as a rig rests until the loop starts. Physical time
+does not wait for the emulator: when it wakes late it simulates and samples
+every period that came due (up to :data:`CATCH_UP` at once; beyond that the
+plant's time falls behind and the lost periods are counted as overruns).
 
 ``--lockstep`` advances the plant only when an armed command arrives, one
 control period each, and answers it with one measurement: the loop then runs
@@ -33,7 +36,10 @@ import numpy as np
 
 from heli_mj.errors import InputError
 
-__all__ = ["EmulatorConfig", "add_parser", "emulate"]
+__all__ = ["CATCH_UP", "EmulatorConfig", "add_parser", "emulate"]
+
+CATCH_UP = 10
+"""Most control periods the real-time emulator simulates at once when it wakes late."""
 
 
 @dataclass(frozen=True)
@@ -49,6 +55,7 @@ class EmulatorConfig:
       duration: s of wall time to run (inf: until SIGINT/SIGTERM).
       lockstep: advance one control period per armed command.
       counts: encoder counts per revolution ``(pitch, yaw)`` (0: the angle unquantised).
+      realtime: ask for SCHED_FIFO and mlockall (used where permitted; the report says which held).
     """
 
     listen: str
@@ -60,6 +67,7 @@ class EmulatorConfig:
     duration: float = math.inf
     lockstep: bool = False
     counts: tuple[int, int] = (0, 0)
+    realtime: bool = False
 
     def __post_init__(self) -> None:
         for name in ("latency", "jitter", "watchdog"):
@@ -125,6 +133,9 @@ def emulate(setup, config: EmulatorConfig, transport=None, announce=None, should
         import dataclasses
 
         noise = Sensors(dataclasses.replace(sc.sensors, encoder_counts=0, estimator="none"), 1, period)
+    from heli_mj.hil import realtime_setup
+
+    rt_info, restore = realtime_setup(config.realtime, 50, None)
     stop = _Stop()
     main = threading.current_thread() is threading.main_thread()
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)} if main else {}
@@ -142,7 +153,7 @@ def emulate(setup, config: EmulatorConfig, transport=None, announce=None, should
     last_valid = -math.inf
     seq = 0
     k = 0  # periods advanced
-    trips, armed_periods, overruns, lost_in, lost_out, rejected = 0, 0, 0, 0, 0, 0
+    trips, armed_periods, overruns, lost_in, lost_out, rejected, late_periods = 0, 0, 0, 0, 0, 0, 0
     after_trip: float | None = None
     sample: list = [-1, None]  # the period k of the noisy angles last drawn, and those angles
     queue: list = []  # (due, n, frame)
@@ -271,18 +282,22 @@ def emulate(setup, config: EmulatorConfig, transport=None, announce=None, should
                 stats.frames_out += 1
             trip_check(now)
             if not config.lockstep and now >= next_tick:
-                if started:
-                    advance()
-                measure(now)
-                next_tick += period
-                if now - next_tick > period:  # late by more than a period: skip, never catch up in a burst
-                    missed = math.floor((now - next_tick) / period)
-                    overruns += missed
-                    next_tick += missed * period
+                # physical time does not wait: every period due is simulated and sampled (up to CATCH_UP of
+                # them at once; beyond, the plant's time falls behind and the lost periods are counted)
+                due = math.floor((now - next_tick) / period) + 1
+                for _ in range(min(due, CATCH_UP)):
+                    if started:
+                        advance()
+                    measure(now)
+                if due > 1:
+                    late_periods += 1
+                overruns += max(0, due - CATCH_UP)
+                next_tick += due * period
         if transport.wait(0.0):  # frames that arrived before the stop still count (a last disarm)
             receive(time.monotonic())
         trip_check(time.monotonic())  # a loop killed just before the end still trips the watchdog
     finally:
+        restore()
         for s, h in old.items():
             signal.signal(s, h)
         if own:
@@ -304,7 +319,9 @@ def emulate(setup, config: EmulatorConfig, transport=None, announce=None, should
         "lost_out": lost_out,
         "periods": k,
         "armed_periods": armed_periods,
+        "late_ticks": late_periods,
         "overruns": overruns,
+        "realtime": rt_info,
         "watchdog_ms": config.watchdog * 1000,
         "watchdog_trips": trips,
         "tripped_at_exit": tripped,
@@ -408,6 +425,7 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
         duration=args.duration if args.duration is not None else math.inf,
         lockstep=args.lockstep,
         counts=args.counts,
+        realtime=not args.no_realtime,
     )
     report = emulate(setup, config)
     if args.json:
@@ -452,5 +470,6 @@ def add_parser(sub) -> None:
         metavar="N|PITCH,YAW",
         help="encoder counts per revolution (default: the scenario's sensors.encoder_counts; the Aero 2: 2880,4096)",
     )
+    p.add_argument("--no-realtime", action="store_true", help="do not ask for SCHED_FIFO and mlockall")
     p.add_argument("--json", action="store_true", help="print the report as JSON on exit")
     p.set_defaults(func=_cmd_emulate)
