@@ -213,7 +213,13 @@ class _Signals:
 
 
 def run_hil(
-    setup, controller, rig, config: HilConfig = HilConfig(), duration: float | None = None, announce=None
+    setup,
+    controller,
+    rig,
+    config: HilConfig = HilConfig(),
+    duration: float | None = None,
+    announce=None,
+    live: str | None = None,
 ) -> HilResult:
     """Run ``controller`` against ``rig`` (an unopened :class:`heli_mj.rigio.Rig`) for ``setup``'s duration.
 
@@ -224,6 +230,8 @@ def run_hil(
       config: the loop's settings.
       duration: s to run instead of the scenario's duration (ticks beyond its reference are not allowed).
       announce: called with one line once armed (default: stderr).
+      live: stream the session to rerun while it runs (:class:`heli_mj.live.LiveStream`): ``"serve"`` or
+        ``"serve:PORT"`` (a gRPC server here) or a ``rerun+http://…`` URL to connect to.
     """
     from heli_mj import metrics as metrics_mod
     from heli_mj import rigio
@@ -264,6 +272,14 @@ def run_hil(
     if sensing:
         sig["q_measured"] = np.full((n_t, 1, 2), np.nan)
         sig["q_dot_estimated"] = np.full((n_t, 1, 2), np.nan)
+    say = announce or (lambda s: print(s, file=sys.stderr, flush=True))
+    stream = None
+    if live is not None:
+        from heli_mj.live import LiveStream
+
+        target, _, port = live.partition(":") if live.startswith("serve") else (live, "", "")
+        stream = LiveStream(target, controller.name, t, q_d[:n_t], names, port=int(port) if port else None)
+        say(f"heli-mj hil: live on {stream.url} (rerun --connect {stream.url})")
     rt_info, restore = realtime_setup(config.realtime, config.priority, config.cpu)
     fail_time, fail_reason = math.nan, ""
     rates_source = "rig"
@@ -299,7 +315,6 @@ def run_hil(
                         sensing = True
                 rig.arm()
                 armed_seq = None
-                say = announce or (lambda s: print(s, file=sys.stderr, flush=True))
                 last_fresh = m.received
                 fresh = True
                 t0 = time.monotonic()
@@ -381,6 +396,8 @@ def run_hil(
                         say(f"heli-mj hil: armed on {rig.url} ({'lockstep' if lockstep else f'{1 / period:g} Hz'})")
                     volts[k] = v
                     ctrl_sig[:, k] = controller._sig
+                    if stream is not None:
+                        stream.write(k, state[k, 0], v[0], {n: controller._sig[j, 0] for j, n in enumerate(names)})
                     executed[k] = True
                     wakes[k] = wake
                     execs[k] = time.monotonic() - wake
@@ -391,6 +408,8 @@ def run_hil(
                             missed = min(math.floor((now - t0) / period) + 1, n_t) - k
                             overruns += missed
                             k += missed
+                    if stream is not None:
+                        stream.publish(k)
                 if lockstep and stop is Stop.COMPLETED:  # the answer to the last command: the rig's last sample
                     _answer(rig, seq, max(config.link_timeout, 1.0))
     finally:
@@ -398,6 +417,7 @@ def run_hil(
             rig.close()
         finally:
             restore()
+            live_rows = stream.close() if stream is not None else None
     from heli_mj.io import save_run  # noqa: F401  (imported here so a broken install fails before a session)
 
     valid = executed[:, None] & np.isfinite(state[:, :, 0])
@@ -443,6 +463,7 @@ def run_hil(
         "late": int(late),
         "late_fraction": (late + overruns) / scheduled if scheduled and not lockstep else 0.0,
         "realtime": rt_info,
+        "live": None if stream is None else {"url": stream.url, "rows_sent": live_rows},
     }
     lat = getattr(rig, "latencies", [])
     return HilResult(
@@ -580,7 +601,7 @@ def _cmd_hil(args: argparse.Namespace) -> int:
         cpu=args.cpu,
         estimator=args.estimator,
     )
-    res = run_hil(setup, ctrl, rig, config, duration=args.duration)
+    res = run_hil(setup, ctrl, rig, config, duration=args.duration, live=args.live)
     if args.out:
         write_outputs(res, args.out)
     if args.rrd:
@@ -666,4 +687,12 @@ def add_parser(sub) -> None:
     p.add_argument("--out", metavar="DIR", help="write log.csv (rig-log format), timing.json, metrics.json here")
     p.add_argument("--json", action="store_true", help="print heli-mj run's JSON plus timing, latency and stop")
     p.add_argument("--rrd", metavar="FILE", help="write a rerun recording (.rrd) of the session")
+    p.add_argument(
+        "--live",
+        nargs="?",
+        const="serve",
+        metavar="URL",
+        help="stream the session to rerun while it runs: alone, serve it here (gRPC, port 9876; serve:PORT another) "
+        "for `rerun --connect`; or a rerun+http://HOST:PORT/proxy URL to send it to",
+    )
     p.set_defaults(func=_cmd_hil)

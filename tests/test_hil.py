@@ -502,3 +502,19 @@ def test_sigterm_of_the_cli_loop_is_one_line_and_its_log_is_a_rig_log(tmp_path):
     timing = json.loads((tmp_path / "run" / "timing.json").read_text())
     assert timing["log"]["source"] == "rig samples" and timing["log"]["rows"] == log.n > 2 * timing["ticks"]
     assert abs(log.period - 1e-3) < 1e-9 and log.rates is not None
+
+
+def test_live_streaming_leaves_the_session_unchanged(short):
+    setup = resolve(short)
+    ref = runner.run(setup, heli_mj.make_controller("fsmc", scenario=setup))
+    lines = []
+    with socket.socket() as s:  # a free port for rerun's gRPC server
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with EmulatorThread(setup, lockstep=True, watchdog=1.0) as emu:
+        res = run_hil(setup, heli_mj.make_controller("fsmc", scenario=setup), rigio.open_rig(emu.url), NO_RT,
+                      announce=lines.append, live=f"serve:{port}")  # fmt: skip
+    np.testing.assert_array_equal(res.run.volts, ref.volts)
+    live = res.timing["live"]
+    assert live["rows_sent"] == setup.n_ticks and live["url"] == f"rerun+http://127.0.0.1:{port}/proxy"
+    assert any(line.startswith("heli-mj hil: live on rerun+http://") for line in lines)
