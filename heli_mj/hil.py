@@ -105,8 +105,9 @@ class HilResult:
     Attributes:
       run: the run as :class:`heli_mj.runner.RunResult` (measured state, commanded volts; plant ``rig``).
       stop: why it ended; message: the one line saying so ('' when completed).
-      timing: ``rate_hz``, ``period_ms`` (p50/p99/max), ``exec_ms``, ``overruns``, ``late_fraction``, ``ticks``,
-        ``lockstep`` and ``realtime`` (which of SCHED_FIFO / mlockall / affinity were in effect).
+      timing: ``rate_hz``, ``period_ms`` (p50/p99/max), ``exec_ms``, ``overruns``, ``late``, ``stale_ticks``,
+        ``late_fraction``, ``ticks``, ``scheduled``, ``lockstep``, ``realtime`` (which of SCHED_FIFO / mlockall /
+        affinity were in effect) and ``live``.
       latency_ms: command-to-measurement latency (p50/p99/max, n), ms.
       link: the loop end's :class:`heli_mj.rigio.LinkStats` as a dict.
       executed: ``(T,)`` bool, the ticks that ran (the others were skipped or after the stop).
@@ -263,7 +264,7 @@ def run_hil(
     wakes = np.full(n_t, np.nan)
     execs = np.full(n_t, np.nan)
     stop, message = Stop.COMPLETED, ""
-    overruns = late = 0
+    overruns = late = stale_ticks = 0
     lockstep = False
     estimator = config.estimator if config.estimator is not None else sc.sensors.estimator
     sensors = None
@@ -278,6 +279,10 @@ def run_hil(
         from heli_mj.live import LiveStream
 
         target, _, port = live.partition(":") if live.startswith("serve") else (live, "", "")
+        if target == "serve" and port and not (port.isdigit() and 0 < int(port) < 65536):
+            raise InputError(f"--live {live}: expected serve, serve:PORT (1..65535) or a rerun+http:// URL")
+        if target != "serve" and not target.startswith(("rerun://", "rerun+http://", "rerun+https://")):
+            raise InputError(f"--live {live}: expected serve, serve:PORT or a rerun+http://HOST:PORT/proxy URL")
         stream = LiveStream(target, controller.name, t, q_d[:n_t], names, port=int(port) if port else None)
         say(f"heli-mj hil: live on {stream.url} (rerun --connect {stream.url})")
     rt_info, restore = realtime_setup(config.realtime, config.priority, config.cpu)
@@ -295,6 +300,9 @@ def run_hil(
                     stop = Stop.LINK_LOST
                     message = f"no measurement from {rig.url} within {config.connect_timeout:g} s; nothing armed"
                     break
+            if m is None and signals.got is not None:
+                stop = Stop.SIGINT if signals.got == signal.SIGINT else Stop.SIGTERM
+                message = f"{signal.Signals(signals.got).name} before arming; nothing armed"
             if m is not None and m.flags & rigio.M_LOCKSTEP:  # start from the answer to one last poll
                 m = _answer(rig, rig.disarm(), config.connect_timeout)
                 if m is None:
@@ -347,6 +355,7 @@ def run_hil(
                             last_fresh = m.received
                         else:
                             fresh = False
+                            stale_ticks += 1
                             if wake - last_fresh > config.link_timeout:
                                 stop = Stop.LINK_LOST
                                 message = (
@@ -461,6 +470,7 @@ def run_hil(
         "exec_ms": _stats_ms(execs[ran]),
         "overruns": int(overruns),
         "late": int(late),
+        "stale_ticks": int(stale_ticks),
         "late_fraction": (late + overruns) / scheduled if scheduled and not lockstep else 0.0,
         "realtime": rt_info,
         "live": None if stream is None else {"url": stream.url, "rows_sent": live_rows},
