@@ -325,6 +325,7 @@ def run_hil(
                 armed_seq = None
                 last_fresh = m.received
                 fresh = True
+                q_m = qd_m = None
                 t0 = time.monotonic()
                 k = seq = 0
                 while k < n_t:
@@ -370,7 +371,7 @@ def run_hil(
                     q[0] = m.q
                     qd[0] = m.q_dot
                     if sensors is not None:
-                        if fresh or lockstep:
+                        if fresh or lockstep or q_m is None:  # a stale tick holds the last estimate
                             q_m, qd_m = sensors.measure(q, qd)
                         sig["q_measured"][k] = q_m
                         sig["q_dot_estimated"][k] = qd_m

@@ -518,3 +518,54 @@ def test_live_streaming_leaves_the_session_unchanged(short):
     live = res.timing["live"]
     assert live["rows_sent"] == setup.n_ticks and live["url"] == f"rerun+http://127.0.0.1:{port}/proxy"
     assert any(line.startswith("heli-mj hil: live on rerun+http://") for line in lines)
+
+
+def test_the_documents_example_driver_works_with_the_loop(short):
+    """The example rig driver of docs/hil.md, run as written with a stub board, drives a real-time session."""
+    from pathlib import Path
+
+    text = (Path(__file__).parents[1] / "docs" / "hil.md").read_text(encoding="utf-8")
+    code = text.split("### 1.7")[1].split("```python\n")[1].split("```")[0]
+    code = code.replace('sock.bind(("0.0.0.0", 5005))', 'sock.bind(("127.0.0.1", 0)); bound.set(sock)')
+    written: list = []
+    done = threading.Event()
+
+    class Finished(Exception):
+        pass
+
+    def read_board():
+        if done.is_set() and len(written) > 200 and written[-1] == (0.0, 0.0):
+            raise Finished
+        time.sleep(0.002)  # the board's sample period
+        return rigio.now_us(), (0, 0), (0.0, 0.0)
+
+    class Bound:
+        def __init__(self):
+            self.ev, self.sock = threading.Event(), None
+
+        def set(self, sock):
+            self.sock = sock
+            self.ev.set()
+
+    bound = Bound()
+    env = {"read_board": read_board, "write_board": written.append, "bound": bound}
+
+    def driver():
+        try:
+            exec(compile(code, "docs/hil.md", "exec"), env)  # noqa: S102 - the document's own example
+        except Finished:
+            pass
+
+    th = threading.Thread(target=driver, daemon=True)
+    th.start()
+    assert bound.ev.wait(TIMEOUT)
+    url = f"udp://127.0.0.1:{bound.sock.getsockname()[1]}"
+    setup = resolve(short.replace(control_rate=200.0, duration=0.5))
+    res = run_hil(setup, heli_mj.make_controller("pid", scenario=setup), rigio.open_rig(url),
+                  HilConfig(realtime=False, link_timeout=0.5, connect_timeout=20.0))  # fmt: skip
+    done.set()
+    th.join(TIMEOUT)
+    bound.sock.close()
+    assert res.stop is Stop.COMPLETED and res.rates_source == "derivative"  # the example sends no rates
+    assert any(v != (0.0, 0.0) for v in written)  # it was armed and applied the loop's volts
+    assert written[-1] == (0.0, 0.0) and not th.is_alive()  # and the loop's way out left it at 0 V
