@@ -189,7 +189,7 @@ def emulate(setup, config: EmulatorConfig, transport=None, announce=None, should
             q = sample[1]
         flags = rigio.M_RATES | (rigio.M_ARMED if armed else 0) | (rigio.M_TRIPPED if tripped else 0)
         flags |= (rigio.M_LOCKSTEP if config.lockstep else 0) | (rigio.M_COUNTS if (res > 0).all() else 0)
-        seq = (seq + 1) & 0xFFFFFFFF or 1
+        seq = rigio.next_seq(seq)
         frame = rigio.encode_measurement(
             rigio.Measurement(
                 seq,

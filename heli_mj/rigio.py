@@ -64,6 +64,16 @@ HEADER = struct.Struct("<2sBBH")  # sync, version, type, payload length
 MEASUREMENT = struct.Struct("<IQIHHii6d")  # seq, t_us, cmd_seq, flags, reserved, counts ×2, θ φ θ̇ φ̇ Vp Vy
 COMMAND = struct.Struct("<IQHH2d")  # seq, t_us, flags, reserved, Vp, Vy
 CRC = struct.Struct("<H")
+SESSION_START = 1
+"""The first sequence number of a session (0 is never sent; after 2³² − 1 the numbers go on at 2)."""
+
+
+def next_seq(seq: int) -> int:
+    """The sequence number after ``seq``: +1 modulo 2³², skipping 0 and the session start 1."""
+    out = (seq + 1) & 0xFFFFFFFF
+    return out if out > SESSION_START else SESSION_START + 1 if seq else SESSION_START
+
+
 MAX_PAYLOAD = 256
 """Longest payload a receiver accepts; a longer length field is a bad frame (resynchronise)."""
 
@@ -78,8 +88,11 @@ def crc16(data: bytes) -> int:
 
 
 def newer(seq: int, last: int | None) -> bool:
-    """True when 32-bit sequence number ``seq`` comes after ``last`` (serial-number arithmetic, RFC 1982)."""
-    if last is None:
+    """True when 32-bit sequence number ``seq`` comes after ``last`` (serial-number arithmetic, RFC 1982).
+
+    Sequence number 1 starts a session: it is newer than anything (a restarted sender is heard at once).
+    """
+    if last is None or (seq == SESSION_START and last != SESSION_START):
         return True
     d = (seq - last) & 0xFFFFFFFF
     return 0 < d < 0x80000000
@@ -527,7 +540,7 @@ class FrameRig(Rig):
 
     def _send(self, flags: int, volts: tuple[float, float]) -> int:
         assert self._transport is not None
-        self._seq = (self._seq + 1) & 0xFFFFFFFF or 1
+        self._seq = next_seq(self._seq)
         self._t_sent = time.monotonic()
         self._transport.send(encode_command(Command(self._seq, now_us(), flags, volts)))
         self.stats.frames_out += 1

@@ -93,8 +93,22 @@ def test_decoder_drops_corrupted_frames_and_resynchronises():
     assert stats.bad_frames >= 3
 
 
-def test_sequence_numbers_wrap():
-    assert rigio.newer(0, 0xFFFFFFFF) and rigio.newer(1, None) and not rigio.newer(5, 5) and not rigio.newer(4, 5)
+def test_sequence_numbers_wrap_and_one_starts_a_session():
+    assert rigio.newer(2, 0xFFFFFFFF) and rigio.newer(3, None) and not rigio.newer(5, 5) and not rigio.newer(4, 5)
+    assert rigio.newer(1, 123456) and not rigio.newer(1, 1)
+    assert [rigio.next_seq(s) for s in (0, 1, 7, 0xFFFFFFFF)] == [1, 2, 8, 2]
+
+
+def test_a_second_session_on_the_same_rig_is_heard(short):
+    setup = _realtime(short, duration=0.3)
+    ticks = 0
+    with EmulatorThread(setup) as emu:
+        for _ in range(2):
+            res = run_hil(setup, heli_mj.make_controller("fsmc", scenario=setup), rigio.open_rig(emu.url), NO_RT)
+            assert res.stop is Stop.COMPLETED
+            ticks += res.timing["ticks"]
+        report = emu.stop()
+    assert report["stale"] == 0 and report["packets_in"] >= ticks  # every armed command of both was accepted
 
 
 def _fake_rig():
