@@ -133,19 +133,18 @@ def emulate(setup, config: EmulatorConfig, transport=None, announce=None, should
         import dataclasses
 
         noise = Sensors(dataclasses.replace(sc.sensors, encoder_counts=0, estimator="none"), 1, period)
-    from heli_mj.hil import realtime_setup
-
-    rt_info, restore = realtime_setup(config.realtime, 50, None)
-    stop = _Stop()
-    main = threading.current_thread() is threading.main_thread()
-    old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)} if main else {}
-    with mjlog.quiet():
-        sim = setup.make_plant(1)
-        inputs = loop_inputs(setup)  # the disturbance at every physics step, as heli-mj run computes it
-        x0 = np.atleast_2d(np.asarray(sc.initial_state, dtype=float))
-        x_new = np.empty((1, 4))
-        sim.advance(np.zeros((1, 2)), np.zeros((1, 2)), 1, None, x_new)  # compile and load before serving
-        x = np.ascontiguousarray(sim.reset(x0)).copy()
+    try:
+        with mjlog.quiet():
+            sim = setup.make_plant(1)
+            inputs = loop_inputs(setup)  # the disturbance at every physics step, as heli-mj run computes it
+            x0 = np.atleast_2d(np.asarray(sc.initial_state, dtype=float))
+            x_new = np.empty((1, 4))
+            sim.advance(np.zeros((1, 2)), np.zeros((1, 2)), 1, None, x_new)  # compile and load before serving
+            x = np.ascontiguousarray(sim.reset(x0)).copy()
+    except BaseException:
+        if own:
+            transport.close()
+        raise
     volts = np.zeros((1, 2))
     applied = np.zeros(2)  # the volts of the last period advanced
     armed = tripped = started = False
@@ -258,6 +257,12 @@ def emulate(setup, config: EmulatorConfig, transport=None, announce=None, should
                     advance()
                 measure(now)
 
+    from heli_mj.hil import realtime_setup
+
+    stop = _Stop()
+    main = threading.current_thread() is threading.main_thread()
+    old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)} if main else {}
+    rt_info, restore = realtime_setup(config.realtime, 50, None)
     t_start = time.monotonic()
     end = t_start + config.duration
     next_tick = t_start + period
