@@ -277,7 +277,6 @@ class UdpTransport(Transport):
         self.peer: tuple | None = None
         try:
             if server:
-                self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
                 self.sock.bind((host, port))
             else:
                 self.sock.connect((host, port))
@@ -627,9 +626,13 @@ class QuanserRig(Rig):
         self._card = card
         out = array.array("I", [0, 1])
         card.watchdog_set_analog_expiration_state(out, 2, array.array("d", [0.0, 0.0]))
-        from quanser.hardware import DigitalState
+        try:
+            from quanser.hardware import DigitalState
 
-        card.watchdog_set_digital_expiration_state(out, 2, array.array("i", [DigitalState.LOW, DigitalState.LOW]))
+            low = int(DigitalState.LOW)
+        except (ImportError, AttributeError):
+            low = 0  # DIGITAL_STATE_LOW, the first of hil.h's t_digital_state
+        card.watchdog_set_digital_expiration_state(out, 2, array.array("i", [low, low]))
         card.watchdog_start(self.watchdog_s)
 
     def read(self, timeout: float = 0.0) -> Measurement | None:
