@@ -66,12 +66,12 @@ def _commit() -> str:
         return "unknown"
 
 
-def session(scenario, name: str, rate: float, seconds: float, emu_args, realtime: bool) -> dict:
+def session(scenario, name: str, rate: float, seconds: float | None, emu_args, realtime: bool, out_dir=None) -> dict:
     """One emulator subprocess and one loop here; the loop's timing, latency, stop and IAE."""
     sc_path = os.path.join(REPO, "scenarios", f"{scenario.name}.toml")
     emu = subprocess.Popen(
         [sys.executable, "-m", "heli_mj.cli", "emulate", "--listen", "udp://127.0.0.1:0", "--scenario", sc_path,
-         "--duration", str(seconds + 60), "--json", *emu_args],
+         "--duration", str((seconds or scenario.duration) + 60), "--json", *emu_args],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
@@ -86,7 +86,7 @@ def session(scenario, name: str, rate: float, seconds: float, emu_args, realtime
     finally:
         emu.terminate()
         try:
-            out, _ = emu.communicate(timeout=30)
+            out, _ = emu.communicate(timeout=30)  # the emulator's JSON report
         except subprocess.TimeoutExpired:
             emu.kill()
             out = "{}"
@@ -94,7 +94,16 @@ def session(scenario, name: str, rate: float, seconds: float, emu_args, realtime
 
     rig = json.loads(out or "{}")
     env = res.run.summary()["envs"][0]
+    log = None
+    if out_dir is not None:
+        from heli_mj.hil import write_outputs
+        from heli_mj.rig_logs import read_log
+
+        info = write_outputs(res, out_dir)
+        lg = read_log(os.path.join(out_dir, "log.csv"))  # what heli-mj identify reads first
+        log = {**info, "read_by_identify": True, "samples": lg.n, "period_s": lg.period}
     return {
+        "log": log,
         "controller": name,
         "rate_hz": rate,
         "seconds": seconds,
@@ -125,6 +134,12 @@ def measure(args) -> dict:
             r["asked_realtime"] = realtime
             timing.append(r)
             print(f"timing {rate:g} Hz realtime={realtime}: {r['timing']['period_ms']}", file=sys.stderr)
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        accept = session(sc, "fsmc", 500.0, None, [], True, out_dir=os.path.join(tmp, "session"))
+    accept["simulated_iae_scenario_rate"] = simulated_iae(sc, "fsmc", sc.control_rate, sc.duration)
+    print(f"acceptance: {accept['timing']['period_ms']} IAE {accept['iae']}", file=sys.stderr)
     links = []
     for name in args.controllers.split(",") if args.controllers else heli_mj.controllers.NAMES:
         sim = {"500": simulated_iae(sc, name, 500.0, args.link_s), "1000": simulated_iae(sc, name, 1000.0, args.link_s)}
@@ -142,6 +157,7 @@ def measure(args) -> dict:
         "python": platform.python_version(),
         "kernel": platform.release(),
         "timing": timing,
+        "acceptance": accept,
         "links": links,
         "load_average_before_after": [load_before, os.getloadavg()],
     }
@@ -149,6 +165,22 @@ def measure(args) -> dict:
 
 def _f(v, fmt=".3f") -> str:
     return "—" if v is None else format(v, fmt)
+
+
+def _acceptance(a: dict | None) -> list[str]:
+    if a is None:
+        return ["(not measured in this result)"]
+    tm, p = a["timing"], a["timing"]["period_ms"]
+    sim = a["simulated_iae_scenario_rate"]
+    log = a.get("log") or {}
+    return [
+        f"fsmc on the whole `thesis_sine` ({tm['scheduled'] / tm['rate_hz']:g} s) at 500 Hz with SCHED_FIFO: "
+        f"stop `{a['stop']}`, period p99 {_f(p['p99'])} ms (goal ≤ 2.5), late {100 * tm['late_fraction']:.2f} % "
+        f"(goal ≤ 1 %), IAE {a['iae']:.4g} against `heli-mj run`'s {sim:.4g} at the scenario's 1 kHz "
+        f"({100 * (a['iae'] / sim - 1):+.1f} %, goal within ±20 %); `log.csv`: {log.get('rows')} rows of "
+        f"{log.get('source')} every {1000 * (log.get('period_s') or float('nan')):.3g} ms, read by "
+        f"`heli_mj.rig_logs.read_log` (what `heli-mj identify` reads).",
+    ]
 
 
 def render(result: dict) -> str:
@@ -185,6 +217,10 @@ def render(result: dict) -> str:
         "A tick is late when it starts more than 10 % of a period after its deadline; the late share counts the "
         "skipped ticks too. Latency: from sending a command to the loop's first tick holding a measurement that "
         "answers it (so up to one loop period of waiting is included).",
+        "",
+        "## The acceptance run",
+        "",
+        *_acceptance(result.get("acceptance")),
         "",
         f"## IAE under injected latency and loss (500 Hz, {result['links'][0]['seconds']:g} s, SCHED_FIFO)",
         "",
