@@ -215,6 +215,11 @@ def emulate(setup, config: EmulatorConfig, transport=None, announce=None, should
     def trip_check(now: float) -> None:
         nonlocal armed, tripped, trips, after_trip
         if armed and config.watchdog > 0 and now - last_valid > config.watchdog:
+            # a command already in the socket arrived in time, however late this process runs to read it
+            if transport.wait(0.0):
+                receive(time.monotonic())
+            if not (armed and time.monotonic() - last_valid > config.watchdog):
+                return
             armed, tripped = False, True
             volts[:] = 0.0
             trips += 1
