@@ -120,7 +120,7 @@ def emulate(setup, config: EmulatorConfig, transport=None, announce=None, should
     url = config.listen
     if isinstance(transport, rigio.UdpTransport):
         host, port = transport.address[:2]
-        url = f"udp://{host}:{port}"
+        url = f"udp://[{host}]:{port}" if ":" in host else f"udp://{host}:{port}"
     stats = rigio.LinkStats()
     decoder = rigio.Decoder(stats)
     rng = np.random.default_rng(config.seed)
