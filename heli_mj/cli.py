@@ -677,6 +677,11 @@ def build_parser() -> argparse.ArgumentParser:
     from heli_mj import export as _export
 
     _export.add_parser(sub)
+    from heli_mj import emulate as _emulate
+    from heli_mj import hil as _hil
+
+    _hil.add_parser(sub)
+    _emulate.add_parser(sub)
     from heli_mj import excite as _excite
     from heli_mj import identify as _identify
 
