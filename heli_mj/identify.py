@@ -297,6 +297,27 @@ class _Windows:
     angles: np.ndarray  # (W, L, 2)
     mask: np.ndarray  # (W, L) bool
     x0: np.ndarray  # (W, 4) initial-state estimates
+    axes: np.ndarray  # (W, 2) bool: the axes each window's log measured
+    f0: np.ndarray  # (W, 2, 2) the filter state [axis][y, ẏ] at each window's start (logs with a filter)
+    filters: tuple  # per window, its log's filter or None
+    period: float = 0.0
+
+    @property
+    def weight(self) -> np.ndarray:
+        """``(W, L, 2)``: 1 where a residual counts (a real sample of a measured axis), else 0."""
+        return (self.mask[..., None] & self.axes[:, None, :]).astype(float)
+
+    def observe(self, ang: np.ndarray) -> np.ndarray:
+        """The model's angles ``(S, W, L, 2)`` as the logs measured them: through each log's filter."""
+        out = ang
+        for filt in {f for f in self.filters if f is not None}:
+            sel = np.array([f == filt for f in self.filters])
+            if out is ang:
+                out = ang.copy()
+            u = np.moveaxis(ang[:, sel], 2, -1)  # (S, w, 2, L)
+            y = filt.apply(u, self.period, self.f0[sel, :, 0][None], self.f0[sel, :, 1][None])
+            out[:, sel] = np.moveaxis(y, -1, 2)
+        return out
 
     @property
     def n(self) -> int:
@@ -354,26 +375,36 @@ def _cut(logs: Sequence[RigLog], window: float, period: float) -> _Windows:
         dist = np.zeros((n_l, n_w, 2))
     angles = np.zeros((n_w, n_l, 2))
     mask = np.arange(n_l)[None, :] < length[:, None]
-    x0 = np.empty((n_w, 4))
+    x0 = np.zeros((n_w, 4))
+    f0 = np.zeros((n_w, 2, 2))
     smooth = []
     for lg in logs:
         wl = max(5, int(round(SMOOTH / lg.period)) | 1)
         wl = min(wl, lg.n if lg.n % 2 else lg.n - 1)
         order = min(2, wl - 1)
-        q = _savgol(lg.angles, wl, order)
-        qd = lg.rates if lg.rates is not None else _savgol(lg.angles, wl, order, deriv=1, delta=lg.period)
+        measured = np.nan_to_num(lg.angles)  # an axis not measured: zeros, never fitted
+        q = measured if lg.filter is not None else _savgol(measured, wl, order)  # filtered angles are smooth
+        qd = _savgol(measured, wl, order, deriv=1, delta=lg.period)
+        if lg.rates is not None:
+            qd = np.where(np.isfinite(lg.rates), lg.rates, qd)
         smooth.append((q, qd))
+    axes = np.array([logs[i].axes for i in log_ix], dtype=bool).reshape(n_w, 2)
     for w in range(n_w):
         lg = logs[log_ix[w]]
         rows = np.minimum(start[w] + np.arange(n_l), lg.n - 1)  # padding repeats the last sample (masked)
         volts[:, w] = lg.volts[rows]
-        angles[w] = lg.angles[rows]
+        angles[w] = np.nan_to_num(lg.angles[rows])
         if lg.disturbance is not None:
             dist[:, w] = lg.disturbance[rows]
         q, qd = smooth[log_ix[w]]
         s = start[w]
-        x0[w] = [q[s, 0], qd[s, 0], q[s, 1], qd[s, 1]]
-    return _Windows(log_ix, start, length, volts, dist, angles, mask, x0)
+        f0[w] = [[q[s, 0], qd[s, 0]], [q[s, 1], qd[s, 1]]]
+        lag = lg.filter.lag() if lg.filter is not None else 0.0  # the filter's output trails the state by ~2ζ/ω
+        x0[w] = [q[s, 0] + lag * qd[s, 0], qd[s, 0], q[s, 1] + lag * qd[s, 1], qd[s, 1]]
+        x0[w, 0:2] *= axes[w, 0]  # an axis not measured starts each window at rest at 0
+        x0[w, 2:4] *= axes[w, 1]
+    filters = tuple(logs[i].filter for i in log_ix)
+    return _Windows(log_ix, start, length, volts, dist, angles, mask, x0, axes, f0, filters, float(period))
 
 
 class _Replay:
@@ -426,22 +457,27 @@ class _Replay:
         return ang, ok
 
 
-def _quantiser(records: Sequence[RigLog], win: _Windows, counts: int | None) -> tuple[np.ndarray, np.ndarray]:
-    """Per window, the encoder quantum (rad, 0: none) and the grid offset ``[θ, φ]`` of its log.
+def _quantiser(
+    records: Sequence[RigLog], win: _Windows, counts: tuple[int, int] | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per window and axis, the encoder quantum (rad, 0: none) and the grid offset of its log, ``(W, 2)`` each.
 
-    The quantum is ``2π / counts`` with ``counts`` given, or each log's own
-    (``RigLog.encoder_counts``). The grid is ``c + k·q``: ``c`` is estimated when
-    the logged angles sit on such a grid (no noise added: a rig's counts scaled
-    to radians), else 0 (heli-mj's sensors quantise ``round(θ/q)·q``).
+    The quantum is ``2π / counts`` per axis with ``counts`` given, or each log's
+    own (``RigLog.encoder_counts``); none for a log whose angles went through a
+    filter (its output is not on the encoder's grid). The grid is ``c + k·q``:
+    ``c`` is estimated when the logged angles sit on such a grid (no noise added:
+    a rig's counts scaled to radians), else 0 (heli-mj's sensors quantise
+    ``round(θ/q)·q``).
     """
     q_log, c_log = [], []
     for lg in records:
-        q = encoder_resolution(counts if counts is not None else lg.encoder_counts)
+        per_axis = counts if counts is not None else lg.encoder_counts
+        q = np.array([encoder_resolution(c) for c in per_axis]) * (lg.filter is None)
         c = np.zeros(2)
-        if q:
-            ph = np.exp(2j * np.pi * lg.angles / q).mean(axis=0)
-            on_grid = np.abs(ph) > 0.99
-            c = np.where(on_grid, np.angle(ph) / (2 * np.pi) * q, 0.0)
+        for a in range(2):
+            if q[a] and lg.axes[a]:
+                ph = np.exp(2j * np.pi * lg.angles[:, a] / q[a]).mean()
+                c[a] = np.angle(ph) / (2 * np.pi) * q[a] if abs(ph) > 0.99 else 0.0
         q_log.append(q)
         c_log.append(c)
     return np.array([q_log[i] for i in win.log]), np.array([c_log[i] for i in win.log])
@@ -450,8 +486,8 @@ def _quantiser(records: Sequence[RigLog], win: _Windows, counts: int | None) -> 
 def _quantised(r: np.ndarray, win: _Windows, quantum: np.ndarray, offset: np.ndarray) -> np.ndarray:
     """The residual of quantised predictions: ``Q(ŷ) − y`` from ``r = ŷ − y`` ``(W, 2L)``."""
     n_w, n_l = win.mask.shape
-    qpred = quantise(r.reshape(n_w, n_l, 2) + win.angles, quantum[:, None, None], offset[:, None, :])
-    return ((qpred - win.angles) * win.mask[..., None]).reshape(n_w, -1)
+    qpred = quantise(r.reshape(n_w, n_l, 2) + win.angles, quantum[:, None, :], offset[:, None, :])
+    return ((qpred - win.angles) * win.weight).reshape(n_w, -1)
 
 
 def _tr_step(s_mat: np.ndarray, rhs: np.ndarray, radius: float) -> tuple[np.ndarray, float]:
@@ -511,7 +547,7 @@ def identify(
     plant: str = "thrust",
     mjcf: str | os.PathLike | None = None,
     window: float = WINDOW,
-    encoder_counts: int | None = None,
+    encoder_counts: int | tuple[int, int] | None = None,
     nthread: int = 2,
     max_iter: int = 30,
     progress: Callable[[str], None] | None = None,
@@ -519,17 +555,22 @@ def identify(
     """Fit the freed parameters of the MJCF to the logs.
 
     Args:
-      logs: :class:`~heli_mj.rig_logs.RigLog` records or files (:func:`heli_mj.rig_logs.read_log`).
+      logs: :class:`~heli_mj.rig_logs.RigLog` records or files (:func:`heli_mj.rig_logs.read_log`),
+        each once. A log with one axis is fitted on that axis alone (the other
+        starts each window at rest at 0); a log whose angles went through a
+        filter (a manifest's ``sensors.filter``) is compared with the model's
+        angles passed through the same filter.
       params: the parameters to identify (any of :data:`FREE`).
       fixed: values for parameters that stay fixed (e.g. the weighed mass);
         the others not freed keep the base model's values.
       plant: ``thrust`` (the MJCF as written) or ``ideal`` (constant coupling).
       mjcf: the base MJCF (default ``heli2dof.xml``); the fit starts from its values.
       window: window length, s (see the module docstring).
-      encoder_counts: counts per revolution of the encoders: the predictions are
-        quantised like the measurements (see :func:`_quantiser`); None: what each
-        log says (a heli-mj run's ``[sensors]``), else none; 0: none (quantisation
-        is then one more noise).
+      encoder_counts: counts per revolution of the encoders, one number or
+        ``(pitch, yaw)``: the predictions are quantised like the measurements
+        (see :func:`_quantiser`); None: what each log says (a heli-mj run's
+        ``[sensors]``, a manifest's), else none; 0: none (quantisation is then
+        one more noise).
       nthread: threads of the MuJoCo batch.
       max_iter: largest number of Gauss–Newton iterations.
       progress: called with one line per iteration.
@@ -560,10 +601,7 @@ def identify(
         raise ParameterError(f"nthread must be a whole number >= 0 (0: every CPU), got {nthread!r}")
     if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
         raise ParameterError(f"max_iter must be a whole number >= 1, got {max_iter!r}")
-    if encoder_counts is not None and (
-        isinstance(encoder_counts, bool) or not isinstance(encoder_counts, int) or encoder_counts < 0
-    ):
-        raise ParameterError(f"encoder_counts must be a whole number >= 0 (0: none), got {encoder_counts!r}")
+    counts = _check_counts(encoder_counts)
     path = str(mjcf) if mjcf is not None else None
     model = load_model(plant, path=path)
     base = HeliParams.from_model(model).replace(**{k: float(v) for k, v in fixed.items()})
@@ -573,9 +611,9 @@ def identify(
             f"{zero[0]} is 0 in the base model: it is identified on a relative scale around the base value, "
             "so the base MJCF must give it a non-zero start (and a path: a thrust gear or tendon coefficient)"
         )
-    records = tuple(lg if isinstance(lg, RigLog) else read_log(lg) for lg in logs)
-    if not records:
-        raise InputError("no logs given")
+    records = _distinct_logs(logs)
+    for lg in records:
+        _check_radians(lg)
     fixed_report = {n: getattr(base, n) for n in FREE if n not in names}
     mjcf_name = str(Path(path).resolve()) if path else str(default_mjcf())
     common = dict(names=names, base=base, fixed=fixed_report, plant=plant, mjcf=mjcf_name, logs=records)
@@ -596,11 +634,12 @@ def identify(
                 f"{lg.source}: sampled every {lg.period:.6g} s, {records[0].source} every {period:.6g} s: "
                 "the logs of one fit must share a sample period (resample one)"
             )
+    _check_window(window, period)
     dt_base = float(model.opt.timestep)
     n_sub = max(1, math.ceil(period / dt_base - 1e-9))
     dt = period / n_sub
     win = _cut(records, window, period)
-    quantum, q_offset = _quantiser(records, win, encoder_counts)
+    quantum, q_offset = _quantiser(records, win, counts)
     v_cover = np.maximum(base.v_max, 1.001 * np.abs(np.concatenate([lg.volts for lg in records])).max(axis=0))
     sim_base = base.replace(Vp_max=float(v_cover[0]), Vy_max=float(v_cover[1]))  # logged volts are never clipped
     b0 = np.array([getattr(base, n) for n in names])
@@ -610,8 +649,10 @@ def identify(
         return sim_base.replace(**{n: float(b0[i] * math.exp(z[i])) for i, n in enumerate(names)})
 
     n_w = win.n
-    mask = win.mask[..., None]
-    n_res = int(win.mask.sum()) * 2
+    mask = win.weight
+    n_axis = np.maximum(mask.sum(axis=(0, 1)), 1)  # residuals per axis
+    n_res = int(mask.sum())
+    fixed_states = np.repeat(~win.axes, 2, axis=1)  # (W, 4): the states of an axis not measured stay at rest
     dof = max(1, n_res - p - 4 * n_w)
     with mjlog.quiet():
         trial = _Replay(win, 1, plant, path, dt, n_sub, nthread)
@@ -623,7 +664,7 @@ def identify(
             except ParameterError:
                 return None
             ang, ok = trial.run([ps], s[None])
-            return ((ang[0] - win.angles) * mask).reshape(n_w, -1) if ok else None
+            return ((win.observe(ang)[0] - win.angles) * mask).reshape(n_w, -1) if ok else None
 
         def jacobian(z, s, r):
             ps = at(z)
@@ -641,9 +682,10 @@ def identify(
                 raise InputError(
                     "the simulation became unstable while differentiating: the logs or the base model are far off"
                 )
-            rr = ((ang - win.angles[None]) * mask[None]).reshape(p + 4, n_w, -1)
+            rr = ((win.observe(ang) - win.angles[None]) * mask[None]).reshape(p + 4, n_w, -1)
             jg = np.moveaxis((rr[:p] - r[None]) / STEP_Z, 0, -1)
             jl = np.moveaxis((rr[p:] - r[None]) / STEP_STATE[:, None, None], 0, -1)
+            jl = np.where(fixed_states[:, None, :], 0.0, jl)
             return jg, jl
 
         z = np.zeros(p)
@@ -686,7 +728,7 @@ def identify(
                 break
             z, s, r, cost = z + dz, s + ds, r_new, c_new
             if progress:
-                rms = np.sqrt(np.sum((r.reshape(n_w, -1, 2) ** 2), axis=(0, 1)) / win.mask.sum())
+                rms = np.sqrt(np.sum((r.reshape(n_w, -1, 2) ** 2), axis=(0, 1)) / n_axis)
                 progress(
                     f"iteration {iterations}: residual RMS pitch {1e3 * rms[0]:.4g} mrad, yaw {1e3 * rms[1]:.4g} mrad, "
                     f"step {np.abs(dz).max():.2e} (relative), {time.perf_counter() - t_start:.1f} s"
@@ -716,7 +758,7 @@ def identify(
                 r_fit = _quantised(r, win, quantum, q_offset)
                 chord += 1
                 if progress:
-                    rms = np.sqrt(np.sum((r_fit.reshape(n_w, -1, 2) ** 2), axis=(0, 1)) / win.mask.sum())
+                    rms = np.sqrt(np.sum((r_fit.reshape(n_w, -1, 2) ** 2), axis=(0, 1)) / n_axis)
                     progress(
                         f"quantised predictions, step {chord}: residual RMS pitch {1e3 * rms[0]:.4g} mrad, "
                         f"yaw {1e3 * rms[1]:.4g} mrad, {time.perf_counter() - t_start:.1f} s"
@@ -727,20 +769,22 @@ def identify(
             cost = 0.5 * float(np.sum(r_fit * r_fit))
 
     env_steps = trial.env_steps + jac.env_steps
-    rms = np.sqrt(np.sum(r_fit.reshape(n_w, -1, 2) ** 2, axis=(0, 1)) / win.mask.sum())
-    rms_base = np.sqrt(np.sum(r_base.reshape(n_w, -1, 2) ** 2, axis=(0, 1)) / win.mask.sum())
-    floor = quantisation_variance(quantum[:, None]) if quantum.any() else None
+    rms = np.sqrt(np.sum(r_fit.reshape(n_w, -1, 2) ** 2, axis=(0, 1)) / n_axis)
+    rms_base = np.sqrt(np.sum(r_base.reshape(n_w, -1, 2) ** 2, axis=(0, 1)) / n_axis)
+    rms, rms_base = np.where(win.axes.any(axis=0), rms, np.nan), np.where(win.axes.any(axis=0), rms_base, np.nan)
+    floor = quantisation_variance(quantum) if quantum.any() else None
     cov, cov_white, cov_cluster, t_q, iat = _covariance(r_fit, jg, jl, s_mat, b_blk, dinv, win, dof, period, floor)
     lacking, subset = _identifiability(names, s_mat, cov, t_q)
     std = np.sqrt(np.maximum(np.diag(cov), 0.0))
     corr = cov / np.outer(np.where(std > 0, std, 1), np.where(std > 0, std, 1))
     info_eig = _normalised_eigenvalues(s_mat)
     fit = {
-        "rms": [float(v) for v in rms],
-        "rms_base": [float(v) for v in rms_base],
+        "rms": [float(v) if math.isfinite(v) else None for v in rms],
+        "rms_base": [float(v) if math.isfinite(v) else None for v in rms_base],
         "unit": "rad",
         "cost": cost,
         "samples": int(win.mask.sum()),
+        "axes_fitted": [bool(a) for a in win.axes.any(axis=0)],
         "windows": n_w,
         "window_s": float(np.median(win.length) * period),
         "sample_period_s": period,
@@ -753,7 +797,7 @@ def identify(
         "t_quantile": t_q,
         "std_rel_white": dict(zip(names, map(float, np.sqrt(np.maximum(np.diag(cov_white), 0))))),
         "residual_autocorrelation_time": [float(v) for v in iat],
-        "encoder_counts": sorted({int(round(2 * math.pi / q)) for q in quantum if q > 0}),
+        "encoder_counts": sorted({int(round(2 * math.pi / q)) for q in quantum.ravel() if q > 0}),
         "quantiser_offset_rad": [float(v) for v in q_offset[0]] if quantum.any() else None,
         "chord_steps": chord,
         "std_rel_cluster": (
@@ -762,8 +806,8 @@ def identify(
         "min_information_eigenvalue": float(info_eig.min()) if info_eig.size else None,
         "reason": "data" if lacking else None,
     }
-    sims = _per_log(records, win, (r.reshape(n_w, -1, 2) + win.angles) * win.mask[..., None], win.mask)
-    sims_base = _per_log(records, win, (r_base.reshape(n_w, -1, 2) + win.angles) * win.mask[..., None], win.mask)
+    sims = _per_log(records, win, (r.reshape(n_w, -1, 2) + win.angles) * mask, win.mask)
+    sims_base = _per_log(records, win, (r_base.reshape(n_w, -1, 2) + win.angles) * mask, win.mask)
     starts = tuple(win.start[win.log == i] for i in range(len(records)))
     measured = tuple(lg.angles for lg in records)
     if lacking:
@@ -783,6 +827,68 @@ def identify(
         std_rel=dict(zip(names, map(float, std))), correlation=corr, not_identifiable={}, fit=fit,
         measured=measured, simulated=sims, simulated_base=sims_base, window_starts=starts, **common,
     )  # fmt: skip
+
+
+def _check_counts(counts) -> tuple[int, int] | None:
+    """``encoder_counts`` as ``(pitch, yaw)`` (None: each log's own); a ParameterError naming what is allowed."""
+    if counts is None:
+        return None
+    vals = (counts, counts) if np.ndim(counts) == 0 else tuple(counts)
+    if len(vals) != 2 or not all(
+        isinstance(v, (int, np.integer)) and not isinstance(v, bool) and 0 <= v <= 2**53 for v in vals
+    ):
+        raise ParameterError(
+            f"encoder_counts must be a whole number >= 0 (0: none) or one per axis (pitch,yaw), got {counts!r}"
+        )
+    return int(vals[0]), int(vals[1])
+
+
+def _distinct_logs(logs) -> tuple[RigLog, ...]:
+    """The logs as records, refusing an empty list and a log given twice (it would count its samples twice)."""
+    seen: dict[str, str] = {}
+    records = []
+    for lg in logs:
+        if not isinstance(lg, RigLog):
+            key = str(Path(lg).resolve())
+            if key in seen:
+                raise InputError(f"{lg}: given twice (as {seen[key]}): give each log once")
+            seen[key] = str(lg)
+            lg = read_log(lg)
+        for other in records:
+            if other is lg or (
+                other.source == lg.source
+                and other.n == lg.n
+                and np.array_equal(other.t, lg.t)
+                and np.array_equal(other.volts, lg.volts)
+                and np.array_equal(other.angles, lg.angles, equal_nan=True)
+            ):
+                raise InputError(f"{lg.source}: given twice: give each log once")
+        records.append(lg)
+    if not records:
+        raise InputError("no logs given")
+    return tuple(records)
+
+
+def _check_radians(lg: RigLog) -> None:
+    """Refuse a pitch beyond ±π: a gimballed beam's pitch stays within ±π/2, so such a log is not in rad."""
+    if not lg.axes[0]:
+        return
+    k = int(np.argmax(np.abs(lg.angles[:, 0])))
+    if abs(lg.angles[k, 0]) > math.pi:
+        raise InputError(
+            f"{lg.source}: pitch {lg.angles[k, 0]:.6g} at sample {k} (t = {lg.t[k]:.6g} s) is beyond ±π rad: "
+            "angles must be in rad (a log in degrees: scale it by π/180, a manifest's scale = 0.017453292519943295)"
+        )
+
+
+def _check_window(window: float, period: float) -> None:
+    """Refuse a window shorter than :data:`MIN_WINDOW_SAMPLES` samples (it would be widened without a word)."""
+    shortest = MIN_WINDOW_SAMPLES * period
+    if window < shortest * (1 - 1e-9):
+        raise ParameterError(
+            f"--window {window:g} s is shorter than {MIN_WINDOW_SAMPLES} samples of these logs "
+            f"({period:.6g} s apart); allowed: a window >= {shortest:.6g} s"
+        )
 
 
 def _check_names(params: Sequence[str] | str, where: str) -> tuple[str, ...]:
@@ -815,7 +921,7 @@ def _covariance(r, jg, jl, s_mat, b_blk, dinv, win: _Windows, dof: int, period: 
     * ``cov``: per parameter the largest of the last two standard errors, with
       the correlations of the autocorrelation estimate.
 
-    ``floor`` ``(W, 1)``: with a quantiser model, the per-axis residual variance
+    ``floor`` ``(W, 2)``: with a quantiser model, the per-axis residual variance
     is taken no lower than a uniform quantisation error's (``q²/12``): exact
     encoder counts explain the angles to within a count, and their residuals
     would otherwise promise more than a linearised interval can keep.
@@ -828,7 +934,8 @@ def _covariance(r, jg, jl, s_mat, b_blk, dinv, win: _Windows, dof: int, period: 
     jt = jg - np.einsum("wri,wij,wpj->wrp", jl, dinv, b_blk)  # the Jacobian with the window states profiled out
     r3 = r.reshape(n_w, n_l, 2)
     jt4 = jt.reshape(n_w, n_l, 2, p)
-    inflate = 2 * int(win.mask.sum()) / dof  # residual variances per degree of freedom
+    weight = win.weight
+    inflate = int(weight.sum()) / dof  # residual variances per degree of freedom
     sigma2 = 2 * 0.5 * float(np.sum(r * r)) / dof
     cov_white = sigma2 * s_inv
     lags = max(1, min(int(round(HAC_LAGS / period)), n_l // 4))
@@ -836,14 +943,18 @@ def _covariance(r, jg, jl, s_mat, b_blk, dinv, win: _Windows, dof: int, period: 
     iat = []
     for a in range(2):
         ra = r3[:, :, a]
-        n_a = int(win.mask.sum())
+        m_a = weight[:, :, a] > 0
+        n_a = int(m_a.sum())
+        if n_a == 0:  # an axis no log measured
+            iat.append(1.0)
+            continue
         var_a = float(np.sum(ra * ra)) / n_a * inflate
         if floor is not None:
-            var_a = max(var_a, float(np.sum(floor[:, 0] * win.mask.sum(axis=1))) / n_a)
+            var_a = max(var_a, float(np.sum(floor[:, a] * m_a.sum(axis=1))) / n_a)
         c0 = float(np.sum(ra * ra)) / n_a
         tau = 1.0
         for j in range(1, lags + 1):
-            pairs = int(np.sum(win.mask[:, :-j] & win.mask[:, j:]))
+            pairs = int(np.sum(m_a[:, :-j] & m_a[:, j:]))
             if pairs == 0 or c0 == 0.0:
                 break
             cj = float(np.sum(ra[:, :-j] * ra[:, j:])) / pairs
@@ -918,7 +1029,7 @@ def _identifiability(names, s_mat, cov, t_q) -> tuple[dict[str, str], tuple[str,
     if not out:
         sd = np.sqrt(np.maximum(np.diag(cov), 0))
         for i, n in enumerate(names):
-            half = math.exp(t_q * sd[i]) - 1
+            half = math.expm1(min(t_q * sd[i], 700.0))  # a standard error of e-folds: no overflow
             if half > MAX_RELATIVE_HALF_WIDTH:
                 out[n] = f"the logs determine it only to +{100 * half:.0f} % (95 %); excite it more or fix it"
         return out, tuple(n for n in names if n not in out)
@@ -1251,7 +1362,34 @@ def _fixed_arg(items: list[str] | None) -> dict[str, float]:
     return out
 
 
+def _counts_arg(text: str | None) -> int | tuple[int, int] | None:
+    """``--encoder-counts N`` or ``N,M`` (pitch, yaw)."""
+    if text is None:
+        return None
+    parts = [t.strip() for t in text.split(",")]
+    try:
+        vals = [int(t) for t in parts]
+    except ValueError:
+        vals = []
+    if len(vals) not in (1, 2) or any(v < 0 for v in vals):
+        raise ParameterError(
+            f"--encoder-counts {text!r}: expected a whole number >= 0 or two, pitch,yaw (e.g. 2048,4096; 0: none)"
+        )
+    return vals[0] if len(vals) == 1 else (vals[0], vals[1])
+
+
 def _cmd_identify(args: argparse.Namespace) -> int:
+    from heli_mj.io import check_target
+
+    if args.out:
+        check_target(args.out, "--out", folder=True)  # before any work
+    seen: dict[str, str] = {}
+    for p in args.logs:
+        key = str(Path(p).resolve())
+        if key in seen:
+            raise InputError(f"{p}: given twice (as {seen[key]}): give each log once")
+        seen[key] = p
+    counts = _counts_arg(args.encoder_counts)
     logs = [read_log(p, columns=args.columns, env=args.env, variable=args.variable) for p in args.logs]
     quiet = args.quiet or args.json
     res = identify(
@@ -1261,7 +1399,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         plant=args.plant,
         mjcf=args.mjcf,
         window=args.window,
-        encoder_counts=args.encoder_counts,
+        encoder_counts=counts,
         nthread=args.threads,
         max_iter=args.max_iter,
         progress=None if quiet else (lambda line: print(line, file=sys.stderr)),
@@ -1292,7 +1430,8 @@ def add_parser(sub) -> None:
         "converged (the report says which parameters and why), 2 bad input. See docs/identification.md.",
     )
     p.add_argument("logs", nargs="+", metavar="LOG", help="CSV (t,Vp,Vy,theta,phi[,theta_dot,phi_dot]), a heli-mj "
-                   "run's timeseries.csv/.npz or folder, or a MATLAB .mat (To File)")  # fmt: skip
+                   "run's timeseries.csv/.npz or folder, a MATLAB .mat (To File), or a log.toml manifest "
+                   "(docs/identification.md)")  # fmt: skip
     p.add_argument(
         "--params",
         default=",".join(DEFAULT_PARAMS),
@@ -1310,11 +1449,11 @@ def add_parser(sub) -> None:
     p.add_argument("--window", type=float, default=WINDOW, metavar="S", help=f"window length, s (default {WINDOW:g})")
     p.add_argument(
         "--encoder-counts",
-        type=int,
         default=None,
-        metavar="N",
-        help="counts per revolution of the rig's encoders: predictions are quantised like the measurements "
-        "(default: what the log says, e.g. a heli-mj run's [sensors]; 0: treat quantisation as noise)",
+        metavar="N[,M]",
+        help="counts per revolution of the rig's encoders, one for both or pitch,yaw (e.g. 2048,4096): predictions "
+        "are quantised like the measurements (default: what the log says, a heli-mj run's [sensors] or a "
+        "manifest's; 0: treat quantisation as noise)",
     )
     p.add_argument("--columns", metavar="LIST", help="rows of a .mat matrix after time (default Vp,Vy,theta,phi; "
                    "_ skips a row)")  # fmt: skip

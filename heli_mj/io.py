@@ -159,6 +159,8 @@ def check_target(path: str | os.PathLike, what: str, *, folder: bool = False, pa
                 raise InputError(f"{label}: {where} is a file, not a folder")
             if missing and not parents:
                 raise InputError(f"{label}: folder {missing[0]} does not exist; create it first")
+    except InputError:
+        raise
     except ValueError as exc:  # an embedded NUL byte
         raise InputError(f"{what} {os.fspath(path)!r}: not a valid path ({exc})") from None
     if not os.access(where, os.W_OK | os.X_OK):

@@ -182,7 +182,53 @@ def model_ids(model: mujoco.MjModel) -> dict[str, int]:
     }
     for name in ACTUATORS:
         ids[name] = need(mujoco.mjtObj.mjOBJ_ACTUATOR, name, "actuator")
+    _check_structure(model, ids)
     return ids
+
+
+ROTOR_SITES = {"Vp": "pitch_rotor", "Vy": "yaw_rotor"}
+"""The site each rotor actuator drives in a thrust model (a tendon in the ideal mode)."""
+
+
+def _check_structure(model: mujoco.MjModel, ids: dict[str, int]) -> None:
+    """The plant contract: two hinges (``yaw`` on ``yaw_frame``, ``pitch`` on ``beam`` inside it), and the two
+    rotor actuators on their sites (or on tendons); a ModelFileError naming what differs."""
+    name = lambda obj, i: mujoco.mj_id2name(model, obj, i) or f"#{i}"  # noqa: E731
+    joints = [name(mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(model.njnt)]
+    if model.njnt != 2:
+        extra = [j for j in joints if j not in (PITCH, YAW)]
+        raise ModelFileError(
+            f"the model has {model.njnt} joints ({', '.join(joints)}); the plant needs exactly two hinges, "
+            f"{YAW!r} and {PITCH!r} (extra: {', '.join(extra)})"
+        )
+    for jname, key, body in ((YAW, "yaw_joint", "yaw_body"), (PITCH, "pitch_joint", "beam")):
+        j = ids[key]
+        if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
+            kind = mujoco.mjtJoint(model.jnt_type[j]).name.removeprefix("mjJNT_").lower()
+            raise ModelFileError(f"joint {jname!r} is a {kind} joint; the plant needs a hinge")
+        if model.jnt_bodyid[j] != ids[body]:
+            want = BEAM_BODY if body == "beam" else YAW_BODY
+            got = name(mujoco.mjtObj.mjOBJ_BODY, model.jnt_bodyid[j])
+            raise ModelFileError(f"joint {jname!r} moves body {got!r}; the plant needs it on {want!r}")
+    if model.body_parentid[ids["beam"]] != ids["yaw_body"]:
+        raise ModelFileError(f"body {BEAM_BODY!r} must be a child of {YAW_BODY!r} (pitch inside yaw)")
+    if model.nu != len(ACTUATORS):
+        acts = [name(mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in range(model.nu)]
+        raise ModelFileError(
+            f"the model has {model.nu} actuators ({', '.join(acts)}); the plant drives exactly {', '.join(ACTUATORS)}"
+        )
+    for act, site in ROTOR_SITES.items():
+        i = ids[act]
+        trn = model.actuator_trntype[i]
+        if trn == mujoco.mjtTrn.mjTRN_SITE:
+            got = name(mujoco.mjtObj.mjOBJ_SITE, model.actuator_trnid[i, 0])
+            if got != site:
+                raise ModelFileError(f"actuator {act!r} drives site {got!r}; the plant needs site {site!r}")
+        elif trn != mujoco.mjtTrn.mjTRN_TENDON:
+            kind = mujoco.mjtTrn(trn).name.removeprefix("mjTRN_").lower()
+            raise ModelFileError(
+                f"actuator {act!r} has a {kind} transmission; the plant needs site {site!r} or a tendon"
+            )
 
 
 def torque_matrix(model: mujoco.MjModel, theta: float = 0.0) -> np.ndarray:

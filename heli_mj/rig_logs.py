@@ -23,6 +23,10 @@ measured at each sample, and optionally the rates. :func:`read_log` reads
   signal per row. ``columns`` names the rows after time (default
   ``Vp,Vy,theta,phi``, or with ``theta_dot,phi_dot`` when there are 7 rows;
   ``_`` skips a row); ``variable`` picks the matrix when the file holds several.
+* **a log manifest** ``log.toml`` (:mod:`heli_mj.log_manifest`): signals in
+  several files (.mat rows, CSV columns, constants), scaled, clipped volts, a
+  sample range, per-axis encoder counts, the filter the angles went through,
+  and possibly one axis missing.
 
 Samples must be evenly spaced (within 1 % of the median period: a real-time
 loop's log is); a log that is not is rejected rather than resampled. A yaw
@@ -45,7 +49,7 @@ import numpy as np
 
 from heli_mj.errors import InputError, MissingFileError
 
-__all__ = ["COLUMNS", "REQUIRED", "RigLog", "parse_columns", "read_log", "write_log"]
+__all__ = ["COLUMNS", "REQUIRED", "RigLog", "finish_log", "parse_columns", "read_log", "write_log"]
 
 COLUMNS: tuple[str, ...] = ("t", "Vp", "Vy", "theta", "phi", "theta_dot", "phi_dot")
 """Every column a rig CSV may have."""
@@ -66,15 +70,21 @@ class RigLog:
 
     Attributes:
       source: where it came from (the file, and the environment or variable), as messages name it.
-      kind: ``csv``, ``heli-mj run`` or ``mat``.
+      kind: ``csv``, ``heli-mj run``, ``mat`` or ``manifest``.
       t: sample times ``(n,)``, s, strictly increasing and evenly spaced.
       volts: ``(n, 2)`` ``[Vp, Vy]``, V, applied from ``t[k]`` until ``t[k+1]``.
-      angles: ``(n, 2)`` ``[θ, φ]`` measured at ``t[k]``, rad.
-      rates: ``(n, 2)`` ``[θ̇, φ̇]``, rad/s, or None when the log has none.
+      angles: ``(n, 2)`` ``[θ, φ]`` measured at ``t[k]``, rad; NaN on an axis not measured.
+      rates: ``(n, 2)`` ``[θ̇, φ̇]``, rad/s, or None when the log has none (NaN for a rate not logged).
       disturbance: ``(n, 2)`` known external torques ``[dθ, dφ]`` (N·m, entering as
         ``−d`` as in the scenarios), held like the volts, or None (a rig log has none).
-      encoder_counts: counts per revolution of the encoders that measured the
-        angles, when the log says (a heli-mj run's ``[sensors]``); 0: not known.
+      encoder_counts: ``(pitch, yaw)`` counts per revolution of the encoders that
+        measured the angles, when the log says (a heli-mj run's ``[sensors]``, a
+        manifest's); 0: not known.
+      axes: ``(pitch, yaw)``: which angles were measured (a single-axis
+        experiment logs one).
+      filter: the filter the logged angles and rates went through
+        (:class:`heli_mj.log_manifest.LowPass2`), or None: raw encoder angles.
+      name: what was done (a manifest's ``name``), or empty.
     """
 
     source: str
@@ -84,7 +94,17 @@ class RigLog:
     angles: np.ndarray
     rates: np.ndarray | None = None
     disturbance: np.ndarray | None = None
-    encoder_counts: int = 0
+    encoder_counts: tuple[int, int] = (0, 0)
+    axes: tuple[bool, bool] = (True, True)
+    filter: object | None = None
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        c = self.encoder_counts
+        object.__setattr__(self, "encoder_counts", (int(c), int(c)) if np.ndim(c) == 0 else (int(c[0]), int(c[1])))
+        object.__setattr__(self, "axes", (bool(self.axes[0]), bool(self.axes[1])))
+        if not any(self.axes):
+            raise InputError(f"{self.source}: no angle measured: a log needs theta, phi or both")
 
     @property
     def n(self) -> int:
@@ -134,9 +154,18 @@ def read_log(
         raise MissingFileError(f"log file not found: {p}")
     suffix = p.suffix.lower()
     if columns is not None and suffix != ".mat":
-        raise InputError(f"{p}: --columns names the rows of a .mat matrix; a CSV names its columns in its header")
+        raise InputError(
+            f"{p}: --columns names the rows of a .mat matrix; a CSV names its columns in its header, "
+            "a manifest its signals"
+        )
     if variable is not None and suffix != ".mat":
         raise InputError(f"{p}: a variable name applies to .mat files only")
+    if suffix == ".toml":
+        if env is not None:
+            raise InputError(f"{p}: --env applies to heli-mj run files; a manifest describes one session")
+        from heli_mj.log_manifest import read_manifest
+
+        return read_manifest(p)
     if suffix == ".mat":
         return _read_mat(p, columns, variable)
     if suffix == ".npz":
@@ -152,9 +181,10 @@ def parse_columns(columns: str | Sequence[str], where: str) -> tuple[str, ...]:
         if c != SKIP and c not in allowed:
             raise InputError(f"{where}: unknown column {c!r} in --columns; allowed: {', '.join(allowed)} or {SKIP}")
     named = [c for c in names if c != SKIP]
-    dup = sorted({c for c in named if named.count(c) > 1})
-    if dup:
-        raise InputError(f"{where}: column {dup[0]!r} named twice in --columns")
+    seen: set[str] = set()
+    dup = next((c for c in named if c in seen or seen.add(c)), None)
+    if dup is not None:
+        raise InputError(f"{where}: column {dup!r} named twice in --columns")
     for c in REQUIRED[1:]:
         if c not in named:
             raise InputError(f"{where}: --columns must name {c!r} (required: {', '.join(REQUIRED[1:])})")
@@ -178,8 +208,26 @@ def write_log(path: str | os.PathLike, log: RigLog) -> None:
 
 
 # ------------------------------------------------------------------ checks
-def _finish(source: str, kind: str, t, cols: dict[str, np.ndarray], rows=None, encoder_counts: int = 0) -> RigLog:
-    """Check the samples and build the log; ``rows[k]`` names sample k in messages (a file line, say)."""
+def finish_log(
+    source: str,
+    kind: str,
+    t,
+    cols: dict[str, np.ndarray],
+    rows=None,
+    encoder_counts: int | tuple[int, int] = 0,
+    *,
+    axes: tuple[bool, bool] = (True, True),
+    filter=None,
+    name: str = "",
+    rates: bool | None = None,
+) -> RigLog:
+    """Check the samples and build the log; ``rows[k]`` names sample k in messages (a file line, say).
+
+    ``cols`` holds ``Vp``, ``Vy``, ``theta``, ``phi`` and optionally the rates
+    and ``d_theta``, ``d_phi``; the angle (and rate) of an axis not in ``axes``
+    is NaN and not checked. ``rates``: whether the log has rates (default:
+    ``theta_dot`` in ``cols``).
+    """
 
     def where(k: int) -> str:
         label = f"line {rows[k]}" if rows is not None else f"sample {k}"
@@ -189,11 +237,18 @@ def _finish(source: str, kind: str, t, cols: dict[str, np.ndarray], rows=None, e
     n = t.size
     if n < MIN_SAMPLES:
         raise InputError(f"{source}: {n} sample{'s' if n != 1 else ''}: a log needs at least {MIN_SAMPLES}")
-    for name in ("t",) + tuple(cols):
-        arr = t if name == "t" else cols[name]
+    absent = {c for c, on in zip(("theta", "phi"), axes) if not on} | {
+        c for c, on in zip(("theta_dot", "phi_dot"), axes) if not on
+    }
+    if rates is None:
+        rates = "theta_dot" in cols
+    for cname in ("t",) + tuple(cols):
+        if cname in absent or (cname.endswith("_dot") and kind == "manifest"):
+            continue  # a manifest checks its own signals; a missing axis is NaN by design
+        arr = t if cname == "t" else cols[cname]
         bad = np.flatnonzero(~np.isfinite(arr))
         if bad.size:
-            raise InputError(f"{source}: column {name!r}: {_bad_word(arr[bad[0]])} at {where(int(bad[0]))}")
+            raise InputError(f"{source}: column {cname!r}: {_bad_word(arr[bad[0]])} at {where(int(bad[0]))}")
     dt = np.diff(t)
     back = np.flatnonzero(dt <= 0)
     if back.size:
@@ -207,10 +262,14 @@ def _finish(source: str, kind: str, t, cols: dict[str, np.ndarray], rows=None, e
             f"{source}: column 't': samples must be evenly spaced (within {100 * JITTER:g} % of the median "
             f"period {med:.6g} s); the interval before {where(k)} is {dt[k - 1]:.6g} s: resample the log"
         )
-    if np.any(np.abs(np.diff(cols["phi"])) > math.pi):  # yaw logged modulo 2π: no rig turns π in one sample
+    # yaw logged modulo 2π: no rig turns π in one sample
+    if axes[1] and np.any(np.abs(np.diff(cols["phi"])) > math.pi):
         cols = dict(cols, phi=np.unwrap(cols["phi"]))
     pair = lambda a, b: np.column_stack([cols[a], cols[b]]).astype(float)  # noqa: E731
-    rates = pair("theta_dot", "phi_dot") if "theta_dot" in cols else None
+    rate_arr = None
+    if rates:
+        nan = np.full(n, np.nan)
+        rate_arr = np.column_stack([cols.get("theta_dot", nan), cols.get("phi_dot", nan)]).astype(float)
     dist = pair("d_theta", "d_phi") if "d_theta" in cols else None
     if dist is not None and not np.any(dist):
         dist = None
@@ -220,10 +279,16 @@ def _finish(source: str, kind: str, t, cols: dict[str, np.ndarray], rows=None, e
         t=np.ascontiguousarray(t, dtype=float),
         volts=pair("Vp", "Vy"),
         angles=pair("theta", "phi"),
-        rates=rates,
+        rates=rate_arr,
         disturbance=dist,
-        encoder_counts=int(encoder_counts),
+        encoder_counts=encoder_counts,
+        axes=axes,
+        filter=filter,
+        name=name,
     )
+
+
+_finish = finish_log
 
 
 def _bad_word(v: float) -> str:
@@ -252,10 +317,11 @@ def _read_csv(p: Path, env: int | None) -> RigLog:
     empty = [i for i, h in enumerate(header) if not h]
     if empty:
         raise InputError(f"{p}: column {empty[0] + 1} of the header has no name")
-    dup = sorted({h for h in header if header.count(h) > 1})
-    if dup:
-        raise InputError(f"{p}: column {dup[0]!r} appears twice in the header")
-    project = all(c in header for c in _PROJECT_CSV) and "theta_d" in header
+    seen: set[str] = set()
+    dup = next((h for h in header if h in seen or seen.add(h)), None)  # linear in the header's width
+    if dup is not None:
+        raise InputError(f"{p}: column {dup!r} appears twice in the header")
+    project = all(c in seen for c in _PROJECT_CSV) and "theta_d" in seen
     if not project:
         unknown = [h for h in header if h not in COLUMNS]
         if unknown:

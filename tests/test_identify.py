@@ -224,8 +224,8 @@ def test_the_projects_own_run_files(tmp_path):
     res.save(tmp_path / "noisy")
     log = read_log(tmp_path / "noisy" / "timeseries.npz")
     np.testing.assert_array_equal(log.angles, res.signals["q_measured"][:, 0])
-    assert log.rates is None and log.encoder_counts == 4096  # from the run's scenario.toml
-    assert read_log(tmp_path / "clean", env=0).encoder_counts == 0
+    assert log.rates is None and log.encoder_counts == (4096, 4096)  # from the run's scenario.toml
+    assert read_log(tmp_path / "clean", env=0).encoder_counts == (0, 0)
     # an environment that diverged: the runner's NaN tail is dropped
     bad = S.load("step").replace(duration=2.0, **{"limits.pitch": 0.05})
     res = runner.run(bad, controllers.make_controller("pid", scenario=bad))

@@ -1,0 +1,286 @@
+"""Log manifests (log.toml): signals in several files, scaled, clipped, cut, filtered, one axis missing."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.io
+from helpers import cli
+
+from heli_mj.errors import InputError, MissingFileError, ParameterError
+from heli_mj.identify import identify
+from heli_mj.log_manifest import LowPass2, read_manifest
+from heli_mj.rig_logs import RigLog, read_log
+
+LOGS = Path(__file__).parent / "data" / "logs"
+sys.path.insert(0, str(LOGS))
+from make_fixtures import truth as fixture_truth  # noqa: E402
+
+FIXTURE = read_log(LOGS / "quarc_tofile.mat")  # noise-free, 5 s at 100 Hz, with the true rates
+
+
+def _mat(path: Path, rows: list[np.ndarray]) -> None:
+    scipy.io.savemat(path, {"x": np.vstack(rows)}, format="4")  # MATLAB Level 4, as QUARC writes
+
+
+def _lab_files(tmp_path: Path, log: RigLog = FIXTURE) -> Path:
+    """The fixture as a lab writes it: volts in one .mat, angles in another, yaw in a CSV in degrees."""
+    _mat(tmp_path / "input.mat", [log.t, log.volts[:, 0] * 2.0, log.volts[:, 1]])  # Vp logged at twice its value
+    _mat(tmp_path / "pitch.mat", [log.t, log.angles[:, 0], log.rates[:, 0]])
+    yaw = np.column_stack([log.t, np.degrees(log.angles[:, 1])])
+    np.savetxt(tmp_path / "yaw.csv", yaw, delimiter=",", header="time_s,yaw_deg", comments="", fmt="%.17g")
+    return tmp_path
+
+
+MANIFEST = """
+name = "fixture session"
+[signals]
+t = { file = "input.mat", row = 1 }
+Vp = { file = "input.mat", row = 2, scale = 0.5 }
+Vy = { file = "input.mat", row = 3 }
+theta = { file = "pitch.mat", row = 2 }
+phi = { file = "yaw.csv", column = "yaw_deg", scale = 0.017453292519943295 }
+[sensors]
+encoder_counts = [2048, 4096]
+"""
+
+
+def _write(folder: Path, text: str, name: str = "log.toml") -> Path:
+    (folder / name).write_text(text)
+    return folder / name
+
+
+def test_a_manifest_reads_mat_rows_csv_columns_scale_and_counts(tmp_path):
+    log = read_log(_write(_lab_files(tmp_path), MANIFEST))
+    assert log.kind == "manifest" and log.name == "fixture session" and log.axes == (True, True)
+    np.testing.assert_array_equal(log.t, FIXTURE.t)
+    np.testing.assert_allclose(log.volts, FIXTURE.volts, rtol=1e-15)
+    np.testing.assert_array_equal(log.angles[:, 0], FIXTURE.angles[:, 0])
+    np.testing.assert_allclose(log.angles[:, 1], FIXTURE.angles[:, 1], rtol=1e-14, atol=1e-17)
+    assert log.encoder_counts == (2048, 4096) and log.filter is None and log.rates is None
+
+
+def test_constants_offset_clip_range_rates_and_one_count_for_both(tmp_path):
+    folder = _lab_files(tmp_path)
+    text = """
+range = [1.0, 3.5]
+[signals]
+t = { file = "input.mat", row = 1 }
+Vp = { file = "input.mat", row = 2, clip = 20.0 }
+Vy = { value = -1.5 }
+theta = { file = "pitch.mat", row = 2, offset = 0.25 }
+theta_dot = { file = "pitch.mat", row = 3 }
+[sensors]
+encoder_counts = 1024
+filter = { kind = "lowpass2", omega = 50.0, zeta = 0.8 }
+"""
+    log = read_manifest(_write(folder, text))
+    keep = (FIXTURE.t >= 1.0) & (FIXTURE.t <= 3.5)
+    assert log.n == keep.sum() and log.t[0] == pytest.approx(1.0) and log.t[-1] == pytest.approx(3.5)
+    v = np.clip(2.0 * FIXTURE.volts[keep, 0], -20.0, 20.0)
+    assert np.abs(2.0 * FIXTURE.volts[keep, 0]).max() > 20.0  # the clip does something here
+    np.testing.assert_array_equal(log.volts[:, 0], v)
+    assert np.all(log.volts[:, 1] == -1.5)
+    np.testing.assert_array_equal(log.angles[:, 0], FIXTURE.angles[keep, 0] + 0.25)
+    assert log.axes == (True, False) and np.all(np.isnan(log.angles[:, 1]))
+    np.testing.assert_array_equal(log.rates[:, 0], FIXTURE.rates[keep, 0])
+    assert np.all(np.isnan(log.rates[:, 1]))
+    assert log.encoder_counts == (1024, 1024) and log.filter == LowPass2(50.0, 0.8)
+
+
+BAD = [
+    ('t = { file = "input.mat", row = 1 }\nVp = { value = 0.0 }\ntheta = { file = "pitch.mat", row = 2 }',
+     "signal 'Vy' missing"),
+    ('t = { file = "input.mat", row = 1 }\nVp = { value = 0.0 }\nVy = { value = 0.0 }', "no angle"),
+    ('t = { file = "input.mat", row = 1 }\nVp = { value = 0.0 }\nVy = { value = 0.0 }\npitch = { value = 0.0 }',
+     "signal 'pitch' unknown; allowed: t, Vp, Vy, theta, phi"),
+    ('t = { file = "input.mat", row = 1 }\nVp = { file = "input.mat", row = 9 }\nVy = { value = 0.0 }\n'
+     'theta = { file = "pitch.mat", row = 2 }', "signal 'Vp': row 9: input.mat has 3 rows"),
+    ('t = { file = "input.mat", row = 1 }\nVp = { file = "input.mat", row = 0 }\nVy = { value = 0.0 }\n'
+     'theta = { file = "pitch.mat", row = 2 }', "row must be a whole number >= 1"),
+    ('t = { file = "input.mat", row = 1 }\nVp = { file = "nope.mat", row = 2 }\nVy = { value = 0.0 }\n'
+     'theta = { file = "pitch.mat", row = 2 }', "signal 'Vp': file not found"),
+    ('t = { file = "input.mat", row = 1 }\nVp = { value = 0.0 }\nVy = { value = 0.0 }\n'
+     'phi = { file = "yaw.csv", column = "yaw" }', "yaw.csv has no column 'yaw'; its columns: time_s, yaw_deg"),
+    ('t = { file = "input.mat", row = 1 }\nVp = { value = 0.0 }\nVy = { value = 0.0 }\n'
+     'theta = { file = "pitch.mat", row = 2, clip = 1.0 }', "signal 'theta': clip applies to the volts"),
+    ('t = { file = "input.mat", row = 1 }\nVp = { value = 0.0, row = 2 }\nVy = { value = 0.0 }\n'
+     'theta = { file = "pitch.mat", row = 2 }', "'row' with a constant value"),
+    ('t = { file = "input.mat", row = 1 }\nVp = { file = "input.mat", row = 2, gain = 2 }\nVy = { value = 0.0 }\n'
+     'theta = { file = "pitch.mat", row = 2 }', "signal 'Vp': unknown key 'gain'; allowed: file, row, column"),
+    ('t = { file = "input.mat", row = 1 }\nVp = { value = 0.0 }\nVy = { value = 0.0 }\n'
+     'theta = { file = "shifted.mat", row = 2 }', "time row differs from t by 0.001 s"),
+    ('t = { file = "input.mat", row = 1 }\nVp = { value = 0.0 }\nVy = { value = 0.0 }\n'
+     'theta = { file = "short.mat", row = 2 }', "short.mat has 400 samples, t has 500"),
+    ('t = { file = "input.mat", row = 1 }\nVp = { value = 0.0 }\nVy = { value = 0.0 }\n'
+     'theta_dot = { file = "pitch.mat", row = 3 }\nphi = { value = 0.0 }', "'theta_dot' without 'theta'"),
+]
+BAD_SENSORS = [
+    ('encoder_counts = [2048]', "encoder_counts must be a whole number >= 0 or [pitch, yaw]"),
+    ('encoder_counts = -1', "encoder_counts must be"),
+    ('filter = { kind = "butter", omega = 50.0 }', "filter kind 'butter' unknown; allowed: lowpass2"),
+    ('filter = { kind = "lowpass2", omega = -5.0, zeta = 0.8 }', "filter omega must be a finite number > 0"),
+    ('filter = { kind = "lowpass2", omega = 50.0, zeta = 0.8, order = 2 }', "unknown key 'order'"),
+    ('noise = 0.1', "sensors: unknown key 'noise'; allowed: encoder_counts, filter"),
+]
+GOOD_SIGNALS = 't = { file = "input.mat", row = 1 }\nVp = { value = 0.0 }\nVy = { value = 0.0 }\n' \
+    'theta = { file = "pitch.mat", row = 2 }'
+
+
+@pytest.mark.parametrize("signals, words", BAD)
+def test_a_malformed_signal_is_one_line_naming_the_manifest_and_the_signal(tmp_path, signals, words):
+    folder = _lab_files(tmp_path)
+    _mat(folder / "shifted.mat", [FIXTURE.t + 1e-3, FIXTURE.angles[:, 0]])
+    _mat(folder / "short.mat", [FIXTURE.t[:400], FIXTURE.angles[:400, 0]])
+    path = _write(folder, "[signals]\n" + signals)
+    with pytest.raises((InputError, MissingFileError)) as err:
+        read_log(path)
+    msg = str(err.value)
+    assert "\n" not in msg and msg.startswith(str(path)) and words in msg, msg
+
+
+@pytest.mark.parametrize("sensors, words", BAD_SENSORS)
+def test_malformed_sensors_are_one_line(tmp_path, sensors, words):
+    path = _write(_lab_files(tmp_path), "[signals]\n" + GOOD_SIGNALS + "\n[sensors]\n" + sensors)
+    with pytest.raises(InputError) as err:
+        read_log(path)
+    msg = str(err.value)
+    assert "\n" not in msg and msg.startswith(str(path)) and words in msg, msg
+
+
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("[signals]\n" + GOOD_SIGNALS + "\nrange = [3.0, 1.0]", "signal 'range' unknown"),
+        ("range = [3.0, 1.0]\n[signals]\n" + GOOD_SIGNALS, "range must be [start, end]"),
+        ("range = [30.0, 31.0]\n[signals]\n" + GOOD_SIGNALS, "keeps 0 samples; the log spans 0–4.99 s"),
+        ("title = 'x'\n[signals]\n" + GOOD_SIGNALS, "unknown key 'title'; allowed: name, range, signals, sensors"),
+        ("[signals\n", "not valid TOML"),
+        ("name = 'x'", "missing [signals] table"),
+    ],
+)
+def test_malformed_manifests_are_one_line(tmp_path, text, words):
+    path = _write(_lab_files(tmp_path), text)
+    with pytest.raises(InputError) as err:
+        read_log(path)
+    assert "\n" not in str(err.value) and words in str(err.value), str(err.value)
+
+
+def test_the_lowpass2_filter_against_its_differential_equation():
+    """The discrete filter equals scipy's lsim of ω²/(s² + 2ζωs + ω²) with a linearly interpolated input."""
+    from scipy import signal
+
+    f = LowPass2(50.0, 0.8)
+    h = 0.002
+    t = np.arange(0, 1.0, h)
+    u = np.sin(7 * t) + 0.3 * np.sign(np.sin(23 * t))
+    y, yd = f.apply(u, h, 0.1, -2.0, rates=True)
+    sys_ = signal.StateSpace([[0, 1], [-2500.0, -80.0]], [[0], [2500.0]], np.eye(2), [[0], [0]])
+    _, out, _ = signal.lsim(sys_, u, t, X0=[0.1, -2.0], interp=True)
+    np.testing.assert_allclose(y, out[:, 0], atol=1e-10)
+    np.testing.assert_allclose(yd, out[:, 1], atol=1e-8)
+    assert f.lag() == pytest.approx(0.032)
+    with pytest.raises(InputError, match="zeta must be"):
+        LowPass2(50.0, 0.0)
+
+
+def test_identify_passes_the_model_through_the_logs_filter(tmp_path):
+    """The fixture's angles and rates through a 50 rad/s filter, as a manifest: identify still recovers the truth
+    (1e-5), and without the filter it cannot (the model's angles lead the logged ones by ~32 ms)."""
+    f = LowPass2(50.0, 0.8)
+    y, yd = f.apply(FIXTURE.angles.T, FIXTURE.period, FIXTURE.angles[0], FIXTURE.rates[0], rates=True)
+    _mat(tmp_path / "input.mat", [FIXTURE.t, FIXTURE.volts[:, 0], FIXTURE.volts[:, 1]])
+    _mat(tmp_path / "meas.mat", [FIXTURE.t, y[0], y[1], yd[0], yd[1]])
+    body = """[signals]
+t = { file = "meas.mat", row = 1 }
+Vp = { file = "input.mat", row = 2 }
+Vy = { file = "input.mat", row = 3 }
+theta = { file = "meas.mat", row = 2 }
+phi = { file = "meas.mat", row = 3 }
+theta_dot = { file = "meas.mat", row = 4 }
+phi_dot = { file = "meas.mat", row = 5 }
+"""
+    filtered = _write(tmp_path, body + '[sensors]\nfilter = { kind = "lowpass2", omega = 50.0, zeta = 0.8 }\n')
+    res = identify([filtered])
+    truth = fixture_truth()
+    assert res.ok, res.table()
+    errs = {n: res.value(n) / getattr(truth, n) - 1 for n in res.names}
+    assert max(abs(e) for e in errs.values()) < 1e-5, errs
+    blind = identify([_write(tmp_path, body, "blind.toml")])
+    assert min(blind.fit["rms"]) > 100 * max(res.fit["rms"])
+
+
+def test_a_log_with_one_axis_is_fitted_on_that_axis_alone(tmp_path):
+    """Pitch only (yaw not logged, held still by the volts): Jp, Bp, Kpp recovered exactly from pitch alone."""
+    from test_identify import yaw_never_moves
+
+    log, truth = yaw_never_moves(4.0)
+    _mat(tmp_path / "run.mat", [log.t, log.volts[:, 0], log.volts[:, 1], log.angles[:, 0]])
+    path = _write(tmp_path, """[signals]
+t = { file = "run.mat", row = 1 }
+Vp = { file = "run.mat", row = 2 }
+Vy = { file = "run.mat", row = 3 }
+theta = { file = "run.mat", row = 4 }
+""")
+    one = read_log(path)
+    assert one.axes == (True, False)
+    res = identify([one], params=("Jp", "Bp", "Kpp"), fixed={"l_cm": truth.l_cm})
+    assert res.ok, res.table()
+    assert res.fit["axes_fitted"] == [True, False] and res.fit["rms"][1] is None
+    for n in ("Jp", "Bp", "Kpp"):
+        assert res.value(n) == pytest.approx(getattr(truth, n), rel=1e-6)
+
+
+def test_per_axis_encoder_counts_on_the_command_line(tmp_path):
+    from heli_mj.identify import _counts_arg
+
+    assert _counts_arg("2048,4096") == (2048, 4096) and _counts_arg("4096") == 4096 and _counts_arg(None) is None
+    for bad in ("2048,", "a", "1,2,3", "-4"):
+        with pytest.raises(ParameterError, match="--encoder-counts"):
+            _counts_arg(bad)
+    with pytest.raises(ParameterError, match="one per axis"):
+        identify([FIXTURE], encoder_counts=(1, 2, 3))
+
+
+# ------------------------------------------------------ reliability of identify's input checks
+def test_angles_in_degrees_are_refused_in_one_line(tmp_path):
+    deg = RigLog("deg", "csv", FIXTURE.t, FIXTURE.volts, np.degrees(FIXTURE.angles))
+    assert np.abs(deg.angles[:, 0]).max() > math.pi
+    with pytest.raises(InputError, match=r"beyond ±π rad: angles must be in rad"):
+        identify([deg])
+
+
+def test_a_window_shorter_than_the_fit_allows_is_refused():
+    with pytest.raises(ParameterError, match=r"allowed: a window >= 0.2 s"):
+        identify([FIXTURE], window=1e-300)
+
+
+def test_the_same_log_twice_is_refused(tmp_path):
+    with pytest.raises(InputError, match="given twice"):
+        identify([FIXTURE, FIXTURE])
+    with pytest.raises(InputError, match="given twice"):
+        identify([LOGS / "rig_session.csv", LOGS / ".." / "logs" / "rig_session.csv"])
+    out = cli("identify", LOGS / "rig_session.csv", LOGS / "rig_session.csv", cwd=tmp_path)
+    assert out.returncode == 2 and "given twice" in out.stderr and out.stderr.count("\n") == 1
+
+
+def test_an_output_that_is_a_file_is_refused_before_the_fit(tmp_path):
+    (tmp_path / "taken").write_text("")
+    out = cli("identify", LOGS / "rig_session.csv", "--out", tmp_path / "taken", "--quiet", cwd=tmp_path)
+    assert out.returncode == 2 and "is a file, not a folder" in out.stderr and out.stderr.count("\n") == 1
+    assert "iteration" not in out.stderr and out.stdout == ""
+
+
+def test_a_csv_header_of_a_million_columns_fails_fast(tmp_path):
+    """The header checks are linear in its width: the error comes within a subprocess timeout."""
+    head = ",".join(["t", "Vp", "Vy", "theta", "phi"] + [f"c{i}" for i in range(10**6)])
+    p = tmp_path / "wide.csv"
+    p.write_text(head + "\n" + ",".join(["0"] * (10**6 + 5)) + "\n")
+    cmd = [sys.executable, "-m", "heli_mj.cli", "identify", str(p)]
+    out = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=60)  # was minutes
+    assert out.returncode == 2 and "unknown column 'c0'" in out.stderr, out.stderr
