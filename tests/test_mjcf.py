@@ -1,3 +1,4 @@
+import re
 import xml.etree.ElementTree as ET
 
 import mujoco
@@ -126,3 +127,28 @@ def test_every_keyframe_is_named(make):
     assert all(names)
     assert len(set(names)) == len(names)
     assert {"level", "hanging", "hover"} <= set(names)
+
+
+@pytest.mark.parametrize(
+    "old, new, words",
+    [
+        ('<joint name="yaw" type="hinge"', '<joint name="yaw" type="slide"', "joint 'yaw' is a slide joint"),
+        ('<joint name="pitch" type="hinge" axis="0 -1 0" damping="0.8"/>',
+         '<joint name="pitch" type="hinge" axis="0 -1 0" damping="0.8"/><joint name="roll" axis="1 0 0"/>',
+         "3 joints (yaw, pitch, roll); the plant needs exactly two hinges"),
+        ('<motor name="Vy" site="yaw_rotor"', '<motor name="Vy" site="pitch_rotor"',
+         "actuator 'Vy' drives site 'pitch_rotor'; the plant needs site 'yaw_rotor'"),
+        ("</actuator>", '<motor name="extra" joint="yaw"/></actuator>', "3 actuators (Vp, Vy, extra)"),
+    ],
+)
+def test_an_mjcf_that_breaks_the_plant_contract_is_refused_naming_what_differs(tmp_path, old, new, words):
+    from helpers import cli
+
+    text = default_mjcf().read_text()
+    assert old in text
+    p = tmp_path / "odd.xml"
+    p.write_text(text.replace(old, new, 1))
+    with pytest.raises(ModelFileError, match=re.escape(words)):
+        load_model("thrust", path=p)
+    out = cli("run", "--scenario", "thesis_sine", "--controller", "pid", "--mjcf", p, cwd=tmp_path)
+    assert out.returncode == 2 and words in out.stderr and out.stderr.count("\n") == 1, out.stderr
