@@ -701,6 +701,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     _identify.add_parser(sub)
     _excite.add_parser(sub)
+    from heli_mj import predict as _predict
+
+    _predict.add_parser(sub)
     return parser
 
 

@@ -356,7 +356,13 @@ def _savgol(x: np.ndarray, length: int, order: int, deriv: int = 0, delta: float
     return out
 
 
-def _cut(logs: Sequence[RigLog], window: float, period: float) -> _Windows:
+def rest_angles(params: HeliParams) -> tuple[float, float]:
+    """``(θ, φ)`` at which an axis a log lacks starts: the beam's rest with no volts (gravity ``m·g·l·cos θ``
+    has its stable zero at ``θ = −π/2`` for a centre of mass on the nose side), and yaw 0."""
+    return (-math.copysign(math.pi / 2, params.l_cm), 0.0)
+
+
+def _cut(logs: Sequence[RigLog], window: float, period: float, rest=(0.0, 0.0)) -> _Windows:
     per = max(MIN_WINDOW_SAMPLES, int(round(window / period)))
     logs_i, starts, lengths = [], [], []
     for i, lg in enumerate(logs):
@@ -367,7 +373,28 @@ def _cut(logs: Sequence[RigLog], window: float, period: float) -> _Windows:
         logs_i += [i] * w
         starts += list(edges[:-1])
         lengths += list(np.diff(edges))
-    log_ix, start, length = np.array(logs_i), np.array(starts), np.array(lengths)
+    return assemble_windows(logs, np.array(logs_i), np.array(starts), np.array(lengths), period, rest=rest)
+
+
+def assemble_windows(
+    logs: Sequence[RigLog],
+    log_ix: np.ndarray,
+    start: np.ndarray,
+    length: np.ndarray,
+    period: float,
+    *,
+    smooth_angles: bool = True,
+    rest: tuple[float, float] = (0.0, 0.0),
+) -> _Windows:
+    """Windows ``w`` of ``logs[log_ix[w]]`` from sample ``start[w]``, ``length[w]`` samples, padded to one length.
+
+    Each window's initial state is estimated from the data: the angle
+    (Savitzky–Golay smoothed over :data:`SMOOTH` s with ``smooth_angles``, else
+    as logged) and the rate (the log's where it has one, else the smoothed
+    derivative); for a log with a filter, the logged angle plus the filter's
+    lag times the rate, and the filter starts from the logged ``(y, ẏ)``. An
+    axis the log lacks starts at rest at its ``rest`` angle (rad).
+    """
     n_w, n_l = log_ix.size, int(length.max())
     volts = np.empty((n_l, n_w, 2))
     dist = None
@@ -383,7 +410,8 @@ def _cut(logs: Sequence[RigLog], window: float, period: float) -> _Windows:
         wl = min(wl, lg.n if lg.n % 2 else lg.n - 1)
         order = min(2, wl - 1)
         measured = np.nan_to_num(lg.angles)  # an axis not measured: zeros, never fitted
-        q = measured if lg.filter is not None else _savgol(measured, wl, order)  # filtered angles are smooth
+        smoothed = smooth_angles and lg.filter is None  # filtered angles are smooth already
+        q = _savgol(measured, wl, order) if smoothed else measured
         qd = _savgol(measured, wl, order, deriv=1, delta=lg.period)
         if lg.rates is not None:
             qd = np.where(np.isfinite(lg.rates), lg.rates, qd)
@@ -401,8 +429,9 @@ def _cut(logs: Sequence[RigLog], window: float, period: float) -> _Windows:
         f0[w] = [[q[s, 0], qd[s, 0]], [q[s, 1], qd[s, 1]]]
         lag = lg.filter.lag() if lg.filter is not None else 0.0  # the filter's output trails the state by ~2ζ/ω
         x0[w] = [q[s, 0] + lag * qd[s, 0], qd[s, 0], q[s, 1] + lag * qd[s, 1], qd[s, 1]]
-        x0[w, 0:2] *= axes[w, 0]  # an axis not measured starts each window at rest at 0
-        x0[w, 2:4] *= axes[w, 1]
+        for a in range(2):
+            if not axes[w, a]:  # an axis not measured starts each window at rest
+                x0[w, 2 * a : 2 * a + 2] = (rest[a], 0.0)
     filters = tuple(logs[i].filter for i in log_ix)
     return _Windows(log_ix, start, length, volts, dist, angles, mask, x0, axes, f0, filters, float(period))
 
@@ -557,7 +586,7 @@ def identify(
     Args:
       logs: :class:`~heli_mj.rig_logs.RigLog` records or files (:func:`heli_mj.rig_logs.read_log`),
         each once. A log with one axis is fitted on that axis alone (the other
-        starts each window at rest at 0); a log whose angles went through a
+        starts each window at rest, :func:`rest_angles`); a log whose angles went through a
         filter (a manifest's ``sensors.filter``) is compared with the model's
         angles passed through the same filter.
       params: the parameters to identify (any of :data:`FREE`).
@@ -638,7 +667,7 @@ def identify(
     dt_base = float(model.opt.timestep)
     n_sub = max(1, math.ceil(period / dt_base - 1e-9))
     dt = period / n_sub
-    win = _cut(records, window, period)
+    win = _cut(records, window, period, rest_angles(base))
     quantum, q_offset = _quantiser(records, win, counts)
     v_cover = np.maximum(base.v_max, 1.001 * np.abs(np.concatenate([lg.volts for lg in records])).max(axis=0))
     sim_base = base.replace(Vp_max=float(v_cover[0]), Vy_max=float(v_cover[1]))  # logged volts are never clipped

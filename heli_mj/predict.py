@@ -1,0 +1,296 @@
+"""Prediction on logs: how well a model foretells a rig's angles (``heli-mj predict``, MATLAB's ``compare``).
+
+For each log and axis, two figures, in rad:
+
+* **window RMS**: the log is cut into consecutive windows of ``window`` s
+  (samples ``[k·m, (k+1)·m)``, ``m = round(window / period)``, the last one
+  possibly shorter); each window is simulated open loop with the logged volts
+  from the state measured at its first sample, and the RMS is taken over
+  every sample of every window;
+* **free-run RMS**: one simulation of the whole log from its first measured
+  state.
+
+The measured state at a sample is the logged angle and the logged rate (or,
+when the log has no rates, the Savitzky–Golay derivative identify uses). For
+a log whose angles went through a filter (a manifest's ``sensors.filter``)
+the model's angles pass through the same filter, started from the logged
+``(y, ẏ)``, and the state starts at ``y + (2ζ/ω)·ẏ`` (the filter's lag
+undone). An axis the log lacks has no figures (None; ``null`` in JSON); the
+model's state on it starts each window at rest (:func:`heli_mj.identify.rest_angles`). The
+volts are replayed as logged (a manifest's ``clip`` already applied), not
+clipped again to the model's ``ctrlrange``, as ``identify`` replays them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from heli_mj.errors import InputError, ParameterError
+
+__all__ = ["RIGS", "WINDOW", "Prediction", "predict", "predictions_json"]
+
+WINDOW = 1.0
+"""Default window length, s."""
+RIGS: dict[str, str] = {"thesis": "heli2dof.xml"}
+"""The rig members ``--rig`` names, and their MJCF file in ``mjcf/``."""
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """What :func:`predict` found on one log.
+
+    Attributes:
+      source: the log (as its messages name it).
+      window_s: the window length used, s (``m`` samples × the period).
+      window_rms: ``(θ, φ)`` RMS error of the window predictions, rad; None for an axis not logged.
+      free_run_rms: ``(θ, φ)`` RMS error of the free run, rad; None for an axis not logged.
+      samples: samples compared per axis.
+      t: sample times ``(n,)``, s.
+      measured: ``(n, 2)`` the logged angles (NaN on an axis not logged).
+      windowed: ``(n, 2)`` the window predictions, as the log measures them (through its filter).
+      free_run: ``(n, 2)`` the free run, likewise.
+      window_starts: the sample indices at which windows start.
+    """
+
+    source: str
+    window_s: float
+    window_rms: tuple[float | None, float | None]
+    free_run_rms: tuple[float | None, float | None]
+    samples: int
+    t: np.ndarray
+    measured: np.ndarray
+    windowed: np.ndarray
+    free_run: np.ndarray
+    window_starts: np.ndarray
+
+    def as_dict(self) -> dict:
+        """The JSON record of this log."""
+        return {
+            "source": self.source,
+            "window_s": self.window_s,
+            "window_rms": list(self.window_rms),
+            "free_run_rms": list(self.free_run_rms),
+            "samples": self.samples,
+        }
+
+
+def predictions_json(preds: Sequence[Prediction]) -> dict:
+    """``{"logs": [...]}``: what ``heli-mj predict --json`` prints."""
+    return {"logs": [p.as_dict() for p in preds]}
+
+
+def rig_mjcf(name: str) -> Path:
+    """The MJCF file of a rig member (:data:`RIGS`); a ParameterError naming the members otherwise."""
+    from heli_mj.mjcf import mjcf_dir
+
+    if name not in RIGS:
+        raise ParameterError(f"--rig {name!r}: unknown rig; allowed: {', '.join(RIGS)}")
+    return mjcf_dir() / RIGS[name]
+
+
+def predict(
+    logs: Sequence,
+    *,
+    mjcf: str | os.PathLike | None = None,
+    plant: str = "thrust",
+    window: float = WINDOW,
+    nthread: int = 2,
+) -> tuple[Prediction, ...]:
+    """Predict every log with the model of ``mjcf`` (default ``heli2dof.xml``).
+
+    Args:
+      logs: :class:`~heli_mj.rig_logs.RigLog` records or files (each once).
+      mjcf: the model; ``plant`` its mode (``thrust`` or ``ideal``).
+      window: window length, s (at least 2 samples of each log).
+      nthread: threads of the MuJoCo batch.
+
+    Raises:
+      ParameterError: a window that is not a number of seconds, or shorter than 2 samples.
+      InputError: unusable logs.
+    """
+    from heli_mj import mjlog
+    from heli_mj.identify import _distinct_logs, _Replay, assemble_windows, rest_angles
+    from heli_mj.mjcf import MODES, load_model
+    from heli_mj.params import HeliParams
+
+    if plant not in MODES:
+        raise ParameterError(f"plant must be one of {', '.join(MODES)}, got {plant!r}")
+    if isinstance(window, bool) or not isinstance(window, (int, float)) or not (math.isfinite(window) and window > 0):
+        raise ParameterError(f"--window must be a number of seconds > 0, got {window!r}")
+    if isinstance(nthread, bool) or not isinstance(nthread, int) or nthread < 0:
+        raise ParameterError(f"nthread must be a whole number >= 0 (0: every CPU), got {nthread!r}")
+    path = str(mjcf) if mjcf is not None else None
+    model = load_model(plant, path=path)
+    base = HeliParams.from_model(model)
+    records = _distinct_logs(logs)
+    for lg in records:
+        m = int(round(window / lg.period))
+        if m < 2:
+            raise ParameterError(
+                f"--window {window:g} s is {m} sample{'s' if m != 1 else ''} of {lg.source} ({lg.period:.6g} s "
+                f"apart); allowed: a window >= {2 * lg.period:.6g} s"
+            )
+    dt_base = float(model.opt.timestep)
+    out = []
+    with mjlog.quiet():
+        for lg in records:
+            period = lg.period
+            n_sub = max(1, math.ceil(period / dt_base - 1e-9))
+            dt = period / n_sub
+            v_cover = np.maximum(base.v_max, 1.001 * np.abs(lg.volts).max(axis=0))
+            sim = base.replace(Vp_max=float(v_cover[0]), Vy_max=float(v_cover[1]))  # logged volts: not clipped
+            m = int(round(window / period))
+            starts = np.arange(0, lg.n, m)
+            lengths = np.minimum(m, lg.n - starts)
+            run = (sim, plant, path, dt, n_sub, nthread, rest_angles(base), assemble_windows, _Replay)
+            windowed = _simulate(lg, starts, lengths, *run)
+            free = _simulate(lg, np.array([0]), np.array([lg.n]), *run)
+            out.append(
+                Prediction(
+                    source=lg.source,
+                    window_s=m * period,
+                    window_rms=_rms(windowed, lg),
+                    free_run_rms=_rms(free, lg),
+                    samples=lg.n,
+                    t=lg.t,
+                    measured=lg.angles,
+                    windowed=windowed,
+                    free_run=free,
+                    window_starts=starts,
+                )
+            )
+    return tuple(out)
+
+
+def _simulate(lg, starts, lengths, params, plant, path, dt, n_sub, nthread, rest, assemble, replay) -> np.ndarray:
+    """The angles of windows of ``lg`` simulated from their measured states, through its filter, as ``(n, 2)``."""
+    zeros = np.zeros(starts.size, dtype=int)
+    win = assemble([lg], zeros, starts, lengths, lg.period, smooth_angles=False, rest=rest)
+    sim = replay(win, 1, plant, path, dt, n_sub, nthread)
+    ang, ok = sim.run([params], win.x0[None])
+    if not ok:
+        raise InputError(f"{lg.source}: the model's replay of this log became unstable: check units (V, rad) and signs")
+    ang = win.observe(ang)[0]  # (W, L, 2)
+    pred = np.full((lg.n, 2), np.nan)
+    for w in range(win.n):
+        s, n = int(starts[w]), int(lengths[w])
+        pred[s : s + n] = ang[w, :n]
+    pred[:, ~np.array(lg.axes)] = np.nan
+    return pred
+
+
+def _rms(pred: np.ndarray, lg) -> tuple[float | None, float | None]:
+    err = pred - lg.angles
+    return tuple(float(np.sqrt(np.mean(err[:, a] ** 2))) if lg.axes[a] else None for a in range(2))
+
+
+# ------------------------------------------------------------------ outputs
+def write_figure(preds: Sequence[Prediction], path: Path) -> Path:
+    """Measured against predicted angles (windows and free run), with the residuals, one log after another."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from heli_mj.io import atomic_path
+
+    fig, axes = plt.subplots(4, 1, figsize=(11, 9), sharex=True, gridspec_kw={"height_ratios": [3, 1.2, 3, 1.2]})
+    offset = 0.0
+    for i, p in enumerate(preds):
+        t = p.t - p.t[0] + offset
+        for a, label in enumerate(("pitch θ", "yaw φ")):
+            ax, axr = axes[2 * a], axes[2 * a + 1]
+            if np.all(np.isnan(p.measured[:, a])):
+                continue
+            ax.plot(t, p.measured[:, a], color="0.2", lw=1.0, label="measured" if i == 0 else None)
+            ax.plot(t, p.free_run[:, a], color="tab:orange", lw=0.8, ls="--", label="free run" if i == 0 else None)
+            ax.plot(t, p.windowed[:, a], color="tab:blue", lw=0.9,
+                    label=f"windows of {p.window_s:g} s" if i == 0 else None)  # fmt: skip
+            axr.plot(t, 1e3 * (p.windowed[:, a] - p.measured[:, a]), color="tab:blue", lw=0.6)
+            axr.plot(t, 1e3 * (p.free_run[:, a] - p.measured[:, a]), color="tab:orange", lw=0.5, ls="--")
+            ax.set_ylabel(f"{label} [rad]")
+            axr.set_ylabel("residual\n[mrad]")
+        offset = t[-1] + 2 * (p.t[1] - p.t[0])
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("time [s] (logs one after another)")
+    fig.suptitle("heli-mj predict: measured vs predicted angles")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _table(preds: Sequence[Prediction]) -> str:
+    def mrad(v):
+        return "—" if v is None else f"{1e3 * v:.4g}"
+
+    head = f"{'log':<40} {'window':>7} {'window RMS θ, φ [mrad]':>24} {'free run θ, φ [mrad]':>24}"
+    lines = [head, "-" * len(head)]
+    for p in preds:
+        src = p.source if len(p.source) <= 40 else "…" + p.source[-39:]
+        w = f"{mrad(p.window_rms[0])}, {mrad(p.window_rms[1])}"
+        f = f"{mrad(p.free_run_rms[0])}, {mrad(p.free_run_rms[1])}"
+        lines.append(f"{src:<40} {p.window_s:>6.3g}s {w:>24} {f:>24}")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------- CLI
+def _cmd_predict(args: argparse.Namespace) -> int:
+    from heli_mj.io import atomic_write_json, check_target
+    from heli_mj.rig_logs import read_log
+
+    if args.out:
+        check_target(args.out, "--out", folder=True)  # before any work
+    seen: dict[str, str] = {}
+    for p in args.logs:
+        key = str(Path(p).resolve())
+        if key in seen:
+            raise InputError(f"{p}: given twice (as {seen[key]}): give each log once")
+        seen[key] = p
+    mjcf = args.mjcf if args.mjcf is not None else rig_mjcf(args.rig or "thesis")
+    logs = [read_log(p) for p in args.logs]
+    preds = predict(logs, mjcf=mjcf, plant=args.plant, window=args.window, nthread=args.threads)
+    body = predictions_json(preds)
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(out / "predict.json", body)
+        write_figure(preds, out / "predict.png")
+    if args.json:
+        print(json.dumps(body, indent=2))
+    else:
+        print(_table(preds))
+        if args.out:
+            print(f"results written to {args.out}")
+    return 0
+
+
+def add_parser(sub) -> None:
+    """Add ``heli-mj predict`` to the CLI's subcommands."""
+    p = sub.add_parser(
+        "predict",
+        help="how well a model predicts rig logs: window and free-run RMS per axis (MATLAB's compare)",
+        description="Replay each log's volts through a model: RMS error of predictions over windows of S s "
+        "started from the measured state, and of a free run from the first state, per axis in rad. A log's "
+        "filter (log.toml sensors.filter) is applied to the model's angles. See docs/identification.md.",
+    )
+    p.add_argument("logs", nargs="+", metavar="LOG", help="rig logs, as identify reads them (CSV, .mat, log.toml, "
+                   "a heli-mj run)")  # fmt: skip
+    model = p.add_mutually_exclusive_group()
+    model.add_argument("--mjcf", metavar="FILE.xml", default=None, help="the model (e.g. identify's output)")
+    model.add_argument("--rig", choices=tuple(RIGS), default=None, help="a rig member's shipped model (default thesis)")
+    p.add_argument("--plant", choices=("thrust", "ideal"), default="thrust", help="MJCF mode (default thrust)")
+    p.add_argument("--window", type=float, default=WINDOW, metavar="S", help=f"window length, s (default {WINDOW:g})")
+    p.add_argument("--threads", type=int, default=2, help="MuJoCo batch threads (default 2)")
+    p.add_argument("--json", action="store_true", help='print {"logs": [...]} instead of the table')
+    p.add_argument("--out", metavar="DIR", help="write predict.json and predict.png (measured vs predicted) here")
+    p.set_defaults(func=_cmd_predict)

@@ -1,0 +1,112 @@
+"""heli-mj predict: window and free-run RMS against a hand computation, the filter, a missing axis, the CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.io
+from helpers import cli
+
+from heli_mj.errors import InputError, ParameterError
+from heli_mj.log_manifest import LowPass2
+from heli_mj.mjcf import nominal_params
+from heli_mj.predict import predict, predictions_json
+from heli_mj.rig_logs import RigLog, read_log, write_log
+
+PERIOD = 0.01
+T = np.arange(0, 3.0 - 1e-9, PERIOD)  # 300 samples
+PHI = 0.3 * np.sin(2 * T) + 0.1 * T  # what the "rig" measured in yaw
+PHI_DOT = 0.6 * np.cos(2 * T) + 0.1
+
+
+def hanging_log() -> RigLog:
+    """The beam hanging at θ = −π/2 (its unforced rest), no volts, a yaw that the model cannot follow."""
+    angles = np.column_stack([np.full(T.size, -math.pi / 2), PHI])
+    rates = np.column_stack([np.zeros(T.size), PHI_DOT])
+    return RigLog("hanging", "csv", T, np.zeros((T.size, 2)), angles, rates)
+
+
+def coast(phi0: float, rate0: float, t: np.ndarray) -> np.ndarray:
+    """Yaw from (φ0, φ̇0) with θ = −π/2 and no volts: Jy·φ̈ = −By·φ̇, so φ = φ0 + φ̇0·τ·(1 − e^(−t/τ)), τ = Jy/By."""
+    p = nominal_params()
+    tau = p.Jy / p.By  # the m·l²·cos²θ term vanishes at θ = −π/2
+    return phi0 + rate0 * tau * (1 - np.exp(-t / tau))
+
+
+def test_window_and_free_run_rms_against_a_hand_computation():
+    (res,) = predict([hanging_log()], window=1.0)
+    # by hand: windows of 100 samples, each from the logged state at its first sample
+    pred = np.empty(T.size)
+    for k in range(0, T.size, 100):
+        pred[k : k + 100] = coast(PHI[k], PHI_DOT[k], T[k : k + 100] - T[k])
+    window_rms = math.sqrt(np.mean((pred - PHI) ** 2))
+    free_rms = math.sqrt(np.mean((coast(PHI[0], PHI_DOT[0], T) - PHI) ** 2))
+    assert res.window_rms[1] == pytest.approx(window_rms, rel=1e-8)
+    assert res.free_run_rms[1] == pytest.approx(free_rms, rel=1e-8)
+    assert res.window_rms[0] < 1e-12 and res.free_run_rms[0] < 1e-12  # the beam stays at rest, as measured
+    assert free_rms > 0.1 and window_rms > 0.1  # the figures are not trivially small
+    assert res.window_s == pytest.approx(1.0) and res.samples == T.size
+    np.testing.assert_array_equal(res.window_starts, [0, 100, 200])
+    body = predictions_json([res])
+    assert set(body["logs"][0]) == {"source", "window_s", "window_rms", "free_run_rms", "samples"}
+
+
+def test_the_model_passes_through_the_logs_filter_and_a_missing_axis_is_null(tmp_path):
+    """A filtered yaw-only log as a manifest: each window's prediction is the filter's output by hand."""
+    f = LowPass2(50.0, 0.8)
+    scipy.io.savemat(tmp_path / "m.mat", {"m": np.vstack([T, PHI, PHI_DOT])}, format="4")
+    (tmp_path / "log.toml").write_text("""[signals]
+t = { file = "m.mat", row = 1 }
+Vp = { value = 0.0 }
+Vy = { value = 0.0 }
+phi = { file = "m.mat", row = 2 }
+phi_dot = { file = "m.mat", row = 3 }
+[sensors]
+filter = { kind = "lowpass2", omega = 50.0, zeta = 0.8 }
+""")
+    log = read_log(tmp_path / "log.toml")
+    (res,) = predict([log], window=0.5)
+    pred = np.empty(T.size)
+    for k in range(0, T.size, 50):
+        s = slice(k, k + 50)
+        raw = coast(PHI[k] + f.lag() * PHI_DOT[k], PHI_DOT[k], T[s] - T[k])  # the state behind the filter
+        pred[s] = f.apply(raw, PERIOD, PHI[k], PHI_DOT[k])
+    assert res.window_rms[1] == pytest.approx(math.sqrt(np.mean((pred - PHI) ** 2)), rel=1e-7)
+    assert res.window_rms[0] is None and res.free_run_rms[0] is None
+    assert np.all(np.isnan(res.windowed[:, 0]))
+    # pitch is not logged: the model's pitch starts each window at its rest, hanging at −π/2
+    assert predictions_json([res])["logs"][0]["window_rms"][0] is None
+
+
+def test_bad_requests():
+    log = hanging_log()
+    with pytest.raises(ParameterError, match=r"allowed: a window >= 0.02 s"):
+        predict([log], window=0.01)
+    with pytest.raises(ParameterError, match="number of seconds"):
+        predict([log], window=float("nan"))
+    with pytest.raises(InputError, match="given twice"):
+        predict([log, log])
+
+
+def test_cli_json_figure_and_errors(tmp_path):
+    write_log(tmp_path / "hang.csv", hanging_log())
+    out = cli("predict", tmp_path / "hang.csv", "--json", "--out", tmp_path / "res", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    body = json.loads(out.stdout)
+    assert body == json.loads((tmp_path / "res" / "predict.json").read_text())
+    assert len(body["logs"]) == 1 and body["logs"][0]["samples"] == T.size
+    assert (tmp_path / "res" / "predict.png").stat().st_size > 10_000
+    (tmp_path / "taken").write_text("")
+    for args, words in (
+        (["--out", tmp_path / "taken"], "is a file, not a folder"),
+        (["--rig", "thesis", "--mjcf", "x.xml"], "not allowed with argument"),
+        (["--rig", "lab3"], "invalid choice: 'lab3'"),
+        (["--window", "0.001"], "allowed: a window >= 0.02 s"),
+    ):
+        bad = cli("predict", tmp_path / "hang.csv", *args, cwd=tmp_path)
+        assert bad.returncode == 2 and words in bad.stderr and bad.stderr.count("\n") == 1, bad.stderr
+    assert not list(Path(tmp_path).glob("MUJOCO_LOG.TXT"))
