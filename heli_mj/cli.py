@@ -17,12 +17,19 @@ from heli_mj.errors import HeliMjError
 def _cmd_validate(args: argparse.Namespace) -> int:
     from heli_mj import validate
     from heli_mj.mjcf import model_timestep
-    from heli_mj.runner import check_memory
 
     # five profiles, each through three plant set-ups and the analytic model: about 160 float64 per physics step
-    steps = args.duration / model_timestep(args.mjcf)
+    from heli_mj.rig import rig_mjcf, thesis_expressible
+    from heli_mj.runner import check_memory
+
+    path = args.mjcf if args.mjcf is not None else (None if args.rig == "thesis" else str(rig_mjcf(args.rig)))
+    steps = args.duration / model_timestep(path)
     check_memory(8.0 * 160 * steps, f"validate --duration {args.duration:g} ({steps:.3g} steps)", "shorten --duration")
-    report = validate.run(duration=args.duration, seed=args.seed, path=args.mjcf)
+    if path is None or thesis_expressible(path):
+        report = validate.run(duration=args.duration, seed=args.seed, path=path)
+    else:  # a family member the thesis record cannot express: MuJoCo against the family's twin
+        report = validate.run_member(path, duration=args.duration, seed=args.seed, label=args.rig if not args.mjcf
+                                     else "member")  # fmt: skip
     print(report.table())
     return 0 if report.ok else 1
 
@@ -556,7 +563,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--duration", type=_positive_float, default=10.0, help="profile length, s (default 10)")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the random profiles (default 0)")
-    p.add_argument("--mjcf", metavar="PATH", default=None, help="MJCF file to validate (default: heli2dof.xml)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--mjcf", metavar="PATH", default=None, help="MJCF file to validate (default: heli2dof.xml)")
+    where.add_argument("--rig", choices=("thesis", "aero"), default="thesis",
+                       help="a shipped rig member (default thesis: heli2dof.xml; aero: the Quanser Aero)")  # fmt: skip
     p.set_defaults(func=_cmd_validate)
 
     for cmd, helptext in (

@@ -356,10 +356,14 @@ def _savgol(x: np.ndarray, length: int, order: int, deriv: int = 0, delta: float
     return out
 
 
-def rest_angles(params: HeliParams) -> tuple[float, float]:
-    """``(θ, φ)`` at which an axis a log lacks starts: the beam's rest with no volts (gravity ``m·g·l·cos θ``
-    has its stable zero at ``θ = −π/2`` for a centre of mass on the nose side), and yaw 0."""
-    return (-math.copysign(math.pi / 2, params.l_cm), 0.0)
+def rest_angles(lx: float, lz: float = 0.0) -> tuple[float, float]:
+    """``(θ, φ)`` at which an axis a log lacks starts: the beam's rest with no volts, and yaw 0.
+
+    The rest is the lowest centre of mass: at ``(lx, lz)`` in the beam frame its height is
+    ``lx·sin θ + lz·cos θ``, least at ``θ = atan2(−lx, −lz)`` (−π/2 for the thesis rig's nose-heavy beam,
+    0 for a centre of mass below the pitch axis).
+    """
+    return (math.atan2(-lx, -lz), 0.0)
 
 
 def _cut(logs: Sequence[RigLog], window: float, period: float, rest=(0.0, 0.0)) -> _Windows:
@@ -667,7 +671,7 @@ def identify(
     dt_base = float(model.opt.timestep)
     n_sub = max(1, math.ceil(period / dt_base - 1e-9))
     dt = period / n_sub
-    win = _cut(records, window, period, rest_angles(base))
+    win = _cut(records, window, period, rest_angles(base.l_cm))
     quantum, q_offset = _quantiser(records, win, counts)
     v_cover = np.maximum(base.v_max, 1.001 * np.abs(np.concatenate([lg.volts for lg in records])).max(axis=0))
     sim_base = base.replace(Vp_max=float(v_cover[0]), Vy_max=float(v_cover[1]))  # logged volts are never clipped

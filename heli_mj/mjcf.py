@@ -143,6 +143,10 @@ def load_model(
         )
     model = _compile(spec, where)
     model_ids(model)
+    from heli_mj.rig import install_signed_square, needs_signed_square
+
+    if needs_signed_square(model):  # a rotor whose thrust is a signed square of its speed (mjcf/aero.xml)
+        install_signed_square()
     if params is not None:
         apply_params(model, params)
     return model

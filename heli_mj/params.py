@@ -122,6 +122,7 @@ class HeliParams:
             not give the mass matrix ``diag(Jp + m·l², Jy + m·l²·cos²θ)``.
         """
         ids = model_ids(model)
+        _thesis_record(model, ids)
         beam, yawb = ids["beam"], ids["yaw_body"]
         if not np.allclose(model.body_iquat[beam], [1, 0, 0, 0]) or not np.allclose(
             model.body_iquat[yawb], [1, 0, 0, 0]
@@ -156,6 +157,26 @@ class HeliParams:
             g=-model.opt.gravity[2],
             Vp_max=range_p[1],
             Vy_max=range_y[1],
+        )
+
+
+def _thesis_record(model: mujoco.MjModel, ids: dict[str, int]) -> None:
+    """Refuse, in one line, a family member this record cannot describe (signed-square thrust, Coulomb
+    friction, a centre of mass off the beam axis): see heli_mj.rig."""
+    what = []
+    for name in ACTUATORS:
+        a = ids[name]
+        if model.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_USER:
+            what.append(f"{name}: signed-square thrust")
+    constrained = not (model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    if constrained and np.any(model.dof_frictionloss[[ids["pitch_dof"], ids["yaw_dof"]]] > 0):
+        what.append("Coulomb friction")
+    if model.body_ipos[ids["beam"]][2] != 0:
+        what.append("centre of mass off the beam axis")
+    if what:
+        raise ModelFileError(
+            f"this MJCF is a rig the thesis model cannot express ({'; '.join(what)}): the plants, controllers, "
+            "tuning and identify take the thesis rig for now; heli-mj validate --rig and predict take any member"
         )
 
 

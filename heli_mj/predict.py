@@ -35,14 +35,10 @@ import numpy as np
 
 from heli_mj.errors import InputError, ParameterError
 
-__all__ = ["RIGS", "WINDOW", "Prediction", "predict", "predictions_json"]
+__all__ = ["WINDOW", "Prediction", "predict", "predictions_json"]
 
 WINDOW = 1.0
 """Default window length, s."""
-RIGS: dict[str, str] = {"thesis": "heli2dof.xml"}
-"""The rig members ``--rig`` names, and their MJCF file in ``mjcf/``."""
-
-
 @dataclass(frozen=True)
 class Prediction:
     """What :func:`predict` found on one log.
@@ -87,15 +83,6 @@ def predictions_json(preds: Sequence[Prediction]) -> dict:
     return {"logs": [p.as_dict() for p in preds]}
 
 
-def rig_mjcf(name: str) -> Path:
-    """The MJCF file of a rig member (:data:`RIGS`); a ParameterError naming the members otherwise."""
-    from heli_mj.mjcf import mjcf_dir
-
-    if name not in RIGS:
-        raise ParameterError(f"--rig {name!r}: unknown rig; allowed: {', '.join(RIGS)}")
-    return mjcf_dir() / RIGS[name]
-
-
 def predict(
     logs: Sequence,
     *,
@@ -127,17 +114,16 @@ def predict(
         raise ParameterError(f"--window must be a number of seconds > 0, got {window!r}")
     if isinstance(nthread, bool) or not isinstance(nthread, int) or nthread < 0:
         raise ParameterError(f"nthread must be a whole number >= 0 (0: every CPU), got {nthread!r}")
+    from heli_mj.rig import thesis_expressible
+
     path = str(mjcf) if mjcf is not None else None
+    if path is not None and not thesis_expressible(path):
+        return _predict_member(logs, path, window)
     model = load_model(plant, path=path)
     base = HeliParams.from_model(model)
     records = _distinct_logs(logs)
     for lg in records:
-        m = int(round(window / lg.period))
-        if m < 2:
-            raise ParameterError(
-                f"--window {window:g} s is {m} sample{'s' if m != 1 else ''} of {lg.source} ({lg.period:.6g} s "
-                f"apart); allowed: a window >= {2 * lg.period:.6g} s"
-            )
+        _window_count(lg, window)
     dt_base = float(model.opt.timestep)
     out = []
     with mjlog.quiet():
@@ -150,7 +136,7 @@ def predict(
             m = int(round(window / period))
             starts = np.arange(0, lg.n, m)
             lengths = np.minimum(m, lg.n - starts)
-            run = (sim, plant, path, dt, n_sub, nthread, rest_angles(base), assemble_windows, _Replay)
+            run = (sim, plant, path, dt, n_sub, nthread, rest_angles(base.l_cm), assemble_windows, _Replay)
             windowed = _simulate(lg, starts, lengths, *run)
             free = _simulate(lg, np.array([0]), np.array([lg.n]), *run)
             out.append(
@@ -168,6 +154,106 @@ def predict(
                 )
             )
     return tuple(out)
+
+
+def _window_count(lg, window: float) -> int:
+    m = int(round(window / lg.period))
+    if m < 2:
+        raise ParameterError(
+            f"--window {window:g} s is {m} sample{'s' if m != 1 else ''} of {lg.source} ({lg.period:.6g} s "
+            f"apart); allowed: a window >= {2 * lg.period:.6g} s"
+        )
+    return m
+
+
+def _predict_member(logs, path: str, window: float) -> tuple[Prediction, ...]:
+    """:func:`predict` on a family member the thesis record cannot express (rotor states, friction: heli_mj.rig).
+
+    Each window's rotor states start where the logged volts have driven them from rest at the log's first
+    volts (the same RK4 filter MuJoCo integrates).
+    """
+    from heli_mj import mjlog
+    from heli_mj.identify import _distinct_logs, assemble_windows, rest_angles
+    from heli_mj.rig import load_rig, rig_params
+
+    records = _distinct_logs(logs)
+    for lg in records:
+        _window_count(lg, window)
+    out = []
+    with mjlog.quiet():
+        base_model = load_rig(path)
+        params = rig_params(base_model)
+        for lg in records:
+            n_sub = max(1, math.ceil(lg.period / float(base_model.opt.timestep) - 1e-9))
+            model = load_rig(path, timestep=lg.period / n_sub)
+            m = _window_count(lg, window)
+            starts = np.arange(0, lg.n, m)
+            lengths = np.minimum(m, lg.n - starts)
+            rest = rest_angles(params.lx, params.lz)
+            rotors = _rotor_states(lg, params, lg.period / n_sub, n_sub)
+            windowed = _simulate_member(lg, starts, lengths, model, n_sub, rest, rotors, assemble_windows)
+            free = _simulate_member(lg, np.array([0]), np.array([lg.n]), model, n_sub, rest, rotors, assemble_windows)
+            out.append(Prediction(lg.source, m * lg.period, _rms(windowed, lg), _rms(free, lg), lg.n, lg.t,
+                                  lg.angles, windowed, free, starts))  # fmt: skip
+    return tuple(out)
+
+
+def _rotor_states(lg, params, dt: float, n_sub: int) -> np.ndarray:
+    """``(n, 2)`` rotor states at each sample: the volts (clipped to the limits) through each rotor's lag,
+    stepped as MuJoCo's RK4 steps ``ȧ = (u − a)/τ`` (``n_sub`` steps of ``dt`` a sample), from rest at the
+    first volts."""
+    vmax = np.array([params.Vp_max, params.Vy_max])
+    u = np.clip(lg.volts, -vmax, vmax)
+    out = np.empty_like(u)
+    for j, tau in enumerate((params.tau_p, params.tau_y)):
+        if tau <= 0:
+            out[:, j] = u[:, j]
+            continue
+        z = -dt / tau
+        keep = (1 + z + z * z / 2 + z**3 / 6 + z**4 / 24) ** n_sub  # RK4's factor on a − u over one sample
+        a = u[0, j]
+        for k in range(lg.n):
+            out[k, j] = a
+            a = u[k, j] + (a - u[k, j]) * keep
+    return out
+
+
+def _simulate_member(lg, starts, lengths, model, n_sub: int, rest, rotors, assemble) -> np.ndarray:
+    """:func:`_simulate` on a member's MJCF: one ``MjData`` a window, its rotor states from ``rotors``."""
+    import mujoco
+
+    from heli_mj.params import model_ids
+
+    zeros = np.zeros(starts.size, dtype=int)
+    win = assemble([lg], zeros, starts, lengths, lg.period, smooth_angles=False, rest=rest)
+    ids = model_ids(model)
+    iq, iv = [ids["pitch_qpos"], ids["yaw_qpos"]], [ids["pitch_dof"], ids["yaw_dof"]]
+    acts = [int(model.actuator_actadr[ids[a]]) for a in ("Vp", "Vy")]
+    ctrl = [ids["Vp"], ids["Vy"]]
+    ang = np.zeros((1, win.n, win.steps, 2))
+    data = mujoco.MjData(model)
+    for w in range(win.n):
+        mujoco.mj_resetData(model, data)
+        x0 = win.x0[w]
+        data.qpos[iq], data.qvel[iv] = x0[[0, 2]], x0[[1, 3]]
+        for j, a in enumerate(acts):
+            if a >= 0:
+                data.act[a] = rotors[starts[w], j]
+        s = int(starts[w])
+        ang[0, w, 0] = x0[[0, 2]]
+        for k in range(1, int(lengths[w])):
+            data.ctrl[ctrl] = lg.volts[s + k - 1]
+            mujoco.mj_step(model, data, n_sub)
+            ang[0, w, k] = data.qpos[iq]
+        if data.warning.number.any() or not np.all(np.isfinite(ang[0, w])):
+            raise InputError(f"{lg.source}: the model's replay of this log became unstable: check units and signs")
+    ang = win.observe(ang)[0]
+    pred = np.full((lg.n, 2), np.nan)
+    for w in range(win.n):
+        s, n = int(starts[w]), int(lengths[w])
+        pred[s : s + n] = ang[w, :n]
+    pred[:, ~np.array(lg.axes)] = np.nan
+    return pred
 
 
 def _simulate(lg, starts, lengths, params, plant, path, dt, n_sub, nthread, rest, assemble, replay) -> np.ndarray:
@@ -246,6 +332,7 @@ def _table(preds: Sequence[Prediction]) -> str:
 # ---------------------------------------------------------------------- CLI
 def _cmd_predict(args: argparse.Namespace) -> int:
     from heli_mj.io import atomic_write_json, check_target
+    from heli_mj.rig import rig_mjcf
     from heli_mj.rig_logs import read_log
 
     if args.out:
@@ -256,7 +343,7 @@ def _cmd_predict(args: argparse.Namespace) -> int:
         if key in seen:
             raise InputError(f"{p}: given twice (as {seen[key]}): give each log once")
         seen[key] = p
-    mjcf = args.mjcf if args.mjcf is not None else rig_mjcf(args.rig or "thesis")
+    mjcf = args.mjcf if args.mjcf is not None else (None if args.rig in (None, "thesis") else rig_mjcf(args.rig))
     logs = [read_log(p) for p in args.logs]
     preds = predict(logs, mjcf=mjcf, plant=args.plant, window=args.window, nthread=args.threads)
     body = predictions_json(preds)
@@ -287,7 +374,8 @@ def add_parser(sub) -> None:
                    "a heli-mj run)")  # fmt: skip
     model = p.add_mutually_exclusive_group()
     model.add_argument("--mjcf", metavar="FILE.xml", default=None, help="the model (e.g. identify's output)")
-    model.add_argument("--rig", choices=tuple(RIGS), default=None, help="a rig member's shipped model (default thesis)")
+    model.add_argument("--rig", choices=("thesis", "aero"), default=None,
+                       help="a shipped member's model (default thesis: heli2dof.xml; aero: the Quanser Aero)")
     p.add_argument("--plant", choices=("thrust", "ideal"), default="thrust", help="MJCF mode (default thrust)")
     p.add_argument("--window", type=float, default=WINDOW, metavar="S", help=f"window length, s (default {WINDOW:g})")
     p.add_argument("--threads", type=int, default=2, help="MuJoCo batch threads (default 2)")

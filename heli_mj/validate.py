@@ -257,3 +257,125 @@ def run(duration: float = 10.0, seed: int = 0, path: str | None = None) -> Repor
         report.warnings = warnings
         report.rows += check_convergence(path=path)
     return report
+
+
+# ------------------------------------------------------------ family members
+def simulate_member(model, x0: np.ndarray, volts: np.ndarray) -> np.ndarray:
+    """A member's MJCF stepped from ``x0`` ``(N, 6)`` (θ, θ̇, φ, φ̇, rotor states) under ``volts`` ``(T, N, 2)``."""
+    from heli_mj.params import model_ids
+
+    ids = model_ids(model)
+    iq, iv = [ids["pitch_qpos"], ids["yaw_qpos"]], [ids["pitch_dof"], ids["yaw_dof"]]
+    acts = [int(model.actuator_actadr[ids[a]]) for a in ("Vp", "Vy")]
+    ctrl = [ids["Vp"], ids["Vy"]]
+    out = np.empty((volts.shape[0] + 1,) + x0.shape)
+    out[0] = x0
+    for n in range(x0.shape[0]):
+        data = mujoco.MjData(model)
+        data.qpos[iq], data.qvel[iv] = x0[n, 0::2][:2], x0[n, 1::2][:2]
+        for j, a in enumerate(acts):
+            if a >= 0:
+                data.act[a] = x0[n, 4 + j]
+        for k in range(volts.shape[0]):
+            data.ctrl[ctrl] = volts[k, n]
+            mujoco.mj_step(model, data)
+            out[k + 1, n, :4] = data.qpos[iq[0]], data.qvel[iv[0]], data.qpos[iq[1]], data.qvel[iv[1]]
+            out[k + 1, n, 4:] = [data.act[a] if a >= 0 else 0.0 for a in acts]
+    return out
+
+
+def run_member(path, duration: float = 10.0, seed: int = 0, label: str = "member") -> Report:
+    """MuJoCo against the family's analytic twin (:mod:`heli_mj.rig`) for one member's MJCF.
+
+    The same checks as :func:`run`: terms (mass matrix, bias and damping, the accelerations with the
+    rotors and the friction) at random states, open-loop profiles through both with the same RK4 and
+    dt, and RK4's order against DOP853.
+    """
+    from heli_mj import mjlog
+    from heli_mj.params import model_ids
+    from heli_mj.rig import RigTwin, load_rig, rig_params
+
+    report = Report()
+    with mjlog.quiet():
+        model = load_rig(path)
+        params = rig_params(model)
+        twin = RigTwin(params)
+        ids = model_ids(model)
+        iq, iv = [ids["pitch_qpos"], ids["yaw_qpos"]], [ids["pitch_dof"], ids["yaw_dof"]]
+        acts = [int(model.actuator_actadr[ids[a]]) for a in ("Vp", "Vy")]
+        rng = np.random.default_rng(seed)
+        vmax = np.array([params.Vp_max, params.Vy_max])
+        data = mujoco.MjData(model)
+        full = np.zeros((model.nv, model.nv))
+        err_m, err_h, err_a = np.zeros(2), np.zeros(2), np.zeros(2)
+        for _ in range(200):
+            x = np.concatenate([rng.uniform([-1.5, -5, -np.pi, -5], [1.5, 5, np.pi, 5]), rng.uniform(-vmax, vmax)])
+            v = rng.uniform(-vmax, vmax)
+            data.qpos[iq], data.qvel[iv] = x[0::2][:2], x[1::2][:2]
+            for j, a in enumerate(acts):
+                if a >= 0:
+                    data.act[a] = x[4 + j]
+            data.ctrl[[ids["Vp"], ids["Vy"]]] = v
+            mujoco.mj_forward(model, data)
+            mujoco.mj_fullM(model, data, full)
+            m_an = twin.mass_matrix(x[0])
+            err_m = np.maximum(err_m, np.abs(full[np.ix_(iv, iv)] - m_an).max(axis=1) / np.abs(m_an).max())
+            h_an = twin.bias(x) + np.array([params.Bp * x[1], params.By * x[3]])
+            h_mj = data.qfrc_bias[iv] - data.qfrc_passive[iv]
+            scale = max(np.abs(h_an).max(), params.m * params.g * max(abs(params.lx), abs(params.lz)), 1e-300)
+            err_h = np.maximum(err_h, np.abs(h_mj - h_an) / scale)
+            acc = twin.derivative(x[None], v[None])[0][[1, 3]]
+            err_a = np.maximum(err_a, np.abs(data.qacc[iv] - acc) / max(np.abs(acc).max(), 1e-300))
+        b = BOUNDS["terms"]
+        for what, e in (("mass matrix", err_m), ("bias + damping", err_h), ("accelerations (rotors, friction)", err_a)):
+            report.rows.append(Row(f"{label}: {what} (rel.)", "random states", *e, f"<= {b:g}", bool(e.max() <= b)))
+        dt = float(model.opt.timestep)
+        prof = profiles(duration, dt, vmax, seed)
+        names = [n for n in prof if "wind" not in n]  # a member's twin takes no disturbance torques
+        volts = np.stack([prof[k][0] for k in names], axis=1)
+        x0 = np.concatenate([_initial_states(len(names), seed), np.zeros((len(names), 2))], axis=1)
+        mj = simulate_member(model, x0, volts)
+        ref = np.empty_like(mj)
+        ref[0] = x = x0
+        for k in range(volts.shape[0]):
+            ref[k + 1] = x = twin.step(x, volts[k], dt)
+        dev = np.abs(mj - ref).max(axis=0)
+        bt = BOUNDS["trajectory"]
+        for j, name in enumerate(names):
+            ok = bool(max(dev[j, 0], dev[j, 2]) <= bt)
+            report.rows.append(Row(f"{label}: MuJoCo vs the family's twin", name, dev[j, 0], dev[j, 2],
+                                   f"<= {bt:g} rad", ok))  # fmt: skip
+        report.rows += _member_convergence(path, twin, vmax, label)
+    return report
+
+
+def _member_convergence(path, twin, vmax, label: str, duration: float = 2.0, dts=(0.008, 0.004, 0.002)) -> list[Row]:
+    from scipy.integrate import solve_ivp
+
+    from heli_mj.rig import load_rig
+
+    # yaw keeps turning one way: the friction stays saturated, a smooth flow whose RK4 error goes as dt⁴
+    x0 = np.array([[0.3, -0.2, 0.5, 2.0, 0.0, 0.0]])
+    v = np.array([[0.3, 0.8]]) * vmax
+    sol = solve_ivp(lambda _t, y: twin.derivative(y[None], v)[0], (0.0, duration), x0[0], method="DOP853",
+                    rtol=1e-13, atol=1e-14)  # fmt: skip
+    exact = sol.y[:, -1]
+    errs = {f"{label}: the family's twin RK4": [], f"{label}: MuJoCo RK4": []}
+    for dt in dts:
+        n = int(round(duration / dt))
+        x = x0
+        for _ in range(n):
+            x = twin.step(x, v, dt)
+        model = load_rig(path, timestep=dt)
+        xm = simulate_member(model, x0, np.repeat(v[None], n, 0))[-1, 0]
+        errs[f"{label}: the family's twin RK4"].append(np.abs(x[0] - exact)[[0, 2]])
+        errs[f"{label}: MuJoCo RK4"].append(np.abs(xm - exact)[[0, 2]])
+    lo, hi = BOUNDS["order"]
+    rows = []
+    for who, e in errs.items():
+        e = np.array(e)
+        order = np.log(e[:-1] / e[1:]) / np.log(np.array(dts[:-1]) / np.array(dts[1:]))[:, None]
+        ok = bool(np.all(order >= lo) and np.all(order <= hi))
+        rows.append(Row(f"{who} vs DOP853: order", f"dt {dts[0] * 1e3:g}..{dts[-1] * 1e3:g} ms",
+                        float(order.min(axis=0)[0]), float(order.min(axis=0)[1]), f"in [{lo}, {hi}]", ok))  # fmt: skip
+    return rows

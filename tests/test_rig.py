@@ -1,0 +1,118 @@
+"""The rig family: the Aero member's numbers, the signed-square rotor gain, the twin against MuJoCo."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import mujoco.batch
+import numpy as np
+import pytest
+from helpers import TABLE_5_1, cli
+
+from heli_mj import validate
+from heli_mj.errors import ModelFileError
+from heli_mj.params import HeliParams, model_ids
+from heli_mj.rig import LINEAR, SIGNED_SQUARE, RigTwin, load_rig, rig_mjcf, rig_params, thesis_expressible
+
+# the dataset author's public parameters (rigdata README), typed here only as the test oracle
+AUTHOR = dict(d_t=0.158, d_x=0.016, m_e=0.2, I_byy=0.01837, I_fyzz=1.05e-4, K_w=17.38, K_mth=1.26e-6, K_tth=1.08e-6,
+              d_th=0.0031, d_psi=0.0075)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def aero():
+    model = load_rig(rig_mjcf("aero"))
+    return model, rig_params(model)
+
+
+def test_the_aero_member_carries_the_public_parameters(aero):
+    _, p = aero
+    a = AUTHOR
+    assert p.map_p == p.map_y == SIGNED_SQUARE and p.tau_p == p.tau_y == 0.15
+    assert p.Vp_max == p.Vy_max == 24.0
+    assert p.Mpp == pytest.approx(a["I_byy"], rel=1e-12)  # the author's pitch inertia, centre of mass included
+    assert p.Jy + p.Jc == pytest.approx(a["I_fyzz"] + a["I_byy"], rel=1e-12)  # their yaw inertia at level
+    assert p.m * p.g * -p.lz == pytest.approx(a["m_e"] * 9.81 * a["d_x"], rel=1e-12) and p.lx == 0.0
+    assert (p.Bp, p.By) == (a["d_th"], a["d_psi"])
+    # thrust K_mθ·ω|ω| with ω = K_ω·a; the pitch torque at level d_t·thrust, the couplings their ratio
+    assert p.gain_p == pytest.approx(a["K_mth"] * a["K_w"] ** 2, rel=1e-12) and p.gain_y == p.gain_p
+    assert p.Kpp == pytest.approx(a["d_t"], rel=1e-12) and p.Kyy == pytest.approx(a["d_t"], rel=1e-12)
+    assert p.Kpy == pytest.approx(a["d_t"] * a["K_tth"] / a["K_mth"], rel=1e-12)  # +V_t gives a small +θ
+    assert p.Kyp == pytest.approx(-a["d_t"] * a["K_tth"] / a["K_mth"], rel=1e-12)  # +V_m gives a −ψ torque
+    assert p.Fy > 0 and p.Fp == 0.0
+
+
+def test_the_rotor_force_is_a_signed_square_of_its_state_in_every_stepper(aero):
+    model, p = aero
+    ids = model_ids(model)
+    data = mujoco.MjData(model)
+    for a in (-7.5, -0.3, 0.0, 2.0, 11.0):
+        data.act[model.actuator_actadr[ids["Vp"]]] = a
+        data.act[model.actuator_actadr[ids["Vy"]]] = -a
+        mujoco.mj_forward(model, data)
+        assert data.actuator_force[ids["Vp"]] == p.gain_p * a * abs(a)
+        assert data.actuator_force[ids["Vy"]] == -p.gain_y * a * abs(a)
+    # a batch on two threads steps it as mj_step does
+    volts = np.array([[18.0, -9.0], [-12.0, 20.0]])
+    batch = mujoco.batch.Batch(model, nsim=2, nthread=2)
+    batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
+    batch.bind("ctrl")[:] = volts
+    batch.step(nstep=500)
+    for i in range(2):
+        mujoco.mj_resetData(model, data)
+        data.ctrl[:] = volts[i]
+        mujoco.mj_step(model, data, 500)
+        np.testing.assert_array_equal(batch.bind("qpos")[i], data.qpos)
+        assert np.abs(data.qpos).max() > 0.01
+
+
+def test_mujoco_and_the_twin_agree_to_round_off_on_both_members():
+    for name in ("aero", "thesis"):
+        report = validate.run_member(rig_mjcf(name), duration=1.0, label=name)
+        assert report.ok, report.table()
+        traj = [r for r in report.rows if "twin" in r.check and "order" not in r.check]
+        assert traj and max(max(r.pitch, r.yaw) for r in traj) < 1e-12, report.table()
+
+
+def test_the_twin_has_the_friction_and_the_lag():
+    """Closed forms: a rotor's state follows its volts with τ; friction holds a slow joint, a fast one coasts down."""
+    p = rig_params(load_rig(rig_mjcf("aero")))
+    twin = RigTwin(p)
+    x = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]])
+    v = np.array([[10.0, -10.0]])
+    dt, n = 1e-3, 150
+    for _ in range(n):
+        x = twin.step(x, v, dt)
+    assert x[0, 4] == pytest.approx(10.0 * (1 - math.exp(-n * dt / p.tau_p)), rel=1e-9)
+    assert x[0, 5] == pytest.approx(-10.0 * (1 - math.exp(-n * dt / p.tau_y)), rel=1e-9)
+    # yaw spinning fast, no volts, level: Myy·φ̈ = −By·φ̇ − Fy (the friction saturated)
+    x = np.array([[0.0, 0.0, 0.0, 3.0, 0.0, 0.0]])
+    acc = twin.derivative(x, np.zeros((1, 2)))[0, 3]
+    assert acc == pytest.approx(-(p.By * 3.0 + p.Fy) / (p.Jy + p.Jc), rel=1e-12)
+    # at rest it stays: the soft friction only opposes what would move it
+    assert twin.derivative(np.zeros((1, 6)), np.zeros((1, 2)))[0, 3] == 0.0
+
+
+def test_the_thesis_rig_is_the_family_member_with_nothing_added():
+    model = load_rig(rig_mjcf("thesis"))
+    p, h = rig_params(model), HeliParams.from_model(model)
+    assert p.map_p == p.map_y == LINEAR and p.lags is False and p.Fp == p.Fy == 0.0 and p.lz == 0.0 and p.Jc == 0.0
+    assert p.Mpp == pytest.approx(TABLE_5_1["Jp"] + TABLE_5_1["m"] * TABLE_5_1["l_cm"] ** 2, rel=1e-12)
+    assert p.Jy == pytest.approx(TABLE_5_1["Jy"], rel=1e-12)
+    for k in ("Kpp", "Kyy", "Kpy", "Kyp"):
+        assert getattr(p, k) == pytest.approx(getattr(h, k), rel=1e-12, abs=1e-16)
+    assert thesis_expressible(rig_mjcf("thesis")) and not thesis_expressible(rig_mjcf("aero"))
+
+
+def test_the_thesis_record_refuses_the_aero_in_one_line(tmp_path):
+    with pytest.raises(ModelFileError, match=r"a rig the thesis model cannot express \(Vp: signed-square thrust"):
+        HeliParams.from_model(load_rig(rig_mjcf("aero")))
+    out = cli("run", "--scenario", "thesis_sine", "--controller", "pid", "--mjcf", rig_mjcf("aero"), cwd=tmp_path)
+    assert out.returncode == 2 and "cannot express" in out.stderr and out.stderr.count("\n") == 1, out.stderr
+
+
+def test_cli_validate_rig_aero(tmp_path):
+    out = cli("validate", "--rig", "aero", "--duration", "1", cwd=tmp_path)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert out.stdout.rstrip().endswith("PASS") and "aero: MuJoCo vs the family's twin" in out.stdout
