@@ -1423,6 +1423,8 @@ def _cmd_identify(args: argparse.Namespace) -> int:
             raise InputError(f"{p}: given twice (as {seen[key]}): give each log once")
         seen[key] = p
     counts = _counts_arg(args.encoder_counts)
+    if args.rig not in (None, "thesis"):
+        return _cmd_identify_member(args)
     logs = [read_log(p, columns=args.columns, env=args.env, variable=args.variable) for p in args.logs]
     quiet = args.quiet or args.json
     res = identify(
@@ -1447,6 +1449,34 @@ def _cmd_identify(args: argparse.Namespace) -> int:
             print(f"results written to {args.out}")
         else:
             print("heli-mj: note: no --out DIR: the calibrated MJCF and the report are not written", file=sys.stderr)
+    return 0 if res.ok else 1
+
+
+def _cmd_identify_member(args: argparse.Namespace) -> int:
+    """``identify --rig NAME`` for a member the thesis record cannot express (:mod:`heli_mj.rig_identify`)."""
+    from heli_mj.io import atomic_write_json, atomic_write_text
+    from heli_mj.rig import rig_mjcf
+    from heli_mj.rig_identify import MEMBER_DEFAULT, identify_member, member_xml
+
+    if args.mjcf is not None:
+        raise InputError("--rig and --mjcf name the base model twice: give one")
+    if args.fixed or args.plant != "thrust" or args.encoder_counts is not None:
+        raise InputError("--fixed, --plant and --encoder-counts apply to the thesis rig; with --rig, free or fix "
+                         "parameters with --params (its preset's values are the start)")  # fmt: skip
+    path = rig_mjcf(args.rig)
+    logs = [read_log(p, columns=args.columns, env=args.env, variable=args.variable) for p in args.logs]
+    names = args.params if args.params != ",".join(DEFAULT_PARAMS) else ",".join(MEMBER_DEFAULT)
+    quiet = args.quiet or args.json
+    res = identify_member(logs, path, params=names, window=args.window, max_iter=args.max_iter,
+                          progress=None if quiet else (lambda line: print(line, file=sys.stderr)))  # fmt: skip
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(out / "params.json", res.as_dict())
+        if res.params is not None:
+            atomic_write_text(out / f"{path.stem}_identified.xml", member_xml(res.params, path))
+        atomic_write_text(out / "report.md", "# System identification\n\n```\n" + res.table() + "\n```\n")
+    print(json.dumps(res.as_dict(), indent=2) if args.json else res.table())
     return 0 if res.ok else 1
 
 
@@ -1478,6 +1508,9 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--plant", choices=MODES, default="thrust", help="MJCF mode (default thrust)")
     p.add_argument("--mjcf", metavar="BASE.xml", default=None, help="base MJCF (default: heli2dof.xml)")
+    p.add_argument("--rig", choices=("thesis", "aero"), default=None,
+                   help="a shipped rig member as the base (aero: the Quanser Aero; its own parameters and defaults, "
+                   "heli_mj/rig_identify.py)")  # fmt: skip
     p.add_argument("--out", metavar="DIR", help="write the calibrated MJCF, params.json, fit.png and report.md here")
     p.add_argument("--window", type=float, default=WINDOW, metavar="S", help=f"window length, s (default {WINDOW:g})")
     p.add_argument(

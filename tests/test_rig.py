@@ -116,3 +116,66 @@ def test_cli_validate_rig_aero(tmp_path):
     out = cli("validate", "--rig", "aero", "--duration", "1", cwd=tmp_path)
     assert out.returncode == 0, out.stdout + out.stderr
     assert out.stdout.rstrip().endswith("PASS") and "aero: MuJoCo vs the family's twin" in out.stdout
+
+
+# ------------------------------------------------------------- identification
+TRUTH_SCALE = dict(Mpp=1.1, Bp=1.2, By=0.8, Fy=1.3, gain_p=1.15, gain_y=0.85, Kpy=1.1, Kyp=0.9, tau_p=1.1, tau_y=0.9)
+
+
+def aero_truth():
+    from heli_mj.rig_identify import with_inertias
+
+    base = rig_params(load_rig(rig_mjcf("aero")))
+    return with_inertias(base, Fp=1e-3, **{k: getattr(base, k) * f for k, f in TRUTH_SCALE.items()})
+
+
+def aero_session(truth, seed: int, duration: float = 16.0, noise: float = 0.0):
+    """An open-loop session of the twin (equal to aero.xml to round-off): volts held 0.4 s at random levels
+    after 0.4 s at rest, angles sampled at 500 Hz, plus white noise of ``noise`` rad."""
+    from heli_mj.rig_logs import RigLog
+
+    rng = np.random.default_rng(seed)
+    period = 0.002
+    n = int(duration / period)
+    hold = int(0.4 / period)
+    v = np.repeat(rng.uniform(-18, 18, (n // hold + 1, 2)), hold, axis=0)[:n]
+    v[:hold] = 0.0
+    twin = RigTwin(truth)
+    x = np.zeros((1, 6))
+    angles = np.empty((n, 2))
+    for k in range(n):
+        angles[k] = x[0, [0, 2]]
+        x = twin.step(x, v[k : k + 1], period / 2, 2)
+    angles += noise * rng.standard_normal(angles.shape)
+    return RigLog(f"aero-session-{seed}", "csv", np.arange(n) * period, v, angles)
+
+
+def test_the_aero_round_trip_every_parameter_within_3_percent_and_covered():
+    from heli_mj.rig_identify import MEMBER_DEFAULT, identify_member
+
+    truth = aero_truth()
+    logs = [aero_session(truth, seed, noise=5e-4) for seed in (1, 2)]
+    res = identify_member(logs, rig_mjcf("aero"))
+    assert res.ok, res.table()
+    assert res.names == MEMBER_DEFAULT
+    for n in res.names:
+        v, t = getattr(res.params, n), getattr(truth, n)
+        lo, hi = res.ci95[n]
+        assert abs(v / t - 1) < 0.03, (n, v, t)
+        assert lo <= t <= hi, (n, lo, t, hi)
+    assert res.fit["rms"][0] < 1e-3 < res.fit["rms_base"][0]
+    assert "Jc" in res.fixed and "lz" in res.fixed
+
+
+def test_identify_rig_aero_on_the_command_line_writes_a_member_mjcf_that_reads_back(tmp_path):
+    from heli_mj.rig_logs import write_log
+
+    truth = aero_truth()
+    write_log(tmp_path / "s.csv", aero_session(truth, 3, duration=10.0))
+    out = cli("identify", "--rig", "aero", tmp_path / "s.csv", "--out", tmp_path / "cal", "--quiet", cwd=tmp_path)
+    assert out.returncode == 0, out.stdout + out.stderr
+    back = rig_params(load_rig(tmp_path / "cal" / "aero_identified.xml"))
+    for n in TRUTH_SCALE:
+        assert getattr(back, n) == pytest.approx(getattr(truth, n), rel=1e-6), n
+    bad = cli("identify", "--rig", "aero", tmp_path / "s.csv", "--fixed", "m=1", cwd=tmp_path)
+    assert bad.returncode == 2 and "apply to the thesis rig" in bad.stderr
