@@ -395,8 +395,9 @@ def assemble_windows(
     Each window's initial state is estimated from the data: the angle
     (Savitzky–Golay smoothed over :data:`SMOOTH` s with ``smooth_angles``, else
     as logged) and the rate (the log's where it has one, else the smoothed
-    derivative); for a log with a filter, the logged angle plus the filter's
-    lag times the rate, and the filter starts from the logged ``(y, ẏ)``. An
+    derivative); for a log with a filter, its input recovered from its output
+    (``x = y + (2ζ/ω)·ẏ + ÿ/ω²`` and its derivative, ``ÿ`` and ``y⃛`` from the
+    smoothed rate), and the filter starts from the logged ``(y, ẏ)``. An
     axis the log lacks starts at rest at its ``rest`` angle (rad).
     """
     n_w, n_l = log_ix.size, int(length.max())
@@ -419,7 +420,18 @@ def assemble_windows(
         qd = _savgol(measured, wl, order, deriv=1, delta=lg.period)
         if lg.rates is not None:
             qd = np.where(np.isfinite(lg.rates), lg.rates, qd)
-        smooth.append((q, qd))
+        x_est = np.empty((lg.n, 4))
+        if lg.filter is None:
+            x_est[:, 0::2], x_est[:, 1::2] = q, qd
+        else:
+            # the filter's input from its output: x = y + (2ζ/ω)·ẏ + ÿ/ω², ẋ = ẏ + (2ζ/ω)·ÿ + y⃛/ω²
+            # (ÿ, y⃛ from the smooth logged rate, differentiated over SMOOTH seconds)
+            w2, c1 = lg.filter.omega**2, lg.filter.lag()
+            qdd = _savgol(qd, wl, order, deriv=1, delta=lg.period)
+            qddd = _savgol(qd, wl, order, deriv=2, delta=lg.period)
+            x_est[:, 0::2] = q + c1 * qd + qdd / w2
+            x_est[:, 1::2] = qd + c1 * qdd + qddd / w2
+        smooth.append((q, qd, x_est))
     axes = np.array([logs[i].axes for i in log_ix], dtype=bool).reshape(n_w, 2)
     for w in range(n_w):
         lg = logs[log_ix[w]]
@@ -428,11 +440,10 @@ def assemble_windows(
         angles[w] = np.nan_to_num(lg.angles[rows])
         if lg.disturbance is not None:
             dist[:, w] = lg.disturbance[rows]
-        q, qd = smooth[log_ix[w]]
+        q, qd, x_est = smooth[log_ix[w]]
         s = start[w]
         f0[w] = [[q[s, 0], qd[s, 0]], [q[s, 1], qd[s, 1]]]
-        lag = lg.filter.lag() if lg.filter is not None else 0.0  # the filter's output trails the state by ~2ζ/ω
-        x0[w] = [q[s, 0] + lag * qd[s, 0], qd[s, 0], q[s, 1] + lag * qd[s, 1], qd[s, 1]]
+        x0[w] = x_est[s]
         for a in range(2):
             if not axes[w, a]:  # an axis not measured starts each window at rest
                 x0[w, 2 * a : 2 * a + 2] = (rest[a], 0.0)

@@ -14,8 +14,9 @@ The measured state at a sample is the logged angle and the logged rate (or,
 when the log has no rates, the Savitzky–Golay derivative identify uses). For
 a log whose angles went through a filter (a manifest's ``sensors.filter``)
 the model's angles pass through the same filter, started from the logged
-``(y, ẏ)``, and the state starts at ``y + (2ζ/ω)·ẏ`` (the filter's lag
-undone). An axis the log lacks has no figures (None; ``null`` in JSON); the
+``(y, ẏ)``, and the state starts at the filter's input recovered from its
+output (``x = y + (2ζ/ω)·ẏ + ÿ/ω²``, :func:`heli_mj.identify.assemble_windows`).
+An axis the log lacks has no figures (None; ``null`` in JSON); the
 model's state on it starts each window at rest (:func:`heli_mj.identify.rest_angles`). The
 volts are replayed as logged (a manifest's ``clip`` already applied), not
 clipped again to the model's ``ctrlrange``, as ``identify`` replays them.

@@ -417,3 +417,38 @@ def member_xml(params, base_path) -> str:
         el.set("gear", f"0 0 1 0 0 {num(k_cross / k_own * arm)}")
         el.set("dynprm", num(tau))
     return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def predict_twin(lg, params, window: float = 1.0) -> dict:
+    """``heli-mj predict``'s two figures for one log on a member's parameters, through the family's twin.
+
+    The same windows, starting states, rotor states and filter as :func:`heli_mj.predict.predict` on the
+    member's MJCF (which the twin equals to round-off). Returns ``{"window_rms": [θ, φ], "free_run_rms":
+    [θ, φ], "windowed": (n, 2), "free_run": (n, 2)}`` (None for an axis the log lacks).
+    """
+    from heli_mj.identify import assemble_windows, rest_angles
+
+    m = int(round(window / lg.period))
+    if m < 2:
+        raise ParameterError(f"window {window:g} s is under 2 samples of {lg.source}")
+    n_sub = max(1, math.ceil(lg.period / 1e-3 - 1e-9))
+    dt = lg.period / n_sub
+    rest = rest_angles(params.lx, params.lz)
+    out = {}
+    for key, starts in (("windowed", np.arange(0, lg.n, m)), ("free_run", np.array([0]))):
+        lengths = np.minimum(m if key == "windowed" else lg.n, lg.n - starts)
+        win = assemble_windows([lg], np.zeros(starts.size, dtype=int), starts, lengths, lg.period,
+                               smooth_angles=False, rest=rest)  # fmt: skip
+        ang, ok = _TwinReplay([lg], win, 1, dt, n_sub).run([params], win.x0[None])
+        ang = win.observe(ang)[0]
+        pred = np.full((lg.n, 2), np.nan)
+        for w in range(win.n):
+            s0, n = int(starts[w]), int(lengths[w])
+            pred[s0 : s0 + n] = ang[w, :n]
+        pred[:, ~np.array(lg.axes)] = np.nan
+        out[key] = pred
+        err = pred - lg.angles
+        out[key.replace("windowed", "window") + "_rms"] = [
+            float(np.sqrt(np.mean(err[:, a] ** 2))) if lg.axes[a] and ok else None for a in range(2)
+        ]
+    return out

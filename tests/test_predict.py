@@ -56,9 +56,13 @@ def test_window_and_free_run_rms_against_a_hand_computation():
 
 
 def test_the_model_passes_through_the_logs_filter_and_a_missing_axis_is_null(tmp_path):
-    """A filtered yaw-only log as a manifest: each window's prediction is the filter's output by hand."""
+    """A filtered yaw-only log as a manifest: each window's prediction is the filter's output by hand.
+
+    The logged yaw is a parabola: its rate is linear, so the filter's input recovered from it,
+    ``x = y + (2ζ/ω)·ẏ + ÿ/ω²`` and ``ẋ = ẏ + (2ζ/ω)·ÿ``, is known exactly (``ÿ`` = −0.1 rad/s²)."""
     f = LowPass2(50.0, 0.8)
-    scipy.io.savemat(tmp_path / "m.mat", {"m": np.vstack([T, PHI, PHI_DOT])}, format="4")
+    phi, phi_dot, phi_ddot = 0.1 + 0.4 * T - 0.05 * T**2, 0.4 - 0.1 * T, -0.1
+    scipy.io.savemat(tmp_path / "m.mat", {"m": np.vstack([T, phi, phi_dot])}, format="4")
     (tmp_path / "log.toml").write_text("""[signals]
 t = { file = "m.mat", row = 1 }
 Vp = { value = 0.0 }
@@ -73,9 +77,10 @@ filter = { kind = "lowpass2", omega = 50.0, zeta = 0.8 }
     pred = np.empty(T.size)
     for k in range(0, T.size, 50):
         s = slice(k, k + 50)
-        raw = coast(PHI[k] + f.lag() * PHI_DOT[k], PHI_DOT[k], T[s] - T[k])  # the state behind the filter
-        pred[s] = f.apply(raw, PERIOD, PHI[k], PHI_DOT[k])
-    assert res.window_rms[1] == pytest.approx(math.sqrt(np.mean((pred - PHI) ** 2)), rel=1e-7)
+        x0 = phi[k] + f.lag() * phi_dot[k] + phi_ddot / f.omega**2  # the state behind the filter
+        raw = coast(x0, phi_dot[k] + f.lag() * phi_ddot, T[s] - T[k])
+        pred[s] = f.apply(raw, PERIOD, phi[k], phi_dot[k])
+    assert res.window_rms[1] == pytest.approx(math.sqrt(np.mean((pred - phi) ** 2)), rel=1e-7)
     assert res.window_rms[0] is None and res.free_run_rms[0] is None
     assert np.all(np.isnan(res.windowed[:, 0]))
     # pitch is not logged: the model's pitch starts each window at its rest, hanging at −π/2

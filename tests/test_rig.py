@@ -67,12 +67,11 @@ def test_the_rotor_force_is_a_signed_square_of_its_state_in_every_stepper(aero):
         assert np.abs(data.qpos).max() > 0.01
 
 
-def test_mujoco_and_the_twin_agree_to_round_off_on_both_members():
-    for name in ("aero", "thesis"):
-        report = validate.run_member(rig_mjcf(name), duration=1.0, label=name)
-        assert report.ok, report.table()
-        traj = [r for r in report.rows if "twin" in r.check and "order" not in r.check]
-        assert traj and max(max(r.pitch, r.yaw) for r in traj) < 1e-12, report.table()
+def test_mujoco_and_the_twin_agree_to_round_off_on_the_thesis_member_too():
+    report = validate.run_member(rig_mjcf("thesis"), duration=1.0, label="thesis")  # the Aero: the CLI test below
+    assert report.ok, report.table()
+    traj = [r for r in report.rows if "twin" in r.check and "order" not in r.check]
+    assert traj and max(max(r.pitch, r.yaw) for r in traj) < 1e-12, report.table()
 
 
 def test_the_twin_has_the_friction_and_the_lag():
@@ -116,6 +115,8 @@ def test_cli_validate_rig_aero(tmp_path):
     out = cli("validate", "--rig", "aero", "--duration", "1", cwd=tmp_path)
     assert out.returncode == 0, out.stdout + out.stderr
     assert out.stdout.rstrip().endswith("PASS") and "aero: MuJoCo vs the family's twin" in out.stdout
+    rows = [ln.split() for ln in out.stdout.splitlines() if "MuJoCo vs the family's twin" in ln]
+    assert len(rows) == 3 and max(max(float(r[-5]), float(r[-4])) for r in rows) < 1e-12, out.stdout
 
 
 # ------------------------------------------------------------- identification
@@ -171,7 +172,7 @@ def test_identify_rig_aero_on_the_command_line_writes_a_member_mjcf_that_reads_b
     from heli_mj.rig_logs import write_log
 
     truth = aero_truth()
-    write_log(tmp_path / "s.csv", aero_session(truth, 3, duration=10.0))
+    write_log(tmp_path / "s.csv", aero_session(truth, 3, duration=8.0))
     out = cli("identify", "--rig", "aero", tmp_path / "s.csv", "--out", tmp_path / "cal", "--quiet", cwd=tmp_path)
     assert out.returncode == 0, out.stdout + out.stderr
     back = rig_params(load_rig(tmp_path / "cal" / "aero_identified.xml"))

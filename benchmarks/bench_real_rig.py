@@ -1,0 +1,271 @@
+"""Prediction on a real rig's logs the fit never saw: heli-mj's Aero model against the dataset author's.
+
+``python benchmarks/bench_real_rig.py --data DIR [--out JSON] [--md FILE]`` takes a folder of Quanser Aero
+logs with ``log.toml`` manifests (the shared data set: not part of the project, no licence to copy it),
+groups them by experiment (the folder under DIR: ``pitch-impulse``, ``yaw-pulse``, ``closed-loop-nominal``,
+``closed-loop-added-mass``), and for each experiment in turn
+
+1. calibrates ``mjcf/aero.xml`` on the logs of the other experiments (``heli_mj.rig_identify``, the default
+   free parameters, 1-s windows), and
+2. predicts every log of the left-out experiment with it (``heli-mj predict``'s figures: RMS of 1-s windows
+   from the measured state, and of a free run from the first state; through each log's filter),
+
+and does the same with the dataset author's model (equations and parameters in the data set's README, RK4
+at 1 ms, volts clipped to ±24 V; no calibration), on the same logs, windows, starting states and filter.
+The goals, on logs left out of the fit: window RMS at least 3× lower than the author's model on both
+axes (pooled over every left-out sample), and on the open-loop logs (``pitch-impulse``: pitch,
+``yaw-pulse``: yaw) a free run at least 3× lower in pitch and 10× lower in yaw.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from _report import load_note, loaded, report_main  # noqa: E402
+
+# the dataset author's model, as its README gives it (symbols of their code)
+AUTHOR = dict(g=9.81, d_t=0.158, d_x=0.016, m_e=0.2, I_byy=0.01837, I_fyzz=1.05e-4, K_w=17.38, K_mth=1.26e-6,
+              K_tth=1.08e-6, d_th=0.0031, d_psi=0.0075, v_max=24.0)  # fmt: skip
+GOALS = {"window_ratio": 3.0, "free_run_pitch_ratio": 3.0, "free_run_yaw_ratio": 10.0}
+OPEN_LOOP = {"pitch-impulse": 0, "yaw-pulse": 1}  # experiment → the axis its free run is judged on
+
+
+def commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE, capture_output=True, text=True)
+        return out.stdout.strip() or None
+    except OSError:
+        return None
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def author_accel(x: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The author's ``(θ̈, ψ̈)`` for states ``(N, 4)`` and volts ``(N, 2)`` (already clipped)."""
+    a = AUTHOR
+    th, thd, phd = x[:, 0], x[:, 1], x[:, 3]
+    s, c = np.sin(th), np.cos(th)
+    vm, vt = v[:, 0] * np.abs(v[:, 0]), v[:, 1] * np.abs(v[:, 1])
+    k = a["d_t"] * a["K_w"] ** 2
+    ddth = (k * (a["K_mth"] * vm + a["K_tth"] * vt) - a["I_byy"] * s * c * phd**2 - a["d_th"] * thd
+            - a["m_e"] * a["g"] * a["d_x"] * s) / a["I_byy"]  # fmt: skip
+    ddph = (k * c * (a["K_mth"] * vt - a["K_tth"] * vm) + 2 * a["I_byy"] * s * c * thd * phd - a["d_psi"] * phd) / (
+        a["I_fyzz"] + a["I_byy"] * c * c
+    )
+    return np.column_stack([ddth, ddph])
+
+
+def _flow(y: np.ndarray, v: np.ndarray) -> np.ndarray:
+    acc = author_accel(y, v)
+    return np.column_stack([y[:, 1], acc[:, 0], y[:, 3], acc[:, 1]])
+
+
+def author_predict(lg, window: float) -> dict:
+    """The author's model on ``lg``: ``heli_mj.rig_identify.predict_twin``'s figures (same windows, starts, filter)."""
+    from heli_mj.identify import assemble_windows
+
+    m = int(round(window / lg.period))
+    n_sub = max(1, math.ceil(lg.period / 1e-3 - 1e-9))
+    h = lg.period / n_sub
+    out = {}
+    for key, starts in (("windowed", np.arange(0, lg.n, m)), ("free_run", np.array([0]))):
+        lengths = np.minimum(m if key == "windowed" else lg.n, lg.n - starts)
+        win = assemble_windows([lg], np.zeros(starts.size, dtype=int), starts, lengths, lg.period,
+                               smooth_angles=False, rest=(0.0, 0.0))  # fmt: skip
+        x = win.x0.copy()
+        ang = np.empty((win.steps, win.n, 2))
+        ang[0] = x[:, [0, 2]]
+        volts = np.clip(win.volts, -AUTHOR["v_max"], AUTHOR["v_max"])
+        with np.errstate(all="ignore"):
+            for k in range(win.steps - 1):
+                v = volts[k]
+                for _ in range(n_sub):
+                    k1 = _flow(x, v)
+                    k2 = _flow(x + 0.5 * h * k1, v)
+                    k3 = _flow(x + 0.5 * h * k2, v)
+                    k4 = _flow(x + h * k3, v)
+                    x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                ang[k + 1] = x[:, [0, 2]]
+        pred_w = win.observe(ang.transpose(1, 0, 2)[None])[0]
+        pred = np.full((lg.n, 2), np.nan)
+        for w in range(win.n):
+            s0, n = int(starts[w]), int(lengths[w])
+            pred[s0 : s0 + n] = pred_w[w, :n]
+        pred[:, ~np.array(lg.axes)] = np.nan
+        err = pred - lg.angles
+        out[key.replace("windowed", "window") + "_rms"] = [
+            float(np.sqrt(np.mean(err[:, a] ** 2))) if lg.axes[a] else None for a in range(2)
+        ]
+        out[key] = pred
+    return out
+
+
+def measure(args) -> dict:
+    from heli_mj import mjlog
+    from heli_mj.rig import load_rig, rig_mjcf, rig_params
+    from heli_mj.rig_identify import identify_member, predict_twin, with_inertias
+    from heli_mj.rig_logs import read_log
+
+    if not args.data:
+        raise SystemExit("--data DIR is required to measure (the folder of log.toml manifests)")
+    data = Path(args.data)
+    manifests = sorted(data.rglob("log.toml"))
+    if not manifests:
+        raise SystemExit(f"{data}: no log.toml manifests")
+    logs = {p: read_log(p) for p in manifests}
+    groups: dict[str, list[Path]] = {}
+    for p in manifests:
+        groups.setdefault(p.relative_to(data).parts[0], []).append(p)
+    load_before = os.getloadavg()
+    with mjlog.quiet():
+        base = rig_params(load_rig(rig_mjcf("aero")))
+    folds = []
+    per_log = []
+    t_all = time.perf_counter()
+    for held, paths in groups.items():
+        train = [logs[p] for p in manifests if p not in paths]
+        t0 = time.perf_counter()
+        fit = identify_member(train, rig_mjcf("aero"), window=args.window, max_iter=args.max_iter)
+        elapsed = time.perf_counter() - t0
+        params = fit.params if fit.params is not None else with_inertias(base, **fit.fit["last_iterate"])
+        folds.append({"held_out": held, "fit_status": "identified" if fit.ok else ("not converged" if fit.params
+                      else "not identifiable"), "fit_s": elapsed, "iterations": fit.fit["iterations"],
+                      "train_logs": len(train), "params": {n: float(getattr(params, n)) for n in fit.names},
+                      "not_identifiable": sorted(fit.not_identifiable)})  # fmt: skip
+        for p in paths:
+            lg = logs[p]
+            ours = predict_twin(lg, params, args.window)
+            theirs = author_predict(lg, args.window)
+            per_log.append({
+                "log": str(p.relative_to(data).parent), "experiment": held, "samples": lg.n, "axes": list(lg.axes),
+                "heli_mj": {"window_rms": ours["window_rms"], "free_run_rms": ours["free_run_rms"]},
+                "author": {"window_rms": theirs["window_rms"], "free_run_rms": theirs["free_run_rms"]},
+            })  # fmt: skip
+    total = time.perf_counter() - t_all
+
+    def pooled(who: str, key: str, axis: int, only=None) -> float | None:
+        num = den = 0
+        for r in per_log:
+            v = r[who][key][axis]
+            if v is None or (only is not None and r["experiment"] != only):
+                continue
+            num += r["samples"] * v * v
+            den += r["samples"]
+        return math.sqrt(num / den) if den else None
+
+    summary = {
+        "window_rms": {w: [pooled(w, "window_rms", a) for a in range(2)] for w in ("heli_mj", "author")},
+        "free_run_open_loop": {w: [pooled(w, "free_run_rms", a, only=e) for e, a in OPEN_LOOP.items()]
+                               for w in ("heli_mj", "author")},  # fmt: skip
+    }
+    ratio = lambda a, b: (b / a) if a and b is not None else None  # noqa: E731
+    w_ratio = [ratio(summary["window_rms"]["heli_mj"][a], summary["window_rms"]["author"][a]) for a in range(2)]
+    f_ratio = [ratio(summary["free_run_open_loop"]["heli_mj"][a], summary["free_run_open_loop"]["author"][a])
+               for a in range(2)]  # fmt: skip
+    goals = {
+        "window_rms_3x_both_axes": bool(all(r is not None and r >= GOALS["window_ratio"] for r in w_ratio)),
+        "free_run_pitch_3x": bool(f_ratio[0] is not None and f_ratio[0] >= GOALS["free_run_pitch_ratio"]),
+        "free_run_yaw_10x": bool(f_ratio[1] is not None and f_ratio[1] >= GOALS["free_run_yaw_ratio"]),
+    }
+    load_after = os.getloadavg()
+    import mujoco
+
+    return {
+        "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "commit": commit(),
+        "data": {"folder": data.name, "source": "finnferdinand/orbital-stabilization-quanser-aero (Chapter 4)",
+                 "logs": len(manifests)},  # fmt: skip
+        "machine": {"platform": platform.platform(), "cpu": cpu_model(), "cpus": os.cpu_count(),
+                    "python": sys.version.split()[0], "mujoco": mujoco.__version__},  # fmt: skip
+        "cpus": os.cpu_count(),
+        "load_average_before_after": [[round(v, 2) for v in load_before], [round(v, 2) for v in load_after]],
+        "provisional": loaded(load_before[0], os.cpu_count()),
+        "settings": {"window_s": args.window, "max_iter": args.max_iter},
+        "seconds": total,
+        "folds": folds,
+        "logs": per_log,
+        "summary": summary,
+        "ratios": {"window_rms": w_ratio, "free_run_open_loop": f_ratio},
+        "goals": goals,
+    }
+
+
+def render(r: dict) -> str:
+    def mrad(v):
+        return "—" if v is None else f"{1e3 * v:.3g}"
+
+    def x(v):
+        return "—" if v is None else f"{v:.2f}×"
+
+    lines = [
+        "# Prediction on a real rig's logs the fit never saw (Quanser Aero)",
+        "",
+        f"`python benchmarks/bench_real_rig.py --data DIR` ({r['date']}, commit {r['commit']}, {r['machine']['cpu']}, "
+        f"{r['machine']['cpus']} CPUs, MuJoCo {r['machine']['mujoco']}; {r['seconds']:.0f} s in all). Data: "
+        f"{r['data']['logs']} logs of a real Quanser Aero from `{r['data']['source']}` (no licence: read in place, "
+        "not copied). Leave one experiment out: calibrate `mjcf/aero.xml` on the others, predict its logs; the "
+        "dataset author's model on the same logs, windows, starting states and filter.",
+        "",
+        load_note(r),
+        "",
+        "| experiment left out | fit | iterations | fit time [s] |",
+        "|---|---|---:|---:|",
+    ]
+    for f in r["folds"]:
+        lines.append(f"| {f['held_out']} | {f['fit_status']} | {f['iterations']} | {f['fit_s']:.1f} |")
+    lines += ["", "| log | window RMS θ, φ: heli-mj [mrad] | author [mrad] | free run θ, φ: heli-mj | author |",
+              "|---|---|---|---|---|"]  # fmt: skip
+    for g in r["logs"]:
+        h, a = g["heli_mj"], g["author"]
+        lines.append(
+            f"| {g['log']} | {mrad(h['window_rms'][0])}, {mrad(h['window_rms'][1])} | {mrad(a['window_rms'][0])}, "
+            f"{mrad(a['window_rms'][1])} | {mrad(h['free_run_rms'][0])}, {mrad(h['free_run_rms'][1])} | "
+            f"{mrad(a['free_run_rms'][0])}, {mrad(a['free_run_rms'][1])} |"
+        )
+    s, q, goals = r["summary"], r["ratios"], r["goals"]
+    met = lambda ok: "**met**" if ok else "**not met**"  # noqa: E731
+    lines += [
+        "",
+        f"Pooled over every left-out log, window RMS: heli-mj {mrad(s['window_rms']['heli_mj'][0])} (pitch), "
+        f"{mrad(s['window_rms']['heli_mj'][1])} (yaw) mrad; the author's model {mrad(s['window_rms']['author'][0])}, "
+        f"{mrad(s['window_rms']['author'][1])} mrad: {x(q['window_rms'][0])} and {x(q['window_rms'][1])} lower.",
+        f"Free run on the open-loop logs (pitch-impulse: pitch, yaw-pulse: yaw): heli-mj "
+        f"{mrad(s['free_run_open_loop']['heli_mj'][0])}, {mrad(s['free_run_open_loop']['heli_mj'][1])} mrad; the "
+        f"author's model {mrad(s['free_run_open_loop']['author'][0])}, {mrad(s['free_run_open_loop']['author'][1])} "
+        f"mrad: {x(q['free_run_open_loop'][0])} and {x(q['free_run_open_loop'][1])} lower.",
+        "",
+        f"Goals: window RMS ≥ 3× lower on both axes: {met(goals['window_rms_3x_both_axes'])}; open-loop free run "
+        f"≥ 3× lower in pitch: {met(goals['free_run_pitch_3x'])}; ≥ 10× lower in yaw: "
+        f"{met(goals['free_run_yaw_10x'])}.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def add_arguments(ap) -> None:
+    ap.add_argument("--data", required=False, help="the folder of Quanser Aero logs with log.toml manifests")
+    ap.add_argument("--window", type=float, default=1.0, help="window length, s (default 1)")
+    ap.add_argument("--max-iter", type=int, default=25, help="largest number of fit iterations (default 25)")
+
+
+if __name__ == "__main__":
+    sys.exit(report_main(sys.argv[1:], __doc__.splitlines()[0], measure, render, add_arguments))
