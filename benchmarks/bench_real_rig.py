@@ -151,6 +151,7 @@ def measure(args) -> dict:
         folds.append({"held_out": held, "fit_status": "identified" if fit.ok else ("not converged" if fit.params
                       else "not identifiable"), "fit_s": elapsed, "iterations": fit.fit["iterations"],
                       "train_logs": len(train), "params": {n: float(getattr(params, n)) for n in fit.names},
+                      "fit_rms": fit.fit["rms"],
                       "not_identifiable": sorted(fit.not_identifiable)})  # fmt: skip
         for p in paths:
             lg = logs[p]
@@ -228,11 +229,13 @@ def render(r: dict) -> str:
         "",
         load_note(r),
         "",
-        "| experiment left out | fit | iterations | fit time [s] |",
-        "|---|---|---:|---:|",
+        "| experiment left out | fit | iterations | fit time [s] | in-sample residual θ, φ [mrad] |",
+        "|---|---|---:|---:|---|",
     ]
     for f in r["folds"]:
-        lines.append(f"| {f['held_out']} | {f['fit_status']} | {f['iterations']} | {f['fit_s']:.1f} |")
+        res = f.get("fit_rms", [None, None])
+        lines.append(f"| {f['held_out']} | {f['fit_status']} | {f['iterations']} | {f['fit_s']:.1f} | "
+                     f"{mrad(res[0])}, {mrad(res[1])} |")  # fmt: skip
     lines += ["", "| log | window RMS θ, φ: heli-mj [mrad] | author [mrad] | free run θ, φ: heli-mj | author |",
               "|---|---|---|---|---|"]  # fmt: skip
     for g in r["logs"]:

@@ -52,6 +52,8 @@ WHY_FIXED = {
     "m": "weighed",
     "g": "known",
 }
+ROUND_OFF = 1e-12
+"""rad: residuals all this small (a noise-free log of the model itself) end the fit as converged."""
 MAX_LOG = 30.0
 """A parameter stays within ``e^±30`` of its start (a step beyond is clipped there, and fails on its cost)."""
 ZERO_START = {"Fp": 1e-4, "Fy": 1e-4}
@@ -336,7 +338,8 @@ def identify_member(
             rms = np.sqrt(np.sum(r.reshape(n_w, -1, 2) ** 2, axis=(0, 1)) / n_axis)
             progress(f"iteration {iterations}: residual RMS pitch {1e3 * rms[0]:.4g} mrad, yaw {1e3 * rms[1]:.4g} "
                      f"mrad, step {np.abs(dz).max():.2e}, {time.perf_counter() - t0:.1f} s")  # fmt: skip
-        if gain_c <= TOLERANCE * sigma2 and predicted <= 2 * TOLERANCE * sigma2:
+        exact = cost <= 0.5 * ROUND_OFF**2 * float(mask.sum())  # residuals at round-off: nothing left to fit
+        if exact or (gain_c <= TOLERANCE * sigma2 and predicted <= 2 * TOLERANCE * sigma2):
             converged = True
             jg, jl = jacobian(z, s, r)
             s_mat, rhs, b_blk, dinv, bl = _normal_equations(r, jg, jl)

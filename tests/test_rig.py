@@ -116,7 +116,7 @@ def test_cli_validate_rig_aero(tmp_path):
     assert out.returncode == 0, out.stdout + out.stderr
     assert out.stdout.rstrip().endswith("PASS") and "aero: MuJoCo vs the family's twin" in out.stdout
     rows = [ln.split() for ln in out.stdout.splitlines() if "MuJoCo vs the family's twin" in ln]
-    assert len(rows) == 3 and max(max(float(r[-5]), float(r[-4])) for r in rows) < 1e-12, out.stdout
+    assert len(rows) == 3 and max(max(float(r[-6]), float(r[-5])) for r in rows) < 1e-12, out.stdout
 
 
 # ------------------------------------------------------------- identification
