@@ -591,7 +591,7 @@ def _cmd_hil(args: argparse.Namespace) -> int:
     if args.out:
         check_target(args.out, "--out", folder=True)
     if args.rrd:
-        check_target(args.rrd, "--rrd", parents=False)
+        check_target(args.rrd, "--rrd")
     setup = setup_from_args(args)
     gains = None
     if args.gains:

@@ -204,6 +204,8 @@ def check_target(path: str | os.PathLike, what: str, *, folder: bool = False) ->
                 where = where.parent
             if not where.is_dir():
                 raise InputError(f"{label}: {where} is a file, not a folder")
+    except InputError:
+        raise
     except ValueError as exc:  # an embedded NUL byte
         raise InputError(f"{what} {os.fspath(path)!r}: not a valid path ({exc})") from None
     if not _writable(where):
