@@ -1,6 +1,8 @@
 """The command line, through a child interpreter as a user runs it (``python -m heli_mj.cli``)."""
 
 import json
+import subprocess
+import sys
 
 from helpers import cli, write_scenario
 
@@ -120,3 +122,28 @@ def test_an_internal_error_is_one_line_and_debug_shows_the_traceback(monkeypatch
 
     with pytest.raises(ZeroDivisionError):
         cli_mod.main(["--debug", "validate"])
+
+
+HEAVY = ("mujoco", "numba", "heli_mj.loop", "heli_mj.runner", "heli_mj.plant", "scipy", "matplotlib")
+PROBE = """
+import sys
+from heli_mj.cli import build_parser, main
+commands = sorted(build_parser()._subparsers._group_actions[0].choices)
+for argv in [["--help"], *[[c, "--help"] for c in commands], ["run", "--no-such-option"], ["tune", "--seed", "x"]]:
+    try:
+        main(argv)
+    except SystemExit:
+        pass
+print(",".join(m for m in {heavy!r} if m in sys.modules))
+print(len(commands))
+"""
+
+
+def test_help_and_a_bad_option_load_no_mujoco_numba_or_compiled_loop():
+    """``heli-mj --help``, every ``heli-mj COMMAND --help`` and a bad option answer from the parser alone: what
+    they cost is numpy's import at most (``benchmarks/bench_cli.py`` times it)."""
+    out = subprocess.run([sys.executable, "-c", PROBE.format(heavy=HEAVY)], capture_output=True, text=True,
+                         timeout=120)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    loaded, commands = out.stdout.strip().splitlines()[-2:]
+    assert loaded == "" and int(commands) >= 10, (loaded, commands)
