@@ -145,7 +145,7 @@ def measure(args) -> dict:
     for held, paths in groups.items():
         train = [logs[p] for p in manifests if p not in paths]
         t0 = time.perf_counter()
-        fit = identify_member(train, rig_mjcf("aero"), window=args.window, max_iter=args.max_iter)
+        fit = identify_member(train, rig_mjcf("aero"), window=args.fit_window or args.window, max_iter=args.max_iter)
         elapsed = time.perf_counter() - t0
         params = fit.params if fit.params is not None else with_inertias(base, **fit.fit["last_iterate"])
         folds.append({"held_out": held, "fit_status": "identified" if fit.ok else ("not converged" if fit.params
@@ -201,7 +201,8 @@ def measure(args) -> dict:
         "cpus": os.cpu_count(),
         "load_average_before_after": [[round(v, 2) for v in load_before], [round(v, 2) for v in load_after]],
         "provisional": loaded(load_before[0], os.cpu_count()),
-        "settings": {"window_s": args.window, "max_iter": args.max_iter},
+        "settings": {"window_s": args.window, "fit_window_s": args.fit_window or args.window,
+                     "max_iter": args.max_iter},
         "seconds": total,
         "folds": folds,
         "logs": per_log,
@@ -228,6 +229,9 @@ def render(r: dict) -> str:
         "dataset author's model on the same logs, windows, starting states and filter.",
         "",
         load_note(r),
+        "",
+        f"Fit: windows of {r['settings'].get('fit_window_s', r['settings']['window_s']):g} s, at most "
+        f"{r['settings']['max_iter']} iterations; predictions: windows of {r['settings']['window_s']:g} s.",
         "",
         "| experiment left out | fit | iterations | fit time [s] | in-sample residual θ, φ [mrad] |",
         "|---|---|---:|---:|---|",
@@ -268,6 +272,7 @@ def add_arguments(ap) -> None:
     ap.add_argument("--data", required=False, help="the folder of Quanser Aero logs with log.toml manifests")
     ap.add_argument("--window", type=float, default=1.0, help="window length, s (default 1)")
     ap.add_argument("--max-iter", type=int, default=25, help="largest number of fit iterations (default 25)")
+    ap.add_argument("--fit-window", type=float, default=None, help="the fit's window, s (default: --window)")
 
 
 if __name__ == "__main__":
