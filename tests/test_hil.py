@@ -583,3 +583,25 @@ def test_the_documents_example_driver_works_with_the_loop(short):
     assert res.stop is Stop.COMPLETED and res.rates_source == "derivative"  # the example sends no rates
     assert any(v != (0.0, 0.0) for v in written)  # it was armed and applied the loop's volts
     assert written[-1] == (0.0, 0.0) and not th.is_alive()  # and the loop's way out left it at 0 V
+
+
+def test_the_exported_c_runs_in_the_loop_as_heli_mj_run(short, tmp_path):
+    """``hil --controller c:DIR``: the C written by ``heli-mj export``, compiled and loaded, drives the rig; in
+    lockstep it gives the built-in law's run bit for bit (the code that goes onto the rig is what ran here)."""
+    import shutil
+
+    from heli_mj.export import export
+
+    if not any(shutil.which(c) for c in ("cc", "gcc", "clang")):
+        pytest.skip("no C compiler")
+    setup = resolve(short)
+    (tmp_path / "short.toml").write_text(short.to_toml())
+    export("fsmc", tmp_path / "c", scenario=str(tmp_path / "short.toml"))
+    ref = runner.run(setup, heli_mj.make_controller("fsmc", scenario=setup))
+    with EmulatorThread(setup, lockstep=True, watchdog=1.0) as emu:
+        res = run_hil(setup, heli_mj.make_controller(f"c:{tmp_path / 'c'}", scenario=setup), rigio.open_rig(emu.url),
+                      NO_RT)  # fmt: skip
+        emu.stop()
+    assert res.stop is Stop.COMPLETED
+    np.testing.assert_array_equal(res.run.state, ref.state)
+    np.testing.assert_array_equal(res.run.volts, ref.volts)
