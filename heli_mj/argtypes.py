@@ -7,6 +7,7 @@ with what is allowed, which the parser prints as one line (exit 2).
 from __future__ import annotations
 
 import argparse
+import math
 
 
 def positive_int(text: str) -> int:
@@ -30,11 +31,20 @@ def seed(text: str) -> int:
     return value
 
 
-def positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}") from None
-    if not 0 < value < float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return value
+def finite_positive(what: str, scale: float = 1.0):
+    """The type of an option taking a finite number > 0 (``what`` names it in the error), times ``scale``."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (value > 0 and math.isfinite(value)):
+            raise argparse.ArgumentTypeError(f"expected {what} > 0, got {text!r}")
+        return value * scale
+
+    return parse
+
+
+positive_float = finite_positive("a finite number")
+"""A finite number > 0."""

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from heli_mj.argtypes import finite_positive
 from heli_mj.errors import InputError
 
 __all__ = ["CATCH_UP", "EmulatorConfig", "add_parser", "emulate"]
@@ -363,14 +364,7 @@ def _probability(text: str) -> float:
     return v
 
 
-def _seconds(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = math.nan
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"expected a finite number of seconds > 0, got {text!r}")
-    return v
+_seconds = finite_positive("a finite number of seconds")
 
 
 def _counts(text: str) -> tuple[int, int]:
@@ -386,14 +380,7 @@ def _counts(text: str) -> tuple[int, int]:
     return out  # type: ignore[return-value]
 
 
-def _rate(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = math.nan
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"expected a rate in Hz > 0, got {text!r}")
-    return v
+_rate = finite_positive("a rate in Hz")
 
 
 def add_scenario_args(p: argparse.ArgumentParser) -> None:

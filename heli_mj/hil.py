@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from heli_mj.argtypes import finite_positive
 from heli_mj.errors import InputError
 
 __all__ = ["EXIT", "HilConfig", "HilResult", "Stop", "add_parser", "run_hil"]
@@ -642,14 +643,7 @@ def _cmd_hil(args: argparse.Namespace) -> int:
     return res.exit_code
 
 
-def _ms(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = math.nan
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"expected a finite number of ms > 0, got {text!r}")
-    return v / 1000.0
+_ms = finite_positive("a finite number of ms", 1e-3)  # the option in ms, the value in s
 
 
 def add_parser(sub) -> None:

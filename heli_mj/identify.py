@@ -1436,12 +1436,9 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 
     if args.out:
         check_target(args.out, "--out", folder=True)  # before any work
-    seen: dict[str, str] = {}
-    for p in args.logs:
-        key = str(Path(p).resolve())
-        if key in seen:
-            raise InputError(f"{p}: given twice (as {seen[key]}): give each log once")
-        seen[key] = p
+    from heli_mj.rig_logs import check_distinct
+
+    check_distinct(args.logs)
     counts = _counts_arg(args.encoder_counts)
     if args.rig not in (None, "thesis"):
         return _cmd_identify_member(args)

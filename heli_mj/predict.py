@@ -338,12 +338,9 @@ def _cmd_predict(args: argparse.Namespace) -> int:
 
     if args.out:
         check_target(args.out, "--out", folder=True)  # before any work
-    seen: dict[str, str] = {}
-    for p in args.logs:
-        key = str(Path(p).resolve())
-        if key in seen:
-            raise InputError(f"{p}: given twice (as {seen[key]}): give each log once")
-        seen[key] = p
+    from heli_mj.rig_logs import check_distinct
+
+    check_distinct(args.logs)
     mjcf = args.mjcf if args.mjcf is not None else (None if args.rig in (None, "thesis") else rig_mjcf(args.rig))
     logs = [read_log(p) for p in args.logs]
     preds = predict(logs, mjcf=mjcf, plant=args.plant, window=args.window, nthread=args.threads)

@@ -123,6 +123,17 @@ class RigLog:
 
 
 # ------------------------------------------------------------------ entry
+def check_distinct(paths: Sequence[str | os.PathLike]) -> None:
+    """One line if a log (a file or a manifest) is given twice, by any path: counted twice, its data would
+    shrink every standard error by √2."""
+    seen: dict[str, str] = {}
+    for p in paths:
+        key = str(Path(p).resolve())
+        if key in seen:
+            raise InputError(f"{p}: given twice (as {seen[key]}): give each log once")
+        seen[key] = os.fspath(p)
+
+
 def read_log(
     path: str | os.PathLike,
     *,
