@@ -25,6 +25,10 @@ Subpackages: :mod:`heli_mj.controllers` (control laws, fuzzy engine),
 
 import importlib
 
+from heli_mj import _startup
+
+if _startup.is_command():  # `heli-mj …`: a Ctrl-C while it starts is one line, not a traceback
+    _startup.install()
 # Nothing heavy is imported here: ``import heli_mj`` (and so ``heli-mj --help``) costs about what numpy's
 # import does. Each public name is imported from its module on first use (PEP 562), and MuJoCo, wherever
 # it is first imported, goes through :mod:`heli_mj._mujoco_gl` (whatever ``MUJOCO_GL`` says).

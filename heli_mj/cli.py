@@ -773,6 +773,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"heli-mj: error: {where}{exc.strerror or exc}", file=sys.stderr)
             return 2
         except Exception as exc:
+            interrupt = _interrupt_behind(exc)
+            if interrupt is not None:  # Ctrl-C inside an extension's import ("ImportError: initialization failed")
+                print(f"heli-mj: {'terminated' if isinstance(interrupt, Terminated) else 'interrupted'}",
+                      file=sys.stderr)  # fmt: skip
+                return 143 if isinstance(interrupt, Terminated) else 130
             if getattr(args, "debug", False):
                 raise
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
@@ -782,6 +787,18 @@ def main(argv: Sequence[str] | None = None) -> int:
                 file=sys.stderr,
             )
             return 3
+
+
+def _interrupt_behind(exc: BaseException) -> KeyboardInterrupt | None:
+    """The Ctrl-C or SIGTERM an exception was raised in handling of (a C extension turns one that arrives while it
+    initialises into an ImportError), or None."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        exc = exc.__cause__ or exc.__context__
+    return None
 
 
 @contextlib.contextmanager
@@ -798,11 +815,30 @@ def _signals():
     def terminate(signum, frame):
         raise Terminated()
 
+    def unraisable(info) -> None:
+        # a Ctrl-C or SIGTERM that lands in a callback from C (numba's compiler, an import lock) would be printed
+        # as "Exception ignored …" and lost: it is raised again a millisecond later, outside the callback, in the
+        # main thread's own flow, where main() ends with it
+        if isinstance(info.exc_value, KeyboardInterrupt):
+            kind = type(info.exc_value)
+
+            def again(signum, frame):
+                raise kind()
+
+            signal.signal(signal.SIGALRM, again)
+            signal.setitimer(signal.ITIMER_REAL, 0.001)
+            return
+        previous_hook(info)
+
     previous = signal.signal(signal.SIGTERM, terminate)
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)  # Ctrl-C: KeyboardInterrupt from now on
+    previous_hook, sys.unraisablehook = sys.unraisablehook, unraisable
     try:
         yield
     finally:
+        sys.unraisablehook = previous_hook
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
 
 
 @contextlib.contextmanager

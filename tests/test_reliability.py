@@ -565,6 +565,20 @@ def test_a_signal_while_a_users_module_imports_is_one_line(tmp_path, sig, code, 
     assert p.returncode == code and err.strip() == f"heli-mj: {word}", err
 
 
+@pytest.mark.parametrize("sig, code, word", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")])
+def test_a_signal_while_the_command_line_starts_is_one_line_and_a_library_import_changes_nothing(sig, code, word):
+    """Before ``main`` runs (the package's own import), a signal to the ``heli-mj`` process prints its one line;
+    importing heli_mj as a library leaves the process's signal handlers as they were."""
+    starting = (f"import os, signal, sys, time; sys.argv[0] = '/usr/bin/heli-mj'; import heli_mj; "
+                f"os.kill(os.getpid(), {int(sig)}); time.sleep(30)")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", starting], capture_output=True, text=True, timeout=60)
+    assert out.returncode == code and out.stderr == f"heli-mj: {word}\n", out.stderr
+    library = ("import signal, heli_mj; print(signal.getsignal(signal.SIGINT) is signal.default_int_handler, "
+               "signal.getsignal(signal.SIGTERM) is signal.SIG_DFL)")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", library], capture_output=True, text=True, timeout=60)
+    assert out.stdout.split() == ["True", "True"], out.stdout + out.stderr
+
+
 def test_sigterm_ends_tuning_with_a_valid_checkpoint_that_resumes_to_the_same_result(ws, tmp_path):
     args = ["tune", "--scenario", ws / "tiny_thrust.toml", "--controller", "sta", "--particles", "4", "--iters", "400",
             "--checkpoint-every", "1", "--seed", "5", "--quiet", "--json"]  # fmt: skip
