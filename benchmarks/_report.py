@@ -21,8 +21,11 @@ GOALS = {
     "pso_twin_s": 20.0,  # the same on the twin plus the MuJoCo re-evaluation, seconds
     "cli_s": 1.5,  # `heli-mj run --scenario thesis_sine`, warm cache, seconds
     "help_ratio": 2.5,  # `heli-mj --help`, `COMMAND --help`, a bad option: at most this × `python -c "import numpy"`
+    "real_rig_window_ratio": 3.0,  # real-rig prediction: window RMS this many times lower than the author's model
+    "real_rig_free_run_pitch_ratio": 3.0,  # … the open-loop free run in pitch
+    "real_rig_free_run_yaw_ratio": 10.0,  # … and in yaw
 }
-"""The project's speed goals, which the reports and the README compare their figures with."""
+"""The project's goals (speed, and prediction on a real rig), which the reports and the README compare with."""
 
 GOAL_MACHINE_FLOOR_US = 2.82
 """MuJoCo's floor, µs per RK4 step (N = 50, two threads), on the machine the goals were set on (a 2-core
@@ -56,6 +59,14 @@ def cpu_model() -> str:
     except OSError:
         pass
     return platform.processor() or platform.machine()
+
+
+def commit(short: bool = True) -> str | None:
+    """The commit measured (``+changes`` when the measured code differed from it), or None outside git."""
+    sha = _git("rev-parse", "--short" if short else "HEAD", *(["HEAD"] if short else []))
+    if sha is None:
+        return None
+    return sha + ("+changes" if _git("status", "--porcelain", "--", *MEASURED_CODE) else "")
 
 
 def provenance() -> dict:
@@ -117,8 +128,7 @@ def load_note(result: dict) -> str:
         f"Load average (1, 5, 15 min) before / after: {l1:.2f}, {l5:.2f}, {l15:.2f} / "
         + ", ".join(f"{v:.2f}" for v in after)
         + (" — the machine was loaded at the start: provisional figures." if is_loaded else ".")
-        + " "
-        + provenance_note(result)
+        + (" " + provenance_note(result) if "provenance" in result else "")  # others name theirs in their heading
     )
 
 

@@ -28,7 +28,7 @@ import time
 
 sys.path.insert(0, os.path.dirname(__file__))
 
-from _report import load_note, loaded, report_main  # noqa: E402
+from _report import commit, cpu_model, load_note, loaded, report_main  # noqa: E402
 
 import heli_mj  # noqa: E402
 from heli_mj import rigio, runner  # noqa: E402
@@ -43,27 +43,6 @@ LINKS = (
     ("loss 5 %", ["--loss", "0.05"]),
     ("loss 20 %", ["--loss", "0.2"]),
 )
-
-
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def _commit() -> str:
-    try:
-        out = subprocess.run(["git", "-C", REPO, "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
-        dirty = subprocess.run(["git", "-C", REPO, "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True).stdout.strip()  # fmt: skip
-        return out.stdout.strip() + ("+changes" if dirty else "")
-    except OSError:
-        return "unknown"
 
 
 def session(scenario, name: str, rate: float, seconds: float | None, emu_args, realtime: bool, out_dir=None) -> dict:
@@ -151,9 +130,9 @@ def measure(args) -> dict:
             print(f"{name} {label}: IAE {r['iae']} (sim {sim['500']:.4g}) stop {r['stop']}", file=sys.stderr)
     return {
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="minutes"),
-        "commit": _commit(),
+        "commit": commit() or "unknown",
         "cpus": os.cpu_count(),
-        "cpu_model": _cpu_model(),
+        "cpu_model": cpu_model(),
         "python": platform.python_version(),
         "kernel": platform.release(),
         "timing": timing,

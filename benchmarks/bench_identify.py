@@ -28,7 +28,6 @@ import json
 import math
 import os
 import platform
-import subprocess
 import sys
 import tempfile
 import time
@@ -37,7 +36,7 @@ from pathlib import Path
 import mujoco
 import mujoco.batch
 import numpy as np
-from _report import loaded, write_result  # benchmarks/: the script's own folder
+from _report import commit, loaded, write_result  # benchmarks/: the script's own folder
 
 from heli_mj import controllers, excite, runner
 from heli_mj import scenario as S
@@ -75,14 +74,6 @@ def floor_us(n: int, nthread: int, nstep: int = 1000) -> float:
     t0 = time.perf_counter()
     batch.step(nstep=nstep)
     return (time.perf_counter() - t0) / (n * nstep) * 1e6
-
-
-def commit() -> str | None:
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE, capture_output=True, text=True)
-        return out.stdout.strip() or None
-    except OSError:
-        return None
 
 
 def one(duration: float, seed: int, threads: int) -> dict:

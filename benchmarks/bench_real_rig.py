@@ -23,7 +23,6 @@ import datetime as dt
 import math
 import os
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -33,31 +32,12 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from _report import load_note, loaded, report_main  # noqa: E402
+from _report import GOALS, commit, cpu_model, load_note, loaded, report_main  # noqa: E402
 
 # the dataset author's model, as its README gives it (symbols of their code)
 AUTHOR = dict(g=9.81, d_t=0.158, d_x=0.016, m_e=0.2, I_byy=0.01837, I_fyzz=1.05e-4, K_w=17.38, K_mth=1.26e-6,
               K_tth=1.08e-6, d_th=0.0031, d_psi=0.0075, v_max=24.0)  # fmt: skip
-GOALS = {"window_ratio": 3.0, "free_run_pitch_ratio": 3.0, "free_run_yaw_ratio": 10.0}
 OPEN_LOOP = {"pitch-impulse": 0, "yaw-pulse": 1}  # experiment → the axis its free run is judged on
-
-
-def commit() -> str | None:
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE, capture_output=True, text=True)
-        return out.stdout.strip() or None
-    except OSError:
-        return None
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def author_accel(x: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -184,9 +164,9 @@ def measure(args) -> dict:
     f_ratio = [ratio(summary["free_run_open_loop"]["heli_mj"][a], summary["free_run_open_loop"]["author"][a])
                for a in range(2)]  # fmt: skip
     goals = {
-        "window_rms_3x_both_axes": bool(all(r is not None and r >= GOALS["window_ratio"] for r in w_ratio)),
-        "free_run_pitch_3x": bool(f_ratio[0] is not None and f_ratio[0] >= GOALS["free_run_pitch_ratio"]),
-        "free_run_yaw_10x": bool(f_ratio[1] is not None and f_ratio[1] >= GOALS["free_run_yaw_ratio"]),
+        "window_rms_3x_both_axes": bool(all(r is not None and r >= GOALS["real_rig_window_ratio"] for r in w_ratio)),
+        "free_run_pitch_3x": bool(f_ratio[0] is not None and f_ratio[0] >= GOALS["real_rig_free_run_pitch_ratio"]),
+        "free_run_yaw_10x": bool(f_ratio[1] is not None and f_ratio[1] >= GOALS["real_rig_free_run_yaw_ratio"]),
     }
     load_after = os.getloadavg()
     import mujoco

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _report import report_main  # noqa: E402
+from _report import commit, cpu_model, report_main  # noqa: E402
 
 from heli_mj import controllers, runner  # noqa: E402
 from heli_mj import export as ex  # noqa: E402
@@ -74,23 +74,6 @@ def _object_bytes(folder: Path, tmp: Path) -> int | None:
     except (OSError, subprocess.CalledProcessError):
         return None
     return int(out.splitlines()[1].split()[0])  # Berkeley format: text (code + rodata), data, bss, …
-
-
-def _commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return ""
-
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()
 
 
 def measure(_args) -> dict:
@@ -127,8 +110,8 @@ def measure(_args) -> dict:
     cc = compiled.compiler()
     version = subprocess.run([*cc, "--version"], capture_output=True, text=True).stdout.splitlines()[0]
     return {
-        "commit": _commit(),
-        "machine": {"cpus": os.cpu_count(), "cpu": _cpu(), "libc": " ".join(platform.libc_ver()), "cc": version},
+        "commit": commit(short=False) or "",
+        "machine": {"cpus": os.cpu_count(), "cpu": cpu_model(), "libc": " ".join(platform.libc_ver()), "cc": version},
         "cpus": os.cpu_count(),
         "load_average_before_after": [list(load0), list(os.getloadavg())],
         "builds": list(BUILDS),

@@ -175,7 +175,7 @@ def _predict_member(logs, path: str, window: float) -> tuple[Prediction, ...]:
     """
     from heli_mj import mjlog
     from heli_mj.identify import _distinct_logs, assemble_windows, rest_angles
-    from heli_mj.rig import load_rig, rig_params
+    from heli_mj.rig import load_rig, rig_params, rotor_states
 
     records = _distinct_logs(logs)
     for lg in records:
@@ -191,32 +191,12 @@ def _predict_member(logs, path: str, window: float) -> tuple[Prediction, ...]:
             starts = np.arange(0, lg.n, m)
             lengths = np.minimum(m, lg.n - starts)
             rest = rest_angles(params.lx, params.lz)
-            rotors = _rotor_states(lg, params, lg.period / n_sub, n_sub)
+            rotors = rotor_states(lg.volts, params, lg.period / n_sub, n_sub)
             windowed = _simulate_member(lg, starts, lengths, model, n_sub, rest, rotors, assemble_windows)
             free = _simulate_member(lg, np.array([0]), np.array([lg.n]), model, n_sub, rest, rotors, assemble_windows)
             out.append(Prediction(lg.source, m * lg.period, _rms(windowed, lg), _rms(free, lg), lg.n, lg.t,
                                   lg.angles, windowed, free, starts))  # fmt: skip
     return tuple(out)
-
-
-def _rotor_states(lg, params, dt: float, n_sub: int) -> np.ndarray:
-    """``(n, 2)`` rotor states at each sample: the volts (clipped to the limits) through each rotor's lag,
-    stepped as MuJoCo's RK4 steps ``ȧ = (u − a)/τ`` (``n_sub`` steps of ``dt`` a sample), from rest at the
-    first volts."""
-    vmax = np.array([params.Vp_max, params.Vy_max])
-    u = np.clip(lg.volts, -vmax, vmax)
-    out = np.empty_like(u)
-    for j, tau in enumerate((params.tau_p, params.tau_y)):
-        if tau <= 0:
-            out[:, j] = u[:, j]
-            continue
-        z = -dt / tau
-        keep = (1 + z + z * z / 2 + z**3 / 6 + z**4 / 24) ** n_sub  # RK4's factor on a − u over one sample
-        a = u[0, j]
-        for k in range(lg.n):
-            out[k, j] = a
-            a = u[k, j] + (a - u[k, j]) * keep
-    return out
 
 
 def _simulate_member(lg, starts, lengths, model, n_sub: int, rest, rotors, assemble) -> np.ndarray:

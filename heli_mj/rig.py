@@ -218,6 +218,27 @@ class RigParams:
         return row
 
 
+def rotor_states(volts: np.ndarray, params, dt: float, n_sub: int) -> np.ndarray:
+    """``(n, 2)`` rotor states at each sample of ``volts`` ``(n, 2)``: the volts, clipped to ``params``' limits,
+    through each rotor's first-order lag as MuJoCo's RK4 steps ``ȧ = (u − a)/τ`` (``n_sub`` steps of ``dt`` a
+    sample), from rest at the first volts: ``a[k+1] = keep·a[k] + (1 − keep)·u[k]``, ``a[0] = u[0]``.
+    A lag of 0 gives the volts themselves."""
+    from scipy.signal import lfilter
+
+    vmax = np.array([params.Vp_max, params.Vy_max])
+    u = np.clip(volts, -vmax, vmax)
+    out = np.empty_like(u)
+    for j, tau in enumerate((params.tau_p, params.tau_y)):
+        if tau <= 0:
+            out[:, j] = u[:, j]
+            continue
+        z = -dt / tau
+        keep = (1 + z + z * z / 2 + z**3 / 6 + z**4 / 24) ** n_sub  # RK4's factor on a − u over one sample
+        y, _ = lfilter([1 - keep], [1, -keep], u[:-1, j], zi=[keep * u[0, j]])
+        out[0, j], out[1:, j] = u[0, j], y
+    return out
+
+
 def rig_params(model) -> RigParams:
     """Read a member's parameters from its compiled model (either MJCF of :data:`RIGS`, or a lab's own).
 

@@ -148,24 +148,10 @@ class _TwinReplay:
         self.env_steps = 0
 
     def rotor_starts(self, p) -> np.ndarray:
-        """``(W, 2)`` rotor states at each window's start under ``p``'s lags."""
-        from scipy.signal import lfilter
+        """``(W, 2)`` rotor states at each window's start under ``p``'s lags (:func:`heli_mj.rig.rotor_states`)."""
+        from heli_mj.rig import rotor_states
 
-        vmax = np.array([p.Vp_max, p.Vy_max])
-        per_log = []
-        for lg in self.records:
-            u = np.clip(lg.volts, -vmax, vmax)
-            a = np.empty_like(u)
-            for j, tau in enumerate((p.tau_p, p.tau_y)):
-                if tau <= 0:
-                    a[:, j] = u[:, j]
-                    continue
-                z = -self.dt / tau
-                keep = (1 + z + z * z / 2 + z**3 / 6 + z**4 / 24) ** self.n_sub
-                # a[k+1] = keep·a[k] + (1 − keep)·u[k], a[0] = u[0]
-                y, _ = lfilter([1 - keep], [1, -keep], u[:-1, j], zi=[keep * u[0, j]])
-                a[0, j], a[1:, j] = u[0, j], y
-            per_log.append(a)
+        per_log = [rotor_states(lg.volts, p, self.dt, self.n_sub) for lg in self.records]
         return np.array([per_log[i][s] for i, s in zip(self.win.log, self.win.start)])
 
     def run(self, sets: Sequence, x0: np.ndarray) -> tuple[np.ndarray, bool]:

@@ -74,21 +74,18 @@ def boundary(cls, label: str | None = None, files: set[str] | None = None) -> It
     try:
         with redirect:
             yield
-    except SystemExit as exc:
-        where = _user_frame(exc.__traceback__, files)
-        if where is None:
-            raise
-        raise UserCodeError(
-            f"controller {label} called sys.exit({exc.code!r}) ({_at(where)}); a controller returns its volts"
-        ) from None
     except HeliMjError:
         raise
-    except Exception as exc:
+    except (SystemExit, Exception) as exc:
         where = _user_frame(exc.__traceback__, files)
         if where is None:
             raise
-        text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-        raise UserCodeError(f"controller {label} raised {type(exc).__name__}: {text} ({_at(where)})") from None
+        if isinstance(exc, SystemExit):
+            what = f"called sys.exit({exc.code!r}) ({_at(where)}); a controller returns its volts"
+        else:
+            text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+            what = f"raised {type(exc).__name__}: {text} ({_at(where)})"
+        raise UserCodeError(f"controller {label} {what}") from None
 
 
 def _label(cls) -> str:

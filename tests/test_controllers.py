@@ -36,6 +36,9 @@ def closed_loop(ctrl, x0, duration, dt=1e-3):
 
 def test_registry_names():
     assert set(NAMES) == {"smc", "bl-smc", "sta", "fsmc", "fuzzy-pd", "pid", "lqr"}
+    # the command line offers heli_mj.names.CONTROLLERS without importing a controller: the classes' own names,
+    # in the registry's order
+    assert tuple(controllers.REGISTRY) == NAMES and all(cls.name == n for n, cls in controllers.REGISTRY.items())
     with pytest.raises(GainError, match="allowed: smc"):
         controllers.make_controller("mpc")
 
