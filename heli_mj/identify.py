@@ -1442,6 +1442,9 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     counts = _counts_arg(args.encoder_counts)
     if args.rig not in (None, "thesis"):
         return _cmd_identify_member(args)
+    if args.window_states != "auto":
+        raise InputError("--window-states applies with --rig aero; the thesis rig's fit takes each window's state "
+                         "as an unknown")  # fmt: skip
     logs = [read_log(p, columns=args.columns, env=args.env, variable=args.variable) for p in args.logs]
     quiet = args.quiet or args.json
     res = identify(
@@ -1485,6 +1488,7 @@ def _cmd_identify_member(args: argparse.Namespace) -> int:
     names = args.params if args.params != ",".join(DEFAULT_PARAMS) else ",".join(MEMBER_DEFAULT)
     quiet = args.quiet or args.json
     res = identify_member(logs, path, params=names, window=args.window, max_iter=args.max_iter,
+                          states=args.window_states,
                           progress=None if quiet else (lambda line: print(line, file=sys.stderr)))  # fmt: skip
     if args.out:
         out = Path(args.out)
@@ -1529,6 +1533,9 @@ def add_parser(sub) -> None:
                    help="a shipped rig member as the base (aero: the Quanser Aero; its own parameters and defaults, "
                    "heli_mj/rig_identify.py)")  # fmt: skip
     p.add_argument("--out", metavar="DIR", help="write the calibrated MJCF, params.json, fit.png and report.md here")
+    p.add_argument("--window-states", choices=("auto", "free", "measured"), default="auto",
+                   help="with --rig: fit each window's starting state (free), hold it at the measured state as "
+                   "predict does (measured), or auto: measured when every log has logged rates (default auto)")
     p.add_argument("--window", type=float, default=WINDOW, metavar="S", help=f"window length, s (default {WINDOW:g})")
     p.add_argument(
         "--encoder-counts",

@@ -25,14 +25,22 @@ The rotors: rotor ``i`` has a state ``aᵢ`` (its speed in volts) with
 Aero); and ``[τθ, τφ] = [Kpp·f_p + Kpy·f_y, c·(Kyp·f_p + Kyy·f_y)]`` with the
 ``K`` the joint torques per unit rotor force at level, read from MuJoCo's
 actuator moments (the geometry of the thrust sites and the reaction torques
-gives the couplings and their signs). ``heli-mj validate --rig aero`` checks
-MuJoCo against this to round-off.
+gives the couplings and their signs). A signed-square rotor may also have an
+inertia, ``wᵢ`` = its inertia × speed per volt (``gainprm[1]``, N·m per V/s):
+spinning it up torques the beam by ``wᵢ·ȧᵢ`` about the rotor's axis ``nᵢ``,
+and the beam's rotation ``ω`` turns the rotor's angular momentum ``−wᵢ·aᵢ·nᵢ``,
+a torque ``wᵢ·aᵢ·(ω × nᵢ)``. On the joints these are ``[S_p·wᵢ·ȧᵢ + G·s·φ̇,
+c·S_y·wᵢ·ȧᵢ − G·s·θ̇]`` (``G = Σ Gᵢ·wᵢ·aᵢ``, the ``S`` and ``G`` read from the
+geometry): the transient couplings a thrust site alone cannot give.
+``heli-mj validate --rig aero`` checks MuJoCo against this to round-off.
 
-MuJoCo computes a signed square through its global actuator-gain callback:
-:func:`install_signed_square` sets it, in the MuJoCo library itself, to a
-compiled function (``gain = gainprm[0]·|act|``), so it holds for
-``mj_step``, ``mujoco.batch`` and the compiled loop alike, on any thread. Only
-actuators with ``gaintype="user"`` call it.
+MuJoCo computes a signed square through its global actuator-gain callback,
+and the rotor inertia through its passive-force callback:
+:func:`install_signed_square` sets both, in the MuJoCo library itself, to
+compiled functions (``gain = gainprm[0]·|act|``; the torques above through
+``mj_applyFT`` at the rotor's site), so they hold for ``mj_step``,
+``mujoco.batch`` and the compiled loop alike, on any thread. Only actuators
+with ``gaintype="user"`` and ``dyntype="filter"`` are affected.
 """
 
 from __future__ import annotations
@@ -77,23 +85,54 @@ def _pointer_offset(struct_address: int, target: int, what: str, limit: int) -> 
     raise ModelFileError(f"cannot locate {what} in this MuJoCo's structs: the signed-square rotor gain is unavailable")
 
 
+_PROBE = (
+    '<mujoco><worldbody><body><joint name="j"/><geom size="1"/><site name="s"/></body></worldbody>'
+    '<actuator><general site="s" dyntype="filter" gainprm="1" ctrlrange="-1 1"/></actuator></mujoco>'
+)
+_NU_OFFSET = 16  # mjModel: mjtSize nq, nv, nu, … (mjmodel.h); checked against a probe below
+
+
 @functools.lru_cache(maxsize=1)
-def _callback_address() -> int:
-    """Compile the gain callback for this MuJoCo's struct layout; its C address."""
+def _callback_addresses() -> tuple[int, int]:
+    """Compile the gain and passive callbacks for this MuJoCo's struct layout; their C addresses."""
     import llvmlite.ir as ir
     import mujoco
     import numba
     from numba import types
     from numba.extending import intrinsic
 
-    probe = mujoco.MjModel.from_xml_string(
-        '<mujoco><worldbody><body><joint name="j"/><geom size="1"/></body></worldbody>'
-        '<actuator><general joint="j" dyntype="filter" gainprm="1"/></actuator></mujoco>'
-    )
+    from heli_mj.mjlog import library_symbol
+
+    probe = mujoco.MjModel.from_xml_string(_PROBE)
     data = mujoco.MjData(probe)
-    off_gain = _pointer_offset(probe._address, probe.actuator_gainprm.ctypes.data, "mjModel.actuator_gainprm", 8192)
-    off_adr = _pointer_offset(probe._address, probe.actuator_actadr.ctypes.data, "mjModel.actuator_actadr", 8192)
-    off_act = _pointer_offset(data._address, data.act.ctypes.data, "mjData.act", 1 << 17)
+    mp, dp = probe._address, data._address
+
+    def moff(arr, what):
+        return _pointer_offset(mp, arr.ctypes.data, f"mjModel.{what}", 8192)
+
+    def doff(arr, what):
+        return _pointer_offset(dp, arr.ctypes.data, f"mjData.{what}", 1 << 17)
+
+    if ctypes.c_int64.from_address(mp + _NU_OFFSET).value != probe.nu or probe.nu != 1:
+        raise ModelFileError("cannot locate mjModel.nu in this MuJoCo: the rotor callbacks are unavailable")
+    off_gain, off_adr = moff(probe.actuator_gainprm, "actuator_gainprm"), moff(probe.actuator_actadr, "actuator_actadr")
+    off_gtype = moff(probe.actuator_gaintype, "actuator_gaintype")
+    off_dtype = moff(probe.actuator_dyntype, "actuator_dyntype")
+    off_dyn, off_trn = moff(probe.actuator_dynprm, "actuator_dynprm"), moff(probe.actuator_trnid, "actuator_trnid")
+    off_range = moff(probe.actuator_ctrlrange, "actuator_ctrlrange")
+    off_lim = moff(probe.actuator_ctrllimited, "actuator_ctrllimited")
+    off_sbody = moff(probe.site_bodyid, "site_bodyid")
+    off_act, off_ctrl = doff(data.act, "act"), doff(data.ctrl, "ctrl")
+    off_sxpos, off_sxmat = doff(data.site_xpos, "site_xpos"), doff(data.site_xmat, "site_xmat")
+    off_passive = doff(data.qfrc_passive, "qfrc_passive")
+    off_cvel = doff(data.cvel, "cvel")
+    apply_ft = library_symbol(lambda lib: ctypes.cast(lib.mj_applyFT, ctypes.c_void_p).value)
+    if not apply_ft:
+        raise ModelFileError("cannot reach MuJoCo's mj_applyFT: the rotors' spin reaction is unavailable")
+    user, filt = int(mujoco.mjtGain.mjGAIN_USER), int(mujoco.mjtDyn.mjDYN_FILTER)
+    stride_dyn = probe.actuator_dynprm.shape[1]
+    apply_ft_fn = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                                   ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p)(apply_ft)  # fmt: skip
 
     @intrinsic
     def _word(typingctx, base, offset):
@@ -117,6 +156,20 @@ def _callback_address() -> int:
 
         return types.int32(types.uint64), codegen
 
+    @intrinsic
+    def _u8(typingctx, address):
+        def codegen(context, builder, signature, args):
+            return builder.zext(builder.load(builder.inttoptr(args[0], ir.IntType(8).as_pointer())), ir.IntType(32))
+
+        return types.int32(types.uint64), codegen
+
+    @intrinsic
+    def _ptr(typingctx, address):
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], ir.IntType(8).as_pointer())
+
+        return types.voidptr(types.uint64), codegen
+
     @numba.cfunc(types.float64(types.voidptr, types.voidptr, types.int32), nopython=True)
     def signed_square_gain(m, d, i):
         k = _f64(_word(m, off_gain) + numba.uint64(i * _GAIN_STRIDE * 8))
@@ -124,22 +177,68 @@ def _callback_address() -> int:
         a = _f64(_word(d, off_act) + numba.uint64(adr * 8))
         return k * abs(a)
 
-    _callback_address.keep = signed_square_gain  # the compiled function must outlive every model using it
-    return int(signed_square_gain.address)
+    @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
+    def spin_reaction(m, d):
+        # a signed-square rotor with gainprm[1] = w: a torque w·ȧ about its site's z axis n, ȧ = (u − a)/τ,
+        # and the gyroscopic w·a·(ω × n) of the beam's rotation ω
+        nu = numba.int64(_word(m, _NU_OFFSET))
+        buf = np.zeros(9)
+        for i in range(nu):
+            if _i32(_word(m, off_gtype) + numba.uint64(i * 4)) != user:
+                continue
+            if _i32(_word(m, off_dtype) + numba.uint64(i * 4)) != filt:
+                continue
+            w = _f64(_word(m, off_gain) + numba.uint64((i * _GAIN_STRIDE + 1) * 8))
+            tau = _f64(_word(m, off_dyn) + numba.uint64(i * stride_dyn * 8))
+            if w == 0.0 or tau <= 0.0:
+                continue
+            u = _f64(_word(d, off_ctrl) + numba.uint64(i * 8))
+            if _u8(_word(m, off_lim) + numba.uint64(i)) != 0:
+                lo = _f64(_word(m, off_range) + numba.uint64(i * 16))
+                hi = _f64(_word(m, off_range) + numba.uint64(i * 16 + 8))
+                u = min(max(u, lo), hi)
+            adr = _i32(_word(m, off_adr) + numba.uint64(i * 4))
+            a = _f64(_word(d, off_act) + numba.uint64(adr * 8))
+            torque = w * (u - a) / tau
+            site = _i32(_word(m, off_trn) + numba.uint64(i * 8))
+            body = _i32(_word(m, off_sbody) + numba.uint64(site * 4))
+            xmat = _word(d, off_sxmat) + numba.uint64(site * 72)
+            xpos = _word(d, off_sxpos) + numba.uint64(site * 24)
+            cvel = _word(d, off_cvel) + numba.uint64(body * 48)  # [angular; linear], world frame
+            n0, n1, n2 = _f64(xmat + numba.uint64(16)), _f64(xmat + numba.uint64(40)), _f64(xmat + numba.uint64(64))
+            o0, o1, o2 = _f64(cvel), _f64(cvel + numba.uint64(8)), _f64(cvel + numba.uint64(16))
+            h = w * a  # the rotor's angular momentum is −w·a along n: the beam carrying it feels w·a·(ω × n)
+            buf[3] = torque * n0 + h * (o1 * n2 - o2 * n1)
+            buf[4] = torque * n1 + h * (o2 * n0 - o0 * n2)
+            buf[5] = torque * n2 + h * (o0 * n1 - o1 * n0)
+            for k in range(3):
+                buf[k] = 0.0
+                buf[6 + k] = _f64(xpos + numba.uint64(k * 8))
+            base = buf.ctypes.data
+            apply_ft_fn(m, d, _ptr(numba.uint64(base)), _ptr(numba.uint64(base + 24)), _ptr(numba.uint64(base + 48)),
+                        body, _ptr(_word(d, off_passive)))  # fmt: skip
+
+    _callback_addresses.keep = (signed_square_gain, spin_reaction, apply_ft_fn)  # outlive every model using them
+    return int(signed_square_gain.address), int(spin_reaction.address)
 
 
 def install_signed_square() -> None:
-    """Point MuJoCo's actuator-gain callback at the signed-square gain (idempotent; process-wide)."""
+    """Point MuJoCo's actuator-gain callback at the signed-square gain and its passive-force callback at the
+    rotors' spin reaction (idempotent; process-wide). Only actuators with ``gaintype="user"`` and
+    ``dyntype="filter"`` are affected: ``gain = gainprm[0]·|act|``; a torque ``gainprm[1]·(ctrl − act)/τ``
+    about the actuator's site z axis ``n`` (the beam's reaction to the rotor spinning up, ``τ = dynprm[0]``),
+    plus ``gainprm[1]·act·(ω × n)`` (the rotor's angular momentum carried by the beam turning at ``ω``)."""
     from heli_mj.mjlog import library_symbol
 
-    slot = library_symbol(lambda lib: ctypes.c_void_p.in_dll(lib, "mjcb_act_gain"))
-    if slot is None:
-        raise ModelFileError("cannot reach MuJoCo's mjcb_act_gain: the signed-square rotor gain is unavailable")
-    address = _callback_address()
-    if slot.value not in (None, 0, address):
-        raise ModelFileError("MuJoCo's actuator-gain callback is already taken by other code; a signed-square "
-                             "rotor needs it")  # fmt: skip
-    slot.value = address
+    gain_address, passive_address = _callback_addresses()
+    for name, address in (("mjcb_act_gain", gain_address), ("mjcb_passive", passive_address)):
+        slot = library_symbol(lambda lib, name=name: ctypes.c_void_p.in_dll(lib, name))
+        if slot is None:
+            raise ModelFileError(f"cannot reach MuJoCo's {name}: the signed-square rotor is unavailable")
+        if slot.value not in (None, 0, address):
+            raise ModelFileError(f"MuJoCo's {name} callback is already taken by other code; a signed-square "
+                                 "rotor needs it")  # fmt: skip
+        slot.value = address
 
 
 def needs_signed_square(model) -> bool:
@@ -171,6 +270,9 @@ class RigParams:
       tau_p, tau_y: first-order motor lag of each rotor, s; 0: none (the force follows the volts).
       map_p, map_y: :data:`LINEAR` or :data:`SIGNED_SQUARE`.
       Vp_max, Vy_max: voltage limits (symmetric), V.
+      spin_p, spin_y: rotor inertia × rotor speed per volt (signed-square rotors), N·m per V/s; 0: none.
+      Spp, Syp, Spy, Syy: joint torques [pitch, yaw] at level per unit torque about each rotor's axis.
+      Gp, Gy: per rotor, ``(ẑ × n)·e_p / sin θ`` (``n`` its axis, ``e_p`` the pitch axis): the gyroscopic factor.
     """
 
     Mpp: float
@@ -200,6 +302,14 @@ class RigParams:
     map_y: str
     Vp_max: float
     Vy_max: float
+    spin_p: float = 0.0
+    spin_y: float = 0.0
+    Spp: float = 0.0
+    Syp: float = 1.0
+    Spy: float = 1.0
+    Syy: float = 0.0
+    Gp: float = 0.0
+    Gy: float = 0.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -274,7 +384,8 @@ def rig_params(model) -> RigParams:
         if f > 0 and (timeconst <= 0 or dampratio != 1.0):
             raise ModelFileError("the family's friction takes solreffriction = (timeconst > 0, 1)")
         reg = float((1 - dmin) / dmin * model.dof_invweight0[dof])
-        fr[key] = (f, reg, float(2.0 / (dmax * timeconst)) if f > 0 else 0.0)
+        # the constraint's R and b even where F is 0: identify may free F from there
+        fr[key] = (f, reg, float(2.0 / (dmax * timeconst)) if timeconst > 0 else 0.0)
     lags, gains, maps = [], [], []
     for name in ("Vp", "Vy"):
         a = ids[name]
@@ -299,16 +410,19 @@ def rig_params(model) -> RigParams:
         lo, hi = model.actuator_ctrlrange[a]
         if lo != -hi or not model.actuator_ctrllimited[a]:
             raise ModelFileError(f"actuator {name!r}: ctrlrange must be symmetric (-V_max V_max)")
-    k0 = _moments(model, ids, 0.0)
+    spins = [float(model.actuator_gainprm[ids[n], 1]) if mp == SIGNED_SQUARE else 0.0
+             for n, mp in zip(("Vp", "Vy"), maps)]  # fmt: skip
+    k0, s0 = _moments(model, ids, 0.0), _spin_moments(model, ids, 0.0)
+    gyro = _gyro_factors(model, ids)
     # the family's geometry: the pitch torques do not depend on θ, the yaw torques go as cos θ
     for th in (0.7, -1.1):
-        k = _moments(model, ids, th)
-        want = np.array([k0[0], math.cos(th) * k0[1]])
-        if not np.allclose(k, want, rtol=1e-9, atol=1e-12 * max(np.abs(k0).max(), 1e-300)):
-            raise ModelFileError(
-                "the rotors' joint torques do not follow the family's geometry (pitch torques constant, yaw "
-                "torques ∝ cos θ): thrust along the beam normal or the pitch axis, reaction torques about them"
-            )
+        for got, at0, what in ((_moments(model, ids, th), k0, "thrust"), (_spin_moments(model, ids, th), s0, "spin")):
+            want = np.array([at0[0], math.cos(th) * at0[1]])
+            if not np.allclose(got, want, rtol=1e-9, atol=1e-12 * max(np.abs(at0).max(), 1e-300)):
+                raise ModelFileError(
+                    f"the rotors' joint torques ({what}) do not follow the family's geometry (pitch torques constant, "
+                    "yaw torques ∝ cos θ): thrust along the beam normal or the pitch axis, reaction torques about them"
+                )
     return RigParams(
         Mpp=float(jp + m * (lx * lx + lz * lz)),
         Jy=float(model.body_inertia[yawb][2] + ax),
@@ -323,6 +437,9 @@ def rig_params(model) -> RigParams:
         Kpp=float(k0[0, 0]), Kyp=float(k0[1, 0]), Kpy=float(k0[0, 1]), Kyy=float(k0[1, 1]),
         gain_p=gains[0], gain_y=gains[1], tau_p=lags[0], tau_y=lags[1], map_p=maps[0], map_y=maps[1],
         Vp_max=float(model.actuator_ctrlrange[ids["Vp"], 1]), Vy_max=float(model.actuator_ctrlrange[ids["Vy"], 1]),
+        spin_p=spins[0], spin_y=spins[1],
+        Spp=float(s0[0, 0]), Syp=float(s0[1, 0]), Spy=float(s0[0, 1]), Syy=float(s0[1, 1]),
+        Gp=gyro[0], Gy=gyro[1],
     )  # fmt: skip
 
 
@@ -341,13 +458,49 @@ def _moments(model, ids, theta: float) -> np.ndarray:
     return moment[np.ix_([ids["Vp"], ids["Vy"]], [ids["pitch_dof"], ids["yaw_dof"]])].T
 
 
+def _spin_moments(model, ids, theta: float) -> np.ndarray:
+    """Joint torques [pitch, yaw] per unit torque about each rotor site's z axis (columns Vp, Vy) at pitch ``theta``."""
+    import mujoco
+
+    data = mujoco.MjData(model)
+    data.qpos[ids["pitch_qpos"]] = theta
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    out = np.zeros((2, 2))
+    jacr = np.zeros((3, model.nv))
+    for col, name in enumerate(("Vp", "Vy")):
+        site = int(model.actuator_trnid[ids[name], 0])
+        mujoco.mj_jacSite(model, data, None, jacr, site)
+        q = jacr.T @ data.site_xmat[site].reshape(3, 3)[:, 2]
+        out[:, col] = q[[ids["pitch_dof"], ids["yaw_dof"]]]
+    return out
+
+
+def _gyro_factors(model, ids, theta: float = 0.5) -> tuple[float, float]:
+    """Per rotor, ``((ẑ × n)·e_p) / sin θ``: ``n`` the rotor's axis (site z) and ``e_p`` the pitch axis, in the
+    world frame. The beam's rotation carries each rotor's angular momentum ``−spin·a·n``: the torques on the
+    beam are ``spin·a·(ω × n)``, ``±spin·a·G·sin θ`` times the other axis' rate."""
+    import mujoco
+
+    data = mujoco.MjData(model)
+    data.qpos[ids["pitch_qpos"]] = theta
+    mujoco.mj_kinematics(model, data)
+    e_p = data.xaxis[ids["pitch_joint"]]
+    out = []
+    for name in ("Vp", "Vy"):
+        n = data.site_xmat[int(model.actuator_trnid[ids[name], 0])].reshape(3, 3)[:, 2]
+        g = float(np.dot(np.cross([0.0, 0.0, 1.0], n), e_p) / math.sin(theta))
+        out.append(0.0 if abs(g) < 1e-12 else g)
+    return out[0], out[1]
+
+
 def thesis_expressible(path: str | os.PathLike) -> bool:
     """Whether the thesis record (:class:`heli_mj.params.HeliParams`) describes this MJCF: linear rotors without
     lag, no Coulomb friction, the centre of mass on the beam axis."""
     from heli_mj.params import HeliParams
 
     p = rig_params(load_rig(path))
-    if p.lags or p.Fp or p.Fy or p.lz or p.Jc or SIGNED_SQUARE in (p.map_p, p.map_y):
+    if p.lags or p.Fp or p.Fy or p.lz or p.Jc or p.spin_p or p.spin_y or SIGNED_SQUARE in (p.map_p, p.map_y):
         return False
     HeliParams.from_model(load_rig(path))  # its own checks, with their messages
     return True
@@ -363,11 +516,13 @@ def load_rig(path: str | os.PathLike, timestep: float | None = None):
 # ------------------------------------------------------------- the twin
 _COLUMNS = {name: i for i, name in enumerate(
     ("Mpp", "Jy", "Jc", "m", "lx", "lz", "g", "Bp", "By", "Fp", "Fy", "Rp", "Ry", "bp", "by",
-     "Kpp", "Kyp", "Kpy", "Kyy", "gain_p", "gain_y", "tau_p", "tau_y", "map_p", "map_y", "Vp_max", "Vy_max")
+     "Kpp", "Kyp", "Kpy", "Kyy", "gain_p", "gain_y", "tau_p", "tau_y", "map_p", "map_y", "Vp_max", "Vy_max",
+     "spin_p", "spin_y", "Spp", "Syp", "Spy", "Syy", "Gp", "Gy")
 )}  # fmt: skip
 P_N = len(_COLUMNS)
 (Q_MPP, Q_JY, Q_JC, Q_M, Q_LX, Q_LZ, Q_G, Q_BP, Q_BY, Q_FP, Q_FY, Q_RP, Q_RY, Q_BREFP, Q_BREFY,
- Q_KPP, Q_KYP, Q_KPY, Q_KYY, Q_GP, Q_GY, Q_TP, Q_TY, Q_SP, Q_SY, Q_VP, Q_VY) = range(P_N)  # fmt: skip
+ Q_KPP, Q_KYP, Q_KPY, Q_KYY, Q_GP, Q_GY, Q_TP, Q_TY, Q_SP, Q_SY, Q_VP, Q_VY,
+ Q_WP, Q_WY, Q_SPP, Q_SYP, Q_SPY, Q_SYY, Q_GYP, Q_GYY) = range(P_N)  # fmt: skip
 
 
 def _kernels():
@@ -398,14 +553,18 @@ def _kernels():
         myy = P[p, Q_JY] + P[p, Q_JC] * c * c + m * d * d
         fp = force(x4, u0, P[p, Q_GP], P[p, Q_TP], P[p, Q_SP])
         fy = force(x5, u1, P[p, Q_GY], P[p, Q_TY], P[p, Q_SY])
-        tp = P[p, Q_KPP] * fp + P[p, Q_KPY] * fy
-        ty = c * (P[p, Q_KYP] * fp + P[p, Q_KYY] * fy)
+        da4 = (u0 - x4) / P[p, Q_TP] if P[p, Q_TP] > 0.0 else 0.0
+        da5 = (u1 - x5) / P[p, Q_TY] if P[p, Q_TY] > 0.0 else 0.0
+        wp, wy = P[p, Q_WP] * da4, P[p, Q_WY] * da5  # the rotors' spin reaction torques
+        tp = P[p, Q_KPP] * fp + P[p, Q_KPY] * fy + P[p, Q_SPP] * wp + P[p, Q_SPY] * wy
+        ty = c * (P[p, Q_KYP] * fp + P[p, Q_KYY] * fy + P[p, Q_SYP] * wp + P[p, Q_SYY] * wy)
+        gyro = s * (P[p, Q_WP] * x4 * P[p, Q_GYP] + P[p, Q_WY] * x5 * P[p, Q_GYY])  # the rotors' angular momentum
+        tp += gyro * x3
+        ty -= gyro * x1
         a_p = (tp - P[p, Q_BP] * x1 - m * P[p, Q_G] * d - q * x3 * x3) / P[p, Q_MPP]
         a_y = (ty - P[p, Q_BY] * x3 + 2.0 * q * x1 * x3) / myy
         a_p = friction(a_p, x1, P[p, Q_FP], P[p, Q_RP], P[p, Q_BREFP], P[p, Q_MPP])
         a_y = friction(a_y, x3, P[p, Q_FY], P[p, Q_RY], P[p, Q_BREFY], myy)
-        da4 = (u0 - x4) / P[p, Q_TP] if P[p, Q_TP] > 0.0 else 0.0
-        da5 = (u1 - x5) / P[p, Q_TY] if P[p, Q_TY] > 0.0 else 0.0
         return a_p, a_y, da4, da5
 
     @numba.njit(**KERNEL)
@@ -487,6 +646,18 @@ class RigTwin:
         c, s = math.cos(theta), math.sin(theta)
         d = p.lx * c - p.lz * s
         return np.diag([p.Mpp, p.Jy + p.Jc * c * c + p.m * d * d])
+
+    def spin_torques(self, x: np.ndarray, volts: np.ndarray) -> np.ndarray:
+        """The rotors' spin reaction ``[pitch, yaw]`` torques, N·m, at state ``x`` ``(6,)`` and ``volts`` ``(2,)``
+        (clipped): ``spin·ȧ`` about each rotor's axis and the gyroscopic torque of its angular momentum (MuJoCo
+        applies both as a passive force)."""
+        p = self.params
+        u = np.clip(volts, [-p.Vp_max, -p.Vy_max], [p.Vp_max, p.Vy_max])
+        wp = p.spin_p * (u[0] - x[4]) / p.tau_p if p.tau_p > 0 else 0.0
+        wy = p.spin_y * (u[1] - x[5]) / p.tau_y if p.tau_y > 0 else 0.0
+        gyro = math.sin(x[0]) * (p.spin_p * x[4] * p.Gp + p.spin_y * x[5] * p.Gy)
+        yaw = math.cos(x[0]) * (p.Syp * wp + p.Syy * wy) - gyro * x[1]
+        return np.array([p.Spp * wp + p.Spy * wy + gyro * x[3], yaw])
 
     def bias(self, x: np.ndarray) -> np.ndarray:
         """Gravity, centrifugal and Coriolis torques ``[m·g·d + q·φ̇², −2·q·θ̇·φ̇]`` (MuJoCo's ``qfrc_bias``)."""

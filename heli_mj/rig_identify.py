@@ -13,7 +13,14 @@ identifiability tests); what differs is the model and how it is replayed:
   from rest at the log's first volts, recomputed for every parameter set
   (they depend on the time constants being fitted);
 * **parameters** (:data:`MEMBER_FREE`) on a relative log scale around the
-  member's values; one that is 0 there starts at :data:`ZERO_START`.
+  member's values; one that is 0 there starts at :data:`ZERO_START`; a weak
+  prior (:data:`PRIOR`) keeps directions the logs leave flat near the preset;
+* **the windows' starting states** (:data:`WINDOW_STATES`): held at the
+  measured state for a log with logged rates, so the fit minimises the very
+  error ``heli-mj predict`` reports (fitted states absorb what the model
+  lacks: on the Aero's logs, a fit with them had 1–2 mrad of residual and
+  predicted 15–25 mrad from measured states); fitted for a log without rates,
+  whose rates would come from differentiating quantised angles.
 
 With the moving mass fixed (weighed), scaling every inertia, damping,
 friction and thrust coefficient together with the centre-of-mass offset
@@ -34,10 +41,16 @@ import numpy as np
 from heli_mj.errors import InputError, ParameterError
 
 MEMBER_FREE: tuple[str, ...] = ("Mpp", "Jy", "Jc", "Bp", "By", "Fp", "Fy", "gain_p", "gain_y", "Kpy", "Kyp", "tau_p",
-                                "tau_y", "lz", "lx", "Kpp", "Kyy", "m", "g")  # fmt: skip
+                                "tau_y", "lz", "lx", "Kpp", "Kyy", "m", "g", "spin_p", "spin_y")  # fmt: skip
 """Parameters ``--params`` may free for a member."""
-MEMBER_DEFAULT: tuple[str, ...] = ("Mpp", "Bp", "By", "Fp", "Fy", "gain_p", "gain_y", "Kpy", "Kyp", "tau_p", "tau_y")
-"""Identified by default: inertias, damping, friction, thrust coefficients (and couplings), motor lags."""
+MEMBER_DEFAULT: tuple[str, ...] = ("Mpp", "Bp", "By", "Fp", "Fy", "gain_p", "gain_y", "Kpy", "Kyp", "tau_p", "tau_y",
+                                   "spin_p", "spin_y")  # fmt: skip
+"""Identified by default: inertias, damping, friction, thrust coefficients (and couplings), motor lags, and the
+rotors' spin reaction."""
+WINDOW_STATES = ("auto", "free", "measured")
+"""How the windows' starting states enter the fit: ``free`` unknowns (eliminated at each step), ``measured``
+(held at the estimates from the log, as ``heli-mj predict`` starts its windows), ``auto``: measured where the log
+has logged rates, free where the rates would come from differentiating the angles."""
 WHY_FIXED = {
     "Jc": "it follows the pitch inertia (Jc − Mpp stays the preset's: a planar beam's inertia about its normal is "
     "that about the pitch axis); freed, the yaw equation's scale (Jc, By, Fy, gain_y, Kyp together) shows only "
@@ -57,6 +70,15 @@ ROUND_OFF = 1e-12
 MAX_LOG = 30.0
 """A parameter stays within ``e^±30`` of its start (a step beyond is clipped there, and fails on its cost)."""
 ZERO_START = {"Fp": 1e-4, "Fy": 1e-4}
+PRIOR = 0.01
+"""The fit's pull towards the member's preset: a log-normal prior on each free parameter, one e-fold from the
+start (``z``, its log-ratio, = 1) costing this share of the residuals' sum of squares (``½·mu·|z|²`` with
+``mu = PRIOR·Σr²``, re-estimated at every iteration). Where the logs set a parameter the pull is lost in the
+data; where they cannot (closed-loop logs alone hardly tell the pitch inertia from the rotor gains and the
+friction: the controller holds the beam where gravity is a constant), the fit stays near the preset instead of
+wandering along the flat direction. The intervals and the identifiability test use the data alone, so such a
+parameter is still reported; where they find every parameter determined, the fit goes on without the pull to
+the data's own optimum (``fit["prior"]["final"]``: ``released``, else ``kept``)."""
 """Start values (N·m) of parameters that are 0 in the member's MJCF: a log scale needs a non-zero start."""
 
 
@@ -176,18 +198,27 @@ class _TwinReplay:
         return out.reshape(n_l, n_s, w, 2).transpose(1, 2, 0, 3), ok
 
 
-def _lm_step(r: np.ndarray, jg: np.ndarray, jl: np.ndarray, lam: float):
+def _has_rates(lg) -> bool:
+    """Whether a log has logged rates on every axis it measured."""
+    return lg.rates is not None and bool(np.all(np.isfinite(lg.rates[:, np.array(lg.axes, dtype=bool)])))
+
+
+def _lm_step(r: np.ndarray, jg: np.ndarray, jl: np.ndarray, lam: float, mu: float = 0.0, z: np.ndarray | None = None):
     """A Levenberg–Marquardt step on the parameters and the window states together, damped by
     ``lam·diag`` on both blocks (the states eliminated by the Schur complement): ``(dz, ds, predicted)``.
 
     Damping the states too keeps a step small where the windows' own states are far from their optimum
-    (a trust region on the parameters alone leaves their step undamped).
+    (a trust region on the parameters alone leaves their step undamped). ``mu``, ``z``: the pull
+    ``½·mu·|z|²`` towards the start (:data:`PRIOR`).
     """
     a = np.einsum("wrp,wrq->pq", jg, jg)
     b = np.einsum("wrp,wrq->wpq", jg, jl)
     d = np.einsum("wrp,wrq->wpq", jl, jl)
     bg = np.einsum("wrp,wr->p", jg, r)
     bl = np.einsum("wrp,wr->wp", jl, r)
+    if mu:
+        a = a + mu * np.eye(a.shape[0])
+        bg = bg + mu * z
     a_l = a + lam * np.diag(np.maximum(np.diag(a), 1e-300))
     dd = np.einsum("wii->wi", d)
     d_l = d + lam * np.einsum("wi,ij->wij", np.maximum(dd, 1e-300), np.eye(d.shape[1]))
@@ -199,6 +230,8 @@ def _lm_step(r: np.ndarray, jg: np.ndarray, jl: np.ndarray, lam: float):
     ds = -np.einsum("wij,wj->wi", dinv, bl + np.einsum("wpi,p->wi", b, dz))
     jd = np.einsum("wrp,p->wr", jg, dz) + np.einsum("wrq,wq->wr", jl, ds)
     predicted = -float(np.sum(r * jd) + 0.5 * np.sum(jd * jd))
+    if mu:
+        predicted -= float(mu * (z @ dz) + 0.5 * mu * (dz @ dz))
     return dz, ds, predicted
 
 
@@ -210,8 +243,15 @@ def identify_member(
     window: float = 1.0,
     max_iter: int = 30,
     progress=None,
+    states: str = "auto",
 ) -> MemberFit:
-    """Fit a member's parameters to the logs (all sharing one sample period)."""
+    """Fit a member's parameters to the logs (all sharing one sample period).
+
+    ``states`` (:data:`WINDOW_STATES`): whether each window's starting state is fitted with the parameters or
+    held at the log's measured state. Fitted states absorb what the model lacks over a window (a fit on a real
+    rig's logs then predicts worse from measured states than its residual says); held ones pass the error of
+    their estimate into the parameters, which a derivative of noisy angles makes large.
+    """
     from heli_mj import mjlog
     from heli_mj.identify import (
         MIN_WINDOW_SAMPLES,
@@ -264,11 +304,17 @@ def identify_member(
         vals = {n: float(b0[i] * math.exp(min(max(z[i], -MAX_LOG), MAX_LOG))) for i, n in enumerate(names)}
         return with_inertias(sim_base, **vals)
 
+    if states not in WINDOW_STATES:
+        raise ParameterError(f"--window-states {states!r}: allowed: {', '.join(WINDOW_STATES)}")
+    if states == "auto":
+        fitted = np.array([not _has_rates(records[i]) for i in win.log])  # per window: its log has no rates
+    else:
+        fitted = np.full(win.n, states == "free")
     mask = win.weight
     n_axis = np.maximum(mask.sum(axis=(0, 1)), 1)
     n_w = win.n
-    dof = max(1, int(mask.sum()) - p - 4 * n_w)
-    fixed_states = np.repeat(~win.axes, 2, axis=1)
+    fixed_states = np.repeat(~win.axes, 2, axis=1) | ~fitted[:, None]
+    dof = max(1, int(mask.sum()) - p - int((~fixed_states).sum()))
     trial = _TwinReplay(records, win, 1, dt, n_sub)
     jac = _TwinReplay(records, win, p + 4, dt, n_sub)
 
@@ -299,43 +345,60 @@ def identify_member(
     if r is None:
         raise InputError("the member's replay of the logs is unstable: check units (V, rad) and signs")
     r_base = r.copy()
-    cost = 0.5 * float(np.sum(r * r))
-    lam, iterations, converged = 1e-3, 0, False
-    for it in range(max_iter):
-        jg, jl = jacobian(z, s, r)
-        s_mat, rhs, b_blk, dinv, bl = _normal_equations(r, jg, jl)
-        sigma2 = 2 * cost / dof
-        accepted = False
-        for _ in range(16):
-            dz, ds, predicted = _lm_step(r, jg, jl, lam)
-            r_new = residual(z + dz, s + ds)
-            c_new = math.inf if r_new is None else 0.5 * float(np.sum(r_new * r_new))
-            if c_new < cost:
-                accepted = True
-                lam = max(lam / 3.0, 1e-9)
-                break
-            lam *= 8.0
-        iterations = it + 1
-        if not accepted:
-            converged = True  # no damped step lowers the cost: a minimum to round-off
-            break
-        z, s, r, gain_c, cost = z + dz, s + ds, r_new, cost - c_new, c_new
-        if progress:
-            rms = np.sqrt(np.sum(r.reshape(n_w, -1, 2) ** 2, axis=(0, 1)) / n_axis)
-            progress(f"iteration {iterations}: residual RMS pitch {1e3 * rms[0]:.4g} mrad, yaw {1e3 * rms[1]:.4g} "
-                     f"mrad, step {np.abs(dz).max():.2e}, {time.perf_counter() - t0:.1f} s")  # fmt: skip
-        exact = cost <= 0.5 * ROUND_OFF**2 * float(mask.sum())  # residuals at round-off: nothing left to fit
-        if exact or (gain_c <= TOLERANCE * sigma2 and predicted <= 2 * TOLERANCE * sigma2):
-            converged = True
+    def descend(z, s, r, share: float, budget: int):
+        """Levenberg–Marquardt from ``(z, s)`` with the pull ``share`` (:data:`PRIOR`) for at most ``budget``
+        iterations: ``(z, s, r, jg, jl, normal equations, iterations, converged)`` at the last iterate."""
+        lam, iterations, converged = 1e-3, 0, False
+        for it in range(budget):
             jg, jl = jacobian(z, s, r)
-            s_mat, rhs, b_blk, dinv, bl = _normal_equations(r, jg, jl)
-            break
-    else:
+            data_cost = 0.5 * float(np.sum(r * r))
+            sigma2 = 2 * data_cost / dof
+            mu = share * 2.0 * data_cost
+            cost = data_cost + 0.5 * mu * float(z @ z)
+            accepted = False
+            for _ in range(16):
+                dz, ds, predicted = _lm_step(r, jg, jl, lam, mu, z)
+                r_new = residual(z + dz, s + ds)
+                zn = z + dz
+                c_new = math.inf if r_new is None else 0.5 * float(np.sum(r_new * r_new)) + 0.5 * mu * float(zn @ zn)
+                if c_new < cost:
+                    accepted = True
+                    lam = max(lam / 3.0, 1e-9)
+                    break
+                lam *= 8.0
+            iterations = it + 1
+            if not accepted:
+                converged = True  # no damped step lowers the cost: a minimum to round-off
+                break
+            z, s, r, gain_c = z + dz, s + ds, r_new, cost - c_new
+            if progress:
+                rms = np.sqrt(np.sum(r.reshape(n_w, -1, 2) ** 2, axis=(0, 1)) / n_axis)
+                progress(f"iteration {iterations}: residual RMS pitch {1e3 * rms[0]:.4g} mrad, yaw {1e3 * rms[1]:.4g} "
+                         f"mrad, step {np.abs(dz).max():.2e}, {time.perf_counter() - t0:.1f} s")  # fmt: skip
+            exact = 0.5 * float(np.sum(r * r)) <= 0.5 * ROUND_OFF**2 * float(mask.sum())  # residuals at round-off
+            if exact or (gain_c <= TOLERANCE * sigma2 and predicted <= 2 * TOLERANCE * sigma2):
+                converged = True
+                break
         jg, jl = jacobian(z, s, r)
-        s_mat, rhs, b_blk, dinv, bl = _normal_equations(r, jg, jl)
-    cov, *_rest = _covariance(r, jg, jl, s_mat, b_blk, dinv, win, dof, period, None)
-    t_q = _rest[2]
-    lacking, _subset = _identifiability(list(names), s_mat, cov, t_q)
+        return z, s, r, jg, jl, _normal_equations(r, jg, jl), iterations, converged
+
+    def uncertainty(r, jg, jl, normal):
+        s_mat, _rhs, b_blk, dinv, _bl = normal
+        cov, *rest = _covariance(r, jg, jl, s_mat, b_blk, dinv, win, dof, period, None)
+        return cov, rest[2], _identifiability(list(names), s_mat, cov, rest[2])[0]
+
+    # with the pull first; where the logs then determine every parameter, without it from there (the data's own
+    # optimum, which the intervals describe)
+    z, s, r, jg, jl, normal, iterations, converged = descend(z, s, r, PRIOR, max_iter)
+    cov, t_q, lacking = uncertainty(r, jg, jl, normal)
+    prior = "kept"
+    if not lacking and PRIOR > 0:
+        z2, s2, r2, jg2, jl2, normal2, more, converged2 = descend(z, s, r, 0.0, max_iter)
+        cov2, t_q2, lacking2 = uncertainty(r2, jg2, jl2, normal2)
+        if not lacking2:
+            z, s, r, jg, jl, cov, t_q, lacking, converged = z2, s2, r2, jg2, jl2, cov2, t_q2, lacking2, converged2
+            iterations += more
+            prior = "released"
     std = np.sqrt(np.maximum(np.diag(cov), 0.0))
     axes = win.axes.any(axis=0)
     rms = np.sqrt(np.sum(r.reshape(n_w, -1, 2) ** 2, axis=(0, 1)) / n_axis)
@@ -347,6 +410,8 @@ def identify_member(
         "window_s": float(np.median(win.length) * period), "physics_step_s": dt,
         "env_steps": int(trial.env_steps + jac.env_steps), "elapsed_s": time.perf_counter() - t0,
         "model": "the family's analytic twin (equal to the MJCF to round-off: heli-mj validate --rig)",
+        "window_states": {"fitted": int(fitted.sum()), "measured": int((~fitted).sum())},
+        "prior": {"share": PRIOR, "final": prior},
     }  # fmt: skip
     fixed = {n: WHY_FIXED.get(n, "the preset's") for n in MEMBER_FREE if n not in names}
     fit["last_iterate"] = {n: float(getattr(at(z), n)) for n in names}
@@ -397,12 +462,14 @@ def member_xml(params, base_path) -> str:
     named("joint", "pitch").set("frictionloss", num(p.Fp))
     named("joint", "yaw").set("damping", num(p.By))
     named("joint", "yaw").set("frictionloss", num(p.Fy))
-    for act, gain, tau, k_own, k_cross in (("Vp", p.gain_p, p.tau_p, p.Kpp, p.Kyp), ("Vy", p.gain_y, p.tau_y, p.Kyy,
-                                                                                   p.Kpy)):  # fmt: skip
+    for act, gain, tau, k_own, k_cross, spin, sq in (
+        ("Vp", p.gain_p, p.tau_p, p.Kpp, p.Kyp, p.spin_p, p.map_p == "signed-square"),
+        ("Vy", p.gain_y, p.tau_y, p.Kyy, p.Kpy, p.spin_y, p.map_y == "signed-square"),
+    ):
         el = named("general", act)
         site = named("site", "pitch_rotor" if act == "Vp" else "yaw_rotor")
         arm = abs(float(site.get("pos").split()[0]))
-        el.set("gainprm", num(gain * k_own / arm))
+        el.set("gainprm", f"{num(gain * k_own / arm)} {num(spin)}" if sq else num(gain * k_own / arm))
         el.set("gear", f"0 0 1 0 0 {num(k_cross / k_own * arm)}")
         el.set("dynprm", num(tau))
     return ET.tostring(root, encoding="unicode") + "\n"

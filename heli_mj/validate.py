@@ -320,14 +320,15 @@ def run_member(path, duration: float = 10.0, seed: int = 0, label: str = "member
             mujoco.mj_fullM(model, data, full)
             m_an = twin.mass_matrix(x[0])
             err_m = np.maximum(err_m, np.abs(full[np.ix_(iv, iv)] - m_an).max(axis=1) / np.abs(m_an).max())
-            h_an = twin.bias(x) + np.array([params.Bp * x[1], params.By * x[3]])
-            h_mj = data.qfrc_bias[iv] - data.qfrc_passive[iv]
+            h_an = twin.bias(x) + np.array([params.Bp * x[1], params.By * x[3]]) - twin.spin_torques(x, v)
+            h_mj = data.qfrc_bias[iv] - data.qfrc_passive[iv]  # passive: damping and the rotors' spin reaction
             scale = max(np.abs(h_an).max(), params.m * params.g * max(abs(params.lx), abs(params.lz)), 1e-300)
             err_h = np.maximum(err_h, np.abs(h_mj - h_an) / scale)
             acc = twin.derivative(x[None], v[None])[0][[1, 3]]
             err_a = np.maximum(err_a, np.abs(data.qacc[iv] - acc) / max(np.abs(acc).max(), 1e-300))
         b = BOUNDS["terms"]
-        for what, e in (("mass matrix", err_m), ("bias + damping", err_h), ("accelerations (rotors, friction)", err_a)):
+        for what, e in (("mass matrix", err_m), ("bias, damping, spin reaction", err_h),
+                        ("accelerations (rotors, friction)", err_a)):  # fmt: skip
             report.rows.append(Row(f"{label}: {what} (rel.)", "random states", *e, f"<= {b:g}", bool(e.max() <= b)))
         dt = float(model.opt.timestep)
         prof = profiles(duration, dt, vmax, seed)

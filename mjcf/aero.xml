@@ -10,7 +10,11 @@ up), bodies yaw_frame and beam, sites pitch_rotor (main rotor) and yaw_rotor
 The rotors' thrust is a signed square of their speed: each actuator's state
 (dyntype filter, the motor lag) is the rotor speed in volts, and its gain is
 user-defined (gaintype user, gainprm[0] = thrust per V²): heli_mj.rig installs
-the callback gain = gainprm[0]·|act|, so force = gainprm[0]·act·|act|.
+the callback gain = gainprm[0]·|act|, so force = gainprm[0]·act·|act|. The
+rotor's inertia gives the beam a reaction torque while the rotor accelerates,
+gainprm[1]·(ctrl − act)/τ about the rotor axis (heli_mj.rig's passive-force
+callback; gainprm[1] = rotor inertia × rotor speed per volt, signed as the
+drag reaction torque).
 -->
 <mujoco model="aero">
   <compiler angle="radian" autolimits="true"/>
@@ -63,11 +67,12 @@ the callback gain = gainprm[0]·|act|, so force = gainprm[0]·act·|act|.
 
   <actuator>
     <!-- act: rotor speed in volts (first-order lag 0.15 s); force = gainprm[0]·act·|act| along the rotor
-         axis (site z), then the reaction torque about it, gear[5] N·m per N of thrust -->
+         axis (site z), then the reaction torque about it, gear[5] N·m per N of thrust; and while the rotor
+         spins up or down, the beam's reaction to it, gainprm[1]·d(act)/dt N·m about the site's z axis -->
     <general name="Vp" site="pitch_rotor" dyntype="filter" dynprm="0.15" gaintype="user"
-             gainprm="0.00038060114399999996" gear="0 0 1 0 0 -0.13542857142857143" ctrlrange="-24 24"/>
+             gainprm="0.00038060114399999996 -0.00043450000000000004" gear="0 0 1 0 0 -0.13542857142857143" ctrlrange="-24 24"/>
     <general name="Vy" site="yaw_rotor" dyntype="filter" dynprm="0.15" gaintype="user"
-             gainprm="0.00038060114399999996" gear="0 0 1 0 0 0.13542857142857143" ctrlrange="-24 24"/>
+             gainprm="0.00038060114399999996 0.00043450000000000004" gear="0 0 1 0 0 0.13542857142857143" ctrlrange="-24 24"/>
   </actuator>
 
   <keyframe>

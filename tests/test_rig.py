@@ -67,6 +67,29 @@ def test_the_rotor_force_is_a_signed_square_of_its_state_in_every_stepper(aero):
         assert np.abs(data.qpos).max() > 0.01
 
 
+def test_the_rotors_spin_reaction_and_gyroscopic_torques_against_a_hand_computation(aero):
+    model, p = aero
+    ids = model_ids(model)
+    assert p.spin_p < 0 < p.spin_y  # signed as the drag reactions: both oppose the rotor's spin
+    assert (p.Spp, p.Syp, p.Spy, p.Syy) == pytest.approx((0.0, 1.0, 1.0, 0.0), abs=1e-12)
+    assert (p.Gp, p.Gy) == pytest.approx((1.0, 0.0), abs=1e-12)  # only the main rotor's axis tilts with pitch
+    data = mujoco.MjData(model)
+    theta, thd, phd, a_p, a_y, u_p, u_y = 0.4, -0.7, 1.3, 9.0, -4.0, 15.0, 2.0
+    data.qpos[ids["pitch_qpos"]], data.qvel[ids["pitch_dof"]], data.qvel[ids["yaw_dof"]] = theta, thd, phd
+    data.act[model.actuator_actadr[ids["Vp"]]], data.act[model.actuator_actadr[ids["Vy"]]] = a_p, a_y
+    data.ctrl[ids["Vp"]], data.ctrl[ids["Vy"]] = u_p, u_y
+    mujoco.mj_forward(model, data)
+    # by hand: the tail rotor's axis is the pitch axis, the main rotor's the beam normal (cos θ on yaw); the
+    # main rotor's angular momentum −spin_p·a_p·n turned by the beam gives spin_p·a_p·sin θ·(ψ̇, −θ̇)
+    w_p, w_y = p.spin_p * (u_p - a_p) / p.tau_p, p.spin_y * (u_y - a_y) / p.tau_y
+    gyro = p.spin_p * a_p * math.sin(theta)
+    want = [w_y + gyro * phd - p.Bp * thd, math.cos(theta) * w_p - gyro * thd - p.By * phd]
+    got = data.qfrc_passive[[ids["pitch_dof"], ids["yaw_dof"]]]
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15)
+    # and the friction constraint's b is the member's even where the preset has no friction (pitch)
+    assert p.bp == pytest.approx(2.0 / (model.dof_solimp[ids["pitch_dof"], 1] * model.dof_solref[ids["pitch_dof"], 0]))
+
+
 def test_mujoco_and_the_twin_agree_to_round_off_on_the_thesis_member_too():
     report = validate.run_member(rig_mjcf("thesis"), duration=1.0, label="thesis")  # the Aero: the CLI test below
     assert report.ok, report.table()
@@ -120,7 +143,8 @@ def test_cli_validate_rig_aero(tmp_path):
 
 
 # ------------------------------------------------------------- identification
-TRUTH_SCALE = dict(Mpp=1.1, Bp=1.2, By=0.8, Fy=1.3, gain_p=1.15, gain_y=0.85, Kpy=1.1, Kyp=0.9, tau_p=1.1, tau_y=0.9)
+TRUTH_SCALE = dict(Mpp=1.1, Bp=1.2, By=0.8, Fy=1.3, gain_p=1.15, gain_y=0.85, Kpy=1.1, Kyp=0.9, tau_p=1.1, tau_y=0.9,
+                   spin_p=1.2, spin_y=0.8)
 
 
 def aero_truth():
