@@ -628,9 +628,59 @@ def identify(
       InputError: unusable logs (too short, different sample periods).
     """
     from heli_mj import mjlog
-    from heli_mj.mjcf import MODES, default_mjcf, load_model
 
     t_start = time.perf_counter()
+    names, fixed, counts = _check_request(params, fixed, plant, window, nthread, max_iter, encoder_counts)
+    path = str(mjcf) if mjcf is not None else None
+    dt_base, base = _base_model(plant, path, fixed, names)
+    records = _prepare_logs(logs)
+    common = dict(names=names, base=base, fixed={n: getattr(base, n) for n in FREE if n not in names},
+                  plant=plant, mjcf=_mjcf_name(path), logs=records)  # fmt: skip
+    symmetric = structural_symmetries(names)
+    if symmetric:  # no data can determine these: refused before any fit
+        return Identification(
+            status=Status.NOT_IDENTIFIABLE, params=None, ci95={}, std_rel={}, correlation=np.zeros((0, 0)),
+            not_identifiable=symmetric, identifiable=tuple(n for n in names if n not in symmetric),
+            fit={"reason": "structural", "elapsed_s": time.perf_counter() - t_start},
+            **common,
+        )  # fmt: skip
+    period = _sample_period(records, window)
+    win = _cut(records, window, period, rest_angles(base.l_cm))  # the windows and their starting states
+    prob = _problem(records, win, names, base, period, dt_base, counts)
+    with mjlog.quiet():
+        obj = _Objective(prob, plant, path, nthread)
+        z, s = np.zeros(len(names)), win.x0.copy()
+        r = obj.residual(z, s)
+        if r is None:
+            raise InputError("the base model's replay of the logs is unstable: check units (V, rad) and signs")
+        r_base = r.copy()
+        fit = _gauss_newton(obj, z, s, r, max_iter, progress, t_start)
+        if prob.quantum.any():
+            fit = _quantised_chords(obj, fit, progress, t_start)
+    unc = _uncertainty(prob, fit)
+    summary = _fit_summary(prob, fit, unc, r_base, obj.env_steps, nthread, t_start)
+    return _result(prob, fit, unc, r_base, summary, common)
+
+
+# ---------------------------------------------------------- the fit's stages
+def _check_request(
+    params: Sequence[str] | str,
+    fixed: dict[str, float] | None,
+    plant: str,
+    window: float,
+    nthread: int,
+    max_iter: int,
+    encoder_counts: int | tuple[int, int] | None,
+) -> tuple[tuple[str, ...], dict[str, float], tuple[int, int] | None]:
+    """Check :func:`identify`'s settings before anything is read or loaded.
+
+    Returns ``(names, fixed, counts)``: the freed parameters in fit order, the
+    fixed values (name → value in the parameter's unit), and the encoder counts
+    per axis ``(pitch, yaw)`` or None (each log's own). A ParameterError names
+    the first setting that is wrong and what is allowed.
+    """
+    from heli_mj.mjcf import MODES
+
     names = _check_names(params, "--params")
     fixed = dict(fixed or {})
     for k, v in fixed.items():
@@ -648,10 +698,21 @@ def identify(
         raise ParameterError(f"nthread must be a whole number >= 0 (0: every CPU), got {nthread!r}")
     if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
         raise ParameterError(f"max_iter must be a whole number >= 1, got {max_iter!r}")
-    counts = _check_counts(encoder_counts)
-    path = str(mjcf) if mjcf is not None else None
-    model = load_model(plant, path=path)
+    return names, fixed, _check_counts(encoder_counts)
+
+
+def _base_model(
+    plant: str, path: str | None, fixed: dict[str, float], names: Sequence[str]
+) -> tuple[float, HeliParams]:
+    """The base MJCF's physics step (s) and parameters, with the ``fixed`` values written in.
+
+    Refuses (ParameterError) a freed parameter that is 0 in the base model: it is
+    fitted on a relative scale around its base value.
+    """
+    from heli_mj.mjcf import load_model
     from heli_mj.params import HeliParams
+
+    model = load_model(plant, path=path)
     base = HeliParams.from_model(model).replace(**{k: float(v) for k, v in fixed.items()})
     zero = [n for n in names if getattr(base, n) == 0.0]
     if zero:
@@ -659,22 +720,26 @@ def identify(
             f"{zero[0]} is 0 in the base model: it is identified on a relative scale around the base value, "
             "so the base MJCF must give it a non-zero start (and a path: a thrust gear or tendon coefficient)"
         )
+    return float(model.opt.timestep), base
+
+
+def _mjcf_name(path: str | None) -> str:
+    """The base MJCF as the result names it: the absolute path of ``path``, or the shipped file's."""
+    from heli_mj.mjcf import default_mjcf
+
+    return str(Path(path).resolve()) if path else str(default_mjcf())
+
+
+def _prepare_logs(logs: Sequence[RigLog | str | os.PathLike]) -> tuple[RigLog, ...]:
+    """The logs as records, each once (files read), with every pitch checked to be in rad."""
     records = _distinct_logs(logs)
     for lg in records:
         _check_radians(lg)
-    fixed_report = {n: getattr(base, n) for n in FREE if n not in names}
-    mjcf_name = str(Path(path).resolve()) if path else str(default_mjcf())
-    common = dict(names=names, base=base, fixed=fixed_report, plant=plant, mjcf=mjcf_name, logs=records)
+    return records
 
-    symmetric = structural_symmetries(names)
-    if symmetric:
-        return Identification(
-            status=Status.NOT_IDENTIFIABLE, params=None, ci95={}, std_rel={}, correlation=np.zeros((0, 0)),
-            not_identifiable=symmetric, identifiable=tuple(n for n in names if n not in symmetric),
-            fit={"reason": "structural", "elapsed_s": time.perf_counter() - t_start},
-            **common,
-        )  # fmt: skip
 
+def _sample_period(records: Sequence[RigLog], window: float) -> float:
+    """The sample period the logs share, s; refuses logs sampled at different rates and too short a window."""
     period = records[0].period
     for lg in records[1:]:
         if abs(lg.period - period) > 1e-6 * period:
@@ -683,196 +748,442 @@ def identify(
                 "the logs of one fit must share a sample period (resample one)"
             )
     _check_window(window, period)
-    dt_base = float(model.opt.timestep)
+    return period
+
+
+@dataclass(frozen=True)
+class _Problem:
+    """The least-squares problem :func:`identify` solves, set up once.
+
+    Attributes:
+      logs: the logs fitted.
+      win: their windows, with the starting-state estimates.
+      names: the freed parameters, in fit order (``p`` of them).
+      base: the base model's parameters (``--fixed`` values written in).
+      sim_base: ``base`` with voltage limits that cover every logged volt (a replay never clips what was applied).
+      b0: ``(p,)`` the freed parameters' base values (their own units): ``p = b0 · exp(z)``.
+      period: the logs' sample period, s.
+      dt: the physics step, s: the largest no longer than the base model's that divides ``period``.
+      n_sub: physics steps per sample (``period / dt``).
+      quantum: ``(W, 2)`` per window and axis the encoder quantum, rad (0: predictions not quantised).
+      q_offset: ``(W, 2)`` the offset of that encoder grid, rad.
+      weight: ``(W, L, 2)`` 1 where a residual counts, else 0 (:attr:`_Windows.weight`).
+      n_axis: ``(2,)`` residuals per axis (at least 1).
+      fixed_states: ``(W, 4)`` the window states held at rest (those of an axis the log lacks).
+      dof: residual degrees of freedom, ``residuals − p − 4·W`` (at least 1).
+    """
+
+    logs: tuple[RigLog, ...]
+    win: _Windows
+    names: tuple[str, ...]
+    base: HeliParams
+    sim_base: HeliParams
+    b0: np.ndarray
+    period: float
+    dt: float
+    n_sub: int
+    quantum: np.ndarray
+    q_offset: np.ndarray
+    weight: np.ndarray
+    n_axis: np.ndarray
+    fixed_states: np.ndarray
+    dof: int
+
+    def at(self, z: np.ndarray) -> HeliParams:
+        """The parameters at the relative log-scale values ``z`` ``(p,)`` (dimensionless)."""
+        return self.sim_base.replace(**{n: float(self.b0[i] * math.exp(z[i])) for i, n in enumerate(self.names)})
+
+
+def _problem(
+    records: Sequence[RigLog],
+    win: _Windows,
+    names: tuple[str, ...],
+    base: HeliParams,
+    period: float,
+    dt_base: float,
+    counts: tuple[int, int] | None,
+) -> _Problem:
+    """Set up the fit on the windows: physics step, encoder quantisers, parameter scales and residual counts.
+
+    ``period`` and ``dt_base`` (the base model's physics step) in s; ``counts`` as :func:`_quantiser` takes it.
+    """
     n_sub = max(1, math.ceil(period / dt_base - 1e-9))
-    dt = period / n_sub
-    win = _cut(records, window, period, rest_angles(base.l_cm))
     quantum, q_offset = _quantiser(records, win, counts)
     v_cover = np.maximum(base.v_max, 1.001 * np.abs(np.concatenate([lg.volts for lg in records])).max(axis=0))
     sim_base = base.replace(Vp_max=float(v_cover[0]), Vy_max=float(v_cover[1]))  # logged volts are never clipped
-    b0 = np.array([getattr(base, n) for n in names])
-    p = len(names)
+    weight = win.weight
+    return _Problem(
+        logs=tuple(records),
+        win=win,
+        names=names,
+        base=base,
+        sim_base=sim_base,
+        b0=np.array([getattr(base, n) for n in names]),
+        period=period,
+        dt=period / n_sub,
+        n_sub=n_sub,
+        quantum=quantum,
+        q_offset=q_offset,
+        weight=weight,
+        n_axis=np.maximum(weight.sum(axis=(0, 1)), 1),
+        fixed_states=np.repeat(~win.axes, 2, axis=1),
+        dof=max(1, int(weight.sum()) - len(names) - 4 * win.n),
+    )
 
-    def at(z: np.ndarray) -> HeliParams:
-        return sim_base.replace(**{n: float(b0[i] * math.exp(z[i])) for i, n in enumerate(names)})
 
-    n_w = win.n
-    mask = win.weight
-    n_axis = np.maximum(mask.sum(axis=(0, 1)), 1)  # residuals per axis
-    n_res = int(mask.sum())
-    fixed_states = np.repeat(~win.axes, 2, axis=1)  # (W, 4): the states of an axis not measured stay at rest
-    dof = max(1, n_res - p - 4 * n_w)
-    with mjlog.quiet():
-        trial = _Replay(win, 1, plant, path, dt, n_sub, nthread)
-        jac = _Replay(win, p + 4, plant, path, dt, n_sub, nthread)
+class _Objective:
+    """The residuals of a :class:`_Problem` and their Jacobian, each one batched MuJoCo replay (:class:`_Replay`).
 
-        def residual(z, s):
-            try:
-                ps = at(z)
-            except ParameterError:
-                return None
-            ang, ok = trial.run([ps], s[None])
-            return ((win.observe(ang)[0] - win.angles) * mask).reshape(n_w, -1) if ok else None
+    Residuals ``r`` are ``(W, 2L)`` in rad: per window, the model's angles as the
+    log measured them (through its filter) minus the logged ones, sample-major
+    ``[θ, φ]`` pairs, 0 where a residual does not count.
+    """
 
-        def jacobian(z, s, r):
-            ps = at(z)
-            sets = []
-            for i in range(p):
-                e = z.copy()
-                e[i] += STEP_Z
-                sets.append(at(e))
-            sets += [ps] * 4
-            x0 = np.repeat(s[None], p + 4, axis=0)
-            for j in range(4):
-                x0[p + j, :, j] += STEP_STATE[j]
-            ang, ok = jac.run(sets, x0)
-            if not ok:
-                raise InputError(
-                    "the simulation became unstable while differentiating: the logs or the base model are far off"
-                )
-            rr = ((win.observe(ang) - win.angles[None]) * mask[None]).reshape(p + 4, n_w, -1)
-            jg = np.moveaxis((rr[:p] - r[None]) / STEP_Z, 0, -1)
-            jl = np.moveaxis((rr[p:] - r[None]) / STEP_STATE[:, None, None], 0, -1)
-            jl = np.where(fixed_states[:, None, :], 0.0, jl)
-            return jg, jl
+    def __init__(self, prob: _Problem, plant: str, path: str | None, nthread: int) -> None:
+        self.prob = prob
+        p = len(prob.names)
+        self.trial = _Replay(prob.win, 1, plant, path, prob.dt, prob.n_sub, nthread)
+        self.jac = _Replay(prob.win, p + 4, plant, path, prob.dt, prob.n_sub, nthread)
 
-        z = np.zeros(p)
-        s = win.x0.copy()
-        r = residual(z, s)
-        if r is None:
-            raise InputError("the base model's replay of the logs is unstable: check units (V, rad) and signs")
-        r_base = r.copy()
-        cost = 0.5 * float(np.sum(r * r))
-        radius = 0.5
-        iterations = 0
-        converged = False
-        for it in range(max_iter):
-            jg, jl = jacobian(z, s, r)
-            s_mat, rhs, b_blk, dinv, bl = _normal_equations(r, jg, jl)
-            sigma2 = 2 * cost / dof
-            dz_gn, _ = _tr_step(s_mat, rhs, math.inf)  # the Gauss-Newton step: is there anything left to gain?
-            gain = float(rhs @ dz_gn - 0.5 * dz_gn @ s_mat @ dz_gn)
-            if gain <= TOLERANCE * sigma2 or np.abs(dz_gn).max() < 1e-10 or cost == 0.0:
-                converged = True
-                break
-            accepted = False
-            for _ in range(12):
-                dz, mu = _tr_step(s_mat, rhs, radius)
-                ds = -np.einsum("wij,wj->wi", dinv, bl + np.einsum("wpi,p->wi", b_blk, dz))
-                predicted = float(rhs @ dz - 0.5 * dz @ s_mat @ dz)
-                r_new = residual(z + dz, s + ds)
-                c_new = math.inf if r_new is None else 0.5 * float(np.sum(r_new * r_new))
-                rho = (cost - c_new) / predicted if predicted > 0 else -1.0
-                if rho < 0.25:
-                    radius = 0.25 * float(np.linalg.norm(dz))
-                elif rho > 0.75 and mu > 0:
-                    radius *= 2.0
-                if rho > 0:
-                    accepted = True
-                    break
-            iterations = it + 1
-            if not accepted:
-                converged = True  # no step decreases the cost: the iterate is a minimum to round-off
-                break
-            z, s, r, cost = z + dz, s + ds, r_new, c_new
-            if progress:
-                rms = np.sqrt(np.sum((r.reshape(n_w, -1, 2) ** 2), axis=(0, 1)) / n_axis)
-                progress(
-                    f"iteration {iterations}: residual RMS pitch {1e3 * rms[0]:.4g} mrad, yaw {1e3 * rms[1]:.4g} mrad, "
-                    f"step {np.abs(dz).max():.2e} (relative), {time.perf_counter() - t_start:.1f} s"
-                )
-            if mu == 0.0 and predicted <= TOLERANCE * 2 * cost / dof and rho > 0.5:
-                # a full Gauss-Newton step smaller than a tenth of the standard errors: the Jacobian
-                # before it serves the covariance (it changes by O(step))
-                converged = True
-                break
-        else:
-            jg, jl = jacobian(z, s, r)
-            s_mat, rhs, b_blk, dinv, bl = _normal_equations(r, jg, jl)
-        r_fit, chord = r, 0
-        if quantum.any():
-            # the measurement model y = Q(x) + n: compare the angles with quantised predictions (chord steps
-            # with the last Jacobian: the quantised residual has no derivative of its own)
-            r_fit = _quantised(r, win, quantum, q_offset)
-            for _ in range(MAX_CHORD):
-                s_mat, rhs, b_blk, dinv, bl = _normal_equations(r_fit, jg, jl)
-                dz, _ = _tr_step(s_mat, rhs, math.inf)
-                ds = -np.einsum("wij,wj->wi", dinv, bl + np.einsum("wpi,p->wi", b_blk, dz))
-                sigma2_q = max(float(np.sum(r_fit * r_fit)) / dof, 1e-300)
-                r_new = residual(z + dz, s + ds)
-                if r_new is None:
-                    break
-                z, s, r = z + dz, s + ds, r_new
-                r_fit = _quantised(r, win, quantum, q_offset)
-                chord += 1
-                if progress:
-                    rms = np.sqrt(np.sum((r_fit.reshape(n_w, -1, 2) ** 2), axis=(0, 1)) / n_axis)
-                    progress(
-                        f"quantised predictions, step {chord}: residual RMS pitch {1e3 * rms[0]:.4g} mrad, "
-                        f"yaw {1e3 * rms[1]:.4g} mrad, {time.perf_counter() - t_start:.1f} s"
-                    )
-                if float(dz @ s_mat @ dz) <= 2 * TOLERANCE * sigma2_q:
-                    break
-            s_mat, rhs, b_blk, dinv, bl = _normal_equations(r_fit, jg, jl)
-            cost = 0.5 * float(np.sum(r_fit * r_fit))
+    @property
+    def env_steps(self) -> int:
+        """Environment-steps simulated so far (physics steps × environments)."""
+        return self.trial.env_steps + self.jac.env_steps
 
-    env_steps = trial.env_steps + jac.env_steps
-    rms = np.sqrt(np.sum(r_fit.reshape(n_w, -1, 2) ** 2, axis=(0, 1)) / n_axis)
-    rms_base = np.sqrt(np.sum(r_base.reshape(n_w, -1, 2) ** 2, axis=(0, 1)) / n_axis)
-    rms, rms_base = np.where(win.axes.any(axis=0), rms, np.nan), np.where(win.axes.any(axis=0), rms_base, np.nan)
-    floor = quantisation_variance(quantum) if quantum.any() else None
-    cov, cov_white, cov_cluster, t_q, iat = _covariance(r_fit, jg, jl, s_mat, b_blk, dinv, win, dof, period, floor)
-    lacking, subset = _identifiability(names, s_mat, cov, t_q)
+    def residual(self, z: np.ndarray, s: np.ndarray) -> np.ndarray | None:
+        """Residuals at relative parameters ``z`` ``(p,)`` and window states ``s`` ``(W, 4)`` (rad, rad/s).
+
+        None when those parameters are not physical or the replay is unstable.
+        """
+        prob = self.prob
+        try:
+            ps = prob.at(z)
+        except ParameterError:
+            return None
+        ang, ok = self.trial.run([ps], s[None])
+        return ((prob.win.observe(ang)[0] - prob.win.angles) * prob.weight).reshape(prob.win.n, -1) if ok else None
+
+    def jacobian(self, z: np.ndarray, s: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Forward differences at ``(z, s)`` with residuals ``r``, all perturbations one batch.
+
+        Returns ``(jg, jl)``: ``(W, 2L, p)`` rad per unit of ``z`` (steps of
+        :data:`STEP_Z`) and ``(W, 2L, 4)`` per unit of each window's own state
+        (steps of :data:`STEP_STATE`; 0 for states held at rest).
+        """
+        prob = self.prob
+        p, n_w = len(prob.names), prob.win.n
+        ps = prob.at(z)
+        sets = []
+        for i in range(p):
+            e = z.copy()
+            e[i] += STEP_Z
+            sets.append(prob.at(e))
+        sets += [ps] * 4
+        x0 = np.repeat(s[None], p + 4, axis=0)
+        for j in range(4):
+            x0[p + j, :, j] += STEP_STATE[j]
+        ang, ok = self.jac.run(sets, x0)
+        if not ok:
+            raise InputError(
+                "the simulation became unstable while differentiating: the logs or the base model are far off"
+            )
+        rr = ((prob.win.observe(ang) - prob.win.angles[None]) * prob.weight[None]).reshape(p + 4, n_w, -1)
+        jg = np.moveaxis((rr[:p] - r[None]) / STEP_Z, 0, -1)
+        jl = np.moveaxis((rr[p:] - r[None]) / STEP_STATE[:, None, None], 0, -1)
+        jl = np.where(prob.fixed_states[:, None, :], 0.0, jl)
+        return jg, jl
+
+
+@dataclass(frozen=True)
+class _Fit:
+    """Where the fit ends, with what the covariance needs.
+
+    Attributes:
+      z: ``(p,)`` the relative parameters (log scale, dimensionless).
+      s: ``(W, 4)`` the window states ``[θ, θ̇, φ, φ̇]``, rad and rad/s.
+      r: ``(W, 2L)`` the residuals of the (smooth) predictions at ``(z, s)``, rad.
+      r_fit: the residuals the fit is judged on, rad: ``r``, or those of the
+        quantised predictions after the chord steps.
+      cost: ``½·Σ r_fit²``, rad².
+      iterations: Gauss–Newton iterations taken.
+      converged: whether they converged (else the last iterate).
+      chord: chord steps on the quantised residuals.
+      jg, jl: the Jacobian the covariance uses (:meth:`_Objective.jacobian`).
+      s_mat, b_blk, dinv: the reduced normal equations at ``r_fit`` (:func:`_normal_equations`).
+    """
+
+    z: np.ndarray
+    s: np.ndarray
+    r: np.ndarray
+    r_fit: np.ndarray
+    cost: float
+    iterations: int
+    converged: bool
+    chord: int
+    jg: np.ndarray
+    jl: np.ndarray
+    s_mat: np.ndarray
+    b_blk: np.ndarray
+    dinv: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Step:
+    """An accepted trust-region step: ``dz`` ``(p,)``, ``ds`` ``(W, 4)``, the residuals ``r`` (rad) and
+    ``cost`` (rad²) after it, the multiplier ``mu`` (0: the full Gauss–Newton step), the ``predicted``
+    decrease of the cost (rad²) and ``rho``, the actual decrease over the predicted one."""
+
+    dz: np.ndarray
+    ds: np.ndarray
+    r: np.ndarray
+    cost: float
+    mu: float
+    predicted: float
+    rho: float
+
+
+def _window_steps(dinv: np.ndarray, bl: np.ndarray, b_blk: np.ndarray, dz: np.ndarray) -> np.ndarray:
+    """The window states' step ``(W, 4)`` that goes with the parameters' step ``dz``: ``−Dinv_w·(bl_w + B_wᵀ·dz)``."""
+    return -np.einsum("wij,wj->wi", dinv, bl + np.einsum("wpi,p->wi", b_blk, dz))
+
+
+def _rms(r: np.ndarray, n_w: int, n_axis: np.ndarray) -> np.ndarray:
+    """``(2,)`` per-axis RMS of residuals ``r`` ``(W, 2L)`` over ``n_axis`` residuals each, rad."""
+    return np.sqrt(np.sum(r.reshape(n_w, -1, 2) ** 2, axis=(0, 1)) / n_axis)
+
+
+def _trust_region_step(
+    obj: _Objective, z: np.ndarray, s: np.ndarray, cost: float, normal: tuple, radius: float
+) -> tuple[_Step | None, float]:
+    """A step that lowers the cost, from the reduced normal equations ``normal`` (:func:`_normal_equations`).
+
+    Tries up to 12 radii (relative units): a step whose actual decrease is below a
+    quarter of the predicted one shrinks the radius to a quarter of its length, one
+    above three quarters that the radius limited doubles it. Returns the accepted
+    step (None when none lowers the cost) and the radius to start from next.
+    """
+    s_mat, rhs, b_blk, dinv, bl = normal
+    for _ in range(12):
+        dz, mu = _tr_step(s_mat, rhs, radius)
+        ds = _window_steps(dinv, bl, b_blk, dz)
+        predicted = float(rhs @ dz - 0.5 * dz @ s_mat @ dz)
+        r_new = obj.residual(z + dz, s + ds)
+        c_new = math.inf if r_new is None else 0.5 * float(np.sum(r_new * r_new))
+        rho = (cost - c_new) / predicted if predicted > 0 else -1.0
+        if rho < 0.25:
+            radius = 0.25 * float(np.linalg.norm(dz))
+        elif rho > 0.75 and mu > 0:
+            radius *= 2.0
+        if rho > 0:
+            return _Step(dz, ds, r_new, c_new, mu, predicted, rho), radius
+    return None, radius
+
+
+def _gauss_newton(
+    obj: _Objective,
+    z: np.ndarray,
+    s: np.ndarray,
+    r: np.ndarray,
+    max_iter: int,
+    progress: Callable[[str], None] | None,
+    t_start: float,
+) -> _Fit:
+    """Gauss–Newton with a trust region from ``(z, s)`` with residuals ``r``, the window states eliminated.
+
+    Converged when the full Gauss–Newton step would lower the cost by less than
+    :data:`TOLERANCE` × σ², when no step lowers it, or after a full step that
+    small (its Jacobian, taken before the step, then serves the covariance).
+    After ``max_iter`` iterations the Jacobian is taken at the last iterate.
+    ``t_start`` (``time.perf_counter()``, s) times the progress lines.
+    """
+    prob = obj.prob
+    cost = 0.5 * float(np.sum(r * r))
+    radius = 0.5
+    iterations = 0
+    converged = False
+    for it in range(max_iter):
+        jg, jl = obj.jacobian(z, s, r)
+        s_mat, rhs, b_blk, dinv, bl = _normal_equations(r, jg, jl)
+        sigma2 = 2 * cost / prob.dof
+        dz_gn, _ = _tr_step(s_mat, rhs, math.inf)  # the Gauss-Newton step: is there anything left to gain?
+        gain = float(rhs @ dz_gn - 0.5 * dz_gn @ s_mat @ dz_gn)
+        if gain <= TOLERANCE * sigma2 or np.abs(dz_gn).max() < 1e-10 or cost == 0.0:
+            converged = True
+            break
+        step, radius = _trust_region_step(obj, z, s, cost, (s_mat, rhs, b_blk, dinv, bl), radius)
+        iterations = it + 1
+        if step is None:
+            converged = True  # no step decreases the cost: the iterate is a minimum to round-off
+            break
+        z, s, r, cost = z + step.dz, s + step.ds, step.r, step.cost
+        if progress:
+            rms = _rms(r, prob.win.n, prob.n_axis)
+            progress(
+                f"iteration {iterations}: residual RMS pitch {1e3 * rms[0]:.4g} mrad, yaw {1e3 * rms[1]:.4g} mrad, "
+                f"step {np.abs(step.dz).max():.2e} (relative), {time.perf_counter() - t_start:.1f} s"
+            )
+        if step.mu == 0.0 and step.predicted <= TOLERANCE * 2 * cost / prob.dof and step.rho > 0.5:
+            # a full Gauss-Newton step smaller than a tenth of the standard errors: the Jacobian
+            # before it serves the covariance (it changes by O(step))
+            converged = True
+            break
+    else:
+        jg, jl = obj.jacobian(z, s, r)
+        s_mat, rhs, b_blk, dinv, bl = _normal_equations(r, jg, jl)
+    return _Fit(z, s, r, r, cost, iterations, converged, 0, jg, jl, s_mat, b_blk, dinv)
+
+
+def _quantised_chords(obj: _Objective, fit: _Fit, progress: Callable[[str], None] | None, t_start: float) -> _Fit:
+    """The measurement model ``y = Q(x) + n``: compare the angles with quantised predictions.
+
+    Up to :data:`MAX_CHORD` chord steps with the fit's last Jacobian (the
+    quantised residual has no derivative of its own), until a step's predicted
+    decrease is below :data:`TOLERANCE` × σ²; the normal equations are then
+    formed at the quantised residuals.
+    """
+    prob = obj.prob
+    win, quantum, q_offset = prob.win, prob.quantum, prob.q_offset
+    z, s, r, jg, jl = fit.z, fit.s, fit.r, fit.jg, fit.jl
+    r_fit, chord = _quantised(r, win, quantum, q_offset), 0
+    for _ in range(MAX_CHORD):
+        s_mat, rhs, b_blk, dinv, bl = _normal_equations(r_fit, jg, jl)
+        dz, _ = _tr_step(s_mat, rhs, math.inf)
+        ds = _window_steps(dinv, bl, b_blk, dz)
+        sigma2_q = max(float(np.sum(r_fit * r_fit)) / prob.dof, 1e-300)
+        r_new = obj.residual(z + dz, s + ds)
+        if r_new is None:
+            break
+        z, s, r = z + dz, s + ds, r_new
+        r_fit = _quantised(r, win, quantum, q_offset)
+        chord += 1
+        if progress:
+            rms = _rms(r_fit, win.n, prob.n_axis)
+            progress(
+                f"quantised predictions, step {chord}: residual RMS pitch {1e3 * rms[0]:.4g} mrad, "
+                f"yaw {1e3 * rms[1]:.4g} mrad, {time.perf_counter() - t_start:.1f} s"
+            )
+        if float(dz @ s_mat @ dz) <= 2 * TOLERANCE * sigma2_q:
+            break
+    s_mat, _rhs, b_blk, dinv, _bl = _normal_equations(r_fit, jg, jl)
+    cost = 0.5 * float(np.sum(r_fit * r_fit))
+    return dataclasses.replace(fit, z=z, s=s, r=r, r_fit=r_fit, cost=cost, chord=chord, s_mat=s_mat, b_blk=b_blk,
+                               dinv=dinv)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class _Uncertainty:
+    """The freed parameters' uncertainty at the end of the fit (relative log scale, dimensionless).
+
+    Attributes:
+      cov: ``(p, p)`` the covariance the intervals use (:func:`_covariance`).
+      cov_white: ``(p, p)`` the white-noise covariance ``σ²·S⁻¹``.
+      cov_cluster: ``(p, p)`` the window-clustered sandwich, or None (too few windows).
+      t_q: the quantile of the 95 % intervals.
+      iat: per axis, the residuals' integrated autocorrelation time, in samples.
+      std: ``(p,)`` standard errors of ``log(p)``.
+      corr: ``(p, p)`` correlation matrix.
+      info_eig: eigenvalues of the information matrix normalised to a unit diagonal.
+      lacking: name → why, the parameters these logs do not determine (empty: all determined).
+      subset: when something is lacking, a subset of the freed parameters the logs do determine.
+    """
+
+    cov: np.ndarray
+    cov_white: np.ndarray
+    cov_cluster: np.ndarray | None
+    t_q: float
+    iat: list
+    std: np.ndarray
+    corr: np.ndarray
+    info_eig: np.ndarray
+    lacking: dict[str, str]
+    subset: tuple[str, ...]
+
+
+def _uncertainty(prob: _Problem, fit: _Fit) -> _Uncertainty:
+    """Covariance and identifiability from the fit's Jacobian with the window states profiled out.
+
+    With quantised predictions the residual variance is floored at the
+    quantisation error's ``q²/12`` (:func:`_covariance`).
+    """
+    floor = quantisation_variance(prob.quantum) if prob.quantum.any() else None
+    cov, cov_white, cov_cluster, t_q, iat = _covariance(
+        fit.r_fit, fit.jg, fit.jl, fit.s_mat, fit.b_blk, fit.dinv, prob.win, prob.dof, prob.period, floor
+    )
+    lacking, subset = _identifiability(prob.names, fit.s_mat, cov, t_q)
     std = np.sqrt(np.maximum(np.diag(cov), 0.0))
     corr = cov / np.outer(np.where(std > 0, std, 1), np.where(std > 0, std, 1))
-    info_eig = _normalised_eigenvalues(s_mat)
-    fit = {
+    info_eig = _normalised_eigenvalues(fit.s_mat)
+    return _Uncertainty(cov, cov_white, cov_cluster, t_q, iat, std, corr, info_eig, lacking, subset)
+
+
+def _fit_summary(
+    prob: _Problem, fit: _Fit, unc: _Uncertainty, r_base: np.ndarray, env_steps: int, nthread: int, t_start: float
+) -> dict:
+    """The numbers about the fit (:attr:`Identification.fit`): RMS per axis in rad (None: an axis no log
+    measured), before (``r_base``, the base model's residuals) and after, counts, steps and seconds."""
+    win, names, period, quantum = prob.win, prob.names, prob.period, prob.quantum
+    measured = win.axes.any(axis=0)
+    rms = np.where(measured, _rms(fit.r_fit, win.n, prob.n_axis), np.nan)
+    rms_base = np.where(measured, _rms(r_base, win.n, prob.n_axis), np.nan)
+
+    def std_rel(cov: np.ndarray) -> dict[str, float]:
+        return dict(zip(names, map(float, np.sqrt(np.maximum(np.diag(cov), 0)))))
+
+    return {
         "rms": [float(v) if math.isfinite(v) else None for v in rms],
         "rms_base": [float(v) if math.isfinite(v) else None for v in rms_base],
         "unit": "rad",
-        "cost": cost,
+        "cost": fit.cost,
         "samples": int(win.mask.sum()),
-        "axes_fitted": [bool(a) for a in win.axes.any(axis=0)],
-        "windows": n_w,
+        "axes_fitted": [bool(a) for a in measured],
+        "windows": win.n,
         "window_s": float(np.median(win.length) * period),
         "sample_period_s": period,
-        "physics_step_s": dt,
-        "iterations": iterations,
-        "converged": converged,
+        "physics_step_s": prob.dt,
+        "iterations": fit.iterations,
+        "converged": fit.converged,
         "env_steps": int(env_steps),
         "elapsed_s": time.perf_counter() - t_start,
         "nthread": nthread,
-        "t_quantile": t_q,
-        "std_rel_white": dict(zip(names, map(float, np.sqrt(np.maximum(np.diag(cov_white), 0))))),
-        "residual_autocorrelation_time": [float(v) for v in iat],
+        "t_quantile": unc.t_q,
+        "std_rel_white": std_rel(unc.cov_white),
+        "residual_autocorrelation_time": [float(v) for v in unc.iat],
         "encoder_counts": sorted({int(round(2 * math.pi / q)) for q in quantum.ravel() if q > 0}),
-        "quantiser_offset_rad": [float(v) for v in q_offset[0]] if quantum.any() else None,
-        "chord_steps": chord,
-        "std_rel_cluster": (
-            None if cov_cluster is None else dict(zip(names, map(float, np.sqrt(np.maximum(np.diag(cov_cluster), 0)))))
-        ),
-        "min_information_eigenvalue": float(info_eig.min()) if info_eig.size else None,
-        "reason": "data" if lacking else None,
+        "quantiser_offset_rad": [float(v) for v in prob.q_offset[0]] if quantum.any() else None,
+        "chord_steps": fit.chord,
+        "std_rel_cluster": None if unc.cov_cluster is None else std_rel(unc.cov_cluster),
+        "min_information_eigenvalue": float(unc.info_eig.min()) if unc.info_eig.size else None,
+        "reason": "data" if unc.lacking else None,
     }
-    sims = _per_log(records, win, (r.reshape(n_w, -1, 2) + win.angles) * mask, win.mask)
-    sims_base = _per_log(records, win, (r_base.reshape(n_w, -1, 2) + win.angles) * mask, win.mask)
+
+
+def _result(
+    prob: _Problem, fit: _Fit, unc: _Uncertainty, r_base: np.ndarray, summary: dict, common: dict
+) -> Identification:
+    """The :class:`Identification`: per log the angles measured and replayed (identified and base model),
+    and, when every freed parameter is determined, the values with their 95 % intervals."""
+    win, records = prob.win, prob.logs
+    n_w = win.n
+    sims = _per_log(records, win, (fit.r.reshape(n_w, -1, 2) + win.angles) * prob.weight, win.mask)
+    sims_base = _per_log(records, win, (r_base.reshape(n_w, -1, 2) + win.angles) * prob.weight, win.mask)
     starts = tuple(win.start[win.log == i] for i in range(len(records)))
     measured = tuple(lg.angles for lg in records)
-    if lacking:
+    if unc.lacking:
         return Identification(
             status=Status.NOT_IDENTIFIABLE, params=None, ci95={}, std_rel={}, correlation=np.zeros((0, 0)),
-            not_identifiable=lacking, identifiable=subset, fit=fit, measured=measured, simulated=sims,
+            not_identifiable=unc.lacking, identifiable=unc.subset, fit=summary, measured=measured, simulated=sims,
             simulated_base=sims_base, window_starts=starts, **common,
         )  # fmt: skip
-    identified = at(z).replace(Vp_max=base.Vp_max, Vy_max=base.Vy_max)
+    base = prob.base
+    identified = prob.at(fit.z).replace(Vp_max=base.Vp_max, Vy_max=base.Vy_max)
     ci = {}
-    for i, n in enumerate(names):
+    for i, n in enumerate(prob.names):
         v = getattr(identified, n)
-        lo, hi = v * math.exp(-t_q * std[i]), v * math.exp(t_q * std[i])
+        lo, hi = v * math.exp(-unc.t_q * unc.std[i]), v * math.exp(unc.t_q * unc.std[i])
         ci[n] = (min(lo, hi), max(lo, hi))
     return Identification(
-        status=Status.IDENTIFIED if converged else Status.NOT_CONVERGED, params=identified, ci95=ci,
-        std_rel=dict(zip(names, map(float, std))), correlation=corr, not_identifiable={}, fit=fit,
+        status=Status.IDENTIFIED if fit.converged else Status.NOT_CONVERGED, params=identified, ci95=ci,
+        std_rel=dict(zip(prob.names, map(float, unc.std))), correlation=unc.corr, not_identifiable={}, fit=summary,
         measured=measured, simulated=sims, simulated_base=sims_base, window_starts=starts, **common,
     )  # fmt: skip
 
