@@ -383,6 +383,110 @@ def test_the_same_logs_give_the_same_numbers():
     assert a.as_dict()["params"] == b.as_dict()["params"]
 
 
+# ------------------------------------------------------------ the fit's stages
+def test_the_problem_set_up_on_the_100_hz_fixture_by_hand():
+    """Physics step, quantisers, residual counts and voltage cover of ``_problem``, counted by hand."""
+    from heli_mj.identify import _cut, _problem
+
+    log = read_log(LOGS / "quarc_tofile.mat")  # 5 s at 100 Hz, both axes
+    base = nominal_params()
+    names = ("Jp", "Kpp", "l_cm")
+    win = _cut([log], 1.0, log.period)
+    for dt_base, n_sub in ((0.001, 10), (0.003, 4), (0.01, 1), (0.02, 1)):
+        prob = _problem([log], win, names, base, log.period, dt_base, counts=(0, 4096))
+        assert prob.n_sub == n_sub and prob.dt == pytest.approx(log.period / n_sub, rel=1e-12)
+    assert win.n == 5 and int(win.mask.sum()) == log.n
+    assert prob.dof == 2 * log.n - len(names) - 4 * win.n  # both axes' samples, less the unknowns
+    np.testing.assert_array_equal(prob.quantum, np.tile([0.0, 2 * math.pi / 4096], (win.n, 1)))
+    np.testing.assert_array_equal(prob.n_axis, [log.n, log.n])
+    assert not prob.fixed_states.any()
+    assert prob.sim_base.Vp_max >= np.abs(log.volts[:, 0]).max() and prob.sim_base.Vp_max >= base.Vp_max
+    z = np.array([0.1, -0.2, 0.0])
+    at = prob.at(z)
+    assert at.Jp == base.Jp * math.exp(0.1) and at.Kpp == base.Kpp * math.exp(-0.2) and at.l_cm == base.l_cm
+    assert at.Jy == base.Jy and at.m == base.m
+
+
+def test_the_window_states_eliminated_give_the_full_least_squares_step():
+    """``_normal_equations`` + ``_window_steps``: the Schur complement's step equals the least-squares solution of
+    the full linear problem in the parameters and every window's own 4 states."""
+    from heli_mj.identify import _normal_equations, _tr_step, _window_steps
+
+    rng = np.random.default_rng(3)
+    n_w, n_r, p = 6, 40, 3
+    jg, jl, r = rng.normal(size=(n_w, n_r, p)), rng.normal(size=(n_w, n_r, 4)), rng.normal(size=(n_w, n_r))
+    full = np.zeros((n_w * n_r, p + 4 * n_w))
+    for w in range(n_w):
+        full[w * n_r : (w + 1) * n_r, :p] = jg[w]
+        full[w * n_r : (w + 1) * n_r, p + 4 * w : p + 4 * w + 4] = jl[w]
+    step = np.linalg.lstsq(full, -r.ravel(), rcond=None)[0]
+    s_mat, rhs, b_blk, dinv, bl = _normal_equations(r, jg, jl)
+    dz, mu = _tr_step(s_mat, rhs, math.inf)
+    assert mu == 0.0
+    np.testing.assert_allclose(dz, step[:p], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(_window_steps(dinv, bl, b_blk, dz), step[p:].reshape(n_w, 4), rtol=1e-10, atol=1e-12)
+
+
+class _Decays:
+    """A stand-in for ``_Objective``: per window ``θ = s0·exp(−k1·t) + s1·t`` and ``φ = s2·cos(k2·t) + s3·t`` with
+    ``k = (1, 2)·exp(z)``; exact derivatives, data made at ``(z_true, s_true)`` without noise."""
+
+    def __init__(self, z_true, s_true, n_l=60):
+        from types import SimpleNamespace
+
+        self.t = np.arange(n_l) * 0.05
+        n_w = s_true.shape[0]
+        self.y = self._model(z_true, s_true)
+        dof = 2 * n_l * n_w - z_true.size - 4 * n_w
+        self.prob = SimpleNamespace(dof=dof, win=SimpleNamespace(n=n_w), n_axis=np.array([n_l * n_w] * 2))
+        self.jacobians = 0
+
+    def _model(self, z, s):
+        k1, k2 = math.exp(z[0]), 2 * math.exp(z[1])
+        t = self.t[None]
+        th = s[:, :1] * np.exp(-k1 * t) + s[:, 1:2] * t
+        ph = s[:, 2:3] * np.cos(k2 * t) + s[:, 3:4] * t
+        return np.stack([th, ph], axis=-1).reshape(s.shape[0], -1)  # (W, 2L): [θ, φ] per sample
+
+    def residual(self, z, s):
+        return self._model(z, s) - self.y
+
+    def jacobian(self, z, s, r):
+        self.jacobians += 1
+        k1, k2 = math.exp(z[0]), 2 * math.exp(z[1])
+        t = self.t[None]
+        zero = np.zeros((s.shape[0], t.size))
+        e, c = np.exp(-k1 * t), np.cos(k2 * t)
+        pair = lambda a, b: np.stack([a, b], axis=-1).reshape(s.shape[0], -1)  # noqa: E731
+        jg = np.stack([pair(-s[:, :1] * t * k1 * e, zero), pair(zero, -s[:, 2:3] * t * k2 * np.sin(k2 * t))], -1)
+        ones = np.ones_like(zero)
+        jl = np.stack([pair(e * ones, zero), pair(t * ones, zero), pair(zero, c * ones), pair(zero, t * ones)], -1)
+        return jg, jl
+
+
+def test_gauss_newton_with_the_window_states_eliminated_recovers_a_known_minimum():
+    """``_gauss_newton`` on a nonlinear problem with a known exact minimum, started where the trust region must
+    shorten the first step: the truth to 1e-9, and the Jacobian it returns is the one at the returned point."""
+    from heli_mj.identify import _gauss_newton
+
+    rng = np.random.default_rng(0)
+    z_true, s_true = np.array([0.8, -0.6]), rng.uniform(0.5, 1.5, (5, 4))
+    obj = _Decays(z_true, s_true)
+    z0, s0 = np.zeros(2), s_true + 0.1 * rng.normal(size=s_true.shape)
+    lines = []
+    fit = _gauss_newton(obj, z0, s0, obj.residual(z0, s0), 30, lines.append, 0.0)
+    assert fit.converged and fit.iterations >= 2 and len(lines) == fit.iterations
+    np.testing.assert_allclose(fit.z, z_true, atol=1e-9)
+    np.testing.assert_allclose(fit.s, s_true, atol=1e-9)
+    assert fit.cost == 0.5 * float(np.sum(fit.r**2)) < 1e-20
+    # stopped by the iteration limit: not converged, and the covariance's Jacobian is taken where it stopped
+    short = _gauss_newton(obj, z0, s0, obj.residual(z0, s0), 1, None, 0.0)
+    assert not short.converged and short.iterations == 1 and short.cost > fit.cost
+    jg, jl = obj.jacobian(short.z, short.s, short.r)
+    np.testing.assert_array_equal(short.jg, jg)
+    np.testing.assert_array_equal(short.jl, jl)
+
+
 # -------------------------------------------------------- identifiability
 def test_freeing_a_whole_symmetry_is_reported_without_a_fit():
     log = read_log(LOGS / "rig_session.csv")
