@@ -219,13 +219,21 @@ class Identification:
         fixed = ", ".join(f"{k}={v:g}" for k, v in self.fixed.items())
         lines.append(f"fixed: {fixed}")
         lines.append(
-            f"residual RMS: pitch {1e3 * f['rms'][0]:.3g} mrad, yaw {1e3 * f['rms'][1]:.3g} mrad "
-            f"(base model {1e3 * f['rms_base'][0]:.3g}, {1e3 * f['rms_base'][1]:.3g}); "
+            f"residual RMS: {_rms_mrad(f['rms'], '.3g', unit=True)} (base model {_rms_mrad(f['rms_base'], '.3g')}); "
             f"{f['windows']} windows, {f['iterations']} iterations, {f['elapsed_s']:.1f} s"
         )
         if self.status is Status.NOT_CONVERGED:
             lines.append(f"NOT CONVERGED in {f['iterations']} iterations: the numbers are the last iterate")
         return "\n".join(lines)
+
+
+def _rms_mrad(rms: Sequence[float | None], spec: str, unit: bool = False) -> str:
+    """Per-axis RMS (rad, None: an axis no log measured) as text in mrad: ``pitch 1.2 mrad, yaw 3.4 mrad``
+    with ``unit``, else ``1.2, 3.4``; an axis not measured is left out."""
+    axes = [(label, v) for label, v in zip(("pitch", "yaw"), rms) if v is not None]
+    if unit:
+        return ", ".join(f"{label} {1e3 * v:{spec}} mrad" for label, v in axes)
+    return ", ".join(f"{1e3 * v:{spec}}" for _, v in axes)
 
 
 def _rounded(a: np.ndarray) -> list:
@@ -1562,8 +1570,8 @@ def _provenance(res: Identification) -> str:
         f"Identified: {', '.join(f'{n}={res.value(n)!r}' for n in res.names)}.\n"
         f"Fixed: {fixed}.\n"
         f"Logs: {logs}.\n"
-        f"Fit: residual RMS pitch {1e3 * f['rms'][0]:.4g} mrad, yaw {1e3 * f['rms'][1]:.4g} mrad "
-        f"(base model {1e3 * f['rms_base'][0]:.4g}, {1e3 * f['rms_base'][1]:.4g}); {f['windows']} windows of "
+        f"Fit: residual RMS {_rms_mrad(f['rms'], '.4g', unit=True)} "
+        f"(base model {_rms_mrad(f['rms_base'], '.4g')}); {f['windows']} windows of "
         f"{f['window_s']:.3g} s, {f['iterations']} Gauss-Newton iterations; status {res.status.value}.\n"
         "95 % intervals and the correlation matrix: params.json beside this file.\n"
         "The comments below describe the base file's structure; its derivation is in mjcf/README.md."
@@ -1686,9 +1694,9 @@ def _report(res: Identification, figure: Path | None) -> str:
         lines.append("## Fit")
         lines.append("")
         lines.append(
-            f"Residual RMS: pitch {1e3 * f['rms'][0]:.4g} mrad, yaw {1e3 * f['rms'][1]:.4g} mrad "
+            f"Residual RMS: {_rms_mrad(f['rms'], '.4g', unit=True)} "
             "(base model, windows from the smoothed data: "
-            f"{1e3 * f['rms_base'][0]:.4g}, {1e3 * f['rms_base'][1]:.4g} mrad). "
+            f"{_rms_mrad(f['rms_base'], '.4g')} mrad). "
             f"{f['windows']} windows of {f['window_s']:.3g} s, {f['samples']} samples every "
             f"{f['sample_period_s']:.4g} s, "
             f"physics step {f['physics_step_s']:.4g} s; {f['iterations']} Gauss–Newton iterations "

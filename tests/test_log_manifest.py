@@ -234,6 +234,15 @@ theta = { file = "run.mat", row = 4 }
     assert res.fit["axes_fitted"] == [True, False] and res.fit["rms"][1] is None
     for n in ("Jp", "Bp", "Kpp"):
         assert res.value(n) == pytest.approx(getattr(truth, n), rel=1e-6)
+    # the command line reports and writes a fit of one axis: the table and the report name pitch alone
+    out = cli("identify", path, "--params", "Jp,Bp,Kpp", "--fixed", f"l_cm={truth.l_cm!r}", "--out", tmp_path / "o",
+              "--quiet", cwd=tmp_path)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    line = next(ln for ln in out.stdout.splitlines() if ln.startswith("residual RMS: pitch "))
+    assert "yaw" not in line and "(base model " in line, line
+    assert (tmp_path / "o" / "heli2dof_identified.xml").is_file()
+    report = (tmp_path / "o" / "report.md").read_text()
+    assert "Residual RMS: pitch " in report and "yaw" not in report.split("Residual RMS: ")[1].split(".")[0]
 
 
 def test_per_axis_encoder_counts_on_the_command_line(tmp_path):
