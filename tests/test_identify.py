@@ -334,9 +334,10 @@ def _check_round_trip(res, truth):
 
 
 def test_round_trip_with_quantisation_noise_and_delay(tmp_path, excitation):
-    """Done-when, one seed: perturbed thrust plant, nominal pid, 4096 counts, noise, one-tick delay."""
+    """Done-when, one seed: perturbed thrust plant, nominal pid, 4096 counts, noise, one-tick delay; on the first
+    30 s of the excitation (the five-seed test and ``benchmarks/bench_identify.py`` take the whole minute)."""
     _, toml = excitation
-    res, truth = _noisy_round_trip(tmp_path, toml, 0, 60.0)
+    res, truth = _noisy_round_trip(tmp_path, toml, 0, 30.0)
     _check_round_trip(res, truth)
     # against quantised predictions only the 0.5 mrad noise is left (quantisation as noise: about 0.67 mrad)
     assert res.fit["rms"][0] < 0.6e-3 and res.fit["rms"][1] < 0.6e-3
