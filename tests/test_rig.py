@@ -11,7 +11,7 @@ import pytest
 from helpers import TABLE_5_1, cli
 
 from heli_mj import validate
-from heli_mj.errors import ModelFileError
+from heli_mj.errors import ModelFileError, ParameterError
 from heli_mj.params import HeliParams, model_ids
 from heli_mj.rig import LINEAR, SIGNED_SQUARE, RigTwin, load_rig, rig_mjcf, rig_params, thesis_expressible
 
@@ -154,7 +154,7 @@ def aero_truth():
     return with_inertias(base, Fp=1e-3, **{k: getattr(base, k) * f for k, f in TRUTH_SCALE.items()})
 
 
-def aero_session(truth, seed: int, duration: float = 16.0, noise: float = 0.0):
+def aero_session(truth, seed: int, duration: float = 16.0, noise: float = 0.0, rates: bool = False):
     """An open-loop session of the twin (equal to aero.xml to round-off): volts held 0.4 s at random levels
     after 0.4 s at rest, angles sampled at 500 Hz, plus white noise of ``noise`` rad."""
     from heli_mj.rig_logs import RigLog
@@ -167,12 +167,12 @@ def aero_session(truth, seed: int, duration: float = 16.0, noise: float = 0.0):
     v[:hold] = 0.0
     twin = RigTwin(truth)
     x = np.zeros((1, 6))
-    angles = np.empty((n, 2))
+    angles, qd = np.empty((n, 2)), np.empty((n, 2))
     for k in range(n):
-        angles[k] = x[0, [0, 2]]
+        angles[k], qd[k] = x[0, [0, 2]], x[0, [1, 3]]
         x = twin.step(x, v[k : k + 1], period / 2, 2)
     angles += noise * rng.standard_normal(angles.shape)
-    return RigLog(f"aero-session-{seed}", "csv", np.arange(n) * period, v, angles)
+    return RigLog(f"aero-session-{seed}", "csv", np.arange(n) * period, v, angles, rates=qd if rates else None)
 
 
 def test_the_aero_round_trip_every_parameter_within_3_percent_and_covered():
@@ -204,3 +204,21 @@ def test_identify_rig_aero_on_the_command_line_writes_a_member_mjcf_that_reads_b
         assert getattr(back, n) == pytest.approx(getattr(truth, n), rel=1e-6), n
     bad = cli("identify", "--rig", "aero", tmp_path / "s.csv", "--fixed", "m=1", cwd=tmp_path)
     assert bad.returncode == 2 and "apply to the thesis rig" in bad.stderr
+
+
+def test_windows_of_logs_with_rates_start_from_the_measured_state():
+    from heli_mj.rig_identify import identify_member
+
+    truth = aero_truth()
+    with_rates = aero_session(truth, 4, duration=8.0, rates=True)
+    res = identify_member([with_rates], rig_mjcf("aero"))
+    assert res.fit["window_states"] == {"fitted": 0, "measured": res.fit["windows"]}
+    assert res.ok, res.table()
+    for n in TRUTH_SCALE:  # exact starting states (the twin's own) and no noise: the truth, to the tolerance
+        assert getattr(res.params, n) == pytest.approx(getattr(truth, n), rel=1e-4), n
+    free = identify_member([with_rates], rig_mjcf("aero"), states="free", max_iter=1)
+    assert free.fit["window_states"] == {"fitted": free.fit["windows"], "measured": 0}
+    with pytest.raises(ParameterError, match="allowed: auto, free, measured"):
+        identify_member([with_rates], rig_mjcf("aero"), states="estimated")
+    thesis = cli("identify", "--window-states", "measured", "nothing.csv")
+    assert thesis.returncode == 2 and "--window-states applies with --rig aero" in thesis.stderr
