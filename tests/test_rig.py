@@ -74,14 +74,14 @@ def test_the_rotors_spin_reaction_and_gyroscopic_torques_against_a_hand_computat
     assert (p.Spp, p.Syp, p.Spy, p.Syy) == pytest.approx((0.0, 1.0, 1.0, 0.0), abs=1e-12)
     assert (p.Gp, p.Gy) == pytest.approx((1.0, 0.0), abs=1e-12)  # only the main rotor's axis tilts with pitch
     data = mujoco.MjData(model)
-    theta, thd, phd, a_p, a_y, u_p, u_y = 0.4, -0.7, 1.3, 9.0, -4.0, 15.0, 2.0
+    theta, thd, phd, a_p, a_y, u_p, u_y = 0.4, -0.7, 1.3, 9.0, -4.0, 31.0, 2.0  # 31 V: clipped to 24 as MuJoCo does
     data.qpos[ids["pitch_qpos"]], data.qvel[ids["pitch_dof"]], data.qvel[ids["yaw_dof"]] = theta, thd, phd
     data.act[model.actuator_actadr[ids["Vp"]]], data.act[model.actuator_actadr[ids["Vy"]]] = a_p, a_y
     data.ctrl[ids["Vp"]], data.ctrl[ids["Vy"]] = u_p, u_y
     mujoco.mj_forward(model, data)
     # by hand: the tail rotor's axis is the pitch axis, the main rotor's the beam normal (cos θ on yaw); the
     # main rotor's angular momentum −spin_p·a_p·n turned by the beam gives spin_p·a_p·sin θ·(ψ̇, −θ̇)
-    w_p, w_y = p.spin_p * (u_p - a_p) / p.tau_p, p.spin_y * (u_y - a_y) / p.tau_y
+    w_p, w_y = p.spin_p * (min(u_p, p.Vp_max) - a_p) / p.tau_p, p.spin_y * (u_y - a_y) / p.tau_y
     gyro = p.spin_p * a_p * math.sin(theta)
     want = [w_y + gyro * phd - p.Bp * thd, math.cos(theta) * w_p - gyro * thd - p.By * phd]
     got = data.qfrc_passive[[ids["pitch_dof"], ids["yaw_dof"]]]
