@@ -41,31 +41,78 @@ from heli_mj.errors import GainError, InputError, MissingFileError
 from heli_mj.jit import KERNEL
 from heli_mj.mjcf import nominal_params
 from heli_mj.params import HeliParams
+from heli_mj.rig import SIGNED_SQUARE, RigParams, RigTwin
 
 # ----------------------------------------------------------------- kernels
-# The nominal model as a flat vector for the kernels (nominal_vector() builds it):
-NOM_M00, NOM_JY, NOM_ML2, NOM_MGL, NOM_BP, NOM_BY, NOM_KPP, NOM_KPY, NOM_KYP, NOM_KYY, NOM_PROJ, NOM_VP, NOM_VY = range(
-    13
-)
+# The nominal model as a flat vector for the kernels (nominal_vector() builds it). The first 13 entries are the
+# thesis model's; the rest carry what the rig family adds (heli_mj.rig): gravity's sin θ part, the yaw inertia's
+# s·c and s² parts, the centrifugal coefficient's parts, and each rotor's thrust map. For the thesis rig they are
+# the zeros and ones that leave every operation's result as it was.
+(NOM_M00, NOM_JY, NOM_ML2, NOM_MGL, NOM_BP, NOM_BY, NOM_KPP, NOM_KPY, NOM_KYP, NOM_KYY, NOM_PROJ, NOM_VP, NOM_VY,
+ NOM_MGZ, NOM_QSC, NOM_Q2, NOM_ISC, NOM_ISS, NOM_SQP, NOM_SQY, NOM_GP, NOM_GY) = range(22)  # fmt: skip
+NOMINAL_SIZE = 22
+"""Length of the nominal vector."""
 
 
-def nominal_vector(p: HeliParams, yaw_projection: bool) -> np.ndarray:
-    """``p`` as the kernels' vector ``[Jp + m·l², Jy, m·l², m·g·l, Bp, By, Kpp, Kpy, Kyp, Kyy, proj, Vp_max, Vy_max]``.
+def nominal_vector(p: HeliParams | RigParams, yaw_projection: bool) -> np.ndarray:
+    """A nominal record as the kernels' vector (the ``NOM_*`` entries, :data:`NOMINAL_SIZE` numbers).
 
-    ``m·l²`` and ``m·g·l`` are formed as :class:`~heli_mj.analytic.AnalyticModel` forms them.
+    ``p`` is the thesis record (:class:`~heli_mj.params.HeliParams`): ``[Jp + m·l², Jy, m·l², m·g·l, Bp, By,
+    Kpp, Kpy, Kyp, Kyy, proj, Vp_max, Vy_max]`` (``m·l²`` and ``m·g·l`` formed as
+    :class:`~heli_mj.analytic.AnalyticModel` forms them), then ``[0, m·l², 0, 0, 0, 0, 0, 1, 1]``; or a family
+    member's record (:class:`~heli_mj.rig.RigParams`), whose rigid-body part is the family's (the centre of
+    mass at ``(lx, lz)``, ``d = lx·c − lz·s``, ``h = lx·s + lz·c``)::
+
+        M00 = Mpp            yaw inertia Jy + ML2·c² + ISC·s·c + ISS·s²  (= Jy + Jc·c² + m·d²)
+        gravity MGL·c − MGZ·s (= m·g·d)        q = QSC·s·c + Q2·(c² − s²)  (= Jc·s·c + m·d·h)
+
+    with the yaw projection always on (a member's yaw torques carry ``cos θ``) and its thrust maps: a linear
+    rotor's ``K`` column in N·m/V (its force per volt folded in), a signed-square rotor's in N·m/N with
+    ``SQ = 1`` and ``G`` its force per V². ``yaw_projection`` applies to the thesis record only.
     """
+    if isinstance(p, RigParams):
+        m, lx, lz = p.m, p.lx, p.lz
+        sq = [1.0 if k == SIGNED_SQUARE else 0.0 for k in (p.map_p, p.map_y)]
+        per = [1.0 if s else g for s, g in zip(sq, (p.gain_p, p.gain_y))]  # what K is multiplied by
+        return np.array([
+            p.Mpp, p.Jy, p.Jc + m * lx * lx, m * p.g * lx, p.Bp, p.By,
+            p.Kpp * per[0], p.Kpy * per[1], p.Kyp * per[0], p.Kyy * per[1], 1.0, p.Vp_max, p.Vy_max,
+            m * p.g * lz, p.Jc + m * lx * lx - m * lz * lz, m * lx * lz, -2.0 * m * lx * lz, m * lz * lz,
+            sq[0], sq[1], p.gain_p if sq[0] else 1.0, p.gain_y if sq[1] else 1.0,
+        ])  # fmt: skip
     ml2 = p.m * p.l_cm**2
     mgl = p.m * p.g * p.l_cm
     proj = 1.0 if yaw_projection else 0.0
-    return np.array([p.Jp + ml2, p.Jy, ml2, mgl, p.Bp, p.By, p.Kpp, p.Kpy, p.Kyp, p.Kyy, proj, p.Vp_max, p.Vy_max])
+    return np.array([p.Jp + ml2, p.Jy, ml2, mgl, p.Bp, p.By, p.Kpp, p.Kpy, p.Kyp, p.Kyy, proj, p.Vp_max, p.Vy_max,
+                     0.0, ml2, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0])  # fmt: skip
+
+
+def level_input_matrix(nom: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The nominal input matrix at level, joint torques per rotor force ``[[Kpp, Kpy], [Kyp, Kyy]]`` (N·m per
+    volt for a linear rotor, per newton for a signed-square one), and each rotor's force at full voltage."""
+    k = np.array([[nom[NOM_KPP], nom[NOM_KPY]], [nom[NOM_KYP], nom[NOM_KYY]]])
+    v = np.array([nom[NOM_VP], nom[NOM_VY]])
+    sq = np.array([nom[NOM_SQP], nom[NOM_SQY]]) != 0
+    return k, np.where(sq, np.array([nom[NOM_GP], nom[NOM_GY]]) * v * v, v)
+
+
+@numba.njit(cache=True, inline="always")
+def rotor_volts(f0, f1, nom):
+    """The volts that give rotor forces ``(f0, f1)`` in the nominal thrust maps: a linear rotor's force is its
+    volts (``K`` carries the force per volt), a signed-square rotor's ``V = sign(F)·sqrt(|F|/G)``."""
+    if nom[NOM_SQP] != 0.0:
+        f0 = math.copysign(math.sqrt(abs(f0) / nom[NOM_GP]), f0)
+    if nom[NOM_SQY] != 0.0:
+        f1 = math.copysign(math.sqrt(abs(f1) / nom[NOM_GY]), f1)
+    return f0, f1
 
 
 @numba.njit(cache=True, inline="always")
 def inverse_dynamics_env(q0, q1, qd0, qd1, a0, a1, nom):
     """Volts giving accelerations ``(a0, a1)`` at ``q = (q0, q1)``, ``q̇ = (qd0, qd1)`` in the nominal model.
 
-    ``M(θ)·q̈ + h(q, q̇) + B·q̇ = G(θ)·V`` solved with the 2×2 input matrix
-    (a determinant below 1e-9 is held at ±1e-9). Unclipped.
+    ``M(θ)·q̈ + h(q, q̇) + B·q̇ = G(θ)·F`` solved for the rotor forces ``F`` with the 2×2 input matrix
+    (a determinant below 1e-9 is held at ±1e-9), then the thrust maps inverted (:func:`rotor_volts`). Unclipped.
     """
     return inverse_dynamics_cs(math.cos(q0), math.sin(q0), qd0, qd1, a0, a1, nom)
 
@@ -74,11 +121,12 @@ def inverse_dynamics_env(q0, q1, qd0, qd1, a0, a1, nom):
 def inverse_dynamics_cs(c, s, qd0, qd1, a0, a1, nom):
     """:func:`inverse_dynamics_env` given ``c = cos q0`` and ``s = sin q0`` (the pitch enters through them alone)."""
     ml2 = nom[NOM_ML2]
-    m11 = nom[NOM_JY] + ml2 * (c * c)
+    m11 = nom[NOM_JY] + ml2 * (c * c) + nom[NOM_ISC] * (s * c) + nom[NOM_ISS] * (s * s)
+    q = nom[NOM_QSC] * s * c + nom[NOM_Q2] * (c * c - s * s)
     tau0 = nom[NOM_M00] * a0 + nom[NOM_BP] * qd0
     tau1 = m11 * a1 + nom[NOM_BY] * qd1
-    tau0 = tau0 + (nom[NOM_MGL] * c + ml2 * s * c * (qd1 * qd1))
-    tau1 = tau1 + -2.0 * ml2 * s * c * qd0 * qd1
+    tau0 = tau0 + ((nom[NOM_MGL] * c - nom[NOM_MGZ] * s) + q * (qd1 * qd1))
+    tau1 = tau1 + -2.0 * q * qd0 * qd1
     g00 = nom[NOM_KPP]
     g01 = nom[NOM_KPY]
     g10 = nom[NOM_KYP]
@@ -89,7 +137,7 @@ def inverse_dynamics_cs(c, s, qd0, qd1, a0, a1, nom):
     det = g00 * g11 - g01 * g10
     if abs(det) < 1e-9:
         det = math.copysign(1e-9, det)
-    return (g11 * tau0 - g01 * tau1) / det, (-g10 * tau0 + g00 * tau1) / det
+    return rotor_volts((g11 * tau0 - g01 * tau1) / det, (-g10 * tau0 + g00 * tau1) / det, nom)
 
 
 @numba.njit(**KERNEL)
@@ -229,7 +277,11 @@ class Controller:
 
     Attributes:
       gains: the record(s) given.
-      nominal: the controller's own parameter record.
+      nominal: the controller's own parameter record: the thesis record
+        (:class:`~heli_mj.params.HeliParams`) or a family member's (:class:`~heli_mj.rig.RigParams`).
+      model: its analytic model (:class:`~heli_mj.analytic.AnalyticModel`, or the family's
+        :class:`~heli_mj.rig.RigTwin` for a member's record).
+      yaw_projection: whether the nominal yaw torques carry ``cos θ`` (always, for a member's record).
       dt: control period, s.
       signals: the last tick's plottable signals, each ``(N, 2)``.
     """
@@ -243,7 +295,7 @@ class Controller:
         self,
         gains: Gains | Sequence[Gains] | None = None,
         *,
-        nominal: HeliParams | None = None,
+        nominal: HeliParams | RigParams | None = None,
         dt: float = 1e-3,
         yaw_projection: bool = False,
     ) -> None:
@@ -260,7 +312,12 @@ class Controller:
         self._G = np.array([g.to_vector() for g in gains])  # (N or 1, k)
         self._pairs: dict[tuple[str, str], np.ndarray] = {}
         self.nominal = nominal if nominal is not None else nominal_params()
-        self.model = AnalyticModel(self.nominal, yaw_projection=yaw_projection)
+        if isinstance(self.nominal, RigParams):  # a family member: its own rigid body, the yaw's cos θ included
+            yaw_projection = True
+            self.model = RigTwin(self.nominal)
+        else:
+            self.model = AnalyticModel(self.nominal, yaw_projection=yaw_projection)
+        self.yaw_projection = bool(yaw_projection)
         self._nom = nominal_vector(self.nominal, yaw_projection)
         self.dt = float(dt)
         self.n = 0
@@ -352,6 +409,29 @@ class Controller:
         raise NotImplementedError
 
     # ------------------------------------------------------ nominal model
+    @classmethod
+    def refusal(cls, nominal: HeliParams | RigParams) -> str | None:
+        """Why this law cannot run right at all on ``nominal``'s rig (one line), or None: it can."""
+        return None
+
+    @classmethod
+    def nominal_gaps(cls, nominal: HeliParams | RigParams) -> tuple[str, ...]:
+        """What this law's nominal model leaves out of ``nominal``'s rig, e.g. ``("rotor lag (0.15 s)",
+        "Coulomb friction")``; empty when it leaves nothing out.
+
+        The shared nominal model is the rig's rigid body and the inverse of its thrust maps; a rotor's
+        first-order lag and the joints' Coulomb friction are not in it (no law here has a state for them).
+        """
+        if not isinstance(nominal, RigParams):
+            return ()
+        lags = sorted({t for t in (nominal.tau_p, nominal.tau_y) if t > 0})
+        out = []
+        if lags:
+            out.append(f"rotor lag ({', '.join(f'{t:g}' for t in lags)} s)")
+        if nominal.Fp > 0 or nominal.Fy > 0:
+            out.append("Coulomb friction")
+        return tuple(out)
+
     def inverse_dynamics(self, q: np.ndarray, q_dot: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """Volts that give accelerations ``qdd`` ``(N, 2)`` in the nominal model (unclipped).
 

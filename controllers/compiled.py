@@ -40,6 +40,7 @@ import numpy as np
 from heli_mj.controllers.base import Controller, Gains
 from heli_mj.errors import GainError, InputError, MissingDependency, MissingFileError
 from heli_mj.mjcf import nominal_params
+from heli_mj.params import v_max
 
 PREFIX = "c:"
 """``--controller c:DIR``: the exported C in folder DIR."""
@@ -232,10 +233,10 @@ class CompiledController(Controller):
                 f"controller {label} was exported for a control period of {lib.period:g} s, the scenario's is "
                 f"{float(dt):g} s; export it with that scenario (heli-mj export --scenario …)"
             )
-        if nominal is not None and not np.array_equal(nominal.v_max, lib.v_max):
+        if nominal is not None and not np.array_equal(v_max(nominal), lib.v_max):
             raise InputError(
                 f"controller {label} clamps to ±{lib.v_max.tolist()} V, the scenario's limits are "
-                f"±{np.asarray(nominal.v_max).tolist()} V; export it with that scenario (heli-mj export --scenario …)"
+                f"±{v_max(nominal).tolist()} V; export it with that scenario (heli-mj export --scenario …)"
             )
         if nominal is None:  # the MJCF's model, with the limits the C clamps to
             nominal = dataclasses.replace(nominal_params(), Vp_max=float(lib.v_max[0]), Vy_max=float(lib.v_max[1]))

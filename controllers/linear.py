@@ -10,9 +10,21 @@ import numba
 import numpy as np
 
 from heli_mj.analytic import clip_volts
-from heli_mj.controllers.base import NOM_MGL, NOM_VP, NOM_VY, Controller, GainError, Gains, inverse_dynamics_env
+from heli_mj.controllers.base import (
+    NOM_MGL,
+    NOM_MGZ,
+    NOM_VP,
+    NOM_VY,
+    Controller,
+    GainError,
+    Gains,
+    inverse_dynamics_env,
+    level_input_matrix,
+    rotor_volts,
+)
 from heli_mj.errors import InputError
 from heli_mj.jit import KERNEL
+from heli_mj.rig import SIGNED_SQUARE, RigParams
 
 
 @numba.njit(cache=True, inline="always")
@@ -32,7 +44,9 @@ def _pid_axis(a, i, g, e, e_dot, kp, ki, kd, limit, integral, dt, sig):
 
 @numba.njit(cache=True, inline="always")
 def pid_env(i, r, q0, q1, qd0, qd1, cq, qr, qrd, kp, ki, kd, limit, k_inv, integral, nom, dt, sig):
-    """One PID tick of environment ``i``: ``τ = −Kp·e − Ki·∫e − Kd·ė`` (+ gravity on pitch), ``V = K⁻¹·τ``, clipped.
+    """One PID tick of environment ``i``: ``τ = −Kp·e − Ki·∫e − Kd·ė`` (+ gravity on pitch), the rotor forces
+    ``F = K⁻¹·τ``, the volts from the nominal thrust maps (:func:`~heli_mj.controllers.base.rotor_volts`; a
+    linear map's ``K`` is per volt, so ``V = F``), clipped.
 
     ``cq = cos q0`` (the caller's: the closed loop shares it with the plant).
     The integral is clamped to ``±limit`` (anti-windup) and written to
@@ -43,10 +57,10 @@ def pid_env(i, r, q0, q1, qd0, qd1, cq, qr, qrd, kp, ki, kd, limit, k_inv, integ
     tau0 = _pid_axis(0, i, g, q0 - qr[r, 0], qd0 - qrd[r, 0], kp, ki, kd, limit, integral, dt, sig)
     tau1 = _pid_axis(1, i, g, q1 - qr[r, 1], qd1 - qrd[r, 1], kp, ki, kd, limit, integral, dt, sig)
     tau0 = tau0 + nom[NOM_MGL] * cq
-    return (
-        clip_volts(k_inv[0, 0] * tau0 + k_inv[0, 1] * tau1, nom[NOM_VP]),
-        clip_volts(k_inv[1, 0] * tau0 + k_inv[1, 1] * tau1, nom[NOM_VY]),
-    )
+    if nom[NOM_MGZ] != 0.0:  # a centre of mass off the beam axis: gravity's sin θ part
+        tau0 = tau0 - nom[NOM_MGZ] * math.sin(q0)
+    v0, v1 = rotor_volts(k_inv[0, 0] * tau0 + k_inv[0, 1] * tau1, k_inv[1, 0] * tau0 + k_inv[1, 1] * tau1, nom)
+    return clip_volts(v0, nom[NOM_VP]), clip_volts(v1, nom[NOM_VY])
 
 
 @numba.njit(**KERNEL)
@@ -121,8 +135,9 @@ class PID(Controller):
     """PID per axis with gravity feed-forward and static decoupling.
 
     Law, per axis with ``e = q − q_d``: ``τ = −Kp·e − Ki·∫e dt − Kd·ė``, plus
-    ``m·g·l·cos θ`` on pitch (the nominal gravity torque), mapped to volts by
-    the constant nominal input matrix: ``V = K⁻¹·τ``. The integral is clamped
+    ``m·g·l·cos θ`` on pitch (the nominal gravity torque; a family member's
+    ``m·g·d``), mapped to rotor forces by the constant nominal input matrix at
+    level, ``F = K⁻¹·τ``, and to volts by the nominal thrust maps (linear: ``V = F``). The integral is clamped
     so that ``|Ki·∫e|`` never exceeds the torque of the axis' own motor at full
     voltage (anti-windup). Not in the thesis: a baseline.
 
@@ -143,9 +158,9 @@ class PID(Controller):
 
     def _reset_state(self):
         self.integral = np.zeros((self.n, 2))
-        p = self.nominal
-        self._k_inv = np.linalg.inv(p.input_matrix)
-        tau_max = np.array([abs(p.Kpp) * p.Vp_max, abs(p.Kyy) * p.Vy_max])
+        k, f_max = level_input_matrix(self._nom)
+        self._k_inv = np.linalg.inv(k)
+        tau_max = np.abs(np.diag(k)) * f_max
         ki = self.gain_pair("Ki_theta", "Ki_phi")
         # |Ki·∫e| never above the axis' own motor torque at full voltage (no clamp where Ki = 0)
         self._limit = np.where(ki > 0, tau_max / np.where(ki > 0, ki, 1.0), np.inf)
@@ -211,6 +226,9 @@ class LQR(Controller):
     def __init__(self, gains: LQRGains | Sequence[LQRGains] | None = None, *, trim_pitch: float = 0.0, **kw):
         super().__init__(gains, **kw)
         self.trim_pitch = float(trim_pitch)
+        refused = self.refusal(self.nominal)
+        if refused:
+            raise GainError(refused)
         try:
             a, b = self.linearise(self.trim_pitch)
         except InputError as exc:  # a nominal model MuJoCo cannot evaluate (damping of 1e20, …)
@@ -239,6 +257,15 @@ class LQR(Controller):
         self.feedback = np.array(ks)  # (N or 1, 2, 6): V = V_ff − feedback·z
 
     @classmethod
+    def refusal(cls, nominal) -> str | None:
+        if not isinstance(nominal, RigParams):
+            return None
+        if SIGNED_SQUARE in (nominal.map_p, nominal.map_y):
+            return ("lqr cannot run on this rig: its gain comes from a linearisation about a trim at rest, where a "
+                    "signed-square rotor's thrust has no slope (the linear model has no input)")  # fmt: skip
+        return "lqr takes the thesis rig's model for now: its linearisation writes the thesis record into the MJCF"
+
+    @classmethod
     def default_gains(cls) -> LQRGains:
         return LQRGains(400.0, 4.0, 200.0, 4.0, 2000.0, 500.0, 0.01, 0.01)
 
@@ -253,7 +280,7 @@ class LQR(Controller):
 
         x0 = np.array([[theta0, 0.0, 0.0, 0.0]])
         v0 = self.inverse_dynamics(x0[:, 0::2], x0[:, 1::2], np.zeros((1, 2)))[0]
-        mode = "thrust" if self.model.yaw_projection else "ideal"
+        mode = "thrust" if self.yaw_projection else "ideal"
         return state_matrices(mode, x0=x0[0], u0=v0, params=self.nominal)
 
     def _reset_state(self):

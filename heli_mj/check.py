@@ -8,6 +8,9 @@ perturbed plants) and bounds what it measures::
     controller = "fsmc"               # NAME or module:Class; --controller overrides
     gains = "gains/fsmc.json"         # optional, relative to this file; --gains overrides
 
+    rig = "thesis"                    # optional: the model of every case, a shipped rig (thesis | aero)
+                                      #   or mjcf = "FILE.xml" (relative to this file); --rig/--mjcf override
+
     [[case]]
     name = "tracks the thesis sine"
     scenario = "thesis_sine"          # a preset or a TOML path (relative to this file)
@@ -102,11 +105,13 @@ __all__ = [
 OPS = ("<=", "<", ">=", ">", "==")
 STATS = ("mean", "min", "max")  # and p0 … p100
 DIVERGED = "diverged"
-SPEC_KEYS = ("name", "description", "controller", "gains", "case")
+SPEC_KEYS = ("name", "description", "controller", "gains", "rig", "mjcf", "case")
 CASE_KEYS = (
     "name",
     "description",
     "scenario",
+    "rig",
+    "mjcf",
     "plant",
     "plants",
     "controller",
@@ -499,7 +504,30 @@ def _criterion(key: str, text: Any, montecarlo: bool, has_baseline: bool, where:
     return Criterion(key, metric.name, parts[1], stat, window, bound)
 
 
-def _case(i: int, table: Any, spec_ctrl: ControllerRef | None, base: Path | None, where: str) -> Case:
+def _model(table: Mapping, base: Path | None, where: str) -> str | None:
+    """The MJCF a spec or case names by ``rig = "NAME"`` or ``mjcf = "FILE.xml"`` (relative to the spec), or None."""
+    from heli_mj.rig import RIGS, rig_mjcf
+
+    if "rig" in table and "mjcf" in table:
+        raise SpecError(f"{where}: rig and mjcf both name the model; give one")
+    if "rig" in table:
+        rig = table["rig"]
+        if not isinstance(rig, str) or rig not in RIGS:
+            raise SpecError(f"{where}: rig must be one of {', '.join(RIGS)}, got {rig!r}")
+        return str(rig_mjcf(rig))
+    if "mjcf" in table:
+        path = table["mjcf"]
+        if not isinstance(path, str) or not path.strip():
+            raise SpecError(f"{where}: mjcf must be the path of an MJCF file, got {path!r}")
+        p = Path(path).expanduser()
+        return str(p if p.is_absolute() or base is None else base / p)
+    return None
+
+
+def _case(
+    i: int, table: Any, spec_ctrl: ControllerRef | None, base: Path | None, where: str, model: str | None = None,
+    override: bool = False,
+) -> Case:  # fmt: skip
     if not isinstance(table, Mapping):
         raise SpecError(f"{where}: case {i + 1} must be a table ([[case]])")
     name = _string(table, "name", f"{where}: case {i + 1}") or f"case {i + 1}"
@@ -508,10 +536,12 @@ def _case(i: int, table: Any, spec_ctrl: ControllerRef | None, base: Path | None
     if "scenario" not in table:
         raise SpecError(f"{here}: missing key 'scenario' (a preset or a TOML path)")
     sc = _scenario(table["scenario"], base, f"{here}: scenario")
+    own = _model(table, base, here)
+    mjcf = model if override or own is None else own  # --rig/--mjcf, the case's own, the spec's, the scenario's
     setups = []
     for plant in _plants(table, here):
         try:
-            setups.append(scenario_mod.resolve(sc, plant=plant))
+            setups.append(scenario_mod.resolve(sc, plant=plant, mjcf=mjcf))
         except HeliMjError as exc:
             raise SpecError(f"{here}: scenario {table['scenario']!r} on plant {plant}: {exc}") from None
     ctrl = None
@@ -557,6 +587,7 @@ def load_spec(
     spec: str | os.PathLike | Mapping,
     controller: str | type | None = None,
     gains: str | os.PathLike | Gains | None = None,
+    mjcf: str | os.PathLike | None = None,
 ) -> Spec:
     """Read and validate a spec (a TOML path or its parsed mapping); nothing runs yet.
 
@@ -568,6 +599,9 @@ def load_spec(
         only when this is the spec's own controller.
       gains: replaces the spec's gains: a JSON path (relative to the working
         directory) or a gain record.
+      mjcf: the model of every case (``heli-mj check --rig/--mjcf``), replacing the spec's
+        and the cases' ``rig`` / ``mjcf`` (without it: a case's own, else the spec's, else
+        its scenario's ``plant_mjcf``).
 
     Raises:
       SpecError: an unknown key, metric, statistic, plant, controller or
@@ -616,7 +650,8 @@ def load_spec(
     cases = data.get("case")
     if not isinstance(cases, list) or not cases:
         raise SpecError(f"{where}: no cases; add at least one [[case]] with name, scenario and [case.expect]")
-    parsed = [_case(i, c, ctrl, base, where) for i, c in enumerate(cases)]
+    model = str(mjcf) if mjcf is not None else _model(data, base, where)
+    parsed = [_case(i, c, ctrl, base, where, model, mjcf is not None) for i, c in enumerate(cases)]
     seen: set[str] = set()
     for c in parsed:
         if c.name in seen:
@@ -1042,6 +1077,7 @@ def run_check(
     controller: str | type | None = None,
     gains: str | os.PathLike | Gains | None = None,
     progress: Callable[[str], None] | None = None,
+    mjcf: str | os.PathLike | None = None,
 ) -> CheckResult:
     """Run every case of ``spec`` and check every criterion (:func:`load_spec` for the arguments).
 
@@ -1049,7 +1085,7 @@ def run_check(
     Monte-Carlo set) run once. ``progress`` gets one line per run.
     """
     t0 = time.perf_counter()
-    sp = spec if isinstance(spec, Spec) else load_spec(spec, controller, gains)
+    sp = spec if isinstance(spec, Spec) else load_spec(spec, controller, gains, mjcf)
     windows: dict[tuple, set] = {}
     plan = []
     for case in sp.cases:
@@ -1139,7 +1175,10 @@ def command(args: argparse.Namespace) -> int:
             check_target(target, flag)
     if args.rrd_failures:
         check_target(args.rrd_failures, "--rrd-failures", folder=True)
-    result = run_check(args.spec, args.controller, args.gains, progress=None if args.quiet else progress)
+    from heli_mj.rigopt import model_path
+
+    result = run_check(args.spec, args.controller, args.gains, progress=None if args.quiet else progress,
+                       mjcf=model_path(args))  # fmt: skip
     print(result.table())
     if args.junit:
         _write(args.junit, result.junit_xml())

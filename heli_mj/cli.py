@@ -15,6 +15,7 @@ from heli_mj.argtypes import positive_float as _positive_float
 from heli_mj.argtypes import positive_int as _positive_int
 from heli_mj.argtypes import seed as _seed
 from heli_mj.errors import HeliMjError, Terminated
+from heli_mj.rigopt import add_model_options, model_path, rig_label, scenario_of
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
@@ -22,17 +23,16 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     from heli_mj.mjcf import model_timestep
 
     # five profiles, each through three plant set-ups and the analytic model: about 160 float64 per physics step
-    from heli_mj.rig import rig_mjcf, thesis_expressible
+    from heli_mj.rig import thesis_expressible
     from heli_mj.runner import check_memory
 
-    path = args.mjcf if args.mjcf is not None else (None if args.rig == "thesis" else str(rig_mjcf(args.rig)))
+    path = model_path(args)
     steps = args.duration / model_timestep(path)
     check_memory(8.0 * 160 * steps, f"validate --duration {args.duration:g} ({steps:.3g} steps)", "shorten --duration")
     if path is None or thesis_expressible(path):
         report = validate.run(duration=args.duration, seed=args.seed, path=path)
     else:  # a family member the thesis record cannot express: MuJoCo against the family's twin
-        report = validate.run_member(path, duration=args.duration, seed=args.seed, label=args.rig if not args.mjcf
-                                     else "member")  # fmt: skip
+        report = validate.run_member(path, duration=args.duration, seed=args.seed, label=args.rig or "member")
     print(report.table())
     return 0 if report.ok else 1
 
@@ -101,18 +101,40 @@ def _setup(args: argparse.Namespace):
 
     if getattr(args, "_setup", None) is None:
         args._setup = resolve(
-            args.scenario,
+            scenario_of(args),
             plant=args.plant,
-            mjcf=getattr(args, "mjcf", None),
+            mjcf=model_path(args),
             controller_model=getattr(args, "controller_model", None),
         )
     return args._setup
+
+
+def _note_nominal(args: argparse.Namespace, names: list[str]) -> None:
+    """One line on stderr, once per command, naming what the controllers' nominal model leaves out of the rig
+    (``heli-mj: note: fsmc's nominal model leaves out the aero's rotor lag (0.15 s) and Coulomb friction``)."""
+    from heli_mj import controllers
+
+    if getattr(args, "_noted", False):
+        return
+    nominal = _setup(args).nominal
+    for n in names:  # a law that cannot run on this rig at all: refused before anything runs
+        refused = controllers.get(n).refusal(nominal)
+        if refused:
+            raise HeliMjError(refused)
+    args._noted = True
+    gaps = {n: controllers.get(n).nominal_gaps(nominal) for n in names}
+    laws = [n for n in names if gaps[n]]
+    for what in dict.fromkeys(gaps[n] for n in laws):  # one line per distinct gap (the built-in laws share one)
+        who = [n for n in laws if gaps[n] == what]
+        whose = f"{who[0]}'s nominal model" if len(who) == 1 else f"the nominal model of {', '.join(who)}"
+        print(f"heli-mj: note: {whose} leaves out {rig_label(args)}'s {' and '.join(what)}", file=sys.stderr)
 
 
 def _run_one(args: argparse.Namespace, name: str, gains_path: str | None):
     from heli_mj import controllers, runner
 
     setup = _setup(args)
+    _note_nominal(args, args.controller if isinstance(args.controller, list) else [args.controller])
     gains = _load_gains(name, gains_path) if gains_path else None
     ctrl = controllers.make_controller(name, gains, scenario=setup, **_fis_options(args, name))
     return runner.run(setup, ctrl)
@@ -172,6 +194,7 @@ def _compare_like(args: argparse.Namespace, names: list[str]) -> int:
         check_run_folder(args.out)
     if getattr(args, "rrd", None):
         check_target(args.rrd, "--rrd")
+    _note_nominal(args, names)
     results = [_run_one(args, name, gain_files.get(name)) for name in names]
     if args.out:
         with result_folder(args.out) as out:  # the folder holds this run whole, or the earlier one
@@ -218,8 +241,9 @@ def _add_run_args(p: argparse.ArgumentParser, several: bool = False) -> None:
 
     p.add_argument(
         "--scenario",
-        default="thesis_sine",
-        help="a preset (thesis_sine, thesis_sine_wind, step, square) or a TOML path (default thesis_sine)",
+        default=None,
+        help="a preset (thesis_sine, thesis_sine_wind, step, square, aero_sine) or a TOML path (default "
+        "thesis_sine; with --rig aero, aero_sine)",
     )
     if several:
         p.add_argument(
@@ -251,11 +275,9 @@ def _add_run_args(p: argparse.ArgumentParser, several: bool = False) -> None:
         help="fuzzy evaluation: default (inputs clipped to their ranges, 1001-point centroid) or matlab "
         "(evalfis: inputs not clipped, 101-point sum centroid); default: default",
     )
-    p.add_argument(
-        "--mjcf",
-        metavar="FILE.xml",
-        default=None,
-        help="build the plant from this MJCF (e.g. the heli2dof_identified.xml of heli-mj identify) instead of the "
+    add_model_options(
+        p,
+        "build the plant from this MJCF (e.g. the heli2dof_identified.xml of heli-mj identify) instead of the "
         "scenario's plant_mjcf or the shipped heli2dof.xml",
     )
     p.add_argument(
@@ -303,6 +325,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     else:
         if args.rrd and args.optimizer == "nsga2":
             return _tune_nsga2(args, None, None)  # refuses --rrd before anything runs
+        _note_nominal(args, [args.controller])
         config = TuneConfig(
             controller=args.controller,
             scenario=_setup(args),
@@ -469,6 +492,7 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
         check_target(args.out, "--out", folder=True)
     if args.rrd:
         check_target(args.rrd, "--rrd")
+    _note_nominal(args, [args.controller])
     config = mc.CampaignConfig(
         controller=args.controller,
         scenario=_setup(args),
@@ -538,10 +562,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--duration", type=_positive_float, default=10.0, help="profile length, s (default 10)")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the random profiles (default 0)")
-    where = p.add_mutually_exclusive_group()
-    where.add_argument("--mjcf", metavar="PATH", default=None, help="MJCF file to validate (default: heli2dof.xml)")
-    where.add_argument("--rig", choices=("thesis", "aero"), default="thesis",
-                       help="a shipped rig member (default thesis: heli2dof.xml; aero: the Quanser Aero)")  # fmt: skip
+    add_model_options(p, "MJCF file to validate (default: heli2dof.xml)")
     p.set_defaults(func=_cmd_validate)
 
     for cmd, helptext in (
@@ -720,6 +741,7 @@ def _add_check_parser(sub) -> None:
     p.add_argument("--summary", metavar="FILE.md", help="write a Markdown table (e.g. for a pull-request comment)")
     p.add_argument("--rrd-failures", metavar="DIR", help="write a rerun recording of each failing case to DIR")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    add_model_options(p, "the model of every case (replacing the spec's and the cases' rig or mjcf)")
     p.set_defaults(func=_cmd_check)
 
 

@@ -36,6 +36,7 @@ import numpy as np
 
 from heli_mj.argtypes import finite_positive
 from heli_mj.errors import InputError
+from heli_mj.rigopt import add_model_options
 
 __all__ = ["CATCH_UP", "EmulatorConfig", "add_parser", "emulate"]
 
@@ -387,8 +388,9 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
     """--scenario, --plant, --mjcf, --rate: what both ends of the rig link take."""
     p.add_argument(
         "--scenario",
-        default="thesis_sine",
-        help="a preset (thesis_sine, thesis_sine_wind, step, square) or a TOML path (default thesis_sine)",
+        default=None,
+        help="a preset (thesis_sine, thesis_sine_wind, step, square, aero_sine) or a TOML path (default "
+        "thesis_sine; with --rig aero, aero_sine)",
     )
     p.add_argument(
         "--plant",
@@ -396,15 +398,16 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
         default=None,
         help="override the scenario's plant",
     )
-    p.add_argument("--mjcf", metavar="PATH", default=None, help="the plant's MJCF (default: heli2dof.xml)")
+    add_model_options(p, "the plant's MJCF (default: heli2dof.xml)")
     p.add_argument("--rate", type=_rate, default=None, metavar="HZ", help="control rate (default: the scenario's)")
 
 
 def setup_from_args(args: argparse.Namespace):
-    """The resolved scenario of --scenario/--plant/--mjcf with --rate as its control rate."""
+    """The resolved scenario of --scenario/--plant/--mjcf|--rig with --rate as its control rate."""
+    from heli_mj.rigopt import model_path, scenario_of
     from heli_mj.scenario import resolve
 
-    setup = resolve(args.scenario, plant=args.plant, mjcf=args.mjcf)
+    setup = resolve(scenario_of(args), plant=args.plant, mjcf=model_path(args))
     if args.rate is not None and args.rate != setup.control_rate:
         setup = resolve(setup.scenario.replace(control_rate=args.rate), plant=setup.plant)
     return setup

@@ -38,6 +38,7 @@ import numpy as np
 
 from heli_mj.argtypes import seed
 from heli_mj.errors import InputError
+from heli_mj.rigopt import add_model_options, model_path
 
 __all__ = ["Excitation", "FADE", "PITCH_LIMIT", "design", "scenario_toml", "write"]
 
@@ -49,6 +50,7 @@ PITCH_BAND = (0.03, 1.0)  # Hz
 YAW_BAND = (0.02, 0.35)  # Hz
 PITCH_PEAK = 0.45  # rad, before the check shrinks it
 YAW_PEAK = 1.4  # rad
+MIN_PEAK = 0.01  # rad: a reference shrunk below this excites nothing (the check gives up)
 VOLT_MARGIN = 0.95
 RATE = 1000.0  # Hz, samples of the reference file (the scenarios' control rate)
 
@@ -166,8 +168,10 @@ def design(
     seed: int = 0,
     pitch_limit: float = PITCH_LIMIT,
     controller: str = "pid",
+    mjcf: str | os.PathLike | None = None,
 ) -> Excitation:
-    """Design the references and check them on the nominal closed loop (thrust plant).
+    """Design the references and check them on the nominal closed loop (thrust plant; ``mjcf``: the rig's MJCF,
+    default the shipped thesis rig).
 
     Raises:
       InputError: a duration shorter than the fades allow, a non-positive pitch
@@ -189,10 +193,12 @@ def design(
     with tempfile.TemporaryDirectory(prefix="heli-mj-excite-") as tmp:
         csv_path = Path(tmp) / "excite.csv"
         for _ in range(12):
+            if min(pitch_peak, yaw_peak) < MIN_PEAK:  # shrunk to nothing: no excitation this loop can follow
+                break
             t, ref = _reference(duration, seed, pitch_peak, yaw_peak)
             csv_path.write_text(_csv_text(t, ref, np.zeros_like(ref)))
             sc = _scenario(csv_path, float(t.size / RATE))
-            setup = S.resolve(sc)
+            setup = S.resolve(sc, mjcf=mjcf)
             ctrl = controllers.make_controller(controller, scenario=setup)
             with mjlog.quiet():
                 res = runner.run(setup, ctrl)
@@ -256,7 +262,8 @@ def _cmd_excite(args: argparse.Namespace) -> int:
         raise InputError(f"--out must name a .csv file, got {out}")
     for target, what in ((out, "--out"), (out.with_suffix(".toml"), "--out's scenario")):
         check_target(target, what)  # both, before any work: never the profile without the scenario that replays it
-    exc = design(args.duration, seed=args.seed, pitch_limit=args.pitch_limit, controller=args.controller)
+    mjcf = model_path(args)
+    exc = design(args.duration, seed=args.seed, pitch_limit=args.pitch_limit, controller=args.controller, mjcf=mjcf)
     toml = write(exc, args.out)
     print(
         f"excitation: {exc.duration:g} s, pitch reference ±{exc.pitch_peak:.3g} rad "
@@ -267,8 +274,9 @@ def _cmd_excite(args: argparse.Namespace) -> int:
         f"(limit {exc.pitch_limit:g}), max |Vp| {exc.max_volts[0]:.2f} V, max |Vy| {exc.max_volts[1]:.2f} V"
     )
     print(f"profile written to {args.out}, scenario to {toml}")
-    print(f"replay in simulation: heli-mj run --scenario {toml} --controller {exc.controller} --out sim && "
-          "heli-mj identify sim --out identified")  # fmt: skip
+    model = f" --rig {args.rig}" if args.rig else (f" --mjcf {args.mjcf}" if args.mjcf else "")
+    print(f"replay in simulation: heli-mj run --scenario {toml} --controller {exc.controller}{model} --out sim && "
+          f"heli-mj identify sim{model} --out identified")  # fmt: skip
     return 0
 
 
@@ -290,4 +298,5 @@ def add_parser(sub) -> None:
         help=f"largest |pitch| on the nominal model, rad (default {PITCH_LIMIT:g})",
     )  # fmt: skip
     p.add_argument("--controller", default="pid", help="the stabilising controller of the check (default pid)")
+    add_model_options(p, "the rig's MJCF the check runs on (default: heli2dof.xml)")
     p.set_defaults(func=_cmd_excite)

@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Sequence
 
 from heli_mj.errors import GainError, InputError
+from heli_mj.rigopt import add_model_options, model_path, scenario_of
 
 HEADER, SOURCE, EXAMPLE = "heli_ctrl.h", "heli_ctrl.c", "example_main.c"
 FILES = (HEADER, SOURCE, EXAMPLE)
@@ -50,7 +51,8 @@ ALLOWED_HEADERS = ("math.h", "stddef.h", "stdint.h", "string.h")
 STRICT_FLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-pedantic")
 """The flags the exported C compiles cleanly with (and that ``--controller c:DIR`` compiles it with)."""
 
-NOMINAL_LAYOUT = ("M00", "JY", "ML2", "MGL", "BP", "BY", "KPP", "KPY", "KYP", "KYY", "PROJ", "VP", "VY")
+NOMINAL_LAYOUT = ("M00", "JY", "ML2", "MGL", "BP", "BY", "KPP", "KPY", "KYP", "KYY", "PROJ", "VP", "VY", "MGZ", "QSC",
+                  "Q2", "ISC", "ISS", "SQP", "SQY", "GP", "GY")  # fmt: skip
 """The nominal-model vector (``heli_mj.controllers.base`` ``NOM_*``, in order) that :data:`INVERSE_DYNAMICS`
 holds the C of; a rig model whose controllers hold another vector adds its layout and C there."""
 
@@ -146,7 +148,8 @@ _INVERSE_DYNAMICS = """
 static void inverse_dynamics(double c, double s, double qd0, double qd1, double a0, double a1, double v[2])
 {
     const double ml2 = NOM[NOM_ML2];
-    const double m11 = NOM[NOM_JY] + ml2 * (c * c);
+    const double m11 = NOM[NOM_JY] + ml2 * (c * c) + NOM[NOM_ISC] * (s * c) + NOM[NOM_ISS] * (s * s);
+    const double q = NOM[NOM_QSC] * s * c + NOM[NOM_Q2] * (c * c - s * s);
     double tau0 = NOM[NOM_M00] * a0 + NOM[NOM_BP] * qd0;
     double tau1 = m11 * a1 + NOM[NOM_BY] * qd1;
     double g10 = NOM[NOM_KYP];
@@ -154,8 +157,8 @@ static void inverse_dynamics(double c, double s, double qd0, double qd1, double 
     const double g00 = NOM[NOM_KPP];
     const double g01 = NOM[NOM_KPY];
     double det;
-    tau0 = tau0 + (NOM[NOM_MGL] * c + ml2 * s * c * (qd1 * qd1));
-    tau1 = tau1 + -2.0 * ml2 * s * c * qd0 * qd1;
+    tau0 = tau0 + ((NOM[NOM_MGL] * c - NOM[NOM_MGZ] * s) + q * (qd1 * qd1));
+    tau1 = tau1 + -2.0 * q * qd0 * qd1;
     if (NOM[NOM_PROJ] != 0.0) {
         g10 = g10 * c;
         g11 = g11 * c;
@@ -164,12 +167,27 @@ static void inverse_dynamics(double c, double s, double qd0, double qd1, double 
     if (fabs(det) < 1e-9) {
         det = copysign(1e-9, det);
     }
-    v[0] = (g11 * tau0 - g01 * tau1) / det;
-    v[1] = (-g10 * tau0 + g00 * tau1) / det;
+    rotor_volts((g11 * tau0 - g01 * tau1) / det, (-g10 * tau0 + g00 * tau1) / det, v);
 }
 """
 
-INVERSE_DYNAMICS = {NOMINAL_LAYOUT: _INVERSE_DYNAMICS}
+_ROTOR_VOLTS = """
+/* The volts giving rotor forces (f0, f1) in the nominal thrust maps: a linear rotor's force is its volts,
+ * a signed-square rotor's V = sign(F) sqrt(|F| / G) (heli_mj.controllers.base.rotor_volts). */
+static void rotor_volts(double f0, double f1, double v[2])
+{
+    if (NOM[NOM_SQP] != 0.0) {
+        f0 = copysign(sqrt(fabs(f0) / NOM[NOM_GP]), f0);
+    }
+    if (NOM[NOM_SQY] != 0.0) {
+        f1 = copysign(sqrt(fabs(f1) / NOM[NOM_GY]), f1);
+    }
+    v[0] = f0;
+    v[1] = f1;
+}
+"""
+
+INVERSE_DYNAMICS = {NOMINAL_LAYOUT: _ROTOR_VOLTS + _INVERSE_DYNAMICS}
 """The C ``inverse_dynamics(c, s, qd0, qd1, a0, a1, v)`` per nominal-vector layout (its entries are ``NOM_*``)."""
 
 _SIGN = """
@@ -425,11 +443,14 @@ def _pid(ctrl, args) -> tuple[str, str, str]:
         "    double tau0 = axis_torque(0, q[0] - q_d[0], q_dot[0] - q_d_dot[0], s->integral);\n"
         "    const double tau1 = axis_torque(1, q[1] - q_d[1], q_dot[1] - q_d_dot[1], s->integral);\n"
         "    (void)t;\n    (void)q_d_ddot;\n"
+        "    double v[2];\n"
         "    tau0 = tau0 + NOM[NOM_MGL] * cos(q[0]);\n"
-        "    volts[0] = clip_volts(K_INV[0] * tau0 + K_INV[1] * tau1, NOM[NOM_VP]);\n"
-        "    volts[1] = clip_volts(K_INV[2] * tau0 + K_INV[3] * tau1, NOM[NOM_VY]);\n"
+        "    if (NOM[NOM_MGZ] != 0.0) {\n        tau0 = tau0 - NOM[NOM_MGZ] * sin(q[0]);\n    }\n"
+        "    rotor_volts(K_INV[0] * tau0 + K_INV[1] * tau1, K_INV[2] * tau0 + K_INV[3] * tau1, v);\n"
+        "    volts[0] = clip_volts(v[0], NOM[NOM_VP]);\n"
+        "    volts[1] = clip_volts(v[1], NOM[NOM_VY]);\n"
     )
-    return state, consts + helpers, body
+    return state, consts + helpers + _ROTOR_VOLTS, body
 
 
 def _lqr(ctrl, args) -> tuple[str, str, str]:
@@ -567,7 +588,9 @@ def generate(ctrl, provenance: Provenance) -> dict[str, str]:
         f"#define CONTROL_PERIOD {c_double(ctrl.dt)} /* s: {ctrl.dt!r} */\n\n"
         "/* The controller's nominal model (heli_mj.controllers.base.nominal_vector): Jp + m l^2, Jy,\n"
         " * m l^2, m g l, Bp, By, Kpp, Kpy, Kyp, Kyy, yaw projection (1: the yaw column carries cos theta),\n"
-        " * Vp_max, Vy_max */\n"
+        " * Vp_max, Vy_max; then what a rig of the family adds (gravity's sin theta part m g lz, the centrifugal\n"
+        " * coefficient's s c and c^2 - s^2 parts, the yaw inertia's s c and s^2 parts, and per rotor a\n"
+        " * signed-square flag and its force per V^2; zeros and ones for the thesis rig) */\n"
         + nom_enum
         + _array("NOM", nom, "the nominal model: " + ", ".join(f"{k} = {float(v)!r}" for k, v in zip(layout, nom)))
         + "\n"
@@ -744,8 +767,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
         gains=args.gains,
         fis=args.fis,
         fis_mode=args.fis_mode,
-        scenario=args.scenario,
-        mjcf=args.mjcf,
+        scenario=scenario_of(args),
+        mjcf=model_path(args),
         controller_model=args.controller_model,
     )
     print(f"{args.controller}: {', '.join(p.name for p in paths)} written to {args.out}")
@@ -772,10 +795,11 @@ def add_parser(sub) -> None:
     p.add_argument("--fis-mode", choices=("default", "matlab"), default=None, help="fuzzy evaluation mode")
     p.add_argument(
         "--scenario",
-        default="thesis_sine",
-        help="preset or TOML path: its control period, voltage limits and MJCF (default thesis_sine)",
+        default=None,
+        help="preset or TOML path: its control period, voltage limits and MJCF (default thesis_sine; with --rig "
+        "aero, aero_sine)",
     )
-    p.add_argument("--mjcf", metavar="FILE.xml", default=None, help="the rig's MJCF the nominal model comes from")
+    add_model_options(p, "the rig's MJCF the nominal model comes from")
     p.add_argument(
         "--controller-model",
         choices=("plant", "shipped"),

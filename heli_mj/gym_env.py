@@ -136,10 +136,21 @@ def _settings(
     action_units,
     max_episode_steps,
     params,
+    rig=None,
 ) -> _Settings:
+    mjcf = None
+    if rig is not None:
+        from heli_mj.rig import rig_mjcf
+        from heli_mj.rigopt import RIG_SCENARIOS
+
+        mjcf = rig_mjcf(rig)  # a ParameterError naming the rigs for another name
+        if scenario is None:
+            scenario = RIG_SCENARIOS.get(rig, RIG_SCENARIOS["thesis"])
+    if scenario is None:
+        scenario = "thesis_sine"
     if isinstance(scenario, ResolvedScenario):
         sc, plant = scenario.scenario, plant if plant is not None else scenario.plant
-        if sensors is None and plant == scenario.plant:
+        if sensors is None and plant == scenario.plant and mjcf is None:
             sc = scenario  # used as it is (the object run() gets)
     elif isinstance(scenario, Scenario):
         sc = scenario
@@ -154,7 +165,7 @@ def _settings(
             sc = sc.replace(**{f"sensors.{k}": tuple(v) if isinstance(v, list) else v for k, v in sensors.items()})
         else:
             raise InputError(f"sensors must be a SensorConfig or a mapping of its fields, got {type(sensors).__name__}")
-    setup = resolve(sc, plant=plant)
+    setup = resolve(sc, plant=plant, mjcf=mjcf)
     if reward_weights is None:
         weights = RewardWeights()
     elif isinstance(reward_weights, RewardWeights):
@@ -456,13 +467,14 @@ def _volts(cfg: _Settings, action, shape: tuple[int, ...]) -> np.ndarray:
 class _Renderer:
     """Frames of the helicopter at given states through MuJoCo's offscreen renderer."""
 
-    def __init__(self, width: int, height: int) -> None:
+    def __init__(self, width: int, height: int, mjcf: str | None = None) -> None:
         import mujoco
 
         from heli_mj.mjcf import scene_mjcf
         from heli_mj.params import model_ids
 
-        self._model = mujoco.MjModel.from_xml_path(str(scene_mjcf()))
+        # the shipped scene (the thesis rig with floor and light), or the rig's own MJCF
+        self._model = mujoco.MjModel.from_xml_path(str(scene_mjcf() if mjcf is None else mjcf))
         visual = self._model.vis.global_  # the offscreen buffer holds the frame (default 640 × 480)
         visual.offwidth, visual.offheight = max(visual.offwidth, width), max(visual.offheight, height)
         self._data = mujoco.MjData(self._model)
@@ -516,8 +528,11 @@ class Heli2DOFEnv(gymnasium.Env):
 
     Args:
       scenario: a preset name (``thesis_sine`` …), a TOML path, a
-        :class:`~heli_mj.scenario.Scenario` or a resolved one.
+        :class:`~heli_mj.scenario.Scenario` or a resolved one (default: the rig's
+        preset, ``thesis_sine`` or, for the Aero, ``aero_sine``).
       plant: one of heli_mj.PLANTS (default: the scenario's).
+      rig: a shipped rig of the family (``thesis``, ``aero``: :data:`heli_mj.rig.RIGS`) to
+        build the plant from, instead of the scenario's ``plant_mjcf`` (default: the scenario's).
       reward_weights: :class:`RewardWeights` or a mapping of some of its fields.
       sensors: the scenario's sensor settings replaced: a
         :class:`~heli_mj.sensors.SensorConfig` or a mapping of some of its fields
@@ -547,9 +562,10 @@ class Heli2DOFEnv(gymnasium.Env):
 
     def __init__(
         self,
-        scenario: str | os.PathLike | Scenario | ResolvedScenario = "thesis_sine",
+        scenario: str | os.PathLike | Scenario | ResolvedScenario | None = None,
         plant: str | None = None,
         *,
+        rig: str | None = None,
         reward_weights: RewardWeights | Mapping[str, float] | None = None,
         sensors: SensorConfig | Mapping[str, Any] | None = None,
         divergence_penalty: float | None = None,
@@ -564,7 +580,7 @@ class Heli2DOFEnv(gymnasium.Env):
         _check_render(render_mode, width, height)
         cfg = _settings(
             scenario, plant, reward_weights, sensors, divergence_penalty, initial_state_spread, action_units,
-            max_episode_steps, params,
+            max_episode_steps, params, rig,
         )  # fmt: skip
         self._cfg = cfg
         self._loop = _Loop(cfg, 1)
@@ -625,7 +641,7 @@ class Heli2DOFEnv(gymnasium.Env):
         if self.render_mode is None:
             return None
         if self._renderer is None:
-            self._renderer = _Renderer(*self._size)
+            self._renderer = _Renderer(*self._size, self.setup.mjcf)
         return self._renderer.frame(self._loop.x[0])
 
     def close(self) -> None:
@@ -659,9 +675,10 @@ class Heli2DOFVectorEnv(VectorEnv):
     def __init__(
         self,
         num_envs: int = 1,
-        scenario: str | os.PathLike | Scenario | ResolvedScenario = "thesis_sine",
+        scenario: str | os.PathLike | Scenario | ResolvedScenario | None = None,
         plant: str | None = None,
         *,
+        rig: str | None = None,
         reward_weights: RewardWeights | Mapping[str, float] | None = None,
         sensors: SensorConfig | Mapping[str, Any] | None = None,
         divergence_penalty: float | None = None,
@@ -686,7 +703,7 @@ class Heli2DOFVectorEnv(VectorEnv):
         _check_render(render_mode, width, height)
         cfg = _settings(
             scenario, plant, reward_weights, sensors, divergence_penalty, initial_state_spread, action_units,
-            max_episode_steps, params,
+            max_episode_steps, params, rig,
         )  # fmt: skip
         n = int(num_envs)
         self._cfg = cfg
@@ -806,7 +823,7 @@ class Heli2DOFVectorEnv(VectorEnv):
         if self.render_mode is None:
             return None
         if self._renderer is None:
-            self._renderer = _Renderer(*self._size)
+            self._renderer = _Renderer(*self._size, self.setup.mjcf)
         return tuple(self._renderer.frame(x) for x in self._loop.x)
 
     def close_extras(self, **kwargs) -> None:

@@ -41,6 +41,7 @@ from numba import types
 from numba.extending import intrinsic
 
 from heli_mj.analytic import P_VP, P_VY, clip_volts, rk4_step_cs
+from heli_mj.controllers.base import NOMINAL_SIZE
 from heli_mj.controllers.fuzzy_pd import fuzzy_pd_env
 from heli_mj.controllers.linear import lqr_env, pid_env
 from heli_mj.controllers.smc import sliding_mode_env
@@ -75,7 +76,7 @@ def _mj_step_address() -> int:
 MJ_STEP = _mj_step_address()
 
 _Z2 = np.zeros((1, 2))
-_NOM = np.zeros(13)
+_NOM = np.zeros(NOMINAL_SIZE)
 _IDX = np.zeros(2, dtype=np.int64)
 _DUMMY_LAW = (
     (0, _Z2, _Z2, _Z2, _Z2, np.ones(2), _Z2, _Z2, _Z2, _Z2, _NOM, 1.0),  # sliding mode

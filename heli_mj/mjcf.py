@@ -19,7 +19,7 @@ import mujoco
 
 from heli_mj.errors import MissingFileError, ModelFileError, ParameterError
 from heli_mj.names import MODES  # noqa: F401  (re-exported)
-from heli_mj.params import ACTUATORS, PITCH, YAW, HeliParams, apply_params, model_ids, torque_matrix
+from heli_mj.params import ACTUATORS, PITCH, YAW, HeliParams, apply_params, model_ids, model_record, torque_matrix
 
 Mode = Literal["thrust", "ideal"]
 
@@ -197,13 +197,15 @@ def mjcf_digest(path: str | os.PathLike | None = None) -> str:
 
 
 def nominal_params(path: str | os.PathLike | None = None) -> HeliParams:
-    """The parameters an MJCF file carries (default ``heli2dof.xml``: Table 5-1), cached."""
+    """The parameters an MJCF file carries (default ``heli2dof.xml``: Table 5-1), cached: the thesis record, or
+    a family member's (:class:`heli_mj.rig.RigParams`) where the thesis record cannot describe the file
+    (:func:`heli_mj.params.model_record`)."""
     return _nominal(_model(path))
 
 
 @functools.lru_cache(maxsize=8)
 def _nominal(model: mujoco.MjModel) -> HeliParams:
-    return HeliParams.from_model(model)
+    return model_record(model)
 
 
 def model_timestep(path: str | os.PathLike | None = None) -> float:

@@ -1,6 +1,7 @@
 """Monte-Carlo robustness campaigns: one controller against many perturbed plants.
 
-Each environment's plant parameters (:data:`PERTURBED`) are the Table 5-1
+Each environment's plant parameters (:data:`PERTURBED`; a family member's
+:data:`RIG_PERTURBED`) are the model's (Table 5-1 for the thesis rig)
 values times ``1 + spread·u`` with ``u ~ U(−1, 1)`` drawn independently per
 parameter; the controller keeps its nominal model. All randomness comes from
 one ``numpy.random.SeedSequence(seed)``, split per environment (``spawn``):
@@ -12,6 +13,7 @@ or on whether it ran locally or on a Dask cluster.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import hashlib
 import io
 import json
@@ -30,9 +32,24 @@ from heli_mj.controllers.fuzzy import FisOption
 from heli_mj.errors import CampaignError, MissingDependency, ParameterError
 from heli_mj.params import HeliParams
 from heli_mj.plant import PLANTS
+from heli_mj.rig import RigParams
 from heli_mj.scenario import ResolvedScenario, Scenario, resolve
 
 PERTURBED = ("m", "l_cm", "Jp", "Jy", "Bp", "By", "Kpp", "Kyy", "Kpy", "Kyp")
+"""The thesis record's perturbed parameters."""
+RIG_PERTURBED = ("m", "lz", "Mpp", "Jy", "Bp", "By", "Fp", "Fy", "Kpp", "Kyy", "Kpy", "Kyp", "gain_p", "gain_y",
+                 "tau_p", "tau_y")  # fmt: skip
+"""A family member's (:class:`heli_mj.rig.RigParams`): its rigid body, friction, torque map, thrust maps and rotor
+lags. ``Jc``, the beam's inertia about its normal less that about its axis, takes ``Mpp``'s factor (the beam's
+inertias about the pitch axis and its normal scale together, which keeps the inertia physical); a parameter
+that is 0 (``lx`` and ``Fp`` on the Aero) stays 0."""
+
+
+def perturbed_names(base: HeliParams | RigParams) -> tuple[str, ...]:
+    """The parameters a campaign around ``base`` perturbs: :data:`PERTURBED` or :data:`RIG_PERTURBED`."""
+    return RIG_PERTURBED if isinstance(base, RigParams) else PERTURBED
+
+
 PERCENTILES = (5, 25, 50, 75, 95)
 
 
@@ -89,6 +106,11 @@ class CampaignConfig:
         if not (math.isfinite(self.spread) and 0 <= self.spread < 1):
             raise CampaignError(f"spread must be in [0, 1), got {self.spread}")
 
+    @property
+    def perturbed(self) -> tuple[str, ...]:
+        """The parameters this campaign perturbs (:func:`perturbed_names` of the plant's record)."""
+        return perturbed_names(self.scenario.plant_params)
+
     def as_dict(self) -> dict:
         """JSON-ready summary of the settings (``campaign.json``, the chunk key)."""
         return {
@@ -116,25 +138,29 @@ def env_seeds(seed: int, n: int, start: int = 0) -> list[np.random.SeedSequence]
 
 
 def draw(config: CampaignConfig, start: int, stop: int) -> tuple[np.ndarray, list[HeliParams], list]:
-    """Factors ``(k, len(PERTURBED))``, plant records and sensor seeds of environments ``start:stop``."""
+    """Factors ``(k, len(perturbed))``, plant records and sensor seeds of environments ``start:stop``."""
     return perturb(config.scenario.plant_params, config.spread, config.seed, start, stop)
 
 
 def perturb(
-    base: HeliParams, spread: float, seed: int, start: int, stop: int
-) -> tuple[np.ndarray, list[HeliParams], list[np.random.SeedSequence]]:
+    base: HeliParams | RigParams, spread: float, seed: int, start: int, stop: int
+) -> tuple[np.ndarray, list, list[np.random.SeedSequence]]:
     """Environments ``start:stop`` of a campaign around ``base``: factors, plant records and sensor seeds.
 
     The campaign's perturbation (module docstring), usable without a
     campaign: ``heli-mj tune --robust N,SPREAD`` evaluates every candidate on
     environments ``0:N`` of the campaign of its ``robust_seed``.
     """
+    names = perturbed_names(base)
     factors, plants, noise = [], [], []
     for seq in env_seeds(seed, stop - start, start):
         param_seq, noise_seq = seq.spawn(2)
-        f = 1.0 + spread * np.random.default_rng(param_seq).uniform(-1.0, 1.0, len(PERTURBED))
+        f = 1.0 + spread * np.random.default_rng(param_seq).uniform(-1.0, 1.0, len(names))
+        changes = {k: getattr(base, k) * fk for k, fk in zip(names, f)}
+        if isinstance(base, RigParams):
+            changes["Jc"] = base.Jc * changes["Mpp"] / base.Mpp
         try:
-            plants.append(base.replace(**{k: getattr(base, k) * fk for k, fk in zip(PERTURBED, f)}))
+            plants.append(dataclasses.replace(base, **changes))
         except ParameterError as exc:
             raise CampaignError(f"spread {spread} gives a non-physical plant: {exc}") from None
         factors.append(f)
@@ -177,7 +203,7 @@ class CampaignResult:
 
     Attributes:
       config: the campaign.
-      factors: parameter factors ``(n, len(PERTURBED))``.
+      factors: parameter factors ``(n, len(perturbed))`` (:meth:`CampaignConfig.perturbed`).
       iae, tv: summed IAE (rad·s) and chattering index (V/s).
       max_error: ``(n, 2)`` largest pitch and yaw error, rad.
       status, fail_time, fail_reason: as in :class:`heli_mj.runner.RunResult`.
@@ -201,7 +227,7 @@ class CampaignResult:
         ok = self.ok
         out = {
             "config": self.config.as_dict(),
-            "perturbed": list(PERTURBED),
+            "perturbed": list(self.config.perturbed),
             "n": int(self.status.size),
             "failed": int((~ok).sum()),
             "failure_rate": float((~ok).mean()),
@@ -233,7 +259,8 @@ class CampaignResult:
         hio.atomic_write_json(out / "campaign.json", self.summary())
         buf = io.StringIO()
         w = csv.writer(buf)
-        w.writerow(["env", *[f"{p}_factor" for p in PERTURBED], "iae", "tv", "status", "fail_time", "fail_reason"])
+        w.writerow(["env", *[f"{p}_factor" for p in self.config.perturbed], "iae", "tv", "status", "fail_time",
+                    "fail_reason"])  # fmt: skip
         for i in range(self.status.size):
             w.writerow(
                 [
@@ -283,7 +310,7 @@ def _save_chunk(path: Path, part: dict) -> None:
 
 
 _CHUNK_FIELDS = {  # name: (dtype kinds, trailing shape)
-    "factors": ("f", (len(PERTURBED),)),
+    "factors": ("f", (-1,)),  # (perturbed parameters,)
     "iae": ("f", ()),
     "tv": ("f", ()),
     "max_error": ("f", (2,)),
@@ -293,7 +320,7 @@ _CHUNK_FIELDS = {  # name: (dtype kinds, trailing shape)
 }
 
 
-def _load_chunk(path: Path, start: int, stop: int) -> dict:
+def _load_chunk(path: Path, start: int, stop: int, n_factors: int = len(PERTURBED)) -> dict:
     """A saved chunk of environments ``start:stop``; a CampaignError (one line) when it is damaged or not that chunk."""
     try:
         with np.load(path, allow_pickle=False) as z:
@@ -311,6 +338,7 @@ def _load_chunk(path: Path, start: int, stop: int) -> dict:
     if s.shape != () or s.dtype.kind not in "iu" or int(s) != start:
         raise CampaignError(f"{path}: holds environments from {s!r}, not {start}")
     for name, (kinds, tail) in _CHUNK_FIELDS.items():
+        tail = tuple(n_factors if d == -1 else d for d in tail)
         a = part[name]
         if a.dtype.kind not in kinds or a.shape != (k, *tail):
             raise CampaignError(f"{path}: {name} is {a.dtype} {a.shape}, expected shape {(k, *tail)}")
@@ -328,7 +356,7 @@ def _load_chunk(path: Path, start: int, stop: int) -> dict:
 
 def campaign_memory(config: CampaignConfig) -> float:
     """Bytes a campaign's results hold (per environment: factors, metrics, status and reason), before any chunk runs."""
-    return config.n * (8.0 * (len(PERTURBED) + 6) + 4 * 8 + 64)
+    return config.n * (8.0 * (len(config.perturbed) + 6) + 4 * 8 + 64)
 
 
 def check_campaign_memory(config: CampaignConfig) -> None:
@@ -369,7 +397,7 @@ def run_campaign(
         path = _chunk_path(ckpt, config, a, b, digest) if ckpt is not None else None
         if path is not None and path.is_file():
             try:
-                parts.append(_load_chunk(path, a, b))
+                parts.append(_load_chunk(path, a, b, len(config.perturbed)))
                 continue
             except CampaignError as exc:  # a damaged chunk is computed again (and replaced)
                 print(f"heli-mj: note: {exc}: computing environments {a}:{b} again", file=sys.stderr)

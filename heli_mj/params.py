@@ -12,12 +12,15 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Iterator
+from typing import TYPE_CHECKING, Iterator
 
 import mujoco
 import numpy as np
 
 from heli_mj.errors import ModelFileError, ParameterError
+
+if TYPE_CHECKING:
+    from heli_mj.rig import RigParams
 
 # Names of the MJCF elements heli-mj relies on (checked in load_model).
 PITCH, YAW = "pitch", "yaw"
@@ -163,6 +166,18 @@ class HeliParams:
 def _thesis_record(model: mujoco.MjModel, ids: dict[str, int]) -> None:
     """Refuse, in one line, a family member this record cannot describe (signed-square thrust, Coulomb
     friction, a centre of mass off the beam axis): see heli_mj.rig."""
+    what = _beyond_thesis(model, ids)
+    if what:
+        raise ModelFileError(
+            f"this MJCF is a rig the thesis model cannot express ({'; '.join(what)}): its parameters are the "
+            "family's (heli_mj.rig.RigParams, read by heli_mj.params.model_record); plant modes ideal and "
+            "analytic, Monte-Carlo perturbations and identify without --rig take the thesis rig"
+        )
+
+
+def _beyond_thesis(model: mujoco.MjModel, ids: dict[str, int]) -> list[str]:
+    """What of a family member the thesis record cannot describe: signed-square thrust, Coulomb friction, a
+    centre of mass off the beam axis (an empty list: nothing)."""
     what = []
     for name in ACTUATORS:
         a = ids[name]
@@ -173,11 +188,32 @@ def _thesis_record(model: mujoco.MjModel, ids: dict[str, int]) -> None:
         what.append("Coulomb friction")
     if model.body_ipos[ids["beam"]][2] != 0:
         what.append("centre of mass off the beam axis")
-    if what:
-        raise ModelFileError(
-            f"this MJCF is a rig the thesis model cannot express ({'; '.join(what)}): the plants, controllers, "
-            "tuning and identify take the thesis rig for now; heli-mj validate --rig and predict take any member"
-        )
+    return what
+
+
+def model_record(model: mujoco.MjModel) -> "HeliParams | RigParams":
+    """The parameter record of a compiled thrust-mode model: the thesis record (:class:`HeliParams`) where it
+    describes the model, otherwise the family's (:class:`heli_mj.rig.RigParams`: signed-square thrust, Coulomb
+    friction, a centre of mass off the beam axis).
+
+    Raises:
+      ModelFileError: a model neither record describes.
+    """
+    if _beyond_thesis(model, model_ids(model)):
+        from heli_mj.rig import rig_params
+
+        return rig_params(model)
+    return HeliParams.from_model(model)
+
+
+def v_max(params: "HeliParams | RigParams") -> np.ndarray:
+    """Either record's voltage limits ``[Vp_max, Vy_max]``, V."""
+    return np.array([params.Vp_max, params.Vy_max])
+
+
+def with_limits(params: "HeliParams | RigParams", Vp_max: float, Vy_max: float) -> "HeliParams | RigParams":
+    """Either record with other voltage limits, V (validated again)."""
+    return dataclasses.replace(params, Vp_max=float(Vp_max), Vy_max=float(Vy_max))
 
 
 def model_ids(model: mujoco.MjModel) -> dict[str, int]:
@@ -277,14 +313,19 @@ def torque_matrix(model: mujoco.MjModel, theta: float = 0.0) -> np.ndarray:
 FieldWrite = tuple[str, tuple, object]
 
 
-def param_writes(model: mujoco.MjModel, params: HeliParams) -> Iterator[FieldWrite]:
-    """The model-field writes that give ``model`` the parameters ``params``.
+def param_writes(model: mujoco.MjModel, params: "HeliParams | RigParams") -> Iterator[FieldWrite]:
+    """The model-field writes that give ``model`` the parameters ``params`` (either record).
 
     Yields ``(field, index, value)``: ``field`` is an MjModel attribute name
     (``opt.gravity`` for the option), ``index`` indexes it. The coupling gains
     scale the model's own transmission (thrust gears or tendon coefficients),
     so a zero entry in the model cannot be made non-zero.
     """
+    from heli_mj.rig import RigParams
+
+    if isinstance(params, RigParams):
+        yield from _rig_writes(model, params)
+        return
     ids = model_ids(model)
     beam, yawb = ids["beam"], ids["yaw_body"]
     a = min(params.Jp, params.Jy)  # beam inertia about its own x and z axes (mjcf/README.md)
@@ -318,6 +359,62 @@ def param_writes(model: mujoco.MjModel, params: HeliParams) -> Iterator[FieldWri
             yield "actuator_gear", (act,), gear
 
 
+def _rig_writes(model: mujoco.MjModel, p: "RigParams") -> Iterator[FieldWrite]:
+    """:func:`param_writes` of a family member's record (:func:`heli_mj.rig.rig_params` read backwards).
+
+    The beam keeps its inertia about its own axis ``a`` (the record holds ``Mpp``, ``Jc`` and ``Jy``, not
+    ``a``): the beam's inertia is ``diag(a, Mpp − m·(lx² + lz²), a + Jc)`` and the yaw frame's ``Jy − a``
+    about the yaw axis. The friction constraint's ``R`` and ``b`` follow from the model's own solver settings
+    (MuJoCo recomputes them), so ``Rp``, ``Ry``, ``bp``, ``by`` are not written.
+    """
+    from heli_mj.rig import rig_params
+
+    ids = model_ids(model)
+    old = rig_params(model)
+    beam, yawb = ids["beam"], ids["yaw_body"]
+    a = float(model.body_inertia[beam][0])
+    jp = p.Mpp - p.m * (p.lx * p.lx + p.lz * p.lz)
+    if not (p.m > 0 and jp > 0 and p.Jy - a > 0 and p.Jc + a > 0):
+        raise ParameterError(f"non-physical rig parameters: m = {p.m}, pitch inertia about the centre of mass "
+                             f"{jp}, yaw frame {p.Jy - a}, beam normal {p.Jc + a} (all must be > 0)")  # fmt: skip
+    for name in ("Bp", "By", "Fp", "Fy", "gain_p", "gain_y", "tau_p", "tau_y", "Vp_max", "Vy_max", "g"):
+        if not getattr(p, name) >= 0:
+            raise ParameterError(f"parameter {name} must be >= 0, got {getattr(p, name)}")
+    if (p.map_p, p.map_y) != (old.map_p, old.map_y):
+        raise ParameterError(f"the rotors' thrust maps are the model's ({old.map_p}, {old.map_y}), not writable")
+    yield "body_mass", (beam,), p.m
+    yield "body_ipos", (beam,), np.array([p.lx, 0.0, p.lz])
+    yield "body_inertia", (beam,), np.array([a, jp, a + p.Jc])
+    yaw_inertia = model.body_inertia[yawb].copy()
+    yaw_inertia[2] = p.Jy - a
+    yield "body_inertia", (yawb,), yaw_inertia
+    yield "dof_damping", (ids["pitch_dof"],), p.Bp
+    yield "dof_damping", (ids["yaw_dof"],), p.By
+    for dof, f, f_old in ((ids["pitch_dof"], p.Fp, old.Fp), (ids["yaw_dof"], p.Fy, old.Fy)):
+        if f != f_old:
+            if f_old == 0.0:
+                raise ParameterError("Coulomb friction on a joint without it in this model (constraint solver off)")
+            yield "dof_frictionloss", (dof,), f
+    yield "opt.gravity", (2,), -p.g
+    new_k = np.array([[p.Kpp, p.Kpy], [p.Kyp, p.Kyy]])
+    old_k = np.array([[old.Kpp, old.Kpy], [old.Kyp, old.Kyy]])
+    for col, name in enumerate(ACTUATORS):
+        act = ids[name]
+        gain, tau, tau_old = (p.gain_p, p.tau_p, old.tau_p) if col == 0 else (p.gain_y, p.tau_y, old.tau_y)
+        vmax = p.Vp_max if col == 0 else p.Vy_max
+        yield "actuator_ctrlrange", (act,), np.array([-vmax, vmax])
+        yield "actuator_gainprm", (act, 0), gain
+        if tau != tau_old:
+            if tau_old == 0.0 or tau == 0.0:
+                raise ParameterError(f"actuator {name!r}: a motor lag is the model's structure (dyntype), not writable")
+            yield "actuator_dynprm", (act, 0), tau
+        own, cross = (0, 1) if col == 0 else (1, 0)
+        gear = model.actuator_gear[act].copy()
+        gear[:3] = _scaled(gear[:3], old_k[own, col], new_k[own, col], name)
+        gear[3:] = _scaled(gear[3:], old_k[cross, col], new_k[cross, col], name)
+        yield "actuator_gear", (act,), gear
+
+
 def _scaled(value, old: float, new: float, name: str):
     if old == 0.0:
         if new != 0.0:
@@ -326,7 +423,7 @@ def _scaled(value, old: float, new: float, name: str):
     return value * (new / old)
 
 
-def apply_params(model: mujoco.MjModel, params: HeliParams) -> mujoco.MjModel:
+def apply_params(model: mujoco.MjModel, params: "HeliParams | RigParams") -> mujoco.MjModel:
     """Write ``params`` into ``model`` in place (and recompute its constants)."""
     for field, index, value in list(param_writes(model, params)):
         target = model.opt if field.startswith("opt.") else model

@@ -28,7 +28,8 @@ from heli_mj.errors import InputError
 from heli_mj.jit import KERNEL
 from heli_mj.mjcf import Mode, load_model, nominal_params
 from heli_mj.names import ANALYTIC_PLANTS, PLANTS  # noqa: F401  (re-exported)
-from heli_mj.params import HeliParams, apply_params, model_ids, param_writes
+from heli_mj.params import HeliParams, apply_params, model_ids, model_record, param_writes
+from heli_mj.rig import RigParams
 
 
 @runtime_checkable
@@ -119,14 +120,17 @@ def _gather(qpos, qvel, iq, iv, out):
         out[i, 3] = qvel[i, iv[1]]
 
 
-def _per_env(params, n: int, default: HeliParams) -> tuple[HeliParams, ...]:
+def _per_env(params, n: int, default):
+    kind = type(default)  # the model's record: HeliParams, or a family member's RigParams
     if params is None:
         return (default,) * n
-    if isinstance(params, HeliParams):
+    if isinstance(params, kind):
         return (params,) * n
+    if isinstance(params, (HeliParams, RigParams)):
+        raise InputError(f"params must be {kind.__name__} records for this model, got a {type(params).__name__}")
     per_env = tuple(params)
-    if len(per_env) != n or not all(isinstance(p, HeliParams) for p in per_env):
-        raise InputError(f"params must be one HeliParams or a sequence of {n}, got {len(per_env)}")
+    if len(per_env) != n or not all(isinstance(p, kind) for p in per_env):
+        raise InputError(f"params must be one {kind.__name__} or a sequence of {n}, got {len(per_env)}")
     return per_env
 
 
@@ -201,7 +205,7 @@ class MujocoPlant:
             payload_position=payload_position,
         )
         self.dt = float(self.mj_model.opt.timestep)
-        nominal = HeliParams.from_model(self.mj_model)
+        nominal = HeliParams.from_model(self.mj_model) if mode == "ideal" else model_record(self.mj_model)
         per_env = _per_env(params, self.n, nominal)
         self.params = per_env
         ids = model_ids(self.mj_model)

@@ -44,7 +44,7 @@ from heli_mj.loop import (
     run_env_major,
     run_ranges,
 )
-from heli_mj.params import HeliParams
+from heli_mj.params import HeliParams, v_max
 from heli_mj.plant import ANALYTIC_PLANTS, initial_states
 from heli_mj.scenario import ResolvedScenario, Scenario, resolve
 from heli_mj.sensors import DelayLine, Sensors
@@ -436,9 +436,9 @@ def _run(setup, controller, n, params, nthread, x0, env_seeds, cost, chatter_wei
             f"controller dt {controller.dt} s differs from the scenario's control period {setup.control_dt} s; "
             "build it with make_controller(name, scenario=...)"
         )
-    if not np.array_equal(controller.nominal.v_max, setup.v_max):
+    if not np.array_equal(v_max(controller.nominal), setup.v_max):
         raise InputError(
-            f"controller voltage limits {controller.nominal.v_max.tolist()} V differ from the scenario's "
+            f"controller voltage limits {v_max(controller.nominal).tolist()} V differ from the scenario's "
             f"{setup.v_max.tolist()} V; build it with make_controller(name, scenario=...)"
         )
     needed, how = run_memory(setup, n, len(controller.signal_names), metrics)

@@ -79,7 +79,8 @@ import numpy as np
 from heli_mj.errors import MissingFileError, ScenarioError
 from heli_mj.mjcf import mjcf_digest, model_timestep, nominal_params, nose_position
 from heli_mj.names import ANALYTIC_PLANTS, CONTROLLER_MODELS, PLANTS
-from heli_mj.params import HeliParams
+from heli_mj.params import HeliParams, v_max, with_limits
+from heli_mj.rig import RigParams
 from heli_mj.sensors import SensorConfig
 
 REFERENCE_TYPES = ("sine", "step", "square", "smooth_step", "file")
@@ -595,19 +596,20 @@ class ResolvedScenario:
       n_ticks: control ticks in the run.
       plant_params: the plant MJCF's parameters with the scenario's voltage
         limits (the plant's default parameters, and the centre of Monte-Carlo
-        perturbations).
+        perturbations): the thesis record, or a family member's
+        (:class:`~heli_mj.rig.RigParams`, whose plant is ``thrust`` only).
       mjcf: absolute path of the plant's MJCF, or None for the shipped ``heli2dof.xml``.
       mjcf_sha256: SHA-256 of that file's bytes (checkpoints refuse a changed model).
     """
 
     scenario: Scenario
     plant: str
-    nominal: HeliParams
+    nominal: HeliParams | RigParams
     dt: float
     substeps: int
     control_dt: float
     n_ticks: int
-    plant_params: HeliParams
+    plant_params: HeliParams | RigParams
     mjcf: str | None = None
     mjcf_sha256: str = ""
 
@@ -638,7 +640,7 @@ class ResolvedScenario:
     @property
     def v_max(self) -> np.ndarray:
         """Voltage limits ``[Vp_max, Vy_max]``, V."""
-        return self.nominal.v_max
+        return v_max(self.nominal)
 
     def times(self) -> np.ndarray:
         """Control-tick times ``(T,)``, s."""
@@ -708,13 +710,13 @@ class ResolvedScenario:
         """
         from heli_mj.plant import AnalyticPlant, MujocoPlant
 
-        lim = {"Vp_max": self.nominal.Vp_max, "Vy_max": self.nominal.Vy_max}
+        lim = (self.nominal.Vp_max, self.nominal.Vy_max)
         if params is None:
             params = self.plant_params
-        elif isinstance(params, HeliParams):
-            params = params.replace(**lim)
+        elif isinstance(params, (HeliParams, RigParams)):
+            params = with_limits(params, *lim)
         else:
-            params = [p.replace(**lim) for p in params]
+            params = [with_limits(p, *lim) for p in params]
         if self.plant in ANALYTIC_PLANTS:
             return AnalyticPlant(n, params=params, timestep=self.dt, yaw_projection=self.plant == "analytic-thrust")
         act, pay = self.scenario.actuator, self.scenario.payload
@@ -805,9 +807,14 @@ def resolve(
             raise ScenarioError("motor lag (actuator.motor_tau) needs a MuJoCo plant: use plant thrust or ideal")
         if pay.mass:
             raise ScenarioError("a payload needs a MuJoCo plant: use plant thrust or ideal")
-    limits = {"Vp_max": filled.Vp_max, "Vy_max": filled.Vy_max}
-    plant_params = model_params.replace(**limits)
-    nominal = plant_params if sc.controller_model == "plant" else nominal_params().replace(**limits)
+    if isinstance(model_params, RigParams) and kind != "thrust":
+        raise ScenarioError(
+            f"plant {kind} steps the thesis model (linear rotors, the centre of mass on the beam axis, no Coulomb "
+            f"friction); {path.name if path else 'this MJCF'} is a rig it cannot express: use plant thrust"
+        )
+    limits = (filled.Vp_max, filled.Vy_max)
+    plant_params = with_limits(model_params, *limits)
+    nominal = plant_params if sc.controller_model == "plant" else with_limits(nominal_params(), *limits)
     out = ResolvedScenario(
         sc,
         kind,

@@ -28,6 +28,7 @@ import numpy as np
 from heli_mj.controllers.base import Controller
 from heli_mj.errors import InputError
 from heli_mj.loop import DIVERGED, MJ_STEP, N_ACC, N_ACC_SUMS, STOPPED, running_totals
+from heli_mj.params import v_max
 from heli_mj.plant import ANALYTIC_PLANTS, initial_states
 from heli_mj.runner import COSTS, _final_costs, loop_inputs, run_fused
 from heli_mj.scenario import ResolvedScenario, resolve
@@ -108,7 +109,7 @@ def evaluate(
         )
     if cost not in COSTS:
         raise InputError(f"cost must be one of {', '.join(COSTS)}, got {cost!r}")
-    if abs(controller.dt - setup.control_dt) > 1e-12 or not np.array_equal(controller.nominal.v_max, setup.v_max):
+    if abs(controller.dt - setup.control_dt) > 1e-12 or not np.array_equal(v_max(controller.nominal), setup.v_max):
         raise InputError("controller not built for this scenario: use make_controller(name, scenario=...)")
     analytic = setup.plant in ANALYTIC_PLANTS
     plant = setup.make_plant(n, params=params) if analytic else setup.make_plant(n, params=params, stepping=False)

@@ -178,3 +178,64 @@ def test_compiled_interpolation_is_numpys(x):
     expected = np.interp(xs, curve.x, curve.y)
     got = np.array([interp_table(v, curve.x, curve.y) for v in xs])
     np.testing.assert_array_equal(got, expected)
+
+
+# ------------------------------------------------------------- a rig of the family
+def _aero(**changes):
+    import dataclasses
+
+    from heli_mj.rig import load_rig, rig_mjcf, rig_params
+
+    return dataclasses.replace(rig_params(load_rig(rig_mjcf("aero"))), **changes)
+
+
+@pytest.mark.parametrize("thrust_map", ["signed-square", "linear"])
+def test_a_members_nominal_model_inverts_its_rigid_body_and_thrust_map(thrust_map):
+    """The shared inverse dynamics on a family member's record: the volts it gives, held as the rotors' speeds,
+    make the family's twin (friction off: no law models it) accelerate as asked, with the centre of mass off the
+    beam axis (gravity's sin θ), the cos² and s·c inertia terms and the signed-square map inverted."""
+    from heli_mj.rig import RigTwin
+
+    p = _aero(Fp=0.0, Fy=0.0, map_p=thrust_map, map_y=thrust_map, lx=0.01)
+    ctrl = controllers.make_controller("smc", nominal=p)
+    assert ctrl.yaw_projection
+    rng = np.random.default_rng(3)
+    n = 64
+    q = np.column_stack([rng.uniform(-1.2, 1.2, n), rng.uniform(-3, 3, n)])
+    qd = rng.uniform(-2, 2, (n, 2))
+    qdd = rng.uniform(-1, 1, (n, 2))
+    v = ctrl.inverse_dynamics(q, qd, qdd)
+    x = np.column_stack([q[:, 0], qd[:, 0], q[:, 1], qd[:, 1], v])  # rotors at steady state: speed = volts
+    acc = RigTwin(p.__class__(**{**p.as_dict(), "Vp_max": 1e9, "Vy_max": 1e9})).derivative(x, v)
+    np.testing.assert_allclose(acc[:, [1, 3]], qdd, rtol=1e-9, atol=1e-9)
+    if thrust_map == "signed-square":  # the map's inverse is not the identity: V² ∝ force
+        assert not np.allclose(np.abs(v), np.abs(ctrl.inverse_dynamics(q, qd, 2 * qdd)) / 2)
+
+
+def test_pid_holds_a_members_gravity():
+    """PID with no feedback on a family member: its volts give the pitch torque m·g·d that gravity asks at θ."""
+    from heli_mj.rig import RigTwin
+
+    p = _aero(Fp=0.0, Fy=0.0)
+    ctrl = controllers.make_controller("pid", controllers.PIDGains(0, 0, 0, 0, 0, 0), nominal=p)
+    ctrl.reset(1)
+    q = np.array([[0.4, 0.0]])
+    v = ctrl(0.0, q, np.zeros((1, 2)), q, np.zeros(2), np.zeros(2))
+    assert np.all(np.abs(v) > 1.0)  # gravity's sin θ part asks for real thrust (the centre of mass sits below)
+    acc = RigTwin(p).derivative(np.array([[0.4, 0.0, 0.0, 0.0, *v[0]]]), v)
+    assert abs(acc[0, 1]) < 1e-9
+
+
+def test_what_each_law_leaves_out_of_a_member():
+    p = _aero()
+    for name in controllers.NAMES:
+        cls = controllers.get(name)
+        if name == "lqr":
+            assert "signed-square" in cls.refusal(p)
+            with pytest.raises(GainError, match="lqr cannot run on this rig"):
+                controllers.make_controller(name, nominal=p)
+        else:
+            assert cls.refusal(p) is None
+            assert cls.nominal_gaps(p) == ("rotor lag (0.15 s)", "Coulomb friction")
+        assert cls.refusal(nominal_params()) is None and cls.nominal_gaps(nominal_params()) == ()
+    assert controllers.get("fsmc").nominal_gaps(_aero(tau_y=0.0, Fy=0.0)) == ("rotor lag (0.15 s)",)

@@ -121,10 +121,23 @@ def test_another_rig_from_mjcf(name, exported, tmp_path):
     assert_bit_equal(replay(tmp_path / "out", setup, run), run.volts[:, 0, :])
     source = (tmp_path / "out" / "heli_ctrl.c").read_text()
     assert f"rig: {rig.resolve()}, SHA-256 {hashlib.sha256(rig.read_bytes()).hexdigest()}" in source
-    nom = re.search(r"static const double NOM\[13\] = \{([^}]*)\}", source).group(1)
-    shipped = re.search(r"static const double NOM\[13\] = \{([^}]*)\}", (exported(name) / "heli_ctrl.c").read_text())
+    nom = re.search(r"static const double NOM\[\d+\] = \{([^}]*)\}", source).group(1)
+    shipped = re.search(r"static const double NOM\[\d+\] = \{([^}]*)\}", (exported(name) / "heli_ctrl.c").read_text())
     assert nom != shipped.group(1)
     assert float(setup.nominal.Bp).hex() in nom and float(p.Bp).hex() not in nom
+
+
+@pytest.mark.parametrize("name", ["fsmc", "pid"])
+def test_the_aero_exported(name, tmp_path):
+    """--rig aero: the C holds the Aero's nominal model (signed-square rotors, gravity's sin θ part) and gives the
+    run's volts bit for bit."""
+    from heli_mj.rig import rig_mjcf
+
+    ex.export(name, tmp_path / "out", scenario="aero_sine", mjcf=rig_mjcf("aero"))
+    setup = resolve(resolve("aero_sine", mjcf=rig_mjcf("aero")).scenario.replace(duration=2.0))
+    run = runner.run(setup, controllers.make_controller(name, scenario=setup))
+    assert np.abs(run.volts).max() > 1.0  # the rotors work: the comparison is not of zeros
+    assert_bit_equal(replay(tmp_path / "out", setup, run), run.volts[:, 0, :])
 
 
 def test_fuzzy_curve_inputs_as_a_table_or_computed(setup, runs, tmp_path, monkeypatch):

@@ -107,8 +107,10 @@ def test_the_thesis_rig_is_the_family_member_with_nothing_added():
 def test_the_thesis_record_refuses_the_aero_in_one_line(tmp_path):
     with pytest.raises(ModelFileError, match=r"a rig the thesis model cannot express \(Vp: signed-square thrust"):
         HeliParams.from_model(load_rig(rig_mjcf("aero")))
-    out = cli("run", "--scenario", "thesis_sine", "--controller", "pid", "--mjcf", rig_mjcf("aero"), cwd=tmp_path)
-    assert out.returncode == 2 and "cannot express" in out.stderr and out.stderr.count("\n") == 1, out.stderr
+    # what takes the thesis record alone says so in one line (the rest runs on the family's: tests/test_rigopt.py)
+    out = cli("run", "--rig", "aero", "--controller", "pid", "--plant", "ideal", cwd=tmp_path)
+    assert out.returncode == 2 and "cannot express: use plant thrust" in out.stderr, out.stderr
+    assert out.stderr.count("\n") == 1, out.stderr
 
 
 def test_cli_validate_rig_aero(tmp_path):

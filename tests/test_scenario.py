@@ -111,5 +111,5 @@ def test_resolve_fills_the_model_defaults_once():
 
 
 def test_unknown_preset_lists_presets():
-    with pytest.raises(ScenarioError, match="presets: square, step, thesis_sine, thesis_sine_wind"):
+    with pytest.raises(ScenarioError, match="presets: aero_sine, square, step, thesis_sine, thesis_sine_wind"):
         S.load("nope")
