@@ -39,8 +39,7 @@ from heli_mj.analytic import AnalyticModel
 from heli_mj.arrays import batch_array
 from heli_mj.errors import GainError, InputError, MissingFileError
 from heli_mj.jit import KERNEL
-from heli_mj.mjcf import nominal_params
-from heli_mj.params import HeliParams
+from heli_mj.model import HeliParams, nominal_params
 from heli_mj.rig import SIGNED_SQUARE, RigParams, RigTwin
 
 # ----------------------------------------------------------------- kernels

@@ -39,8 +39,7 @@ import numpy as np
 
 from heli_mj.controllers.base import Controller, Gains
 from heli_mj.errors import GainError, InputError, MissingDependency, MissingFileError
-from heli_mj.mjcf import nominal_params
-from heli_mj.params import v_max
+from heli_mj.model import nominal_params, v_max
 
 PREFIX = "c:"
 """``--controller c:DIR``: the exported C in folder DIR."""

@@ -25,7 +25,7 @@ import numpy as np
 from heli_mj.arrays import batch_array
 from heli_mj.errors import InputError
 from heli_mj.jit import KERNEL
-from heli_mj.params import HeliParams
+from heli_mj.model import HeliParams
 
 # A parameter record as a row of the kernels' table (AnalyticModel builds it)
 P_JP, P_JY, P_ML2, P_MGL, P_BP, P_BY, P_KPP, P_KPY, P_KYP, P_KYY, P_VP, P_VY = range(12)

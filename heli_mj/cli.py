@@ -20,7 +20,7 @@ from heli_mj.rigopt import add_model_options, model_path, rig_label, scenario_of
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     from heli_mj import validate
-    from heli_mj.mjcf import model_timestep
+    from heli_mj.model import model_timestep
 
     # five profiles, each through three plant set-ups and the analytic model: about 160 float64 per physics step
     from heli_mj.rig import thesis_expressible

@@ -716,7 +716,7 @@ def export(
 
     check_target(out, "--out", folder=True)
     from heli_mj import __version__, controllers
-    from heli_mj.mjcf import default_mjcf
+    from heli_mj.model import default_mjcf
     from heli_mj.scenario import presets, resolve
 
     if str(controller).startswith("c:"):

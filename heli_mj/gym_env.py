@@ -45,7 +45,7 @@ except ImportError:
 from heli_mj import mjlog
 from heli_mj.jit import KERNEL
 from heli_mj.loop import _check
-from heli_mj.params import HeliParams
+from heli_mj.model import HeliParams
 from heli_mj.plant import AnalyticPlant
 from heli_mj.runner import _REASONS
 from heli_mj.scenario import ResolvedScenario, Scenario, resolve
@@ -470,8 +470,7 @@ class _Renderer:
     def __init__(self, width: int, height: int, mjcf: str | None = None) -> None:
         import mujoco
 
-        from heli_mj.mjcf import scene_mjcf
-        from heli_mj.params import model_ids
+        from heli_mj.model import model_ids, scene_mjcf
 
         # the shipped scene (the thesis rig with floor and light), or the rig's own MJCF
         self._model = mujoco.MjModel.from_xml_path(str(scene_mjcf() if mjcf is None else mjcf))

@@ -24,8 +24,7 @@ import numpy as np
 
 from heli_mj import mjlog
 from heli_mj.errors import InputError, MissingDependency
-from heli_mj.mjcf import MODES, load_model
-from heli_mj.params import HeliParams, model_ids
+from heli_mj.model import MODES, HeliParams, load_model, model_ids
 
 __all__ = ["hover_volts", "linearize", "state_matrices"]
 

@@ -30,7 +30,7 @@ from heli_mj import io as hio
 from heli_mj.controllers.base import Gains
 from heli_mj.controllers.fuzzy import FisOption
 from heli_mj.errors import CampaignError, MissingDependency, ParameterError
-from heli_mj.params import HeliParams
+from heli_mj.model import HeliParams
 from heli_mj.plant import PLANTS
 from heli_mj.rig import RigParams
 from heli_mj.scenario import ResolvedScenario, Scenario, resolve

@@ -26,9 +26,17 @@ from heli_mj.analytic import AnalyticModel, rk4_kernel
 from heli_mj.arrays import batch_array
 from heli_mj.errors import InputError
 from heli_mj.jit import KERNEL
-from heli_mj.mjcf import Mode, load_model, nominal_params
+from heli_mj.model import (
+    HeliParams,
+    Mode,
+    apply_params,
+    load_model,
+    model_ids,
+    model_record,
+    nominal_params,
+    param_writes,
+)
 from heli_mj.names import ANALYTIC_PLANTS, PLANTS  # noqa: F401  (re-exported)
-from heli_mj.params import HeliParams, apply_params, model_ids, model_record, param_writes
 from heli_mj.rig import RigParams
 
 

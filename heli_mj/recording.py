@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 
 from heli_mj.io import atomic_path
-from heli_mj.mjcf import load_model
+from heli_mj.model import load_model
 
 # one colour per controller in every plot (matplotlib's tab10), white for references
 _PALETTE = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75)]

@@ -54,8 +54,7 @@ def render_run(
 def _render(x: np.ndarray, t: np.ndarray, path: Path, fps: int, width: int, height: int) -> Path:
     import mujoco
 
-    from heli_mj.mjcf import scene_mjcf
-    from heli_mj.params import model_ids
+    from heli_mj.model import model_ids, scene_mjcf
 
     try:
         import imageio_ffmpeg

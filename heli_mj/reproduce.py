@@ -85,7 +85,7 @@ def tuned_table(dirs: list[str]) -> str:
 
 def authority() -> str:
     """Yaw torque the actuators can give while the pitch motor holds the beam level, vs the wind."""
-    from heli_mj.mjcf import nominal_params
+    from heli_mj.model import nominal_params
 
     p = nominal_params()
     vp_trim = p.m * p.g * p.l_cm / p.Kpp  # pitch volts that hold θ = 0 (ignoring Kpy·Vy)

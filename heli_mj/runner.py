@@ -44,7 +44,7 @@ from heli_mj.loop import (
     run_env_major,
     run_ranges,
 )
-from heli_mj.params import HeliParams, v_max
+from heli_mj.model import HeliParams, v_max
 from heli_mj.plant import ANALYTIC_PLANTS, initial_states
 from heli_mj.scenario import ResolvedScenario, Scenario, resolve
 from heli_mj.sensors import DelayLine, Sensors

@@ -77,9 +77,8 @@ from pathlib import Path
 import numpy as np
 
 from heli_mj.errors import MissingFileError, ScenarioError
-from heli_mj.mjcf import mjcf_digest, model_timestep, nominal_params, nose_position
+from heli_mj.model import HeliParams, mjcf_digest, model_timestep, nominal_params, nose_position, v_max, with_limits
 from heli_mj.names import ANALYTIC_PLANTS, CONTROLLER_MODELS, PLANTS
-from heli_mj.params import HeliParams, v_max, with_limits
 from heli_mj.rig import RigParams
 from heli_mj.sensors import SensorConfig
 

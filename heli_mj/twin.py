@@ -28,7 +28,7 @@ import numpy as np
 from heli_mj.controllers.base import Controller
 from heli_mj.errors import InputError
 from heli_mj.loop import DIVERGED, MJ_STEP, N_ACC, N_ACC_SUMS, STOPPED, running_totals
-from heli_mj.params import v_max
+from heli_mj.model import v_max
 from heli_mj.plant import ANALYTIC_PLANTS, initial_states
 from heli_mj.runner import COSTS, _final_costs, loop_inputs, run_fused
 from heli_mj.scenario import ResolvedScenario, resolve

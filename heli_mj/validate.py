@@ -20,8 +20,7 @@ import mujoco
 import numpy as np
 
 from heli_mj.analytic import AnalyticModel
-from heli_mj.mjcf import MODES, load_model
-from heli_mj.params import HeliParams, model_ids
+from heli_mj.model import MODES, HeliParams, load_model, model_ids
 from heli_mj.plant import MujocoPlant
 
 BOUNDS = {
@@ -262,7 +261,7 @@ def run(duration: float = 10.0, seed: int = 0, path: str | None = None) -> Repor
 # ------------------------------------------------------------ family members
 def simulate_member(model, x0: np.ndarray, volts: np.ndarray) -> np.ndarray:
     """A member's MJCF stepped from ``x0`` ``(N, 6)`` (θ, θ̇, φ, φ̇, rotor states) under ``volts`` ``(T, N, 2)``."""
-    from heli_mj.params import model_ids
+    from heli_mj.model import model_ids
 
     ids = model_ids(model)
     iq, iv = [ids["pitch_qpos"], ids["yaw_qpos"]], [ids["pitch_dof"], ids["yaw_dof"]]
@@ -292,7 +291,7 @@ def run_member(path, duration: float = 10.0, seed: int = 0, label: str = "member
     dt, and RK4's order against DOP853.
     """
     from heli_mj import mjlog
-    from heli_mj.params import model_ids
+    from heli_mj.model import model_ids
     from heli_mj.rig import RigTwin, load_rig, rig_params
 
     report = Report()
