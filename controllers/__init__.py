@@ -139,7 +139,8 @@ def make_controller(name: str, gains=None, *, scenario=None, **options) -> Contr
 
     Args:
       name: one of :data:`NAMES`.
-      gains: a gain record, a sequence of records (one per environment), or None for the defaults.
+      gains: a gain record, a sequence of records (one per environment), or None for the defaults (on a
+        shipped rig other than the thesis', the class's ``rig_gains`` for it where it has them).
       scenario: a :class:`~heli_mj.scenario.Scenario` or
         :class:`~heli_mj.scenario.ResolvedScenario`: the controller's control
         period and nominal model (with the scenario's voltage limits) come from
@@ -157,6 +158,9 @@ def make_controller(name: str, gains=None, *, scenario=None, **options) -> Contr
         setup = resolve(scenario)
         options.setdefault("nominal", setup.nominal)
         options.setdefault("dt", setup.control_dt)
+        rig = setup.rig if setup.scenario.controller_model == "plant" else None
+        if gains is None and rig in getattr(cls, "rig_gains", {}):  # the defaults tuned on that shipped rig
+            gains = cls.rig_default_gains(rig)
     with usercode.boundary(cls):
         return cls(gains, **options)
 

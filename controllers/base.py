@@ -324,9 +324,19 @@ class Controller:
         self._sig = np.zeros((len(self.signal_names), 1, 2))
         self._on = np.ones(1, dtype=np.bool_)  # the kernels' environment mask: every one, from the runner's loop
 
+    rig_gains: ClassVar[dict[str, tuple[float, ...]]] = {}
+    """Default gains on the shipped rigs other than the thesis' (rig name → the gains in field order), tuned on
+    each (where they come from: beside each class's numbers)."""
+
     @classmethod
     def default_gains(cls) -> Gains:
         raise GainError(f"{cls.__name__} has no default gains; pass a {cls.Gains.__name__}")
+
+    @classmethod
+    def rig_default_gains(cls, rig: str | None) -> Gains:
+        """The default gains on shipped rig ``rig`` (:attr:`rig_gains`), else :meth:`default_gains`."""
+        values = cls.rig_gains.get(rig) if rig is not None else None
+        return cls.Gains.from_vector(values) if values is not None else cls.default_gains()
 
     def gain(self, name: str) -> np.ndarray:
         """Gain ``name`` per environment, shape ``(N,)`` (or ``(1,)`` when shared)."""

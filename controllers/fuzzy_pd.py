@@ -301,6 +301,11 @@ class FuzzyPD(Controller):
             self._tables = np.ascontiguousarray(np.stack([s.z for s in self.surfaces]))
             self._grid = np.ascontiguousarray(np.stack([s.grid for s in self.surfaces]))
 
+    # on the Quanser Aero (--rig aero): PSO on aero_sine, the MuJoCo thrust plant, IAE, rounded to 6 digits
+    # (`heli-mj tune --rig aero --controller fuzzy-pd --particles 20 --iters 40 --seed 0 --threads 2
+    # --bounds 0:20,0:2,0:20,0:20,0:2,0:20`)
+    rig_gains = {"aero": (5.86580, 1.93621, 14.1739, 2.85227, 1.18905, 14.4043)}
+
     @classmethod
     def default_gains(cls) -> FuzzyPDGains:
         return FuzzyPDGains(7.4, 0.29, 165.0, 2.8, 0.32, 230.0)

@@ -152,6 +152,11 @@ class PID(Controller):
     tuning_bounds = ((0.0, 200.0),) * 6  # this project's choice
     signal_names = ("integral",)
 
+    # on the Quanser Aero (--rig aero), whose rotors give about 0.035 N·m: PSO on aero_sine, the MuJoCo thrust
+    # plant, IAE, rounded to 6 digits (`heli-mj tune --rig aero --controller pid --particles 20 --iters 40 --seed 0
+    # --threads 2 --bounds 0:2,0:2,0:0.5,0:2,0:2,0:0.5`)
+    rig_gains = {"aero": (1.90995, 1.78606, 0.491362, 0.764896, 1.98588, 0.386982)}
+
     @classmethod
     def default_gains(cls) -> PIDGains:
         return PIDGains(40.0, 150.0, 1.5, 15.0, 100.0, 1.5)

@@ -32,6 +32,15 @@ from heli_mj.jit import KERNEL
 TABLE_5_3 = (48.886, 8.0911, 50.0, 46.2291, 50.0, 9.9101)  # super-twisting "SMC"
 TABLE_5_5 = (78.1498, 58.5526, 86.2629, 0.0019, 11.3589, 10.4467)  # FSMC
 
+# The defaults on the Quanser Aero (--rig aero), in each record's field order: PSO on aero_sine, the MuJoCo
+# thrust plant, IAE, rounded to 6 digits: `heli-mj tune --rig aero --controller NAME --particles 20 --iters 40
+# --seed 0 --threads 2 --bounds B` with B = 0:10 per gain (bl-smc's layer widths 0.05:2). The thesis' gains ask
+# for slopes and accelerations its 0.15 s rotor lag and ±24 V cannot give.
+AERO_SMC = (4.92411, 2.70135, 5.51863, 7.15852)
+AERO_BL_SMC = (9.91270, 9.99691, 5.80781, 7.71243, 1.48673, 1.89969)
+AERO_STA = (1.79034, 2.85295, 9.54502, 3.27988, 7.43046, 0.694565)
+AERO_FSMC = (3.79196, 3.21816, 9.77750, 8.59398, 4.54027, 5.27715)
+
 
 # the switching laws of the four sliding-mode controllers (one kernel, one branch each)
 SMC_SIGN, SMC_BOUNDARY, SMC_SUPER_TWISTING, SMC_FUZZY = range(4)
@@ -221,6 +230,8 @@ class SMC(_SlidingMode):
     kind = SMC_SIGN
     pairs = (("C_theta", "C_phi"), ("", ""), ("K_theta", "K_phi"), ("", ""))
 
+    rig_gains = {"aero": AERO_SMC}
+
     @classmethod
     def default_gains(cls) -> SMCGains:
         t = TABLE_5_3
@@ -259,6 +270,8 @@ class BoundaryLayerSMC(_SlidingMode):
     tuning_bounds = ((0.0, 50.0),) * 4 + ((1e-3, 5.0),) * 2  # Φ must stay > 0
     kind = SMC_BOUNDARY
     pairs = (("C_theta", "C_phi"), ("", ""), ("K_theta", "K_phi"), ("Phi_theta", "Phi_phi"))
+
+    rig_gains = {"aero": AERO_BL_SMC}
 
     @classmethod
     def default_gains(cls) -> BoundaryLayerGains:
@@ -299,6 +312,8 @@ class SuperTwistingSMC(_SlidingMode):
     tuning_bounds = ((0.0, 50.0),) * 6  # Table 5-2
     kind = SMC_SUPER_TWISTING
     pairs = (("C_theta", "C_phi"), ("", ""), ("k1_theta", "k1_phi"), ("k2_theta", "k2_phi"))
+
+    rig_gains = {"aero": AERO_STA}
 
     @classmethod
     def default_gains(cls) -> SuperTwistingGains:
@@ -399,6 +414,8 @@ class FuzzySMC(_SlidingMode):
             raise GainError("the pitch and yaw fuzzy curves must have the same number of samples")
         self._tx = np.ascontiguousarray(np.stack([c.x for c in self._curves]))
         self._ty = np.ascontiguousarray(np.stack([c.y for c in self._curves]))
+
+    rig_gains = {"aero": AERO_FSMC}
 
     @classmethod
     def default_gains(cls) -> FuzzySMCGains:

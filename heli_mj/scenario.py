@@ -641,6 +641,15 @@ class ResolvedScenario:
         """Voltage limits ``[Vp_max, Vy_max]``, V."""
         return v_max(self.nominal)
 
+    @property
+    def rig(self) -> str | None:
+        """The shipped rig (:data:`heli_mj.rig.RIGS`) whose MJCF the plant is built from, or None for another file."""
+        from heli_mj.rig import RIGS, rig_mjcf
+
+        if self.mjcf is None:
+            return "thesis"
+        return next((name for name in RIGS if Path(self.mjcf) == rig_mjcf(name).resolve()), None)
+
     def times(self) -> np.ndarray:
         """Control-tick times ``(T,)``, s."""
         return np.arange(self.n_ticks) * self.control_dt

@@ -78,6 +78,7 @@ def test_run_and_compare_on_the_aero_from_the_command_line(tmp_path):
     body = json.loads(out.stdout)
     assert [b["controller"] for b in body] == ["pid", "fsmc"]
     assert all(b["mjcf"] == AERO and b["plant"] == "thrust" for b in body)
+    assert [b["envs"][0]["status"] for b in body] == ["ok", "ok"]  # the Aero's own default gains
     refused = cli("run", "--rig", "aero", "--controller", "lqr", cwd=tmp_path)
     assert refused.returncode == 2 and refused.stderr.count("\n") == 1, refused.stderr
     assert "lqr cannot run on this rig" in refused.stderr and "signed-square" in refused.stderr
@@ -138,3 +139,17 @@ def test_the_gymnasium_environment_on_the_aero():
     assert truncated and not terminated and np.array_equal(obs, vobs[0]) and reward == vrew[0]
     assert info["volts"] == pytest.approx([0.6 * 24.0, 0.1 * 24.0], rel=1e-15)
     assert info["state"][0] > 0.005  # the main rotor lifts the beam
+
+
+def test_a_controller_built_for_the_aero_takes_the_gains_tuned_there(tmp_path):
+    setup = resolve(_short(tmp_path), mjcf=AERO)
+    shipped = resolve(_short(tmp_path), mjcf=AERO, controller_model="shipped")
+    assert setup.rig == "aero" and resolve("thesis_sine").rig == "thesis" and shipped.rig == "aero"
+    for name in controllers.NAMES:
+        cls = controllers.get(name)
+        if "aero" not in cls.rig_gains:
+            continue
+        ctrl = controllers.make_controller(name, scenario=setup)
+        assert ctrl.gains[0] == cls.rig_default_gains("aero") != cls.default_gains()
+        assert controllers.make_controller(name, scenario=shipped).gains[0] == cls.default_gains()
+        assert controllers.make_controller(name, scenario="thesis_sine").gains[0] == cls.default_gains()
