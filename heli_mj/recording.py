@@ -177,7 +177,7 @@ def _record_runs(rr, results: Sequence, tmp: Path, env: int) -> None:
     _scalars(rec, "plots/yaw_rate/reference", first.t, first.reference_rate[:, 1], _REFERENCE)
     _scalars(rec, "plots/disturbance/pitch", first.t, first.disturbance[:, 0])
     _scalars(rec, "plots/disturbance/yaw", first.t, first.disturbance[:, 1])
-    model = load_model("thrust")
+    model = load_model("thrust", path=first.setup.mjcf)  # the rig the runs ran on (None: the shipped thesis rig)
     yaw_body = model.body("yaw_frame")
     beam_body = model.body("beam")
     yaw_axis = model.jnt_axis[model.joint("yaw").id]

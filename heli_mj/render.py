@@ -30,8 +30,9 @@ def render_run(
     path = Path(path)
     x = np.ascontiguousarray(result.state[:, env])
     t = np.ascontiguousarray(result.t)
+    mjcf = result.setup.mjcf or ""  # the rig it ran on ("": the shipped thesis rig, in its scene)
     if os.environ.get("MUJOCO_GL", "").lower() in _HEADLESS:
-        return _render(x, t, path, fps, width, height)
+        return _render(x, t, path, fps, width, height, mjcf)
     import subprocess
     import sys
     import tempfile
@@ -40,7 +41,7 @@ def render_run(
         arrays = Path(tmp) / "run.npz"
         np.savez(arrays, x=x, t=t)
         child_env = {**os.environ, "MUJOCO_GL": "egl"}
-        cmd = [sys.executable, "-m", "heli_mj.render", str(arrays), str(path), str(fps), str(width), str(height)]
+        cmd = [sys.executable, "-m", "heli_mj.render", str(arrays), str(path), str(fps), str(width), str(height), mjcf]
         out = subprocess.run(cmd, env=child_env, capture_output=True, text=True)
     if out.returncode != 0:
         lines = [
@@ -51,16 +52,16 @@ def render_run(
     return path
 
 
-def _render(x: np.ndarray, t: np.ndarray, path: Path, fps: int, width: int, height: int) -> Path:
+def _render(x: np.ndarray, t: np.ndarray, path: Path, fps: int, width: int, height: int, mjcf: str = "") -> Path:
     import mujoco
 
-    from heli_mj.model import model_ids, scene_mjcf
+    from heli_mj.model import load_model, model_ids, scene_mjcf
 
     try:
         import imageio_ffmpeg
     except ImportError:
         raise RenderUnavailable("video needs imageio-ffmpeg: pip install 'heli-mj[video]'") from None
-    model = mujoco.MjModel.from_xml_path(str(scene_mjcf()))
+    model = load_model("thrust", path=mjcf) if mjcf else mujoco.MjModel.from_xml_path(str(scene_mjcf()))
     data = mujoco.MjData(model)
     try:
         renderer = mujoco.Renderer(model, height, width)
@@ -97,11 +98,11 @@ def _render(x: np.ndarray, t: np.ndarray, path: Path, fps: int, width: int, heig
 def _main(argv: list[str]) -> int:
     import sys
 
-    arrays, out, fps, width, height = argv
+    arrays, out, fps, width, height, mjcf = argv
     with np.load(arrays) as z:
         x, t = z["x"], z["t"]
     try:
-        _render(x, t, Path(out), int(fps), int(width), int(height))
+        _render(x, t, Path(out), int(fps), int(width), int(height), mjcf)
     except HeliMjError as exc:
         print(f"heli-mj: error: {exc}", file=sys.stderr)
         return 2
