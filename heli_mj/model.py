@@ -189,8 +189,8 @@ def _thesis_record(model: mujoco.MjModel, ids: dict[str, int]) -> None:
     if what:
         raise ModelFileError(
             f"this MJCF is a rig the thesis model cannot express ({'; '.join(what)}): its parameters are the "
-            "family's (heli_mj.rig.RigParams, read by heli_mj.params.model_record); plant modes ideal and "
-            "analytic, Monte-Carlo perturbations and identify without --rig take the thesis rig"
+            "family's (heli_mj.rig.RigParams, read by heli_mj.model.model_record); plant modes ideal, analytic and "
+            "analytic-thrust, the linear model and identify without --rig take the thesis rig"
         )
 
 
