@@ -327,6 +327,9 @@ class Controller:
     rig_gains: ClassVar[dict[str, tuple[float, ...]]] = {}
     """Default gains on the shipped rigs other than the thesis' (rig name → the gains in field order), tuned on
     each (where they come from: beside each class's numbers)."""
+    rig_tuning_bounds: ClassVar[dict[str, tuple[tuple[float, float], ...]]] = {}
+    """Default search bounds on those rigs (rig name → ``(lo, hi)`` per gain), where :attr:`tuning_bounds` are of
+    another scale."""
 
     @classmethod
     def default_gains(cls) -> Gains:

@@ -302,9 +302,10 @@ class FuzzyPD(Controller):
             self._grid = np.ascontiguousarray(np.stack([s.grid for s in self.surfaces]))
 
     # on the Quanser Aero (--rig aero): PSO on aero_sine, the MuJoCo thrust plant, IAE, rounded to 6 digits
-    # (`heli-mj tune --rig aero --controller fuzzy-pd --particles 20 --iters 40 --seed 0 --threads 2
-    # --bounds 0:20,0:2,0:20,0:20,0:2,0:20`)
+    # (`heli-mj tune --rig aero --controller fuzzy-pd --particles 20 --iters 40 --seed 0 --threads 2`, in these
+    # bounds)
     rig_gains = {"aero": (5.86580, 1.93621, 14.1739, 2.85227, 1.18905, 14.4043)}
+    rig_tuning_bounds = {"aero": ((0.0, 20.0), (0.0, 2.0), (0.0, 20.0)) * 2}
 
     @classmethod
     def default_gains(cls) -> FuzzyPDGains:

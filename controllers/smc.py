@@ -34,8 +34,9 @@ TABLE_5_5 = (78.1498, 58.5526, 86.2629, 0.0019, 11.3589, 10.4467)  # FSMC
 
 # The defaults on the Quanser Aero (--rig aero), in each record's field order: PSO on aero_sine, the MuJoCo
 # thrust plant, IAE, rounded to 6 digits: `heli-mj tune --rig aero --controller NAME --particles 20 --iters 40
-# --seed 0 --threads 2 --bounds B` with B = 0:10 per gain (bl-smc's layer widths 0.05:2). The thesis' gains ask
-# for slopes and accelerations its 0.15 s rotor lag and ±24 V cannot give.
+# --seed 0 --threads 2` in the bounds AERO_BOUNDS (0 to 10 per gain, bl-smc's layer widths 0.05 to 2). The
+# thesis' gains ask for slopes and accelerations its 0.15 s rotor lag and ±24 V cannot give.
+AERO_BOUNDS = ((0.0, 10.0),) * 6
 AERO_SMC = (4.92411, 2.70135, 5.51863, 7.15852)
 AERO_BL_SMC = (9.91270, 9.99691, 5.80781, 7.71243, 1.48673, 1.89969)
 AERO_STA = (1.79034, 2.85295, 9.54502, 3.27988, 7.43046, 0.694565)
@@ -231,6 +232,7 @@ class SMC(_SlidingMode):
     pairs = (("C_theta", "C_phi"), ("", ""), ("K_theta", "K_phi"), ("", ""))
 
     rig_gains = {"aero": AERO_SMC}
+    rig_tuning_bounds = {"aero": AERO_BOUNDS[:4]}
 
     @classmethod
     def default_gains(cls) -> SMCGains:
@@ -272,6 +274,7 @@ class BoundaryLayerSMC(_SlidingMode):
     pairs = (("C_theta", "C_phi"), ("", ""), ("K_theta", "K_phi"), ("Phi_theta", "Phi_phi"))
 
     rig_gains = {"aero": AERO_BL_SMC}
+    rig_tuning_bounds = {"aero": AERO_BOUNDS[:4] + ((0.05, 2.0),) * 2}
 
     @classmethod
     def default_gains(cls) -> BoundaryLayerGains:
@@ -314,6 +317,7 @@ class SuperTwistingSMC(_SlidingMode):
     pairs = (("C_theta", "C_phi"), ("", ""), ("k1_theta", "k1_phi"), ("k2_theta", "k2_phi"))
 
     rig_gains = {"aero": AERO_STA}
+    rig_tuning_bounds = {"aero": AERO_BOUNDS}
 
     @classmethod
     def default_gains(cls) -> SuperTwistingGains:
@@ -416,6 +420,7 @@ class FuzzySMC(_SlidingMode):
         self._ty = np.ascontiguousarray(np.stack([c.y for c in self._curves]))
 
     rig_gains = {"aero": AERO_FSMC}
+    rig_tuning_bounds = {"aero": AERO_BOUNDS}
 
     @classmethod
     def default_gains(cls) -> FuzzySMCGains:

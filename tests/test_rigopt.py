@@ -96,6 +96,10 @@ def test_tune_on_the_aero(tmp_path):
     assert np.all(g[:4] >= 1.0) and np.all(g[:4] <= 4.0)
     run = runner.run(setup, controllers.make_controller("bl-smc", res.gains, scenario=setup))
     assert run.metrics["iae_total"][0] == pytest.approx(res.best_cost, rel=1e-12)
+    # without bounds: the controller's own for the Aero (of its scale), not the thesis'
+    cls = controllers.get("pid")
+    assert TuneConfig(controller="pid", scenario=setup).bounds == cls.rig_tuning_bounds["aero"] != cls.tuning_bounds
+    assert TuneConfig(controller="pid", scenario="thesis_sine").bounds == cls.tuning_bounds
 
 
 def test_montecarlo_on_the_aero_perturbs_its_own_parameters(tmp_path):

@@ -63,9 +63,13 @@ PENALTY = 1e6  # cost of a diverged or non-finite particle
 PSO_OPTIONS = {"c1": 0.5, "c2": 0.3, "w": 0.9}  # pyswarms' documented defaults
 
 
-def default_bounds(name: str) -> tuple[tuple[float, float], ...]:
-    """Search bounds per gain: the controller's own (Tables 5-2 / 5-4 for the thesis' controllers)."""
+def default_bounds(name: str, rig: str | None = None) -> tuple[tuple[float, float], ...]:
+    """Search bounds per gain: the controller's own (Tables 5-2 / 5-4 for the thesis' controllers), or those it
+    declares for shipped rig ``rig`` (its ``rig_tuning_bounds``: the Aero's gains are of another scale)."""
     cls = controllers.get(name)
+    own = getattr(cls, "rig_tuning_bounds", {}).get(rig) if rig is not None else None
+    if own is not None:
+        return tuple(own)
     if len(cls.tuning_bounds) != len(cls.Gains.names()):
         raise TuningError(f"{name} declares no default tuning bounds; give --bounds")
     return cls.tuning_bounds
@@ -157,7 +161,7 @@ class TuneConfig:
             setup = dataclasses.replace(setup, scenario=dataclasses.replace(setup.scenario, plant=setup.plant))
         object.__setattr__(self, "scenario", setup)
         if not self.bounds:
-            object.__setattr__(self, "bounds", default_bounds(self.controller))
+            object.__setattr__(self, "bounds", default_bounds(self.controller, setup.rig))
         object.__setattr__(self, "bounds", tuple(tuple(map(float, b)) for b in self.bounds))
         names = controllers.get(self.controller).Gains.names()
         if len(self.bounds) != len(names):
