@@ -1,336 +1,43 @@
-"""Physical parameters of the 2-DOF helicopter, read from the compiled MJCF.
+"""The thesis record and the reading and writing of a rig's parameters: their home is :mod:`heli_mj.model`.
 
-The numbers of thesis Table 5-1 live in one place only: ``mjcf/heli2dof.xml``.
-:meth:`HeliParams.from_model` reads them back from a compiled model (masses,
-inertias, damping, gravity, actuator gears or tendon coefficients, control
-ranges) and :func:`param_writes` maps a record onto a model's fields, so a
-perturbed plant or a nominal controller model never re-types a number.
+This module keeps the names it had (``from heli_mj.params import HeliParams``);
+:mod:`heli_mj.model` holds them with the loading of the MJCF, in one place.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import math
-from dataclasses import dataclass
-from typing import Iterator
+from heli_mj.model import (
+    ACTUATORS,
+    BEAM_BODY,
+    PITCH,
+    ROTOR_SITES,
+    YAW,
+    YAW_BODY,
+    FieldWrite,
+    HeliParams,
+    apply_params,
+    model_ids,
+    model_record,
+    param_writes,
+    torque_matrix,
+    v_max,
+    with_limits,
+)
 
-import mujoco
-import numpy as np
-
-from heli_mj.errors import ModelFileError, ParameterError
-
-# Names of the MJCF elements heli-mj relies on (checked in load_model).
-PITCH, YAW = "pitch", "yaw"
-BEAM_BODY, YAW_BODY = "beam", "yaw_frame"
-ACTUATORS = ("Vp", "Vy")
-
-_POSITIVE = ("Jp", "Jy", "m", "l_cm", "g", "Vp_max", "Vy_max")
-_NON_NEGATIVE = ("Bp", "By")
-
-
-@dataclass(frozen=True)
-class HeliParams:
-    """Parameters of the thesis model (eqs. 3.12-3.13, errata applied).
-
-    Attributes:
-      Jp: moment of inertia about the pitch axis through the centre of mass, kg·m².
-      Jy: moment of inertia about the yaw axis (excluding m·l²·cos²θ), kg·m².
-      Bp: viscous damping about the pitch axis, N·m·s/rad.
-      By: viscous damping about the yaw axis, N·m·s/rad.
-      Kpp: pitch torque per pitch-motor volt, N·m/V.
-      Kyy: yaw torque per yaw-motor volt, N·m/V.
-      Kpy: pitch torque per yaw-motor volt, N·m/V.
-      Kyp: yaw torque per pitch-motor volt, N·m/V.
-      m: total moving mass, kg.
-      l_cm: distance from the pivot to the centre of mass along the beam, m.
-      g: gravitational acceleration, m/s².
-      Vp_max: pitch-motor voltage limit (symmetric), V.
-      Vy_max: yaw-motor voltage limit (symmetric), V.
-    """
-
-    Jp: float
-    Jy: float
-    Bp: float
-    By: float
-    Kpp: float
-    Kyy: float
-    Kpy: float
-    Kyp: float
-    m: float
-    l_cm: float
-    g: float
-    Vp_max: float
-    Vy_max: float
-
-    def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
-                raise ParameterError(f"parameter {f.name} must be a finite number, got {v!r}")
-            object.__setattr__(self, f.name, float(v))
-        for name in _POSITIVE:
-            if getattr(self, name) <= 0:
-                raise ParameterError(f"parameter {name} must be > 0, got {getattr(self, name)}")
-        for name in _NON_NEGATIVE:
-            if getattr(self, name) < 0:
-                raise ParameterError(f"parameter {name} must be >= 0, got {getattr(self, name)}")
-        if self.Jy < self.Jp / 2:
-            raise ParameterError(
-                f"Jy = {self.Jy} < Jp/2 = {self.Jp / 2}: no rigid beam has these inertias "
-                "(triangle inequality); Jy must be >= Jp/2"
-            )
-        if abs(self.Kpp * self.Kyy - self.Kpy * self.Kyp) < 1e-12:
-            raise ParameterError("the input matrix [[Kpp, Kpy], [Kyp, Kyy]] is singular")
-
-    # ------------------------------------------------------------------ views
-    @property
-    def input_matrix(self) -> np.ndarray:
-        """Joint torques per volt at θ = 0: ``[τθ, τφ] = input_matrix @ [Vp, Vy]``, N·m/V."""
-        return np.array([[self.Kpp, self.Kpy], [self.Kyp, self.Kyy]])
-
-    @property
-    def v_max(self) -> np.ndarray:
-        """Voltage limits ``[Vp_max, Vy_max]``, V."""
-        return np.array([self.Vp_max, self.Vy_max])
-
-    def replace(self, **changes: float) -> "HeliParams":
-        """A copy with some fields changed (validated again)."""
-        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
-        if unknown:
-            raise ParameterError(f"unknown parameter(s) {sorted(unknown)}; allowed: {list(self.as_dict())}")
-        return dataclasses.replace(self, **changes)
-
-    def as_dict(self) -> dict[str, float]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, values: dict[str, float]) -> "HeliParams":
-        names = [f.name for f in dataclasses.fields(cls)]
-        missing = [n for n in names if n not in values]
-        extra = [k for k in values if k not in names]
-        if missing or extra:
-            raise ParameterError(f"parameters missing {missing}, unknown {extra}; expected {names}")
-        return cls(**{n: values[n] for n in names})
-
-    # ------------------------------------------------------------ from MuJoCo
-    @classmethod
-    def from_model(cls, model: mujoco.MjModel) -> "HeliParams":
-        """Read the parameters back from a compiled heli2dof model (either mode).
-
-        Raises:
-          ModelFileError: if the model lacks a named element or its inertia does
-            not give the mass matrix ``diag(Jp + m·l², Jy + m·l²·cos²θ)``.
-        """
-        ids = model_ids(model)
-        _thesis_record(model, ids)
-        beam, yawb = ids["beam"], ids["yaw_body"]
-        if not np.allclose(model.body_iquat[beam], [1, 0, 0, 0]) or not np.allclose(
-            model.body_iquat[yawb], [1, 0, 0, 0]
-        ):
-            raise ModelFileError("bodies 'beam' and 'yaw_frame' need principal axes aligned with the body frame")
-        ipos = model.body_ipos[beam]
-        if abs(ipos[1]) > 0 or abs(ipos[2]) > 0:
-            raise ModelFileError("the beam's centre of mass must lie on the beam axis (body x)")
-        a, jp, a_z = model.body_inertia[beam]
-        if not math.isclose(a, a_z, rel_tol=1e-12):
-            raise ModelFileError(
-                "beam inertia must be diag(a, Jp, a) so that the mass matrix is "
-                f"diag(Jp + m·l², Jy + m·l²·cos²θ); got {model.body_inertia[beam]}"
-            )
-        if np.linalg.norm(model.body_ipos[yawb][:2]) > 0:
-            raise ModelFileError("the yaw frame's centre of mass must lie on the yaw axis")
-        k = torque_matrix(model, theta=0.0)
-        range_p, range_y = model.actuator_ctrlrange[ids["Vp"]], model.actuator_ctrlrange[ids["Vy"]]
-        if range_p[0] != -range_p[1] or range_y[0] != -range_y[1]:
-            raise ModelFileError("actuator ctrlrange must be symmetric (-V_max V_max)")
-        return cls(
-            Jp=jp,
-            Jy=model.body_inertia[yawb][2] + a,
-            Bp=model.dof_damping[ids["pitch_dof"]],
-            By=model.dof_damping[ids["yaw_dof"]],
-            Kpp=k[0, 0],
-            Kpy=k[0, 1],
-            Kyp=k[1, 0],
-            Kyy=k[1, 1],
-            m=model.body_mass[beam],
-            l_cm=ipos[0],
-            g=-model.opt.gravity[2],
-            Vp_max=range_p[1],
-            Vy_max=range_y[1],
-        )
-
-
-def _thesis_record(model: mujoco.MjModel, ids: dict[str, int]) -> None:
-    """Refuse, in one line, a family member this record cannot describe (signed-square thrust, Coulomb
-    friction, a centre of mass off the beam axis): see heli_mj.rig."""
-    what = []
-    for name in ACTUATORS:
-        a = ids[name]
-        if model.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_USER:
-            what.append(f"{name}: signed-square thrust")
-    constrained = not (model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
-    if constrained and np.any(model.dof_frictionloss[[ids["pitch_dof"], ids["yaw_dof"]]] > 0):
-        what.append("Coulomb friction")
-    if model.body_ipos[ids["beam"]][2] != 0:
-        what.append("centre of mass off the beam axis")
-    if what:
-        raise ModelFileError(
-            f"this MJCF is a rig the thesis model cannot express ({'; '.join(what)}): the plants, controllers, "
-            "tuning and identify take the thesis rig for now; heli-mj validate --rig and predict take any member"
-        )
-
-
-def model_ids(model: mujoco.MjModel) -> dict[str, int]:
-    """Ids of the named elements heli-mj uses; a clear error if one is missing."""
-
-    def need(obj: mujoco.mjtObj, name: str, kind: str) -> int:
-        i = mujoco.mj_name2id(model, obj, name)
-        if i < 0:
-            raise ModelFileError(f"the model has no {kind} named {name!r}")
-        return i
-
-    jp = need(mujoco.mjtObj.mjOBJ_JOINT, PITCH, "joint")
-    jy = need(mujoco.mjtObj.mjOBJ_JOINT, YAW, "joint")
-    ids = {
-        "pitch_joint": jp,
-        "yaw_joint": jy,
-        "pitch_dof": int(model.jnt_dofadr[jp]),
-        "yaw_dof": int(model.jnt_dofadr[jy]),
-        "pitch_qpos": int(model.jnt_qposadr[jp]),
-        "yaw_qpos": int(model.jnt_qposadr[jy]),
-        "beam": need(mujoco.mjtObj.mjOBJ_BODY, BEAM_BODY, "body"),
-        "yaw_body": need(mujoco.mjtObj.mjOBJ_BODY, YAW_BODY, "body"),
-    }
-    for name in ACTUATORS:
-        ids[name] = need(mujoco.mjtObj.mjOBJ_ACTUATOR, name, "actuator")
-    _check_structure(model, ids)
-    return ids
-
-
-ROTOR_SITES = {"Vp": "pitch_rotor", "Vy": "yaw_rotor"}
-"""The site each rotor actuator drives in a thrust model (a tendon in the ideal mode)."""
-
-
-def _check_structure(model: mujoco.MjModel, ids: dict[str, int]) -> None:
-    """The plant contract: two hinges (``yaw`` on ``yaw_frame``, ``pitch`` on ``beam`` inside it), and the two
-    rotor actuators on their sites (or on tendons); a ModelFileError naming what differs."""
-    name = lambda obj, i: mujoco.mj_id2name(model, obj, i) or f"#{i}"  # noqa: E731
-    joints = [name(mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(model.njnt)]
-    if model.njnt != 2:
-        extra = [j for j in joints if j not in (PITCH, YAW)]
-        raise ModelFileError(
-            f"the model has {model.njnt} joints ({', '.join(joints)}); the plant needs exactly two hinges, "
-            f"{YAW!r} and {PITCH!r} (extra: {', '.join(extra)})"
-        )
-    for jname, key, body in ((YAW, "yaw_joint", "yaw_body"), (PITCH, "pitch_joint", "beam")):
-        j = ids[key]
-        if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
-            kind = mujoco.mjtJoint(model.jnt_type[j]).name.removeprefix("mjJNT_").lower()
-            raise ModelFileError(f"joint {jname!r} is a {kind} joint; the plant needs a hinge")
-        if model.jnt_bodyid[j] != ids[body]:
-            want = BEAM_BODY if body == "beam" else YAW_BODY
-            got = name(mujoco.mjtObj.mjOBJ_BODY, model.jnt_bodyid[j])
-            raise ModelFileError(f"joint {jname!r} moves body {got!r}; the plant needs it on {want!r}")
-    if model.body_parentid[ids["beam"]] != ids["yaw_body"]:
-        raise ModelFileError(f"body {BEAM_BODY!r} must be a child of {YAW_BODY!r} (pitch inside yaw)")
-    if model.nu != len(ACTUATORS):
-        acts = [name(mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in range(model.nu)]
-        raise ModelFileError(
-            f"the model has {model.nu} actuators ({', '.join(acts)}); the plant drives exactly {', '.join(ACTUATORS)}"
-        )
-    for act, site in ROTOR_SITES.items():
-        i = ids[act]
-        trn = model.actuator_trntype[i]
-        if trn == mujoco.mjtTrn.mjTRN_SITE:
-            got = name(mujoco.mjtObj.mjOBJ_SITE, model.actuator_trnid[i, 0])
-            if got != site:
-                raise ModelFileError(f"actuator {act!r} drives site {got!r}; the plant needs site {site!r}")
-        elif trn != mujoco.mjtTrn.mjTRN_TENDON:
-            kind = mujoco.mjtTrn(trn).name.removeprefix("mjTRN_").lower()
-            raise ModelFileError(
-                f"actuator {act!r} has a {kind} transmission; the plant needs site {site!r} or a tendon"
-            )
-
-
-def torque_matrix(model: mujoco.MjModel, theta: float = 0.0) -> np.ndarray:
-    """Joint torques per volt at pitch ``theta``: rows [pitch, yaw], columns [Vp, Vy].
-
-    Computed from MuJoCo's own actuator moments and gains, so it holds for
-    either transmission (site thrust or fixed tendon).
-    """
-    ids = model_ids(model)
-    for name in ACTUATORS:
-        i = ids[name]
-        if model.actuator_gaintype[i] != mujoco.mjtGain.mjGAIN_FIXED or model.actuator_biastype[i] != 0:
-            raise ModelFileError(f"actuator {name!r} must be a motor (fixed gain, no bias)")
-    data = mujoco.MjData(model)
-    data.qpos[ids["pitch_qpos"]] = theta
-    mujoco.mj_forward(model, data)
-    moment = np.zeros((model.nu, model.nv))
-    mujoco.mju_sparse2dense(moment, data.actuator_moment, data.moment_rownnz, data.moment_rowadr, data.moment_colind)
-    dofs = [ids["pitch_dof"], ids["yaw_dof"]]
-    cols = [ids["Vp"], ids["Vy"]]
-    gain = model.actuator_gainprm[cols, 0]
-    return moment[np.ix_(cols, dofs)].T * gain
-
-
-FieldWrite = tuple[str, tuple, object]
-
-
-def param_writes(model: mujoco.MjModel, params: HeliParams) -> Iterator[FieldWrite]:
-    """The model-field writes that give ``model`` the parameters ``params``.
-
-    Yields ``(field, index, value)``: ``field`` is an MjModel attribute name
-    (``opt.gravity`` for the option), ``index`` indexes it. The coupling gains
-    scale the model's own transmission (thrust gears or tendon coefficients),
-    so a zero entry in the model cannot be made non-zero.
-    """
-    ids = model_ids(model)
-    beam, yawb = ids["beam"], ids["yaw_body"]
-    a = min(params.Jp, params.Jy)  # beam inertia about its own x and z axes (mjcf/README.md)
-    yield "body_mass", (beam,), params.m
-    yield "body_ipos", (beam, 0), params.l_cm
-    yield "body_inertia", (beam,), np.array([a, params.Jp, a])
-    yield "body_inertia", (yawb,), np.full(3, params.Jy - a)
-    yield "dof_damping", (ids["pitch_dof"],), params.Bp
-    yield "dof_damping", (ids["yaw_dof"],), params.By
-    yield "opt.gravity", (2,), -params.g
-    yield "actuator_ctrlrange", (ids["Vp"],), np.array([-params.Vp_max, params.Vp_max])
-    yield "actuator_ctrlrange", (ids["Vy"],), np.array([-params.Vy_max, params.Vy_max])
-    k_old = torque_matrix(model, 0.0)
-    k_new = params.input_matrix
-    for col, name in enumerate(ACTUATORS):
-        act = ids[name]
-        if model.actuator_trntype[act] == mujoco.mjtTrn.mjTRN_TENDON:
-            tendon = model.actuator_trnid[act, 0]
-            adr, num = model.tendon_adr[tendon], model.tendon_num[tendon]
-            for w in range(adr, adr + num):
-                dof = model.jnt_dofadr[model.wrap_objid[w]]
-                row = 0 if dof == ids["pitch_dof"] else 1
-                yield "wrap_prm", (w,), _scaled(model.wrap_prm[w], k_old[row, col], k_new[row, col], name)
-        else:
-            # site thrust: gear[0:3] is the thrust (own-axis torque k_old[own]),
-            # gear[3:6] the reaction torque (cross-axis torque k_old[cross]).
-            own, cross = (0, 1) if col == 0 else (1, 0)
-            gear = model.actuator_gear[act].copy()
-            gear[:3] = _scaled(gear[:3], k_old[own, col], k_new[own, col], name)
-            gear[3:] = _scaled(gear[3:], k_old[cross, col], k_new[cross, col], name)
-            yield "actuator_gear", (act,), gear
-
-
-def _scaled(value, old: float, new: float, name: str):
-    if old == 0.0:
-        if new != 0.0:
-            raise ParameterError(f"actuator {name!r} has no path for a non-zero coupling {new} in this model")
-        return value
-    return value * (new / old)
-
-
-def apply_params(model: mujoco.MjModel, params: HeliParams) -> mujoco.MjModel:
-    """Write ``params`` into ``model`` in place (and recompute its constants)."""
-    for field, index, value in list(param_writes(model, params)):
-        target = model.opt if field.startswith("opt.") else model
-        arr = getattr(target, field.removeprefix("opt."))
-        arr[index] = value
-    mujoco.mj_setConst(model, mujoco.MjData(model))
-    return model
+__all__ = [
+    "ACTUATORS",
+    "BEAM_BODY",
+    "PITCH",
+    "ROTOR_SITES",
+    "YAW",
+    "YAW_BODY",
+    "FieldWrite",
+    "HeliParams",
+    "apply_params",
+    "model_ids",
+    "model_record",
+    "param_writes",
+    "torque_matrix",
+    "v_max",
+    "with_limits",
+]

@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 
 from heli_mj.io import atomic_path
-from heli_mj.mjcf import load_model
+from heli_mj.model import load_model
 
 # one colour per controller in every plot (matplotlib's tab10), white for references
 _PALETTE = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75)]
@@ -177,7 +177,7 @@ def _record_runs(rr, results: Sequence, tmp: Path, env: int) -> None:
     _scalars(rec, "plots/yaw_rate/reference", first.t, first.reference_rate[:, 1], _REFERENCE)
     _scalars(rec, "plots/disturbance/pitch", first.t, first.disturbance[:, 0])
     _scalars(rec, "plots/disturbance/yaw", first.t, first.disturbance[:, 1])
-    model = load_model("thrust")
+    model = load_model("thrust", path=first.setup.mjcf)  # the rig the runs ran on (None: the shipped thesis rig)
     yaw_body = model.body("yaw_frame")
     beam_body = model.body("beam")
     yaw_axis = model.jnt_axis[model.joint("yaw").id]
