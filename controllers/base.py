@@ -432,7 +432,8 @@ class Controller:
         "Coulomb friction")``; empty when it leaves nothing out.
 
         The shared nominal model is the rig's rigid body and the inverse of its thrust maps; a rotor's
-        first-order lag and the joints' Coulomb friction are not in it (no law here has a state for them).
+        first-order lag and inertia and the joints' Coulomb friction are not in it (no law here has a state for
+        them).
         """
         if not isinstance(nominal, RigParams):
             return ()
@@ -440,6 +441,8 @@ class Controller:
         out = []
         if lags:
             out.append(f"rotor lag ({', '.join(f'{t:g}' for t in lags)} s)")
+        if nominal.spin_p or nominal.spin_y:
+            out.append("rotor inertia (spin-up and gyroscopic torques)")
         if nominal.Fp > 0 or nominal.Fy > 0:
             out.append("Coulomb friction")
         return tuple(out)

@@ -127,7 +127,8 @@ def _note_nominal(args: argparse.Namespace, names: list[str]) -> None:
     for what in dict.fromkeys(gaps[n] for n in laws):  # one line per distinct gap (the built-in laws share one)
         who = [n for n in laws if gaps[n] == what]
         whose = f"{who[0]}'s nominal model" if len(who) == 1 else f"the nominal model of {', '.join(who)}"
-        print(f"heli-mj: note: {whose} leaves out {rig_label(args)}'s {' and '.join(what)}", file=sys.stderr)
+        listed = what[0] if len(what) == 1 else f"{', '.join(what[:-1])} and {what[-1]}"
+        print(f"heli-mj: note: {whose} leaves out {rig_label(args)}'s {listed}", file=sys.stderr)
 
 
 def _run_one(args: argparse.Namespace, name: str, gains_path: str | None):

@@ -423,6 +423,9 @@ def _rig_writes(model: mujoco.MjModel, p: "RigParams") -> Iterator[FieldWrite]:
         vmax = p.Vp_max if col == 0 else p.Vy_max
         yield "actuator_ctrlrange", (act,), np.array([-vmax, vmax])
         yield "actuator_gainprm", (act, 0), gain
+        spin, sq = (p.spin_p, p.map_p) if col == 0 else (p.spin_y, p.map_y)
+        if sq == "signed-square":  # the rotor's inertia × speed per volt (heli_mj.rig's passive-force callback)
+            yield "actuator_gainprm", (act, 1), spin
         if tau != tau_old:
             if tau_old == 0.0 or tau == 0.0:
                 raise ParameterError(f"actuator {name!r}: a motor lag is the model's structure (dyntype), not writable")

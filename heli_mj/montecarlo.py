@@ -38,7 +38,7 @@ from heli_mj.scenario import ResolvedScenario, Scenario, resolve
 PERTURBED = ("m", "l_cm", "Jp", "Jy", "Bp", "By", "Kpp", "Kyy", "Kpy", "Kyp")
 """The thesis record's perturbed parameters."""
 RIG_PERTURBED = ("m", "lz", "Mpp", "Jy", "Bp", "By", "Fp", "Fy", "Kpp", "Kyy", "Kpy", "Kyp", "gain_p", "gain_y",
-                 "tau_p", "tau_y")  # fmt: skip
+                 "tau_p", "tau_y", "spin_p", "spin_y")  # fmt: skip
 """A family member's (:class:`heli_mj.rig.RigParams`): its rigid body, friction, torque map, thrust maps and rotor
 lags. ``Jc``, the beam's inertia about its normal less that about its axis, takes ``Mpp``'s factor (the beam's
 inertias about the pitch axis and its normal scale together, which keeps the inertia physical); a parameter
