@@ -304,7 +304,7 @@ class FuzzyPD(Controller):
     # on the Quanser Aero (--rig aero): PSO on aero_sine, the MuJoCo thrust plant, IAE, rounded to 6 digits
     # (`heli-mj tune --rig aero --controller fuzzy-pd --particles 20 --iters 40 --seed 0 --threads 2`, in these
     # bounds)
-    rig_gains = {"aero": (5.86580, 1.93621, 14.1739, 2.85227, 1.18905, 14.4043)}
+    rig_gains = {"aero": (17.8851, 1.9843, 13.3163, 4.6107, 0.960018, 19.9095)}
     rig_tuning_bounds = {"aero": ((0.0, 20.0), (0.0, 2.0), (0.0, 20.0)) * 2}
 
     @classmethod

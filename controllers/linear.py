@@ -155,7 +155,7 @@ class PID(Controller):
     # on the Quanser Aero (--rig aero), whose rotors give about 0.035 N·m: PSO on aero_sine, the MuJoCo thrust
     # plant, IAE, rounded to 6 digits (`heli-mj tune --rig aero --controller pid --particles 20 --iters 40 --seed 0
     # --threads 2`, in these bounds)
-    rig_gains = {"aero": (1.90995, 1.78606, 0.491362, 0.764896, 1.98588, 0.386982)}
+    rig_gains = {"aero": (1.99706, 1.99415, 0.45057, 1.82418, 1.9985, 0.406629)}
     rig_tuning_bounds = {"aero": ((0.0, 2.0), (0.0, 2.0), (0.0, 0.5)) * 2}
 
     @classmethod

@@ -37,10 +37,10 @@ TABLE_5_5 = (78.1498, 58.5526, 86.2629, 0.0019, 11.3589, 10.4467)  # FSMC
 # --seed 0 --threads 2` in the bounds AERO_BOUNDS (0 to 10 per gain, bl-smc's layer widths 0.05 to 2). The
 # thesis' gains ask for slopes and accelerations its 0.15 s rotor lag and ±24 V cannot give.
 AERO_BOUNDS = ((0.0, 10.0),) * 6
-AERO_SMC = (4.92411, 2.70135, 5.51863, 7.15852)
-AERO_BL_SMC = (9.91270, 9.99691, 5.80781, 7.71243, 1.48673, 1.89969)
-AERO_STA = (1.79034, 2.85295, 9.54502, 3.27988, 7.43046, 0.694565)
-AERO_FSMC = (3.79196, 3.21816, 9.77750, 8.59398, 4.54027, 5.27715)
+AERO_SMC = (6.29879, 4.0714, 8.09463, 9.9924)
+AERO_BL_SMC = (9.68063, 8.65503, 2.52285, 9.9972, 0.0528661, 0.927525)
+AERO_STA = (9.50327, 4.87001, 9.48852, 5.39791, 8.37528, 8.34258)
+AERO_FSMC = (9.99869, 9.92251, 9.97227, 9.98969, 2.11235, 9.77479)
 
 
 # the switching laws of the four sliding-mode controllers (one kernel, one branch each)

@@ -1807,7 +1807,7 @@ def _cmd_identify_member(args: argparse.Namespace) -> int:
     names = args.params if args.params != ",".join(DEFAULT_PARAMS) else ",".join(MEMBER_DEFAULT)
     quiet = args.quiet or args.json
     res = identify_member(logs, path, params=names, window=args.window, max_iter=args.max_iter,
-                          states=args.window_states,
+                          states=args.window_states, threads=max(1, args.threads or (os.cpu_count() or 1)),
                           progress=None if quiet else (lambda line: print(line, file=sys.stderr)))  # fmt: skip
     if args.out:
         out = Path(args.out)

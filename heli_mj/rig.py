@@ -604,12 +604,27 @@ def _kernels():
             a = deriv(x[i, 0], x[i, 1], x[i, 3], x[i, 4], x[i, 5], u0, u1, P, p)
             out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4], out[i, 5] = x[i, 1], a[0], x[i, 3], a[1], a[2], a[3]
 
-    return rk4, derivative
+    @numba.njit(**dict(KERNEL, nogil=True))
+    def replay(x, volts, P, dt, nstep, out, scratch):
+        """States ``x`` ``(N, 6)`` through ``volts`` ``(L, N, 2)`` (each held a sample: ``nstep`` RK4 steps of
+        ``dt``): the angles at every sample into ``out`` ``(L, N, 2)``; ``x`` ends at the last sample
+        (``scratch``: ``(N, 6)``). Releases the GIL: chunks of environments may run on threads."""
+        for i in range(x.shape[0]):
+            row = P[i : i + 1] if P.shape[0] > 1 else P
+            a, b = x[i : i + 1], scratch[i : i + 1]
+            out[0, i, 0], out[0, i, 1] = a[0, 0], a[0, 2]
+            for k in range(volts.shape[0] - 1):
+                rk4(a, volts[k, i : i + 1], row, dt, nstep, b)
+                for j in range(6):
+                    a[0, j] = b[0, j]
+                out[k + 1, i, 0], out[k + 1, i, 1] = a[0, 0], a[0, 2]
+
+    return rk4, derivative, replay
 
 
 @functools.lru_cache(maxsize=1)
 def kernels():
-    """The twin's compiled ``(rk4, derivative)``."""
+    """The twin's compiled ``(rk4, derivative, replay)``."""
     return _kernels()
 
 

@@ -164,8 +164,9 @@ def with_inertias(p, **changes):
 class _TwinReplay:
     """Windows × parameter sets through the family's twin: :meth:`run` as ``identify``'s MuJoCo replay."""
 
-    def __init__(self, records, win, n_sets: int, dt: float, n_sub: int) -> None:
+    def __init__(self, records, win, n_sets: int, dt: float, n_sub: int, threads: int = 1) -> None:
         self.records, self.win, self.n_sets, self.dt, self.n_sub = records, win, n_sets, dt, n_sub
+        self.threads = max(1, int(threads))
         self.volts = np.ascontiguousarray(np.tile(win.volts, (1, n_sets, 1)))  # (L, S·W, 2)
         self.env_steps = 0
 
@@ -180,19 +181,29 @@ class _TwinReplay:
         from heli_mj.rig import kernels
 
         w, n_s = self.win.n, len(sets)
-        rk4 = kernels()[0]
-        table = np.concatenate([np.repeat(p.table(), w, axis=0) for p in sets])
+        replay = kernels()[2]
+        table = np.ascontiguousarray(np.concatenate([np.repeat(p.table(), w, axis=0) for p in sets]))
         x = np.empty((n_s * w, 6))
         x[:, :4] = x0.reshape(-1, 4)
         x[:, 4:] = np.concatenate([self.rotor_starts(p) for p in sets])
         n_l = self.win.steps
         out = np.empty((n_l, n_s * w, 2))
-        out[0] = x[:, 0::2][:, :2]
-        buf = np.empty_like(x)
-        for k in range(n_l - 1):
-            rk4(x, self.volts[k, : n_s * w], table, self.dt, self.n_sub, buf)
-            x, buf = buf, x
-            out[k + 1, :, 0], out[k + 1, :, 1] = x[:, 0], x[:, 2]
+        scratch = np.empty_like(x)
+        volts = self.volts[:, : n_s * w]
+        edges = np.linspace(0, n_s * w, self.threads + 1).round().astype(int)
+
+        def chunk(c):  # environments edges[c]:edges[c+1]; each alone, so the split changes no bit
+            lo, hi = edges[c], edges[c + 1]
+            replay(x[lo:hi], np.ascontiguousarray(volts[:, lo:hi]), table[lo:hi], self.dt, self.n_sub,
+                   out[:, lo:hi], scratch[lo:hi])  # fmt: skip
+
+        if self.threads > 1 and n_s * w > 1:
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(self.threads) as pool:
+                list(pool.map(chunk, range(self.threads)))
+        else:
+            chunk(0)
         self.env_steps += (n_l - 1) * self.n_sub * n_s * w
         ok = bool(np.all(np.isfinite(out)))
         return out.reshape(n_l, n_s, w, 2).transpose(1, 2, 0, 3), ok
@@ -244,11 +255,12 @@ def identify_member(
     max_iter: int = 30,
     progress=None,
     states: str = "auto",
+    threads: int = 2,
 ) -> MemberFit:
     """Fit a member's parameters to the logs (all sharing one sample period).
 
     ``states`` (:data:`WINDOW_STATES`): whether each window's starting state is fitted with the parameters or
-    held at the log's measured state. Fitted states absorb what the model lacks over a window (a fit on a real
+    held at the log's measured state (``threads``: the replay's, results independent of them). Fitted states absorb what the model lacks over a window (a fit on a real
     rig's logs then predicts worse from measured states than its residual says); held ones pass the error of
     their estimate into the parameters, which a derivative of noisy angles makes large.
     """
@@ -315,8 +327,8 @@ def identify_member(
     n_w = win.n
     fixed_states = np.repeat(~win.axes, 2, axis=1) | ~fitted[:, None]
     dof = max(1, int(mask.sum()) - p - int((~fixed_states).sum()))
-    trial = _TwinReplay(records, win, 1, dt, n_sub)
-    jac = _TwinReplay(records, win, p + 4, dt, n_sub)
+    trial = _TwinReplay(records, win, 1, dt, n_sub, threads)
+    jac = _TwinReplay(records, win, p + 4, dt, n_sub, threads)
 
     def residual(z, s):
         ang, ok = trial.run([at(z)], s[None])

@@ -198,7 +198,7 @@ class EmulatorThread:
             self.stop()
 
 
-NO_RT = HilConfig(realtime=False, connect_timeout=20.0)
+NO_RT = HilConfig(realtime=False, link_timeout=1.0, connect_timeout=20.0)  # a loaded machine can stall a thread 50 ms
 
 
 @pytest.mark.parametrize("name", controllers.NAMES)

@@ -224,3 +224,13 @@ def test_windows_of_logs_with_rates_start_from_the_measured_state():
         identify_member([with_rates], rig_mjcf("aero"), states="estimated")
     thesis = cli("identify", "--window-states", "measured", "nothing.csv")
     assert thesis.returncode == 2 and "--window-states applies with --rig aero" in thesis.stderr
+
+
+def test_the_member_fit_is_the_same_on_one_thread_or_two():
+    from heli_mj.rig_identify import identify_member
+
+    logs = [aero_session(aero_truth(), 5, duration=4.0, noise=5e-4)]
+    one, two = (identify_member(logs, rig_mjcf("aero"), max_iter=3, threads=t).as_dict() for t in (1, 2))
+    for d in (one, two):
+        d["fit"].pop("elapsed_s")
+    assert one == two
