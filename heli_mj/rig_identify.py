@@ -260,9 +260,10 @@ def identify_member(
     """Fit a member's parameters to the logs (all sharing one sample period).
 
     ``states`` (:data:`WINDOW_STATES`): whether each window's starting state is fitted with the parameters or
-    held at the log's measured state (``threads``: the replay's, results independent of them). Fitted states absorb what the model lacks over a window (a fit on a real
-    rig's logs then predicts worse from measured states than its residual says); held ones pass the error of
-    their estimate into the parameters, which a derivative of noisy angles makes large.
+    held at the log's measured state (``threads``: the replay's, results independent of them). Fitted
+    states absorb what the model lacks over a window (a fit on a real rig's logs then predicts worse from
+    measured states than its residual says); held ones pass the error of their estimate into the
+    parameters, which a derivative of noisy angles makes large.
     """
     from heli_mj import mjlog
     from heli_mj.identify import (
