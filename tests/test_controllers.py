@@ -192,11 +192,12 @@ def _aero(**changes):
 @pytest.mark.parametrize("thrust_map", ["signed-square", "linear"])
 def test_a_members_nominal_model_inverts_its_rigid_body_and_thrust_map(thrust_map):
     """The shared inverse dynamics on a family member's record: the volts it gives, held as the rotors' speeds,
-    make the family's twin (friction off: no law models it) accelerate as asked, with the centre of mass off the
-    beam axis (gravity's sin θ), the cos² and s·c inertia terms and the signed-square map inverted."""
+    make the family's twin (friction and rotor inertia off: no law models them) accelerate as asked, with the
+    centre of mass off the beam axis (gravity's sin θ), the cos² and s·c inertia terms and the signed-square map
+    inverted."""
     from heli_mj.rig import RigTwin
 
-    p = _aero(Fp=0.0, Fy=0.0, map_p=thrust_map, map_y=thrust_map, lx=0.01)
+    p = _aero(Fp=0.0, Fy=0.0, spin_p=0.0, spin_y=0.0, map_p=thrust_map, map_y=thrust_map, lx=0.01)
     ctrl = controllers.make_controller("smc", nominal=p)
     assert ctrl.yaw_projection
     rng = np.random.default_rng(3)
@@ -236,6 +237,8 @@ def test_what_each_law_leaves_out_of_a_member():
                 controllers.make_controller(name, nominal=p)
         else:
             assert cls.refusal(p) is None
-            assert cls.nominal_gaps(p) == ("rotor lag (0.15 s)", "Coulomb friction")
+            assert cls.nominal_gaps(p) == (
+                "rotor lag (0.15 s)", "rotor inertia (spin-up and gyroscopic torques)", "Coulomb friction")
         assert cls.refusal(nominal_params()) is None and cls.nominal_gaps(nominal_params()) == ()
-    assert controllers.get("fsmc").nominal_gaps(_aero(tau_y=0.0, Fy=0.0)) == ("rotor lag (0.15 s)",)
+    lag_only = _aero(tau_y=0.0, Fy=0.0, spin_p=0.0, spin_y=0.0)
+    assert controllers.get("fsmc").nominal_gaps(lag_only) == ("rotor lag (0.15 s)",)

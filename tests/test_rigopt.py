@@ -73,8 +73,8 @@ def test_run_and_compare_on_the_aero_from_the_command_line(tmp_path):
               cwd=tmp_path)  # fmt: skip
     assert out.returncode == 0, out.stderr
     notes = out.stderr.strip().splitlines()
-    assert notes == ["heli-mj: note: the nominal model of pid, fsmc leaves out the aero's rotor lag (0.15 s) and "
-                     "Coulomb friction"], notes  # fmt: skip
+    assert notes == ["heli-mj: note: the nominal model of pid, fsmc leaves out the aero's rotor lag (0.15 s), "
+                     "rotor inertia (spin-up and gyroscopic torques) and Coulomb friction"], notes  # fmt: skip
     body = json.loads(out.stdout)
     assert [b["controller"] for b in body] == ["pid", "fsmc"]
     assert all(b["mjcf"] == AERO and b["plant"] == "thrust" for b in body)
