@@ -25,7 +25,10 @@ demo: $(STAMP)
 # `make test` leaves out the tests marked slow (identification round trips over
 # five seeds, ~4 min); `make test-all` runs them too. Both spread the tests over
 # the machine's cores (pytest-xdist): every test is independent of the others.
+# Numba's kernels are compiled into its cache first, two disjoint sets side by side (tests/warm.py):
+# on a fresh clone the workers would otherwise each compile the same ones at once.
 test: $(STAMP)
+	$(BIN)/python tests/warm.py loop & $(BIN)/python tests/warm.py fit; wait
 	$(BIN)/python -m pytest -q -n auto -m "not slow" --durations=15
 
 test-all: $(STAMP)

@@ -1,0 +1,63 @@
+"""Compile numba's kernels into its on-disk cache before the test workers start (``make test``).
+
+On a fresh clone every pytest-xdist worker would otherwise compile the same kernels at the same time (the
+fused loop alone takes about 20 s of a core). ``python tests/warm.py loop`` and ``python tests/warm.py fit``
+compile disjoint sets, so the Makefile runs the two side by side. What they compute is thrown away; a
+failure here is reported by the tests themselves, so this script never fails the build.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+LOGS = Path(__file__).parent / "data" / "logs"
+
+
+def loop() -> None:
+    """The fused closed loop, every controller, on both rig members."""
+    from heli_mj import controllers, runner
+    from heli_mj.rig import rig_mjcf
+    from heli_mj.scenario import resolve
+
+    for scenario, mjcf, names in (
+        ("thesis_sine", None, controllers.NAMES),
+        ("aero_sine", rig_mjcf("aero"), [n for n in controllers.NAMES if n != "lqr"]),
+    ):
+        base = resolve(scenario, mjcf=mjcf)
+        setup = resolve(base.scenario.replace(duration=0.05), mjcf=mjcf)
+        for name in names:
+            runner.run(setup, controllers.make_controller(name, scenario=setup))
+
+
+def fit() -> None:
+    """Identification on the thesis rig and on the Aero's family member, and ``predict``."""
+    from heli_mj.identify import identify
+    from heli_mj.predict import predict
+    from heli_mj.rig import RigTwin, load_rig, rig_mjcf, rig_params
+    from heli_mj.rig_identify import identify_member
+    from heli_mj.rig_logs import RigLog, write_log
+
+    identify([LOGS / "quarc_tofile.mat"], max_iter=1)
+    p = rig_params(load_rig(rig_mjcf("aero")))
+    n, period = 1500, 0.002
+    v = np.repeat(np.random.default_rng(0).uniform(-18, 18, (n // 200 + 1, 2)), 200, axis=0)[:n]
+    twin, x, angles = RigTwin(p), np.zeros((1, 6)), np.empty((n, 2))
+    for k in range(n):
+        angles[k] = x[0, [0, 2]]
+        x = twin.step(x, v[k : k + 1], period / 2, 2)
+    log = RigLog("warm", "csv", np.arange(n) * period, v, angles)
+    identify_member([log], rig_mjcf("aero"), max_iter=1)
+    with tempfile.TemporaryDirectory() as tmp:
+        write_log(Path(tmp) / "warm.csv", log)
+        predict([Path(tmp) / "warm.csv"], mjcf=rig_mjcf("aero"))
+
+
+if __name__ == "__main__":
+    try:
+        {"loop": loop, "fit": fit}[sys.argv[1]]()
+    except Exception as exc:  # noqa: BLE001 - a warm-up only: the tests report what is wrong
+        print(f"tests/warm.py {sys.argv[1:]}: {type(exc).__name__}: {exc} (the tests will say more)", file=sys.stderr)
