@@ -29,8 +29,22 @@ def loop() -> None:
     ):
         base = resolve(scenario, mjcf=mjcf)
         setup = resolve(base.scenario.replace(duration=0.05), mjcf=mjcf)
+        rng = np.random.default_rng(0)
+        q, qd, ref, ref_d, ref_dd = rng.uniform(-0.1, 0.1, (5, 4, 2))
         for name in names:
-            runner.run(setup, controllers.make_controller(name, scenario=setup))
+            ctrl = controllers.make_controller(name, scenario=setup)
+            runner.run(setup, ctrl)
+            ctrl.reset(4)
+            ctrl(0.0, q, qd, ref, ref_d, ref_dd)  # the law's batch kernel, outside the fused loop
+        if mjcf is None:
+            runner.run(setup, controllers.make_controller("pid", scenario=setup), plant="analytic")
+    from heli_mj.gym_env import Heli2DOFEnv
+
+    env = Heli2DOFEnv()
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(env.action_space.sample())
+    env.close()
 
 
 def fit() -> None:
@@ -49,6 +63,7 @@ def fit() -> None:
     for k in range(n):
         angles[k] = x[0, [0, 2]]
         x = twin.step(x, v[k : k + 1], period / 2, 2)
+    twin.derivative(np.zeros((2, 6)), np.zeros((2, 2)))
     log = RigLog("warm", "csv", np.arange(n) * period, v, angles)
     identify_member([log], rig_mjcf("aero"), max_iter=1)
     with tempfile.TemporaryDirectory() as tmp:
