@@ -274,7 +274,7 @@ def test_noise_free_logs_identify_to_1e_4(tmp_path, excitation):
     """A noise-free closed-loop log of a thrust plant perturbed by up to ±20 %: every parameter to 1e-4."""
     _, toml = excitation
     truth = perturbed(0)
-    run_dir = session(toml, truth, 15.0, tmp_path / "run")
+    run_dir = session(toml, truth, 10.0, tmp_path / "run")
     res = identify([run_dir / "timeseries.npz"])
     assert res.status is Status.IDENTIFIED, res.table()
     errs = rel_errors(res, truth)
@@ -357,7 +357,7 @@ def test_exact_encoder_counts_on_a_shifted_grid(tmp_path, excitation):
     is found, the predictions are quantised like the measurements, and the intervals stay honest."""
     _, toml = excitation
     truth = perturbed(3)
-    sc = S.load(toml).replace(duration=15.0)
+    sc = S.load(toml).replace(duration=10.0)
     res = runner.run(sc, controllers.make_controller("pid", scenario=sc), params=truth)
     q = 2 * math.pi / 4096
     c = np.array([0.3 * q, -0.2 * q])

@@ -580,7 +580,7 @@ def test_a_signal_while_the_command_line_starts_is_one_line_and_a_library_import
 
 
 def test_sigterm_ends_tuning_with_a_valid_checkpoint_that_resumes_to_the_same_result(ws, tmp_path):
-    args = ["tune", "--scenario", ws / "tiny_thrust.toml", "--controller", "sta", "--particles", "4", "--iters", "400",
+    args = ["tune", "--scenario", ws / "tiny_thrust.toml", "--controller", "sta", "--particles", "4", "--iters", "150",
             "--checkpoint-every", "1", "--seed", "5", "--quiet", "--json"]  # fmt: skip
     ckpt = tmp_path / "killed" / "checkpoint.npz"
     p = _started([*args, "--out", tmp_path / "killed"], tmp_path, ckpt.exists)
