@@ -24,6 +24,7 @@ GOALS = {
     "real_rig_window_ratio": 3.0,  # real-rig prediction: window RMS this many times lower than the author's model
     "real_rig_free_run_pitch_ratio": 3.0,  # … the open-loop free run in pitch
     "real_rig_free_run_yaw_ratio": 10.0,  # … and in yaw
+    "real_rig_fit_all_s": 60.0,  # identify --rig aero on every log of the folder together, 2 threads, its defaults
 }
 """The project's goals (speed, and prediction on a real rig), which the reports and the README compare with."""
 

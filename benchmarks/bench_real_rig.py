@@ -20,6 +20,7 @@ axes (pooled over every left-out sample), and on the open-loop logs (``pitch-imp
 from __future__ import annotations
 
 import datetime as dt
+import inspect
 import math
 import os
 import platform
@@ -142,6 +143,14 @@ def measure(args) -> dict:
                 "heli_mj": {"window_rms": ours["window_rms"], "free_run_rms": ours["free_run_rms"]},
                 "author": {"window_rms": theirs["window_rms"], "free_run_rms": theirs["free_run_rms"]},
             })  # fmt: skip
+    # every log together, as `heli-mj identify --rig aero` fits a folder: its defaults, on 2 threads
+    t0 = time.perf_counter()
+    whole = identify_member([logs[p] for p in manifests], rig_mjcf("aero"), window=args.fit_window or args.window,
+                            threads=2)  # fmt: skip
+    fit_all = {"seconds": time.perf_counter() - t0, "logs": len(manifests), "threads": 2,
+               "iterations": whole.fit["iterations"], "fit_rms": whole.fit["rms"],
+               "max_iter": inspect.signature(identify_member).parameters["max_iter"].default,
+               "status": "identified" if whole.ok else ("not converged" if whole.params else "not identifiable")}
     total = time.perf_counter() - t_all
 
     def pooled(who: str, key: str, axis: int, only=None) -> float | None:
@@ -167,6 +176,7 @@ def measure(args) -> dict:
         "window_rms_3x_both_axes": bool(all(r is not None and r >= GOALS["real_rig_window_ratio"] for r in w_ratio)),
         "free_run_pitch_3x": bool(f_ratio[0] is not None and f_ratio[0] >= GOALS["real_rig_free_run_pitch_ratio"]),
         "free_run_yaw_10x": bool(f_ratio[1] is not None and f_ratio[1] >= GOALS["real_rig_free_run_yaw_ratio"]),
+        "fit_all_within_60_s": bool(fit_all["seconds"] <= GOALS["real_rig_fit_all_s"]),
     }
     load_after = os.getloadavg()
     import mujoco
@@ -185,6 +195,7 @@ def measure(args) -> dict:
                      "max_iter": args.max_iter},
         "seconds": total,
         "folds": folds,
+        "fit_all": fit_all,
         "logs": per_log,
         "summary": summary,
         "ratios": {"window_rms": w_ratio, "free_run_open_loop": f_ratio},
@@ -220,6 +231,13 @@ def render(r: dict) -> str:
         res = f.get("fit_rms", [None, None])
         lines.append(f"| {f['held_out']} | {f['fit_status']} | {f['iterations']} | {f['fit_s']:.1f} | "
                      f"{mrad(res[0])}, {mrad(res[1])} |")  # fmt: skip
+    met = lambda ok: "**met**" if ok else "**not met**"  # noqa: E731
+    if "fit_all" in r:
+        fa = r["fit_all"]
+        lines += ["", f"All {fa['logs']} logs together (`heli-mj identify --rig aero`'s defaults, at most "
+                  f"{fa['max_iter']} iterations, {fa['threads']} threads): {fa['seconds']:.1f} s, {fa['iterations']} "
+                  f"iterations, {fa['status']}, residual {mrad(fa['fit_rms'][0])}, {mrad(fa['fit_rms'][1])} mrad "
+                  f"(goal ≤ {GOALS['real_rig_fit_all_s']:g} s: {met(r['goals']['fit_all_within_60_s'])})."]
     lines += ["", "| log | window RMS θ, φ: heli-mj [mrad] | author [mrad] | free run θ, φ: heli-mj | author |",
               "|---|---|---|---|---|"]  # fmt: skip
     for g in r["logs"]:
@@ -230,7 +248,6 @@ def render(r: dict) -> str:
             f"{mrad(a['free_run_rms'][0])}, {mrad(a['free_run_rms'][1])} |"
         )
     s, q, goals = r["summary"], r["ratios"], r["goals"]
-    met = lambda ok: "**met**" if ok else "**not met**"  # noqa: E731
     lines += [
         "",
         f"Pooled over every left-out log, window RMS: heli-mj {mrad(s['window_rms']['heli_mj'][0])} (pitch), "

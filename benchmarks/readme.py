@@ -26,7 +26,7 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(__file__))
 
-from _report import GOAL_MACHINE_FLOOR_US, GOALS, stale  # noqa: E402
+from _report import GOAL_MACHINE_FLOOR_US, GOALS, loaded, stale  # noqa: E402
 
 from heli_mj.plant import ANALYTIC_PLANTS, PLANTS  # noqa: E402
 
@@ -167,6 +167,24 @@ def closed_loop(r: dict, unknown: list) -> list[str]:
     ]
 
 
+def closed_loop_aero(r: dict, unknown: list) -> list[str]:
+    rows = r["rows"]
+    ratios = {case: [row["ratio_to_floor"] for row in rows if (row["n"], row["threads"]) == case]
+              for case in ((1, 1), (50, 2), (500, 2))}  # fmt: skip
+    floor = statistics.median(row["floor_us_per_env_step"] for row in rows if (row["n"], row["threads"]) == (50, 1))
+    busy = loaded(r["load_average_before_after"][0][0], r["machine"]["cpus"])
+    provisional = " (provisional: the machine was busy when it started)" if busy else ""
+    return _para(
+        "**The same on the Quanser Aero's member** (`python benchmarks/bench_closed_loop.py --rig aero`, "
+        "[`benchmarks/closed_loop_aero.md`](benchmarks/closed_loop_aero.md); `aero_sine`, the "
+        f"{len({row['controller'] for row in rows})} controllers that run on it): against the same `Batch` call on "
+        "`aero.xml` with the callbacks it is stepped with (the signed-square gain and the rotors' spin reaction; "
+        f"floor that day {floor:.1f} µs per step at N = 50 on one thread), {_span(ratios[(1, 1)])}× at N = 1, "
+        f"{_span(ratios[(50, 2)])}× at N = 50 and {_span(ratios[(500, 2)])}× at N = 500 on two threads"
+        f"{provisional}. {_measured(r, unknown)}"
+    )
+
+
 def twin(r: dict, unknown: list) -> list[str]:
     at = {n: [row for row in r["rows"] if row["n"] == n and row["threads"] == 1] for n in (1, 50)}
     floor = r["rk4_floor_us_per_env_step"]["50"]
@@ -256,7 +274,7 @@ def render(unknown: list | None = None) -> str:
     """The list; the commits whose age git could not tell (a shallow clone, no git) are appended to ``unknown``."""
     unknown = [] if unknown is None else unknown
     lines = [BEGIN]
-    for part in (closed_loop, twin, cli, tune):
+    for part in (closed_loop, closed_loop_aero, twin, cli, tune):
         lines += part(_load(part.__name__), unknown)
     lines.append(END)
     return "\n".join(lines)
