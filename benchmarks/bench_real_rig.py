@@ -101,6 +101,10 @@ def author_predict(lg, window: float) -> dict:
     return out
 
 
+def _status(fit) -> str:
+    return "identified" if fit.ok else ("not converged" if fit.params is not None else "not identifiable")
+
+
 def measure(args) -> dict:
     from heli_mj import mjlog
     from heli_mj.rig import load_rig, rig_mjcf, rig_params
@@ -129,8 +133,8 @@ def measure(args) -> dict:
         fit = identify_member(train, rig_mjcf("aero"), window=args.fit_window or args.window, max_iter=args.max_iter)
         elapsed = time.perf_counter() - t0
         params = fit.params if fit.params is not None else with_inertias(base, **fit.fit["last_iterate"])
-        folds.append({"held_out": held, "fit_status": "identified" if fit.ok else ("not converged" if fit.params
-                      else "not identifiable"), "fit_s": elapsed, "iterations": fit.fit["iterations"],
+        folds.append({"held_out": held, "fit_status": _status(fit), "fit_s": elapsed,
+                      "iterations": fit.fit["iterations"],
                       "train_logs": len(train), "params": {n: float(getattr(params, n)) for n in fit.names},
                       "fit_rms": fit.fit["rms"],
                       "not_identifiable": sorted(fit.not_identifiable)})  # fmt: skip
@@ -144,13 +148,12 @@ def measure(args) -> dict:
                 "author": {"window_rms": theirs["window_rms"], "free_run_rms": theirs["free_run_rms"]},
             })  # fmt: skip
     # every log together, as `heli-mj identify --rig aero` fits a folder: its defaults, on 2 threads
+    defaults = {k: v.default for k, v in inspect.signature(identify_member).parameters.items()}
     t0 = time.perf_counter()
-    whole = identify_member([logs[p] for p in manifests], rig_mjcf("aero"), window=args.fit_window or args.window,
-                            threads=2)  # fmt: skip
-    fit_all = {"seconds": time.perf_counter() - t0, "logs": len(manifests), "threads": 2,
-               "iterations": whole.fit["iterations"], "fit_rms": whole.fit["rms"],
-               "max_iter": inspect.signature(identify_member).parameters["max_iter"].default,
-               "status": "identified" if whole.ok else ("not converged" if whole.params else "not identifiable")}
+    whole = identify_member([logs[p] for p in manifests], rig_mjcf("aero"), window=args.fit_window or args.window)
+    fit_all = {"seconds": time.perf_counter() - t0, "logs": len(manifests), "threads": defaults["threads"],
+               "iterations": whole.fit["iterations"], "fit_rms": whole.fit["rms"], "max_iter": defaults["max_iter"],
+               "status": _status(whole)}  # fmt: skip
     total = time.perf_counter() - t_all
 
     def pooled(who: str, key: str, axis: int, only=None) -> float | None:
@@ -176,7 +179,7 @@ def measure(args) -> dict:
         "window_rms_3x_both_axes": bool(all(r is not None and r >= GOALS["real_rig_window_ratio"] for r in w_ratio)),
         "free_run_pitch_3x": bool(f_ratio[0] is not None and f_ratio[0] >= GOALS["real_rig_free_run_pitch_ratio"]),
         "free_run_yaw_10x": bool(f_ratio[1] is not None and f_ratio[1] >= GOALS["real_rig_free_run_yaw_ratio"]),
-        "fit_all_within_60_s": bool(fit_all["seconds"] <= GOALS["real_rig_fit_all_s"]),
+        "fit_all_within_goal": bool(fit_all["seconds"] <= GOALS["real_rig_fit_all_s"]),
     }
     load_after = os.getloadavg()
     import mujoco
@@ -237,7 +240,7 @@ def render(r: dict) -> str:
         lines += ["", f"All {fa['logs']} logs together (`heli-mj identify --rig aero`'s defaults, at most "
                   f"{fa['max_iter']} iterations, {fa['threads']} threads): {fa['seconds']:.1f} s, {fa['iterations']} "
                   f"iterations, {fa['status']}, residual {mrad(fa['fit_rms'][0])}, {mrad(fa['fit_rms'][1])} mrad "
-                  f"(goal ≤ {GOALS['real_rig_fit_all_s']:g} s: {met(r['goals']['fit_all_within_60_s'])})."]
+                  f"(goal ≤ {GOALS['real_rig_fit_all_s']:g} s: {met(r['goals']['fit_all_within_goal'])})."]
     lines += ["", "| log | window RMS θ, φ: heli-mj [mrad] | author [mrad] | free run θ, φ: heli-mj | author |",
               "|---|---|---|---|---|"]  # fmt: skip
     for g in r["logs"]:

@@ -131,3 +131,59 @@ def test_make_demo_runs_in_an_empty_folder(tmp_path):
     assert verify.returncode == 0, verify.stderr
     assert "1 file verified without error" in verify.stdout + verify.stderr  # it also exits 0 on no file at all
     assert sorted(p.name for p in work.iterdir()) == ["results"]  # nothing else in the working directory
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
+def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
+    """docs/identification.md ("A real rig") and the README quote ``benchmarks/real_rig.json``: after a re-run of
+    ``benchmarks/bench_real_rig.py`` every figure they give must be its, or this fails."""
+    r = json.loads((ROOT / "benchmarks" / "real_rig.json").read_text(encoding="utf-8"))
+    docs = _one_line((ROOT / "docs" / "identification.md").read_text(encoding="utf-8"))
+    readme = _one_line((ROOT / "README.md").read_text(encoding="utf-8"))
+
+    def mrad(v: float) -> str:
+        return f"{v * 1e3:.3g}"
+
+    def span(values, scale: float, fmt: str) -> str:
+        return f"{min(values) * scale:{fmt}}–{max(values) * scale:{fmt}}"
+
+    s, q = r["summary"], r["ratios"]
+    ours = [*s["window_rms"]["heli_mj"], *s["free_run_open_loop"]["heli_mj"]]
+    theirs = [*s["window_rms"]["author"], *s["free_run_open_loop"]["author"]]
+    ratios = [*q["window_rms"], *q["free_run_open_loop"]]
+    assert "| heli-mj, calibrated without the log's experiment | " + " | ".join(f"{mrad(v)} mrad" for v in ours) in docs
+    assert "| the thesis' model | " + " | ".join(f"{mrad(v)} mrad" for v in theirs) in docs
+    goals = ("3×", "3×", "3×", "10×")
+    assert "| ratio (goal) | " + " | ".join(f"{v:.2f}× ({g})" for v, g in zip(ratios, goals)) in docs
+    met = r["goals"]
+    assert ("The window goal is met on both axes; the free-run goals are not." in docs) == (
+        met["window_rms_3x_both_axes"] and not met["free_run_pitch_3x"] and not met["free_run_yaw_10x"])
+    assert f"come out {q['window_rms'][0]:.2f}× (pitch) and {q['window_rms'][1]:.2f}× (yaw) closer" in readme
+
+    logs = {g["log"]: g for g in r["logs"]}
+    impulse, pulse = logs["pitch-impulse"], logs["yaw-pulse"]
+    assert (f"windows {mrad(impulse['heli_mj']['window_rms'][0])} mrad against "
+            f"{mrad(impulse['author']['window_rms'][0])}, free run {mrad(impulse['heli_mj']['free_run_rms'][0])} "
+            f"against {mrad(impulse['author']['free_run_rms'][0])}") in docs  # fmt: skip
+    assert (f"free run ({mrad(pulse['heli_mj']['free_run_rms'][1])} mrad, the thesis' model "
+            f"{mrad(pulse['author']['free_run_rms'][1])})") in docs  # fmt: skip
+    closed = [g for g in r["logs"] if g["experiment"].startswith("closed-loop")]
+    pitch, yaw = ([g[who]["window_rms"][a] for g in closed] for who, a in (("heli_mj", 0), ("heli_mj", 1)))
+    author_pitch, author_yaw = ([g["author"]["window_rms"][a] for g in closed] for a in (0, 1))
+    assert (f"the windows are {span(pitch, 1e3, '.2g')} mrad in pitch against {span(author_pitch, 1e3, '.2g')} for "
+            f"the thesis' model, {span(yaw, 1e3, '.1g')} in yaw against {span(author_yaw, 1e3, '.2g')}") in docs
+
+    folds = {f["held_out"]: f["params"] for f in r["folds"]}
+    kept = [p["Fp"] for k, p in folds.items() if k != "pitch-impulse"]
+    assert f"friction of {folds['pitch-impulse']['Fp'] * 1e3:.1f} mN·m ({span(kept, 1e3, '.1f')} in the folds" in docs
+    by, fy = ([p[n] for p in folds.values()] for n in ("By", "Fy"))
+    assert f"damping comes out at {span(by, 1e3, '.1f')}e-3 N·m·s" in docs
+    assert f"beside {span(fy, 1e3, '.1f')} mN·m of yaw friction" in docs
+    fa = r["fit_all"]
+    assert (f"All {fa['logs']} logs fitted together, as `heli-mj identify --rig aero` fits a folder (its defaults, "
+            f"{fa['threads']} threads), took {fa['seconds']:.0f} s (goal 60 s) and stopped at its "
+            f"{fa['max_iter']}-iteration limit, {fa['status']}, with a residual of {fa['fit_rms'][0] * 1e3:.1f} "
+            f"(pitch) and {fa['fit_rms'][1] * 1e3:.1f} (yaw) mrad") in docs  # fmt: skip

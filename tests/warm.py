@@ -9,7 +9,6 @@ failure here is reported by the tests themselves, so this script never fails the
 from __future__ import annotations
 
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -23,15 +22,14 @@ def loop() -> None:
     from heli_mj.rig import rig_mjcf
     from heli_mj.scenario import resolve
 
-    for scenario, mjcf, names in (
-        ("thesis_sine", None, controllers.NAMES),
-        ("aero_sine", rig_mjcf("aero"), [n for n in controllers.NAMES if n != "lqr"]),
-    ):
+    for scenario, mjcf in (("thesis_sine", None), ("aero_sine", rig_mjcf("aero"))):
         base = resolve(scenario, mjcf=mjcf)
         setup = resolve(base.scenario.replace(duration=0.05), mjcf=mjcf)
         rng = np.random.default_rng(0)
         q, qd, ref, ref_d, ref_dd = rng.uniform(-0.1, 0.1, (5, 4, 2))
-        for name in names:
+        for name in controllers.NAMES:
+            if controllers.get(name).refusal(setup.nominal):  # a law that cannot run on this rig (lqr on the Aero)
+                continue
             ctrl = controllers.make_controller(name, scenario=setup)
             runner.run(setup, ctrl)
             ctrl.reset(4)
@@ -52,23 +50,19 @@ def fit() -> None:
     from heli_mj.identify import identify
     from heli_mj.predict import predict
     from heli_mj.rig import RigTwin, load_rig, rig_mjcf, rig_params
-    from heli_mj.rig_identify import identify_member
-    from heli_mj.rig_logs import RigLog, write_log
+    from heli_mj.rig_identify import identify_member, predict_twin
+    from heli_mj.rig_logs import RigLog
 
     identify([LOGS / "quarc_tofile.mat"], max_iter=1)
     p = rig_params(load_rig(rig_mjcf("aero")))
     n, period = 1500, 0.002
     v = np.repeat(np.random.default_rng(0).uniform(-18, 18, (n // 200 + 1, 2)), 200, axis=0)[:n]
-    twin, x, angles = RigTwin(p), np.zeros((1, 6)), np.empty((n, 2))
-    for k in range(n):
-        angles[k] = x[0, [0, 2]]
-        x = twin.step(x, v[k : k + 1], period / 2, 2)
-    twin.derivative(np.zeros((2, 6)), np.zeros((2, 2)))
-    log = RigLog("warm", "csv", np.arange(n) * period, v, angles)
+    at_rest = RigLog("warm", "csv", np.arange(n) * period, v, np.zeros((n, 2)))
+    angles = predict_twin(at_rest, p)["free_run"]  # the twin's own response to these volts, in one compiled call
+    RigTwin(p).derivative(np.zeros((2, 6)), np.zeros((2, 2)))
+    log = RigLog("warm", "csv", at_rest.t, v, angles)
     identify_member([log], rig_mjcf("aero"), max_iter=1)
-    with tempfile.TemporaryDirectory() as tmp:
-        write_log(Path(tmp) / "warm.csv", log)
-        predict([Path(tmp) / "warm.csv"], mjcf=rig_mjcf("aero"))
+    predict([log], mjcf=rig_mjcf("aero"))
 
 
 if __name__ == "__main__":
