@@ -43,6 +43,7 @@ import heli_mj.plant
 from heli_mj import controllers
 from heli_mj.io import atomic_write_text
 from heli_mj.rig import load_rig, rig_mjcf, rig_params
+from heli_mj.rigopt import RIG_SCENARIOS
 
 CASES = ((1, 1), (50, 1), (50, 2), (500, 1), (500, 2))  # (N, threads)
 
@@ -66,9 +67,9 @@ environments, one after another through all its ticks.
 """
 
 
-RIGS = {  # rig: (scenario, MJCF or None for the shipped heli2dof.xml, plants)
-    "thesis": ("thesis_sine", None, heli_mj.PLANTS),
-    "aero": ("aero_sine", "aero", ("thrust",)),
+RIGS = {  # rig: (its default scenario, MJCF or None for the shipped heli2dof.xml, plants)
+    "thesis": (RIG_SCENARIOS["thesis"], None, heli_mj.PLANTS),
+    "aero": (RIG_SCENARIOS["aero"], "aero", ("thrust",)),
 }
 
 
