@@ -26,6 +26,7 @@ Records the commit, the CPU and its core count, the load average before and afte
 from __future__ import annotations
 
 import datetime
+import math
 import os
 import platform
 import subprocess
@@ -55,8 +56,10 @@ LINKS = (
 )
 
 
-def session(scenario, name: str, rate: float, seconds: float | None, emu_args, realtime: bool, out_dir=None) -> dict:
-    """One emulator subprocess and one loop here; the loop's timing, latency, stop and IAE."""
+def session(scenario, name: str, rate: float, seconds: float | None, emu_args, realtime: bool, out_dir=None,
+            spin: float | None = None) -> dict:
+    """One emulator subprocess and one loop here (``spin``: :attr:`HilConfig.spin`, ``hil --spin``); the loop's
+    timing, latency, stop and IAE."""
     sc_path = os.path.join(REPO, "scenarios", f"{scenario.name}.toml")
     emu = subprocess.Popen(
         [sys.executable, "-m", "heli_mj.cli", "emulate", "--listen", "udp://127.0.0.1:0", "--scenario", sc_path,
@@ -71,7 +74,7 @@ def session(scenario, name: str, rate: float, seconds: float | None, emu_args, r
         url = line.split()[-1]
         setup = resolve(scenario.replace(control_rate=rate))
         ctrl = heli_mj.make_controller(name, scenario=setup)
-        res = run_hil(setup, ctrl, rigio.open_rig(url), HilConfig(realtime=realtime, connect_timeout=30.0),
+        res = run_hil(setup, ctrl, rigio.open_rig(url), HilConfig(realtime=realtime, connect_timeout=30.0, spin=spin),
                       duration=seconds, announce=lambda s: None)  # fmt: skip
     finally:
         emu.terminate()
@@ -210,13 +213,15 @@ def measure(args) -> dict:
     seconds = args.timing_s or sc.duration
     timing, bare = [], []
     for realtime in (False, True):
-        for rate in (500.0, 1000.0):
-            r = session(sc, "fsmc", rate, seconds, [], realtime)
+        # without privileges, 1 kHz also with the whole wait spun (hil --spin all): a sleeping loop wakes when the
+        # scheduler lets it
+        for rate, spin in ((500.0, None), (1000.0, None), *(() if realtime else ((1000.0, math.inf),))):
+            r = session(sc, "fsmc", rate, seconds, [], realtime, spin=spin)
             r["asked_realtime"] = realtime
             timing.append(r)
             tm = r["timing"]
-            print(f"timing {rate:g} Hz realtime={realtime}: skipped {tm['skipped']}, late {tm['late']} of "
-                  f"{tm['scheduled']}, period {tm['period_ms']}", file=sys.stderr)  # fmt: skip
+            print(f"timing {rate:g} Hz realtime={realtime} spin={tm.get('spin_ms')}: skipped {tm['skipped']}, late "
+                  f"{tm['late']} of {tm['scheduled']}, period {tm['period_ms']}", file=sys.stderr)  # fmt: skip
         b = bare_session(1000.0, seconds, realtime)
         bare.append(b)
         print(f"bare 1000 Hz realtime={realtime}: skipped {b['skipped']}, late {b['late']}, period {b['period_ms']}",
@@ -258,6 +263,12 @@ def _f(v, fmt=".3f") -> str:
 def _skipped(tm: dict) -> int:
     """The ticks skipped (a result of before they were named so calls them ``overruns``)."""
     return tm["skipped"] if "skipped" in tm else tm["overruns"]
+
+
+def _spin(tm: dict) -> str:
+    """The loop's spin at the end of each wait (a result of before ``hil --spin`` spun 0.1 ms)."""
+    sp = tm.get("spin_ms", 0.1)
+    return "all" if sp == "all" else f"{sp:g} ms"
 
 
 def _late(tm: dict) -> int:
@@ -323,15 +334,18 @@ def render(result: dict) -> str:
         f"p99 ≤ {GOAL_1KHZ['period_p99_ms']:g} ms, with or without privileges. Latency: from sending a command to "
         "the loop's first tick holding a measurement that answers it (up to one loop period of waiting included).",
         "",
-        "| rate | privileges asked | in effect (loop) | skipped | late | period p50 / p99 / max, ms | exec p99, ms "
-        "| latency p50 / p99, ms | IAE | 1 kHz goal |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "Spin: the last part of each wait the loop spins on the clock rather than sleeps (`hil --spin`; 0.1 ms "
+        "by default; all: the whole wait, one core kept busy).",
+        "",
+        "| rate | privileges asked | in effect (loop) | spin | skipped | late | period p50 / p99 / max, ms "
+        "| exec p99, ms | latency p50 / p99, ms | IAE | 1 kHz goal |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in result["timing"]:
         tm, lat, p = r["timing"], r["latency_ms"], r["timing"]["period_ms"]
         asked, held = _privileges(r)
         lines.append(
-            f"| {r['rate_hz']:g} Hz | {asked} | {held} | {_skipped(tm)} of {tm['scheduled']} | {_late(tm)} | "
+            f"| {r['rate_hz']:g} Hz | {asked} | {held} | {_spin(tm)} | {_skipped(tm)} of {tm['scheduled']} | {_late(tm)} | "
             f"{_f(p['p50'])} / {_f(p['p99'])} / {_f(p['max'])} | {_f(tm['exec_ms']['p99'])} | "
             f"{_f(lat['p50'])} / {_f(lat['p99'])} | {_f(r['iae'], '.4g')} | {_goal(tm)} |"
         )

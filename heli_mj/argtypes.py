@@ -77,6 +77,17 @@ def milliseconds(text: str) -> float:
     return value / 1000.0
 
 
+def spin(text: str) -> float:
+    """``hil --spin MS|all``: ms of each wait spun rather than slept, a finite number >= 0, or ``all`` (the whole
+    wait); returned in seconds (``all``: ``math.inf``)."""
+    if text.strip().lower() == "all":
+        return math.inf
+    try:
+        return milliseconds(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0 ms or 'all', got {text!r}") from None
+
+
 hertz = finite_positive("a rate in Hz")
 """A rate in Hz (``--rate HZ``): a finite number > 0, in Hz."""
 

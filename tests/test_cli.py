@@ -247,6 +247,7 @@ def test_hil_takes_the_run_set_up_before_opening_the_rig(tmp_path, monkeypatch):
         (("--rig", "aero", "--controller", "lqr"), "lqr cannot run on this rig"),
         (("--scenario", "step", "--gains", tmp_path / "none.json"), "none.json"),
         (("--scenario", "step", "--link-timeout", "0"), "--link-timeout must be a finite number > 0 ms"),
+        (("--scenario", "step", "--spin", "-1"), "--spin: expected a finite number >= 0 ms or 'all'"),
         (("--controller", "nope"), "unknown controller 'nope'"),
         (("--rig", "aero", "--scenario", "step", "--out", theirs), "did not write there"),  # no note first
     ):

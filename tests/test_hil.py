@@ -11,7 +11,9 @@ on a simulated clock, so their counts are exact; nothing asserts on wall-clock t
 from __future__ import annotations
 
 import binascii
+import dataclasses
 import json
+import math
 import os
 import signal
 import socket
@@ -175,9 +177,10 @@ def test_a_second_session_on_the_same_rig_is_heard(short):
     setup = _realtime(short, duration=0.3)
     sent = 0
     with EmulatorThread(setup) as emu:
-        for _ in range(2):
-            res = run_hil(setup, heli_mj.make_controller("fsmc", scenario=setup), rigio.open_rig(emu.url), NO_RT)
-            assert res.stop is Stop.COMPLETED
+        for spin, said in ((None, 0.1), (math.inf, "all")):  # the second spins the whole wait (hil --spin all)
+            config = dataclasses.replace(NO_RT, spin=spin)
+            res = run_hil(setup, heli_mj.make_controller("fsmc", scenario=setup), rigio.open_rig(emu.url), config)
+            assert res.stop is Stop.COMPLETED and res.timing["spin_ms"] == said
             sent += res.link["frames_out"]
         report = emu.stop()
     # every command of both sessions was accepted: the second's numbers start again at 1 (a new session)

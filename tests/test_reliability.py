@@ -1130,6 +1130,7 @@ def test_the_rig_python_api_raises_the_projects_errors(ws):
         lambda: HilConfig(cpu=-1), lambda: HilConfig(cpu="0"), lambda: HilConfig(cpu=True),
         lambda: HilConfig(cpu=10**6), lambda: HilConfig(link_timeout="x"), lambda: HilConfig(priority=0),
         lambda: HilConfig(connect_timeout=None), lambda: HilConfig(realtime=1),
+        lambda: HilConfig(spin=-1e-4), lambda: HilConfig(spin=float("nan")), lambda: HilConfig(spin="all"),
         lambda: run_hil(None, ctrl, rig), lambda: run_hil(setup, None, rig), lambda: run_hil(setup, ctrl, "udp://x:1"),
         lambda: run_hil(setup, ctrl, rig, duration=-1.0),  # was accepted
         lambda: run_hil(setup, ctrl, rig, duration="1"), lambda: run_hil(setup, ctrl, rig, config={}),
@@ -1148,6 +1149,7 @@ def test_the_rig_python_api_raises_the_projects_errors(ws):
     good = EmulatorConfig("udp://127.0.0.1:0", counts=(np.int64(2880), 4096), duration=math.inf)
     assert good.counts == (2880, 4096) and type(good.counts[0]) is int
     assert HilConfig(cpu=np.int64(min(os.sched_getaffinity(0)))).cpu == min(os.sched_getaffinity(0))
+    assert HilConfig(spin=math.inf).spin == math.inf and HilConfig(spin=np.float32(0)).spin == 0.0
 
 
 class ReadingWire(LockstepWire):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from heli_mj.argtypes import milliseconds, seconds
+from heli_mj.argtypes import milliseconds, seconds, spin
 from heli_mj.cli.options import (
     RUN_FILES_TEXT,
     add_controller,
@@ -34,6 +34,7 @@ def _cmd_hil(args: argparse.Namespace) -> int:
         connect_timeout=args.connect_timeout,
         realtime=not args.no_realtime,
         cpu=args.cpu,
+        spin=args.spin,
         estimator=args.estimator,
     )
     rig = rigio.open_rig(args.connect)
@@ -109,6 +110,14 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--no-realtime", action="store_true", help="do not ask for SCHED_FIFO and mlockall")
     p.add_argument("--cpu", type=int, default=None, help="pin the loop to this CPU")
+    p.add_argument(
+        "--spin",
+        type=spin,
+        default=None,
+        metavar="MS|all",
+        help="spin the last MS ms of each wait rather than sleep (default 0.1); all: the whole wait, one core kept "
+        "busy, which holds 1 kHz without SCHED_FIFO",
+    )
     add_out(p, f"log.csv (rig-log format), timing.json and a run's files ({RUN_FILES_TEXT})")
     add_json(p, "the metrics with timing, latency and stop")
     add_rrd(p, "the session")

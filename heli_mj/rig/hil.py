@@ -88,7 +88,7 @@ its sample came)."""
 SPIN = 100e-6
 """s at the end of each wait for a deadline that the loop spins on the clock rather than sleeps: a sleep wakes
 some tens of µs late even with the timer slack at 1 ns (a tick 0.1 ms late is late at 1 kHz); the spin costs a
-tenth of a core at 1 kHz."""
+tenth of a core at 1 kHz. :attr:`HilConfig.spin` sets another (``math.inf``: the whole wait)."""
 
 DRIFT = 1e-3
 """Hardware-timed: how fast, in periods per tick, the loop lets its estimate of when the board's samples come
@@ -124,6 +124,9 @@ class HilConfig:
       realtime: try SCHED_FIFO and mlockall (each is used only where permitted, and reported).
       priority: the SCHED_FIFO priority.
       cpu: pin the loop to this CPU (None: leave the affinity alone).
+      spin: s at the end of each wait the loop spins rather than sleeps (None: :data:`SPIN`; ``math.inf``: the
+        whole wait, a core kept busy, which holds the period without SCHED_FIFO, where a sleeping loop wakes when
+        the scheduler lets it).
       estimator: one of :data:`heli_mj.sim.sensors.ESTIMATORS` (None: the scenario's ``[sensors] estimator``;
         ``derivative`` when that is ``none`` but the rig sends no rates). ``lowpass2`` takes the scenario's
         ``sensors.omega`` and ``sensors.zeta``.
@@ -134,6 +137,7 @@ class HilConfig:
     realtime: bool = True
     priority: int = 50
     cpu: int | None = None
+    spin: float | None = None
     estimator: str | None = None
 
     def __post_init__(self) -> None:
@@ -146,6 +150,11 @@ class HilConfig:
         if not (0 < ct < math.inf):
             raise InputError(f"--connect-timeout must be a finite number > 0 s, got {ct:g}")
         flag("realtime", self.realtime)
+        if self.spin is not None:
+            sp = real("spin (s)", self.spin)
+            if not sp >= 0:
+                raise InputError(f"--spin must be a number >= 0 ms or 'all', got {sp * 1000:g}")
+            object.__setattr__(self, "spin", sp)
         whole("priority (SCHED_FIFO)", self.priority, 1, 99)
         if self.cpu is not None:
             cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
@@ -270,7 +279,7 @@ def run_hil(
     say = announce or _say
     stream = None if live is None else _open_live(live, session, say)
     rt_info, restore = realtime_setup(config.realtime, config.priority, config.cpu)
-    session.clock = clock if clock is not None else MonotonicClock(SPIN)
+    session.clock = clock if clock is not None else MonotonicClock(SPIN if config.spin is None else config.spin)
     try:
         with SignalFlag() as signals, gc_paused() as pause, user:
             session.run(rig, signals, say, stream)
@@ -723,10 +732,17 @@ class _Session:
             "period_ms": _stats_ms(periods),
             "exec_ms": _stats_ms(self.execs[ran]),
             "rates": self.rates_source,
+            "spin_ms": None if self.lockstep or self.paced else _spin_ms(self.clock),
             "realtime": rt_info,
             "gc_collections": int(collections),
             "live": None if stream is None else {"url": stream.url, "rows_sent": live_rows},
         }
+
+
+def _spin_ms(clock) -> float | str | None:
+    """The host clock's spin at the end of each wait, ms (``all``: the whole wait); None for another clock."""
+    spin = getattr(clock, "spin", None) if isinstance(clock, MonotonicClock) else None
+    return None if spin is None else "all" if math.isinf(spin) else spin * 1000.0
 
 
 def rig_log(res: HilResult):
