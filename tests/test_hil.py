@@ -875,23 +875,28 @@ def test_the_hil_figures_in_the_docs_are_the_committed_benchmark_result():
     cores = f"{r['cpus']} cores of an {r['cpu_model']}"
     assert f"on {cores}, with a 1-minute load average of {l1:.2f} at the start and {after:.2f} at the end" in docs
     assert f"{cores}, a 1-minute load average of {l1:.2f} at the start" in readme
-    rows = {(t["rate_hz"], t["asked_realtime"]): t["timing"] for t in r["timing"]}
-    latency = {t["rate_hz"]: t["latency_ms"]["p50"] for t in r["timing"] if not t["asked_realtime"]}
+    # (rate, privileges asked, spin): a result of before `hil --spin` spun 0.1 ms
+    rows = {(t["rate_hz"], t["asked_realtime"], t["timing"].get("spin_ms", 0.1)): t["timing"] for t in r["timing"]}
+    latency = {t["rate_hz"]: t["latency_ms"]["p50"] for t in r["timing"]
+               if not t["asked_realtime"] and t["timing"].get("spin_ms", 0.1) == 0.1}  # fmt: skip
     bare = {b["asked_realtime"]: b for b in r["bare"]}
-    assert (f"At 1 kHz without privileges (neither process asked for any): {ticks(rows[1000.0, False])}; with "
-            f"SCHED_FIFO and `mlockall`: {ticks(rows[1000.0, True])}.") in docs  # fmt: skip
+    assert (f"At 1 kHz without privileges (neither process asked for any): {ticks(rows[1000.0, False, 0.1])}; with "
+            f"the whole wait spun (`hil --spin all`): {ticks(rows[1000.0, False, 'all'])}; with SCHED_FIFO and "
+            f"`mlockall`: {ticks(rows[1000.0, True, 0.1])}.") in docs  # fmt: skip
     met = all(
-        tm["skipped"] <= 1e-3 * tm["scheduled"] and tm["period_ms"]["p99"] <= 1.02 for (rate, _), tm in rows.items()
-        if rate == 1000.0
-    )  # fmt: skip
+        tm["skipped"] <= 1e-3 * tm["scheduled"] and tm["period_ms"]["p99"] <= 1.02
+        for tm in (rows[1000.0, False, "all"], rows[1000.0, True, 0.1])
+    )
     assert ("Both are within the goal" in docs) == met
     assert f"gave {ticks(bare[False])} without privileges and {ticks(bare[True])} with them" in docs
-    assert f"At 500 Hz: {ticks(rows[500.0, False])} without privileges; {ticks(rows[500.0, True])} with them." in docs
-    assert f"The longest tick with SCHED_FIFO took {rows[1000.0, True]['exec_ms']['max']:.2f} ms at 1 kHz" in docs
+    assert (f"At 500 Hz: {ticks(rows[500.0, False, 0.1])} without privileges; {ticks(rows[500.0, True, 0.1])} with "
+            "them.") in docs  # fmt: skip
+    assert f"The longest tick with SCHED_FIFO took {rows[1000.0, True, 0.1]['exec_ms']['max']:.2f} ms at 1 kHz" in docs
     assert ("no garbage collection ran in any session" in docs) == (
         all(t["gc_collections"] == 0 for t in rows.values()) and r["acceptance"]["timing"]["gc_collections"] == 0
     )
-    assert (f"at 1 kHz had {ticks(rows[1000.0, False])} without privileges and {ticks(rows[1000.0, True])} with "
+    assert (f"at 1 kHz had {ticks(rows[1000.0, False, 0.1])} without privileges, "
+            f"{ticks(rows[1000.0, False, 'all'])} with `--spin all` and {ticks(rows[1000.0, True, 0.1])} with "
             "SCHED_FIFO") in readme  # fmt: skip
     a = r["acceptance"]
     tm, sim = a["timing"], a["simulated_iae_scenario_rate"]
