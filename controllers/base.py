@@ -360,12 +360,17 @@ class Controller:
             raise InputError(f"n must be a positive integer, got {n!r}")
         if self._G.shape[0] not in (1, n):
             raise InputError(f"{type(self).__name__} has {self._G.shape[0]} gain records; cannot run {n} environments")
+        was = self.n
         self.n = int(n)
-        # the kernels write the signals into one (S, N, 2) block; `signals` holds views of it
-        self._sig = np.zeros((len(self.signal_names), self.n, 2))
-        self._on = np.ones(self.n, dtype=np.bool_)
-        self.signals = {k: self._sig[j] for j, k in enumerate(self.signal_names)}
-        self._reset_state()
+        try:
+            # the kernels write the signals into one (S, N, 2) block; `signals` holds views of it
+            self._sig = np.zeros((len(self.signal_names), self.n, 2))
+            self._on = np.ones(self.n, dtype=np.bool_)
+            self.signals = {k: self._sig[j] for j, k in enumerate(self.signal_names)}
+            self._reset_state()
+        except (ValueError, MemoryError):  # the arrays of n environments: beyond numpy's dimensions or the memory
+            self.n = was
+            raise InputError(f"controller {self.name}: cannot hold the state of {n} environments; run fewer") from None
 
     def _reset_state(self) -> None:
         pass

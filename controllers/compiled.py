@@ -47,7 +47,7 @@ from typing import ClassVar, Sequence
 import numpy as np
 
 from heli_mj.controllers.base import Controller, Gains
-from heli_mj.errors import GainError, HeliMjError, InputError, MissingDependency, MissingFileError
+from heli_mj.errors import GainError, InputError, MissingDependency, MissingFileError
 from heli_mj.io import path_argument
 from heli_mj.model.mjcf import nominal_params
 from heli_mj.model.params import HeliParams, RigParams, v_max
@@ -360,14 +360,6 @@ class CompiledController(Controller):
     @classmethod
     def default_gains(cls) -> CompiledGains:
         return CompiledGains()
-
-    def reset(self, n: int) -> None:
-        try:
-            super().reset(n)
-        except HeliMjError:
-            raise
-        except (ValueError, MemoryError):  # the arrays of n environments: beyond numpy's dimensions or the memory
-            raise InputError(f"controller {self.name}: cannot hold the state of {n} environments; run fewer") from None
 
     def _reset_state(self) -> None:
         words = -(-self._lib.state_size // 8)  # the state holds doubles: float64 rows keep it aligned

@@ -123,6 +123,17 @@ def test_non_finite_measurements_raise(name, bad):
         c(0.0, q, np.zeros((2, 2)), np.zeros(2), np.zeros(2), np.zeros(2))
 
 
+@pytest.mark.parametrize("name", NAMES)
+def test_a_batch_too_large_to_hold_is_one_line_and_the_controller_still_runs(name):
+    c = controllers.make_controller(name)
+    c.reset(2)
+    with pytest.raises(InputError, match=f"controller {name}: cannot hold the state of 10{'0' * 30} environments"):
+        c.reset(10**31)  # was numpy's ValueError (beyond its dimensions)
+    assert c.n == 2
+    out = c(0.0, np.zeros((2, 2)), np.zeros((2, 2)), np.zeros(2), np.zeros(2), np.zeros(2))
+    assert out.shape == (2, 2) and np.all(np.isfinite(out))
+
+
 def test_gains_records_validate_and_round_trip(tmp_path):
     thesis = [48.886, 8.0911, 50, 46.2291, 50, 9.9101]
     g = SuperTwistingGains.from_vector(thesis)
