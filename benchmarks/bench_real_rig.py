@@ -163,7 +163,7 @@ def closed_loops(lg, path: Path, params) -> dict:
 def measure(args) -> dict:
     from heli_mj.model.mjcf import rig_mjcf
     from heli_mj.sysid.logs import read_log
-    from heli_mj.sysid.member import identify_member, predict_twin
+    from heli_mj.sysid.member import FIT_WINDOW, identify_member, predict_twin
 
     if not args.data:
         raise SystemExit("--data DIR is required to measure (the folder of log.toml manifests)")
@@ -182,7 +182,7 @@ def measure(args) -> dict:
     for held, paths in groups.items():
         train = [logs[p] for p in manifests if p not in paths]
         t0 = time.perf_counter()
-        fit = identify_member(train, rig_mjcf("aero"), window=args.fit_window or args.window, max_iter=args.max_iter,
+        fit = identify_member(train, rig_mjcf("aero"), window=args.fit_window or FIT_WINDOW, max_iter=args.max_iter,
                               states=args.window_states)  # fmt: skip
         elapsed = time.perf_counter() - t0
         params = fit.params  # a physical member's always (the last iterate when not converged)
@@ -206,7 +206,7 @@ def measure(args) -> dict:
     # every log together, as `heli-mj identify --rig aero` fits a folder: its defaults, on 2 threads
     defaults = {k: v.default for k, v in inspect.signature(identify_member).parameters.items()}
     t0 = time.perf_counter()
-    whole = identify_member([logs[p] for p in manifests], rig_mjcf("aero"), window=args.fit_window or args.window,
+    whole = identify_member([logs[p] for p in manifests], rig_mjcf("aero"), window=args.fit_window or FIT_WINDOW,
                             states=args.window_states)  # fmt: skip
     fit_all = {"seconds": time.perf_counter() - t0, "logs": len(manifests), "threads": defaults["threads"],
                "iterations": whole.fit["iterations"], "fit_rms": whole.fit["rms"], "max_iter": defaults["max_iter"],
@@ -253,7 +253,7 @@ def measure(args) -> dict:
         "cpus": os.cpu_count(),
         "load_average_before_after": [[round(v, 2) for v in load_before], [round(v, 2) for v in load_after]],
         "provisional": loaded(load_before[0], os.cpu_count()),
-        "settings": {"window_s": args.window, "fit_window_s": args.fit_window or args.window,
+        "settings": {"window_s": args.window, "fit_window_s": args.fit_window or FIT_WINDOW,
                      "max_iter": args.max_iter, "window_states": args.window_states},
         "seconds": total,
         "folds": folds,
@@ -407,9 +407,10 @@ def closed_loop_lines(r: dict, met) -> list[str]:
 
 def add_arguments(ap) -> None:
     ap.add_argument("--data", required=False, help="the folder of Quanser Aero logs with log.toml manifests")
-    ap.add_argument("--window", type=float, default=1.0, help="window length, s (default 1)")
-    ap.add_argument("--max-iter", type=int, default=25, help="largest number of fit iterations (default 25)")
-    ap.add_argument("--fit-window", type=float, default=None, help="the fit's window, s (default: --window)")
+    ap.add_argument("--window", type=float, default=1.0, help="the predictions' window length, s (default 1)")
+    ap.add_argument("--max-iter", type=int, default=60, help="largest number of fit iterations (default 60)")
+    ap.add_argument("--fit-window", type=float, default=None,
+                    help="the fit's window, s (default: identify --rig's, heli_mj.sysid.member.FIT_WINDOW)")
     ap.add_argument("--window-states", choices=("auto", "free", "measured"), default="auto",
                     help="the fit's window states (identify --window-states; default auto)")
 

@@ -292,7 +292,7 @@ def test_identify_rig_writes_its_folder_whole_with_the_status_first_and_exits_by
 
     write_log(tmp_path / "s.csv", aero_session(aero_truth(), 14, duration=4.0, noise=5e-4))
     out = cli("identify", "--rig", "aero", tmp_path / "s.csv", "--out", tmp_path / "cal", "--max-iter", "1",
-              "--quiet", cwd=tmp_path)  # fmt: skip
+              "--window", "1", "--quiet", cwd=tmp_path)  # fmt: skip
     assert out.returncode == 1, out.stdout + out.stderr
     assert sorted(p.name for p in (tmp_path / "cal").iterdir()) == ["aero_identified.xml", "params.json",
                                                                       "report.md"]  # fmt: skip
@@ -332,6 +332,14 @@ def test_the_member_fit_is_the_same_on_one_thread_or_two():
     from heli_mj.sysid.member import identify_member
 
     logs = [aero_session(aero_truth(), 5, duration=4.0, noise=5e-4)]
+    for window in (1.0, 4.0):  # 4 s: one window, one environment under the base model (left unstepped on two
+        # threads before: its residuals were whatever the buffer held)
+        one, two = (identify_member(logs, rig_mjcf("aero"), window=window, max_iter=3, threads=t).as_dict()
+                    for t in (1, 2))  # fmt: skip
+        for d in (one, two):
+            d["fit"].pop("elapsed_s")
+        assert one == two
+        assert one["fit"]["rms_base"][0] < 0.2, one["fit"]  # the base model's residual: the replay's, not noise
     one, two = (identify_member(logs, rig_mjcf("aero"), max_iter=3, threads=t).as_dict() for t in (1, 2))
     for d in (one, two):
         d["fit"].pop("elapsed_s")
@@ -472,17 +480,24 @@ def mujoco_sessions(tmp_path_factory):
 
 def test_the_aero_round_trip_on_mujoco_closed_loops_through_the_encoders_and_the_filter(mujoco_sessions):
     """Logs generated as a rig makes them (MuJoCo, not the twin the fit steps; quantised, noisy, filtered, in
-    closed loop): with the windows' starting states fitted, every parameter comes back within 3 %. Held at the
-    state recovered from the filtered, quantised angles instead, the pitch damping comes out far too high: the
-    recovered rate's error passes into the parameters, and more damping is what makes a wrong start matter less
-    (docs/identification.md, "Window states on filtered, quantised logs")."""
-    from heli_mj.sysid.member import identify_member
+    closed loop): with 1-s windows whose starting states are fitted, every parameter comes back within 3 %. Held
+    at the state recovered from the filtered, quantised angles instead, the pitch damping of 1-s windows comes
+    out far too high: the recovered rate's error passes into the parameters, and more damping is what makes a
+    wrong start matter less. Over windows as long as the member's default (:data:`FIT_WINDOW`, here each 3-s log
+    whole) the start's error weighs little beside the dynamics, and held states give every parameter within 3 %
+    too (docs/identification.md, "Window states on filtered, quantised logs")."""
+    from heli_mj.sysid.member import FIT_WINDOW, identify_member
 
+    assert FIT_WINDOW >= 3.0  # each log below is one window
     truth, logs = mujoco_sessions
     names = ("Mpp", "Bp", "gain_p", "By", "gain_y")
-    free = identify_member(logs, rig_mjcf("aero"), params=names, states="free")
+    free = identify_member(logs, rig_mjcf("aero"), params=names, states="free", window=1.0)
     assert free.ok and not free.held, free.table()
     for n in names:
         assert getattr(free.params, n) == pytest.approx(getattr(truth, n), rel=0.03), n
+    short = identify_member(logs, rig_mjcf("aero"), params=names, states="measured", window=1.0)
+    assert short.params.Bp > 1.3 * truth.Bp, short.table()
     held = identify_member(logs, rig_mjcf("aero"), params=names, states="measured")
-    assert held.params.Bp > 1.3 * truth.Bp, held.table()
+    assert held.ok and held.fit["window_states"] == {"fitted": 0, "measured": 2}, held.table()
+    for n in names:
+        assert getattr(held.params, n) == pytest.approx(getattr(truth, n), rel=0.03), n

@@ -11,6 +11,7 @@ from heli_mj.argtypes import encoder_counts
 from heli_mj.errors import InputError, ParameterError
 from heli_mj.sysid.identify import DEFAULT_PARAMS, FREE, WINDOW, check_names, identify, write_results
 from heli_mj.sysid.logs import read_log
+from heli_mj.sysid.member import FIT_WINDOW
 
 
 def _fixed_arg(items: list[str] | None) -> dict[str, float]:
@@ -53,7 +54,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         fixed=_fixed_arg(args.fixed),
         plant=args.plant,
         mjcf=args.mjcf,
-        window=args.window,
+        window=WINDOW if args.window is None else args.window,
         encoder_counts=counts,
         nthread=args.threads,
         max_iter=args.max_iter,
@@ -90,7 +91,8 @@ def _cmd_identify_member(args: argparse.Namespace) -> int:
     logs = [read_log(p, columns=args.columns, env=args.env, variable=args.variable) for p in args.logs]
     names = args.params if args.params != ",".join(DEFAULT_PARAMS) else ",".join(MEMBER_DEFAULT)
     quiet = args.quiet or args.json
-    res = identify_member(logs, path, params=names, window=args.window, max_iter=args.max_iter,
+    window = FIT_WINDOW if args.window is None else args.window
+    res = identify_member(logs, path, params=names, window=window, max_iter=args.max_iter,
                           states=args.window_states, threads=max(1, args.threads or (os.cpu_count() or 1)),
                           progress=None if quiet else (lambda line: print(line, file=sys.stderr)))  # fmt: skip
     if args.out:
@@ -136,7 +138,8 @@ def add_parser(sub) -> None:
     p.add_argument("--window-states", choices=("auto", "free", "measured"), default="auto",
                    help="with --rig: fit each window's starting state (free), hold it at the measured state as "
                    "predict does (measured), or auto: measured when every log has logged rates (default auto)")
-    p.add_argument("--window", type=float, default=WINDOW, metavar="S", help=f"window length, s (default {WINDOW:g})")
+    p.add_argument("--window", type=float, default=None, metavar="S",
+                   help=f"window length, s (default {WINDOW:g}; with --rig {FIT_WINDOW:g})")  # fmt: skip
     p.add_argument(
         "--encoder-counts",
         type=encoder_counts,

@@ -135,7 +135,8 @@ class TwinReplay:
         out_d = np.empty((n_l, n_s * w, 2)) if with_rates else None
         scratch = np.empty_like(x)
         volts = self.volts[:, : n_s * w]
-        edges = np.linspace(0, n_s * w, self.threads + 1).round().astype(int)
+        parts = max(1, min(self.threads, n_s * w))  # no empty part: one environment is one part, on 2 threads too
+        edges = np.linspace(0, n_s * w, parts + 1).round().astype(int)
 
         def chunk(c):  # environments edges[c]:edges[c+1]; each alone, so the split changes no bit
             lo, hi = edges[c], edges[c + 1]
@@ -150,11 +151,11 @@ class TwinReplay:
                 replay(xs, vs[k : k + 2], table[lo:hi], self.dt, self.n_sub, pair, scratch[lo:hi])
                 out[k + 1, lo:hi], out_d[k + 1, lo:hi] = pair[1], xs[:, [1, 3]]
 
-        if self.threads > 1 and n_s * w > 1:
+        if parts > 1:
             from concurrent.futures import ThreadPoolExecutor
 
-            with ThreadPoolExecutor(self.threads) as pool:
-                list(pool.map(chunk, range(self.threads)))
+            with ThreadPoolExecutor(parts) as pool:
+                list(pool.map(chunk, range(parts)))
         else:
             chunk(0)
         self.env_steps += (n_l - 1) * self.n_sub * n_s * w

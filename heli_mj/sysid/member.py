@@ -54,7 +54,7 @@ from heli_mj.sysid.riglog import RigLog
 if TYPE_CHECKING:
     from heli_mj.model.params import RigParams
 
-__all__ = ["MAX_LOG", "MEMBER_DEFAULT", "MEMBER_FREE", "PRIOR", "ROUND_OFF", "WHY_FIXED", "WINDOW_STATES",
+__all__ = ["FIT_WINDOW", "MAX_LOG", "MEMBER_DEFAULT", "MEMBER_FREE", "PRIOR", "ROUND_OFF", "WHY_FIXED", "WINDOW_STATES",
            "ZERO_START", "MemberFit", "MemberRig", "identify_member", "member_xml", "predict_twin",
            "with_inertias"]  # fmt: skip
 
@@ -66,6 +66,13 @@ MEMBER_DEFAULT: tuple[str, ...] = ("Mpp", "Bp", "By", "Fp", "Fy", "gain_p", "gai
                                    "spin_p", "spin_y")  # fmt: skip
 """Identified by default: inertias, damping, friction, thrust coefficients (and couplings), motor lags, and the
 rotors' spin reaction."""
+FIT_WINDOW = 3.5
+"""s: the windows a member's fit compares (``identify --rig``'s default ``--window``; predictions keep 1-s
+windows). Chosen by prediction on logs left out (``benchmarks/fit_window.md``: the public Aero logs, 1 to 5 s):
+over 1-s windows the error of each window's starting state, recovered from filtered, quantised closed-loop
+angles, weighs as much as the dynamics, and the fit takes it up as damping (the pitch damping 2–5× the free
+swing's); from 2 s on the folds take the free swing's damping, and at 3.5 s the left-out closed loops, windows
+and free runs come out best together."""
 WINDOW_STATES = ("auto", "free", "measured")
 """How the windows' starting states enter the fit: ``free`` unknowns (eliminated at each step), ``measured``
 (held at the estimates from the log, as ``heli-mj predict`` starts its windows), ``auto``: measured where the log
@@ -231,7 +238,7 @@ def identify_member(
     path: str | os.PathLike,
     *,
     params: Sequence[str] | str = MEMBER_DEFAULT,
-    window: float = 1.0,
+    window: float = FIT_WINDOW,
     max_iter: int = 30,
     progress: Callable[[str], None] | None = None,
     states: str = "auto",
