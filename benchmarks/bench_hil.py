@@ -345,7 +345,8 @@ def render(result: dict) -> str:
         tm, lat, p = r["timing"], r["latency_ms"], r["timing"]["period_ms"]
         asked, held = _privileges(r)
         lines.append(
-            f"| {r['rate_hz']:g} Hz | {asked} | {held} | {_spin(tm)} | {_skipped(tm)} of {tm['scheduled']} | {_late(tm)} | "
+            f"| {r['rate_hz']:g} Hz | {asked} | {held} | {_spin(tm)} | {_skipped(tm)} of {tm['scheduled']} | "
+            f"{_late(tm)} | "
             f"{_f(p['p50'])} / {_f(p['p99'])} / {_f(p['max'])} | {_f(tm['exec_ms']['p99'])} | "
             f"{_f(lat['p50'])} / {_f(lat['p99'])} | {_f(r['iae'], '.4g')} | {_goal(tm)} |"
         )
