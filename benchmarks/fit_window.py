@@ -16,10 +16,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from heli_mj.io import atomic_write_text  # noqa: E402
 
 KEYS = ("closed loop θ", "closed loop φ", "windows θ", "windows φ", "free run θ", "free run φ")
 """The six pooled prediction errors the score weighs alike (mrad)."""
@@ -93,18 +94,6 @@ def render(g: dict) -> str:
     return "\n".join(lines)
 
 
-def _write(path: str, text: str) -> None:
-    target = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, target)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("results", nargs="+", help="bench_real_rig.py result JSONs")
@@ -119,9 +108,9 @@ def main(argv=None) -> int:
     g = gather(paths)
     text = render(g)
     if args.out:
-        _write(args.out, json.dumps(g, indent=1) + "\n")
+        atomic_write_text(args.out, json.dumps(g, indent=1) + "\n")
     if args.md:
-        _write(args.md, text)
+        atomic_write_text(args.md, text)
     print(text)
     return 0
 

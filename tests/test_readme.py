@@ -145,9 +145,16 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
 
     logs = {g["log"]: g for g in r["logs"]}
     impulse, pulse = logs["pitch-impulse"], logs["yaw-pulse"]
-    assert (f"windows {mrad(impulse['heli_mj']['window_rms'][0])} mrad against "
-            f"{mrad(impulse['author']['window_rms'][0])}, free run {mrad(impulse['heli_mj']['free_run_rms'][0])} "
-            f"against {mrad(impulse['author']['free_run_rms'][0])}") in docs  # fmt: skip
+    c = json.loads((ROOT / "benchmarks" / "closed_loop_fit.json").read_text(encoding="utf-8"))
+    pre = c["preset"]  # the preset's open-loop figures (the same windows, states and filter as the benchmark's)
+    assert (f"impulse's windows {mrad(impulse['heli_mj']['window_rms'][0])} mrad against the preset's "
+            f"{mrad(pre['pitch-impulse']['window_rms'][0])} and the thesis' model's "
+            f"{mrad(impulse['author']['window_rms'][0])}, its free run {mrad(impulse['heli_mj']['free_run_rms'][0])} "
+            f"against {mrad(pre['pitch-impulse']['free_run_rms'][0])} and {mrad(impulse['author']['free_run_rms'][0])}; "
+            f"the yaw pulse's windows {mrad(pulse['heli_mj']['window_rms'][1])} against "
+            f"{mrad(pre['yaw-pulse']['window_rms'][1])} and {mrad(pulse['author']['window_rms'][1])}, its free run "
+            f"{mrad(pulse['heli_mj']['free_run_rms'][1])} against {mrad(pre['yaw-pulse']['free_run_rms'][1])} and "
+            f"{mrad(pulse['author']['free_run_rms'][1])}") in docs  # fmt: skip
     assert (f"free run ({mrad(pulse['heli_mj']['free_run_rms'][1])} mrad, the thesis' model "
             f"{mrad(pulse['author']['free_run_rms'][1])})") in docs  # fmt: skip
     closed = [g for g in r["logs"] if g["experiment"].startswith("closed-loop")]
@@ -175,10 +182,25 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     free = json.loads((ROOT / "benchmarks" / "real_rig_free_states.json").read_text(encoding="utf-8"))
     assert free["settings"]["window_states"] == "free"
     fr = ", ".join(mrad(v) for v in free["closed_loop"]["plants"]["heli_mj"]["rms"]).replace(", ", " / ")
-    held = ", ".join(mrad(v) for v in plants["heli_mj"]["rms"]).replace(", ", " / ")
-    assert f"closed loops to {fr} mrad (held: {held})" in docs
+    study = json.loads((ROOT / "benchmarks" / "fit_window.json").read_text(encoding="utf-8"))
+    one = next(x for x in study["rows"] if x["fit_window_s"] == free["settings"]["fit_window_s"] == 1.0)
+    held = " / ".join(f"{one['errors_mrad'][k]:.3g}" for k in ("closed loop θ", "closed loop φ"))
+    assert f"closed loops to {fr} mrad (held, 1-s windows: {held})" in docs
+    # the window study (benchmarks/fit_window.py): the default is its lowest score, quoted as measured
+    from heli_mj.sysid.member import FIT_WINDOW
+
+    assert study["best"]["fit_window_s"] == FIT_WINDOW == r["settings"]["fit_window_s"]
+    rows = {(x["fit_window_s"], x["max_iter"]): x for x in study["rows"]}
+    first = rows[1.0, 25]
+    assert (f"With 1-s windows (the default before) the left-out closed loops came out "
+            f"{first['errors_mrad']['closed loop θ']:.3g} / {first['errors_mrad']['closed loop φ']:.3g} mrad, the "
+            f"free runs {first['errors_mrad']['free run θ']:.3g} / {first['errors_mrad']['free run φ']:.3g} mrad") in docs
+    assert f"the folds took a pitch damping of {span(first['Bp'], 1e3, '.2g')}e-3 N·m·s" in docs
+    longer = [x["score"] for x in study["rows"] if x["fit_window_s"] >= 2.0]
+    assert f"{min(longer):.2f}–{max(longer):.2f} of the 1-s one" in docs
+    assert (f"(3 s: {rows[3.0, 25]['score']:.2f}, 3.5 s: {rows[3.5, 25]['score']:.2f}, 4 s: "
+            f"{rows[4.0, 25]['score']:.2f})") in docs  # fmt: skip
     # the closed-loop fit's experiment (benchmarks/closed_loop_fit.py)
-    c = json.loads((ROOT / "benchmarks" / "closed_loop_fit.json").read_text(encoding="utf-8"))
     ratio = {n: v["value"] / v["preset"] for n, v in c["params"].items()}
     assert f"damping of {c['params']['Bp']['value'] * 1e3:.3g}e-3 N·m·s" in docs
     assert f"comes out {ratio['gain_p']:.2f}× the preset's and the pitch inertia {ratio['Mpp']:.2f}×" in docs
