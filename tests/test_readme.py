@@ -150,7 +150,8 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert (f"impulse's windows {mrad(impulse['heli_mj']['window_rms'][0])} mrad against the preset's "
             f"{mrad(pre['pitch-impulse']['window_rms'][0])} and the thesis' model's "
             f"{mrad(impulse['author']['window_rms'][0])}, its free run {mrad(impulse['heli_mj']['free_run_rms'][0])} "
-            f"against {mrad(pre['pitch-impulse']['free_run_rms'][0])} and {mrad(impulse['author']['free_run_rms'][0])}; "
+            f"against {mrad(pre['pitch-impulse']['free_run_rms'][0])} and "
+            f"{mrad(impulse['author']['free_run_rms'][0])}; "
             f"the yaw pulse's windows {mrad(pulse['heli_mj']['window_rms'][1])} against "
             f"{mrad(pre['yaw-pulse']['window_rms'][1])} and {mrad(pulse['author']['window_rms'][1])}, its free run "
             f"{mrad(pulse['heli_mj']['free_run_rms'][1])} against {mrad(pre['yaw-pulse']['free_run_rms'][1])} and "
@@ -192,9 +193,10 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert study["best"]["fit_window_s"] == FIT_WINDOW == r["settings"]["fit_window_s"]
     rows = {(x["fit_window_s"], x["max_iter"]): x for x in study["rows"]}
     first = rows[1.0, 25]
+    e1 = first["errors_mrad"]
     assert (f"With 1-s windows (the default before) the left-out closed loops came out "
-            f"{first['errors_mrad']['closed loop θ']:.3g} / {first['errors_mrad']['closed loop φ']:.3g} mrad, the "
-            f"free runs {first['errors_mrad']['free run θ']:.3g} / {first['errors_mrad']['free run φ']:.3g} mrad") in docs
+            f"{e1['closed loop θ']:.3g} / {e1['closed loop φ']:.3g} mrad, the "
+            f"free runs {e1['free run θ']:.3g} / {e1['free run φ']:.3g} mrad") in docs  # fmt: skip
     assert f"the folds took a pitch damping of {span(first['Bp'], 1e3, '.2g')}e-3 N·m·s" in docs
     longer = [x["score"] for x in study["rows"] if x["fit_window_s"] >= 2.0]
     assert f"{min(longer):.2f}–{max(longer):.2f} of the 1-s one" in docs
