@@ -1,7 +1,9 @@
 """How long the Aero's fit windows should be: ``bench_real_rig.py`` results for several ``--fit-window``, side by side.
 
-``for w in 1 2 2.5 3.5 5; do python benchmarks/bench_real_rig.py --data DIR --fit-window $w --out fw$w.json; done``
-then ``python benchmarks/fit_window.py fw*.json --out benchmarks/fit_window.json --md benchmarks/fit_window.md``.
+``for w in 1 2 2.5 3 3.5 4 5; do python benchmarks/bench_real_rig.py --data DIR --fit-window $w --max-iter 25
+--out fw$w.json; done`` (the committed study adds the default run, ``benchmarks/real_rig.json``: 3.5 s, 60
+iterations at most), then ``python benchmarks/fit_window.py fw*.json --out benchmarks/fit_window.json --md
+benchmarks/fit_window.md``.
 
 Each result is a full leave-one-experiment-out run (calibrate on the other experiments with windows of that
 length, predict the left-out logs with 1-s windows, free runs and each closed-loop log's own controller). This
