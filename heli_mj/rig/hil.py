@@ -741,8 +741,10 @@ class _Session:
 
 def _spin_ms(clock) -> float | str | None:
     """The host clock's spin at the end of each wait, ms (``all``: the whole wait); None for another clock."""
-    spin = getattr(clock, "spin", None) if isinstance(clock, MonotonicClock) else None
-    return None if spin is None else "all" if math.isinf(spin) else spin * 1000.0
+    spin = getattr(clock, "spin", None)
+    if isinstance(spin, bool) or not isinstance(spin, numbers.Real):
+        return None
+    return "all" if math.isinf(spin) else float(spin) * 1000.0
 
 
 def rig_log(res: HilResult):
