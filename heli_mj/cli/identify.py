@@ -11,7 +11,7 @@ from heli_mj.argtypes import encoder_counts
 from heli_mj.errors import InputError, ParameterError
 from heli_mj.sysid.identify import DEFAULT_PARAMS, FREE, WINDOW, check_names, identify, write_results
 from heli_mj.sysid.logs import read_log
-from heli_mj.sysid.member import FIT_WINDOW
+from heli_mj.sysid.member import FIT_WINDOW, MAX_ITER
 
 
 def _fixed_arg(items: list[str] | None) -> dict[str, float]:
@@ -30,6 +30,11 @@ def _fixed_arg(items: list[str] | None) -> dict[str, float]:
             except ValueError:
                 raise ParameterError(f"--fixed {name}: {value.strip()!r} is not a number") from None
     return out
+
+
+def _max_iter(args: argparse.Namespace) -> dict:
+    """``--max-iter`` when given, else nothing: each fit's own default (the thesis rig's, a member's)."""
+    return {} if args.max_iter is None else {"max_iter": args.max_iter}
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:
@@ -57,7 +62,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         window=WINDOW if args.window is None else args.window,
         encoder_counts=counts,
         nthread=args.threads,
-        max_iter=args.max_iter,
+        **_max_iter(args),
         progress=None if quiet else (lambda line: print(line, file=sys.stderr)),
     )
     if args.out:
@@ -92,7 +97,7 @@ def _cmd_identify_member(args: argparse.Namespace) -> int:
     names = args.params if args.params != ",".join(DEFAULT_PARAMS) else ",".join(MEMBER_DEFAULT)
     quiet = args.quiet or args.json
     window = FIT_WINDOW if args.window is None else args.window
-    res = identify_member(logs, path, params=names, window=window, max_iter=args.max_iter,
+    res = identify_member(logs, path, params=names, window=window, **_max_iter(args),
                           states=args.window_states, threads=max(1, args.threads or (os.cpu_count() or 1)),
                           progress=None if quiet else (lambda line: print(line, file=sys.stderr)))  # fmt: skip
     if args.out:
@@ -154,7 +159,8 @@ def add_parser(sub) -> None:
     p.add_argument("--variable", metavar="NAME", help="the matrix of a .mat file that holds several")
     p.add_argument("--env", type=int, default=None, metavar="I", help="environment of a heli-mj run of several")
     p.add_argument("--threads", type=int, default=2, help="MuJoCo batch threads (default 2)")
-    p.add_argument("--max-iter", type=int, default=30, help="largest number of Gauss-Newton iterations (default 30)")
+    p.add_argument("--max-iter", type=int, default=None,
+                   help=f"largest number of Gauss-Newton iterations (default 30; with --rig {MAX_ITER})")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print params.json instead of the table")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=_cmd_identify)

@@ -39,6 +39,7 @@ _EXPORTS = {
     "Identification": "heli_mj.sysid.results",
     "LowPass2": "heli_mj.sysid.manifest",
     "FIT_WINDOW": "heli_mj.sysid.member",
+    "MAX_ITER": "heli_mj.sysid.member",
     "MAX_LOG": "heli_mj.sysid.member",
     "MEMBER_DEFAULT": "heli_mj.sysid.member",
     "MEMBER_FREE": "heli_mj.sysid.member",

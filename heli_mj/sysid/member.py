@@ -54,8 +54,8 @@ from heli_mj.sysid.riglog import RigLog
 if TYPE_CHECKING:
     from heli_mj.model.params import RigParams
 
-__all__ = ["FIT_WINDOW", "MAX_LOG", "MEMBER_DEFAULT", "MEMBER_FREE", "PRIOR", "ROUND_OFF", "WHY_FIXED", "WINDOW_STATES",
-           "ZERO_START", "MemberFit", "MemberRig", "identify_member", "member_xml", "predict_twin",
+__all__ = ["FIT_WINDOW", "MAX_ITER", "MAX_LOG", "MEMBER_DEFAULT", "MEMBER_FREE", "PRIOR", "ROUND_OFF", "WHY_FIXED",
+           "WINDOW_STATES", "ZERO_START", "MemberFit", "MemberRig", "identify_member", "member_xml", "predict_twin",
            "with_inertias"]  # fmt: skip
 
 MEMBER_FREE: tuple[str, ...] = ("Mpp", "Jy", "Jc", "Bp", "By", "Fp", "Fy", "gain_p", "gain_y", "Kpy", "Kyp", "tau_p",
@@ -73,6 +73,9 @@ over 1-s windows the error of each window's starting state, recovered from filte
 angles, weighs as much as the dynamics, and the fit takes it up as damping (the pitch damping 2–5× the free
 swing's); from 2 s on the folds take the free swing's damping, and at 3.5 s the left-out closed loops, windows
 and free runs come out best together."""
+MAX_ITER = 60
+"""A member's fit: the most Levenberg–Marquardt iterations (``identify --rig``'s default ``--max-iter``). Over
+3.5-s windows the public Aero logs take 26–33 (``benchmarks/real_rig.md``), where 1-s windows took 16–25."""
 WINDOW_STATES = ("auto", "free", "measured")
 """How the windows' starting states enter the fit: ``free`` unknowns (eliminated at each step), ``measured``
 (held at the estimates from the log, as ``heli-mj predict`` starts its windows), ``auto``: measured where the log
@@ -239,7 +242,7 @@ def identify_member(
     *,
     params: Sequence[str] | str = MEMBER_DEFAULT,
     window: float = FIT_WINDOW,
-    max_iter: int = 30,
+    max_iter: int = MAX_ITER,
     progress: Callable[[str], None] | None = None,
     states: str = "auto",
     threads: int = 2,
