@@ -346,6 +346,19 @@ def test_the_member_fit_is_the_same_on_one_thread_or_two():
     assert one == two
 
 
+def test_the_member_fit_does_not_depend_on_the_order_of_its_logs():
+    """The sums run in an order set by the logs' data (``_stages.content_order``): on the public Aero logs two
+    orders of the same folder took 29 and 56 iterations to points 0.5 % apart before."""
+    from heli_mj.sysid.member import identify_member
+
+    logs = [aero_session(aero_truth(), seed, duration=4.0, noise=5e-4) for seed in (6, 7, 8)]
+    fits = [identify_member(order, rig_mjcf("aero"), window=1.0, max_iter=3).as_dict()
+            for order in (logs, logs[::-1], [logs[1], logs[0], logs[2]])]  # fmt: skip
+    for d in fits:
+        d["fit"].pop("elapsed_s")
+    assert fits[0] == fits[1] == fits[2]
+
+
 def test_the_member_path_takes_its_physics_step_from_the_mjcf(tmp_path):
     """``identify_member`` and ``predict_twin`` step the twin at the member MJCF's own ``<option timestep>``, as
     ``predict`` steps MuJoCo: on a copy of aero.xml at 2 ms the twin's predictions are MuJoCo's to round-off

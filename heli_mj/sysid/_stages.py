@@ -120,6 +120,24 @@ def prepare_logs(logs: Sequence[RigLog | str | os.PathLike]) -> tuple[RigLog, ..
     return records
 
 
+def content_order(records: Sequence[RigLog]) -> tuple[RigLog, ...]:
+    """The records in an order set by their data alone (a digest of each log's samples, signals and sensors),
+    so that a fit does not depend on the order the logs were given in: its sums run in one order whatever it
+    was (on the public Aero logs two orders took 29 and 56 iterations to points 0.5 % apart)."""
+    import hashlib
+
+    def digest(lg: RigLog) -> bytes:
+        h = hashlib.sha256()
+        for a in (lg.t, lg.volts, lg.angles, lg.rates, lg.disturbance, lg.reference):
+            h.update(b"-" if a is None else np.ascontiguousarray(a, dtype=float).tobytes())
+        h.update(repr((lg.encoder_counts, lg.axes, lg.rate_only, lg.filter, sorted(lg.signal_filters.items())))
+                 .encode())  # fmt: skip
+        return h.digest()
+
+    keyed = sorted(((digest(lg), i) for i, lg in enumerate(records)))
+    return tuple(records[i] for _, i in keyed)
+
+
 def sample_period(records: Sequence[RigLog], window: float, advice: str = "") -> float:
     """The sample period the logs share, s; refuses logs sampled at different rates (the message ending in
     ``advice``) and too short a window."""

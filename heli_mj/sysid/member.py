@@ -45,7 +45,17 @@ import numpy as np
 from heli_mj.errors import ParameterError
 from heli_mj.sysid._replay import TwinReplay
 from heli_mj.sysid._solve import Fit, levenberg_marquardt
-from heli_mj.sysid._stages import Objective, Outcome, Problem, Rig, axis_rms, fit_logs, prepare_logs, rate_summary
+from heli_mj.sysid._stages import (
+    Objective,
+    Outcome,
+    Problem,
+    Rig,
+    axis_rms,
+    content_order,
+    fit_logs,
+    prepare_logs,
+    rate_summary,
+)
 from heli_mj.sysid._uncertainty import Uncertainty, intervals, uncertainty
 from heli_mj.sysid._windows import Windows, assemble_windows, rest_angles
 from heli_mj.sysid.results import MemberFit, member_xml, not_rigid
@@ -257,7 +267,7 @@ def identify_member(
     """
     t0 = time.perf_counter()
     rig = MemberRig(path, params, states=states, threads=threads)
-    records = prepare_logs(logs)
+    records = content_order(prepare_logs(logs))  # the result is the same whatever order the logs came in
     if not isinstance(max_iter, int) or isinstance(max_iter, bool) or max_iter < 1:
         raise ParameterError(f"--max-iter must be a whole number >= 1, got {max_iter!r}")
     out = fit_logs(rig, records, window, max_iter, progress, t0)
