@@ -13,6 +13,7 @@ import re
 import shlex
 import subprocess
 
+import pytest
 from test_docs import BIN, ROOT, clone_root, commands, env, marked, run
 
 AERO_PAGE = "docs/tutorials/aero.md"
@@ -191,8 +192,8 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     from heli_mj.sysid.member import FIT_WINDOW
 
     assert study["best"]["fit_window_s"] == FIT_WINDOW == r["settings"]["fit_window_s"]
-    rows = {(x["fit_window_s"], x["max_iter"]): x for x in study["rows"]}
-    first = rows[1.0, 25]
+    rows = {x["fit_window_s"]: x for x in study["rows"]}
+    first = rows[1.0]
     e1 = first["errors_mrad"]
     assert (f"With 1-s windows (the default before) the left-out closed loops came out "
             f"{e1['closed loop θ']:.3g} / {e1['closed loop φ']:.3g} mrad, the "
@@ -200,8 +201,10 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert f"the folds took a pitch damping of {span(first['Bp'], 1e3, '.2g')}e-3 N·m·s" in docs
     longer = [x["score"] for x in study["rows"] if x["fit_window_s"] >= 2.0]
     assert f"{min(longer):.2f}–{max(longer):.2f} of the 1-s one" in docs
-    assert (f"(3 s: {rows[3.0, 25]['score']:.2f}, 3.5 s: {rows[3.5, 25]['score']:.2f}, 4 s: "
-            f"{rows[4.0, 25]['score']:.2f})") in docs  # fmt: skip
+    assert (f"(3 s: {rows[3.0]['score']:.2f}, 3.5 s: {rows[3.5]['score']:.2f}, 4 s: "
+            f"{rows[4.0]['score']:.2f})") in docs  # fmt: skip
+    assert rows[FIT_WINDOW]["result"] and rows[FIT_WINDOW]["errors_mrad"]["closed loop θ"] == pytest.approx(
+        1e3 * plants["heli_mj"]["rms"][0])  # the study's default row is the committed benchmark run
     # the closed-loop fit's experiment (benchmarks/closed_loop_fit.py)
     ratio = {n: v["value"] / v["preset"] for n, v in c["params"].items()}
     assert f"damping of {c['params']['Bp']['value'] * 1e3:.3g}e-3 N·m·s" in docs
