@@ -918,9 +918,16 @@ def _staged_beside(target: Path) -> list[str]:
     return [n for n in os.listdir(target.parent) if n.startswith(f".{target.name}.") and n.endswith((".tmp", ".old"))]
 
 
+@pytest.fixture(scope="module")
+def own_cache(tmp_path_factory):
+    """A cache of this module's own (``$HELI_MJ_CACHE``): another test process building in the user's cache at the
+    same moment has a ``.build.`` folder there that is not this test's litter."""
+    return tmp_path_factory.mktemp("cache")
+
+
 @fuzz(40)
 @given(data=st.data())
-def test_cli_export_and_exported_c(ws, c_dirs, tmp_path_factory, data):
+def test_cli_export_and_exported_c(ws, c_dirs, own_cache, tmp_path_factory, data):
     """``export`` with drawn arguments and ``--out`` folders (new, an earlier export, someone else's files, a file),
     and ``run --controller c:DIR`` with drawn folders of C and drawn ``$CC``: exit 0, 1 or 2 with one line, no
     traceback, and no litter: nothing in the working folder, nothing staged left beside the target, a refused
@@ -966,6 +973,7 @@ def test_cli_export_and_exported_c(ws, c_dirs, tmp_path_factory, data):
     with pytest.MonkeyPatch.context() as mp:
         mp.chdir(cwd)
         mp.delenv("CC", raising=False)
+        mp.setenv("HELI_MJ_CACHE", str(own_cache))
         for key, value in env.items():
             mp.setenv(key, value)
         code, err = run_cli(argv)
@@ -978,7 +986,7 @@ def test_cli_export_and_exported_c(ws, c_dirs, tmp_path_factory, data):
             assert _snapshot(out) == before  # refused: as it was
         else:
             assert sorted(os.listdir(out)) == sorted(ex.FILES) and kind != "foreign"
-    cache = fuzzy.cache_dir() / "c"
+    cache = own_cache / "c"
     assert not cache.is_dir() or not [n for n in os.listdir(cache) if n.startswith(".build.")]
 
 
