@@ -176,13 +176,14 @@ def measure(args) -> dict:
     for p in manifests:
         groups.setdefault(p.relative_to(data).parts[0], []).append(p)
     load_before = os.getloadavg()
+    fit_window = args.fit_window or FIT_WINDOW
     folds = []
     per_log = []
     t_all = time.perf_counter()
     for held, paths in groups.items():
         train = [logs[p] for p in manifests if p not in paths]
         t0 = time.perf_counter()
-        fit = identify_member(train, rig_mjcf("aero"), window=args.fit_window or FIT_WINDOW, max_iter=args.max_iter,
+        fit = identify_member(train, rig_mjcf("aero"), window=fit_window, max_iter=args.max_iter,
                               states=args.window_states)  # fmt: skip
         elapsed = time.perf_counter() - t0
         params = fit.params  # a physical member's always (the last iterate when not converged)
@@ -206,7 +207,7 @@ def measure(args) -> dict:
     # every log together, as `heli-mj identify --rig aero` fits a folder: its defaults, on 2 threads
     defaults = {k: v.default for k, v in inspect.signature(identify_member).parameters.items()}
     t0 = time.perf_counter()
-    whole = identify_member([logs[p] for p in manifests], rig_mjcf("aero"), window=args.fit_window or FIT_WINDOW,
+    whole = identify_member([logs[p] for p in manifests], rig_mjcf("aero"), window=fit_window,
                             states=args.window_states)  # fmt: skip
     fit_all = {"seconds": time.perf_counter() - t0, "logs": len(manifests), "threads": defaults["threads"],
                "iterations": whole.fit["iterations"], "fit_rms": whole.fit["rms"], "max_iter": defaults["max_iter"],
@@ -253,7 +254,7 @@ def measure(args) -> dict:
         "cpus": os.cpu_count(),
         "load_average_before_after": [[round(v, 2) for v in load_before], [round(v, 2) for v in load_after]],
         "provisional": loaded(load_before[0], os.cpu_count()),
-        "settings": {"window_s": args.window, "fit_window_s": args.fit_window or FIT_WINDOW,
+        "settings": {"window_s": args.window, "fit_window_s": fit_window,
                      "max_iter": args.max_iter, "window_states": args.window_states},
         "seconds": total,
         "folds": folds,

@@ -45,11 +45,7 @@ def row(path: Path) -> dict:
         "folds_converged": sum(f["fit_status"] == "identified" for f in folds),
         "folds": len(folds),
         "fit_all": {k: r["fit_all"][k] for k in ("status", "seconds", "iterations")},
-        "Bp": [min(f["params"]["Bp"] for f in folds), max(f["params"]["Bp"] for f in folds)],
-        "Fp": [min(f["params"]["Fp"] for f in folds), max(f["params"]["Fp"] for f in folds)],
-        "By": [min(f["params"]["By"] for f in folds), max(f["params"]["By"] for f in folds)],
-        "Fy": [min(f["params"]["Fy"] for f in folds), max(f["params"]["Fy"] for f in folds)],
-    }
+    } | {n: [min(f["params"][n] for f in folds), max(f["params"][n] for f in folds)] for n in ("Bp", "Fp", "By", "Fy")}
 
 
 def gather(paths: list[Path]) -> dict:

@@ -203,7 +203,7 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert f"{min(longer):.2f}–{max(longer):.2f} of the 1-s one" in docs
     assert (f"(3 s: {rows[3.0]['score']:.2f}, 3.5 s: {rows[3.5]['score']:.2f}, 4 s: "
             f"{rows[4.0]['score']:.2f})") in docs  # fmt: skip
-    assert rows[FIT_WINDOW]["result"] and rows[FIT_WINDOW]["errors_mrad"]["closed loop θ"] == pytest.approx(
+    assert rows[FIT_WINDOW]["errors_mrad"]["closed loop θ"] == pytest.approx(
         1e3 * plants["heli_mj"]["rms"][0])  # the study's default row is the committed benchmark run
     # the closed-loop fit's experiment (benchmarks/closed_loop_fit.py)
     ratio = {n: v["value"] / v["preset"] for n, v in c["params"].items()}

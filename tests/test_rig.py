@@ -347,8 +347,8 @@ def test_the_member_fit_is_the_same_on_one_thread_or_two():
 
 
 def test_the_member_fit_does_not_depend_on_the_order_of_its_logs():
-    """The sums run in an order set by the logs' data (``_stages.content_order``): on the public Aero logs two
-    orders of the same folder took 29 and 56 iterations to points 0.5 % apart before."""
+    """The sums run in an order set by the logs' data (``_stages.content_order``): before, two orders of the
+    same logs could end at different iterations and slightly different points."""
     from heli_mj.sysid.member import identify_member
 
     logs = [aero_session(aero_truth(), seed, duration=4.0, noise=5e-4) for seed in (6, 7, 8)]

@@ -123,7 +123,8 @@ def prepare_logs(logs: Sequence[RigLog | str | os.PathLike]) -> tuple[RigLog, ..
 def content_order(records: Sequence[RigLog]) -> tuple[RigLog, ...]:
     """The records in an order set by their data alone (a digest of each log's samples, signals and sensors),
     so that a fit does not depend on the order the logs were given in: its sums run in one order whatever it
-    was (on the public Aero logs two orders took 29 and 56 iterations to points 0.5 % apart)."""
+    was (before, two orders of the same logs could end a fit at different iterations and slightly different
+    points)."""
     import hashlib
 
     def digest(lg: RigLog) -> bytes:

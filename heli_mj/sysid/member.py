@@ -85,7 +85,8 @@ swing's); from 2 s on the folds take the free swing's damping, and at 3.5 s the 
 and free runs come out best together."""
 MAX_ITER = 60
 """A member's fit: the most Levenberg–Marquardt iterations (``identify --rig``'s default ``--max-iter``). Over
-3.5-s windows the public Aero logs take 26–33 (``benchmarks/real_rig.md``), where 1-s windows took 16–25."""
+3.5-s windows the folds of the public Aero logs take 22–36, one not converging in 60
+(``benchmarks/real_rig.md``); the thesis rig's 30 stopped some short."""
 WINDOW_STATES = ("auto", "free", "measured")
 """How the windows' starting states enter the fit: ``free`` unknowns (eliminated at each step), ``measured``
 (held at the estimates from the log, as ``heli-mj predict`` starts its windows), ``auto``: measured where the log
