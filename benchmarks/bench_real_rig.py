@@ -6,13 +6,16 @@ groups them by experiment (the folder under DIR: ``pitch-impulse``, ``yaw-pulse`
 ``closed-loop-added-mass``), and for each experiment in turn
 
 1. calibrates ``mjcf/aero.xml`` on the logs of the other experiments (``heli_mj.sysid.member``, the default
-   free parameters, 1-s windows), and
+   free parameters and fit windows, ``heli_mj.sysid.member.FIT_WINDOW``), and
 2. predicts every log of the left-out experiment with it (``heli-mj predict``'s figures: RMS of 1-s windows
    from the measured state, and of a free run from the first state; through each log's filter),
 
 and does the same with the dataset author's model (equations and parameters in the data set's README, RK4
 at 1 ms, volts clipped to ±24 V; no calibration), on the same logs, windows, starting states and filter.
-The goals, on logs left out of the fit: window RMS at least 3× lower than the author's model on both
+On the closed-loop logs it also runs each log's own controller against three plants (the fold's calibration, the
+preset, the author's model), and measures the rig against itself: two runs of one controller with one reference
+(``closed-loop-nominal`` and ``closed-loop-added-mass`` are the same rig until the mass goes on at 31.4 s) set how
+close any one model can come to both (:func:`rig_repeats`). The goals, on logs left out of the fit: window RMS at least 3× lower than the author's model on both
 axes (pooled over every left-out sample), and on the open-loop logs (``pitch-impulse``: pitch,
 ``yaw-pulse``: yaw) a free run at least 3× lower in pitch and 10× lower in yaw.
 """
@@ -241,6 +244,7 @@ def measure(args) -> dict:
     }
     closed = closed_loop_summary([r for r in per_log if "closed_loop" in r])
     goals |= closed.pop("goals")
+    closed["repeats"] = rig_repeats(logs, data)
     load_after = os.getloadavg()
     import mujoco
 
@@ -265,6 +269,39 @@ def measure(args) -> dict:
         "closed_loop": closed,
         "goals": goals,
     }
+
+
+def rig_repeats(logs: dict, data: Path) -> list[dict]:
+    """The rig against itself: every pair of closed-loop logs of one controller (the log's folder name) with the
+    same sample period and the same reference over the samples they share.
+
+    Per pair, over those samples: ``rms`` ``[θ, φ]``, the RMS of the difference between the two runs' angles
+    (rad), and ``iae`` ``[[θ, φ] of the first, [θ, φ] of the second]`` (rad·s, as the closed-loop prediction
+    counts it). Any one model's trajectory is, on one of the two runs at least, half that RMS away (the triangle
+    inequality), and its IAE differs from one of the two runs' by ``|b − a| / (a + b)`` at least (the model's
+    ``2ab / (a + b)`` is the closest to both): ``floor_rms`` and ``floor_iae``.
+    """
+    by_controller: dict[str, list[Path]] = {}
+    for p in sorted(logs):
+        if p.relative_to(data).parts[0] in CLOSED_LOOP and logs[p].reference is not None:
+            by_controller.setdefault(p.parent.name, []).append(p)
+    out = []
+    for name, paths in sorted(by_controller.items()):
+        for i, pa in enumerate(paths):
+            for pb in paths[i + 1 :]:
+                a, b = logs[pa], logs[pb]
+                n = min(a.n, b.n)
+                if a.period != b.period or not np.array_equal(a.reference[:n], b.reference[:n]):
+                    continue
+                diff = a.angles[:n] - b.angles[:n]
+                iae = [np.sum(np.abs(lg.angles[:n] - lg.reference[:n]), axis=0) * lg.period for lg in (a, b)]
+                out.append({
+                    "controller": name, "logs": [str(q.relative_to(data).parent) for q in (pa, pb)], "samples": n,
+                    "rms": np.sqrt(np.mean(diff**2, axis=0)).tolist(), "iae": [v.tolist() for v in iae],
+                    "floor_rms": (np.sqrt(np.mean(diff**2, axis=0)) / 2).tolist(),
+                    "floor_iae": (np.abs(iae[1] - iae[0]) / (iae[0] + iae[1])).tolist(),
+                })  # fmt: skip
+    return out
 
 
 def closed_loop_summary(records: list[dict]) -> dict:
@@ -403,6 +440,34 @@ def closed_loop_lines(r: dict, met) -> list[str]:
               f"{1e3 * GOALS['real_rig_closed_loop_pd_rms']:g} mrad on both axes: "
               f"{met(r['goals']['closed_loop_pd_rms_6mrad'])}; replay ≤ {GOALS['real_rig_replay_volts']:g} V "
               f"(worst {cl['replay_volts_worst']:.1e} V): {met(r['goals']['replay_volts_10mV'])}."]  # fmt: skip
+    return lines + repeat_lines(r)
+
+
+def repeat_lines(r: dict) -> list[str]:
+    """The rig against itself (:func:`rig_repeats`), and the calibrated model's figures on the same pairs."""
+    reps = r["closed_loop"].get("repeats") or []
+    if not reps:
+        return []
+    logs = {g["log"]: g["closed_loop"]["heli_mj"] for g in r["logs"] if g.get("closed_loop")}
+    lines = ["", "## The rig against itself", "",
+             "Two runs of one controller with one reference, over the samples they share: the RMS of the "
+             "difference between their angles, each run's IAE, and what that leaves any one model: half that RMS "
+             "on one of the two runs at least, and an IAE off by |b − a| / (a + b) at least on one of them. Beside "
+             "them, the calibrated model's worse figure on the two (over each log's own range).", "",
+             "| controller | runs | RMS θ, φ between the runs [mrad] | IAE θ, φ [rad·s] | any model, at best: RMS "
+             "[mrad], IAE | calibrated: RMS [mrad], IAE |", "|---|---|---|---|---|---|"]  # fmt: skip
+    for p in reps:
+        m = [logs.get(k) for k in p["logs"]]
+        if None in m:
+            ours = "—"
+        else:
+            rms = [max(d["rms"][a] for d in m) for a in range(2)]
+            iae = [max(abs(d["iae_model"][a] / d["iae_rig"][a] - 1) for d in m) for a in range(2)]
+            ours = f"{1e3 * rms[0]:.3g}, {1e3 * rms[1]:.3g}; {100 * iae[0]:.0f} %, {100 * iae[1]:.0f} %"
+        lines.append(f"| {p['controller']} | {' / '.join(p['logs'])} | {1e3 * p['rms'][0]:.3g}, {1e3 * p['rms'][1]:.3g} "
+                     f"| {p['iae'][0][0]:.3f} / {p['iae'][1][0]:.3f}, {p['iae'][0][1]:.3f} / {p['iae'][1][1]:.3f} | "
+                     f"{1e3 * p['floor_rms'][0]:.3g}, {1e3 * p['floor_rms'][1]:.3g}; {100 * p['floor_iae'][0]:.0f} %, "
+                     f"{100 * p['floor_iae'][1]:.0f} % | {ours} |")  # fmt: skip
     return lines
 
 
