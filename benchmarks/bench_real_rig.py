@@ -15,9 +15,10 @@ at 1 ms, volts clipped to ±24 V; no calibration), on the same logs, windows, st
 On the closed-loop logs it also runs each log's own controller against three plants (the fold's calibration, the
 preset, the author's model), and measures the rig against itself: two runs of one controller with one reference
 (``closed-loop-nominal`` and ``closed-loop-added-mass`` are the same rig until the mass goes on at 31.4 s) set how
-close any one model can come to both (:func:`rig_repeats`). The goals, on logs left out of the fit: window RMS at least 3× lower than the author's model on both
-axes (pooled over every left-out sample), and on the open-loop logs (``pitch-impulse``: pitch,
-``yaw-pulse``: yaw) a free run at least 3× lower in pitch and 10× lower in yaw.
+close any one model can come to both (:func:`rig_repeats`). The goals, on logs left out of the fit: window RMS
+at least 3× lower than the author's model on both axes (pooled over every left-out sample), and on the
+open-loop logs (``pitch-impulse``: pitch, ``yaw-pulse``: yaw) a free run at least 3× lower in pitch and 10×
+lower in yaw.
 """
 
 from __future__ import annotations
@@ -464,7 +465,8 @@ def repeat_lines(r: dict) -> list[str]:
             rms = [max(d["rms"][a] for d in m) for a in range(2)]
             iae = [max(abs(d["iae_model"][a] / d["iae_rig"][a] - 1) for d in m) for a in range(2)]
             ours = f"{1e3 * rms[0]:.3g}, {1e3 * rms[1]:.3g}; {100 * iae[0]:.0f} %, {100 * iae[1]:.0f} %"
-        lines.append(f"| {p['controller']} | {' / '.join(p['logs'])} | {1e3 * p['rms'][0]:.3g}, {1e3 * p['rms'][1]:.3g} "
+        runs = " / ".join(p["logs"])
+        lines.append(f"| {p['controller']} | {runs} | {1e3 * p['rms'][0]:.3g}, {1e3 * p['rms'][1]:.3g} "
                      f"| {p['iae'][0][0]:.3f} / {p['iae'][1][0]:.3f}, {p['iae'][0][1]:.3f} / {p['iae'][1][1]:.3f} | "
                      f"{1e3 * p['floor_rms'][0]:.3g}, {1e3 * p['floor_rms'][1]:.3g}; {100 * p['floor_iae'][0]:.0f} %, "
                      f"{100 * p['floor_iae'][1]:.0f} % | {ours} |")  # fmt: skip
