@@ -167,7 +167,7 @@ def closed_loops(lg, path: Path, params) -> dict:
 def measure(args) -> dict:
     from heli_mj.model.mjcf import rig_mjcf
     from heli_mj.sysid.logs import read_log
-    from heli_mj.sysid.member import FIT_WINDOW, identify_member, predict_twin
+    from heli_mj.sysid.member import FIT_WINDOW, MEMBER_DEFAULT, identify_member, predict_twin
 
     if not args.data:
         raise SystemExit("--data DIR is required to measure (the folder of log.toml manifests)")
@@ -181,13 +181,14 @@ def measure(args) -> dict:
         groups.setdefault(p.relative_to(data).parts[0], []).append(p)
     load_before = os.getloadavg()
     fit_window = args.fit_window or FIT_WINDOW
+    names = freed(args.params, MEMBER_DEFAULT)
     folds = []
     per_log = []
     t_all = time.perf_counter()
     for held, paths in groups.items():
         train = [logs[p] for p in manifests if p not in paths]
         t0 = time.perf_counter()
-        fit = identify_member(train, rig_mjcf("aero"), window=fit_window, max_iter=args.max_iter,
+        fit = identify_member(train, rig_mjcf("aero"), params=names, window=fit_window, max_iter=args.max_iter,
                               states=args.window_states)  # fmt: skip
         elapsed = time.perf_counter() - t0
         params = fit.params  # a physical member's always (the last iterate when not converged)
@@ -211,7 +212,7 @@ def measure(args) -> dict:
     # every log together, as `heli-mj identify --rig aero` fits a folder: its defaults, on 2 threads
     defaults = {k: v.default for k, v in inspect.signature(identify_member).parameters.items()}
     t0 = time.perf_counter()
-    whole = identify_member([logs[p] for p in manifests], rig_mjcf("aero"), window=fit_window,
+    whole = identify_member([logs[p] for p in manifests], rig_mjcf("aero"), params=names, window=fit_window,
                             states=args.window_states)  # fmt: skip
     fit_all = {"seconds": time.perf_counter() - t0, "logs": len(manifests), "threads": defaults["threads"],
                "iterations": whole.fit["iterations"], "fit_rms": whole.fit["rms"], "max_iter": defaults["max_iter"],
@@ -259,7 +260,7 @@ def measure(args) -> dict:
         "cpus": os.cpu_count(),
         "load_average_before_after": [[round(v, 2) for v in load_before], [round(v, 2) for v in load_after]],
         "provisional": loaded(load_before[0], os.cpu_count()),
-        "settings": {"window_s": args.window, "fit_window_s": fit_window,
+        "settings": {"window_s": args.window, "fit_window_s": fit_window, "params": list(names),
                      "max_iter": args.max_iter, "window_states": args.window_states},
         "seconds": total,
         "folds": folds,
@@ -270,6 +271,19 @@ def measure(args) -> dict:
         "closed_loop": closed,
         "goals": goals,
     }
+
+
+def freed(spec: str | None, default: tuple[str, ...]) -> tuple[str, ...]:
+    """``--params``: the parameters the folds free. None: ``default`` (``identify --rig``'s); ``+A,B``: those
+    besides; ``-A,B``: ``default`` without them; else the list itself."""
+    if not spec:
+        return default
+    given = tuple(n.strip() for n in spec[1:].split(",") if n.strip()) if spec[0] in "+-" else ()
+    if spec[0] == "+":
+        return default + tuple(n for n in given if n not in default)
+    if spec[0] == "-":
+        return tuple(n for n in default if n not in given)
+    return tuple(n.strip() for n in spec.split(",") if n.strip())
 
 
 def rig_repeats(logs: dict, data: Path) -> list[dict]:
@@ -356,7 +370,9 @@ def render(r: dict) -> str:
         "",
         f"Fit: windows of {r['settings'].get('fit_window_s', r['settings']['window_s']):g} s (their starting states "
         f"{r['settings'].get('window_states', 'auto')}), at most "
-        f"{r['settings']['max_iter']} iterations; predictions: windows of {r['settings']['window_s']:g} s.",
+        f"{r['settings']['max_iter']} iterations, freeing "
+        f"{', '.join(r['settings'].get('params') or ['the defaults'])}; "
+        f"predictions: windows of {r['settings']['window_s']:g} s.",
         "",
         "| experiment left out | fit | iterations | fit time [s] | in-sample residual θ, φ [mrad] |",
         "|---|---|---:|---:|---|",
@@ -479,6 +495,8 @@ def add_arguments(ap) -> None:
     ap.add_argument("--max-iter", type=int, default=60, help="largest number of fit iterations (default 60)")
     ap.add_argument("--fit-window", type=float, default=None,
                     help="the fit's window, s (default: identify --rig's, heli_mj.sysid.member.FIT_WINDOW)")
+    ap.add_argument("--params", default=None,
+                    help="the parameters freed: a list, +LIST (besides identify --rig's defaults) or -LIST (without)")
     ap.add_argument("--window-states", choices=("auto", "free", "measured"), default="auto",
                     help="the fit's window states (identify --window-states; default auto)")
 
