@@ -170,6 +170,23 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert (f"within {100 * worst[0]:.0f} % of the rig's in pitch on every log, but up to {100 * worst[1]:.0f} % "
             "off in yaw") in docs  # fmt: skip
 
+    # the rig against itself (bench_real_rig.rig_repeats): two runs of one controller, and the model beside them
+    reps = r["closed_loop"]["repeats"]
+    assert len(reps) == 4
+    rms = [[p["rms"][a] for p in reps] for a in range(2)]
+    assert (f"differ by {span(rms[0], 1e3, '.3g')} mrad RMS in pitch and {span(rms[1], 1e3, '.3g')} in yaw") in docs
+    pd_pair = next(p for p in reps if p["controller"] == "pd")
+    a, b = sorted(x[0] for x in pd_pair["iae"])
+    assert f"PD's pitch IAEs are {a:.3f} and {b:.3f} rad·s" in docs
+    assert f"{pd_pair['floor_rms'][0] * 1e3:.3g} mrad and {100 * pd_pair['floor_iae'][0]:.0f} % for the PD's" in docs
+    model = {g["log"]: g["closed_loop"]["heli_mj"] for g in closed}
+    ratio = [[max(model[k]["rms"][ax] for k in p["logs"]) / p["floor_rms"][ax] for p in reps] for ax in range(2)]
+    assert (f"worse figure on a pair is {span(ratio[0], 1, '.2g')}× that floor in pitch and "
+            f"{span(ratio[1], 1, '.2g')}× in yaw") in docs  # fmt: skip
+    assert "goals on these logs (the PD within 6 mrad, every IAE within ±15 %) lie above what the rig repeats" in docs
+    assert max(p["floor_rms"][ax] for p in reps if p["controller"] == "pd" for ax in range(2)) < 6e-3
+    assert max(p["floor_iae"][ax] for p in reps for ax in range(2)) < 0.15
+
     folds = {f["held_out"]: f["params"] for f in r["folds"]}
     bp, fp = ([p[n] for p in folds.values()] for n in ("Bp", "Fp"))
     assert (f"pitch damping comes out at {span(bp, 1e3, '.1f')}e-3 N·m·s "
