@@ -158,10 +158,32 @@ def closed_loops(lg, path: Path, params) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         fold = Path(tmp) / "aero_fold.xml"
         fold.write_text(member_xml(params, rig_mjcf("aero")), encoding="utf-8")
-        ours = predict_closed_loop(lg, controller, mjcf=fold, encoder_counts=COUNTS).as_dict()
-    preset = predict_closed_loop(lg, controller, mjcf=rig_mjcf("aero"), encoder_counts=COUNTS).as_dict()
-    return {"controller": path.parent.name, "heli_mj": ours, "preset": preset,
-            "author": author_closed_loop(lg, controller).as_dict()}  # fmt: skip
+        ours = predict_closed_loop(lg, controller, mjcf=fold, encoder_counts=COUNTS)
+    preset = predict_closed_loop(lg, controller, mjcf=rig_mjcf("aero"), encoder_counts=COUNTS)
+    runs = {"heli_mj": ours, "preset": preset, "author": author_closed_loop(lg, controller)}
+    out = {"controller": path.parent.name, **{who: cl.as_dict() for who, cl in runs.items()}}
+    k = settled(ours)
+    out["settled_from_s"] = float(ours.t[k][0]) if k.any() else None
+    out["settled_volts_sd"] = {"rig": volts_sd(ours.volts_log, k),
+                               **{who: volts_sd(cl.volts_model, k) for who, cl in runs.items()}}  # fmt: skip
+    return out
+
+
+SETTLE_S = 10.0  # s after the reference's last jump: the closed loops are at rest on their reference by then
+
+
+def settled(cl) -> np.ndarray:
+    """The samples of a closed loop from :data:`SETTLE_S` after its reference last changed (bool ``(n,)``)."""
+    moved = np.flatnonzero(np.any(np.diff(cl.reference, axis=0) != 0, axis=1))
+    start = cl.t[moved[-1] + 1] + SETTLE_S if moved.size else cl.t[0]
+    return cl.t >= start
+
+
+def volts_sd(volts: np.ndarray, k: np.ndarray) -> list[float | None]:
+    """The standard deviation of each axis' volts over the samples ``k`` (V): how much a loop at rest on its
+    reference still works (None: no samples, or a run that diverged)."""
+    v = volts[k]
+    return [float(np.std(v[:, a])) if len(v) and np.all(np.isfinite(v[:, a])) else None for a in range(2)]
 
 
 def measure(args) -> dict:
@@ -457,7 +479,26 @@ def closed_loop_lines(r: dict, met) -> list[str]:
               f"{1e3 * GOALS['real_rig_closed_loop_pd_rms']:g} mrad on both axes: "
               f"{met(r['goals']['closed_loop_pd_rms_6mrad'])}; replay ≤ {GOALS['real_rig_replay_volts']:g} V "
               f"(worst {cl['replay_volts_worst']:.1e} V): {met(r['goals']['replay_volts_10mV'])}."]  # fmt: skip
-    return lines + repeat_lines(r)
+    return lines + settled_lines(r) + repeat_lines(r)
+
+
+def settled_lines(r: dict) -> list[str]:
+    """The closed loops at rest on their reference: how much each still works (:func:`volts_sd`)."""
+    rows = [(g["log"], g["closed_loop"]) for g in r["logs"] if g.get("closed_loop", {}).get("settled_volts_sd")]
+    if not rows:
+        return []
+
+    def pair(v):
+        return ", ".join("—" if x is None else f"{x:.2f}" for x in v)
+
+    lines = ["", "## At rest on the reference", "",
+             f"From {SETTLE_S:g} s after the reference's last step to the log's end: the standard deviation of the "
+             "volts (Vp, Vy) of the rig and of each plant's closed loop.", "",
+             "| log | rig [V] | calibrated [V] | preset [V] | author [V] |", "|---|---|---|---|---|"]  # fmt: skip
+    for log, c in rows:
+        sd = c["settled_volts_sd"]
+        lines.append(f"| {log} | " + " | ".join(pair(sd[w]) for w in ("rig", "heli_mj", "preset", "author")) + " |")
+    return lines
 
 
 def repeat_lines(r: dict) -> list[str]:
