@@ -187,6 +187,18 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert max(p["floor_rms"][ax] for p in reps if p["controller"] == "pd" for ax in range(2)) < 6e-3
     assert max(p["floor_iae"][ax] for p in reps for ax in range(2)) < 0.15
 
+    # Jy freed beside the defaults (bench_real_rig.py --params +Jy): worse on the left-out logs, so it stays held
+    jy = json.loads((ROOT / "benchmarks" / "real_rig_jy.json").read_text(encoding="utf-8"))
+    from heli_mj.sysid.member import MEMBER_DEFAULT
+
+    assert jy["settings"]["params"] == [*MEMBER_DEFAULT, "Jy"] and "Jy" not in MEMBER_DEFAULT
+    j_cl, j_free = jy["closed_loop"]["plants"]["heli_mj"]["rms"], jy["summary"]["free_run_open_loop"]["heli_mj"]
+    o_free = s["free_run_open_loop"]["heli_mj"]
+    assert (f"closed loops {mrad(j_cl[0])} / {mrad(j_cl[1])} mrad against {mrad(plants['heli_mj']['rms'][0])} / "
+            f"{mrad(plants['heli_mj']['rms'][1])}, free runs {mrad(j_free[0])} / {mrad(j_free[1])} against "
+            f"{mrad(o_free[0])} / {mrad(o_free[1])}") in docs  # fmt: skip
+    assert all(a > b for a, b in zip([*j_cl, *j_free], [*plants["heli_mj"]["rms"], *o_free]))
+
     folds = {f["held_out"]: f["params"] for f in r["folds"]}
     bp, fp = ([p[n] for p in folds.values()] for n in ("Bp", "Fp"))
     assert (f"pitch damping comes out at {span(bp, 1e3, '.1f')}e-3 N·m·s "
