@@ -69,17 +69,26 @@ def terminating():
     def terminate(signum, frame):
         raise Terminated()
 
+    alarm: dict = {"previous": None, "kind": None}  # the re-raise's SIGALRM: the handler it replaced, what it raises
+
+    def install_again() -> None:
+        if alarm["previous"] is None:
+            old = signal.signal(signal.SIGALRM, again)
+            alarm["previous"] = signal.SIG_DFL if old is None else old  # None: a handler not set from Python
+
+    def again(signum, frame):
+        kind, alarm["kind"] = alarm["kind"], None
+        signal.signal(signal.SIGALRM, alarm["previous"])
+        alarm["previous"] = None
+        raise kind()
+
     def unraisable(info) -> None:
         # a Ctrl-C or SIGTERM that lands in a callback from C (numba's compiler, an import lock) would be printed
         # as "Exception ignored …" and lost: it is raised again a millisecond later, outside the callback, in the
-        # main thread's own flow, where main() ends with it
+        # main thread's own flow, where main() ends with it (or at the context's end, whichever comes first)
         if isinstance(info.exc_value, KeyboardInterrupt):
-            kind = type(info.exc_value)
-
-            def again(signum, frame):
-                raise kind()
-
-            signal.signal(signal.SIGALRM, again)
+            alarm["kind"] = type(info.exc_value)
+            install_again()
             signal.setitimer(signal.ITIMER_REAL, 0.001)
             return
         previous_hook(info)
@@ -87,9 +96,17 @@ def terminating():
     previous = signal.signal(signal.SIGTERM, terminate)
     previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)  # Ctrl-C: KeyboardInterrupt from now on
     previous_hook, sys.unraisablehook = sys.unraisablehook, unraisable
+    finished = False
     try:
         yield
+        finished = True
     finally:
         sys.unraisablehook = previous_hook
+        pending = alarm["kind"]
+        if alarm["previous"] is not None:  # the re-raise not yet done: the timer off, the caller's handler back
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, alarm["previous"])
         signal.signal(signal.SIGTERM, previous)
         signal.signal(signal.SIGINT, previous_int)
+        if finished and pending is not None:
+            raise pending()

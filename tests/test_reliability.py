@@ -637,10 +637,31 @@ def test_an_interrupt_python_cannot_raise_where_it_lands_is_raised_again_in_the_
                 _RaisesWhenCollected(kind)
                 waited.wait(60)  # the interrupt ends this wait; 60 s would be a hang, never a figure
         assert not waited.is_set() and seen == [ValueError]
+        assert signal.getsignal(signal.SIGALRM) == alarm  # the caller's SIGALRM handler is back
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, alarm)  # the re-raise leaves its SIGALRM handler behind
+        signal.signal(signal.SIGALRM, alarm)
     assert sys.unraisablehook is not None and seen == [ValueError]
+
+
+@pytest.mark.parametrize("kind", [KeyboardInterrupt, Terminated])
+def test_an_interrupt_still_to_be_raised_again_when_the_context_ends_is_raised_there(monkeypatch, kind):
+    """signals.terminating: the context may end before the re-raise's millisecond is up; the interrupt is then
+    raised as the context ends, the timer is off and the caller's SIGALRM handler is back (none of it is left to
+    go off later in the caller's code)."""
+    from heli_mj.signals import terminating
+
+    monkeypatch.setattr(sys, "unraisablehook", lambda info: None)
+    mine = signal.signal(signal.SIGALRM, signal.SIG_IGN)
+    try:
+        with pytest.raises(kind):
+            with terminating():
+                _RaisesWhenCollected(kind)
+        assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
+        assert signal.getsignal(signal.SIGALRM) == signal.SIG_IGN
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, mine)
 
 
 def test_sigterm_ends_tuning_with_a_valid_checkpoint_that_resumes_to_the_same_result(ws, tmp_path):
