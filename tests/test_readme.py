@@ -170,6 +170,19 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert (f"within {100 * worst[0]:.0f} % of the rig's in pitch on every log, but up to {100 * worst[1]:.0f} % "
             "off in yaw") in docs  # fmt: skip
 
+    # at rest on the reference (bench_real_rig.settled): the rig works on, the model's continuous laws stick
+    sd = {g["log"]: g["closed_loop"]["settled_volts_sd"] for g in closed}
+    rig = [[v["rig"][a] for v in sd.values()] for a in range(2)]
+    assert f"by {span(rig[0], 1, '.2f')} V (Vp) and {span(rig[1], 1, '.2f')} V (Vy)" in docs
+    smooth = [v["heli_mj"][0] for k, v in sd.items() if k.rsplit("/", 1)[1] in ("pd", "pid", "cft")]
+    robust = [v["heli_mj"][0] for k, v in sd.items() if k.rsplit("/", 1)[1] in ("rft", "srft")]
+    robust_rig = [v["rig"][0] for k, v in sd.items() if k.rsplit("/", 1)[1] in ("rft", "srft")]
+    assert f"its volts vary by {span(smooth, 1, '.2f')} V" in docs
+    assert f"hunts harder than the rig, {span(robust, 1, '.2f')} V against {span(robust_rig, 1, '.2f')}" in docs
+    less = sum(v["heli_mj"][0] < v["rig"][0] for k, v in sd.items() if k.rsplit("/", 1)[1] in ("pd", "pid", "cft"))
+    assert f"less than the rig's on {less} logs of {len(smooth)}" in docs and 2 * less > len(smooth)
+    assert min(robust) > max(robust_rig)
+
     # the rig against itself (bench_real_rig.rig_repeats): two runs of one controller, and the model beside them
     reps = r["closed_loop"]["repeats"]
     assert len(reps) == 4
