@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import mujoco
 import mujoco.batch
@@ -263,28 +264,60 @@ def test_parameters_the_logs_do_not_determine_are_held_at_the_preset_and_the_res
     assert set(res.as_dict()["held"]) == set(res.held)
 
 
+def _unplanar_aero(tmp_path) -> Path:
+    """aero.xml with a beam of axial inertia 2e-3 kg·m² (its normal's raised as much: the same Jc and Jy less
+    the yaw frame's): a member whose rigid beams leave Jc a band below Mpp − m·r², not a point."""
+    text = rig_mjcf("aero").read_text(encoding="utf-8")
+    beam = 'diaginertia="1e-06 0.0183188 0.0183188"'
+    assert text.count(beam) == 1
+    path = tmp_path / "aero_unplanar.xml"
+    path.write_text(text.replace(beam, 'diaginertia="0.002 0.0183188 0.0203178"'), encoding="utf-8")
+    return path
+
+
 def test_the_fit_stays_inside_what_a_rigid_beam_can_be(tmp_path):
     """Logs of a 'beam' whose inertia about its normal exceeds the other two together (no rigid body's, and an
-    MJCF MuJoCo refuses): freed, Jc would follow them there. The fit keeps its iterates physical, ends at the
-    edge and writes a model MuJoCo loads."""
+    MJCF MuJoCo refuses): freed, Jc would follow them there. The fit keeps its iterates physical: a step past the
+    edge is moved onto it, so the other parameters go on fitting (with every step shrunk to stay inside
+    instead, the fit stalled at its start and called that converged). It ends at the edge, its residual a small
+    share of the start's, and writes a model MuJoCo loads."""
     from heli_mj.sysid.member import MemberRig, identify_member
     from heli_mj.sysid.results import beam_axial_inertia, member_xml, not_rigid
 
-    base = rig_params(load_rig(rig_mjcf("aero")))
-    a_x = beam_axial_inertia(rig_mjcf("aero"))
-    truth = dataclasses.replace(aero_truth(), Jc=1.3 * base.Jc)
-    assert not_rigid(truth, a_x) is not None and not_rigid(base, a_x) is None
+    member = _unplanar_aero(tmp_path)
+    base = rig_params(load_rig(member))
+    a_x = beam_axial_inertia(member)
+    assert a_x == 2e-3 and not_rigid(base, a_x) is None
+    truth = dataclasses.replace(base, Jc=1.3 * base.Jc, By=1.3 * base.By, gain_y=0.8 * base.gain_y,
+                                gain_p=1.2 * base.gain_p)  # fmt: skip
+    assert not_rigid(truth, a_x) is not None
     logs = [aero_session(truth, seed, duration=6.0, noise=5e-4) for seed in (12, 13)]
-    res = identify_member(logs, rig_mjcf("aero"), params=("Jc", "Mpp", "By", "gain_y"), max_iter=15)
+    res = identify_member(logs, member, params=("Jc", "By", "gain_y", "gain_p"), max_iter=15)
     assert not_rigid(res.params, a_x) is None
     jp = res.params.Mpp - res.params.m * res.params.lz**2
-    assert 0 <= jp + a_x - res.params.Jc < 1e-3 * res.params.Jc  # the fit pushed Jc out and ends at the edge
-    (tmp_path / "cal.xml").write_text(member_xml(res.params, rig_mjcf("aero")), encoding="utf-8")
+    assert 0 <= jp - res.params.Jc < 1e-9 * jp  # the fit pushed Jc out and ends on the edge
+    assert max(res.fit["rms"]) < 0.2 * max(res.fit["rms_base"]), res.table()  # and fitted the rest on the way
+    (tmp_path / "cal.xml").write_text(member_xml(res.params, member), encoding="utf-8")
     assert rig_params(load_rig(tmp_path / "cal.xml")).Jc == pytest.approx(res.params.Jc, rel=1e-9)  # MuJoCo loads it
     with pytest.raises(ParameterError, match="no rigid body"):
-        member_xml(truth, rig_mjcf("aero"))
-    rig = MemberRig(rig_mjcf("aero"), ("Jc",))
-    assert rig.a_x == a_x
+        member_xml(truth, member)
+    assert MemberRig(member, ("Jc",)).a_x == a_x
+
+
+def test_jc_is_not_freed_alone_on_a_planar_beam(tmp_path):
+    """aero.xml's beam is planar (axial inertia 1e-6 kg·m²): a rigid beam keeps Jc within 2e-6 of Mpp − m·r², so
+    a freed Jc could not move (the fit stalled at its start and called it converged). `--params` with Jc is one
+    line naming why and what to do, exit 2, and nothing is written."""
+    from heli_mj.sysid.logs import write_log
+    from heli_mj.sysid.member import MemberRig
+
+    with pytest.raises(ParameterError, match="Jc cannot move on aero.xml: its beam is planar"):
+        MemberRig(rig_mjcf("aero"), ("Mpp", "Jc"))
+    write_log(tmp_path / "s.csv", aero_session(aero_truth(), 3, duration=2.0))
+    out = cli("identify", "--rig", "aero", tmp_path / "s.csv", "--params", "Mpp,Jc", "--out", tmp_path / "cal",
+              cwd=tmp_path)  # fmt: skip
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, out.stderr
+    assert "free Mpp (Jc follows it)" in out.stderr and not (tmp_path / "cal").exists()
 
 
 def test_identify_rig_writes_its_folder_whole_with_the_status_first_and_exits_by_it(tmp_path):

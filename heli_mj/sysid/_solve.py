@@ -315,13 +315,16 @@ def quantised_chords(obj: Residuals, fit: Fit, progress: Callable[[str], None] |
 
 
 # ---------------------------------------------------------- Levenberg–Marquardt
-def lm_step(r: np.ndarray, jg: np.ndarray, jl: np.ndarray, lam: float, mu: float = 0.0, z: np.ndarray | None = None):
+def lm_step(r: np.ndarray, jg: np.ndarray, jl: np.ndarray, lam: float, mu: float = 0.0, z: np.ndarray | None = None,
+            project: Callable[[np.ndarray], np.ndarray] | None = None):  # fmt: skip
     """A Levenberg–Marquardt step on the parameters and the window states together, damped by
     ``lam·diag`` on both blocks (the states eliminated by the Schur complement): ``(dz, ds, predicted)``.
 
     Damping the states too keeps a step small where the windows' own states are far from their optimum
     (a trust region on the parameters alone leaves their step undamped). ``mu``, ``z``: the pull
-    ``½·mu·|z|²`` towards the start (:func:`levenberg_marquardt`).
+    ``½·mu·|z|²`` towards the start (:func:`levenberg_marquardt`). ``project``: where ``z + dz`` may pass a
+    physical bound, the point on it; the window states' step and the predicted decrease are then the projected
+    step's.
     """
     a, b, d, bg, bl = blocks(r, jg, jl)
     if mu:
@@ -333,7 +336,21 @@ def lm_step(r: np.ndarray, jg: np.ndarray, jl: np.ndarray, lam: float, mu: float
     d_l = d_l + np.einsum("wi,ij->wij", (dd == 0) * 1.0, np.eye(d.shape[1]))  # a state no residual sees stays
     dinv = np.linalg.inv(d_l)
     s_mat, rhs = reduced(a_l, b, dinv, bg, bl)
-    dz = np.linalg.solve(0.5 * (s_mat + s_mat.T), rhs)
+    sym = 0.5 * (s_mat + s_mat.T)
+    dz = np.linalg.solve(sym, rhs)
+    if project is not None:  # the parameters a bound stops held on it, the others' step solved again around them
+        z0 = np.zeros_like(dz) if z is None else z
+        held = np.zeros(len(dz), dtype=bool)
+        for _ in range(len(dz)):
+            trial = z0 + dz
+            stopped = project(trial) != trial
+            if not stopped.any():
+                break
+            held |= stopped
+            dz = np.where(stopped, project(trial) - z0, dz)
+            free = ~held
+            if free.any():
+                dz[free] = np.linalg.solve(sym[np.ix_(free, free)], rhs[free] - sym[np.ix_(free, held)] @ dz[held])
     ds = window_steps(dinv, bl, b, dz)
     jd = np.einsum("wrp,p->wr", jg, dz) + np.einsum("wrq,wq->wr", jl, ds)
     predicted = -float(np.sum(r * jd) + 0.5 * np.sum(jd * jd))
@@ -359,10 +376,13 @@ def levenberg_marquardt(
     iteration (0: none). Each iteration tries up to 16 dampings (divided by 3 after a step that lowers the
     cost, multiplied by 8 after one that does not). Converged when no damped step lowers the cost, when the
     residuals are all below ``round_off`` (rad), or when a step lowered the cost, and predicted to, by less than
-    :data:`TOLERANCE` × σ². The Jacobian and the normal equations are taken at the last iterate.
+    :data:`TOLERANCE` × σ². A trial step past a physical bound is moved onto it (``obj.project``, where the
+    objective has one), so the other parameters' steps are not shrunk to keep inside it. The Jacobian and the
+    normal equations are taken at the last iterate.
     """
     prob = obj.prob
     n_w, n_axis, dof = prob.win.n, prob.n_axis, prob.dof
+    project = getattr(obj, "project", None)
     lam, iterations, converged = 1e-3, 0, False
     for it in range(budget):
         jg, jl = obj.jacobian(z, s, r)
@@ -372,9 +392,9 @@ def levenberg_marquardt(
         cost = data_cost + 0.5 * mu * float(z @ z)
         accepted = False
         for _ in range(16):
-            dz, ds, predicted = lm_step(r, jg, jl, lam, mu, z)
-            r_new = obj.residual(z + dz, s + ds)
+            dz, ds, predicted = lm_step(r, jg, jl, lam, mu, z, project)  # past a physical bound: along it
             zn = z + dz
+            r_new = obj.residual(zn, s + ds)
             c_new = math.inf if r_new is None else 0.5 * float(np.sum(r_new * r_new)) + 0.5 * mu * float(zn @ zn)
             if c_new < cost:
                 accepted = True

@@ -227,6 +227,12 @@ class Rig(ABC):
 
         Raises ParameterError where they are not physical (the objective's residual is then None)."""
 
+    def project(self, prob: Problem, z: np.ndarray) -> np.ndarray:
+        """``z`` moved to the nearest physical parameters where a bound of this rig's can be met so (a trial step
+        the fit then takes along the bound instead of shrinking every parameter's step to stay inside it).
+        Default: ``z`` as it is."""
+        return z
+
     def fitted(self, records: Sequence[RigLog], win: Windows) -> np.ndarray:
         """``(W,)`` bool: the windows whose starting states are unknowns (the others held at the estimates from
         the log). Default: every window's."""
@@ -306,6 +312,10 @@ class Problem:
         """The parameters at the relative log-scale values ``z`` ``(p,)`` (dimensionless): :meth:`Rig.at`."""
         return self.rig.at(self, z)
 
+    def project(self, z: np.ndarray) -> np.ndarray:
+        """``z`` on the physical side of the rig's bounds where it can be put there: :meth:`Rig.project`."""
+        return self.rig.project(self, z)
+
 
 def problem(rig: Rig, records: Sequence[RigLog], win: Windows, period: float) -> Problem:
     """Set up the fit on the windows: physics step, encoder quantisers, parameter scales and residual counts.
@@ -360,6 +370,10 @@ class Objective:
     def env_steps(self) -> int:
         """Environment-steps simulated so far (physics steps × environments)."""
         return self.trial.env_steps + self.jac.env_steps
+
+    def project(self, z: np.ndarray) -> np.ndarray:
+        """A trial point ``z`` moved onto the physical parameters where it can be (:meth:`Problem.project`)."""
+        return self.prob.project(z)
 
     def residual(self, z: np.ndarray, s: np.ndarray) -> np.ndarray | None:
         """Residuals at relative parameters ``z`` ``(p,)`` and window states ``s`` ``(W, 4)`` (rad, rad/s).

@@ -38,6 +38,7 @@ import dataclasses
 import math
 import os
 import time
+from pathlib import Path
 from typing import TYPE_CHECKING, Callable, Sequence
 
 import numpy as np
@@ -64,9 +65,9 @@ from heli_mj.sysid.riglog import RigLog
 if TYPE_CHECKING:
     from heli_mj.model.params import RigParams
 
-__all__ = ["FIT_WINDOW", "MAX_ITER", "MAX_LOG", "MEMBER_DEFAULT", "MEMBER_FREE", "PRIOR", "ROUND_OFF", "WHY_FIXED",
-           "WINDOW_STATES", "ZERO_START", "MemberFit", "MemberRig", "identify_member", "member_xml", "predict_twin",
-           "with_inertias"]  # fmt: skip
+__all__ = ["FIT_WINDOW", "MAX_ITER", "MAX_LOG", "MEMBER_DEFAULT", "MEMBER_FREE", "PLANAR", "PRIOR", "ROUND_OFF",
+           "WHY_FIXED", "WINDOW_STATES", "ZERO_START", "MemberFit", "MemberRig", "identify_member", "member_xml",
+           "predict_twin", "with_inertias"]  # fmt: skip
 
 MEMBER_FREE: tuple[str, ...] = ("Mpp", "Jy", "Jc", "Bp", "By", "Fp", "Fy", "gain_p", "gain_y", "Kpy", "Kyp", "tau_p",
                                 "tau_y", "lz", "lx", "Kpp", "Kyy", "m", "g", "spin_p", "spin_y", "rev_p",
@@ -109,6 +110,10 @@ ROUND_OFF = 1e-12
 """rad: residuals all this small (a noise-free log of the model itself) end the fit as converged."""
 MAX_LOG = 30.0
 """A parameter stays within ``e^±30`` of its start (a step beyond is clipped there, and fails on its cost)."""
+PLANAR = 1e-3
+"""A member's beam is planar when twice its axial inertia is below this share of its pitch inertia about its centre
+of mass: a rigid beam then keeps ``Jc`` within that much of ``Mpp − m·r²``, and ``--params`` refuses to free it
+alone (it follows ``Mpp``)."""
 ZERO_START = {"Fp": 1e-4, "Fy": 1e-4}
 """Start values (N·m) of parameters that are 0 in the member's MJCF: a log scale needs a non-zero start."""
 PRIOR = 0.01
@@ -195,6 +200,13 @@ class MemberRig(Rig):
             raise ParameterError(f"{zero[0]} is 0 in the member's MJCF: give it a non-zero start value there")
         if states not in WINDOW_STATES:
             raise ParameterError(f"--window-states {states!r}: allowed: {', '.join(WINDOW_STATES)}")
+        jp = base.Mpp - base.m * (base.lx**2 + base.lz**2)
+        if "Jc" in names and 2 * self.a_x < PLANAR * jp:
+            raise ParameterError(
+                f"--params: Jc cannot move on {Path(path).name}: its beam is planar (axial inertia {self.a_x:.3g} "
+                f"kg·m²), so a rigid beam keeps Jc within {2 * self.a_x:.3g} of Mpp − m·r² = {jp:.6g}; free Mpp "
+                "(Jc follows it), or give the beam its axial inertia in the MJCF"
+            )
         self.states, self.threads = states, threads
         self.rest = rest_angles(base.lx, base.lz)
 
@@ -212,6 +224,28 @@ class MemberRig(Rig):
         if why is not None:  # the fit stays where a rigid body can be (the objective is not defined elsewhere)
             raise ParameterError(why)
         return p
+
+    def project(self, prob: Problem, z: np.ndarray) -> np.ndarray:
+        """Freed inertias back inside the rigid beams: ``Jc`` into ``[jp − 2·a_x, jp]`` (``jp = Mpp − m·r²``; the
+        beam's principal inertias ``(a_x, jp, a_x + Jc)`` then each no larger than the other two together) and
+        ``Jy`` above ``a_x`` (:func:`~heli_mj.sysid.results.not_rigid`). Where the preset's beam is planar
+        (``a_x`` ≈ 0) the band is narrow: a step that moves ``Mpp`` takes ``Jc`` with it, as when ``Jc`` is not
+        freed."""
+        names = prob.names
+        if "Jc" not in names and "Jy" not in names:
+            return z
+        vals = {n: float(prob.b0[i] * math.exp(min(max(z[i], -MAX_LOG), MAX_LOG))) for i, n in enumerate(names)}
+        base = prob.sim_base
+        get = lambda n: vals.get(n, getattr(base, n))  # noqa: E731
+        bounds = {"Jy": (self.a_x * (1 + 1e-9), math.inf)}
+        jp = get("Mpp") - get("m") * (get("lx") ** 2 + get("lz") ** 2)
+        if jp > 0:
+            bounds["Jc"] = (max(jp - 2 * self.a_x, -self.a_x * (1 - 1e-9)), jp)
+        out = np.array(z, dtype=float)
+        for n, (lo, hi) in bounds.items():
+            if n in vals and lo <= hi and not lo <= vals[n] <= hi and min(max(vals[n], lo), hi) > 0:
+                out[names.index(n)] = math.log(min(max(vals[n], lo), hi) / prob.b0[names.index(n)])
+        return out
 
     def fitted(self, records: Sequence[RigLog], win: Windows) -> np.ndarray:
         if self.states == "auto":
