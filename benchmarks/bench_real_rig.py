@@ -145,7 +145,7 @@ def author_closed_loop(lg, controller: str):
                       replay_volts(ctrl, lg, ref, t), "ok" if ok else "diverged", "" if ok else "not finite")
 
 
-def closed_loops(lg, path: Path, params) -> dict:
+def closed_loops(lg, path: Path, params, member: Path) -> dict:
     """The log's own controller (named by its folder: pd, pid, cft, rft, srft) in closed loop on the fold's
     calibration (``params``), the preset and the author's model: each :meth:`ClosedLoop.as_dict`."""
     import tempfile
@@ -157,7 +157,7 @@ def closed_loops(lg, path: Path, params) -> dict:
     controller = f"{EXAMPLE}:{path.parent.name.upper()}"
     with tempfile.TemporaryDirectory() as tmp:
         fold = Path(tmp) / "aero_fold.xml"
-        fold.write_text(member_xml(params, rig_mjcf("aero")), encoding="utf-8")
+        fold.write_text(member_xml(params, member), encoding="utf-8")
         ours = predict_closed_loop(lg, controller, mjcf=fold, encoder_counts=COUNTS)
     preset = predict_closed_loop(lg, controller, mjcf=rig_mjcf("aero"), encoder_counts=COUNTS)
     runs = {"heli_mj": ours, "preset": preset, "author": author_closed_loop(lg, controller)}
@@ -204,13 +204,14 @@ def measure(args) -> dict:
     load_before = os.getloadavg()
     fit_window = args.fit_window or FIT_WINDOW
     names = freed(args.params, MEMBER_DEFAULT)
+    member = Path(args.mjcf) if args.mjcf else rig_mjcf("aero")  # the member the folds calibrate
     folds = []
     per_log = []
     t_all = time.perf_counter()
     for held, paths in groups.items():
         train = [logs[p] for p in manifests if p not in paths]
         t0 = time.perf_counter()
-        fit = identify_member(train, rig_mjcf("aero"), params=names, window=fit_window, max_iter=args.max_iter,
+        fit = identify_member(train, member, params=names, window=fit_window, max_iter=args.max_iter,
                               states=args.window_states)  # fmt: skip
         elapsed = time.perf_counter() - t0
         params = fit.params  # a physical member's always (the last iterate when not converged)
@@ -229,12 +230,12 @@ def measure(args) -> dict:
                 "author": {"window_rms": theirs["window_rms"], "free_run_rms": theirs["free_run_rms"]},
             }  # fmt: skip
             if held in CLOSED_LOOP:  # the log's own controller in closed loop, on three plants
-                record["closed_loop"] = closed_loops(lg, p, params)
+                record["closed_loop"] = closed_loops(lg, p, params, member)
             per_log.append(record)
     # every log together, as `heli-mj identify --rig aero` fits a folder: its defaults, on 2 threads
     defaults = {k: v.default for k, v in inspect.signature(identify_member).parameters.items()}
     t0 = time.perf_counter()
-    whole = identify_member([logs[p] for p in manifests], rig_mjcf("aero"), params=names, window=fit_window,
+    whole = identify_member([logs[p] for p in manifests], member, params=names, window=fit_window,
                             states=args.window_states)  # fmt: skip
     fit_all = {"seconds": time.perf_counter() - t0, "logs": len(manifests), "threads": defaults["threads"],
                "iterations": whole.fit["iterations"], "fit_rms": whole.fit["rms"], "max_iter": defaults["max_iter"],
@@ -282,7 +283,7 @@ def measure(args) -> dict:
         "cpus": os.cpu_count(),
         "load_average_before_after": [[round(v, 2) for v in load_before], [round(v, 2) for v in load_after]],
         "provisional": loaded(load_before[0], os.cpu_count()),
-        "settings": {"window_s": args.window, "fit_window_s": fit_window, "params": list(names),
+        "settings": {"window_s": args.window, "fit_window_s": fit_window, "params": list(names), "mjcf": member.name,
                      "max_iter": args.max_iter, "window_states": args.window_states},
         "seconds": total,
         "folds": folds,
@@ -536,6 +537,7 @@ def add_arguments(ap) -> None:
     ap.add_argument("--max-iter", type=int, default=60, help="largest number of fit iterations (default 60)")
     ap.add_argument("--fit-window", type=float, default=None,
                     help="the fit's window, s (default: identify --rig's, heli_mj.sysid.member.FIT_WINDOW)")
+    ap.add_argument("--mjcf", default=None, help="the member MJCF the folds calibrate (default mjcf/aero.xml)")
     ap.add_argument("--params", default=None,
                     help="the parameters freed: a list, +LIST (besides identify --rig's defaults) or -LIST (without)")
     ap.add_argument("--window-states", choices=("auto", "free", "measured"), default="auto",
