@@ -304,6 +304,29 @@ def test_the_fit_stays_inside_what_a_rigid_beam_can_be(tmp_path):
     assert MemberRig(member, ("Jc",)).a_x == a_x
 
 
+def test_a_member_on_the_edge_of_the_rigid_beams_is_written_as_one_mujoco_loads(tmp_path):
+    """The fit's check forgives rounding (a relative 1e-12), MuJoCo's "A + B >= C" none: a fit ending on either
+    edge of the band Jc may take (a fold of the public Aero logs with Jc freed on a non-planar beam did) is
+    written with the beam's inertia about its normal moved by that rounding, and loads."""
+    from heli_mj.sysid.member import with_inertias
+    from heli_mj.sysid.results import beam_axial_inertia, member_xml, not_rigid
+
+    member = _unplanar_aero(tmp_path)
+    base, a_x = rig_params(load_rig(member)), beam_axial_inertia(member)
+    unrounded = 0
+    for k, mpp in enumerate(np.linspace(0.9, 1.1, 40) * base.Mpp):
+        jp = mpp - base.m * base.lz**2
+        edge = jp - 2 * a_x if k % 2 else jp
+        p = with_inertias(base, Mpp=float(mpp), Jc=base.Jc * math.exp(math.log(edge / base.Jc)))  # as the fit has it
+        assert not_rigid(p, a_x) is None
+        a_z = a_x + p.Jc
+        unrounded += (a_x + jp < a_z) or (a_x + a_z < jp)  # as the fit holds it, MuJoCo would refuse it
+        path = tmp_path / f"edge{k}.xml"
+        path.write_text(member_xml(p, member), encoding="utf-8")
+        assert rig_params(load_rig(path)).Jc == pytest.approx(p.Jc, rel=1e-12)
+    assert unrounded > 0
+
+
 def test_jc_is_not_freed_alone_on_a_planar_beam(tmp_path):
     """aero.xml's beam is planar (axial inertia 1e-6 kg·m²): a rigid beam keeps Jc within 2e-6 of Mpp − m·r², so
     a freed Jc could not move (the fit stalled at its start and called it converged). `--params` with Jc is one

@@ -470,6 +470,21 @@ def not_rigid(p: RigParams, a_x: float) -> str | None:
     return None
 
 
+def _on_the_rigid_side(a: float, b: float, c: float) -> float:
+    """``c`` moved by the rounding :func:`not_rigid` forgives (a relative 1e-12 at most) so that ``(a, b, c)``
+    passes MuJoCo's own check, which forgives none: ``a + b >= c`` and ``a + c >= b`` in floating point. A fit
+    that ends on the edge of the rigid beams (``tests/test_rig.py``) writes a file MuJoCo loads."""
+    if a + b < c:
+        c = a + b
+        while a + b < c:
+            c = float(np.nextafter(c, -math.inf))
+    elif a + c < b:
+        c = b - a
+        while a + c < b:
+            c = float(np.nextafter(c, math.inf))
+    return c
+
+
 def member_xml(params: RigParams, base_path: str | os.PathLike) -> str:
     """The member's MJCF with ``params`` written into its named elements (inertias, damping, friction, rotors).
 
@@ -484,7 +499,7 @@ def member_xml(params: RigParams, base_path: str | os.PathLike) -> str:
     if why is not None:
         raise ParameterError(f"the identified parameters are no physical rig's: {why}")
     jp = p.Mpp - p.m * (p.lx**2 + p.lz**2)
-    a_z = a_x + p.Jc
+    a_z = _on_the_rigid_side(a_x, jp, a_x + p.Jc)
     beam = doc.named("body", "beam").find("inertial")
     beam.set("pos", f"{_num(p.lx)} 0 {_num(p.lz)}")
     beam.set("mass", _num(p.m))
