@@ -1,9 +1,10 @@
 """Prediction on a real rig's logs the fit never saw: heli-mj's Aero model against the dataset author's.
 
-``python benchmarks/bench_real_rig.py --data DIR [--out JSON] [--md FILE]`` takes a folder of Quanser Aero
-logs with ``log.toml`` manifests (the shared data set: not part of the project, no licence to copy it),
-groups them by experiment (the folder under DIR: ``pitch-impulse``, ``yaw-pulse``, ``closed-loop-nominal``,
-``closed-loop-added-mass``), and for each experiment in turn
+``python benchmarks/bench_real_rig.py --data DIR [--out JSON] [--md FILE] [--params LIST|+LIST|-LIST]
+[--mjcf FILE] [--fit-window S]`` takes a folder of Quanser Aero logs with ``log.toml`` manifests (the shared
+data set: not part of the project, no licence to copy it), groups them by experiment (the folder under DIR:
+``pitch-impulse``, ``yaw-pulse``, ``closed-loop-nominal``, ``closed-loop-added-mass``), and for each experiment
+in turn
 
 1. calibrates ``mjcf/aero.xml`` on the logs of the other experiments (``heli_mj.sysid.member``, the default
    free parameters and fit windows, ``heli_mj.sysid.member.FIT_WINDOW``), and
