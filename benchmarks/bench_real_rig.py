@@ -175,8 +175,9 @@ SETTLE_S = 10.0  # s after the reference's last jump: the closed loops are at re
 
 def settled(cl) -> np.ndarray:
     """The samples of a closed loop from :data:`SETTLE_S` after its reference last changed (bool ``(n,)``)."""
-    moved = np.flatnonzero(np.any(np.diff(cl.reference, axis=0) != 0, axis=1))
-    start = cl.t[moved[-1] + 1] + SETTLE_S if moved.size else cl.t[0]
+    ref = np.nan_to_num(cl.reference, nan=0.0)
+    moved = np.flatnonzero(np.any(np.diff(ref, axis=0) != 0, axis=1))
+    start = (cl.t[moved[-1] + 1] if moved.size else cl.t[0]) + SETTLE_S
     return cl.t >= start
 
 
@@ -318,7 +319,9 @@ def rig_repeats(logs: dict, data: Path) -> list[dict]:
     (rad), and ``iae`` ``[[θ, φ] of the first, [θ, φ] of the second]`` (rad·s, as the closed-loop prediction
     counts it). Any one model's trajectory is, on one of the two runs at least, half that RMS away (the triangle
     inequality), and its IAE differs from one of the two runs' by ``|b − a| / (a + b)`` at least (the model's
-    ``2ab / (a + b)`` is the closest to both): ``floor_rms`` and ``floor_iae``.
+    ``2ab / (a + b)`` is the closest to both): ``floor_rms`` and ``floor_iae``. If each run departs from what
+    the rig does on average independently and alike, even a model of that average is ``rms / √2`` from each
+    run: ``noise_rms``.
     """
     by_controller: dict[str, list[Path]] = {}
     for p in sorted(logs):
@@ -330,7 +333,8 @@ def rig_repeats(logs: dict, data: Path) -> list[dict]:
             for pb in paths[i + 1 :]:
                 a, b = logs[pa], logs[pb]
                 n = min(a.n, b.n)
-                if a.period != b.period or not np.array_equal(a.reference[:n], b.reference[:n]):
+                if (a.period != b.period or a.t[0] != b.t[0]
+                        or not np.array_equal(a.reference[:n], b.reference[:n])):  # fmt: skip
                     continue
                 diff = a.angles[:n] - b.angles[:n]
                 iae = [np.sum(np.abs(lg.angles[:n] - lg.reference[:n]), axis=0) * lg.period for lg in (a, b)]
@@ -338,6 +342,7 @@ def rig_repeats(logs: dict, data: Path) -> list[dict]:
                     "controller": name, "logs": [str(q.relative_to(data).parent) for q in (pa, pb)], "samples": n,
                     "rms": np.sqrt(np.mean(diff**2, axis=0)).tolist(), "iae": [v.tolist() for v in iae],
                     "floor_rms": (np.sqrt(np.mean(diff**2, axis=0)) / 2).tolist(),
+                    "noise_rms": (np.sqrt(np.mean(diff**2, axis=0)) / math.sqrt(2)).tolist(),
                     "floor_iae": (np.abs(iae[1] - iae[0]) / (iae[0] + iae[1])).tolist(),
                 })  # fmt: skip
     return out
@@ -512,10 +517,12 @@ def repeat_lines(r: dict) -> list[str]:
     lines = ["", "## The rig against itself", "",
              "Two runs of one controller with one reference, over the samples they share: the RMS of the "
              "difference between their angles, each run's IAE, and what that leaves any one model: half that RMS "
-             "on one of the two runs at least, and an IAE off by |b − a| / (a + b) at least on one of them. Beside "
-             "them, the calibrated model's worse figure on the two (over each log's own range).", "",
+             "on one of the two runs at least, and an IAE off by |b − a| / (a + b) at least on one of them; a model "
+             "of the rig's average, the runs departing from it independently and alike: that RMS / √2 from each. "
+             "Beside them, the calibrated model's worse figure on the two (over each log's own range).", "",
              "| controller | runs | RMS θ, φ between the runs [mrad] | IAE θ, φ [rad·s] | any model, at best: RMS "
-             "[mrad], IAE | calibrated: RMS [mrad], IAE |", "|---|---|---|---|---|---|"]  # fmt: skip
+             "[mrad], IAE | the average's RMS [mrad] | calibrated: RMS [mrad], IAE |",
+             "|---|---|---|---|---|---|---|"]  # fmt: skip
     for p in reps:
         m = [logs.get(k) for k in p["logs"]]
         if None in m:
@@ -528,7 +535,8 @@ def repeat_lines(r: dict) -> list[str]:
         lines.append(f"| {p['controller']} | {runs} | {1e3 * p['rms'][0]:.3g}, {1e3 * p['rms'][1]:.3g} "
                      f"| {p['iae'][0][0]:.3f} / {p['iae'][1][0]:.3f}, {p['iae'][0][1]:.3f} / {p['iae'][1][1]:.3f} | "
                      f"{1e3 * p['floor_rms'][0]:.3g}, {1e3 * p['floor_rms'][1]:.3g}; {100 * p['floor_iae'][0]:.0f} %, "
-                     f"{100 * p['floor_iae'][1]:.0f} % | {ours} |")  # fmt: skip
+                     f"{100 * p['floor_iae'][1]:.0f} % | {1e3 * p['noise_rms'][0]:.3g}, "
+                     f"{1e3 * p['noise_rms'][1]:.3g} | {ours} |")  # fmt: skip
     return lines
 
 

@@ -101,12 +101,14 @@ def terminating():
         yield
         finished = True
     finally:
-        sys.unraisablehook = previous_hook
-        pending = alarm["kind"]
-        if alarm["previous"] is not None:  # the re-raise not yet done: the timer off, the caller's handler back
-            signal.setitimer(signal.ITIMER_REAL, 0)
-            signal.signal(signal.SIGALRM, alarm["previous"])
-        signal.signal(signal.SIGTERM, previous)
-        signal.signal(signal.SIGINT, previous_int)
+        try:
+            if alarm["previous"] is not None:  # the re-raise not yet done: the timer off, the caller's handler back
+                signal.setitimer(signal.ITIMER_REAL, 0)
+                signal.signal(signal.SIGALRM, alarm["previous"])
+            pending = alarm["kind"]
+        finally:
+            sys.unraisablehook = previous_hook
+            signal.signal(signal.SIGTERM, previous)
+            signal.signal(signal.SIGINT, previous_int)
         if finished and pending is not None:
             raise pending()

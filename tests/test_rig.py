@@ -275,12 +275,15 @@ def _unplanar_aero(tmp_path) -> Path:
     return path
 
 
-def test_the_fit_stays_inside_what_a_rigid_beam_can_be(tmp_path):
+@pytest.mark.parametrize("freed", [("Jc", "By", "gain_y", "gain_p"), ("Jc", "Mpp", "By", "gain_y", "gain_p")])
+def test_the_fit_stays_inside_what_a_rigid_beam_can_be(tmp_path, freed):
     """Logs of a 'beam' whose inertia about its normal exceeds the other two together (no rigid body's, and an
     MJCF MuJoCo refuses): freed, Jc would follow them there. The fit keeps its iterates physical: a step past the
     edge is moved onto it, so the other parameters go on fitting (with every step shrunk to stay inside
-    instead, the fit stalled at its start and called that converged). It ends at the edge, its residual a small
+    instead, the fit stalled at its start and called that converged). With Mpp freed too the edge moves with
+    it, and every step the fit tries is on the physical side. It ends at the edge, converged, its residual a small
     share of the start's, and writes a model MuJoCo loads."""
+    from heli_mj.sysid import _solve
     from heli_mj.sysid.member import MemberRig, identify_member
     from heli_mj.sysid.results import beam_axial_inertia, member_xml, not_rigid
 
@@ -292,8 +295,22 @@ def test_the_fit_stays_inside_what_a_rigid_beam_can_be(tmp_path):
                                 gain_p=1.2 * base.gain_p)  # fmt: skip
     assert not_rigid(truth, a_x) is not None
     logs = [aero_session(truth, seed, duration=6.0, noise=5e-4) for seed in (12, 13)]
-    res = identify_member(logs, member, params=("Jc", "By", "gain_y", "gain_p"), max_iter=15)
-    assert not_rigid(res.params, a_x) is None
+    tried, step = [], _solve.lm_step
+
+    def recorded(r, jg, jl, lam, mu, z, project):  # every step the fit tries, and whether it is a rigid beam
+        dz, ds, predicted = step(r, jg, jl, lam, mu, z, project)
+        try:
+            project.__self__.prob.at(z + dz)
+            tried.append(None)
+        except ParameterError as exc:
+            tried.append(str(exc))
+        return dz, ds, predicted
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(_solve, "lm_step", recorded)
+        res = identify_member(logs, member, params=freed, max_iter=15)
+    assert tried and all(why is None for why in tried), tried
+    assert res.ok and not_rigid(res.params, a_x) is None, res.table()
     jp = res.params.Mpp - res.params.m * res.params.lz**2
     assert 0 <= jp - res.params.Jc < 1e-9 * jp  # the fit pushed Jc out and ends on the edge
     assert max(res.fit["rms"]) < 0.2 * max(res.fit["rms_base"]), res.table()  # and fitted the rest on the way

@@ -343,14 +343,18 @@ def lm_step(r: np.ndarray, jg: np.ndarray, jl: np.ndarray, lam: float, mu: float
         held = np.zeros(len(dz), dtype=bool)
         for _ in range(len(dz)):
             trial = z0 + dz
-            stopped = project(trial) != trial
+            target = project(trial)
+            stopped = (target != trial) & ~held
             if not stopped.any():
                 break
             held |= stopped
-            dz = np.where(stopped, project(trial) - z0, dz)
+            dz = np.where(stopped, target - z0, dz)
             free = ~held
             if free.any():
                 dz[free] = np.linalg.solve(sym[np.ix_(free, free)], rhs[free] - sym[np.ix_(free, held)] @ dz[held])
+        trial = z0 + dz  # a bound that moved with the others' re-solved step (Jc's with Mpp): onto it once more
+        target = project(trial)
+        dz = np.where(target != trial, target - z0, dz)
     ds = window_steps(dinv, bl, b, dz)
     jd = np.einsum("wrp,p->wr", jg, dz) + np.einsum("wrq,wq->wr", jl, ds)
     predicted = -float(np.sum(r * jd) + 0.5 * np.sum(jd * jd))

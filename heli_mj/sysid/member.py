@@ -236,7 +236,10 @@ class MemberRig(Rig):
             return z
         vals = {n: float(prob.b0[i] * math.exp(min(max(z[i], -MAX_LOG), MAX_LOG))) for i, n in enumerate(names)}
         base = prob.sim_base
-        get = lambda n: vals.get(n, getattr(base, n))  # noqa: E731
+
+        def get(n: str) -> float:
+            return vals.get(n, getattr(base, n))
+
         bounds = {"Jy": (self.a_x * (1 + 1e-9), math.inf)}
         jp = get("Mpp") - get("m") * (get("lx") ** 2 + get("lz") ** 2)
         if jp > 0:

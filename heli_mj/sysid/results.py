@@ -475,9 +475,7 @@ def _on_the_rigid_side(a: float, b: float, c: float) -> float:
     passes MuJoCo's own check, which forgives none: ``a + b >= c`` and ``a + c >= b`` in floating point. A fit
     that ends on the edge of the rigid beams (``tests/test_rig.py``) writes a file MuJoCo loads."""
     if a + b < c:
-        c = a + b
-        while a + b < c:
-            c = float(np.nextafter(c, -math.inf))
+        c = a + b  # then a + b < c is false: the sum rounds to itself
     elif a + c < b:
         c = b - a
         while a + c < b:
