@@ -174,10 +174,10 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     sd = {g["log"]: g["closed_loop"]["settled_volts_sd"] for g in closed}
     rig = [[v["rig"][a] for v in sd.values()] for a in range(2)]
     assert f"by {span(rig[0], 1, '.2f')} V (Vp) and {span(rig[1], 1, '.2f')} V (Vy)" in docs
-    smooth = [v["heli_mj"][0] for k, v in sd.items() if k.rsplit("/", 1)[1] in ("pd", "pid", "cft")]
+    smooth = [v["heli_mj"][0] for k, v in sd.items() if k.rsplit("/", 1)[1] in ("pd", "pid", "cft")]  # Vp
     robust = [v["heli_mj"][0] for k, v in sd.items() if k.rsplit("/", 1)[1] in ("rft", "srft")]
     robust_rig = [v["rig"][0] for k, v in sd.items() if k.rsplit("/", 1)[1] in ("rft", "srft")]
-    assert f"its volts vary by {span(smooth, 1, '.2f')} V" in docs
+    assert f"pitch volts vary by {span(smooth, 1, '.2f')} V" in docs
     assert f"hunts harder than the rig, {span(robust, 1, '.2f')} V against {span(robust_rig, 1, '.2f')}" in docs
     less = sum(v["heli_mj"][0] < v["rig"][0] for k, v in sd.items() if k.rsplit("/", 1)[1] in ("pd", "pid", "cft"))
     assert f"less than the rig's on {less} logs of {len(smooth)}" in docs and 2 * less > len(smooth)
@@ -196,7 +196,8 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     ratio = [[max(model[k]["rms"][ax] for k in p["logs"]) / p["floor_rms"][ax] for p in reps] for ax in range(2)]
     assert (f"worse figure on a pair is {span(ratio[0], 1, '.2g')}× that floor in pitch and "
             f"{span(ratio[1], 1, '.2g')}× in yaw") in docs  # fmt: skip
-    assert "goals on these logs (the PD within 6 mrad, every IAE within ±15 %) lie above what the rig repeats" in docs
+    assert "goals on these logs (the PD within 6 mrad, every IAE within ±15 %) lie above these floors" in docs
+    assert f"even a model of that average is {pd_pair['noise_rms'][0] * 1e3:.3g} mrad from each PD run" in docs
     assert max(p["floor_rms"][ax] for p in reps if p["controller"] == "pd" for ax in range(2)) < 6e-3
     assert max(p["floor_iae"][ax] for p in reps for ax in range(2)) < 0.15
 
@@ -211,6 +212,9 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
             f"{mrad(plants['heli_mj']['rms'][1])}, free runs {mrad(j_free[0])} / {mrad(j_free[1])} against "
             f"{mrad(o_free[0])} / {mrad(o_free[1])}") in docs  # fmt: skip
     assert all(a > b for a, b in zip([*j_cl, *j_free], [*plants["heli_mj"]["rms"], *o_free]))
+    locked = [next(g for g in x["logs"] if g["log"] == "coupling-locked-pitch")["heli_mj"]["window_rms"][1]
+              for x in (jy, r)]  # fmt: skip
+    assert f"yaw windows improve ({mrad(locked[0])} mrad against {mrad(locked[1])})" in docs and locked[0] < locked[1]
 
     folds = {f["held_out"]: f["params"] for f in r["folds"]}
     bp, fp = ([p[n] for p in folds.values()] for n in ("Bp", "Fp"))
