@@ -57,6 +57,26 @@ def test_another_plant_predicts_another_trajectory_and_the_encoders_count(sessio
     assert 0 < max(d0["rms"]) < d["rms"][0]  # without the encoders' counts: near, not exact
 
 
+def test_a_disturbance_on_the_model_shifts_the_pd_by_its_stiffness(session):
+    """predict_closed_loop(disturbance=…): a torque on the model besides the volts. None is the prediction
+    without one, to the bit. A constant pitch disturbance d (a torque −d, the thesis' sign, eq. 3.12) moves the
+    PD's settled pitch by −d / (I·κ·(μ − κ)): the author's cancellation makes aero.xml (their figures) a double
+    integrator of inertia I = I_byy with the PD's stiffness κ·(μ − κ) = 6 /s² (encoders off, so the shift is not
+    rounded to counts)."""
+    from heli_mj.sim.scenario import Disturbance
+
+    lg = read_manifest(session)
+    plain = predict_closed_loop(lg, PD, mjcf=rig_mjcf("aero"), encoder_counts=0)
+    none = predict_closed_loop(lg, PD, mjcf=rig_mjcf("aero"), encoder_counts=0, disturbance=None)
+    assert np.array_equal(plain.predicted, none.predicted) and np.array_equal(plain.volts_model, none.volts_model)
+    d = 1e-3  # N·m
+    pushed = predict_closed_loop(lg, PD, mjcf=rig_mjcf("aero"), encoder_counts=0,
+                                 disturbance=Disturbance(type="constant", value=(d, 0.0)))  # fmt: skip
+    shift = pushed.predicted[-1, 0] - plain.predicted[-1, 0]
+    assert shift == pytest.approx(-d / (0.01837 * 3.0 * (5.0 - 3.0)), rel=0.03)
+    assert pushed.as_dict()["replay_volts_rms"] == plain.as_dict()["replay_volts_rms"]  # the replay has no model
+
+
 def test_the_logged_reference_steps_have_no_rates_and_a_smooth_one_its_differences():
     class Log:
         period = 0.01

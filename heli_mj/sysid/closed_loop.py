@@ -141,10 +141,12 @@ def _counts(lg, counts) -> tuple[int, int]:
 
 
 def closed_loop_setup(lg, *, mjcf: str | os.PathLike | None = None,
-                      encoder_counts: int | tuple[int, int] | None = None):  # fmt: skip
+                      encoder_counts: int | tuple[int, int] | None = None, disturbance=None):  # fmt: skip
     """The resolved scenario of a closed-loop prediction of ``lg`` on ``mjcf``: the log's duration and sample
     period as the control period, its first state, its encoders (``encoder_counts`` in their place) and filter as
-    the controller's sensor chain, divergence limits far beyond the rig's (``check_closed_loop_log`` first)."""
+    the controller's sensor chain, divergence limits far beyond the rig's (``check_closed_loop_log`` first).
+    ``disturbance``: a :class:`heli_mj.sim.scenario.Disturbance` torque on the model besides the log's volts
+    (None: none), to ask what an effect the model lacks would do to the loop."""
     from heli_mj.sim.scenario import Limits, Scenario, resolve
     from heli_mj.sim.sensors import SensorConfig
 
@@ -154,9 +156,10 @@ def closed_loop_setup(lg, *, mjcf: str | os.PathLike | None = None,
     x0 = (float(lg.angles[0, 0]), float(lg.rates[0, 0]), float(lg.angles[0, 1]), float(lg.rates[0, 1]))
     sensors = SensorConfig(encoder_counts=_counts(lg, encoder_counts), estimator="lowpass2", omega=f.omega,
                            zeta=f.zeta)  # fmt: skip
+    extra = {} if disturbance is None else {"disturbance": disturbance}
     scenario = Scenario(name=f"closed loop of {lg.source}", duration=lg.n / rate, control_rate=rate,
                         plant="thrust", initial_state=x0, sensors=sensors,
-                        limits=Limits(pitch=math.pi, rate=1e3))  # fmt: skip
+                        limits=Limits(pitch=math.pi, rate=1e3), **extra)  # fmt: skip
     setup = resolve(scenario, mjcf=mjcf)
     if setup.n_ticks != lg.n:
         raise InputError(f"{lg.source}: its {lg.n} samples at {rate:.6g} Hz are {setup.n_ticks} control ticks")
@@ -184,11 +187,13 @@ def predict_closed_loop(
     mjcf: str | os.PathLike | None = None,
     gains=None,
     encoder_counts: int | tuple[int, int] | None = None,
+    disturbance=None,
 ) -> ClosedLoop:
     """The closed-loop prediction of log ``lg`` (see the module docstring) with ``controller`` (a name,
     ``module:Class`` or ``FILE.py:Class``) and its ``gains`` (a record, or None: its defaults) on the model
     ``mjcf`` (None: the shipped default). ``encoder_counts``: the rig's encoders ``(pitch, yaw)``, in place of
-    the log's (0: not quantised).
+    the log's (0: not quantised). ``disturbance``: a torque on the model besides the volts
+    (:func:`closed_loop_setup`).
 
     Raises:
       InputError: a log without what the prediction needs (:func:`check_closed_loop_log`).
@@ -197,7 +202,7 @@ def predict_closed_loop(
     from heli_mj import controllers, mjlog
     from heli_mj.sim.runner import run
 
-    setup = closed_loop_setup(lg, mjcf=mjcf, encoder_counts=encoder_counts)
+    setup = closed_loop_setup(lg, mjcf=mjcf, encoder_counts=encoder_counts, disturbance=disturbance)
     ctrl = controllers.make_controller(controller, gains, scenario=setup)
     ref = log_reference(lg)
     with mjlog.quiet():
