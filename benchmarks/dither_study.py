@@ -1,0 +1,165 @@
+"""An experiment on the Aero's closed loops at rest: does a vibration the model lacks explain them?
+
+``python benchmarks/dither_study.py --data DIR [--amplitudes "0,0;1,1;3,3;5,3"] [--frequency 170] [--out JSON]
+[--md FILE]``
+
+At rest on its reference the rig's volts keep varying; the calibrated model's continuous loops settle inside
+their Coulomb friction (``benchmarks/real_rig.md``, "At rest on the reference"). The spinning rotors shake the
+rig; the family has no such vibration. Here the model calibrated on every log of DIR (``identify --rig aero``'s
+defaults, as a user would take it home) runs each closed-loop log's own controller
+(``examples/aero_double_integrator.py``, named by the log's folder) with a sine torque added on each axis
+(``heli_mj.sysid.closed_loop.predict_closed_loop``'s ``disturbance``): ``A·sin(ω t)`` in pitch and
+``A·sin(1.13·ω t + 1)`` in yaw (two frequencies, so the axes do not shake in step), on from the reference's first
+step (the rotors are still before it on these logs), for each pair of amplitudes ``A`` (mN·m, pitch and yaw).
+The figures are in-sample (the calibration saw these logs) and the shake is not fitted with the parameters: a
+lead for the family's physics, not a model of it.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from _report import commit, cpu_model, load_note, loaded, report_main  # noqa: E402
+from bench_real_rig import COUNTS, EXAMPLE, settled, volts_sd  # noqa: E402
+
+SMOOTH = ("pd", "pid", "cft")  # the continuous laws (the robust finite-time ones switch their integrators' sign)
+YAW_RATIO = 1.13  # the yaw shake's frequency over the pitch one's
+
+
+def amplitudes(spec: str) -> list[tuple[float, float]]:
+    """``"0,0;3,3"`` → ``[(0.0, 0.0), (3e-3, 3e-3)]`` N·m (pitch, yaw)."""
+    out = []
+    for pair in spec.split(";"):
+        a = [float(v) * 1e-3 for v in pair.split(",")]
+        if len(a) != 2 or not all(math.isfinite(v) and v >= 0 for v in a):
+            raise SystemExit(f"--amplitudes {spec!r}: pairs 'pitch,yaw' of mN·m >= 0, separated by ';'")
+        out.append((a[0], a[1]))
+    return out
+
+
+def shaken(lg, log_dir: Path, mjcf: Path, amp: tuple[float, float], omega: float) -> dict:
+    """One closed-loop log's prediction with the shake ``amp`` (N·m) at ``omega`` (rad/s)."""
+    from heli_mj.sim.scenario import Disturbance
+    from heli_mj.sysid.closed_loop import predict_closed_loop
+
+    ref = np.nan_to_num(lg.reference, nan=0.0)
+    moved = np.flatnonzero(np.any(np.diff(ref, axis=0) != 0, axis=1))
+    start = float(lg.t[moved[0] + 1] - lg.t[0]) if moved.size else 0.0
+    shake = Disturbance(type="sine", amplitude=amp, frequency=(omega, YAW_RATIO * omega), phase=(0.0, 1.0),
+                        start=start) if any(amp) else None  # fmt: skip
+    cl = predict_closed_loop(lg, f"{EXAMPLE}:{log_dir.name.upper()}", mjcf=mjcf, encoder_counts=COUNTS,
+                             disturbance=shake)  # fmt: skip
+    d = cl.as_dict()
+    k = settled(cl)
+    return {"rms": d["rms"], "iae_model": d["iae_model"], "iae_rig": d["iae_rig"],
+            "settled_volts_sd": {"rig": volts_sd(cl.volts_log, k), "model": volts_sd(cl.volts_model, k)}}  # fmt: skip
+
+
+def measure(args) -> dict:
+    from heli_mj.model.mjcf import rig_mjcf
+    from heli_mj.sysid.manifest import read_manifest
+    from heli_mj.sysid.member import identify_member
+    from heli_mj.sysid.results import member_xml
+
+    if not args.data:
+        raise SystemExit("--data DIR is required (the folder of log.toml manifests)")
+    data = Path(args.data)
+    pairs = amplitudes(args.amplitudes)
+    manifests = sorted(data.rglob("log.toml"))
+    closed = [(p, read_manifest(p)) for p in manifests]
+    closed = [(p, lg) for p, lg in closed if lg.reference is not None]
+    if not closed:
+        raise SystemExit(f"{data}: no closed-loop logs (manifests with theta_ref, phi_ref)")
+    load_before = os.getloadavg()
+    t0 = time.perf_counter()
+    fit = identify_member(manifests, rig_mjcf("aero"))
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        mjcf = Path(tmp) / "aero_identified.xml"
+        mjcf.write_text(member_xml(fit.params, rig_mjcf("aero")), encoding="utf-8")
+        for amp in pairs:
+            logs = {str(p.parent.relative_to(data)): shaken(lg, p.parent, mjcf, amp, args.frequency)
+                    for p, lg in closed}  # fmt: skip
+            n = {str(p.parent.relative_to(data)): lg.n for p, lg in closed}
+            pooled = [math.sqrt(sum(n[k] * v["rms"][a] ** 2 for k, v in logs.items()) / sum(n.values()))
+                      for a in range(2)]  # fmt: skip
+            worst = [max(abs(v["iae_model"][a] / v["iae_rig"][a] - 1) for v in logs.values()) for a in range(2)]
+            smooth = [v["settled_volts_sd"]["model"][0] for k, v in logs.items() if k.rsplit("/", 1)[-1] in SMOOTH]
+            rows.append({"amplitude_mNm": [1e3 * a for a in amp], "pooled_rms": pooled, "iae_worst": worst,
+                         "smooth_settled_vp_sd": [min(smooth), max(smooth)], "logs": logs})  # fmt: skip
+    load_after = os.getloadavg()
+    import mujoco
+
+    return {
+        "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "commit": commit(),
+        "machine": {"platform": platform.platform(), "cpu": cpu_model(), "cpus": os.cpu_count(),
+                    "python": sys.version.split()[0], "mujoco": mujoco.__version__},  # fmt: skip
+        "cpus": os.cpu_count(),
+        "load_average_before_after": [[round(v, 2) for v in load_before], [round(v, 2) for v in load_after]],
+        "provisional": loaded(load_before[0], os.cpu_count()),
+        "settings": {"amplitudes": args.amplitudes, "frequency_rad_s": args.frequency, "yaw_ratio": YAW_RATIO},
+        "seconds": time.perf_counter() - t0,
+        "fit": {"status": fit.status, "iterations": fit.fit["iterations"]},
+        "rows": rows,
+    }
+
+
+def render(r: dict) -> str:
+    def mrad(v):
+        return f"{1e3 * v:.3g}"
+
+    lines = [
+        "# The Aero's closed loops with a shake the model lacks (an experiment)",
+        "",
+        f"`python benchmarks/dither_study.py --data DIR` ({r['date']}, commit {r['commit']}, {r['machine']['cpu']}, "
+        f"{r['machine']['cpus']} CPUs, MuJoCo {r['machine']['mujoco']}; {r['seconds']:.0f} s). The model calibrated "
+        f"on every log ({r['fit']['status']}, {r['fit']['iterations']} iterations); each closed-loop log's own "
+        f"controller with a sine torque of the amplitudes below on each axis, {r['settings']['frequency_rad_s']:g} "
+        f"rad/s in pitch and {r['settings']['yaw_ratio']:g}× that in yaw, from the reference's first step. "
+        "In-sample, the shake not fitted: a lead, not a model.",
+        "",
+        load_note(r),
+        "",
+        "| shake, pitch / yaw [mN·m] | pooled RMS θ, φ [mrad] | worst IAE θ, φ vs rig | at rest, Vp sd of the "
+        "continuous laws [V] |",
+        "|---|---|---|---|",
+    ]
+    for row in r["rows"]:
+        a, p, w, s = row["amplitude_mNm"], row["pooled_rms"], row["iae_worst"], row["smooth_settled_vp_sd"]
+        lines.append(f"| {a[0]:g} / {a[1]:g} | {mrad(p[0])}, {mrad(p[1])} | {100 * w[0]:.0f} %, {100 * w[1]:.0f} % | "
+                     f"{s[0]:.2f}–{s[1]:.2f} |")  # fmt: skip
+    rig = [v["settled_volts_sd"]["rig"][0] for k, v in r["rows"][0]["logs"].items()
+           if k.rsplit("/", 1)[-1] in SMOOTH]  # fmt: skip
+    lines += ["", f"The rig at rest under the continuous laws: Vp sd {min(rig):.2f}–{max(rig):.2f} V.", "",
+              "| log | " + " | ".join(f"{a['amplitude_mNm'][0]:g} / {a['amplitude_mNm'][1]:g}: RMS θ, φ [mrad]"
+                                      for a in r["rows"]) + " |",
+              "|---|" + "---|" * len(r["rows"])]  # fmt: skip
+    for key in r["rows"][0]["logs"]:
+        cells = [", ".join(mrad(v) for v in row["logs"][key]["rms"]) for row in r["rows"]]
+        lines.append(f"| {key} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def add_arguments(ap) -> None:
+    ap.add_argument("--data", help="the folder of Quanser Aero logs with log.toml manifests")
+    ap.add_argument("--amplitudes", default="0,0;1,1;3,3;5,3",
+                    help="pairs 'pitch,yaw' of the shake's amplitude, mN·m, separated by ';' (0,0: none)")  # fmt: skip
+    ap.add_argument("--frequency", type=float, default=170.0,
+                    help="the pitch shake's frequency, rad/s (default 170: a rotor at about 10 V)")  # fmt: skip
+
+
+if __name__ == "__main__":
+    sys.exit(report_main(sys.argv[1:], __doc__.splitlines()[0], measure, render, add_arguments))
