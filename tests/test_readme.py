@@ -183,6 +183,19 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert f"less than the rig's on {less} logs of {len(smooth)}" in docs and 2 * less > len(smooth)
     assert min(robust) > max(robust_rig)
 
+    # a shake the model lacks (benchmarks/dither_study.py): in-sample, the closed loops with a sine torque added
+    shake = json.loads((ROOT / "benchmarks" / "dither_study.json").read_text(encoding="utf-8"))
+    rows = {tuple(x["amplitude_mNm"]): x for x in shake["rows"]}
+    none, some, more = rows[(0.0, 0.0)], rows[(3.0, 3.0)], rows[(5.0, 3.0)]
+    assert (f"takes the pooled trajectory RMS from {mrad(none['pooled_rms'][0])} / {mrad(none['pooled_rms'][1])} to "
+            f"{mrad(some['pooled_rms'][0])} / {mrad(some['pooled_rms'][1])} mrad and the worst IAE from "
+            f"{100 * none['iae_worst'][0]:.0f} % / {100 * none['iae_worst'][1]:.0f} % to "
+            f"{100 * some['iae_worst'][0]:.0f} % / {100 * some['iae_worst'][1]:.0f} %") in docs  # fmt: skip
+    lo, hi = some["smooth_settled_vp_sd"]
+    assert f"pitch volts at rest then vary by {lo:.2f}–{hi:.2f} V, the rig's order ({span(rig[0], 1, '.2f')})" in docs
+    assert f"(5 / 3 mN·m: {mrad(more['pooled_rms'][0])} / {mrad(more['pooled_rms'][1])} mrad)" in docs
+    assert more["pooled_rms"][0] < some["pooled_rms"][0] and more["pooled_rms"][1] > some["pooled_rms"][1]
+
     # the rig against itself (bench_real_rig.rig_repeats): two runs of one controller, and the model beside them
     reps = r["closed_loop"]["repeats"]
     assert len(reps) == 4
