@@ -119,6 +119,24 @@ def provenance_note(result: dict) -> str:
     return f"Measured at commit {prov['commit'][:10]}{how}{dirty}, {prov.get('cpus', '?')} CPUs ({cpu})."
 
 
+def run_record(load_before, load_after) -> dict:
+    """What a result says of its run, first: when, the commit, the machine (platform, CPU, CPUs, Python,
+    MuJoCo), the load average (1, 5, 15 min) before and after, and whether the load makes it provisional."""
+    import sys
+
+    import mujoco
+
+    return {
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "commit": commit(),
+        "machine": {"platform": platform.platform(), "cpu": cpu_model(), "cpus": os.cpu_count(),
+                    "python": sys.version.split()[0], "mujoco": mujoco.__version__},  # fmt: skip
+        "cpus": os.cpu_count(),
+        "load_average_before_after": [[round(v, 2) for v in load_before], [round(v, 2) for v in load_after]],
+        "provisional": loaded(load_before[0], os.cpu_count()),
+    }
+
+
 def loaded(load_1min: float, cpus: int | None) -> bool:
     """Whether other work was running when a benchmark started (see :data:`LOADED_SHARE`)."""
     return load_1min > LOADED_SHARE * (cpus or 1)

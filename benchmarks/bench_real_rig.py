@@ -24,11 +24,9 @@ lower in yaw.
 
 from __future__ import annotations
 
-import datetime as dt
 import inspect
 import math
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -38,7 +36,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from _report import GOALS, commit, cpu_model, load_note, loaded, report_main  # noqa: E402
+from _report import GOALS, load_note, report_main, run_record  # noqa: E402
 
 # the dataset author's model, as its README gives it (symbols of their code)
 AUTHOR = dict(g=9.81, d_t=0.158, d_x=0.016, m_e=0.2, I_byy=0.01837, I_fyzz=1.05e-4, K_w=17.38, K_mth=1.26e-6,
@@ -273,18 +271,10 @@ def measure(args) -> dict:
     goals |= closed.pop("goals")
     closed["repeats"] = rig_repeats(logs, data)
     load_after = os.getloadavg()
-    import mujoco
-
     return {
-        "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-        "commit": commit(),
+        **run_record(load_before, load_after),
         "data": {"folder": data.name, "source": "finnferdinand/orbital-stabilization-quanser-aero (Chapter 4)",
                  "logs": len(manifests)},  # fmt: skip
-        "machine": {"platform": platform.platform(), "cpu": cpu_model(), "cpus": os.cpu_count(),
-                    "python": sys.version.split()[0], "mujoco": mujoco.__version__},  # fmt: skip
-        "cpus": os.cpu_count(),
-        "load_average_before_after": [[round(v, 2) for v in load_before], [round(v, 2) for v in load_after]],
-        "provisional": loaded(load_before[0], os.cpu_count()),
         "settings": {"window_s": args.window, "fit_window_s": fit_window, "params": list(names), "mjcf": member.name,
                      "max_iter": args.max_iter, "window_states": args.window_states},
         "seconds": total,

@@ -17,9 +17,7 @@ and the open-loop logs' windows and free runs (``heli_mj.sysid.member.predict_tw
 
 from __future__ import annotations
 
-import datetime as dt
 import os
-import platform
 import sys
 import tempfile
 import time
@@ -30,7 +28,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from _report import commit, cpu_model, load_note, loaded, report_main  # noqa: E402
+from _report import load_note, report_main, run_record  # noqa: E402
 from bench_real_rig import COUNTS, EXAMPLE  # noqa: E402  (the logs' controllers and the Aero's encoders)
 
 
@@ -99,16 +97,8 @@ def measure(args) -> dict:
         ours = evaluate(data, path)
     preset = evaluate(data, rig_mjcf("aero"))
     load_after = os.getloadavg()
-    import mujoco
-
     return {
-        "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-        "commit": commit(),
-        "machine": {"platform": platform.platform(), "cpu": cpu_model(), "cpus": os.cpu_count(),
-                    "python": sys.version.split()[0], "mujoco": mujoco.__version__},  # fmt: skip
-        "cpus": os.cpu_count(),
-        "load_average_before_after": [[round(v, 2) for v in load_before], [round(v, 2) for v in load_after]],
-        "provisional": loaded(load_before[0], os.cpu_count()),
+        **run_record(load_before, load_after),
         "settings": {"logs": args.logs, "params": names, "max_nfev": args.max_nfev},
         "seconds": time.perf_counter() - t0,
         "evaluations": int(res.nfev),

@@ -17,10 +17,8 @@ lead for the family's physics, not a model of it.
 
 from __future__ import annotations
 
-import datetime as dt
 import math
 import os
-import platform
 import sys
 import tempfile
 import time
@@ -31,7 +29,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from _report import commit, cpu_model, load_note, loaded, report_main  # noqa: E402
+from _report import load_note, report_main, run_record  # noqa: E402
 from bench_real_rig import COUNTS, EXAMPLE, settled, volts_sd  # noqa: E402
 
 SMOOTH = ("pd", "pid", "cft")  # the continuous laws (the robust finite-time ones switch their integrators' sign)
@@ -100,16 +98,8 @@ def measure(args) -> dict:
             rows.append({"amplitude_mNm": [1e3 * a for a in amp], "pooled_rms": pooled, "iae_worst": worst,
                          "smooth_settled_vp_sd": [min(smooth), max(smooth)], "logs": logs})  # fmt: skip
     load_after = os.getloadavg()
-    import mujoco
-
     return {
-        "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-        "commit": commit(),
-        "machine": {"platform": platform.platform(), "cpu": cpu_model(), "cpus": os.cpu_count(),
-                    "python": sys.version.split()[0], "mujoco": mujoco.__version__},  # fmt: skip
-        "cpus": os.cpu_count(),
-        "load_average_before_after": [[round(v, 2) for v in load_before], [round(v, 2) for v in load_after]],
-        "provisional": loaded(load_before[0], os.cpu_count()),
+        **run_record(load_before, load_after),
         "settings": {"amplitudes": args.amplitudes, "frequency_rad_s": args.frequency, "yaw_ratio": YAW_RATIO},
         "seconds": time.perf_counter() - t0,
         "fit": {"status": fit.status, "iterations": fit.fit["iterations"]},
