@@ -8,9 +8,11 @@ their Coulomb friction (``benchmarks/real_rig.md``, "At rest on the reference").
 rig; the family has no such vibration. Here the model calibrated on every log of DIR (``identify --rig aero``'s
 defaults, as a user would take it home) runs each closed-loop log's own controller
 (``examples/aero_double_integrator.py``, named by the log's folder) with a sine torque added on each axis
-(``heli_mj.sysid.closed_loop.predict_closed_loop``'s ``disturbance``): ``A·sin(ω t)`` in pitch and
-``A·sin(1.13·ω t + 1)`` in yaw (two frequencies, so the axes do not shake in step), on from the reference's first
-step (the rotors are still before it on these logs), for each pair of amplitudes ``A`` (mN·m, pitch and yaw).
+(``heli_mj.sysid.closed_loop.predict_closed_loop``'s ``disturbance``, which enters as ``−d``, the thesis' sign:
+the sign of a sine is its phase): ``A·sin(ω t)`` in pitch and ``A·sin(1.13·ω t + 1)`` in yaw (two frequencies,
+so the axes do not shake in step), on from the reference's first step (before it the rotors are still on every
+shared log but the added-mass PD's, whose volts move from 0.26 s), for each pair of amplitudes ``A`` (mN·m, pitch
+and yaw). A run that diverges counts as an infinite error.
 The figures are in-sample (the calibration saw these logs) and the shake is not fitted with the parameters: a
 lead for the family's physics, not a model of it.
 """
@@ -40,11 +42,19 @@ def amplitudes(spec: str) -> list[tuple[float, float]]:
     """``"0,0;3,3"`` → ``[(0.0, 0.0), (3e-3, 3e-3)]`` N·m (pitch, yaw)."""
     out = []
     for pair in spec.split(";"):
-        a = [float(v) * 1e-3 for v in pair.split(",")]
+        try:
+            a = [float(v) * 1e-3 for v in pair.split(",")]
+        except ValueError:
+            a = []
         if len(a) != 2 or not all(math.isfinite(v) and v >= 0 for v in a):
             raise SystemExit(f"--amplitudes {spec!r}: pairs 'pitch,yaw' of mN·m >= 0, separated by ';'")
         out.append((a[0], a[1]))
     return out
+
+
+def _err(v) -> float:
+    """A figure of a run, or infinity where the run diverged (None)."""
+    return math.inf if v is None else float(v)
 
 
 def shaken(lg, log_dir: Path, mjcf: Path, amp: tuple[float, float], omega: float) -> dict:
@@ -63,6 +73,16 @@ def shaken(lg, log_dir: Path, mjcf: Path, amp: tuple[float, float], omega: float
     k = settled(cl)
     return {"rms": d["rms"], "iae_model": d["iae_model"], "iae_rig": d["iae_rig"],
             "settled_volts_sd": {"rig": volts_sd(cl.volts_log, k), "model": volts_sd(cl.volts_model, k)}}  # fmt: skip
+
+
+def rig_settled(logs: dict) -> dict:
+    """The rig's Vp standard deviation at rest, ``[least, largest]`` V, under the continuous laws (``smooth``) and
+    the robust finite-time ones (``robust``)."""
+    out = {}
+    for name, pick in (("smooth", True), ("robust", False)):
+        v = [_err(x["settled_volts_sd"]["rig"][0]) for k, x in logs.items() if (k.rsplit("/", 1)[-1] in SMOOTH) == pick]
+        out[name] = [min(v), max(v)] if v else [math.nan, math.nan]
+    return out
 
 
 def measure(args) -> dict:
@@ -91,18 +111,22 @@ def measure(args) -> dict:
             logs = {str(p.parent.relative_to(data)): shaken(lg, p.parent, mjcf, amp, args.frequency)
                     for p, lg in closed}  # fmt: skip
             n = {str(p.parent.relative_to(data)): lg.n for p, lg in closed}
-            pooled = [math.sqrt(sum(n[k] * v["rms"][a] ** 2 for k, v in logs.items()) / sum(n.values()))
+            pooled = [math.sqrt(sum(n[k] * _err(v["rms"][a]) ** 2 for k, v in logs.items()) / sum(n.values()))
                       for a in range(2)]  # fmt: skip
-            worst = [max(abs(v["iae_model"][a] / v["iae_rig"][a] - 1) for v in logs.values()) for a in range(2)]
-            smooth = [v["settled_volts_sd"]["model"][0] for k, v in logs.items() if k.rsplit("/", 1)[-1] in SMOOTH]
+            worst = [max(abs(_err(v["iae_model"][a]) / v["iae_rig"][a] - 1) for v in logs.values()) for a in range(2)]
+            vp = {k: _err(v["settled_volts_sd"]["model"][0]) for k, v in logs.items()}
+            smooth = [x for k, x in vp.items() if k.rsplit("/", 1)[-1] in SMOOTH]
+            robust = [x for k, x in vp.items() if k.rsplit("/", 1)[-1] not in SMOOTH] or [math.nan]
             rows.append({"amplitude_mNm": [1e3 * a for a in amp], "pooled_rms": pooled, "iae_worst": worst,
-                         "smooth_settled_vp_sd": [min(smooth), max(smooth)], "logs": logs})  # fmt: skip
+                         "smooth_settled_vp_sd": [min(smooth), max(smooth)],
+                         "robust_settled_vp_sd": [min(robust), max(robust)], "logs": logs})  # fmt: skip
     load_after = os.getloadavg()
     return {
         **run_record(load_before, load_after),
         "settings": {"amplitudes": args.amplitudes, "frequency_rad_s": args.frequency, "yaw_ratio": YAW_RATIO},
         "seconds": time.perf_counter() - t0,
         "fit": {"status": fit.status, "iterations": fit.fit["iterations"]},
+        "rig_settled_vp_sd": rig_settled(rows[0]["logs"]),
         "rows": rows,
     }
 
@@ -123,22 +147,23 @@ def render(r: dict) -> str:
         "",
         load_note(r),
         "",
-        "| shake, pitch / yaw [mN·m] | pooled RMS θ, φ [mrad] | worst IAE θ, φ vs rig | at rest, Vp sd of the "
-        "continuous laws [V] |",
-        "|---|---|---|---|",
+        "| shake, pitch / yaw [mN·m] | pooled RMS θ, φ [mrad] | worst IAE θ, φ vs rig | at rest, Vp sd: the "
+        "continuous laws [V] | the robust finite-time laws [V] |",
+        "|---|---|---|---|---|",
     ]
     for row in r["rows"]:
         a, p, w, s = row["amplitude_mNm"], row["pooled_rms"], row["iae_worst"], row["smooth_settled_vp_sd"]
+        q = row["robust_settled_vp_sd"]
         lines.append(f"| {a[0]:g} / {a[1]:g} | {mrad(p[0])}, {mrad(p[1])} | {100 * w[0]:.0f} %, {100 * w[1]:.0f} % | "
-                     f"{s[0]:.2f}–{s[1]:.2f} |")  # fmt: skip
-    rig = [v["settled_volts_sd"]["rig"][0] for k, v in r["rows"][0]["logs"].items()
-           if k.rsplit("/", 1)[-1] in SMOOTH]  # fmt: skip
-    lines += ["", f"The rig at rest under the continuous laws: Vp sd {min(rig):.2f}–{max(rig):.2f} V.", "",
+                     f"{s[0]:.2f}–{s[1]:.2f} | {q[0]:.2f}–{q[1]:.2f} |")  # fmt: skip
+    rig = r["rig_settled_vp_sd"]
+    lines += ["", f"The rig at rest: Vp sd {rig['smooth'][0]:.2f}–{rig['smooth'][1]:.2f} V under the continuous "
+              f"laws, {rig['robust'][0]:.2f}–{rig['robust'][1]:.2f} V under the robust finite-time ones.", "",
               "| log | " + " | ".join(f"{a['amplitude_mNm'][0]:g} / {a['amplitude_mNm'][1]:g}: RMS θ, φ [mrad]"
                                       for a in r["rows"]) + " |",
               "|---|" + "---|" * len(r["rows"])]  # fmt: skip
     for key in r["rows"][0]["logs"]:
-        cells = [", ".join(mrad(v) for v in row["logs"][key]["rms"]) for row in r["rows"]]
+        cells = [", ".join("—" if v is None else mrad(v) for v in row["logs"][key]["rms"]) for row in r["rows"]]
         lines.append(f"| {key} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

@@ -145,8 +145,9 @@ def closed_loop_setup(lg, *, mjcf: str | os.PathLike | None = None,
     """The resolved scenario of a closed-loop prediction of ``lg`` on ``mjcf``: the log's duration and sample
     period as the control period, its first state, its encoders (``encoder_counts`` in their place) and filter as
     the controller's sensor chain, divergence limits far beyond the rig's (``check_closed_loop_log`` first).
-    ``disturbance``: a :class:`heli_mj.sim.scenario.Disturbance` torque on the model besides the log's volts
-    (None: none), to ask what an effect the model lacks would do to the loop."""
+    ``disturbance``: a :class:`heli_mj.sim.scenario.Disturbance` on the model besides the log's volts, entering
+    as the torque ``−d`` as in every scenario (the thesis' sign, eq. 3.12; None: none), to ask what an effect the
+    model lacks would do to the loop."""
     from heli_mj.sim.scenario import Limits, Scenario, resolve
     from heli_mj.sim.sensors import SensorConfig
 
