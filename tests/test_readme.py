@@ -192,7 +192,15 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
             f"{100 * none['iae_worst'][0]:.0f} % / {100 * none['iae_worst'][1]:.0f} % to "
             f"{100 * some['iae_worst'][0]:.0f} % / {100 * some['iae_worst'][1]:.0f} %") in docs  # fmt: skip
     lo, hi = some["smooth_settled_vp_sd"]
-    assert f"pitch volts at rest then vary by {lo:.2f}–{hi:.2f} V, the rig's order ({span(rig[0], 1, '.2f')})" in docs
+    rig_smooth, rig_robust = shake["rig_settled_vp_sd"]["smooth"], shake["rig_settled_vp_sd"]["robust"]
+    assert (f"pitch volts at rest then vary by {lo:.2f}–{hi:.2f} V, the rig's order "
+            f"({rig_smooth[0]:.2f}–{rig_smooth[1]:.2f})") in docs  # fmt: skip
+    rlo, rhi = some["robust_settled_vp_sd"]
+    assert (f"still hunt harder than the rig ({rlo:.2f}–{rhi:.2f} V against "
+            f"{rig_robust[0]:.2f}–{rig_robust[1]:.2f})") in docs and rlo > rig_robust[1]  # fmt: skip
+    assert f"({shake['settings']['frequency_rad_s']:g} rad/s in pitch)" in docs and "3 mN·m on both axes" in docs
+    assert f"that model is further off than the folds above in pitch ({mrad(none['pooled_rms'][0])} / " in docs
+    assert none["pooled_rms"][0] > plants["heli_mj"]["rms"][0]
     assert f"(5 / 3 mN·m: {mrad(more['pooled_rms'][0])} / {mrad(more['pooled_rms'][1])} mrad)" in docs
     assert more["pooled_rms"][0] < some["pooled_rms"][0] and more["pooled_rms"][1] > some["pooled_rms"][1]
 
