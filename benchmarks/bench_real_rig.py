@@ -171,11 +171,16 @@ def closed_loops(lg, path: Path, params, member: Path) -> dict:
 SETTLE_S = 10.0  # s after the reference's last jump: the closed loops are at rest on their reference by then
 
 
+def reference_moves(reference: np.ndarray) -> np.ndarray:
+    """The samples ``k`` where a log's reference ``(n, 2)`` differs from sample ``k − 1`` (NaN read as 0)."""
+    ref = np.nan_to_num(reference, nan=0.0)
+    return np.flatnonzero(np.any(np.diff(ref, axis=0) != 0, axis=1)) + 1
+
+
 def settled(cl) -> np.ndarray:
     """The samples of a closed loop from :data:`SETTLE_S` after its reference last changed (bool ``(n,)``)."""
-    ref = np.nan_to_num(cl.reference, nan=0.0)
-    moved = np.flatnonzero(np.any(np.diff(ref, axis=0) != 0, axis=1))
-    start = (cl.t[moved[-1] + 1] if moved.size else cl.t[0]) + SETTLE_S
+    moved = reference_moves(cl.reference)
+    start = (cl.t[moved[-1]] if moved.size else cl.t[0]) + SETTLE_S
     return cl.t >= start
 
 

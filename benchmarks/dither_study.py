@@ -26,13 +26,11 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 from _report import load_note, report_main, run_record  # noqa: E402
-from bench_real_rig import COUNTS, EXAMPLE, settled, volts_sd  # noqa: E402
+from bench_real_rig import COUNTS, EXAMPLE, reference_moves, settled, volts_sd  # noqa: E402
 
 SMOOTH = ("pd", "pid", "cft")  # the continuous laws (the robust finite-time ones switch their integrators' sign)
 YAW_RATIO = 1.13  # the yaw shake's frequency over the pitch one's
@@ -62,9 +60,8 @@ def shaken(lg, log_dir: Path, mjcf: Path, amp: tuple[float, float], omega: float
     from heli_mj.sim.scenario import Disturbance
     from heli_mj.sysid.closed_loop import predict_closed_loop
 
-    ref = np.nan_to_num(lg.reference, nan=0.0)
-    moved = np.flatnonzero(np.any(np.diff(ref, axis=0) != 0, axis=1))
-    start = float(lg.t[moved[0] + 1] - lg.t[0]) if moved.size else 0.0
+    moved = reference_moves(lg.reference)
+    start = float(lg.t[moved[0]] - lg.t[0]) if moved.size else 0.0
     shake = Disturbance(type="sine", amplitude=amp, frequency=(omega, YAW_RATIO * omega), phase=(0.0, 1.0),
                         start=start) if any(amp) else None  # fmt: skip
     cl = predict_closed_loop(lg, f"{EXAMPLE}:{log_dir.name.upper()}", mjcf=mjcf, encoder_counts=COUNTS,

@@ -171,6 +171,9 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
             "off in yaw") in docs  # fmt: skip
 
     # at rest on the reference (bench_real_rig.settled): the rig works on, the model's continuous laws stick
+    settle = re.search(r"From (\S+) s after the reference's last step", (ROOT / "benchmarks" / "real_rig.md").read_text(
+        encoding="utf-8"))  # fmt: skip
+    assert settle and f"(from {settle.group(1)} s after the step" in docs
     sd = {g["log"]: g["closed_loop"]["settled_volts_sd"] for g in closed}
     rig = [[v["rig"][a] for v in sd.values()] for a in range(2)]
     assert f"by {span(rig[0], 1, '.2f')} V (Vp) and {span(rig[1], 1, '.2f')} V (Vy)" in docs

@@ -653,14 +653,18 @@ def test_an_interrupt_still_to_be_raised_again_when_the_context_ends_is_raised_t
 
     monkeypatch.setattr(sys, "unraisablehook", lambda info: None)
     mine = signal.signal(signal.SIGALRM, signal.SIG_IGN)
+    armed = []
+    setitimer = signal.setitimer
+    monkeypatch.setattr(signal, "setitimer", lambda which, seconds, *a: armed.append(seconds))  # it never goes off
     try:
         with pytest.raises(kind):
             with terminating():
                 _RaisesWhenCollected(kind)
-        assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
+                assert armed == [0.001]  # the re-raise is pending, so the body ends before it
+        assert armed == [0.001, 0]  # the context put the timer off as it ended, and raised the interrupt itself
         assert signal.getsignal(signal.SIGALRM) == signal.SIG_IGN
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
+        setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, mine)
 
 

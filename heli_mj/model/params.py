@@ -367,7 +367,7 @@ def _rig_writes(model: mujoco.MjModel, p: "RigParams") -> Iterator[FieldWrite]:
     old = rig_params(model)
     beam, yawb = ids["beam"], ids["yaw_body"]
     a = float(model.body_inertia[beam][0])
-    jp = p.Mpp - p.m * (p.lx * p.lx + p.lz * p.lz)
+    jp = p.Jp_cm
     if not (p.m > 0 and jp > 0 and p.Jy - a > 0 and p.Jc + a > 0):
         raise ParameterError(f"non-physical rig parameters: m = {p.m}, pitch inertia about the centre of mass "
                              f"{jp}, yaw frame {p.Jy - a}, beam normal {p.Jc + a} (all must be > 0)")  # fmt: skip
@@ -515,6 +515,11 @@ class RigParams:
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+    @property
+    def Jp_cm(self) -> float:  # noqa: N802 - the thesis' symbol
+        """The beam's pitch inertia about its centre of mass, ``Mpp − m·(lx² + lz²)``, kg·m²."""
+        return self.Mpp - self.m * (self.lx * self.lx + self.lz * self.lz)
 
     @property
     def lags(self) -> bool:

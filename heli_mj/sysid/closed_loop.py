@@ -148,7 +148,7 @@ def closed_loop_setup(lg, *, mjcf: str | os.PathLike | None = None,
     ``disturbance``: a :class:`heli_mj.sim.scenario.Disturbance` on the model besides the log's volts, entering
     as the torque ``−d`` as in every scenario (the thesis' sign, eq. 3.12; None: none), to ask what an effect the
     model lacks would do to the loop."""
-    from heli_mj.sim.scenario import Limits, Scenario, resolve
+    from heli_mj.sim.scenario import Disturbance, Limits, Scenario, resolve
     from heli_mj.sim.sensors import SensorConfig
 
     check_closed_loop_log(lg)
@@ -157,10 +157,9 @@ def closed_loop_setup(lg, *, mjcf: str | os.PathLike | None = None,
     x0 = (float(lg.angles[0, 0]), float(lg.rates[0, 0]), float(lg.angles[0, 1]), float(lg.rates[0, 1]))
     sensors = SensorConfig(encoder_counts=_counts(lg, encoder_counts), estimator="lowpass2", omega=f.omega,
                            zeta=f.zeta)  # fmt: skip
-    extra = {} if disturbance is None else {"disturbance": disturbance}
     scenario = Scenario(name=f"closed loop of {lg.source}", duration=lg.n / rate, control_rate=rate,
-                        plant="thrust", initial_state=x0, sensors=sensors,
-                        limits=Limits(pitch=math.pi, rate=1e3), **extra)  # fmt: skip
+                        plant="thrust", initial_state=x0, sensors=sensors, limits=Limits(pitch=math.pi, rate=1e3),
+                        disturbance=Disturbance() if disturbance is None else disturbance)  # fmt: skip
     setup = resolve(scenario, mjcf=mjcf)
     if setup.n_ticks != lg.n:
         raise InputError(f"{lg.source}: its {lg.n} samples at {rate:.6g} Hz are {setup.n_ticks} control ticks")

@@ -200,7 +200,7 @@ class MemberRig(Rig):
             raise ParameterError(f"{zero[0]} is 0 in the member's MJCF: give it a non-zero start value there")
         if states not in WINDOW_STATES:
             raise ParameterError(f"--window-states {states!r}: allowed: {', '.join(WINDOW_STATES)}")
-        jp = base.Mpp - base.m * (base.lx**2 + base.lz**2)
+        jp = base.Jp_cm
         if "Jc" in names and 2 * self.a_x < PLANAR * jp:
             raise ParameterError(
                 f"--params: Jc cannot move on {Path(path).name}: its beam is planar (axial inertia {self.a_x:.3g} "
@@ -216,10 +216,13 @@ class MemberRig(Rig):
     def sim_base(self, records: Sequence[RigLog]) -> RigParams:
         return self.base  # its own voltage limits: the twin clips the logged volts to them, as MuJoCo's ctrlrange
 
+    @staticmethod
+    def _values(prob: Problem, z: np.ndarray) -> dict[str, float]:
+        """The freed parameters' values at ``z`` (each within ``e^±MAX_LOG`` of its start)."""
+        return {n: float(prob.b0[i] * math.exp(min(max(z[i], -MAX_LOG), MAX_LOG))) for i, n in enumerate(prob.names)}
+
     def at(self, prob: Problem, z: np.ndarray) -> RigParams:
-        b0 = prob.b0
-        vals = {n: float(b0[i] * math.exp(min(max(z[i], -MAX_LOG), MAX_LOG))) for i, n in enumerate(prob.names)}
-        p = with_inertias(prob.sim_base, **vals)
+        p = with_inertias(prob.sim_base, **self._values(prob, z))
         why = not_rigid(p, self.a_x)
         if why is not None:  # the fit stays where a rigid body can be (the objective is not defined elsewhere)
             raise ParameterError(why)
@@ -234,16 +237,9 @@ class MemberRig(Rig):
         names = prob.names
         if "Jc" not in names and "Jy" not in names:
             return z
-        vals = {n: float(prob.b0[i] * math.exp(min(max(z[i], -MAX_LOG), MAX_LOG))) for i, n in enumerate(names)}
-        base = prob.sim_base
-
-        def get(n: str) -> float:
-            return vals.get(n, getattr(base, n))
-
-        bounds = {"Jy": (self.a_x * (1 + 1e-9), math.inf)}
-        jp = get("Mpp") - get("m") * (get("lx") ** 2 + get("lz") ** 2)
-        if jp > 0:
-            bounds["Jc"] = (max(jp - 2 * self.a_x, -self.a_x * (1 - 1e-9)), jp)
+        vals = self._values(prob, z)
+        jp = with_inertias(prob.sim_base, **vals).Jp_cm
+        bounds = {"Jy": (self.a_x * (1 + 1e-9), math.inf), "Jc": (jp - 2 * self.a_x, jp)}
         out = np.array(z, dtype=float)
         for n, (lo, hi) in bounds.items():
             if n in vals and lo <= hi and not lo <= vals[n] <= hi and min(max(vals[n], lo), hi) > 0:

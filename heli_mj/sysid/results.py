@@ -459,7 +459,7 @@ def not_rigid(p: RigParams, a_x: float) -> str | None:
     for n in ("Bp", "By", "Fp", "Fy"):
         if not vals[n] >= 0:
             return f"{n} = {vals[n]:.6g} must be >= 0"
-    jp = p.Mpp - p.m * (p.lx**2 + p.lz**2)
+    jp = p.Jp_cm
     a_z = a_x + p.Jc
     tol = 1 - 1e-12
     if not (jp > 0 and a_z > 0 and a_x + jp >= a_z * tol and a_x + a_z >= jp * tol and jp + a_z >= a_x * tol):
@@ -496,7 +496,7 @@ def member_xml(params: RigParams, base_path: str | os.PathLike) -> str:
     why = not_rigid(p, a_x)
     if why is not None:
         raise ParameterError(f"the identified parameters are no physical rig's: {why}")
-    jp = p.Mpp - p.m * (p.lx**2 + p.lz**2)
+    jp = p.Jp_cm
     a_z = _on_the_rigid_side(a_x, jp, a_x + p.Jc)
     beam = doc.named("body", "beam").find("inertial")
     beam.set("pos", f"{_num(p.lx)} 0 {_num(p.lz)}")
