@@ -331,13 +331,12 @@ def rig_repeats(logs: dict, data: Path) -> list[dict]:
                 if (a.period != b.period or a.t[0] != b.t[0]
                         or not np.array_equal(a.reference[:n], b.reference[:n])):  # fmt: skip
                     continue
-                diff = a.angles[:n] - b.angles[:n]
+                rms = np.sqrt(np.mean((a.angles[:n] - b.angles[:n]) ** 2, axis=0))
                 iae = [np.sum(np.abs(lg.angles[:n] - lg.reference[:n]), axis=0) * lg.period for lg in (a, b)]
                 out.append({
                     "controller": name, "logs": [str(q.relative_to(data).parent) for q in (pa, pb)], "samples": n,
-                    "rms": np.sqrt(np.mean(diff**2, axis=0)).tolist(), "iae": [v.tolist() for v in iae],
-                    "floor_rms": (np.sqrt(np.mean(diff**2, axis=0)) / 2).tolist(),
-                    "noise_rms": (np.sqrt(np.mean(diff**2, axis=0)) / math.sqrt(2)).tolist(),
+                    "rms": rms.tolist(), "iae": [v.tolist() for v in iae], "floor_rms": (rms / 2).tolist(),
+                    "noise_rms": (rms / math.sqrt(2)).tolist(),
                     "floor_iae": (np.abs(iae[1] - iae[0]) / (iae[0] + iae[1])).tolist(),
                 })  # fmt: skip
     return out

@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from heli_mj.io import atomic_write_text  # noqa: E402
+from heli_mj.io import atomic_write_json, atomic_write_text  # noqa: E402
 
 KEYS = ("closed loop θ", "closed loop φ", "windows θ", "windows φ", "free run θ", "free run φ")
 """The six pooled prediction errors the score weighs alike (mrad)."""
@@ -106,7 +106,7 @@ def main(argv=None) -> int:
     g = gather(paths)
     text = render(g)
     if args.out:
-        atomic_write_text(args.out, json.dumps(g, indent=1) + "\n")
+        atomic_write_json(args.out, g)
     if args.md:
         atomic_write_text(args.md, text)
     print(text)
