@@ -192,7 +192,9 @@ def volts_sd(volts: np.ndarray, k: np.ndarray) -> list[float | None]:
 
 
 def measure(args) -> dict:
-    from heli_mj.model.mjcf import rig_mjcf
+    from heli_mj import mjlog
+    from heli_mj.model.mjcf import load_rig, rig_mjcf
+    from heli_mj.model.params import rig_params
     from heli_mj.sysid.logs import read_log
     from heli_mj.sysid.member import FIT_WINDOW, MEMBER_DEFAULT, identify_member, predict_twin
 
@@ -210,6 +212,8 @@ def measure(args) -> dict:
     fit_window = args.fit_window or FIT_WINDOW
     names = freed(args.params, MEMBER_DEFAULT)
     member = Path(args.mjcf) if args.mjcf else rig_mjcf("aero")  # the member the folds calibrate
+    with mjlog.quiet():
+        preset_params = rig_params(load_rig(member))  # the uncalibrated member, beside each fold's calibration
     folds = []
     per_log = []
     t_all = time.perf_counter()
@@ -229,9 +233,11 @@ def measure(args) -> dict:
             lg = logs[p]
             ours = predict_twin(lg, params, args.window)
             theirs = author_predict(lg, args.window)
+            preset = predict_twin(lg, preset_params, args.window)
             record = {
                 "log": str(p.relative_to(data).parent), "experiment": held, "samples": lg.n, "axes": list(lg.axes),
                 "heli_mj": {"window_rms": ours["window_rms"], "free_run_rms": ours["free_run_rms"]},
+                "preset": {"window_rms": preset["window_rms"], "free_run_rms": preset["free_run_rms"]},
                 "author": {"window_rms": theirs["window_rms"], "free_run_rms": theirs["free_run_rms"]},
             }  # fmt: skip
             if held in CLOSED_LOOP:  # the log's own controller in closed loop, on three plants
@@ -274,6 +280,8 @@ def measure(args) -> dict:
     }
     closed = closed_loop_summary([r for r in per_log if "closed_loop" in r])
     goals |= closed.pop("goals")
+    worse = worse_than_preset(per_log)
+    goals["every_log_better_than_preset"] = not worse
     closed["repeats"] = rig_repeats(logs, data)
     load_after = os.getloadavg()
     return {
@@ -288,9 +296,31 @@ def measure(args) -> dict:
         "logs": per_log,
         "summary": summary,
         "ratios": {"window_rms": w_ratio, "free_run_open_loop": f_ratio},
+        "worse_than_preset": worse,
         "closed_loop": closed,
         "goals": goals,
     }
+
+
+def worse_than_preset(per_log: list[dict]) -> list[str]:
+    """Where a left-out log is predicted worse by its fold's calibration than by the uncalibrated member: its
+    1-s windows on either axis, its free run on the axis an open-loop log is judged on (:data:`OPEN_LOOP`), its
+    own controller's closed loop on either axis (trajectory RMS). Each as ``"log: what"``."""
+    out = []
+    for r in per_log:
+        checks = [("windows", "window_rms", a) for a in range(2)]
+        if r["experiment"] in OPEN_LOOP:
+            checks.append(("free run", "free_run_rms", OPEN_LOOP[r["experiment"]]))
+        for what, key, a in checks:
+            ours, base = r["heli_mj"][key][a], r["preset"][key][a]
+            if ours is not None and base is not None and ours > base:
+                out.append(f"{r['log']}: {what} {'θφ'[a]}")
+        cl = r.get("closed_loop")
+        for a in range(2) if cl else ():
+            ours, base = cl["heli_mj"]["rms"][a], cl["preset"]["rms"][a]
+            if ours is None or (base is not None and ours > base):
+                out.append(f"{r['log']}: closed loop {'θφ'[a]}")
+    return out
 
 
 def freed(spec: str | None, default: tuple[str, ...]) -> tuple[str, ...]:
@@ -411,15 +441,15 @@ def render(r: dict) -> str:
                   f"{fa['max_iter']} iterations, {fa['threads']} threads): {fa['seconds']:.1f} s, {fa['iterations']} "
                   f"iterations, {fa['status']}, residual {mrad(fa['fit_rms'][0])}, {mrad(fa['fit_rms'][1])} mrad "
                   f"(goal ≤ {GOALS['real_rig_fit_all_s']:g} s: {met(r['goals']['fit_all_within_goal'])})."]
-    lines += ["", "| log | window RMS θ, φ: heli-mj [mrad] | author [mrad] | free run θ, φ: heli-mj | author |",
-              "|---|---|---|---|---|"]  # fmt: skip
+    plants = [w for w in ("heli_mj", "preset", "author") if all(w in g for g in r["logs"])]
+    label = {"heli_mj": "heli-mj", "preset": "preset", "author": "author"}
+    lines += ["", "| log | " + " | ".join(f"window RMS θ, φ: {label[w]} [mrad]" for w in plants) + " | "
+              + " | ".join(f"free run θ, φ: {label[w]}" for w in plants) + " |",
+              "|---|" + "---|" * (2 * len(plants))]  # fmt: skip
     for g in r["logs"]:
-        h, a = g["heli_mj"], g["author"]
-        lines.append(
-            f"| {g['log']} | {mrad(h['window_rms'][0])}, {mrad(h['window_rms'][1])} | {mrad(a['window_rms'][0])}, "
-            f"{mrad(a['window_rms'][1])} | {mrad(h['free_run_rms'][0])}, {mrad(h['free_run_rms'][1])} | "
-            f"{mrad(a['free_run_rms'][0])}, {mrad(a['free_run_rms'][1])} |"
-        )
+        cells = [f"{mrad(g[w]['window_rms'][0])}, {mrad(g[w]['window_rms'][1])}" for w in plants]
+        cells += [f"{mrad(g[w]['free_run_rms'][0])}, {mrad(g[w]['free_run_rms'][1])}" for w in plants]
+        lines.append(f"| {g['log']} | " + " | ".join(cells) + " |")
     s, q, goals = r["summary"], r["ratios"], r["goals"]
     lines += [
         "",
@@ -435,6 +465,11 @@ def render(r: dict) -> str:
         f"≥ 3× lower in pitch: {met(goals['free_run_pitch_3x'])}; ≥ 10× lower in yaw: "
         f"{met(goals['free_run_yaw_10x'])}.",
     ]
+    if "worse_than_preset" in r:
+        worse = r["worse_than_preset"]
+        lines += ["", "Every left-out log predicted better than by the preset (its windows, an open-loop log's free "
+                  "run, a closed-loop log's own controller): "
+                  + met(not worse) + (f" (worse: {'; '.join(worse)})" if worse else "") + "."]
     if r.get("closed_loop"):
         lines += closed_loop_lines(r, met)
     return "\n".join(lines) + "\n"

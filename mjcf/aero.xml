@@ -21,10 +21,11 @@ for one direction; absent or 0, the thrust is the same both ways (the preset).
 <mujoco model="aero">
   <compiler angle="radian" autolimits="true"/>
 
-  <option timestep="0.001" integrator="RK4" gravity="0 0 -9.81">
+  <option timestep="0.001" integrator="RK4" gravity="0 0 -9.81" tolerance="1e-12">
     <!-- nothing collides; the constraint solver stays on: it applies the joints' Coulomb friction
-         (frictionloss). Without warmstart every solve starts afresh, so it ends at the exact optimum
-         (the analytic twin's friction to round-off) instead of wherever the tolerance stops it -->
+         (frictionloss). Without warmstart every solve starts afresh, and with a tolerance near round-off
+         it ends at the exact optimum (the analytic twin's friction to round-off, a joint sticking too)
+         instead of wherever the default 1e-8 stops it -->
     <flag contact="disable" warmstart="disable"/>
   </option>
 

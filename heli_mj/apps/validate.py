@@ -351,13 +351,15 @@ def run_member(path, duration: float = 10.0, seed: int = 0, label: str = "member
     return report
 
 
-def _member_convergence(path, twin, vmax, label: str, duration: float = 2.0, dts=(0.008, 0.004, 0.002)) -> list[Row]:
+def _member_convergence(path, twin, vmax, label: str, duration: float = 0.5, dts=(0.004, 0.002, 0.001)) -> list[Row]:
     from scipy.integrate import solve_ivp
 
     from heli_mj.model.mjcf import load_rig
 
-    # yaw keeps turning one way: the friction stays saturated, a smooth flow whose RK4 error goes as dt⁴
-    x0 = np.array([[0.3, -0.2, 0.5, 2.0, 0.0, 0.0]])
+    # both axes keep turning one way (pitch from −1.5 rad/s, yaw from 2 rad/s, over half a second): any Coulomb
+    # friction stays saturated, a smooth flow whose RK4 error goes as dt⁴ (a joint that stops and sticks would
+    # not be one; nor is a calibrated member's stiff friction constraint at steps of 8 ms)
+    x0 = np.array([[0.3, -1.5, 0.5, 2.0, 0.0, 0.0]])
     v = np.array([[0.3, 0.8]]) * vmax
     sol = solve_ivp(lambda _t, y: twin.derivative(y[None], v)[0], (0.0, duration), x0[0], method="DOP853",
                     rtol=1e-13, atol=1e-14)  # fmt: skip

@@ -47,7 +47,7 @@ from heli_mj.model.params import P_N, RigParams
 
 (Q_MPP, Q_JY, Q_JC, Q_M, Q_LX, Q_LZ, Q_G, Q_BP, Q_BY, Q_FP, Q_FY, Q_RP, Q_RY, Q_BREFP, Q_BREFY,
  Q_KPP, Q_KYP, Q_KPY, Q_KYY, Q_GP, Q_GY, Q_TP, Q_TY, Q_SP, Q_SY, Q_VP, Q_VY,
- Q_WP, Q_WY, Q_SPP, Q_SYP, Q_SPY, Q_SYY, Q_GYP, Q_GYY, Q_REVP, Q_REVY) = range(P_N)  # fmt: skip
+ Q_WP, Q_WY, Q_SPP, Q_SYP, Q_SPY, Q_SYY, Q_GYP, Q_GYY, Q_REVP, Q_REVY, Q_CT, Q_ST) = range(P_N)  # fmt: skip
 
 
 def _kernels():
@@ -74,11 +74,13 @@ def _kernels():
     @numba.njit(cache=True, inline="always")
     def deriv(x0, x1, x3, x4, x5, u0, u1, P, p):
         c, s = math.cos(x0), math.sin(x0)
+        ci = c * P[p, Q_CT] - s * P[p, Q_ST]  # cos and sin of θ + tilt: the beam's principal axes
+        si = s * P[p, Q_CT] + c * P[p, Q_ST]
         m = P[p, Q_M]
         d = P[p, Q_LX] * c - P[p, Q_LZ] * s
         h = P[p, Q_LX] * s + P[p, Q_LZ] * c
-        q = P[p, Q_JC] * s * c + m * d * h
-        myy = P[p, Q_JY] + P[p, Q_JC] * c * c + m * d * d
+        q = P[p, Q_JC] * si * ci + m * d * h
+        myy = P[p, Q_JY] + P[p, Q_JC] * ci * ci + m * d * d
         fp = force(x4, u0, P[p, Q_GP], P[p, Q_TP], P[p, Q_SP], P[p, Q_REVP])
         fy = force(x5, u1, P[p, Q_GY], P[p, Q_TY], P[p, Q_SY], P[p, Q_REVY])
         da4 = (u0 - x4) / P[p, Q_TP] if P[p, Q_TP] > 0.0 else 0.0
@@ -184,11 +186,11 @@ class RigTwin:
         return out
 
     def mass_matrix(self, theta: float) -> np.ndarray:
-        """``diag(Mpp, Jy + Jc·c² + m·d²)``, kg·m²."""
+        """``diag(Mpp, Jy + Jc·cos²(θ + tilt) + m·d²)``, kg·m²."""
         p = self.params
         c, s = math.cos(theta), math.sin(theta)
         d = p.lx * c - p.lz * s
-        return np.diag([p.Mpp, p.Jy + p.Jc * c * c + p.m * d * d])
+        return np.diag([p.Mpp, p.Jy + p.Jc * math.cos(theta + p.tilt) ** 2 + p.m * d * d])
 
     def spin_torques(self, x: np.ndarray, volts: np.ndarray) -> np.ndarray:
         """The rotors' spin reaction ``[pitch, yaw]`` torques, N·m, at state ``x`` ``(6,)`` and ``volts`` ``(2,)``
@@ -207,5 +209,6 @@ class RigTwin:
         p = self.params
         c, s = math.cos(x[0]), math.sin(x[0])
         d, h = p.lx * c - p.lz * s, p.lx * s + p.lz * c
-        q = p.Jc * s * c + p.m * d * h
+        t = x[0] + p.tilt
+        q = p.Jc * math.sin(t) * math.cos(t) + p.m * d * h
         return np.array([p.m * p.g * d + q * x[3] ** 2, -2.0 * q * x[1] * x[3]])

@@ -188,6 +188,8 @@ def _beyond_thesis(model: mujoco.MjModel, ids: dict[str, int]) -> list[str]:
         what.append("Coulomb friction")
     if model.body_ipos[ids["beam"]][2] != 0:
         what.append("centre of mass off the beam axis")
+    if not np.allclose(model.body_iquat[ids["beam"]], [1, 0, 0, 0]):
+        what.append("the beam's principal axes turned from its frame")
     return what
 
 
@@ -359,14 +361,15 @@ def _rig_writes(model: mujoco.MjModel, p: "RigParams") -> Iterator[FieldWrite]:
     """:func:`param_writes` of a family member's record (:func:`heli_mj.model.params.rig_params` read backwards).
 
     The beam keeps its inertia about its own axis ``a`` (the record holds ``Mpp``, ``Jc`` and ``Jy``, not
-    ``a``): the beam's inertia is ``diag(a, Mpp − m·(lx² + lz²), a + Jc)`` and the yaw frame's ``Jy − a``
-    about the yaw axis. The friction constraint's ``R`` and ``b`` follow from the model's own solver settings
-    (MuJoCo recomputes them), so ``Rp``, ``Ry``, ``bp``, ``by`` are not written.
+    ``a``): the beam's principal inertias are ``(a, Mpp − m·(lx² + lz²), a + Jc)``, on axes turned by ``tilt``
+    about the pitch axis (its ``<inertial quat>``), and the yaw frame's ``Jy − a`` about the yaw axis. The
+    friction constraint's ``R`` and ``b`` follow from the model's own solver settings (MuJoCo recomputes them),
+    so ``Rp``, ``Ry``, ``bp``, ``by`` are not written.
     """
     ids = model_ids(model)
     old = rig_params(model)
     beam, yawb = ids["beam"], ids["yaw_body"]
-    a = float(model.body_inertia[beam][0])
+    a = beam_principal(model, ids)[1][0]
     jp = p.Jp_cm
     if not (p.m > 0 and jp > 0 and p.Jy - a > 0 and p.Jc + a > 0):
         raise ParameterError(f"non-physical rig parameters: m = {p.m}, pitch inertia about the centre of mass "
@@ -378,7 +381,10 @@ def _rig_writes(model: mujoco.MjModel, p: "RigParams") -> Iterator[FieldWrite]:
         raise ParameterError(f"the rotors' thrust maps are the model's ({old.map_p}, {old.map_y}), not writable")
     yield "body_mass", (beam,), p.m
     yield "body_ipos", (beam,), np.array([p.lx, 0.0, p.lz])
+    if not abs(p.tilt) <= math.pi / 4:
+        raise ParameterError(f"the beam's tilt must be within ±π/4 rad (its principal axes), got {p.tilt}")
     yield "body_inertia", (beam,), np.array([a, jp, a + p.Jc])
+    yield "body_iquat", (beam,), tilt_quat(model, ids, p.tilt)
     yaw_inertia = model.body_inertia[yawb].copy()
     yaw_inertia[2] = p.Jy - a
     yield "body_inertia", (yawb,), yaw_inertia
@@ -440,7 +446,7 @@ LINEAR, SIGNED_SQUARE = "linear", "signed-square"
 _COLUMNS = {name: i for i, name in enumerate(
     ("Mpp", "Jy", "Jc", "m", "lx", "lz", "g", "Bp", "By", "Fp", "Fy", "Rp", "Ry", "bp", "by",
      "Kpp", "Kyp", "Kpy", "Kyy", "gain_p", "gain_y", "tau_p", "tau_y", "map_p", "map_y", "Vp_max", "Vy_max",
-     "spin_p", "spin_y", "Spp", "Syp", "Spy", "Syy", "Gp", "Gy", "rev_p", "rev_y")
+     "spin_p", "spin_y", "Spp", "Syp", "Spy", "Syy", "Gp", "Gy", "rev_p", "rev_y", "cos_tilt", "sin_tilt")
 )}  # fmt: skip
 P_N = len(_COLUMNS)
 
@@ -473,6 +479,11 @@ class RigParams:
       rev_p, rev_y: a signed-square rotor's thrust turning backwards per its thrust forwards at the same speed
         (a fixed-pitch propeller's blades are shaped for one direction; MJCF: the actuator's third ``gainprm``,
         0 or absent read as 1); 1: symmetric.
+      tilt: the angle, about the pitch axis, from the beam frame to the beam's principal axes of inertia, rad
+        (``|tilt| ≤ π/4``; MJCF: the beam's ``<inertial quat>``, a turn about the pitch axis): the beam frame's x is
+        level at θ = 0, the encoders' zero, while its axis of least inertia is level at θ = −tilt. ``Jy`` and
+        ``Jc`` are then of the principal inertias and ``cos²θ`` of the yaw inertia is ``cos²(θ + tilt)``;
+        gravity and the rotors stay in the beam frame. 0: aligned.
     """
 
     Mpp: float
@@ -512,9 +523,20 @@ class RigParams:
     Gy: float = 0.0
     rev_p: float = 1.0
     rev_y: float = 1.0
+    tilt: float = 0.0
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+    @property
+    def cos_tilt(self) -> float:
+        """``cos(tilt)``: the twin's kernels turn ``θ`` by the tilt with it (:data:`P_N`'s column)."""
+        return math.cos(self.tilt)
+
+    @property
+    def sin_tilt(self) -> float:
+        """``sin(tilt)``."""
+        return math.sin(self.tilt)
 
     @property
     def Jp_cm(self) -> float:  # noqa: N802 - the thesis' symbol
@@ -568,15 +590,14 @@ def rig_params(model) -> RigParams:
 
     ids = model_ids(model)
     beam, yawb = ids["beam"], ids["yaw_body"]
-    for b, name in ((beam, "beam"), (yawb, "yaw_frame")):
-        if not np.allclose(model.body_iquat[b], [1, 0, 0, 0]):
-            raise ModelFileError(f"body {name!r} needs principal axes aligned with its frame")
+    if not np.allclose(model.body_iquat[yawb], [1, 0, 0, 0]):
+        raise ModelFileError("body 'yaw_frame' needs principal axes aligned with its frame")
+    tilt, (ax, jp, az) = beam_principal(model, ids)
     lx, ly, lz = model.body_ipos[beam]
     if ly != 0.0:
         raise ModelFileError(f"the beam's centre of mass must lie in its vertical plane (body y = 0), got y = {ly}")
     if np.linalg.norm(model.body_ipos[yawb][:2]) > 0:
         raise ModelFileError("the yaw frame's centre of mass must lie on the yaw axis")
-    ax, jp, az = model.body_inertia[beam]
     m = float(model.body_mass[beam])
     pd, yd = ids["pitch_dof"], ids["yaw_dof"]
     constrained = not (model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
@@ -649,8 +670,59 @@ def rig_params(model) -> RigParams:
         Vp_max=float(model.actuator_ctrlrange[ids["Vp"], 1]), Vy_max=float(model.actuator_ctrlrange[ids["Vy"], 1]),
         spin_p=spins[0], spin_y=spins[1],
         Spp=float(s0[0, 0]), Syp=float(s0[1, 0]), Spy=float(s0[0, 1]), Syy=float(s0[1, 1]),
-        Gp=gyro[0], Gy=gyro[1], rev_p=revs[0], rev_y=revs[1],
+        Gp=gyro[0], Gy=gyro[1], rev_p=revs[0], rev_y=revs[1], tilt=tilt,
     )  # fmt: skip
+
+
+TILT_ROUND_OFF = 1e-12
+"""rad: a beam's principal axes turned by less than this from its frame are read as aligned (``tilt`` 0)."""
+
+
+def _pitch_axis(model, ids) -> np.ndarray:
+    """The pitch hinge's unit axis in the beam's frame."""
+    e = np.array(model.jnt_axis[ids["pitch_joint"]], dtype=float)
+    return e / np.linalg.norm(e)
+
+
+def beam_principal(model, ids) -> tuple[float, tuple[float, float, float]]:
+    """The beam's ``tilt`` (:class:`RigParams`) and its principal inertias ``(a_x, J, a_z)``: about the principal
+    axis nearest the beam's x, about the pitch axis, about the third.
+
+    Raises:
+      ModelFileError: principal axes that are not the pitch axis and two axes about it (a beam the family's
+        equations do not describe).
+    """
+    import mujoco
+
+    beam = ids["beam"]
+    e = _pitch_axis(model, ids)
+    rot = np.empty(9)
+    mujoco.mju_quat2Mat(rot, np.asarray(model.body_iquat[beam], dtype=float))
+    cols = rot.reshape(3, 3).T  # the principal axes in the beam's frame
+    along = np.abs(cols @ e)
+    k_e = int(np.argmax(along))
+    if abs(along[k_e] - 1.0) > 1e-9:
+        raise ModelFileError("body 'beam' needs the pitch axis among its principal axes (its inertial quat may only "
+                             "turn it about the pitch axis)")  # fmt: skip
+    x = np.cross(e, np.cross(np.array([1.0, 0.0, 0.0]), e))  # the beam's x, square to the pitch axis
+    x /= np.linalg.norm(x)
+    rest = [k for k in range(3) if k != k_e]
+    k_x = max(rest, key=lambda k: abs(cols[k] @ x))
+    k_z = rest[0] if rest[1] == k_x else rest[1]
+    u = cols[k_x] * math.copysign(1.0, cols[k_x] @ x)
+    tilt = math.atan2(float(np.cross(x, u) @ e), float(x @ u))
+    if abs(tilt) < TILT_ROUND_OFF:
+        tilt = 0.0
+    inertia = model.body_inertia[beam]
+    return tilt, (float(inertia[k_x]), float(inertia[k_e]), float(inertia[k_z]))
+
+
+def tilt_quat(model, ids, tilt: float) -> np.ndarray:
+    """The beam's ``<inertial quat>`` of ``tilt``: a turn of ``tilt`` about the pitch axis, its principal axes
+    then in the order ``(a_x, J, a_z)`` (:func:`beam_principal`)."""
+    e = _pitch_axis(model, ids)
+    half = 0.5 * tilt
+    return np.array([math.cos(half), *(math.sin(half) * e)])
 
 
 def _moments(model, ids, theta: float) -> np.ndarray:

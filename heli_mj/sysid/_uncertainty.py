@@ -215,12 +215,15 @@ def identifiability(names, s_mat, cov, t_q) -> tuple[dict[str, str], tuple[str, 
     return out, tuple(names[live[j]] for j in keep)
 
 
-def intervals(names: Sequence[str], params, std: np.ndarray, t_q: float) -> dict[str, tuple[float, float]]:
+def intervals(names: Sequence[str], params, std: np.ndarray, t_q: float,
+              offsets: dict[str, float] | None = None) -> dict[str, tuple[float, float]]:  # fmt: skip
     """name → the 95 % interval ``(low, high)`` of each of ``names`` in ``params``: ``value · exp(±t_q·std)``
-    (``std`` ``(p,)`` the standard errors of ``log(value)``), in the parameter's unit."""
+    (``std`` ``(p,)`` the standard errors of ``log(value)``), in the parameter's unit; a parameter fitted as
+    ``value + offset`` (``offsets``, name → offset): ``(value + offset) · exp(±t_q·std) − offset``."""
     ci = {}
     for i, n in enumerate(names):
-        v = getattr(params, n)
-        lo, hi = v * math.exp(-t_q * std[i]), v * math.exp(t_q * std[i])
+        off = (offsets or {}).get(n, 0.0)
+        v = getattr(params, n) + off
+        lo, hi = v * math.exp(-t_q * std[i]) - off, v * math.exp(t_q * std[i]) - off
         ci[n] = (min(lo, hi), max(lo, hi))
     return ci

@@ -59,7 +59,7 @@ from heli_mj.sysid._stages import (
 )
 from heli_mj.sysid._uncertainty import Uncertainty, intervals, uncertainty
 from heli_mj.sysid._windows import Windows, assemble_windows, rest_angles
-from heli_mj.sysid.results import MemberFit, member_xml, not_rigid
+from heli_mj.sysid.results import MemberFit, beam_axial_inertia, member_xml, not_rigid
 from heli_mj.sysid.riglog import RigLog
 
 if TYPE_CHECKING:
@@ -71,7 +71,7 @@ __all__ = ["FIT_WINDOW", "MAX_ITER", "MAX_LOG", "MEMBER_DEFAULT", "MEMBER_FREE",
 
 MEMBER_FREE: tuple[str, ...] = ("Mpp", "Jy", "Jc", "Bp", "By", "Fp", "Fy", "gain_p", "gain_y", "Kpy", "Kyp", "tau_p",
                                 "tau_y", "lz", "lx", "Kpp", "Kyy", "m", "g", "spin_p", "spin_y", "rev_p",
-                                "rev_y")  # fmt: skip
+                                "rev_y", "tilt")  # fmt: skip
 """Parameters ``--params`` may free for a member."""
 MEMBER_DEFAULT: tuple[str, ...] = ("Mpp", "Bp", "By", "Fp", "Fy", "gain_p", "gain_y", "Kpy", "Kyp", "tau_p", "tau_y",
                                    "spin_p", "spin_y")  # fmt: skip
@@ -116,6 +116,10 @@ of mass: a rigid beam then keeps ``Jc`` within that much of ``Mpp − m·r²``, 
 alone (it follows ``Mpp``)."""
 ZERO_START = {"Fp": 1e-4, "Fy": 1e-4}
 """Start values (N·m) of parameters that are 0 in the member's MJCF: a log scale needs a non-zero start."""
+OFFSET = {"tilt": math.pi / 4}
+"""Parameters of either sign fitted as ``value + offset`` on the relative log scale: the beam's ``tilt`` (rad)
+within ``(−π/4, π/4]`` as ``tilt + π/4`` (0 in the preset is then a start like any other, and the scale's bound
+is the principal axes'); their ``std_rel`` is of ``log(value + offset)``."""
 PRIOR = 0.01
 """The fit's pull towards the member's preset: a log-normal prior on each free parameter, one e-fold from the
 start (``z``, its log-ratio, = 1) costing this share of the residuals' sum of squares (``½·mu·|z|²`` with
@@ -134,11 +138,12 @@ def with_inertias(p: RigParams, **changes: float) -> RigParams:
     if "Mpp" in changes and "Jc" not in changes:
         changes = dict(changes, Jc=p.Jc + (changes["Mpp"] - p.Mpp))
     q = dataclasses.replace(p, **changes)
-    m_p0 = p.Mpp
-    m_y0 = p.Jy + p.Jc + p.m * p.lx * p.lx
-    return dataclasses.replace(
-        q, Rp=p.Rp * m_p0 / q.Mpp, Ry=p.Ry * m_y0 / (q.Jy + q.Jc + q.m * q.lx * q.lx)
-    )
+    return dataclasses.replace(q, Rp=p.Rp * p.Mpp / q.Mpp, Ry=p.Ry * _yaw_at_rest(p) / _yaw_at_rest(q))
+
+
+def _yaw_at_rest(p: RigParams) -> float:
+    """The yaw inertia at θ = 0 (MuJoCo's ``qpos0``, where it weighs the friction constraint), kg·m²."""
+    return p.Jy + p.Jc * math.cos(p.tilt) ** 2 + p.m * p.lx * p.lx
 
 
 def _has_rates(lg: RigLog) -> bool:
@@ -192,9 +197,10 @@ class MemberRig(Rig):
         with mjlog.quiet():
             model = load_rig(path)
             base = rig_params(model)
-        self.a_x = float(model.body_inertia[model.body("beam").id][0])  # the beam's axial inertia (not fitted)
+        self.a_x = beam_axial_inertia(path)  # the beam's axial inertia (not fitted)
         self.names, self.base, self.dt_base = names, base, float(model.opt.timestep)
-        self.start_values = {n: (getattr(base, n) or ZERO_START.get(n, 0.0)) for n in names}
+        self.start_values = {n: (getattr(base, n) + OFFSET[n] if n in OFFSET else getattr(base, n) or
+                                 ZERO_START.get(n, 0.0)) for n in names}  # fmt: skip
         zero = [n for n in names if self.start_values[n] == 0.0]
         if zero:
             raise ParameterError(f"{zero[0]} is 0 in the member's MJCF: give it a non-zero start value there")
@@ -218,8 +224,9 @@ class MemberRig(Rig):
 
     @staticmethod
     def _values(prob: Problem, z: np.ndarray) -> dict[str, float]:
-        """The freed parameters' values at ``z`` (each within ``e^±MAX_LOG`` of its start)."""
-        return {n: float(prob.b0[i] * math.exp(min(max(z[i], -MAX_LOG), MAX_LOG))) for i, n in enumerate(prob.names)}
+        """The freed parameters' values at ``z`` (each within ``e^±MAX_LOG`` of its start; less its :data:`OFFSET`)."""
+        return {n: float(prob.b0[i] * math.exp(min(max(z[i], -MAX_LOG), MAX_LOG))) - OFFSET.get(n, 0.0)
+                for i, n in enumerate(prob.names)}  # fmt: skip
 
     def at(self, prob: Problem, z: np.ndarray) -> RigParams:
         p = with_inertias(prob.sim_base, **self._values(prob, z))
@@ -235,15 +242,17 @@ class MemberRig(Rig):
         (``a_x`` ≈ 0) the band is narrow: a step that moves ``Mpp`` takes ``Jc`` with it, as when ``Jc`` is not
         freed."""
         names = prob.names
-        if "Jc" not in names and "Jy" not in names:
+        if not {"Jc", "Jy", "tilt"} & set(names):
             return z
         vals = self._values(prob, z)
         jp = with_inertias(prob.sim_base, **vals).Jp_cm
-        bounds = {"Jy": (self.a_x * (1 + 1e-9), math.inf), "Jc": (jp - 2 * self.a_x, jp)}
+        bounds = {"Jy": (self.a_x * (1 + 1e-9), math.inf), "Jc": (jp - 2 * self.a_x, jp),
+                  "tilt": (-math.pi / 4, math.pi / 4)}  # fmt: skip
         out = np.array(z, dtype=float)
         for n, (lo, hi) in bounds.items():
-            if n in vals and lo <= hi and not lo <= vals[n] <= hi and min(max(vals[n], lo), hi) > 0:
-                out[names.index(n)] = math.log(min(max(vals[n], lo), hi) / prob.b0[names.index(n)])
+            off = OFFSET.get(n, 0.0)
+            if n in vals and lo <= hi and not lo <= vals[n] <= hi and min(max(vals[n], lo), hi) + off > 0:
+                out[names.index(n)] = math.log((min(max(vals[n], lo), hi) + off) / prob.b0[names.index(n)])
         return out
 
     def fitted(self, records: Sequence[RigLog], win: Windows) -> np.ndarray:
@@ -342,7 +351,7 @@ def _member_fit(out: Outcome, t0: float, held: dict[str, str], iterations: int) 
     } | rate_summary(prob, fit.r, out.r_base)  # fmt: skip
     fixed = {n: WHY_FIXED.get(n, "the preset's") for n in MEMBER_FREE if n not in names and n not in held}
     ident = prob.at(fit.z)  # inside the physical members: the fit never leaves them
-    ci = intervals(names, ident, unc.std, unc.t_q)
+    ci = intervals(names, ident, unc.std, unc.t_q, OFFSET)
     ok = fit.converged and not unc.degenerate  # intervals merely wide: determined, weakly (the report says so)
     return MemberFit(ok, names, prob.base, ident, ci, dict(zip(names, map(float, unc.std))), dict(unc.lacking),
                      fixed, summary, held)  # fmt: skip

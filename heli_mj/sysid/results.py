@@ -437,10 +437,18 @@ def _absolute_files(root, folder: Path) -> None:
 def beam_axial_inertia(base_path: str | os.PathLike) -> float:
     """The beam's inertia about its own length in a member's MJCF, kg·m²: the one body inertia the family's
     equations do not see (it is the base file's in every calibrated model)."""
+    return _beam_base(base_path)[0]
+
+
+def _beam_base(base_path: str | os.PathLike) -> tuple[float, object]:
+    """The beam's axial inertia in a member's MJCF (its principal inertia nearest the beam's length, kg·m²) and
+    ``tilt → <inertial quat>`` (:func:`heli_mj.model.params.tilt_quat`) for that file's pitch axis."""
     from heli_mj.model.mjcf import load_rig
+    from heli_mj.model.params import beam_principal, model_ids, tilt_quat
 
     model = load_rig(base_path)
-    return float(model.body_inertia[model.body("beam").id][0])
+    ids = model_ids(model)
+    return beam_principal(model, ids)[1][0], (lambda tilt: tilt_quat(model, ids, tilt))
 
 
 def not_rigid(p: RigParams, a_x: float) -> str | None:
@@ -449,7 +457,8 @@ def not_rigid(p: RigParams, a_x: float) -> str | None:
 
     What MuJoCo and physics ask of the bodies :func:`member_xml` writes: the beam's principal inertias
     ``(a_x, Mpp − m·(lx² + lz²), a_x + Jc)`` positive and each no larger than the sum of the other two (MuJoCo's
-    "A + B >= C"); the yaw frame's ``Jy − a_x`` positive; a positive mass; dampings and frictions >= 0; motor lags
+    "A + B >= C"); the yaw frame's ``Jy − a_x`` positive; the principal axes' ``tilt``
+    within ±π/4; a positive mass; dampings and frictions >= 0; motor lags
     and thrust gains > 0. The fit keeps its iterates where this is None (its objective is not defined elsewhere).
     """
     vals = dataclasses.asdict(p)
@@ -467,6 +476,8 @@ def not_rigid(p: RigParams, a_x: float) -> str | None:
                 "body's: each must be positive and no larger than the other two together")  # fmt: skip
     if not p.Jy - a_x > 0:
         return f"Jy = {p.Jy:.6g} must exceed the beam's axial inertia {a_x:.6g} kg·m² (the yaw frame's own)"
+    if not abs(p.tilt) <= math.pi / 4:
+        return f"tilt = {p.tilt:.6g} rad must be within ±π/4 (the principal axis nearest the beam's length)"
     return None
 
 
@@ -490,7 +501,7 @@ def member_xml(params: RigParams, base_path: str | os.PathLike) -> str:
       ModelFileError: a named element that is not in the base file itself.
       ParameterError: parameters that are no physical member's (:func:`not_rigid`).
     """
-    a_x = beam_axial_inertia(base_path)
+    a_x, quat = _beam_base(base_path)
     doc = _BaseMjcf(Path(base_path))
     p = params
     why = not_rigid(p, a_x)
@@ -502,6 +513,10 @@ def member_xml(params: RigParams, base_path: str | os.PathLike) -> str:
     beam.set("pos", f"{_num(p.lx)} 0 {_num(p.lz)}")
     beam.set("mass", _num(p.m))
     beam.set("diaginertia", f"{_num(a_x)} {_num(jp)} {_num(a_z)}")
+    for orientation in ("quat", "axisangle", "euler", "xyaxes", "zaxis", "fullinertia"):
+        beam.attrib.pop(orientation, None)
+    if p.tilt:  # the principal axes turned about the pitch axis
+        beam.set("quat", _vec(quat(p.tilt)))
     doc.named("body", "yaw_frame").find("inertial").set("diaginertia", " ".join([_num(p.Jy - a_x)] * 3))
     doc.named("joint", "pitch").set("damping", _num(p.Bp))
     doc.named("joint", "pitch").set("frictionloss", _num(p.Fp))
