@@ -61,10 +61,11 @@ def nominal_vector(p: HeliParams | RigParams, yaw_projection: bool) -> np.ndarra
     Kpp, Kpy, Kyp, Kyy, proj, Vp_max, Vy_max]`` (``m·l²`` and ``m·g·l`` formed as
     :class:`~heli_mj.model.analytic.AnalyticModel` forms them), then ``[0, m·l², 0, 0, 0, 0, 0, 1, 1]``; or a family
     member's record (:class:`~heli_mj.model.params.RigParams`), whose rigid-body part is the family's (the centre of
-    mass at ``(lx, lz)``, ``d = lx·c − lz·s``, ``h = lx·s + lz·c``)::
+    mass at ``(lx, lz)``, ``d = lx·c − lz·s``, ``h = lx·s + lz·c``, the principal axes turned by ``tilt``,
+    ``cᵢ = cos(θ + tilt)``, ``sᵢ = sin(θ + tilt)``)::
 
-        M00 = Mpp            yaw inertia Jy + ML2·c² + ISC·s·c + ISS·s²  (= Jy + Jc·c² + m·d²)
-        gravity MGL·c − MGZ·s (= m·g·d)        q = QSC·s·c + Q2·(c² − s²)  (= Jc·s·c + m·d·h)
+        M00 = Mpp            yaw inertia Jy + ML2·c² + ISC·s·c + ISS·s²  (= Jy + Jc·cᵢ² + m·d²)
+        gravity MGL·c − MGZ·s (= m·g·d)        q = QSC·s·c + Q2·(c² − s²)  (= Jc·sᵢ·cᵢ + m·d·h)
 
     with the yaw projection always on (a member's yaw torques carry ``cos θ``) and its thrust maps: a linear
     rotor's ``K`` column in N·m/V (its force per volt folded in), a signed-square rotor's in N·m/N with
@@ -74,10 +75,13 @@ def nominal_vector(p: HeliParams | RigParams, yaw_projection: bool) -> np.ndarra
         m, lx, lz = p.m, p.lx, p.lz
         sq = [1.0 if k == SIGNED_SQUARE else 0.0 for k in (p.map_p, p.map_y)]
         per = [1.0 if s else g for s, g in zip(sq, (p.gain_p, p.gain_y))]  # what K is multiplied by
+        # Jc·cos²(θ + tilt) = Jc·(cos²t·c² − sin 2t·s·c + sin²t·s²): exactly the untilted terms when tilt is 0
+        ct2, st2, s2t = p.cos_tilt**2, p.sin_tilt**2, 2.0 * p.sin_tilt * p.cos_tilt
         return np.array([
-            p.Mpp, p.Jy, p.Jc + m * lx * lx, m * p.g * lx, p.Bp, p.By,
+            p.Mpp, p.Jy, p.Jc * ct2 + m * lx * lx, m * p.g * lx, p.Bp, p.By,
             p.Kpp * per[0], p.Kpy * per[1], p.Kyp * per[0], p.Kyy * per[1], 1.0, p.Vp_max, p.Vy_max,
-            m * p.g * lz, p.Jc + m * lx * lx - m * lz * lz, m * lx * lz, -2.0 * m * lx * lz, m * lz * lz,
+            m * p.g * lz, p.Jc * (ct2 - st2) + m * lx * lx - m * lz * lz, m * lx * lz + 0.5 * p.Jc * s2t,
+            -2.0 * m * lx * lz - p.Jc * s2t, m * lz * lz + p.Jc * st2,
             sq[0], sq[1], p.gain_p if sq[0] else 1.0, p.gain_y if sq[1] else 1.0,
         ])  # fmt: skip
     ml2 = p.m * p.l_cm**2

@@ -90,3 +90,66 @@ def test_the_fit_finds_a_tilt_the_preset_lacks():
     assert abs(res.params.tilt - 0.12) < 5e-3 and lo <= 0.12 <= hi, (res.params.tilt, lo, hi)
     without = identify_member(logs, rig_mjcf("aero"))
     assert without.fit["rms"][1] > 3 * res.fit["rms"][1], (without.fit["rms"], res.fit["rms"])
+
+
+def test_the_controllers_nominal_model_turns_with_the_tilt(tmp_path):
+    """The model-based laws' nominal rigid body (``controllers.base.nominal_vector``) against the twin's mass
+    matrix and velocity terms on a tilted member with an off-axis centre of mass; at tilt 0 the vector is the
+    untilted one to the bit."""
+    from controllers.base import NOM_ISC, NOM_ISS, NOM_JY, NOM_ML2, NOM_Q2, NOM_QSC, nominal_vector
+    from heli_mj.model.kernels import RigTwin
+
+    base = rig_params(load_rig(rig_mjcf("aero")))
+    p = dataclasses.replace(base, tilt=-0.4, lx=0.004)
+    nom, twin = nominal_vector(p, True), RigTwin(p)
+    for theta in (-1.1, -0.2, 0.0, 0.5, 1.3):
+        c, s = math.cos(theta), math.sin(theta)
+        m11 = nom[NOM_JY] + nom[NOM_ML2] * c * c + nom[NOM_ISC] * s * c + nom[NOM_ISS] * s * s
+        q = nom[NOM_QSC] * s * c + nom[NOM_Q2] * (c * c - s * s)
+        assert m11 == pytest.approx(twin.mass_matrix(theta)[1, 1], rel=1e-13), theta
+        bias = twin.bias(np.array([theta, 0.0, 0.0, 1.0, 0.0, 0.0]))  # [m·g·d + q·φ̇², ·] at φ̇ = 1
+        assert q == pytest.approx(bias[0] - twin.bias(np.array([theta, 0.0, 0.0, 0.0, 0.0, 0.0]))[0], rel=1e-12)
+    flat = dataclasses.replace(p, tilt=0.0)
+    nom0, m, lx, lz = nominal_vector(flat, True), flat.m, flat.lx, flat.lz
+    jc = flat.Jc
+    untilted = [jc + m * lx * lx, jc + m * lx * lx - m * lz * lz, m * lx * lz, -2.0 * m * lx * lz, m * lz * lz]
+    assert [nom0[i] for i in (NOM_ML2, NOM_QSC, NOM_Q2, NOM_ISC, NOM_ISS)] == untilted  # to the bit
+
+
+def _locked_log(truth, held: bool = True):
+    """The yaw kicked to 4 rad/s and coasting for 6 s with no volts, the pitch held at 0 (``held``) or free: the
+    twin at 500 Hz, angles exact."""
+    from heli_mj.model.kernels import RigTwin
+    from heli_mj.model.params import HELD_COLUMNS
+    from heli_mj.sysid.riglog import RigLog
+
+    twin = RigTwin(truth)
+    twin.table[0, HELD_COLUMNS[0]] = 1.0 if held else 0.0
+    n, period = 3000, 0.002
+    x, angles = np.array([[0.0, 0.0, 0.0, 4.0, 0.0, 0.0]]), np.empty((n, 2))
+    for k in range(n):
+        angles[k] = x[0, [0, 2]]
+        x = twin.step(x, np.zeros((1, 2)), period / 2, 2)
+    return RigLog("locked", "csv", np.arange(n) * period, np.zeros((n, 2)), angles)
+
+
+def test_a_pitch_held_still_while_the_yaw_turns_is_held_in_the_replays(tmp_path):
+    """A tilted beam's pitch at 0 is no equilibrium while the yaw turns: free, the yaw's centrifugal torque swings
+    it. A log whose pitch never moves while its yaw does (the Aero's ``coupling-locked-pitch``: held by hand) is
+    replayed with the pitch held, through the twin (exactly: the log is its own) and through MuJoCo."""
+    from heli_mj.sysid.member import predict_twin
+    from heli_mj.sysid.predict import predict
+
+    path, truth = _member(tmp_path, "m", tilt=0.12, Fy=3e-3)
+    truth = rig_params(load_rig(path))
+    lg = _locked_log(truth)
+    assert lg.held == (True, False) and np.all(lg.angles[:, 0] == 0.0)
+    free = _locked_log(truth, held=False)
+    assert free.held == (False, False) and np.abs(free.angles[:, 0]).max() > 0.05  # the beam would swing
+    twin = predict_twin(lg, truth, 1.0)
+    (mj,) = predict([lg], mjcf=path)
+    # the yaw's residual is its windows' starting rates, estimated from the angles
+    assert twin["window_rms"][0] == 0.0 and twin["free_run_rms"][0] == 0.0 and twin["window_rms"][1] < 1e-4, twin
+    assert mj.window_rms[0] < 1e-9 and mj.free_run_rms[0] < 1e-9, (mj.window_rms, mj.free_run_rms)
+    assert mj.window_rms[1] == pytest.approx(twin["window_rms"][1], rel=1e-3)
+    assert mj.free_run_rms[1] == pytest.approx(twin["free_run_rms"][1], rel=1e-3)

@@ -10,11 +10,14 @@ in the beam frame (x along the beam, z its normal), ``d = lx·c − lz·s`` its
 horizontal arm and ``h = lx·s + lz·c`` its height::
 
     Mpp·θ̈           = τθ − Bp·θ̇ − m·g·d − q·φ̇²  + fθ
-    (Jy + Jc·c² + m·d²)·φ̈ = τφ − By·φ̇ + 2·q·θ̇·φ̇  + fφ,     q = Jc·s·c + m·d·h
+    (Jy + Jc·cᵢ² + m·d²)·φ̈ = τφ − By·φ̇ + 2·q·θ̇·φ̇  + fφ,     q = Jc·sᵢ·cᵢ + m·d·h
 
 where ``Mpp`` is the pitch inertia about the axis, ``Jy`` the yaw inertia's
 constant part, ``Jc`` the beam's inertia about its normal less that about
-its own axis (0 for the thesis rig), and ``f`` the joints' Coulomb friction as
+its own axis (0 for the thesis rig), ``cᵢ = cos(θ + tilt)``, ``sᵢ = sin(θ +
+tilt)`` with ``tilt`` the angle of the beam's principal axes about the pitch
+axis from the beam frame (its ``<inertial quat>``; 0: aligned, ``cᵢ = c``),
+and ``f`` the joints' Coulomb friction as
 MuJoCo applies it (``frictionloss``, a soft constraint: per joint
 ``f = clip(−(a₀ + b·q̇)/(R + 1/M), −F, F)``, ``a₀`` the acceleration without
 it, ``R`` and ``b`` from the joint's ``solimpfriction``/``solreffriction``).
@@ -47,7 +50,8 @@ from heli_mj.model.params import P_N, RigParams
 
 (Q_MPP, Q_JY, Q_JC, Q_M, Q_LX, Q_LZ, Q_G, Q_BP, Q_BY, Q_FP, Q_FY, Q_RP, Q_RY, Q_BREFP, Q_BREFY,
  Q_KPP, Q_KYP, Q_KPY, Q_KYY, Q_GP, Q_GY, Q_TP, Q_TY, Q_SP, Q_SY, Q_VP, Q_VY,
- Q_WP, Q_WY, Q_SPP, Q_SYP, Q_SPY, Q_SYY, Q_GYP, Q_GYY, Q_REVP, Q_REVY, Q_CT, Q_ST) = range(P_N)  # fmt: skip
+ Q_WP, Q_WY, Q_SPP, Q_SYP, Q_SPY, Q_SYY, Q_GYP, Q_GYY, Q_REVP, Q_REVY, Q_CT, Q_ST,
+ Q_HELDP, Q_HELDY) = range(P_N)  # fmt: skip
 
 
 def _kernels():
@@ -95,6 +99,10 @@ def _kernels():
         a_y = (ty - P[p, Q_BY] * x3 + 2.0 * q * x1 * x3) / myy
         a_p = friction(a_p, x1, P[p, Q_FP], P[p, Q_RP], P[p, Q_BREFP], P[p, Q_MPP])
         a_y = friction(a_y, x3, P[p, Q_FY], P[p, Q_RY], P[p, Q_BREFY], myy)
+        if P[p, Q_HELDP] > 0.0:  # an axis held still from outside in the replayed log
+            a_p = 0.0
+        if P[p, Q_HELDY] > 0.0:
+            a_y = 0.0
         return a_p, a_y, da4, da5
 
     @numba.njit(**KERNEL)

@@ -448,7 +448,10 @@ _COLUMNS = {name: i for i, name in enumerate(
      "Kpp", "Kyp", "Kpy", "Kyy", "gain_p", "gain_y", "tau_p", "tau_y", "map_p", "map_y", "Vp_max", "Vy_max",
      "spin_p", "spin_y", "Spp", "Syp", "Spy", "Syy", "Gp", "Gy", "rev_p", "rev_y", "cos_tilt", "sin_tilt")
 )}  # fmt: skip
-P_N = len(_COLUMNS)
+HELD_COLUMNS = (len(_COLUMNS), len(_COLUMNS) + 1)
+"""The twin's table columns past the parameters: an axis (pitch, yaw) held still from outside in the replayed log
+(:attr:`heli_mj.sysid.riglog.RigLog.held`; 1: held), 0 in every record's own row."""
+P_N = len(_COLUMNS) + 2
 
 
 # ------------------------------------------------------------ parameters
@@ -550,7 +553,7 @@ class RigParams:
 
     def table(self) -> np.ndarray:
         """The twin kernel's parameter row, ``(1, P_N)``."""
-        row = np.zeros((1, P_N))
+        row = np.zeros((1, P_N))  # the held-axis columns 0: free
         for name, col in _COLUMNS.items():
             v = getattr(self, name)
             row[0, col] = (1.0 if v == SIGNED_SQUARE else 0.0) if isinstance(v, str) else v

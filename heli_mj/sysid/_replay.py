@@ -92,7 +92,8 @@ class TwinReplay:
     """Windows × parameter sets through the family's twin (:func:`heli_mj.model.kernels.kernels`' replay):
     :meth:`run` as :class:`MujocoReplay`'s, environment ``s·W + w`` window ``w`` under set ``s``, split over
     ``threads`` threads (each environment alone: the split changes no bit). ``records`` are the windows' logs:
-    each window's rotor states start where its log's volts have driven them (:meth:`rotor_starts`)."""
+    each window's rotor states start where its log's volts have driven them (:meth:`rotor_starts`), and an axis
+    its log holds still (:attr:`~heli_mj.sysid.riglog.RigLog.held`) is held there."""
 
     def __init__(
         self, records: Sequence[RigLog], win: Windows, n_sets: int, dt: float, n_sub: int, threads: int = 1
@@ -100,6 +101,7 @@ class TwinReplay:
         self.records, self.win, self.n_sets, self.dt, self.n_sub = records, win, n_sets, dt, n_sub
         self.threads = max(1, int(threads))
         self.volts = np.ascontiguousarray(np.tile(win.volts, (1, n_sets, 1)))  # (L, S·W, 2)
+        self.held = np.array([records[i].held for i in win.log], dtype=float).reshape(win.n, 2)  # per window
         self.env_steps = 0
 
     def rotor_starts(self, p: RigParams) -> np.ndarray:
@@ -123,10 +125,13 @@ class TwinReplay:
 
     def _run(self, sets, x0: np.ndarray, with_rates: bool):
         from heli_mj.model.kernels import kernels
+        from heli_mj.model.params import HELD_COLUMNS
 
         w, n_s = self.win.n, len(sets)
         replay = kernels()[2]
-        table = np.ascontiguousarray(np.concatenate([np.repeat(p.table(), w, axis=0) for p in sets]))
+        table = np.concatenate([np.repeat(p.table(), w, axis=0) for p in sets])
+        table[:, HELD_COLUMNS] = np.tile(self.held, (n_s, 1))
+        table = np.ascontiguousarray(table)
         x = np.empty((n_s * w, 6))
         x[:, :4] = x0.reshape(-1, 4)
         x[:, 4:] = np.concatenate([self.rotor_starts(p) for p in sets])

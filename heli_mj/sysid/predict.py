@@ -27,6 +27,7 @@ clipped again to the model's ``ctrlrange``, as ``identify`` replays them.
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 from dataclasses import dataclass
@@ -39,8 +40,14 @@ from heli_mj.errors import InputError, ParameterError
 
 __all__ = ["WINDOW", "Prediction", "predict", "predictions_json"]
 
+HELD_ARMATURE = 1e9
+"""kg·m²: the armature that holds an axis still on a member's MJCF in a replay of a log that holds it: the Aero's
+torques (under 0.1 N·m) then move it by nanoradians over a minute, and the constraint solver keeps the other axis's
+friction to round-off (from 1e12 on it no longer does)."""
 WINDOW = 1.0
 """Default window length, s."""
+
+
 @dataclass(frozen=True)
 class Prediction:
     """What :func:`predict` found on one log.
@@ -213,7 +220,10 @@ def _predict_member(logs, path: str, window: float) -> tuple[Prediction, ...]:
 
 
 def _simulate_member(lg, starts, lengths, model, n_sub: int, rest, rotors, assemble) -> np.ndarray:
-    """:func:`_simulate` on a member's MJCF: one ``MjData`` a window, its rotor states from ``rotors``."""
+    """:func:`_simulate` on a member's MJCF: one ``MjData`` a window, its rotor states from ``rotors``; an axis
+    the log holds still (:attr:`~heli_mj.sysid.riglog.RigLog.held`) given an inertia no torque moves (an
+    armature of :data:`HELD_ARMATURE`, on a copy of ``model``), as the twin holds it
+    (:func:`heli_mj.sysid.member.predict_twin`)."""
     import mujoco
 
     from heli_mj.model.params import model_ids
@@ -224,12 +234,18 @@ def _simulate_member(lg, starts, lengths, model, n_sub: int, rest, rotors, assem
     iq, iv = [ids["pitch_qpos"], ids["yaw_qpos"]], [ids["pitch_dof"], ids["yaw_dof"]]
     acts = [int(model.actuator_actadr[ids[a]]) for a in ("Vp", "Vy")]
     ctrl = [ids["Vp"], ids["Vy"]]
+    if any(lg.held):
+        model = copy.copy(model)
+        for a in np.flatnonzero(lg.held):
+            model.dof_armature[iv[a]] += HELD_ARMATURE
+        mujoco.mj_setConst(model, mujoco.MjData(model))
     ang = np.zeros((1, win.n, win.steps, 2))
     rates = np.zeros_like(ang)
     data = mujoco.MjData(model)
     for w in range(win.n):
         mujoco.mj_resetData(model, data)
-        x0 = win.x0[w]
+        x0 = win.x0[w].copy()
+        x0[[1, 3]] = np.where(lg.held, 0.0, x0[[1, 3]])  # a held axis starts at rest
         data.qpos[iq], data.qvel[iv] = x0[[0, 2]], x0[[1, 3]]
         for j, a in enumerate(acts):
             if a >= 0:

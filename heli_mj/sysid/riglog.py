@@ -112,6 +112,20 @@ class RigLog:
         return tuple(self.filter_of((_RATES if r else _ANGLES)[a]) for a, r in enumerate(self.rate_only))
 
     @property
+    def held(self) -> tuple[bool, bool]:
+        """``(pitch, yaw)``: an axis held still from outside (a lock, a hand) while the other one moves: its
+        logged angle the same at every sample, the other axis's measurement not (``coupling-locked-pitch``: the
+        pitch held at 0 by hand while the yaw coasts). A family member's replays hold it there (its
+        acceleration 0): a free beam would be swung by the yaw's centrifugal torque wherever ``θ = 0`` is no
+        equilibrium of it (a tilted beam's)."""
+        obs = self.observed
+        still = [self.axes[a] and not self.rate_only[a] and bool(np.all(np.isfinite(self.angles[:, a])))
+                 and float(np.ptp(self.angles[:, a])) == 0.0 for a in range(2)]  # fmt: skip
+        moves = [self.axes[a] and bool(np.all(np.isfinite(obs[:, a]))) and float(np.ptp(obs[:, a])) > 0.0
+                 for a in range(2)]  # fmt: skip
+        return (still[0] and moves[1], still[1] and moves[0])
+
+    @property
     def n(self) -> int:
         """Number of samples."""
         return int(self.t.size)
