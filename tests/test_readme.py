@@ -146,8 +146,7 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
 
     logs = {g["log"]: g for g in r["logs"]}
     impulse, pulse = logs["pitch-impulse"], logs["yaw-pulse"]
-    c = json.loads((ROOT / "benchmarks" / "closed_loop_fit.json").read_text(encoding="utf-8"))
-    pre = c["preset"]  # the preset's open-loop figures (the same windows, states and filter as the benchmark's)
+    pre = {k: g["preset"] for k, g in logs.items()}  # the uncalibrated member on the same windows, states, filter
     assert (f"impulse's windows {mrad(impulse['heli_mj']['window_rms'][0])} mrad against the preset's "
             f"{mrad(pre['pitch-impulse']['window_rms'][0])} and the thesis' model's "
             f"{mrad(impulse['author']['window_rms'][0])}, its free run {mrad(impulse['heli_mj']['free_run_rms'][0])} "
@@ -159,6 +158,15 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
             f"{mrad(pulse['author']['free_run_rms'][1])}") in docs  # fmt: skip
     assert (f"free run ({mrad(pulse['heli_mj']['free_run_rms'][1])} mrad, the thesis' model "
             f"{mrad(pulse['author']['free_run_rms'][1])})") in docs  # fmt: skip
+    worse = r["worse_than_preset"]  # where the preset predicts a left-out log better
+    assert worse == ["closed-loop-nominal/cft: closed loop φ", "closed-loop-nominal/pid: closed loop θ",
+                     "closed-loop-nominal/rft: closed loop θ", "closed-loop-nominal/rft: closed loop φ",
+                     "coupling-free-pitch: windows θ"]  # fmt: skip
+    lost = [(logs[w.split(":")[0]]["closed_loop"], "θφ".index(w[-1])) for w in worse if "closed loop" in w]
+    assert ("but for `coupling-free-pitch`'s pitch windows and "
+            f"{('one', 'two', 'three', 'four', 'five', 'six')[len(lost) - 1]} closed-loop figures" in docs
+            and f"({span([c['heli_mj']['rms'][a] for c, a in lost], 1e3, '.3g')} mrad against the preset's "
+            f"{span([c['preset']['rms'][a] for c, a in lost], 1e3, '.3g')})" in docs)  # fmt: skip
     closed = [g for g in r["logs"] if g["experiment"].startswith("closed-loop")]
     pitch, yaw = ([g[who]["window_rms"][a] for g in closed] for who, a in (("heli_mj", 0), ("heli_mj", 1)))
     author_pitch, author_yaw = ([g["author"]["window_rms"][a] for g in closed] for a in (0, 1))
@@ -240,6 +248,24 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
               for x in (jy, r)]  # fmt: skip
     assert f"yaw windows improve ({mrad(locked[0])} mrad against {mrad(locked[1])})" in docs and locked[0] < locked[1]
 
+    # the beam's principal axes freed beside the defaults (bench_real_rig.py --params +tilt): held by default
+    tl = json.loads((ROOT / "benchmarks" / "real_rig_tilt.json").read_text(encoding="utf-8"))
+    assert tl["settings"]["params"] == [*MEMBER_DEFAULT, "tilt"] and "tilt" not in MEMBER_DEFAULT
+    kept = [f["params"]["tilt"] for f in tl["folds"] if f["held_out"] != "coupling-free-pitch"]
+    lone = next(f["params"]["tilt"] for f in tl["folds"] if f["held_out"] == "coupling-free-pitch")
+    assert f"agree on it ({span(kept, 1, '.3f')} rad)" in docs
+    assert f"takes {lone:.3f} rad from the closed loops".replace("-", "−") in docs
+    assert lone < 0 < min(kept)
+    ta = tl["fit_all"]
+    assert (f"ends {ta['status']} in {ta['iterations']} iterations ({ta['seconds']:.1f} s) with a residual of "
+            f"{mrad(ta['fit_rms'][0])} / {mrad(ta['fit_rms'][1])} mrad") in docs  # fmt: skip
+    cfp = [next(g for g in x["logs"] if g["log"] == "coupling-free-pitch")["heli_mj"]["window_rms"] for x in (tl, r)]
+    assert (f"far worse (windows {mrad(cfp[0][0])} / {mrad(cfp[0][1])} mrad against {mrad(cfp[1][0])} / "
+            f"{mrad(cfp[1][1])} with the defaults)") in docs  # fmt: skip
+    t_cl = tl["closed_loop"]["plants"]["heli_mj"]["rms"]
+    assert (f"closed loops come out {mrad(t_cl[0])} / {mrad(t_cl[1])} mrad against {mrad(plants['heli_mj']['rms'][0])}"
+            f" / {mrad(plants['heli_mj']['rms'][1])}") in docs  # fmt: skip
+
     folds = {f["held_out"]: f["params"] for f in r["folds"]}
     bp, fp = ([p[n] for p in folds.values()] for n in ("Bp", "Fp"))
     assert (f"pitch damping comes out at {span(bp, 1e3, '.1f')}e-3 N·m·s "
@@ -273,9 +299,12 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert f"{min(longer):.2f}–{max(longer):.2f} of the 1-s one" in docs
     assert (f"(3 s: {rows[3.0]['score']:.2f}, 3.5 s: {rows[3.5]['score']:.2f}, 4 s: "
             f"{rows[4.0]['score']:.2f})") in docs  # fmt: skip
-    assert rows[FIT_WINDOW]["errors_mrad"]["closed loop θ"] == pytest.approx(
-        1e3 * plants["heli_mj"]["rms"][0])  # the study's default row is the committed benchmark run
+    # the study's default row is the benchmark run at the study's commit; the committed run, since (a held axis
+    # held in the replays), is within a few per cent of it
+    assert rows[FIT_WINDOW]["errors_mrad"]["closed loop θ"] == pytest.approx(1e3 * plants["heli_mj"]["rms"][0],
+                                                                             rel=0.03)  # fmt: skip
     # the closed-loop fit's experiment (benchmarks/closed_loop_fit.py)
+    c = json.loads((ROOT / "benchmarks" / "closed_loop_fit.json").read_text(encoding="utf-8"))
     ratio = {n: v["value"] / v["preset"] for n, v in c["params"].items()}
     assert f"damping of {c['params']['Bp']['value'] * 1e3:.3g}e-3 N·m·s" in docs
     assert f"comes out {ratio['gain_p']:.2f}× the preset's and the pitch inertia {ratio['Mpp']:.2f}×" in docs

@@ -105,6 +105,8 @@ WHY_FIXED = {
     "Kyy": "the rotor arms are geometry (the thrust coefficients carry the scale)",
     "m": "weighed",
     "g": "known",
+    "tilt": "the preset's (0): only a large pitch swing with the yaw turning shows it, and closed loops alone "
+    "take it the wrong way (benchmarks/real_rig_tilt.md); free it where the logs have such a swing",
 }
 ROUND_OFF = 1e-12
 """rad: residuals all this small (a noise-free log of the model itself) end the fit as converged."""
