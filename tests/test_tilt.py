@@ -64,6 +64,26 @@ def test_a_tilted_member_with_coulomb_friction_validates_to_round_off(tmp_path):
     assert any("MuJoCo vs the family's twin" in r.check for r in report.rows)
 
 
+def test_a_calibrated_member_validates_to_round_off_where_the_default_solver_tolerance_did_not(tmp_path):
+    """A member with the Aero folds' parameters (``benchmarks/real_rig.json``, rounded): its joints stick and slip
+    under the steps and the random profile. With aero.xml's tolerance (1e-12) MuJoCo equals the twin to round-off;
+    with MuJoCo's default (1e-8) the solve of a sticking joint stops short and they part by over 1e-8 rad."""
+    from heli_mj.sysid.member import with_inertias
+
+    base = rig_params(load_rig(rig_mjcf("aero")))
+    fold = {"Mpp": 0.0176, "Bp": 9.1e-4, "By": 9.3e-4, "Fp": 1.3e-3, "Fy": 4.0e-3, "gain_p": 4.9e-4, "gain_y": 3.2e-4,
+            "Kpy": 0.19, "Kyp": -0.087, "tau_p": 0.155, "tau_y": 0.067, "spin_p": -6.5e-4, "spin_y": 4.0e-4}
+    text = member_xml(with_inertias(base, **fold), rig_mjcf("aero"))
+    assert 'tolerance="1e-12"' in text
+    for tol, ok in (("1e-12", True), ("1e-8", False)):
+        path = tmp_path / f"m{tol}.xml"
+        path.write_text(text.replace('tolerance="1e-12"', f'tolerance="{tol}"'))
+        report = validate.run_member(path)
+        rows = [r for r in report.rows if "MuJoCo vs the family's twin" in r.check]
+        assert all(r.ok for r in rows) == ok, report.table()
+        assert report.ok == ok
+
+
 def test_a_beam_turned_off_its_pitch_axis_or_beyond_the_bound_is_refused(tmp_path):
     path, p = _member(tmp_path, "m", tilt=0.2)
     text = path.read_text()
@@ -71,7 +91,8 @@ def test_a_beam_turned_off_its_pitch_axis_or_beyond_the_bound_is_refused(tmp_pat
     crooked.write_text(text.replace(text[text.index('quat="'):].split('"')[1], "0.98 0.1 0.1 0.1"))
     with pytest.raises(ModelFileError, match="pitch axis among its principal axes"):
         rig_params(load_rig(crooked))
-    assert "within ±π/4" in not_rigid(dataclasses.replace(p, tilt=1.0), 1e-6)
+    assert "inside ±π/4" in not_rigid(dataclasses.replace(p, tilt=1.0), 1e-6)
+    assert "inside ±π/4" in not_rigid(dataclasses.replace(p, tilt=math.pi / 4), 1e-6)  # at 45° no axis is nearest
     with pytest.raises(ParameterError, match="tilt"):
         apply_params(load_rig(path), dataclasses.replace(p, tilt=-0.9))
 
@@ -153,3 +174,40 @@ def test_a_pitch_held_still_while_the_yaw_turns_is_held_in_the_replays(tmp_path)
     assert mj.window_rms[0] < 1e-9 and mj.free_run_rms[0] < 1e-9, (mj.window_rms, mj.free_run_rms)
     assert mj.window_rms[1] == pytest.approx(twin["window_rms"][1], rel=1e-3)
     assert mj.free_run_rms[1] == pytest.approx(twin["free_run_rms"][1], rel=1e-3)
+    assert mj.held == (True, False) and mj.as_dict()["held"] == [True, False]
+    from heli_mj.sysid.member import identify_member
+
+    res = identify_member([lg], path, params=("By", "Fy"))  # what the fit held is in its report
+    assert res.fit["held_axes"] == {"locked": ["pitch"]} and "held still, as the log holds it: pitch of locked" in (
+        res.table())
+
+
+def test_a_step_past_the_principal_axes_bound_is_held_just_inside_it():
+    """``MemberRig.project`` puts a tilt beyond ±π/4 just inside the bound (at 45° no principal axis is nearest the
+    beam's length, and a file written there reads back with the other sign), where the member is physical."""
+    from types import SimpleNamespace
+
+    from heli_mj.sysid.member import OFFSET, MemberRig
+
+    rig = MemberRig(rig_mjcf("aero"), ["Mpp", "tilt"])
+    prob = SimpleNamespace(names=rig.names, b0=rig.start(), sim_base=rig.base)
+    assert rig.start()[1] == OFFSET["tilt"]  # the preset's 0, offset
+    for far in (3.0, -3.0, math.log(2.0)):  # tilt ≈ +π/4·(e³ − 1), below −π/4, exactly +π/4
+        z = rig.project(prob, np.array([0.0, far]))
+        tilt = rig.at(prob, z).tilt
+        assert math.pi / 4 * (1 - 2e-9) < abs(tilt) < math.pi / 4 or far < 0, (far, tilt)
+        assert not_rigid(rig.at(prob, z), rig.a_x) is None
+    inside = np.array([0.0, math.log(1.5)])
+    assert np.array_equal(rig.project(prob, inside), inside)  # nothing to do inside the bound
+
+
+def test_turning_a_beam_whose_inertia_is_the_same_about_every_axis_turns_nothing(tmp_path):
+    """The thesis rig's beam (0.0384 kg·m² about every axis) with its inertial turned about the pitch axis: the
+    same body, with no tilt in the family's record; the thesis record keeps asking for aligned axes, in one line."""
+    text = rig_mjcf("thesis").read_text()
+    turned = tmp_path / "heli2dof.xml"
+    turned.write_text(text.replace('mass="1.3872" diaginertia', 'mass="1.3872" quat="0.99 0 -0.14 0" diaginertia'))
+    assert 'quat="0.99' in turned.read_text()
+    assert rig_params(load_rig(turned)).tilt == 0.0
+    with pytest.raises(ModelFileError, match="principal axes aligned"):
+        thesis_expressible(turned)

@@ -188,7 +188,7 @@ def _beyond_thesis(model: mujoco.MjModel, ids: dict[str, int]) -> list[str]:
         what.append("Coulomb friction")
     if model.body_ipos[ids["beam"]][2] != 0:
         what.append("centre of mass off the beam axis")
-    if not np.allclose(model.body_iquat[ids["beam"]], [1, 0, 0, 0]):
+    if beam_principal(model, ids)[0] != 0.0:
         what.append("the beam's principal axes turned from its frame")
     return what
 
@@ -371,6 +371,8 @@ def _rig_writes(model: mujoco.MjModel, p: "RigParams") -> Iterator[FieldWrite]:
     beam, yawb = ids["beam"], ids["yaw_body"]
     a = beam_principal(model, ids)[1][0]
     jp = p.Jp_cm
+    if not abs(p.tilt) < math.pi / 4:
+        raise ParameterError(f"the beam's tilt must be inside ±π/4 rad (its principal axes), got {p.tilt}")
     if not (p.m > 0 and jp > 0 and p.Jy - a > 0 and p.Jc + a > 0):
         raise ParameterError(f"non-physical rig parameters: m = {p.m}, pitch inertia about the centre of mass "
                              f"{jp}, yaw frame {p.Jy - a}, beam normal {p.Jc + a} (all must be > 0)")  # fmt: skip
@@ -381,8 +383,6 @@ def _rig_writes(model: mujoco.MjModel, p: "RigParams") -> Iterator[FieldWrite]:
         raise ParameterError(f"the rotors' thrust maps are the model's ({old.map_p}, {old.map_y}), not writable")
     yield "body_mass", (beam,), p.m
     yield "body_ipos", (beam,), np.array([p.lx, 0.0, p.lz])
-    if not abs(p.tilt) <= math.pi / 4:
-        raise ParameterError(f"the beam's tilt must be within ±π/4 rad (its principal axes), got {p.tilt}")
     yield "body_inertia", (beam,), np.array([a, jp, a + p.Jc])
     yield "body_iquat", (beam,), tilt_quat(model, ids, p.tilt)
     yaw_inertia = model.body_inertia[yawb].copy()
@@ -483,7 +483,7 @@ class RigParams:
         (a fixed-pitch propeller's blades are shaped for one direction; MJCF: the actuator's third ``gainprm``,
         0 or absent read as 1); 1: symmetric.
       tilt: the angle, about the pitch axis, from the beam frame to the beam's principal axes of inertia, rad
-        (``|tilt| ≤ π/4``; MJCF: the beam's ``<inertial quat>``, a turn about the pitch axis): the beam frame's x is
+        (``|tilt| < π/4``; MJCF: the beam's ``<inertial quat>``, a turn about the pitch axis): the beam frame's x is
         level at θ = 0, the encoders' zero, while its axis of least inertia is level at θ = −tilt. ``Jy`` and
         ``Jc`` are then of the principal inertias and ``cos²θ`` of the yaw inertia is ``cos²(θ + tilt)``;
         gravity and the rotors stay in the beam frame. 0: aligned.
@@ -689,7 +689,8 @@ def _pitch_axis(model, ids) -> np.ndarray:
 
 def beam_principal(model, ids) -> tuple[float, tuple[float, float, float]]:
     """The beam's ``tilt`` (:class:`RigParams`) and its principal inertias ``(a_x, J, a_z)``: about the principal
-    axis nearest the beam's x, about the pitch axis, about the third.
+    axis nearest the beam's x, about the pitch axis, about the third (a tilt of a beam with ``a_x = a_z`` turns
+    nothing: 0).
 
     Raises:
       ModelFileError: principal axes that are not the pitch axis and two axes about it (a beam the family's
@@ -714,9 +715,9 @@ def beam_principal(model, ids) -> tuple[float, tuple[float, float, float]]:
     k_z = rest[0] if rest[1] == k_x else rest[1]
     u = cols[k_x] * math.copysign(1.0, cols[k_x] @ x)
     tilt = math.atan2(float(np.cross(x, u) @ e), float(x @ u))
-    if abs(tilt) < TILT_ROUND_OFF:
-        tilt = 0.0
     inertia = model.body_inertia[beam]
+    if abs(tilt) < TILT_ROUND_OFF or inertia[k_x] == inertia[k_z]:  # aligned, or no axis to turn (Jc = 0)
+        tilt = 0.0
     return tilt, (float(inertia[k_x]), float(inertia[k_e]), float(inertia[k_z]))
 
 

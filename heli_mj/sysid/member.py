@@ -239,17 +239,17 @@ class MemberRig(Rig):
 
     def project(self, prob: Problem, z: np.ndarray) -> np.ndarray:
         """Freed inertias back inside the rigid beams: ``Jc`` into ``[jp − 2·a_x, jp]`` (``jp = Mpp − m·r²``; the
-        beam's principal inertias ``(a_x, jp, a_x + Jc)`` then each no larger than the other two together) and
-        ``Jy`` above ``a_x`` (:func:`~heli_mj.sysid.results.not_rigid`). Where the preset's beam is planar
-        (``a_x`` ≈ 0) the band is narrow: a step that moves ``Mpp`` takes ``Jc`` with it, as when ``Jc`` is not
-        freed."""
+        beam's principal inertias ``(a_x, jp, a_x + Jc)`` then each no larger than the other two together),
+        ``Jy`` above ``a_x`` and ``tilt`` inside ``±π/4`` (:func:`~heli_mj.sysid.results.not_rigid`). Where the
+        preset's beam is planar (``a_x`` ≈ 0) the band is narrow: a step that moves ``Mpp`` takes ``Jc`` with it, as
+        when ``Jc`` is not freed."""
         names = prob.names
         if not {"Jc", "Jy", "tilt"} & set(names):
             return z
         vals = self._values(prob, z)
         jp = with_inertias(prob.sim_base, **vals).Jp_cm
-        bounds = {"Jy": (self.a_x * (1 + 1e-9), math.inf), "Jc": (jp - 2 * self.a_x, jp),
-                  "tilt": (-math.pi / 4, math.pi / 4)}  # fmt: skip
+        edge = math.pi / 4 * (1 - 1e-9)  # inside the principal axes' bound, where the nearest axis is still x
+        bounds = {"Jy": (self.a_x * (1 + 1e-9), math.inf), "Jc": (jp - 2 * self.a_x, jp), "tilt": (-edge, edge)}
         out = np.array(z, dtype=float)
         for n, (lo, hi) in bounds.items():
             off = OFFSET.get(n, 0.0)
@@ -350,6 +350,8 @@ def _member_fit(out: Outcome, t0: float, held: dict[str, str], iterations: int) 
         "model": "the family's analytic twin (equal to the MJCF to round-off: heli-mj validate --rig)",
         "window_states": {"fitted": int(prob.fitted.sum()), "measured": int((~prob.fitted).sum())},
         "prior": {"share": PRIOR, "final": fit.prior},
+        "held_axes": {lg.source: [a for a, h in zip(("pitch", "yaw"), lg.held) if h]
+                      for lg in prob.logs if any(lg.held)},  # RigLog.held: held still in the replays
     } | rate_summary(prob, fit.r, out.r_base)  # fmt: skip
     fixed = {n: WHY_FIXED.get(n, "the preset's") for n in MEMBER_FREE if n not in names and n not in held}
     ident = prob.at(fit.z)  # inside the physical members: the fit never leaves them

@@ -64,6 +64,8 @@ class Prediction:
       free_run: ``(n, 2)`` the free run, likewise.
       window_starts: the sample indices at which windows start.
       rate_only: ``(θ, φ)``: an axis whose figures are of the rate (rad/s), the log giving it by its rate alone.
+      held: ``(θ, φ)``: an axis the log holds still, held in the replay (:attr:`~heli_mj.sysid.riglog.RigLog.held`;
+        a family member's replays only).
     """
 
     source: str
@@ -77,9 +79,11 @@ class Prediction:
     free_run: np.ndarray
     window_starts: np.ndarray
     rate_only: tuple[bool, bool] = (False, False)
+    held: tuple[bool, bool] = (False, False)
 
     def as_dict(self) -> dict:
-        """The JSON record of this log (with ``rate_only`` ``[θ, φ]`` where an axis's figures are of the rate)."""
+        """The JSON record of this log (with ``rate_only`` ``[θ, φ]`` where an axis's figures are of the rate, and
+        ``held`` where an axis the log holds still was held)."""
         body = {
             "source": self.source,
             "window_s": self.window_s,
@@ -89,6 +93,8 @@ class Prediction:
         }
         if any(self.rate_only):
             body["rate_only"] = list(self.rate_only)
+        if any(self.held):
+            body["held"] = list(self.held)
         return body
 
 
@@ -215,7 +221,7 @@ def _predict_member(logs, path: str, window: float) -> tuple[Prediction, ...]:
             windowed = _simulate_member(lg, starts, lengths, model, n_sub, rest, rotors, assemble_windows)
             free = _simulate_member(lg, np.array([0]), np.array([lg.n]), model, n_sub, rest, rotors, assemble_windows)
             out.append(Prediction(lg.source, m * lg.period, _rms(windowed, lg), _rms(free, lg), lg.n, lg.t,
-                                  lg.observed, windowed, free, starts, lg.rate_only))  # fmt: skip
+                                  lg.observed, windowed, free, starts, lg.rate_only, lg.held))  # fmt: skip
     return tuple(out)
 
 
@@ -223,7 +229,8 @@ def _simulate_member(lg, starts, lengths, model, n_sub: int, rest, rotors, assem
     """:func:`_simulate` on a member's MJCF: one ``MjData`` a window, its rotor states from ``rotors``; an axis
     the log holds still (:attr:`~heli_mj.sysid.riglog.RigLog.held`) given an inertia no torque moves (an
     armature of :data:`HELD_ARMATURE`, on a copy of ``model``), as the twin holds it
-    (:func:`heli_mj.sysid.member.predict_twin`)."""
+    (:func:`heli_mj.sysid.member.predict_twin`: no acceleration; its rate stays the window's starting one, 0 where
+    the log never moves)."""
     import mujoco
 
     from heli_mj.model.params import model_ids
@@ -244,8 +251,7 @@ def _simulate_member(lg, starts, lengths, model, n_sub: int, rest, rotors, assem
     data = mujoco.MjData(model)
     for w in range(win.n):
         mujoco.mj_resetData(model, data)
-        x0 = win.x0[w].copy()
-        x0[[1, 3]] = np.where(lg.held, 0.0, x0[[1, 3]])  # a held axis starts at rest
+        x0 = win.x0[w]
         data.qpos[iq], data.qvel[iv] = x0[[0, 2]], x0[[1, 3]]
         for j, a in enumerate(acts):
             if a >= 0:

@@ -200,7 +200,8 @@ class MemberFit:
       names: the parameters fitted (those freed, less those ``held``).
       base, params: the member's parameters and the fitted ones (always a physical member's: the fit keeps
         its iterates there; the last iterate when it did not converge).
-      ci95, std_rel: 95 % interval and relative standard error of each fitted parameter.
+      ci95, std_rel: 95 % interval and relative standard error of each fitted parameter (of ``log(value)``; of
+        ``log(tilt + π/4)`` for the tilt, :data:`heli_mj.sysid.member.OFFSET`).
       not_identifiable: name → why, fitted parameters the logs determine only weakly (their interval wider
         than ±50 %), or, when nothing determined would be left to fit, those they do not determine at all.
       fixed: the parameters not freed, name → why.
@@ -247,7 +248,10 @@ class MemberFit:
         for n in self.names:
             b, v = getattr(self.base, n), getattr(self.params, n)
             lo, hi = self.ci95[n]
-            rel = f"{100 * (v / b - 1):>+7.1f}%" if b else "    new"
+            if n in ABSOLUTE_CHANGE:
+                rel = f"{v - b:>+7.3f} " if b else "    new"
+            else:
+                rel = f"{100 * (v / b - 1):>+7.1f}%" if b else "    new"
             flag = "  (weakly determined)" if n in self.not_identifiable else ""
             lines.append(f"{n:<7} {b:>12.6g} {v:>12.6g}   [{lo:>11.6g}, {hi:>11.6g}] {rel}{flag}")
         for n, why in self.not_identifiable.items():
@@ -262,6 +266,8 @@ class MemberFit:
             f"{_mrad(f['rms_base'][0])}, {_mrad(f['rms_base'][1])}); {f['windows']} windows, {f['iterations']} "
             f"iterations, {f['elapsed_s']:.1f} s"
         )
+        for source, axes in f.get("held_axes", {}).items():  # RigLog.held: the replays held that axis still
+            lines.append(f"held still, as the log holds it: {' and '.join(axes)} of {source}")
         if "rms_rate" in f:  # a log gives the yaw by its rate alone: its residuals are of the rate
             lines.append(f"residual RMS of the rates given alone: yaw rate {_mrad(f['rms_rate'][1])} mrad/s (base "
                          f"model {_mrad(f['rms_rate_base'][1])})")  # fmt: skip
@@ -279,6 +285,10 @@ class MemberFit:
         out["fixed"] = dict(self.fixed)
         out["fit"] = self.fit
         return out
+
+
+ABSOLUTE_CHANGE = frozenset({"tilt"})
+"""Parameters whose change a member's table gives in their own unit (an angle, rad), not in per cent."""
 
 
 def _mrad(v: float | None) -> str:
@@ -458,7 +468,7 @@ def not_rigid(p: RigParams, a_x: float) -> str | None:
     What MuJoCo and physics ask of the bodies :func:`member_xml` writes: the beam's principal inertias
     ``(a_x, Mpp − m·(lx² + lz²), a_x + Jc)`` positive and each no larger than the sum of the other two (MuJoCo's
     "A + B >= C"); the yaw frame's ``Jy − a_x`` positive; the principal axes' ``tilt``
-    within ±π/4; a positive mass; dampings and frictions >= 0; motor lags
+    inside ±π/4; a positive mass; dampings and frictions >= 0; motor lags
     and thrust gains > 0. The fit keeps its iterates where this is None (its objective is not defined elsewhere).
     """
     vals = dataclasses.asdict(p)
@@ -476,8 +486,9 @@ def not_rigid(p: RigParams, a_x: float) -> str | None:
                 "body's: each must be positive and no larger than the other two together")  # fmt: skip
     if not p.Jy - a_x > 0:
         return f"Jy = {p.Jy:.6g} must exceed the beam's axial inertia {a_x:.6g} kg·m² (the yaw frame's own)"
-    if not abs(p.tilt) <= math.pi / 4:
-        return f"tilt = {p.tilt:.6g} rad must be within ±π/4 (the principal axis nearest the beam's length)"
+    if not abs(p.tilt) < math.pi / 4:
+        return (f"tilt = {p.tilt:.6g} rad must be inside ±π/4 (the principal axis nearest the beam's length; at "
+                "45° none is)")  # fmt: skip
     return None
 
 
