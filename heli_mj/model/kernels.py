@@ -54,10 +54,9 @@ from heli_mj.model.params import P_N, RigParams
  Q_HELDP, Q_HELDY) = range(P_N)  # fmt: skip
 
 
-def _kernels():
+def _deriv():
+    """The compiled equations of motion ``deriv`` (the module docstring's), with their rotor force and friction."""
     import numba
-
-    from heli_mj.jit import KERNEL
 
     @numba.njit(cache=True, inline="always")
     def force(a, u, gain, tau, sq, rev):
@@ -104,6 +103,16 @@ def _kernels():
         if P[p, Q_HELDY] > 0.0:
             a_y = 0.0
         return a_p, a_y, da4, da5
+
+    return deriv
+
+
+def _kernels():
+    import numba
+
+    from heli_mj.jit import KERNEL
+
+    deriv = _deriv()
 
     @numba.njit(**KERNEL)
     def rk4(x, v, P, dt, nstep, out):
