@@ -196,7 +196,7 @@ def measure(args) -> dict:
     from heli_mj.model.mjcf import load_rig, rig_mjcf
     from heli_mj.model.params import rig_params
     from heli_mj.sysid.logs import read_log
-    from heli_mj.sysid.member import FIT_WINDOW, MEMBER_DEFAULT, identify_member, predict_twin
+    from heli_mj.sysid.member import FIT_WINDOW, MEMBER_DEFAULT, freed, identify_member, predict_twin
 
     if not args.data:
         raise SystemExit("--data DIR is required to measure (the folder of log.toml manifests)")
@@ -210,7 +210,7 @@ def measure(args) -> dict:
         groups.setdefault(p.relative_to(data).parts[0], []).append(p)
     load_before = os.getloadavg()
     fit_window = args.fit_window or FIT_WINDOW
-    names = freed(args.params, MEMBER_DEFAULT)
+    names = freed(args.params, MEMBER_DEFAULT)  # heli_mj.sysid.member.freed: identify --rig's --params too
     member = Path(args.mjcf) if args.mjcf else rig_mjcf("aero")  # the member the folds calibrate
     with mjlog.quiet():
         preset_params = rig_params(load_rig(member))  # the uncalibrated member, beside each fold's calibration
@@ -321,19 +321,6 @@ def worse_than_preset(per_log: list[dict]) -> list[str]:
             if ours is None or (base is not None and ours > base):
                 out.append(f"{r['log']}: closed loop {'θφ'[a]}")
     return out
-
-
-def freed(spec: str | None, default: tuple[str, ...]) -> tuple[str, ...]:
-    """``--params``: the parameters the folds free. None: ``default`` (``identify --rig``'s); ``+A,B``: those
-    besides; ``-A,B``: ``default`` without them; else the list itself."""
-    if not spec:
-        return default
-    given = tuple(n.strip() for n in spec[1:].split(",") if n.strip()) if spec[0] in "+-" else ()
-    if spec[0] == "+":
-        return default + tuple(n for n in given if n not in default)
-    if spec[0] == "-":
-        return tuple(n for n in default if n not in given)
-    return tuple(n.strip() for n in spec.split(",") if n.strip())
 
 
 def rig_repeats(logs: dict, data: Path) -> list[dict]:

@@ -211,3 +211,35 @@ def test_turning_a_beam_whose_inertia_is_the_same_about_every_axis_turns_nothing
     assert rig_params(load_rig(turned)).tilt == 0.0
     with pytest.raises(ModelFileError, match="principal axes aligned"):
         thesis_expressible(turned)
+
+
+def test_intervals_of_a_parameter_the_logs_hardly_see_span_the_floats_without_overflow():
+    """A standard error of thousands of e-folds (a parameter no log moves) once raised OverflowError after the fit
+    (``identify --rig aero`` on one pitch log with ``--params=-Mpp,Bp``); the interval is now finite and huge, and
+    an offset parameter's interval is taken on ``value + offset``."""
+    from types import SimpleNamespace
+
+    from heli_mj.sysid._uncertainty import intervals
+
+    p = SimpleNamespace(Fy=2e-3, tilt=0.1)
+    ci = intervals(["Fy", "tilt"], p, np.array([1e4, 0.5]), 2.0, {"tilt": math.pi / 4})
+    lo, hi = ci["Fy"]
+    assert 0.0 <= lo < 1e-300 and math.isfinite(hi) and hi > 1e300
+    t = math.pi / 4 + 0.1
+    assert ci["tilt"] == pytest.approx((t * math.exp(-1.0) - math.pi / 4, t * math.exp(1.0) - math.pi / 4))
+
+
+def test_identify_rig_frees_the_tilt_beside_its_defaults_with_a_plus(tmp_path):
+    from helpers import cli
+
+    from heli_mj.sysid.logs import write_log
+    from heli_mj.sysid.member import MEMBER_DEFAULT, freed
+
+    assert freed("+tilt") == (*MEMBER_DEFAULT, "tilt") and freed("+Mpp") == MEMBER_DEFAULT
+    assert freed("-Bp,Fp") == tuple(n for n in MEMBER_DEFAULT if n not in ("Bp", "Fp")) and freed("Mpp") == ("Mpp",)
+    write_log(tmp_path / "s.csv", aero_session(dataclasses.replace(aero_truth(), tilt=0.1), 4, duration=4.0))
+    out = cli("identify", "--rig", "aero", tmp_path / "s.csv", "--params", "+tilt", "--max-iter", "3", "--quiet",
+              cwd=tmp_path)  # fmt: skip
+    assert out.returncode in (0, 1) and "\ntilt " in out.stdout, out.stdout + out.stderr
+    bad = cli("identify", "--rig", "aero", tmp_path / "s.csv", "--params", "+tlt", cwd=tmp_path)
+    assert bad.returncode == 2 and "unknown parameter 'tlt'" in bad.stderr and "Traceback" not in bad.stderr

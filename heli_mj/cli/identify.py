@@ -82,7 +82,7 @@ def _cmd_identify_member(args: argparse.Namespace) -> int:
     """``identify --rig NAME`` for a member the thesis record cannot express (:mod:`heli_mj.sysid.member`)."""
     from heli_mj.io import check_result_folder
     from heli_mj.model.mjcf import rig_mjcf
-    from heli_mj.sysid.member import MEMBER_DEFAULT, identify_member
+    from heli_mj.sysid.member import freed, identify_member
     from heli_mj.sysid.results import member_files, write_member_results
 
     if args.mjcf is not None:
@@ -94,7 +94,7 @@ def _cmd_identify_member(args: argparse.Namespace) -> int:
     if args.out:
         check_result_folder(args.out, "--out", lambda p: p.name in member_files(path.stem))  # before any work
     logs = [read_log(p, columns=args.columns, env=args.env, variable=args.variable) for p in args.logs]
-    names = args.params if args.params != ",".join(DEFAULT_PARAMS) else ",".join(MEMBER_DEFAULT)
+    names = freed(None if args.params == ",".join(DEFAULT_PARAMS) else args.params)  # +LIST, -LIST: the defaults
     quiet = args.quiet or args.json
     window = FIT_WINDOW if args.window is None else args.window
     res = identify_member(logs, path, params=names, window=window, **_max_iter(args),
@@ -126,7 +126,8 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--params",
         default=",".join(DEFAULT_PARAMS),
-        help=f"parameters to identify (default {','.join(DEFAULT_PARAMS)}; any of {','.join(FREE)})",
+        help=f"parameters to identify (default {','.join(DEFAULT_PARAMS)}; any of {','.join(FREE)}); with --rig, "
+        "the member's (default theirs; +A,B: the defaults and those, -A,B: the defaults without them)",
     )
     p.add_argument(
         "--fixed",

@@ -224,6 +224,7 @@ def intervals(names: Sequence[str], params, std: np.ndarray, t_q: float,
     for i, n in enumerate(names):
         off = (offsets or {}).get(n, 0.0)
         v = getattr(params, n) + off
-        lo, hi = v * math.exp(-t_q * std[i]) - off, v * math.exp(t_q * std[i]) - off
+        e = min(t_q * std[i], 700.0)  # e-folds: a parameter the logs hardly see spans the floats, no overflow
+        lo, hi = v * math.exp(-e) - off, v * math.exp(e) - off
         ci[n] = (min(lo, hi), max(lo, hi))
     return ci

@@ -66,8 +66,8 @@ if TYPE_CHECKING:
     from heli_mj.model.params import RigParams
 
 __all__ = ["FIT_WINDOW", "MAX_ITER", "MAX_LOG", "MEMBER_DEFAULT", "MEMBER_FREE", "PLANAR", "PRIOR", "ROUND_OFF",
-           "WHY_FIXED", "WINDOW_STATES", "ZERO_START", "MemberFit", "MemberRig", "identify_member", "member_xml",
-           "predict_twin", "with_inertias"]  # fmt: skip
+           "WHY_FIXED", "WINDOW_STATES", "ZERO_START", "MemberFit", "MemberRig", "freed", "identify_member",
+           "member_xml", "predict_twin", "with_inertias"]  # fmt: skip
 
 MEMBER_FREE: tuple[str, ...] = ("Mpp", "Jy", "Jc", "Bp", "By", "Fp", "Fy", "gain_p", "gain_y", "Kpy", "Kyp", "tau_p",
                                 "tau_y", "lz", "lx", "Kpp", "Kyy", "m", "g", "spin_p", "spin_y", "rev_p",
@@ -131,6 +131,19 @@ friction: the controller holds the beam where gravity is a constant), the fit st
 wandering along the flat direction. The intervals and the identifiability test use the data alone, so such a
 parameter is still reported; where they find every parameter determined, the fit goes on without the pull to
 the data's own optimum (``fit["prior"]["final"]``: ``released``, else ``kept``)."""
+
+
+def freed(spec: str | None, default: tuple[str, ...] = MEMBER_DEFAULT) -> tuple[str, ...]:
+    """A member's ``--params``: None or empty: ``default``; ``+A,B``: ``default`` and those besides; ``-A,B``:
+    ``default`` without them; else the list itself (each name checked by :class:`MemberRig`)."""
+    if not spec:
+        return default
+    given = tuple(n.strip() for n in spec[1:].split(",") if n.strip()) if spec[0] in "+-" else ()
+    if spec[0] == "+":
+        return default + tuple(n for n in given if n not in default)
+    if spec[0] == "-":
+        return tuple(n for n in default if n not in given)
+    return tuple(n.strip() for n in spec.split(",") if n.strip())
 
 
 def with_inertias(p: RigParams, **changes: float) -> RigParams:
