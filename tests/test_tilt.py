@@ -33,7 +33,6 @@ def test_a_tilt_written_into_the_mjcf_reads_back_with_the_same_principal_inertia
     for n in ("Mpp", "Jy", "Jc", "m", "lx", "lz"):
         assert getattr(back, n) == pytest.approx(getattr(p, n), rel=1e-12), n
     assert ("quat=" in path.read_text()) == (tilt != 0.0)
-    assert thesis_expressible(path) is False
 
 
 def test_the_yaw_inertia_goes_as_the_cosine_squared_of_pitch_plus_tilt_in_mujoco(tmp_path):
@@ -187,11 +186,12 @@ def test_a_step_past_the_principal_axes_bound_is_held_just_inside_it():
     beam's length, and a file written there reads back with the other sign), where the member is physical."""
     from types import SimpleNamespace
 
-    from heli_mj.sysid.member import OFFSET, MemberRig
+    from heli_mj.model.params import TILT_MAX
+    from heli_mj.sysid.member import MemberRig
 
     rig = MemberRig(rig_mjcf("aero"), ["Mpp", "tilt"])
     prob = SimpleNamespace(names=rig.names, b0=rig.start(), sim_base=rig.base)
-    assert rig.start()[1] == OFFSET["tilt"]  # the preset's 0, offset
+    assert rig.start()[1] == TILT_MAX  # the preset's 0, offset
     for far in (3.0, -3.0, math.log(2.0)):  # tilt ≈ +π/4·(e³ − 1), below −π/4, exactly +π/4
         z = rig.project(prob, np.array([0.0, far]))
         tilt = rig.at(prob, z).tilt

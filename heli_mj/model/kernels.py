@@ -204,10 +204,7 @@ class RigTwin:
 
     def mass_matrix(self, theta: float) -> np.ndarray:
         """``diag(Mpp, Jy + Jc·cos²(θ + tilt) + m·d²)``, kg·m²."""
-        p = self.params
-        c, s = math.cos(theta), math.sin(theta)
-        d = p.lx * c - p.lz * s
-        return np.diag([p.Mpp, p.Jy + p.Jc * math.cos(theta + p.tilt) ** 2 + p.m * d * d])
+        return np.diag([self.params.Mpp, self.params.yaw_inertia(theta)])
 
     def spin_torques(self, x: np.ndarray, volts: np.ndarray) -> np.ndarray:
         """The rotors' spin reaction ``[pitch, yaw]`` torques, N·m, at state ``x`` ``(6,)`` and ``volts`` ``(2,)``

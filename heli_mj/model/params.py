@@ -371,7 +371,7 @@ def _rig_writes(model: mujoco.MjModel, p: "RigParams") -> Iterator[FieldWrite]:
     beam, yawb = ids["beam"], ids["yaw_body"]
     a = beam_principal(model, ids)[1][0]
     jp = p.Jp_cm
-    if not abs(p.tilt) < math.pi / 4:
+    if not abs(p.tilt) < TILT_MAX:
         raise ParameterError(f"the beam's tilt must be inside ±π/4 rad (its principal axes), got {p.tilt}")
     if not (p.m > 0 and jp > 0 and p.Jy - a > 0 and p.Jc + a > 0):
         raise ParameterError(f"non-physical rig parameters: m = {p.m}, pitch inertia about the centre of mass "
@@ -541,6 +541,12 @@ class RigParams:
         """``sin(tilt)``."""
         return math.sin(self.tilt)
 
+    def yaw_inertia(self, theta: float) -> float:
+        """The yaw inertia at pitch ``theta``, ``Jy + Jc·cos²(θ + tilt) + m·d²``, kg·m² (the twin's kernels inline
+        it)."""
+        d = self.lx * math.cos(theta) - self.lz * math.sin(theta)
+        return self.Jy + self.Jc * math.cos(theta + self.tilt) ** 2 + self.m * d * d
+
     @property
     def Jp_cm(self) -> float:  # noqa: N802 - the thesis' symbol
         """The beam's pitch inertia about its centre of mass, ``Mpp − m·(lx² + lz²)``, kg·m²."""
@@ -679,6 +685,9 @@ def rig_params(model) -> RigParams:
 
 TILT_ROUND_OFF = 1e-12
 """rad: a beam's principal axes turned by less than this from its frame are read as aligned (``tilt`` 0)."""
+TILT_MAX = math.pi / 4
+"""rad: ``|tilt|`` stays below this: at 45° no principal axis is nearest the beam's length (a beam written there
+could read back with the other sign)."""
 
 
 def _pitch_axis(model, ids) -> np.ndarray:

@@ -101,7 +101,8 @@ class TwinReplay:
         self.records, self.win, self.n_sets, self.dt, self.n_sub = records, win, n_sets, dt, n_sub
         self.threads = max(1, int(threads))
         self.volts = np.ascontiguousarray(np.tile(win.volts, (1, n_sets, 1)))  # (L, S·W, 2)
-        self.held = np.array([records[i].held for i in win.log], dtype=float).reshape(win.n, 2)  # per window
+        held = np.array([lg.held for lg in records], dtype=float).reshape(len(records), 2)  # each log's, once
+        self.held = held[np.asarray(win.log, dtype=int)]  # per window
         self.env_steps = 0
 
     def rotor_starts(self, p: RigParams) -> np.ndarray:

@@ -16,6 +16,9 @@ from heli_mj.sysid._windows import Windows
 
 NULL_EIGENVALUE = 1e-9
 """An eigenvalue of the normalised information matrix below this is a null direction."""
+MAX_EFOLDS = 700.0
+"""The most e-folds an interval's exponent is taken to (``exp(700)`` ≈ 1e304: a parameter the logs hardly see spans
+the floats without overflowing)."""
 MAX_RELATIVE_HALF_WIDTH = 0.5
 """A 95 % interval wider than ±50 % of the value means the logs do not determine the parameter."""
 WIDE = "the logs determine it only to"
@@ -200,7 +203,7 @@ def identifiability(names, s_mat, cov, t_q) -> tuple[dict[str, str], tuple[str, 
     if not out:
         sd = np.sqrt(np.maximum(np.diag(cov), 0))
         for i, n in enumerate(names):
-            half = math.expm1(min(t_q * sd[i], 700.0))  # a standard error of e-folds: no overflow
+            half = math.expm1(min(t_q * sd[i], MAX_EFOLDS))  # a standard error of e-folds: no overflow
             if half > MAX_RELATIVE_HALF_WIDTH:
                 out[n] = f"{WIDE} +{100 * half:.0f} % (95 %); excite it more or fix it"
         return out, tuple(n for n in names if n not in out)
@@ -224,7 +227,7 @@ def intervals(names: Sequence[str], params, std: np.ndarray, t_q: float,
     for i, n in enumerate(names):
         off = (offsets or {}).get(n, 0.0)
         v = getattr(params, n) + off
-        e = min(t_q * std[i], 700.0)  # e-folds: a parameter the logs hardly see spans the floats, no overflow
+        e = min(t_q * std[i], MAX_EFOLDS)  # a parameter the logs hardly see spans the floats, no overflow
         lo, hi = v * math.exp(-e) - off, v * math.exp(e) - off
         ci[n] = (min(lo, hi), max(lo, hi))
     return ci

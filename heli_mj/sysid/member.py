@@ -59,7 +59,7 @@ from heli_mj.sysid._stages import (
 )
 from heli_mj.sysid._uncertainty import Uncertainty, intervals, uncertainty
 from heli_mj.sysid._windows import Windows, assemble_windows, rest_angles
-from heli_mj.sysid.results import MemberFit, beam_axial_inertia, member_xml, not_rigid
+from heli_mj.sysid.results import MemberFit, member_xml, not_rigid
 from heli_mj.sysid.riglog import RigLog
 
 if TYPE_CHECKING:
@@ -67,7 +67,7 @@ if TYPE_CHECKING:
 
 __all__ = ["FIT_WINDOW", "MAX_ITER", "MAX_LOG", "MEMBER_DEFAULT", "MEMBER_FREE", "PLANAR", "PRIOR", "ROUND_OFF",
            "WHY_FIXED", "WINDOW_STATES", "ZERO_START", "MemberFit", "MemberRig", "freed", "identify_member",
-           "member_xml", "predict_twin", "with_inertias"]  # fmt: skip
+           "member_xml", "offsets", "predict_twin", "with_inertias"]  # fmt: skip
 
 MEMBER_FREE: tuple[str, ...] = ("Mpp", "Jy", "Jc", "Bp", "By", "Fp", "Fy", "gain_p", "gain_y", "Kpy", "Kyp", "tau_p",
                                 "tau_y", "lz", "lx", "Kpp", "Kyy", "m", "g", "spin_p", "spin_y", "rev_p",
@@ -118,10 +118,14 @@ of mass: a rigid beam then keeps ``Jc`` within that much of ``Mpp − m·r²``, 
 alone (it follows ``Mpp``)."""
 ZERO_START = {"Fp": 1e-4, "Fy": 1e-4}
 """Start values (N·m) of parameters that are 0 in the member's MJCF: a log scale needs a non-zero start."""
-OFFSET = {"tilt": math.pi / 4}
-"""Parameters of either sign fitted as ``value + offset`` on the relative log scale: the beam's ``tilt`` (rad)
-within ``(−π/4, π/4]`` as ``tilt + π/4`` (0 in the preset is then a start like any other, and the scale's bound
-is the principal axes'); their ``std_rel`` is of ``log(value + offset)``."""
+def offsets() -> dict[str, float]:
+    """Parameters of either sign fitted as ``value + offset`` on the relative log scale: the beam's ``tilt`` (rad)
+    inside ``±TILT_MAX`` as ``tilt + TILT_MAX`` (:data:`heli_mj.model.params.TILT_MAX`: 0 in the preset is then a
+    start like any other, and the scale's bound is the principal axes'); their ``std_rel`` is of
+    ``log(value + offset)``."""
+    from heli_mj.model.params import TILT_MAX
+
+    return {"tilt": TILT_MAX}
 PRIOR = 0.01
 """The fit's pull towards the member's preset: a log-normal prior on each free parameter, one e-fold from the
 start (``z``, its log-ratio, = 1) costing this share of the residuals' sum of squares (``½·mu·|z|²`` with
@@ -153,12 +157,8 @@ def with_inertias(p: RigParams, **changes: float) -> RigParams:
     if "Mpp" in changes and "Jc" not in changes:
         changes = dict(changes, Jc=p.Jc + (changes["Mpp"] - p.Mpp))
     q = dataclasses.replace(p, **changes)
-    return dataclasses.replace(q, Rp=p.Rp * p.Mpp / q.Mpp, Ry=p.Ry * _yaw_at_rest(p) / _yaw_at_rest(q))
-
-
-def _yaw_at_rest(p: RigParams) -> float:
-    """The yaw inertia at θ = 0 (MuJoCo's ``qpos0``, where it weighs the friction constraint), kg·m²."""
-    return p.Jy + p.Jc * math.cos(p.tilt) ** 2 + p.m * p.lx * p.lx
+    # MuJoCo weighs the friction constraint at qpos0, θ = 0
+    return dataclasses.replace(q, Rp=p.Rp * p.Mpp / q.Mpp, Ry=p.Ry * p.yaw_inertia(0.0) / q.yaw_inertia(0.0))
 
 
 def _has_rates(lg: RigLog) -> bool:
@@ -199,7 +199,7 @@ class MemberRig(Rig):
     ) -> None:
         from heli_mj import mjlog
         from heli_mj.model.mjcf import load_rig
-        from heli_mj.model.params import rig_params
+        from heli_mj.model.params import beam_principal, model_ids, rig_params
 
         names = tuple(n.strip() for n in (names.split(",") if isinstance(names, str) else names) if n.strip())
         for n in names:
@@ -212,9 +212,10 @@ class MemberRig(Rig):
         with mjlog.quiet():
             model = load_rig(path)
             base = rig_params(model)
-        self.a_x = beam_axial_inertia(path)  # the beam's axial inertia (not fitted)
+        self.a_x = beam_principal(model, model_ids(model))[1][0]  # the beam's axial inertia (not fitted)
         self.names, self.base, self.dt_base = names, base, float(model.opt.timestep)
-        self.start_values = {n: (getattr(base, n) + OFFSET[n] if n in OFFSET else getattr(base, n) or
+        self.offsets = off = offsets()
+        self.start_values = {n: (getattr(base, n) + off[n] if n in off else getattr(base, n) or
                                  ZERO_START.get(n, 0.0)) for n in names}  # fmt: skip
         zero = [n for n in names if self.start_values[n] == 0.0]
         if zero:
@@ -237,10 +238,10 @@ class MemberRig(Rig):
     def sim_base(self, records: Sequence[RigLog]) -> RigParams:
         return self.base  # its own voltage limits: the twin clips the logged volts to them, as MuJoCo's ctrlrange
 
-    @staticmethod
-    def _values(prob: Problem, z: np.ndarray) -> dict[str, float]:
-        """The freed parameters' values at ``z`` (each within ``e^±MAX_LOG`` of its start; less its :data:`OFFSET`)."""
-        return {n: float(prob.b0[i] * math.exp(min(max(z[i], -MAX_LOG), MAX_LOG))) - OFFSET.get(n, 0.0)
+    def _values(self, prob: Problem, z: np.ndarray) -> dict[str, float]:
+        """The freed parameters' values at ``z`` (each within ``e^±MAX_LOG`` of its start; less its offset,
+        :func:`offsets`)."""
+        return {n: float(prob.b0[i] * math.exp(min(max(z[i], -MAX_LOG), MAX_LOG))) - self.offsets.get(n, 0.0)
                 for i, n in enumerate(prob.names)}  # fmt: skip
 
     def at(self, prob: Problem, z: np.ndarray) -> RigParams:
@@ -261,11 +262,11 @@ class MemberRig(Rig):
             return z
         vals = self._values(prob, z)
         jp = with_inertias(prob.sim_base, **vals).Jp_cm
-        edge = math.pi / 4 * (1 - 1e-9)  # inside the principal axes' bound, where the nearest axis is still x
+        edge = self.offsets["tilt"] * (1 - 1e-9)  # inside the principal axes' bound, where the nearest axis is still x
         bounds = {"Jy": (self.a_x * (1 + 1e-9), math.inf), "Jc": (jp - 2 * self.a_x, jp), "tilt": (-edge, edge)}
         out = np.array(z, dtype=float)
         for n, (lo, hi) in bounds.items():
-            off = OFFSET.get(n, 0.0)
+            off = self.offsets.get(n, 0.0)
             if n in vals and lo <= hi and not lo <= vals[n] <= hi and min(max(vals[n], lo), hi) + off > 0:
                 out[names.index(n)] = math.log((min(max(vals[n], lo), hi) + off) / prob.b0[names.index(n)])
         return out
@@ -368,7 +369,7 @@ def _member_fit(out: Outcome, t0: float, held: dict[str, str], iterations: int) 
     } | rate_summary(prob, fit.r, out.r_base)  # fmt: skip
     fixed = {n: WHY_FIXED.get(n, "the preset's") for n in MEMBER_FREE if n not in names and n not in held}
     ident = prob.at(fit.z)  # inside the physical members: the fit never leaves them
-    ci = intervals(names, ident, unc.std, unc.t_q, OFFSET)
+    ci = intervals(names, ident, unc.std, unc.t_q, offsets())
     ok = fit.converged and not unc.degenerate  # intervals merely wide: determined, weakly (the report says so)
     return MemberFit(ok, names, prob.base, ident, ci, dict(zip(names, map(float, unc.std))), dict(unc.lacking),
                      fixed, summary, held)  # fmt: skip

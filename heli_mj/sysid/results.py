@@ -201,7 +201,7 @@ class MemberFit:
       base, params: the member's parameters and the fitted ones (always a physical member's: the fit keeps
         its iterates there; the last iterate when it did not converge).
       ci95, std_rel: 95 % interval and relative standard error of each fitted parameter (of ``log(value)``; of
-        ``log(tilt + π/4)`` for the tilt, :data:`heli_mj.sysid.member.OFFSET`).
+        ``log(tilt + π/4)`` for the tilt, :func:`heli_mj.sysid.member.offsets`).
       not_identifiable: name → why, fitted parameters the logs determine only weakly (their interval wider
         than ±50 %), or, when nothing determined would be left to fit, those they do not determine at all.
       fixed: the parameters not freed, name → why.
@@ -486,7 +486,9 @@ def not_rigid(p: RigParams, a_x: float) -> str | None:
                 "body's: each must be positive and no larger than the other two together")  # fmt: skip
     if not p.Jy - a_x > 0:
         return f"Jy = {p.Jy:.6g} must exceed the beam's axial inertia {a_x:.6g} kg·m² (the yaw frame's own)"
-    if not abs(p.tilt) < math.pi / 4:
+    from heli_mj.model.params import TILT_MAX
+
+    if not abs(p.tilt) < TILT_MAX:
         return (f"tilt = {p.tilt:.6g} rad must be inside ±π/4 (the principal axis nearest the beam's length; at "
                 "45° none is)")  # fmt: skip
     return None
