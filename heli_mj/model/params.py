@@ -363,8 +363,9 @@ def _rig_writes(model: mujoco.MjModel, p: "RigParams") -> Iterator[FieldWrite]:
     The beam keeps its inertia about its own axis ``a`` (the record holds ``Mpp``, ``Jc`` and ``Jy``, not
     ``a``): the beam's principal inertias are ``(a, Mpp − m·(lx² + lz²), a + Jc)``, on axes turned by ``tilt``
     about the pitch axis (its ``<inertial quat>``), and the yaw frame's ``Jy − a`` about the yaw axis. The
-    friction constraint's ``R`` and ``b`` follow from the model's own solver settings (MuJoCo recomputes them),
-    so ``Rp``, ``Ry``, ``bp``, ``by`` are not written.
+    friction constraint's ``b`` (``bp``, ``by``) is the model's own (its ``solreffriction``); its ``R`` is written
+    as the impedance ``d₀`` that gives it at the new inertias (:meth:`RigParams.impedance`) where that differs from
+    the model's: a friction that creeps more or less (:attr:`RigParams.creep_p`).
     """
     ids = model_ids(model)
     old = rig_params(model)
@@ -395,6 +396,14 @@ def _rig_writes(model: mujoco.MjModel, p: "RigParams") -> Iterator[FieldWrite]:
             if f_old == 0.0:
                 raise ParameterError("Coulomb friction on a joint without it in this model (constraint solver off)")
             yield "dof_frictionloss", (dof,), f
+    for axis, dof in enumerate((ids["pitch_dof"], ids["yaw_dof"])):
+        d0 = p.impedance(axis)
+        if not math.isclose(d0, float(model.dof_solimp[dof, 0]), rel_tol=1e-12):
+            if not IMPEDANCE[0] <= d0 <= IMPEDANCE[1]:
+                joint = ("pitch", "yaw")[axis]
+                raise ParameterError(f"the {joint} friction's impedance {d0:.6g} is outside MuJoCo's "
+                                     f"{IMPEDANCE[0]:g}..{IMPEDANCE[1]:g} (creep damping out of range)")  # fmt: skip
+            yield "dof_solimp", (dof, 0), d0
     yield "opt.gravity", (2,), -p.g
     new_k = np.array([[p.Kpp, p.Kpy], [p.Kyp, p.Kyy]])
     old_k = np.array([[old.Kpp, old.Kpy], [old.Kyp, old.Kyy]])
@@ -468,7 +477,8 @@ class RigParams:
       g: gravitational acceleration, m/s².
       Bp, By: viscous damping, N·m·s/rad.
       Fp, Fy: Coulomb friction (MuJoCo ``frictionloss``), N·m; 0: none.
-      Rp, Ry: the friction constraint's regulariser ``R``, (rad/s²)/(N·m).
+      Rp, Ry: the friction constraint's regulariser ``R``, (rad/s²)/(N·m): MuJoCo's ``(1 − d₀)/d₀`` over the joint's
+        inertia at ``qpos0`` (``d₀`` the first ``solimpfriction`` value); :attr:`creep_p` gives its meaning.
       bp, by: its reference-acceleration damping ``b``, 1/s.
       Kpp, Kyp: joint torques [pitch, yaw] per unit force of the pitch rotor at level, m (N·m per N).
       Kpy, Kyy: the same for the yaw rotor.
@@ -546,6 +556,25 @@ class RigParams:
         it)."""
         d = self.lx * math.cos(theta) - self.lz * math.sin(theta)
         return self.Jy + self.Jc * math.cos(theta + self.tilt) ** 2 + self.m * d * d
+
+    @property
+    def creep_p(self) -> float:
+        """The pitch friction's creep damping ``bp/Rp``, N·m·s/rad: below its Coulomb level ``Fp`` MuJoCo's soft
+        friction constraint holds the joint as a damper of this much (a steady torque ``τ < Fp`` turns it at
+        ``τ/creep_p``) rather than sticking outright; above, it slides at ``Fp`` (``mjcf/README.md``, "Friction
+        that creeps"). Large: a joint that sticks."""
+        return self.bp / self.Rp if self.Rp > 0 else math.inf
+
+    @property
+    def creep_y(self) -> float:
+        """The yaw friction's creep damping ``by/Ry``, N·m·s/rad (:attr:`creep_p`)."""
+        return self.by / self.Ry if self.Ry > 0 else math.inf
+
+    def impedance(self, axis: int) -> float:
+        """The friction constraint's ``d₀`` on ``axis`` (0: pitch, 1: yaw), from ``R`` and the joint's inertia at
+        ``qpos0`` (MuJoCo's ``dof_invweight0``): ``d₀ = w/(R + w)``, ``w = 1/Mpp`` or ``1/yaw_inertia(0)``."""
+        w = 1.0 / (self.Mpp if axis == 0 else self.yaw_inertia(0.0))
+        return w / ((self.Rp if axis == 0 else self.Ry) + w)
 
     @property
     def Jp_cm(self) -> float:  # noqa: N802 - the thesis' symbol
@@ -683,6 +712,9 @@ def rig_params(model) -> RigParams:
     )  # fmt: skip
 
 
+IMPEDANCE = (1e-4, 0.9999)
+"""MuJoCo's bounds on a constraint's impedance (``mjMINIMP``, ``mjMAXIMP``): it clamps ``solimp`` values outside,
+so a friction written as :attr:`RigParams.creep_p` stays where ``d₀`` is inside."""
 TILT_ROUND_OFF = 1e-12
 """rad: a beam's principal axes turned by less than this from its frame are read as aligned (``tilt`` 0)."""
 TILT_MAX = math.pi / 4

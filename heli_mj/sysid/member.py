@@ -66,12 +66,12 @@ if TYPE_CHECKING:
     from heli_mj.model.params import RigParams
 
 __all__ = ["FIT_WINDOW", "MAX_ITER", "MAX_LOG", "MEMBER_DEFAULT", "MEMBER_FREE", "PLANAR", "PRIOR", "ROUND_OFF",
-           "WHY_FIXED", "WINDOW_STATES", "ZERO_START", "MemberFit", "MemberRig", "freed", "identify_member",
-           "member_xml", "offsets", "predict_twin", "with_inertias"]  # fmt: skip
+           "WHY_FIXED", "WINDOW_STATES", "ZERO_START", "MemberFit", "MemberRig", "creep_bounds", "freed",
+           "identify_member", "member_xml", "offsets", "predict_twin", "with_inertias"]  # fmt: skip
 
 MEMBER_FREE: tuple[str, ...] = ("Mpp", "Jy", "Jc", "Bp", "By", "Fp", "Fy", "gain_p", "gain_y", "Kpy", "Kyp", "tau_p",
                                 "tau_y", "lz", "lx", "Kpp", "Kyy", "m", "g", "spin_p", "spin_y", "rev_p",
-                                "rev_y", "tilt")  # fmt: skip
+                                "rev_y", "tilt", "creep_p", "creep_y")  # fmt: skip
 """Parameters ``--params`` may free for a member."""
 MEMBER_DEFAULT: tuple[str, ...] = ("Mpp", "Bp", "By", "Fp", "Fy", "gain_p", "gain_y", "Kpy", "Kyp", "tau_p", "tau_y",
                                    "spin_p", "spin_y")  # fmt: skip
@@ -105,6 +105,10 @@ WHY_FIXED = {
     "Kyy": "the rotor arms are geometry (the thrust coefficients carry the scale)",
     "m": "weighed",
     "g": "known",
+    "creep_p": "the preset's (a friction that sticks): windows of a few seconds hardly see how the beam creeps at "
+    "rest, and a creeping pitch chosen by the closed loops left out helps their pitch and costs their yaw more "
+    "(benchmarks/creep_study.md)",
+    "creep_y": "the preset's (a friction that sticks; benchmarks/creep_study.md)",
     "tilt": "the preset's (0): only a large pitch swing with the yaw turning shows it, and closed loops alone "
     "take it the wrong way (benchmarks/real_rig_tilt.md); free it where the logs have such a swing",
 }
@@ -153,12 +157,30 @@ def freed(spec: str | None, default: tuple[str, ...] = MEMBER_DEFAULT) -> tuple[
 def with_inertias(p: RigParams, **changes: float) -> RigParams:
     """``p`` with ``changes``: ``Jc`` follows ``Mpp`` unless given (``Jc − Mpp`` kept: a planar beam), and the
     friction regularisers follow the new level inertias as MuJoCo's do (``R = (1 − d₀)/d₀ / M(0)`` for a
-    diagonal mass matrix)."""
+    diagonal mass matrix), unless a creep damping is given (``creep_p``, ``creep_y``: ``R = b/creep``)."""
     if "Mpp" in changes and "Jc" not in changes:
         changes = dict(changes, Jc=p.Jc + (changes["Mpp"] - p.Mpp))
+    creep = {n: changes.pop(n) for n in ("creep_p", "creep_y") if n in changes}
     q = dataclasses.replace(p, **changes)
     # MuJoCo weighs the friction constraint at qpos0, θ = 0
-    return dataclasses.replace(q, Rp=p.Rp * p.Mpp / q.Mpp, Ry=p.Ry * p.yaw_inertia(0.0) / q.yaw_inertia(0.0))
+    q = dataclasses.replace(q, Rp=p.Rp * p.Mpp / q.Mpp, Ry=p.Ry * p.yaw_inertia(0.0) / q.yaw_inertia(0.0))
+    if creep:  # the creep damping b/R sets R (RigParams.creep_p)
+        q = dataclasses.replace(q, **{("Rp" if n == "creep_p" else "Ry"): (q.bp if n == "creep_p" else q.by) / v
+                                      for n, v in creep.items()})  # fmt: skip
+    return q
+
+
+def creep_bounds(p: RigParams) -> dict[str, tuple[float, float]]:
+    """The creep dampings (N·m·s) MuJoCo's friction can take at ``p``'s inertias, just inside its impedance bounds
+    (:data:`heli_mj.model.params.IMPEDANCE`: ``creep = b·d₀/((1 − d₀)·w)``, ``w`` the joint's inverse inertia at
+    ``qpos0``)."""
+    from heli_mj.model.params import IMPEDANCE
+
+    lo, hi = IMPEDANCE[0] * (1 + 1e-9), IMPEDANCE[1] * (1 - 1e-9)
+    out = {}
+    for n, b, inertia in (("creep_p", p.bp, p.Mpp), ("creep_y", p.by, p.yaw_inertia(0.0))):
+        out[n] = (b * inertia * lo / (1 - lo), b * inertia * hi / (1 - hi))
+    return out
 
 
 def _has_rates(lg: RigLog) -> bool:
@@ -254,16 +276,19 @@ class MemberRig(Rig):
     def project(self, prob: Problem, z: np.ndarray) -> np.ndarray:
         """Freed inertias back inside the rigid beams: ``Jc`` into ``[jp − 2·a_x, jp]`` (``jp = Mpp − m·r²``; the
         beam's principal inertias ``(a_x, jp, a_x + Jc)`` then each no larger than the other two together),
-        ``Jy`` above ``a_x`` and ``tilt`` inside ``±π/4`` (:func:`~heli_mj.sysid.results.not_rigid`). Where the
+        ``Jy`` above ``a_x``, ``tilt`` inside ``±π/4`` and the creep dampings inside what MuJoCo's friction can be
+        (:func:`creep_bounds`; :func:`~heli_mj.sysid.results.not_rigid`). Where the
         preset's beam is planar (``a_x`` ≈ 0) the band is narrow: a step that moves ``Mpp`` takes ``Jc`` with it, as
         when ``Jc`` is not freed."""
         names = prob.names
-        if not {"Jc", "Jy", "tilt"} & set(names):
+        if not {"Jc", "Jy", "tilt", "creep_p", "creep_y"} & set(names):
             return z
         vals = self._values(prob, z)
-        jp = with_inertias(prob.sim_base, **vals).Jp_cm
+        q = with_inertias(prob.sim_base, **{n: v for n, v in vals.items() if not n.startswith("creep")})
+        jp = q.Jp_cm
         edge = self.offsets["tilt"] * (1 - 1e-9)  # inside the principal axes' bound, where the nearest axis is still x
-        bounds = {"Jy": (self.a_x * (1 + 1e-9), math.inf), "Jc": (jp - 2 * self.a_x, jp), "tilt": (-edge, edge)}
+        bounds = {"Jy": (self.a_x * (1 + 1e-9), math.inf), "Jc": (jp - 2 * self.a_x, jp), "tilt": (-edge, edge),
+                  **creep_bounds(q)}
         out = np.array(z, dtype=float)
         for n, (lo, hi) in bounds.items():
             off = self.offsets.get(n, 0.0)

@@ -450,15 +450,17 @@ def beam_axial_inertia(base_path: str | os.PathLike) -> float:
     return _beam_base(base_path)[0]
 
 
-def _beam_base(base_path: str | os.PathLike) -> tuple[float, object]:
-    """The beam's axial inertia in a member's MJCF (its principal inertia nearest the beam's length, kg·m²) and
-    ``tilt → <inertial quat>`` (:func:`heli_mj.model.params.tilt_quat`) for that file's pitch axis."""
+def _beam_base(base_path: str | os.PathLike) -> tuple[float, object, np.ndarray]:
+    """The beam's axial inertia in a member's MJCF (its principal inertia nearest the beam's length, kg·m²),
+    ``tilt → <inertial quat>`` (:func:`heli_mj.model.params.tilt_quat`) for that file's pitch axis, and the
+    joints' friction ``solimp`` rows ``(2, 5)`` (pitch, yaw)."""
     from heli_mj.model.mjcf import load_rig
     from heli_mj.model.params import beam_principal, model_ids, tilt_quat
 
     model = load_rig(base_path)
     ids = model_ids(model)
-    return beam_principal(model, ids)[1][0], (lambda tilt: tilt_quat(model, ids, tilt))
+    solimp = np.array(model.dof_solimp[[ids["pitch_dof"], ids["yaw_dof"]]], dtype=float)
+    return beam_principal(model, ids)[1][0], (lambda tilt: tilt_quat(model, ids, tilt)), solimp
 
 
 def not_rigid(p: RigParams, a_x: float) -> str | None:
@@ -469,7 +471,9 @@ def not_rigid(p: RigParams, a_x: float) -> str | None:
     ``(a_x, Mpp − m·(lx² + lz²), a_x + Jc)`` positive and each no larger than the sum of the other two (MuJoCo's
     "A + B >= C"); the yaw frame's ``Jy − a_x`` positive; the principal axes' ``tilt``
     inside ±π/4; a positive mass; dampings and frictions >= 0; motor lags
-    and thrust gains > 0. The fit keeps its iterates where this is None (its objective is not defined elsewhere).
+    and thrust gains > 0; each friction's impedance inside MuJoCo's bounds
+    (:data:`heli_mj.model.params.IMPEDANCE`; its creep damping, :attr:`RigParams.creep_p`). The fit keeps its
+    iterates where this is None (its objective is not defined elsewhere).
     """
     vals = dataclasses.asdict(p)
     for n in ("m", "tau_p", "tau_y", "gain_p", "gain_y", "rev_p", "rev_y"):
@@ -486,11 +490,15 @@ def not_rigid(p: RigParams, a_x: float) -> str | None:
                 "body's: each must be positive and no larger than the other two together")  # fmt: skip
     if not p.Jy - a_x > 0:
         return f"Jy = {p.Jy:.6g} must exceed the beam's axial inertia {a_x:.6g} kg·m² (the yaw frame's own)"
-    from heli_mj.model.params import TILT_MAX
+    from heli_mj.model.params import IMPEDANCE, TILT_MAX
 
     if not abs(p.tilt) < TILT_MAX:
         return (f"tilt = {p.tilt:.6g} rad must be inside ±π/4 (the principal axis nearest the beam's length; at "
                 "45° none is)")  # fmt: skip
+    for axis, n in enumerate(("creep_p", "creep_y")):
+        if not IMPEDANCE[0] <= p.impedance(axis) <= IMPEDANCE[1]:
+            return (f"{n} = {getattr(p, n):.6g} N·m·s is outside what MuJoCo's friction can be (its impedance "
+                    f"{p.impedance(axis):.6g} outside {IMPEDANCE[0]:g}..{IMPEDANCE[1]:g})")  # fmt: skip
     return None
 
 
@@ -514,7 +522,7 @@ def member_xml(params: RigParams, base_path: str | os.PathLike) -> str:
       ModelFileError: a named element that is not in the base file itself.
       ParameterError: parameters that are no physical member's (:func:`not_rigid`).
     """
-    a_x, quat = _beam_base(base_path)
+    a_x, quat, solimp = _beam_base(base_path)
     doc = _BaseMjcf(Path(base_path))
     p = params
     why = not_rigid(p, a_x)
@@ -535,6 +543,10 @@ def member_xml(params: RigParams, base_path: str | os.PathLike) -> str:
     doc.named("joint", "pitch").set("frictionloss", _num(p.Fp))
     doc.named("joint", "yaw").set("damping", _num(p.By))
     doc.named("joint", "yaw").set("frictionloss", _num(p.Fy))
+    for axis, joint in enumerate(("pitch", "yaw")):  # a friction that creeps more or less than the base's
+        d0 = p.impedance(axis)
+        if not math.isclose(d0, solimp[axis, 0], rel_tol=1e-12):
+            doc.named("joint", joint).set("solimpfriction", _vec([d0, *solimp[axis, 1:]]))
     for act, gain, tau, k_own, k_cross, spin, sq, rev in (
         ("Vp", p.gain_p, p.tau_p, p.Kpp, p.Kyp, p.spin_p, p.map_p == "signed-square", p.rev_p),
         ("Vy", p.gain_y, p.tau_y, p.Kyy, p.Kpy, p.spin_y, p.map_y == "signed-square", p.rev_y),
