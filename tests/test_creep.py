@@ -30,6 +30,7 @@ def test_the_preset_sticks_and_its_member_file_says_nothing_of_creep(tmp_path):
     above the joints' viscous damping. A member that keeps it writes no ``solimpfriction``."""
     p = _base()
     assert p.impedance(0) == pytest.approx(0.9, rel=1e-12) and p.impedance(1) == pytest.approx(0.9, rel=1e-12)
+    assert p.creep_p == pytest.approx(17.4, rel=1e-2) and p.creep_y == pytest.approx(17.5, rel=1e-2)  # mjcf/README
     assert p.creep_p > 1000 * p.Bp and p.creep_y > 100 * p.By
     path, _ = _member(tmp_path, "m", Mpp=1.1 * p.Mpp, Fp=2e-3)
     assert "solimpfriction" not in path.read_text()

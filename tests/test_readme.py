@@ -266,6 +266,27 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert (f"closed loops come out {mrad(t_cl[0])} / {mrad(t_cl[1])} mrad against {mrad(plants['heli_mj']['rms'][0])}"
             f" / {mrad(plants['heli_mj']['rms'][1])}") in docs  # fmt: skip
 
+    # a friction that creeps (benchmarks/creep_study.py): chosen by one experiment's closed loops, judged on the other
+    cs = {f["held_out"]: f for f in json.loads((ROOT / "benchmarks" / "creep_study.json").read_text(
+        encoding="utf-8"))["folds"]}  # fmt: skip
+    nominal, added = cs["closed-loop-nominal"], cs["closed-loop-added-mass"]
+    assert nominal["chosen"][1] == "fit" and f"choose a pitch creep of {nominal['chosen'][0]:g} N·m·s" in docs
+    lo = {k: v["pooled_rms"] for k, v in nominal["left_out"].items()}
+    assert (f"left-out nominal loops come out {mrad(lo['chosen'][0])} / {mrad(lo['chosen'][1])} mrad (pooled pitch / "
+            f"yaw) against {mrad(lo['fit'][0])} / {mrad(lo['fit'][1])}") in docs  # fmt: skip
+    assert all(a < b for a, b in zip(lo["chosen"], lo["fit"]))
+    bench = {g["log"]: g["closed_loop"]["heli_mj"]["rms"] for g in r["logs"] if "closed_loop" in g}
+    for fold in cs.values():  # the study's folds are the benchmark's: the fit's own friction gives its figures
+        for log, one in fold["left_out"]["fit"]["logs"].items():
+            assert one["rms"] == pytest.approx(bench[log], rel=1e-9), log
+    assert added["chosen"] == ["fit", "fit"]
+    kept = added["left_out"]["fit"]["pooled_rms"]
+    assert f"left-out added-mass loops stay at {mrad(kept[0])} / {mrad(kept[1])}" in docs
+    grid = {tuple(g["creep"]): g["pooled_rms"] for g in added["grid"]}
+    stick, soft = grid[("fit", "fit")], grid[(0.1, "fit")]
+    assert (f"({mrad(stick[0])} / {mrad(stick[1])} mrad sticking, {mrad(soft[0])} / {mrad(soft[1])} at 0.1 "
+            "N·m·s)") in docs and soft[0] < stick[0] and soft[1] > 2 * stick[1]  # fmt: skip
+
     folds = {f["held_out"]: f["params"] for f in r["folds"]}
     bp, fp = ([p[n] for p in folds.values()] for n in ("Bp", "Fp"))
     assert (f"pitch damping comes out at {span(bp, 1e3, '.1f')}e-3 N·m·s "
