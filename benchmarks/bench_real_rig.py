@@ -359,10 +359,11 @@ def rig_repeats(logs: dict, data: Path) -> list[dict]:
     return out
 
 
-def closed_loop_summary(records: list[dict]) -> dict:
+def closed_loop_summary(records: list[dict], plants: tuple[str, ...] = ("heli_mj", "preset", "author")) -> dict:
     """Pooled closed-loop figures per plant (the trajectory RMS over every closed-loop sample, the largest IAE
-    difference from the rig's, the largest replay RMS) and the goals on the shared logs, met or not."""
-    plants = ("heli_mj", "preset", "author")
+    difference from the rig's, the largest replay RMS) and the goals on the shared logs, met or not (records:
+    ``{"samples": n, "closed_loop": {"controller": name, plant: ClosedLoop.as_dict(), …}}``; ``heli_mj`` among
+    the plants)."""
     out: dict = {"plants": {}}
     for who in plants:
         num, den, worst = np.zeros(2), 0, [0.0, 0.0]

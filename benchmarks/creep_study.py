@@ -30,7 +30,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 from _report import load_note, report_main, run_record  # noqa: E402
-from bench_real_rig import CLOSED_LOOP, COUNTS, EXAMPLE  # noqa: E402
+from bench_real_rig import CLOSED_LOOP, COUNTS, EXAMPLE, closed_loop_summary  # noqa: E402
 
 FIT = "fit"  # the grid's name for the fitted member's own creep (the preset's impedance)
 
@@ -49,15 +49,9 @@ def dampings(spec: str, what: str) -> list[float]:
     return out
 
 
-def pooled(runs: list[tuple[int, list]]) -> list[float]:
-    """Pitch and yaw RMS over logs ``(samples, rms)``, weighed by their samples (inf where one diverged)."""
-    n = sum(k for k, _ in runs)
-    return [math.sqrt(sum(k * (math.inf if r[a] is None else r[a]) ** 2 for k, r in runs) / n) for a in range(2)]
-
-
-def closed_loops(logs: list, params, tmp: Path, creep: tuple) -> dict:
+def closed_loops(logs: list, params, tmp: Path, creep: tuple) -> list[dict]:
     """Each closed-loop log's own controller on ``params`` with the creep dampings ``creep`` (pitch, yaw; FIT: the
-    member's own): ``{log: {"samples", "rms", "iae"}}`` (``iae``: the model's over the rig's, less 1)."""
+    member's own), as :func:`bench_real_rig.closed_loop_summary` takes them."""
     from heli_mj.model.mjcf import rig_mjcf
     from heli_mj.sysid.closed_loop import predict_closed_loop
     from heli_mj.sysid.member import with_inertias
@@ -66,24 +60,31 @@ def closed_loops(logs: list, params, tmp: Path, creep: tuple) -> dict:
     changes = {n: v for n, v in zip(("creep_p", "creep_y"), creep) if v != FIT}
     mjcf = tmp / "member.xml"
     mjcf.write_text(member_xml(with_inertias(params, **changes), rig_mjcf("aero")), encoding="utf-8")
-    out = {}
+    out = []
     for name, lg in logs:
-        cl = predict_closed_loop(lg, f"{EXAMPLE}:{Path(name).name.upper()}", mjcf=mjcf, encoder_counts=COUNTS)
-        d = cl.as_dict()
-        iae = [None if m is None or r is None else m / r - 1 for m, r in zip(d["iae_model"], d["iae_rig"])]
-        out[name] = {"samples": lg.n, "rms": d["rms"], "iae": iae}
+        controller = Path(name).name
+        cl = predict_closed_loop(lg, f"{EXAMPLE}:{controller.upper()}", mjcf=mjcf, encoder_counts=COUNTS)
+        out.append({"log": name, "samples": lg.n, "closed_loop": {"controller": controller, "heli_mj": cl.as_dict()}})
     return out
 
 
-def summary(runs: dict) -> dict:
-    worst = [max((math.inf if v["iae"][a] is None else abs(v["iae"][a])) for v in runs.values()) for a in range(2)]
-    return {"pooled_rms": pooled([(v["samples"], v["rms"]) for v in runs.values()]), "iae_worst": worst}
+def summary(runs: list[dict], logs: bool = False) -> dict:
+    """The pooled RMS and worst IAE of ``runs`` (and each log's RMS and IAE off the rig's, with ``logs``)."""
+    s = closed_loop_summary(runs, plants=("heli_mj",))["plants"]["heli_mj"]
+    out = {"pooled_rms": s["rms"], "iae_worst": s["iae_worst"]}
+    if logs:
+        out["logs"] = {}
+        for r in runs:
+            d = r["closed_loop"]["heli_mj"]
+            iae = [None if m is None else m / g - 1 for m, g in zip(d["iae_model"], d["iae_rig"])]
+            out["logs"][r["log"]] = {"rms": d["rms"], "iae": iae}
+    return out
 
 
 def measure(args) -> dict:
     from heli_mj.model.mjcf import rig_mjcf
     from heli_mj.sysid.manifest import read_manifest
-    from heli_mj.sysid.member import identify_member
+    from heli_mj.sysid.member import freed, identify_member
 
     if not args.data:
         raise SystemExit("--data DIR is required (the folder of log.toml manifests)")
@@ -114,16 +115,24 @@ def measure(args) -> dict:
             judged = {}
             for label, creep in (("fit", (FIT, FIT)), ("chosen", tuple(best["creep"]))):
                 runs = closed_loops(judge, fit.params, Path(tmp), creep)
-                judged[label] = {"creep": list(creep), **summary(runs), "logs": runs}
+                judged[label] = {"creep": list(creep), **summary(runs, logs=True)}
             folds.append({"held_out": held, "fit_status": fit.status, "fit_creep": [fit.params.creep_p,
                           fit.params.creep_y], "chosen_on": [n for n, _ in choose], "grid": rows,
                           "chosen": best["creep"], "left_out": judged})  # fmt: skip
+    # what the windows say of the creep: both freed beside the defaults on every log
+    freed_fit = identify_member(list(logs.values()), rig_mjcf("aero"), params=freed("+creep_p,creep_y"))
+    windows = {"status": freed_fit.status, "iterations": freed_fit.fit["iterations"],
+               "start": [freed_fit.base.creep_p, freed_fit.base.creep_y],
+               "end": [freed_fit.params.creep_p, freed_fit.params.creep_y],
+               "ci95": [freed_fit.ci95["creep_p"], freed_fit.ci95["creep_y"]],
+               "weakly_determined": sorted(set(freed_fit.not_identifiable) & {"creep_p", "creep_y"})}  # fmt: skip
     load_after = os.getloadavg()
     return {
         **run_record(load_before, load_after),
         "settings": {"pitch": args.pitch, "yaw": args.yaw},
         "seconds": time.perf_counter() - t0,
         "folds": folds,
+        "windows": windows,
     }
 
 
@@ -147,6 +156,12 @@ def render(r: dict) -> str:
         load_note(r),
         "",
     ]
+    w = r["windows"]
+    lines += [f"Freed beside the defaults on every log (`identify --rig aero DIR/*/log.toml DIR/*/*/log.toml --params "
+              f"+creep_p,creep_y`: {w['status']}, {w['iterations']} iterations), the windows take the creep dampings "
+              f"from {w['start'][0]:.4g} / {w['start'][1]:.4g} to {w['end'][0]:.4g} / {w['end'][1]:.4g} N·m·s "
+              f"(95 %: {w['ci95'][0][0]:.3g}..{w['ci95'][0][1]:.3g} and {w['ci95'][1][0]:.3g}..{w['ci95'][1][1]:.3g}; "
+              f"weakly determined: {', '.join(w['weakly_determined']) or 'none'}).", ""]  # fmt: skip
     for f in r["folds"]:
         own = f["fit_creep"]
         lines += [f"## Left out: {f['held_out']} (fit {f['fit_status']})", "",

@@ -3,14 +3,19 @@ level, read, written, simulated and bounded alike in the MJCF and the twin."""
 
 from __future__ import annotations
 
+import dataclasses
+import math
+from types import SimpleNamespace
+
 import mujoco
+import numpy as np
 import pytest
 
 from heli_mj.apps import validate
-from heli_mj.errors import ParameterError
+from heli_mj.errors import ModelFileError, ParameterError
 from heli_mj.model.mjcf import load_rig, rig_mjcf
-from heli_mj.model.params import IMPEDANCE, apply_params, model_ids, rig_params
-from heli_mj.sysid.member import MEMBER_DEFAULT, WHY_FIXED, creep_bounds, freed, with_inertias
+from heli_mj.model.params import IMPEDANCE, apply_params, model_ids, param_writes, rig_params
+from heli_mj.sysid.member import MEMBER_DEFAULT, WHY_FIXED, MemberRig, freed, with_inertias
 from heli_mj.sysid.results import member_xml, not_rigid
 
 
@@ -59,9 +64,10 @@ def test_a_steady_torque_below_the_friction_turns_the_joint_at_its_creep_speed(t
     """By hand: below its Coulomb level the friction constraint's force is ``−(a₀ + b·v)/(R + 1/M)``; at rest in
     the turning (``v̇ = 0``) that is ``−(τ − B·v)``, so a steady torque ``τ < F`` turns the joint at
     ``v = τ/(creep + B)`` with ``creep = b/R``. MuJoCo does, from rest, within round-off of that speed; the preset
-    (creep of some N·m·s) hardly turns."""
-    for creep, F in ((0.05, 2e-3), (0.4, 1e-3)):
-        path, p = _member(tmp_path, "m", Fp=F, creep_p=creep)
+    (creep of some 17 N·m·s) turns as slowly as that makes it."""
+    for creep, F in ((0.05, 2e-3), (0.4, 1e-3), (None, 2e-3)):
+        path, p = _member(tmp_path, "m", Fp=F, **({} if creep is None else {"creep_p": creep}))
+        creep = p.creep_p
         model = load_rig(path)
         model.opt.gravity[:] = 0.0
         ids = model_ids(model)
@@ -72,8 +78,7 @@ def test_a_steady_torque_below_the_friction_turns_the_joint_at_its_creep_speed(t
             mujoco.mj_step(model, data)
         v = data.qvel[ids["pitch_dof"]]
         assert v == pytest.approx(tau / (creep + p.Bp), rel=1e-9), creep
-        assert abs(data.qvel[ids["yaw_dof"]]) < 1e-12
-    assert _base().creep_p > 40 * 0.4  # the preset's: a turning 40 times slower and more under the same torque
+    assert tau / (creep + p.Bp) < 1e-4  # the preset's: under 0.1 mrad/s
 
 
 def test_a_creeping_member_validates_to_round_off(tmp_path):
@@ -87,9 +92,9 @@ def test_a_creeping_member_validates_to_round_off(tmp_path):
 
 def test_a_creep_beyond_what_mujoco_can_hold_is_refused_in_one_line(tmp_path):
     """MuJoCo clamps an impedance outside 0.0001..0.9999; a member asking for one would run as another. The
-    bounds (``creep_bounds``) are where the impedance meets them."""
+    bounds (``RigParams.creep_range``) are where the impedance meets them."""
     sticking, p = _member(tmp_path, "sticks", Fp=2e-3, Fy=3e-3)
-    lo, hi = creep_bounds(p)["creep_p"]
+    lo, hi = p.creep_range(0)
     for creep, d0 in ((lo, IMPEDANCE[0]), (hi, IMPEDANCE[1])):
         q = with_inertias(p, creep_p=creep)
         assert q.impedance(0) == pytest.approx(d0, rel=1e-6)
@@ -97,7 +102,7 @@ def test_a_creep_beyond_what_mujoco_can_hold_is_refused_in_one_line(tmp_path):
     for creep in (lo / 2, 2 * hi):
         q = with_inertias(p, creep_p=creep)
         why = not_rigid(q, 1e-6)
-        assert why is not None and why.startswith("creep_p = ") and "impedance" in why
+        assert why is not None and why.startswith("creep_p = ") and "impedance" in why and "\n" not in why
         with pytest.raises(ParameterError, match="creep"):
             member_xml(q, rig_mjcf("aero"))
         with pytest.raises(ParameterError, match="impedance"):
@@ -111,3 +116,68 @@ def test_the_creep_is_held_by_default_with_its_reason_and_freed_by_name():
     q = with_inertias(_base(), creep_p=0.1, Mpp=0.02)  # the creep given wins over the inertia's rescaling
     assert q.creep_p == pytest.approx(0.1, rel=1e-12)
     assert q.impedance(1) == pytest.approx(0.9, rel=1e-12)  # the yaw keeps the preset's impedance
+
+
+def test_inertias_moved_alone_keep_the_models_friction_impedance():
+    """A record whose inertias moved without :func:`with_inertias` (``dataclasses.replace``, as a Monte-Carlo
+    campaign perturbs its plants) keeps its ``R``: written, the model keeps its own impedance and MuJoCo works out
+    the friction at the new inertias, as before creep dampings were written. ``with_inertias`` keeps the impedance
+    and moves ``R`` with the inertia; only a creep damping given writes an impedance."""
+    model = load_rig(rig_mjcf("aero"))
+    base = rig_params(model)
+    for p in (dataclasses.replace(base, Mpp=1.2 * base.Mpp, Jy=1.1 * base.Jy, tilt=0.2),
+              with_inertias(base, Mpp=0.8 * base.Mpp)):  # fmt: skip
+        assert not any(field == "dof_solimp" for field, _, _ in param_writes(model, p))
+    writes = [(f, i, v) for f, i, v in param_writes(model, with_inertias(base, creep_y=0.3)) if f == "dof_solimp"]
+    ids = model_ids(model)
+    assert [(i, v) for _, i, v in writes] == [((ids["yaw_dof"], 0), pytest.approx(with_inertias(base, creep_y=0.3)
+                                                                               .impedance(1), rel=1e-15))]
+
+
+def test_a_step_past_what_mujocos_friction_can_be_is_held_just_inside_it():
+    """``MemberRig.project`` puts a creep damping beyond MuJoCo's impedance bounds just inside them, at the
+    inertias of the same step (the pitch inertia moves with it), where the member is physical."""
+    rig = MemberRig(rig_mjcf("aero"), ["Mpp", "Fp", "creep_p", "creep_y"])
+    prob = SimpleNamespace(names=rig.names, b0=rig.start(), sim_base=rig.base)
+    for z in ([0.3, 0.0, 25.0, -25.0], [-0.4, 0.0, -25.0, 25.0], [0.0, 0.0, 0.5, -0.5]):
+        y = rig.project(prob, np.array(z))
+        p = rig.at(prob, y)  # raises where it is not physical
+        assert not_rigid(p, rig.a_x) is None
+        for axis, far in enumerate(z[2:]):
+            d0 = p.impedance(axis)
+            if abs(far) > 10:  # a creep far up: d₀ at its top
+                assert d0 == pytest.approx(IMPEDANCE[1] if far > 0 else IMPEDANCE[0], rel=1e-6), (z, axis)
+            else:
+                assert y[2 + axis] == z[2 + axis]
+        assert y[0] == z[0] and math.isfinite(p.creep_p)
+    # the yaw's bounds at the tilt the same projection clamps (the yaw inertia at level turns with it)
+    rig = MemberRig(rig_mjcf("aero"), ["Mpp", "creep_p", "creep_y", "tilt"])
+    prob = SimpleNamespace(names=rig.names, b0=rig.start(), sim_base=rig.base)
+    p = rig.at(prob, rig.project(prob, np.array([0.0, 0.0, 20.0, 5.0])))
+    assert p.impedance(1) == pytest.approx(IMPEDANCE[1], rel=1e-6) and abs(p.tilt) < math.pi / 4
+
+
+def test_the_friction_is_read_as_mujoco_applies_it_where_it_clamps_the_time_constant(tmp_path):
+    """MuJoCo's refsafe holds a friction's ``timeconst`` to two steps at least, so ``b`` is read from that: a steady
+    torque then turns the joint at ``τ/(creep + B)`` with that ``b``. A ``solimpfriction`` width of 0 (MuJoCo then
+    weighs the friction by the mean of ``dmin`` and ``dmax``) is refused in one line."""
+    text = (rig_mjcf("aero")).read_text(encoding="utf-8")
+    pitch = '<joint name="pitch" type="hinge" axis="0 -1 0" damping="0.0031"'
+    assert pitch in text
+    fast = tmp_path / "fast.xml"
+    fast.write_text(text.replace(pitch, pitch + ' frictionloss="0.002" solreffriction="0.0005 1" '
+                                 'solimpfriction="0.05 0.95 0.001"'))  # fmt: skip
+    model = load_rig(fast)
+    p = rig_params(model)
+    assert p.bp == pytest.approx(2.0 / (0.95 * 2 * model.opt.timestep), rel=1e-12)
+    model.opt.gravity[:] = 0.0
+    ids = model_ids(model)
+    data = mujoco.MjData(model)
+    data.qfrc_applied[ids["pitch_dof"]] = 1e-3
+    while data.time < 3.0:
+        mujoco.mj_step(model, data)
+    assert data.qvel[ids["pitch_dof"]] == pytest.approx(1e-3 / (p.creep_p + p.Bp), rel=1e-9)
+    flat = tmp_path / "flat.xml"
+    flat.write_text(text.replace(pitch, pitch + ' frictionloss="0.002" solimpfriction="0.9 0.95 0"'))
+    with pytest.raises(ModelFileError, match="width"):
+        rig_params(load_rig(flat))

@@ -270,6 +270,9 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     cs = {f["held_out"]: f for f in json.loads((ROOT / "benchmarks" / "creep_study.json").read_text(
         encoding="utf-8"))["folds"]}  # fmt: skip
     nominal, added = cs["closed-loop-nominal"], cs["closed-loop-added-mass"]
+    wins = json.loads((ROOT / "benchmarks" / "creep_study.json").read_text(encoding="utf-8"))["windows"]
+    assert wins["weakly_determined"] == ["creep_p", "creep_y"] and "both stay within 3 % of where they start" in docs
+    assert all(abs(e / s - 1) < 0.03 for e, s in zip(wins["end"], wins["start"]))
     assert nominal["chosen"][1] == "fit" and f"choose a pitch creep of {nominal['chosen'][0]:g} N·m·s" in docs
     lo = {k: v["pooled_rms"] for k, v in nominal["left_out"].items()}
     assert (f"left-out nominal loops come out {mrad(lo['chosen'][0])} / {mrad(lo['chosen'][1])} mrad (pooled pitch / "

@@ -363,9 +363,10 @@ def _rig_writes(model: mujoco.MjModel, p: "RigParams") -> Iterator[FieldWrite]:
     The beam keeps its inertia about its own axis ``a`` (the record holds ``Mpp``, ``Jc`` and ``Jy``, not
     ``a``): the beam's principal inertias are ``(a, Mpp − m·(lx² + lz²), a + Jc)``, on axes turned by ``tilt``
     about the pitch axis (its ``<inertial quat>``), and the yaw frame's ``Jy − a`` about the yaw axis. The
-    friction constraint's ``b`` (``bp``, ``by``) is the model's own (its ``solreffriction``); its ``R`` is written
-    as the impedance ``d₀`` that gives it at the new inertias (:meth:`RigParams.impedance`) where that differs from
-    the model's: a friction that creeps more or less (:attr:`RigParams.creep_p`).
+    friction constraint's ``b`` (``bp``, ``by``) is the model's own (its ``solreffriction``). Its ``R`` follows
+    from the model's impedance ``d₀`` at the new inertias (MuJoCo recomputes it), unless the record's creep damping
+    (:attr:`RigParams.creep_p`, ``b/R``) is another than the model's: then ``d₀`` is written to give that creep at
+    the new inertias (:meth:`RigParams.impedance`). A record whose inertias moved alone keeps the model's ``d₀``.
     """
     ids = model_ids(model)
     old = rig_params(model)
@@ -397,13 +398,11 @@ def _rig_writes(model: mujoco.MjModel, p: "RigParams") -> Iterator[FieldWrite]:
                 raise ParameterError("Coulomb friction on a joint without it in this model (constraint solver off)")
             yield "dof_frictionloss", (dof,), f
     for axis, dof in enumerate((ids["pitch_dof"], ids["yaw_dof"])):
-        d0 = p.impedance(axis)
-        if not math.isclose(d0, float(model.dof_solimp[dof, 0]), rel_tol=1e-12):
-            if not IMPEDANCE[0] <= d0 <= IMPEDANCE[1]:
-                joint = ("pitch", "yaw")[axis]
-                raise ParameterError(f"the {joint} friction's impedance {d0:.6g} is outside MuJoCo's "
-                                     f"{IMPEDANCE[0]:g}..{IMPEDANCE[1]:g} (creep damping out of range)")  # fmt: skip
-            yield "dof_solimp", (dof, 0), d0
+        if creep_changed(p, old, axis):
+            why = creep_problem(p, axis)
+            if why is not None:
+                raise ParameterError(why)
+            yield "dof_solimp", (dof, 0), p.impedance(axis)
     yield "opt.gravity", (2,), -p.g
     new_k = np.array([[p.Kpp, p.Kpy], [p.Kyp, p.Kyy]])
     old_k = np.array([[old.Kpp, old.Kpy], [old.Kyp, old.Kyy]])
@@ -561,20 +560,33 @@ class RigParams:
     def creep_p(self) -> float:
         """The pitch friction's creep damping ``bp/Rp``, N·m·s/rad: below its Coulomb level ``Fp`` MuJoCo's soft
         friction constraint holds the joint as a damper of this much (a steady torque ``τ < Fp`` turns it at
-        ``τ/creep_p``) rather than sticking outright; above, it slides at ``Fp`` (``mjcf/README.md``, "Friction
-        that creeps"). Large: a joint that sticks."""
-        return self.bp / self.Rp if self.Rp > 0 else math.inf
+        ``τ/(creep_p + Bp)``) rather than sticking outright; above, it slides at ``Fp`` (``mjcf/README.md``,
+        "Friction that creeps"). Large: a joint that sticks."""
+        return self.bp / self.Rp
 
     @property
     def creep_y(self) -> float:
         """The yaw friction's creep damping ``by/Ry``, N·m·s/rad (:attr:`creep_p`)."""
-        return self.by / self.Ry if self.Ry > 0 else math.inf
+        return self.by / self.Ry
+
+    def level_inertia(self, axis: int) -> float:
+        """The joint's inertia at ``qpos0`` (θ = 0), kg·m²: ``Mpp`` (0, pitch) or ``yaw_inertia(0)`` (1, yaw); its
+        inverse is MuJoCo's ``dof_invweight0``, which weighs the friction constraint."""
+        return self.Mpp if axis == 0 else self.yaw_inertia(0.0)
 
     def impedance(self, axis: int) -> float:
-        """The friction constraint's ``d₀`` on ``axis`` (0: pitch, 1: yaw), from ``R`` and the joint's inertia at
-        ``qpos0`` (MuJoCo's ``dof_invweight0``): ``d₀ = w/(R + w)``, ``w = 1/Mpp`` or ``1/yaw_inertia(0)``."""
-        w = 1.0 / (self.Mpp if axis == 0 else self.yaw_inertia(0.0))
+        """The friction constraint's ``d₀`` on ``axis`` (0: pitch, 1: yaw) that gives its ``R``:
+        ``R = (1 − d₀)/d₀·w``, so ``d₀ = w/(R + w)``, ``w = 1/level_inertia``; for a creep damping ``c = b/R``,
+        ``d₀ = c/(c + b/w)``."""
+        w = 1.0 / self.level_inertia(axis)
         return w / ((self.Rp if axis == 0 else self.Ry) + w)
+
+    def creep_range(self, axis: int) -> tuple[float, float]:
+        """The creep dampings (N·m·s) MuJoCo's friction can take on ``axis`` at these inertias: those of an
+        impedance just inside :data:`IMPEDANCE` (``c = b·d₀/((1 − d₀)·w)``)."""
+        b = self.bp if axis == 0 else self.by
+        lo, hi = IMPEDANCE[0] * (1 + 1e-9), IMPEDANCE[1] * (1 - 1e-9)
+        return tuple(b * self.level_inertia(axis) * d / (1 - d) for d in (lo, hi))
 
     @property
     def Jp_cm(self) -> float:  # noqa: N802 - the thesis' symbol
@@ -647,6 +659,11 @@ def rig_params(model) -> RigParams:
         timeconst, dampratio = model.dof_solref[dof]
         if f > 0 and (timeconst <= 0 or dampratio != 1.0):
             raise ModelFileError("the family's friction takes solreffriction = (timeconst > 0, 1)")
+        if friction and model.dof_solimp[dof, 2] <= MJ_MINVAL:
+            raise ModelFileError("the family's friction takes a solimpfriction width > 0 (MuJoCo then weighs it by "
+                                 "the mean of dmin and dmax, which the twin does not)")  # fmt: skip
+        if timeconst > 0 and not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_REFSAFE:
+            timeconst = max(timeconst, 2.0 * model.opt.timestep)  # MuJoCo's refsafe: no faster than two steps
         reg = float((1 - dmin) / dmin * model.dof_invweight0[dof])
         # the constraint's R and b even where F is 0: identify may free F from there
         fr[key] = (f, reg, float(2.0 / (dmax * timeconst)) if timeconst > 0 else 0.0)
@@ -712,9 +729,35 @@ def rig_params(model) -> RigParams:
     )  # fmt: skip
 
 
+MJ_MINVAL = 1e-15
+"""MuJoCo's ``mjMINVAL``: a ``solimp`` width at most this is none."""
 IMPEDANCE = (1e-4, 0.9999)
 """MuJoCo's bounds on a constraint's impedance (``mjMINIMP``, ``mjMAXIMP``): it clamps ``solimp`` values outside,
 so a friction written as :attr:`RigParams.creep_p` stays where ``d₀`` is inside."""
+CREEPS = ("creep_p", "creep_y")
+"""The joints' creep dampings (:attr:`RigParams.creep_p`), pitch then yaw."""
+
+
+def creep_problem(p: RigParams, axis: int) -> str | None:
+    """Why ``p``'s creep damping on ``axis`` is none MuJoCo's friction can have (None: it can): not positive, or
+    of an impedance outside :data:`IMPEDANCE` (which MuJoCo would clamp)."""
+    name, r = CREEPS[axis], (p.Rp, p.Ry)[axis]
+    if not r > 0:
+        return f"{name} must be > 0 N·m·s (its friction constraint's R = {r:.6g})"
+    d0 = p.impedance(axis)
+    if not IMPEDANCE[0] <= d0 <= IMPEDANCE[1]:
+        lo, hi = p.creep_range(axis)
+        return (f"{name} = {getattr(p, name):.6g} N·m·s is outside what MuJoCo's friction can be at these inertias "
+                f"({lo:.3g}..{hi:.3g}: its impedance {d0:.6g} outside {IMPEDANCE[0]:g}..{IMPEDANCE[1]:g})")  # fmt: skip
+    return None
+
+
+def creep_changed(p: RigParams, old: RigParams, axis: int) -> bool:
+    """Whether ``p``'s creep damping on ``axis`` is another than ``old``'s (a relative 1e-12) and so asks for another
+    impedance: a record whose inertias moved alone keeps the creep it had, and the model keeps its impedance."""
+    name = CREEPS[axis]
+    return not math.isclose(getattr(p, name), getattr(old, name), rel_tol=1e-12) and not math.isclose(
+        p.impedance(axis), old.impedance(axis), rel_tol=1e-12)
 TILT_ROUND_OFF = 1e-12
 """rad: a beam's principal axes turned by less than this from its frame are read as aligned (``tilt`` 0)."""
 TILT_MAX = math.pi / 4

@@ -66,7 +66,7 @@ if TYPE_CHECKING:
     from heli_mj.model.params import RigParams
 
 __all__ = ["FIT_WINDOW", "MAX_ITER", "MAX_LOG", "MEMBER_DEFAULT", "MEMBER_FREE", "PLANAR", "PRIOR", "ROUND_OFF",
-           "WHY_FIXED", "WINDOW_STATES", "ZERO_START", "MemberFit", "MemberRig", "creep_bounds", "freed",
+           "WHY_FIXED", "WINDOW_STATES", "ZERO_START", "MemberFit", "MemberRig", "freed",
            "identify_member", "member_xml", "offsets", "predict_twin", "with_inertias"]  # fmt: skip
 
 MEMBER_FREE: tuple[str, ...] = ("Mpp", "Jy", "Jc", "Bp", "By", "Fp", "Fy", "gain_p", "gain_y", "Kpy", "Kyp", "tau_p",
@@ -105,10 +105,10 @@ WHY_FIXED = {
     "Kyy": "the rotor arms are geometry (the thrust coefficients carry the scale)",
     "m": "weighed",
     "g": "known",
-    "creep_p": "the preset's (a friction that sticks): windows of a few seconds hardly see how the beam creeps at "
-    "rest, and a creeping pitch chosen by the closed loops left out helps their pitch and costs their yaw more "
-    "(benchmarks/creep_study.md)",
-    "creep_y": "the preset's (a friction that sticks; benchmarks/creep_study.md)",
+    "creep_p": "the preset's impedance (a friction that sticks): windows of a few seconds hardly see how the beam "
+    "creeps at rest, and chosen by one experiment's closed loops a creeping pitch helps the other's in one fold of "
+    "two (benchmarks/creep_study.md)",
+    "creep_y": "the preset's impedance (a friction that sticks; benchmarks/creep_study.md)",
     "tilt": "the preset's (0): only a large pitch swing with the yaw turning shows it, and closed loops alone "
     "take it the wrong way (benchmarks/real_rig_tilt.md); free it where the logs have such a swing",
 }
@@ -158,29 +158,20 @@ def with_inertias(p: RigParams, **changes: float) -> RigParams:
     """``p`` with ``changes``: ``Jc`` follows ``Mpp`` unless given (``Jc − Mpp`` kept: a planar beam), and the
     friction regularisers follow the new level inertias as MuJoCo's do (``R = (1 − d₀)/d₀ / M(0)`` for a
     diagonal mass matrix), unless a creep damping is given (``creep_p``, ``creep_y``: ``R = b/creep``)."""
+    from heli_mj.model.params import CREEPS
+
     if "Mpp" in changes and "Jc" not in changes:
         changes = dict(changes, Jc=p.Jc + (changes["Mpp"] - p.Mpp))
-    creep = {n: changes.pop(n) for n in ("creep_p", "creep_y") if n in changes}
+    creep = {n: changes.pop(n) for n in CREEPS if n in changes}
+    if not all(v > 0 for v in creep.values()):
+        raise ParameterError(f"creep dampings must be > 0 N·m·s, got {creep}")
     q = dataclasses.replace(p, **changes)
     # MuJoCo weighs the friction constraint at qpos0, θ = 0
     q = dataclasses.replace(q, Rp=p.Rp * p.Mpp / q.Mpp, Ry=p.Ry * p.yaw_inertia(0.0) / q.yaw_inertia(0.0))
-    if creep:  # the creep damping b/R sets R (RigParams.creep_p)
-        q = dataclasses.replace(q, **{("Rp" if n == "creep_p" else "Ry"): (q.bp if n == "creep_p" else q.by) / v
-                                      for n, v in creep.items()})  # fmt: skip
+    for axis, n in enumerate(CREEPS):  # a creep damping given sets R = b/creep (RigParams.creep_p)
+        if n in creep:
+            q = dataclasses.replace(q, **{("Rp", "Ry")[axis]: (q.bp, q.by)[axis] / creep[n]})
     return q
-
-
-def creep_bounds(p: RigParams) -> dict[str, tuple[float, float]]:
-    """The creep dampings (N·m·s) MuJoCo's friction can take at ``p``'s inertias, just inside its impedance bounds
-    (:data:`heli_mj.model.params.IMPEDANCE`: ``creep = b·d₀/((1 − d₀)·w)``, ``w`` the joint's inverse inertia at
-    ``qpos0``)."""
-    from heli_mj.model.params import IMPEDANCE
-
-    lo, hi = IMPEDANCE[0] * (1 + 1e-9), IMPEDANCE[1] * (1 - 1e-9)
-    out = {}
-    for n, b, inertia in (("creep_p", p.bp, p.Mpp), ("creep_y", p.by, p.yaw_inertia(0.0))):
-        out[n] = (b * inertia * lo / (1 - lo), b * inertia * hi / (1 - hi))
-    return out
 
 
 def _has_rates(lg: RigLog) -> bool:
@@ -277,19 +268,28 @@ class MemberRig(Rig):
         """Freed inertias back inside the rigid beams: ``Jc`` into ``[jp − 2·a_x, jp]`` (``jp = Mpp − m·r²``; the
         beam's principal inertias ``(a_x, jp, a_x + Jc)`` then each no larger than the other two together),
         ``Jy`` above ``a_x``, ``tilt`` inside ``±π/4`` and the creep dampings inside what MuJoCo's friction can be
-        (:func:`creep_bounds`; :func:`~heli_mj.sysid.results.not_rigid`). Where the
+        (:meth:`~heli_mj.model.params.RigParams.creep_range`; :func:`~heli_mj.sysid.results.not_rigid`). Where the
         preset's beam is planar (``a_x`` ≈ 0) the band is narrow: a step that moves ``Mpp`` takes ``Jc`` with it, as
         when ``Jc`` is not freed."""
+        from heli_mj.model.params import CREEPS
+
         names = prob.names
-        if not {"Jc", "Jy", "tilt", "creep_p", "creep_y"} & set(names):
+        if not {"Jc", "Jy", "tilt", *CREEPS} & set(names):
             return z
         vals = self._values(prob, z)
-        q = with_inertias(prob.sim_base, **{n: v for n, v in vals.items() if not n.startswith("creep")})
-        jp = q.Jp_cm
+        jp = with_inertias(prob.sim_base, **{n: v for n, v in vals.items() if n not in CREEPS}).Jp_cm
         edge = self.offsets["tilt"] * (1 - 1e-9)  # inside the principal axes' bound, where the nearest axis is still x
-        bounds = {"Jy": (self.a_x * (1 + 1e-9), math.inf), "Jc": (jp - 2 * self.a_x, jp), "tilt": (-edge, edge),
-                  **creep_bounds(q)}
-        out = np.array(z, dtype=float)
+        out = self._clamped(prob, z, vals, {"Jy": (self.a_x * (1 + 1e-9), math.inf), "Jc": (jp - 2 * self.a_x, jp),
+                                            "tilt": (-edge, edge)})  # fmt: skip
+        if CREEPS[0] in vals or CREEPS[1] in vals:  # at the inertias just clamped
+            vals = self._values(prob, out)
+            q = with_inertias(prob.sim_base, **{n: v for n, v in vals.items() if n not in CREEPS})
+            out = self._clamped(prob, out, vals, {n: q.creep_range(axis) for axis, n in enumerate(CREEPS)})
+        return out
+
+    def _clamped(self, prob: Problem, z: np.ndarray, vals: dict, bounds: dict) -> np.ndarray:
+        """``z`` with each freed parameter of ``bounds`` (name: (lo, hi)) moved inside them."""
+        names, out = prob.names, np.array(z, dtype=float)
         for n, (lo, hi) in bounds.items():
             off = self.offsets.get(n, 0.0)
             if n in vals and lo <= hi and not lo <= vals[n] <= hi and min(max(vals[n], lo), hi) + off > 0:

@@ -450,17 +450,17 @@ def beam_axial_inertia(base_path: str | os.PathLike) -> float:
     return _beam_base(base_path)[0]
 
 
-def _beam_base(base_path: str | os.PathLike) -> tuple[float, object, np.ndarray]:
+def _beam_base(base_path: str | os.PathLike) -> tuple[float, object, np.ndarray, RigParams]:
     """The beam's axial inertia in a member's MJCF (its principal inertia nearest the beam's length, kg·m²),
-    ``tilt → <inertial quat>`` (:func:`heli_mj.model.params.tilt_quat`) for that file's pitch axis, and the
-    joints' friction ``solimp`` rows ``(2, 5)`` (pitch, yaw)."""
+    ``tilt → <inertial quat>`` (:func:`heli_mj.model.params.tilt_quat`) for that file's pitch axis, the joints'
+    friction ``solimp`` rows ``(2, 5)`` (pitch, yaw) and the file's own parameters."""
     from heli_mj.model.mjcf import load_rig
-    from heli_mj.model.params import beam_principal, model_ids, tilt_quat
+    from heli_mj.model.params import beam_principal, model_ids, rig_params, tilt_quat
 
     model = load_rig(base_path)
     ids = model_ids(model)
     solimp = np.array(model.dof_solimp[[ids["pitch_dof"], ids["yaw_dof"]]], dtype=float)
-    return beam_principal(model, ids)[1][0], (lambda tilt: tilt_quat(model, ids, tilt)), solimp
+    return beam_principal(model, ids)[1][0], (lambda tilt: tilt_quat(model, ids, tilt)), solimp, rig_params(model)
 
 
 def not_rigid(p: RigParams, a_x: float) -> str | None:
@@ -490,15 +490,15 @@ def not_rigid(p: RigParams, a_x: float) -> str | None:
                 "body's: each must be positive and no larger than the other two together")  # fmt: skip
     if not p.Jy - a_x > 0:
         return f"Jy = {p.Jy:.6g} must exceed the beam's axial inertia {a_x:.6g} kg·m² (the yaw frame's own)"
-    from heli_mj.model.params import IMPEDANCE, TILT_MAX
+    from heli_mj.model.params import TILT_MAX, creep_problem
 
     if not abs(p.tilt) < TILT_MAX:
         return (f"tilt = {p.tilt:.6g} rad must be inside ±π/4 (the principal axis nearest the beam's length; at "
                 "45° none is)")  # fmt: skip
-    for axis, n in enumerate(("creep_p", "creep_y")):
-        if not IMPEDANCE[0] <= p.impedance(axis) <= IMPEDANCE[1]:
-            return (f"{n} = {getattr(p, n):.6g} N·m·s is outside what MuJoCo's friction can be (its impedance "
-                    f"{p.impedance(axis):.6g} outside {IMPEDANCE[0]:g}..{IMPEDANCE[1]:g})")  # fmt: skip
+    for axis in (0, 1):
+        why = creep_problem(p, axis)
+        if why is not None:
+            return why
     return None
 
 
@@ -522,7 +522,9 @@ def member_xml(params: RigParams, base_path: str | os.PathLike) -> str:
       ModelFileError: a named element that is not in the base file itself.
       ParameterError: parameters that are no physical member's (:func:`not_rigid`).
     """
-    a_x, quat, solimp = _beam_base(base_path)
+    from heli_mj.model.params import creep_changed
+
+    a_x, quat, solimp, base = _beam_base(base_path)
     doc = _BaseMjcf(Path(base_path))
     p = params
     why = not_rigid(p, a_x)
@@ -544,9 +546,8 @@ def member_xml(params: RigParams, base_path: str | os.PathLike) -> str:
     doc.named("joint", "yaw").set("damping", _num(p.By))
     doc.named("joint", "yaw").set("frictionloss", _num(p.Fy))
     for axis, joint in enumerate(("pitch", "yaw")):  # a friction that creeps more or less than the base's
-        d0 = p.impedance(axis)
-        if not math.isclose(d0, solimp[axis, 0], rel_tol=1e-12):
-            doc.named("joint", joint).set("solimpfriction", _vec([d0, *solimp[axis, 1:]]))
+        if creep_changed(p, base, axis):
+            doc.named("joint", joint).set("solimpfriction", _vec([p.impedance(axis), *solimp[axis, 1:]]))
     for act, gain, tau, k_own, k_cross, spin, sq, rev in (
         ("Vp", p.gain_p, p.tau_p, p.Kpp, p.Kyp, p.spin_p, p.map_p == "signed-square", p.rev_p),
         ("Vy", p.gain_y, p.tau_y, p.Kyy, p.Kpy, p.spin_y, p.map_y == "signed-square", p.rev_y),
