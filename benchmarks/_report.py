@@ -8,6 +8,7 @@ import json
 import os
 import platform
 import subprocess
+import sys
 from pathlib import Path
 
 from heli_mj.io import atomic_write_json, atomic_write_text
@@ -164,14 +165,20 @@ def report_main(argv, description: str, measure, render, add_arguments=None) -> 
     if add_arguments is not None:
         add_arguments(ap)
     args = ap.parse_args(argv)
-    if args.render:
-        with open(args.render, encoding="utf-8") as f:
-            result = json.load(f)
-    else:
-        result = measure(args)
-        result.setdefault("provenance", provenance())
-        if args.out:
-            write_result(args.out, result)
+    try:
+        if args.render:
+            with open(args.render, encoding="utf-8") as f:
+                result = json.load(f)
+        else:
+            result = measure(args)
+            result.setdefault("provenance", provenance())
+            if args.out:
+                write_result(args.out, result)
+    except SystemExit as exc:  # a measure's bad input: its one line, exit 2 (argparse's own errors exit 2 too)
+        if not isinstance(exc.code, str):
+            raise
+        print(f"{ap.prog}: {exc.code}", file=sys.stderr)
+        return 2
     emit(result, render, args.md)
     return 0
 

@@ -14,7 +14,7 @@ on every other log of DIR (``identify --rig aero``'s defaults, as ``benchmarks/b
 every pair of creep dampings (the fit's own, i.e. the preset's impedance, and each of ``--pitch`` × ``--yaw``)
 runs the other experiment's closed loops (each log's own controller, ``examples/aero_double_integrator.py``). The
 pair with the lowest geometric mean of the pooled pitch and yaw RMS is chosen and then judged on the experiment
-left out, beside the fit's own. A run that diverges counts as an infinite error.
+left out, beside the fit's own. A run that diverges counts as an infinite error (its axis' pooled RMS too).
 """
 
 from __future__ import annotations
@@ -35,16 +35,18 @@ from bench_real_rig import CLOSED_LOOP, COUNTS, EXAMPLE, closed_loop_summary  # 
 FIT = "fit"  # the grid's name for the fitted member's own creep (the preset's impedance)
 
 
-def dampings(spec: str, what: str) -> list[float]:
-    """``"2,0.5"`` → ``[2.0, 0.5]`` N·m·s (each finite and > 0; an empty string: none)."""
+def dampings(spec: str, what: str, allowed: tuple[float, float]) -> list[float]:
+    """``"2,0.5"`` → ``[2.0, 0.5]`` N·m·s: one or more, each once, each within ``allowed`` (what MuJoCo's friction
+    can be on that joint of the preset, :meth:`~heli_mj.model.params.RigParams.creep_range`)."""
     out = []
-    for v in (s for s in spec.split(",") if s.strip()):
+    for v in spec.split(","):
         try:
             x = float(v)
         except ValueError:
             x = math.nan
-        if not (math.isfinite(x) and x > 0):
-            raise SystemExit(f"--{what} {spec!r}: creep dampings in N·m·s, each > 0, separated by ','")
+        if not (allowed[0] <= x <= allowed[1]) or x in out:
+            raise SystemExit(f"--{what} {spec!r}: one or more creep dampings in N·m·s, each once, separated by ',', "
+                             f"each within {allowed[0]:.3g}..{allowed[1]:.3g}")  # fmt: skip
         out.append(x)
     return out
 
@@ -52,6 +54,7 @@ def dampings(spec: str, what: str) -> list[float]:
 def closed_loops(logs: list, params, tmp: Path, creep: tuple) -> list[dict]:
     """Each closed-loop log's own controller on ``params`` with the creep dampings ``creep`` (pitch, yaw; FIT: the
     member's own), as :func:`bench_real_rig.closed_loop_summary` takes them."""
+    from heli_mj.errors import ParameterError
     from heli_mj.model.mjcf import rig_mjcf
     from heli_mj.sysid.closed_loop import predict_closed_loop
     from heli_mj.sysid.member import with_inertias
@@ -59,7 +62,10 @@ def closed_loops(logs: list, params, tmp: Path, creep: tuple) -> list[dict]:
 
     changes = {n: v for n, v in zip(("creep_p", "creep_y"), creep) if v != FIT}
     mjcf = tmp / "member.xml"
-    mjcf.write_text(member_xml(with_inertias(params, **changes), rig_mjcf("aero")), encoding="utf-8")
+    try:
+        mjcf.write_text(member_xml(with_inertias(params, **changes), rig_mjcf("aero")), encoding="utf-8")
+    except ParameterError as exc:  # a creep the fitted inertias cannot hold
+        raise SystemExit(f"creep dampings {list(creep)}: {exc}") from None
     out = []
     for name, lg in logs:
         controller = Path(name).name
@@ -71,7 +77,8 @@ def closed_loops(logs: list, params, tmp: Path, creep: tuple) -> list[dict]:
 def summary(runs: list[dict], logs: bool = False) -> dict:
     """The pooled RMS and worst IAE of ``runs`` (and each log's RMS and IAE off the rig's, with ``logs``)."""
     s = closed_loop_summary(runs, plants=("heli_mj",))["plants"]["heli_mj"]
-    out = {"pooled_rms": s["rms"], "iae_worst": s["iae_worst"]}
+    diverged = [any(r["closed_loop"]["heli_mj"]["rms"][a] is None for r in runs) for a in range(2)]
+    out = {"pooled_rms": [math.inf if d else v for d, v in zip(diverged, s["rms"])], "iae_worst": s["iae_worst"]}
     if logs:
         out["logs"] = {}
         for r in runs:
@@ -82,15 +89,20 @@ def summary(runs: list[dict], logs: bool = False) -> dict:
 
 
 def measure(args) -> dict:
-    from heli_mj.model.mjcf import rig_mjcf
+    from heli_mj import mjlog
+    from heli_mj.model.mjcf import load_rig, rig_mjcf
+    from heli_mj.model.params import rig_params
     from heli_mj.sysid.manifest import read_manifest
     from heli_mj.sysid.member import freed, identify_member
 
     if not args.data:
         raise SystemExit("--data DIR is required (the folder of log.toml manifests)")
     data = Path(args.data)
-    grid = [(FIT, FIT)] + [(p, y) for p in [FIT, *dampings(args.pitch, "pitch")]
-                           for y in [FIT, *dampings(args.yaw, "yaw")] if (p, y) != (FIT, FIT)]  # fmt: skip
+    with mjlog.quiet():
+        preset = rig_params(load_rig(rig_mjcf("aero")))
+    pitch, yaw = (dampings(spec, what, preset.creep_range(a)) for a, (spec, what) in
+                  enumerate(((args.pitch, "pitch"), (args.yaw, "yaw"))))  # fmt: skip
+    grid = [(FIT, FIT)] + [(p, y) for p in [FIT, *pitch] for y in [FIT, *yaw] if (p, y) != (FIT, FIT)]
     manifests = sorted(data.rglob("log.toml"))
     logs = {p: read_manifest(p) for p in manifests}
     experiments = [e for e in CLOSED_LOOP if any(p.relative_to(data).parts[0] == e for p in manifests)]

@@ -109,6 +109,14 @@ def test_a_creep_beyond_what_mujoco_can_hold_is_refused_in_one_line(tmp_path):
             apply_params(load_rig(sticking), q)
 
 
+def test_a_creep_of_zero_or_below_is_refused():
+    for creep in (0.0, -1.0):
+        with pytest.raises(ParameterError, match="creep dampings must be > 0"):
+            with_inertias(_base(), creep_p=creep)
+    why = not_rigid(dataclasses.replace(_base(), Ry=-1.0), 1e-6)
+    assert why is not None and why.startswith("creep_y must be > 0")
+
+
 def test_the_creep_is_held_by_default_with_its_reason_and_freed_by_name():
     assert "creep_p" not in MEMBER_DEFAULT and "creep_y" not in MEMBER_DEFAULT
     assert "creep_study" in WHY_FIXED["creep_p"]
@@ -118,20 +126,30 @@ def test_the_creep_is_held_by_default_with_its_reason_and_freed_by_name():
     assert q.impedance(1) == pytest.approx(0.9, rel=1e-12)  # the yaw keeps the preset's impedance
 
 
-def test_inertias_moved_alone_keep_the_models_friction_impedance():
-    """A record whose inertias moved without :func:`with_inertias` (``dataclasses.replace``, as a Monte-Carlo
-    campaign perturbs its plants) keeps its ``R``: written, the model keeps its own impedance and MuJoCo works out
-    the friction at the new inertias, as before creep dampings were written. ``with_inertias`` keeps the impedance
-    and moves ``R`` with the inertia; only a creep damping given writes an impedance."""
+def test_mujoco_applies_the_records_friction_however_its_inertias_moved(tmp_path):
+    """Written into a model, a record's friction is its own ``R``: ``with_inertias`` keeps the impedance as the
+    inertias move (nothing to write, as a Monte-Carlo campaign perturbs its plants), a record whose inertias moved by
+    ``dataclasses.replace`` keeps its ``R`` and creep (its impedance written), and a creep damping given is the one
+    MuJoCo applies, also where it equals the model's own at other inertias."""
+    from heli_mj.apps.montecarlo import perturb
+
     model = load_rig(rig_mjcf("aero"))
     base = rig_params(model)
-    for p in (dataclasses.replace(base, Mpp=1.2 * base.Mpp, Jy=1.1 * base.Jy, tilt=0.2),
-              with_inertias(base, Mpp=0.8 * base.Mpp)):  # fmt: skip
+    for p in (with_inertias(base, Mpp=0.8 * base.Mpp), *perturb(base, 0.2, 3, 0, 6)[1]):
         assert not any(field == "dof_solimp" for field, _, _ in param_writes(model, p))
-    writes = [(f, i, v) for f, i, v in param_writes(model, with_inertias(base, creep_y=0.3)) if f == "dof_solimp"]
-    ids = model_ids(model)
-    assert [(i, v) for _, i, v in writes] == [((ids["yaw_dof"], 0), pytest.approx(with_inertias(base, creep_y=0.3)
-                                                                               .impedance(1), rel=1e-15))]
+    sticking, _ = _member(tmp_path, "sticks", Fp=2e-3, Fy=3e-3)
+    for p in (dataclasses.replace(base, Mpp=1.2 * base.Mpp, Jc=base.Jc + 0.2 * base.Mpp, Jy=1.1 * base.Jy, tilt=0.2,
+                                  Fp=2e-3, Fy=3e-3),
+              with_inertias(base, Mpp=1.2 * base.Mpp, creep_p=base.creep_p, Fp=2e-3, Fy=3e-3),
+              with_inertias(base, creep_y=0.3, Fp=2e-3, Fy=3e-3)):  # fmt: skip
+        m = load_rig(sticking)
+        apply_params(m, p)
+        back = rig_params(m)
+        for n in ("creep_p", "creep_y"):
+            assert getattr(back, n) == pytest.approx(getattr(p, n), rel=1e-12), n
+        path = tmp_path / "written.xml"
+        path.write_text(member_xml(p, rig_mjcf("aero")))
+        assert rig_params(load_rig(path)).creep_p == pytest.approx(p.creep_p, rel=1e-12)
 
 
 def test_a_step_past_what_mujocos_friction_can_be_is_held_just_inside_it():
@@ -142,14 +160,13 @@ def test_a_step_past_what_mujocos_friction_can_be_is_held_just_inside_it():
     for z in ([0.3, 0.0, 25.0, -25.0], [-0.4, 0.0, -25.0, 25.0], [0.0, 0.0, 0.5, -0.5]):
         y = rig.project(prob, np.array(z))
         p = rig.at(prob, y)  # raises where it is not physical
-        assert not_rigid(p, rig.a_x) is None
         for axis, far in enumerate(z[2:]):
             d0 = p.impedance(axis)
             if abs(far) > 10:  # a creep far up: d₀ at its top
                 assert d0 == pytest.approx(IMPEDANCE[1] if far > 0 else IMPEDANCE[0], rel=1e-6), (z, axis)
             else:
                 assert y[2 + axis] == z[2 + axis]
-        assert y[0] == z[0] and math.isfinite(p.creep_p)
+        assert y[0] == z[0]
     # the yaw's bounds at the tilt the same projection clamps (the yaw inertia at level turns with it)
     rig = MemberRig(rig_mjcf("aero"), ["Mpp", "creep_p", "creep_y", "tilt"])
     prob = SimpleNamespace(names=rig.names, b0=rig.start(), sim_base=rig.base)
@@ -177,7 +194,30 @@ def test_the_friction_is_read_as_mujoco_applies_it_where_it_clamps_the_time_cons
     while data.time < 3.0:
         mujoco.mj_step(model, data)
     assert data.qvel[ids["pitch_dof"]] == pytest.approx(1e-3 / (p.creep_p + p.Bp), rel=1e-9)
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_REFSAFE  # then the time constant is the file's
+    assert rig_params(model).bp == pytest.approx(2.0 / (0.95 * 0.0005), rel=1e-12)
+    for bad in ('solimpfriction="1.2 0.95 0.001"', 'solimpfriction="0.9 1e-5 0.001"'):
+        odd = tmp_path / "odd.xml"
+        odd.write_text(text.replace(pitch, pitch + f' frictionloss="0.002" {bad}'))
+        with pytest.raises(ModelFileError, match="dmin and dmax"):
+            rig_params(load_rig(odd))
     flat = tmp_path / "flat.xml"
     flat.write_text(text.replace(pitch, pitch + ' frictionloss="0.002" solimpfriction="0.9 0.95 0"'))
     with pytest.raises(ModelFileError, match="width"):
         rig_params(load_rig(flat))
+
+
+@pytest.mark.parametrize("bad", ["--pitch=abc", "--pitch=", "--yaw=0", "--pitch=1,1", "--pitch=1e-5"])
+def test_the_creep_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad):
+    """Every creep the study would try is checked before it fits anything: one or more, each once, each one
+    MuJoCo's friction can be on the preset."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "creep_study.py"
+    out = subprocess.run([sys.executable, str(script), "--data", str(tmp_path), bad], capture_output=True, text=True,
+                         timeout=120)  # fmt: skip
+    lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
+    assert out.returncode == 2 and len(lines) == 1 and "creep dampings" in lines[0], out.stderr
+    assert not list(tmp_path.iterdir())

@@ -157,10 +157,13 @@ def perturb(
         param_seq, noise_seq = seq.spawn(2)
         f = 1.0 + spread * np.random.default_rng(param_seq).uniform(-1.0, 1.0, len(names))
         changes = {k: getattr(base, k) * fk for k, fk in zip(names, f)}
-        if isinstance(base, RigParams):
-            changes["Jc"] = base.Jc * changes["Mpp"] / base.Mpp
         try:
-            plants.append(dataclasses.replace(base, **changes))
+            if isinstance(base, RigParams):  # the friction's impedance kept as the inertias move, as MuJoCo keeps it
+                from heli_mj.sysid.member import with_inertias
+
+                plants.append(with_inertias(base, **dict(changes, Jc=base.Jc * changes["Mpp"] / base.Mpp)))
+            else:
+                plants.append(dataclasses.replace(base, **changes))
         except ParameterError as exc:
             raise CampaignError(f"spread {spread} gives a non-physical plant: {exc}") from None
         factors.append(f)

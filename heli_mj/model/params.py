@@ -363,10 +363,11 @@ def _rig_writes(model: mujoco.MjModel, p: "RigParams") -> Iterator[FieldWrite]:
     The beam keeps its inertia about its own axis ``a`` (the record holds ``Mpp``, ``Jc`` and ``Jy``, not
     ``a``): the beam's principal inertias are ``(a, Mpp − m·(lx² + lz²), a + Jc)``, on axes turned by ``tilt``
     about the pitch axis (its ``<inertial quat>``), and the yaw frame's ``Jy − a`` about the yaw axis. The
-    friction constraint's ``b`` (``bp``, ``by``) is the model's own (its ``solreffriction``). Its ``R`` follows
-    from the model's impedance ``d₀`` at the new inertias (MuJoCo recomputes it), unless the record's creep damping
-    (:attr:`RigParams.creep_p`, ``b/R``) is another than the model's: then ``d₀`` is written to give that creep at
-    the new inertias (:meth:`RigParams.impedance`). A record whose inertias moved alone keeps the model's ``d₀``.
+    friction constraint's ``b`` (``bp``, ``by``) is the model's own (its ``solreffriction``); its ``R`` is the
+    record's: where the impedance ``d₀`` that gives it at the record's inertias (:meth:`RigParams.impedance`)
+    differs from the model's, that ``d₀`` is written, so MuJoCo applies the friction the twin does. (Records
+    from :func:`heli_mj.sysid.member.with_inertias` keep the impedance as inertias move; a creep damping given
+    there sets ``R``.)
     """
     ids = model_ids(model)
     old = rig_params(model)
@@ -398,7 +399,7 @@ def _rig_writes(model: mujoco.MjModel, p: "RigParams") -> Iterator[FieldWrite]:
                 raise ParameterError("Coulomb friction on a joint without it in this model (constraint solver off)")
             yield "dof_frictionloss", (dof,), f
     for axis, dof in enumerate((ids["pitch_dof"], ids["yaw_dof"])):
-        if creep_changed(p, old, axis):
+        if impedance_changed(p, float(model.dof_solimp[dof, 0]), axis):
             why = creep_problem(p, axis)
             if why is not None:
                 raise ParameterError(why)
@@ -659,6 +660,12 @@ def rig_params(model) -> RigParams:
         timeconst, dampratio = model.dof_solref[dof]
         if f > 0 and (timeconst <= 0 or dampratio != 1.0):
             raise ModelFileError("the family's friction takes solreffriction = (timeconst > 0, 1)")
+        if model.dof_armature[dof] != 0.0:
+            raise ModelFileError(f"the family's joints have no armature (the twin has none), got "
+                                 f"{model.dof_armature[dof]:g}")  # fmt: skip
+        if friction and not (IMPEDANCE[0] <= dmin <= IMPEDANCE[1] and IMPEDANCE[0] <= dmax <= IMPEDANCE[1]):
+            raise ModelFileError(f"the family's friction takes solimpfriction dmin and dmax within {IMPEDANCE[0]:g}.."
+                                 f"{IMPEDANCE[1]:g} (MuJoCo clamps them there), got {dmin:g}, {dmax:g}")  # fmt: skip
         if friction and model.dof_solimp[dof, 2] <= MJ_MINVAL:
             raise ModelFileError("the family's friction takes a solimpfriction width > 0 (MuJoCo then weighs it by "
                                  "the mean of dmin and dmax, which the twin does not)")  # fmt: skip
@@ -752,12 +759,12 @@ def creep_problem(p: RigParams, axis: int) -> str | None:
     return None
 
 
-def creep_changed(p: RigParams, old: RigParams, axis: int) -> bool:
-    """Whether ``p``'s creep damping on ``axis`` is another than ``old``'s (a relative 1e-12) and so asks for another
-    impedance: a record whose inertias moved alone keeps the creep it had, and the model keeps its impedance."""
-    name = CREEPS[axis]
-    return not math.isclose(getattr(p, name), getattr(old, name), rel_tol=1e-12) and not math.isclose(
-        p.impedance(axis), old.impedance(axis), rel_tol=1e-12)
+def impedance_changed(p: RigParams, d0: float, axis: int) -> bool:
+    """Whether the friction on ``axis`` of ``p`` needs another impedance than ``d0`` (a relative 1e-12): its ``R``
+    at its inertias is not that of ``d0``."""
+    return not math.isclose(p.impedance(axis), d0, rel_tol=1e-12)
+
+
 TILT_ROUND_OFF = 1e-12
 """rad: a beam's principal axes turned by less than this from its frame are read as aligned (``tilt`` 0)."""
 TILT_MAX = math.pi / 4

@@ -450,17 +450,17 @@ def beam_axial_inertia(base_path: str | os.PathLike) -> float:
     return _beam_base(base_path)[0]
 
 
-def _beam_base(base_path: str | os.PathLike) -> tuple[float, object, np.ndarray, RigParams]:
+def _beam_base(base_path: str | os.PathLike) -> tuple[float, object, np.ndarray]:
     """The beam's axial inertia in a member's MJCF (its principal inertia nearest the beam's length, kg·m²),
-    ``tilt → <inertial quat>`` (:func:`heli_mj.model.params.tilt_quat`) for that file's pitch axis, the joints'
-    friction ``solimp`` rows ``(2, 5)`` (pitch, yaw) and the file's own parameters."""
+    ``tilt → <inertial quat>`` (:func:`heli_mj.model.params.tilt_quat`) for that file's pitch axis, and the
+    joints' friction ``solimp`` rows ``(2, 5)`` (pitch, yaw)."""
     from heli_mj.model.mjcf import load_rig
-    from heli_mj.model.params import beam_principal, model_ids, rig_params, tilt_quat
+    from heli_mj.model.params import beam_principal, model_ids, tilt_quat
 
     model = load_rig(base_path)
     ids = model_ids(model)
     solimp = np.array(model.dof_solimp[[ids["pitch_dof"], ids["yaw_dof"]]], dtype=float)
-    return beam_principal(model, ids)[1][0], (lambda tilt: tilt_quat(model, ids, tilt)), solimp, rig_params(model)
+    return beam_principal(model, ids)[1][0], (lambda tilt: tilt_quat(model, ids, tilt)), solimp
 
 
 def not_rigid(p: RigParams, a_x: float) -> str | None:
@@ -522,9 +522,9 @@ def member_xml(params: RigParams, base_path: str | os.PathLike) -> str:
       ModelFileError: a named element that is not in the base file itself.
       ParameterError: parameters that are no physical member's (:func:`not_rigid`).
     """
-    from heli_mj.model.params import creep_changed
+    from heli_mj.model.params import impedance_changed
 
-    a_x, quat, solimp, base = _beam_base(base_path)
+    a_x, quat, solimp = _beam_base(base_path)
     doc = _BaseMjcf(Path(base_path))
     p = params
     why = not_rigid(p, a_x)
@@ -546,7 +546,7 @@ def member_xml(params: RigParams, base_path: str | os.PathLike) -> str:
     doc.named("joint", "yaw").set("damping", _num(p.By))
     doc.named("joint", "yaw").set("frictionloss", _num(p.Fy))
     for axis, joint in enumerate(("pitch", "yaw")):  # a friction that creeps more or less than the base's
-        if creep_changed(p, base, axis):
+        if impedance_changed(p, solimp[axis, 0], axis):
             doc.named("joint", joint).set("solimpfriction", _vec([p.impedance(axis), *solimp[axis, 1:]]))
     for act, gain, tau, k_own, k_cross, spin, sq, rev in (
         ("Vp", p.gain_p, p.tau_p, p.Kpp, p.Kyp, p.spin_p, p.map_p == "signed-square", p.rev_p),
