@@ -629,6 +629,33 @@ def rotor_states(volts: np.ndarray, params, dt: float, n_sub: int) -> np.ndarray
     return out
 
 
+def _joint_friction(model, dof: int, friction: bool) -> tuple[float, float, float]:
+    """A joint's Coulomb friction ``F``, its constraint's ``R`` and ``b`` as MuJoCo applies them (the twin's), even
+    where ``F`` is 0 (identify may free it from there); ``friction``: whether the model applies friction at all.
+
+    Raises:
+      ModelFileError: a friction MuJoCo would apply otherwise than the twin does.
+    """
+    f = float(model.dof_frictionloss[dof]) if friction else 0.0
+    dmin, dmax = model.dof_solimp[dof, 0], model.dof_solimp[dof, 1]
+    timeconst, dampratio = model.dof_solref[dof]
+    if f > 0 and (timeconst <= 0 or dampratio != 1.0):
+        raise ModelFileError("the family's friction takes solreffriction = (timeconst > 0, 1)")
+    if model.dof_armature[dof] != 0.0:
+        raise ModelFileError(f"the family's joints have no armature (the twin has none), got "
+                             f"{model.dof_armature[dof]:g}")  # fmt: skip
+    if friction and not (IMPEDANCE[0] <= dmin <= IMPEDANCE[1] and IMPEDANCE[0] <= dmax <= IMPEDANCE[1]):
+        raise ModelFileError(f"the family's friction takes solimpfriction dmin and dmax within {IMPEDANCE[0]:g}.."
+                             f"{IMPEDANCE[1]:g} (MuJoCo clamps them there), got {dmin:g}, {dmax:g}")  # fmt: skip
+    if friction and model.dof_solimp[dof, 2] <= MJ_MINVAL:
+        raise ModelFileError("the family's friction takes a solimpfriction width > 0 (MuJoCo then weighs it by "
+                             "the mean of dmin and dmax, which the twin does not)")  # fmt: skip
+    if timeconst > 0 and not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_REFSAFE:
+        timeconst = max(timeconst, 2.0 * model.opt.timestep)  # MuJoCo's refsafe: no faster than two steps
+    reg = float((1 - dmin) / dmin * model.dof_invweight0[dof])
+    return f, reg, (float(2.0 / (dmax * timeconst)) if timeconst > 0 else 0.0)
+
+
 def rig_params(model) -> RigParams:
     """Read a member's parameters from its compiled model (either MJCF of :data:`RIGS`, or a lab's own).
 
@@ -653,27 +680,7 @@ def rig_params(model) -> RigParams:
     pd, yd = ids["pitch_dof"], ids["yaw_dof"]
     constrained = not (model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
     friction = constrained and not (model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS)
-    fr = {}
-    for key, dof in (("p", pd), ("y", yd)):
-        f = float(model.dof_frictionloss[dof]) if friction else 0.0
-        dmin, dmax = model.dof_solimp[dof, 0], model.dof_solimp[dof, 1]
-        timeconst, dampratio = model.dof_solref[dof]
-        if f > 0 and (timeconst <= 0 or dampratio != 1.0):
-            raise ModelFileError("the family's friction takes solreffriction = (timeconst > 0, 1)")
-        if model.dof_armature[dof] != 0.0:
-            raise ModelFileError(f"the family's joints have no armature (the twin has none), got "
-                                 f"{model.dof_armature[dof]:g}")  # fmt: skip
-        if friction and not (IMPEDANCE[0] <= dmin <= IMPEDANCE[1] and IMPEDANCE[0] <= dmax <= IMPEDANCE[1]):
-            raise ModelFileError(f"the family's friction takes solimpfriction dmin and dmax within {IMPEDANCE[0]:g}.."
-                                 f"{IMPEDANCE[1]:g} (MuJoCo clamps them there), got {dmin:g}, {dmax:g}")  # fmt: skip
-        if friction and model.dof_solimp[dof, 2] <= MJ_MINVAL:
-            raise ModelFileError("the family's friction takes a solimpfriction width > 0 (MuJoCo then weighs it by "
-                                 "the mean of dmin and dmax, which the twin does not)")  # fmt: skip
-        if timeconst > 0 and not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_REFSAFE:
-            timeconst = max(timeconst, 2.0 * model.opt.timestep)  # MuJoCo's refsafe: no faster than two steps
-        reg = float((1 - dmin) / dmin * model.dof_invweight0[dof])
-        # the constraint's R and b even where F is 0: identify may free F from there
-        fr[key] = (f, reg, float(2.0 / (dmax * timeconst)) if timeconst > 0 else 0.0)
+    fr = {key: _joint_friction(model, dof, friction) for key, dof in (("p", pd), ("y", yd))}
     lags, gains, maps = [], [], []
     for name in ("Vp", "Vy"):
         a = ids[name]
