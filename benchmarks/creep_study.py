@@ -56,11 +56,12 @@ def closed_loops(logs: list, params, tmp: Path, creep: tuple) -> list[dict]:
     member's own), as :func:`bench_real_rig.closed_loop_summary` takes them."""
     from heli_mj.errors import ParameterError
     from heli_mj.model.mjcf import rig_mjcf
+    from heli_mj.model.params import CREEPS
     from heli_mj.sysid.closed_loop import predict_closed_loop
     from heli_mj.sysid.member import with_inertias
     from heli_mj.sysid.results import member_xml
 
-    changes = {n: v for n, v in zip(("creep_p", "creep_y"), creep) if v != FIT}
+    changes = {n: v for n, v in zip(CREEPS, creep) if v != FIT}
     mjcf = tmp / "member.xml"
     try:
         mjcf.write_text(member_xml(with_inertias(params, **changes), rig_mjcf("aero")), encoding="utf-8")
@@ -91,7 +92,7 @@ def summary(runs: list[dict], logs: bool = False) -> dict:
 def measure(args) -> dict:
     from heli_mj import mjlog
     from heli_mj.model.mjcf import load_rig, rig_mjcf
-    from heli_mj.model.params import rig_params
+    from heli_mj.model.params import CREEPS, rig_params
     from heli_mj.sysid.manifest import read_manifest
     from heli_mj.sysid.member import freed, identify_member
 
@@ -105,7 +106,8 @@ def measure(args) -> dict:
     grid = [(FIT, FIT)] + [(p, y) for p in [FIT, *pitch] for y in [FIT, *yaw] if (p, y) != (FIT, FIT)]
     manifests = sorted(data.rglob("log.toml"))
     logs = {p: read_manifest(p) for p in manifests}
-    experiments = [e for e in CLOSED_LOOP if any(p.relative_to(data).parts[0] == e for p in manifests)]
+    experiment = {p: p.relative_to(data).parts[0] for p in manifests}  # a log's folder in DIR
+    experiments = [e for e in CLOSED_LOOP if e in experiment.values()]
     if len(experiments) < 2:
         raise SystemExit(f"{data}: needs closed-loop logs of both {' and '.join(CLOSED_LOOP)}")
     load_before = os.getloadavg()
@@ -113,12 +115,11 @@ def measure(args) -> dict:
     folds = []
     with tempfile.TemporaryDirectory() as tmp:
         for held in experiments:
-            train = [logs[p] for p in manifests if p.relative_to(data).parts[0] != held]
-            fit = identify_member(train, rig_mjcf("aero"))
-            name = lambda p: str(p.parent.relative_to(data))  # noqa: E731
-            choose = [(name(p), logs[p]) for p in manifests if p.relative_to(data).parts[0] in experiments
-                      and p.relative_to(data).parts[0] != held]  # fmt: skip
-            judge = [(name(p), logs[p]) for p in manifests if p.relative_to(data).parts[0] == held]
+            fit = identify_member([logs[p] for p in manifests if experiment[p] != held], rig_mjcf("aero"))
+            loops = [(str(p.parent.relative_to(data)), logs[p], experiment[p]) for p in manifests
+                     if experiment[p] in experiments]  # fmt: skip
+            choose = [(n, lg) for n, lg, e in loops if e != held]
+            judge = [(n, lg) for n, lg, e in loops if e == held]
             rows = []
             for creep in grid:
                 s = summary(closed_loops(choose, fit.params, Path(tmp), creep))
@@ -132,12 +133,12 @@ def measure(args) -> dict:
                           fit.params.creep_y], "chosen_on": [n for n, _ in choose], "grid": rows,
                           "chosen": best["creep"], "left_out": judged})  # fmt: skip
     # what the windows say of the creep: both freed beside the defaults on every log
-    freed_fit = identify_member(list(logs.values()), rig_mjcf("aero"), params=freed("+creep_p,creep_y"))
+    freed_fit = identify_member(list(logs.values()), rig_mjcf("aero"), params=freed("+" + ",".join(CREEPS)))
     windows = {"status": freed_fit.status, "iterations": freed_fit.fit["iterations"],
-               "start": [freed_fit.base.creep_p, freed_fit.base.creep_y],
-               "end": [freed_fit.params.creep_p, freed_fit.params.creep_y],
-               "ci95": [freed_fit.ci95["creep_p"], freed_fit.ci95["creep_y"]],
-               "weakly_determined": sorted(set(freed_fit.not_identifiable) & {"creep_p", "creep_y"})}  # fmt: skip
+               "start": [getattr(freed_fit.base, n) for n in CREEPS],
+               "end": [getattr(freed_fit.params, n) for n in CREEPS],
+               "ci95": [freed_fit.ci95[n] for n in CREEPS],
+               "weakly_determined": sorted(set(freed_fit.not_identifiable) & set(CREEPS))}  # fmt: skip
     load_after = os.getloadavg()
     return {
         **run_record(load_before, load_after),

@@ -31,12 +31,13 @@ def _member(tmp_path, name: str, **changes):
 
 
 def test_the_preset_sticks_and_its_member_file_says_nothing_of_creep(tmp_path):
-    """aero.xml's friction is MuJoCo's default (d₀ = 0.9, timeconst 0.02 s): a creep damping of some N·m·s, far
-    above the joints' viscous damping. A member that keeps it writes no ``solimpfriction``."""
+    """aero.xml's friction is MuJoCo's default (d₀ = 0.9, timeconst 0.02 s): a creep damping of some 17 N·m·s,
+    thousands of times the joints' viscous damping (mjcf/README.md says both). A member that keeps it writes no
+    ``solimpfriction``."""
     p = _base()
     assert p.impedance(0) == pytest.approx(0.9, rel=1e-12) and p.impedance(1) == pytest.approx(0.9, rel=1e-12)
     assert p.creep_p == pytest.approx(17.4, rel=1e-2) and p.creep_y == pytest.approx(17.5, rel=1e-2)  # mjcf/README
-    assert p.creep_p > 1000 * p.Bp and p.creep_y > 100 * p.By
+    assert p.creep_p > 1000 * p.Bp and p.creep_y > 1000 * p.By
     path, _ = _member(tmp_path, "m", Mpp=1.1 * p.Mpp, Fp=2e-3)
     assert "solimpfriction" not in path.read_text()
     assert rig_params(load_rig(path)).impedance(0) == pytest.approx(0.9, rel=1e-12)
@@ -162,7 +163,7 @@ def test_a_step_past_what_mujocos_friction_can_be_is_held_just_inside_it():
         p = rig.at(prob, y)  # raises where it is not physical
         for axis, far in enumerate(z[2:]):
             d0 = p.impedance(axis)
-            if abs(far) > 10:  # a creep far up: d₀ at its top
+            if abs(far) > 10:  # a creep far up or down: d₀ at its top or bottom
                 assert d0 == pytest.approx(IMPEDANCE[1] if far > 0 else IMPEDANCE[0], rel=1e-6), (z, axis)
             else:
                 assert y[2 + axis] == z[2 + axis]

@@ -151,6 +151,8 @@ def perturb(
     campaign: ``heli-mj tune --robust N,SPREAD`` evaluates every candidate on
     environments ``0:N`` of the campaign of its ``robust_seed``.
     """
+    from heli_mj.sysid.member import with_inertias  # a member's friction impedance kept as its inertias move
+
     names = perturbed_names(base)
     factors, plants, noise = [], [], []
     for seq in env_seeds(seed, stop - start, start):
@@ -158,9 +160,7 @@ def perturb(
         f = 1.0 + spread * np.random.default_rng(param_seq).uniform(-1.0, 1.0, len(names))
         changes = {k: getattr(base, k) * fk for k, fk in zip(names, f)}
         try:
-            if isinstance(base, RigParams):  # the friction's impedance kept as the inertias move, as MuJoCo keeps it
-                from heli_mj.sysid.member import with_inertias
-
+            if isinstance(base, RigParams):
                 plants.append(with_inertias(base, **dict(changes, Jc=base.Jc * changes["Mpp"] / base.Mpp)))
             else:
                 plants.append(dataclasses.replace(base, **changes))
