@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from heli_mj.errors import InputError
 from heli_mj.io import atomic_write_json, atomic_write_text
 
 GOALS = {
@@ -178,6 +179,9 @@ def report_main(argv, description: str, measure, render, add_arguments=None) -> 
         if not isinstance(exc.code, str):
             raise
         print(f"{ap.prog}: {exc.code}", file=sys.stderr)
+        return 2
+    except InputError as exc:  # bad input the package found (a malformed log.toml in the data folder …)
+        print(f"{ap.prog}: {exc}", file=sys.stderr)
         return 2
     emit(result, render, args.md)
     return 0

@@ -22,15 +22,15 @@ from __future__ import annotations
 import math
 import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
+from _choice import choose_and_judge, experiments_of  # noqa: E402
 from _report import load_note, report_main, run_record  # noqa: E402
-from bench_real_rig import CLOSED_LOOP, COUNTS, EXAMPLE, closed_loop_summary  # noqa: E402
+from bench_real_rig import COUNTS, EXAMPLE  # noqa: E402
 
 FIT = "fit"  # the grid's name for the fitted member's own creep (the preset's impedance)
 
@@ -75,25 +75,10 @@ def closed_loops(logs: list, params, tmp: Path, creep: tuple) -> list[dict]:
     return out
 
 
-def summary(runs: list[dict], logs: bool = False) -> dict:
-    """The pooled RMS and worst IAE of ``runs`` (and each log's RMS and IAE off the rig's, with ``logs``)."""
-    s = closed_loop_summary(runs, plants=("heli_mj",))["plants"]["heli_mj"]
-    diverged = [any(r["closed_loop"]["heli_mj"]["rms"][a] is None for r in runs) for a in range(2)]
-    out = {"pooled_rms": [math.inf if d else v for d, v in zip(diverged, s["rms"])], "iae_worst": s["iae_worst"]}
-    if logs:
-        out["logs"] = {}
-        for r in runs:
-            d = r["closed_loop"]["heli_mj"]
-            iae = [None if m is None else m / g - 1 for m, g in zip(d["iae_model"], d["iae_rig"])]
-            out["logs"][r["log"]] = {"rms": d["rms"], "iae": iae}
-    return out
-
-
 def measure(args) -> dict:
     from heli_mj import mjlog
     from heli_mj.model.mjcf import load_rig, rig_mjcf
     from heli_mj.model.params import CREEPS, rig_params
-    from heli_mj.sysid.manifest import read_manifest
     from heli_mj.sysid.member import freed, identify_member
 
     if not args.data:
@@ -104,34 +89,11 @@ def measure(args) -> dict:
     pitch, yaw = (dampings(spec, what, preset.creep_range(a)) for a, (spec, what) in
                   enumerate(((args.pitch, "pitch"), (args.yaw, "yaw"))))  # fmt: skip
     grid = [(FIT, FIT)] + [(p, y) for p in [FIT, *pitch] for y in [FIT, *yaw] if (p, y) != (FIT, FIT)]
-    manifests = sorted(data.rglob("log.toml"))
-    logs = {p: read_manifest(p) for p in manifests}
-    experiment = {p: p.relative_to(data).parts[0] for p in manifests}  # a log's folder in DIR
-    experiments = [e for e in CLOSED_LOOP if e in experiment.values()]
-    if len(experiments) < 2:
-        raise SystemExit(f"{data}: needs closed-loop logs of both {' and '.join(CLOSED_LOOP)}")
     load_before = os.getloadavg()
     t0 = time.perf_counter()
-    folds = []
-    with tempfile.TemporaryDirectory() as tmp:
-        for held in experiments:
-            fit = identify_member([logs[p] for p in manifests if experiment[p] != held], rig_mjcf("aero"))
-            loops = [(str(p.parent.relative_to(data)), logs[p], experiment[p]) for p in manifests
-                     if experiment[p] in experiments]  # fmt: skip
-            choose = [(n, lg) for n, lg, e in loops if e != held]
-            judge = [(n, lg) for n, lg, e in loops if e == held]
-            rows = []
-            for creep in grid:
-                s = summary(closed_loops(choose, fit.params, Path(tmp), creep))
-                rows.append({"creep": list(creep), **s, "score": math.sqrt(s["pooled_rms"][0] * s["pooled_rms"][1])})
-            best = min(rows, key=lambda r: r["score"])
-            judged = {}
-            for label, creep in (("fit", (FIT, FIT)), ("chosen", tuple(best["creep"]))):
-                runs = closed_loops(judge, fit.params, Path(tmp), creep)
-                judged[label] = {"creep": list(creep), **summary(runs, logs=True)}
-            folds.append({"held_out": held, "fit_status": fit.status, "fit_creep": [fit.params.creep_p,
-                          fit.params.creep_y], "chosen_on": [n for n, _ in choose], "grid": rows,
-                          "chosen": best["creep"], "left_out": judged})  # fmt: skip
+    folds = choose_and_judge(data, grid, closed_loops, key="creep",
+                             extra=lambda fit: {"fit_creep": [fit.params.creep_p, fit.params.creep_y]})  # fmt: skip
+    logs = experiments_of(data)[1]
     # what the windows say of the creep: both freed beside the defaults on every log
     freed_fit = identify_member(list(logs.values()), rig_mjcf("aero"), params=freed("+" + ",".join(CREEPS)))
     windows = {"status": freed_fit.status, "iterations": freed_fit.fit["iterations"],

@@ -1,7 +1,7 @@
 """An experiment on the Aero's closed loops at rest: does a vibration the model lacks explain them?
 
-``python benchmarks/dither_study.py --data DIR [--amplitudes "0,0;1,1;3,3;5,3"] [--frequency 170] [--out JSON]
-[--md FILE]``
+``python benchmarks/dither_study.py --data DIR [--amplitudes "0,0;1,1;3,3;5,3"] [--choose-pitch "1,2,3"]
+[--choose-yaw "1,2,3,5"] [--frequency 170] [--out JSON] [--md FILE]``
 
 At rest on its reference the rig's volts keep varying; the calibrated model's continuous loops settle inside
 their Coulomb friction (``benchmarks/real_rig.md``, "At rest on the reference"). The spinning rotors shake the
@@ -13,8 +13,11 @@ the sign of a sine is its phase): ``A·sin(ω t)`` in pitch and ``A·sin(1.13·�
 so the axes do not shake in step), on from the reference's first step (before it the rotors are still on every
 shared log but the added-mass PD's, whose volts move from 0.26 s), for each pair of amplitudes ``A`` (mN·m, pitch
 and yaw). A run that diverges counts as an infinite error.
-The figures are in-sample (the calibration saw these logs) and the shake is not fitted with the parameters: a
-lead for the family's physics, not a model of it.
+Those figures are in-sample (the calibration saw these logs) and the shake is not fitted with the parameters.
+So the shake is then judged on logs left out, as ``creep_study.py`` judges the creep (``_choice.choose_and_judge``):
+per closed-loop experiment, the member fitted on every other log, each pair of ``--choose-pitch`` × ``--choose-yaw``
+(and 0) run on the other experiment's loops, the pair with the lowest geometric mean of the pooled RMS judged on
+the loops left out beside no shake. A lead for the family's physics, not a model of it.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
+from _choice import choose_and_judge  # noqa: E402
 from _report import load_note, report_main, run_record  # noqa: E402
 from bench_real_rig import COUNTS, EXAMPLE, reference_moves, settled, volts_sd  # noqa: E402
 
@@ -50,13 +54,29 @@ def amplitudes(spec: str) -> list[tuple[float, float]]:
     return out
 
 
+def levels(spec: str, what: str) -> list[float]:
+    """``"1,2,3"`` → ``[1.0, 2.0, 3.0]`` mN·m: one or more shake amplitudes, each > 0 and once."""
+    out = []
+    for v in spec.split(","):
+        try:
+            x = float(v)
+        except ValueError:
+            x = math.nan
+        if not (0 < x < math.inf) or x in out:
+            raise SystemExit(f"--{what} {spec!r}: one or more shake amplitudes in mN·m, each > 0 and once, "
+                             "separated by ','")  # fmt: skip
+        out.append(x)
+    return out
+
+
 def _err(v) -> float:
     """A figure of a run, or infinity where the run diverged (None)."""
     return math.inf if v is None else float(v)
 
 
-def shaken(lg, log_dir: Path, mjcf: Path, amp: tuple[float, float], omega: float) -> dict:
-    """One closed-loop log's prediction with the shake ``amp`` (N·m) at ``omega`` (rad/s)."""
+def shaken_loop(lg, log_dir: Path, mjcf: Path, amp: tuple[float, float], omega: float):
+    """One closed-loop log's :class:`~heli_mj.sysid.closed_loop.ClosedLoop` with the shake ``amp`` (N·m) at
+    ``omega`` (rad/s), on from the reference's first step."""
     from heli_mj.sim.scenario import Disturbance
     from heli_mj.sysid.closed_loop import predict_closed_loop
 
@@ -64,12 +84,36 @@ def shaken(lg, log_dir: Path, mjcf: Path, amp: tuple[float, float], omega: float
     start = float(lg.t[moved[0]] - lg.t[0]) if moved.size else 0.0
     shake = Disturbance(type="sine", amplitude=amp, frequency=(omega, YAW_RATIO * omega), phase=(0.0, 1.0),
                         start=start) if any(amp) else None  # fmt: skip
-    cl = predict_closed_loop(lg, f"{EXAMPLE}:{log_dir.name.upper()}", mjcf=mjcf, encoder_counts=COUNTS,
-                             disturbance=shake)  # fmt: skip
+    return predict_closed_loop(lg, f"{EXAMPLE}:{log_dir.name.upper()}", mjcf=mjcf, encoder_counts=COUNTS,
+                               disturbance=shake)  # fmt: skip
+
+
+def shaken(lg, log_dir: Path, mjcf: Path, amp: tuple[float, float], omega: float) -> dict:
+    """One closed-loop log's prediction with the shake ``amp`` (N·m) at ``omega`` (rad/s)."""
+    cl = shaken_loop(lg, log_dir, mjcf, amp, omega)
     d = cl.as_dict()
     k = settled(cl)
     return {"rms": d["rms"], "iae_model": d["iae_model"], "iae_rig": d["iae_rig"],
-            "settled_volts_sd": {"rig": volts_sd(cl.volts_log, k), "model": volts_sd(cl.volts_model, k)}}  # fmt: skip
+            "settled_volts_sd": {"rig": volts_sd(cl.volts_log, k), "model": volts_sd(cl.volts_model, k)}}
+
+
+def fold_runs(omega: float):
+    """The runner :func:`_choice.choose_and_judge` takes: each ``(name, log)`` on the fold's ``params`` with a shake
+    of ``amp_mnm`` (mN·m, pitch and yaw)."""
+    from heli_mj.model.mjcf import rig_mjcf
+    from heli_mj.sysid.results import member_xml
+
+    def run(logs: list, params, tmp: Path, amp_mnm: tuple) -> list[dict]:
+        mjcf = tmp / "member.xml"
+        mjcf.write_text(member_xml(params, rig_mjcf("aero")), encoding="utf-8")
+        out = []
+        for name, lg in logs:
+            cl = shaken_loop(lg, Path(name), mjcf, (1e-3 * amp_mnm[0], 1e-3 * amp_mnm[1]), omega)
+            out.append({"log": name, "samples": lg.n,
+                        "closed_loop": {"controller": Path(name).name, "heli_mj": cl.as_dict()}})  # fmt: skip
+        return out
+
+    return run
 
 
 def rig_settled(logs: dict) -> dict:
@@ -92,6 +136,9 @@ def measure(args) -> dict:
         raise SystemExit("--data DIR is required (the folder of log.toml manifests)")
     data = Path(args.data)
     pairs = amplitudes(args.amplitudes)
+    pitch, yaw = (levels(spec, what) for spec, what in ((args.choose_pitch, "choose-pitch"),
+                                                        (args.choose_yaw, "choose-yaw")))  # fmt: skip
+    grid = [(0.0, 0.0)] + [(a, b) for a in [0.0, *pitch] for b in [0.0, *yaw] if (a, b) != (0.0, 0.0)]
     manifests = sorted(data.rglob("log.toml"))
     closed = [(p, read_manifest(p)) for p in manifests]
     closed = [(p, lg) for p, lg in closed if lg.reference is not None]
@@ -117,14 +164,18 @@ def measure(args) -> dict:
             rows.append({"amplitude_mNm": [1e3 * a for a in amp], "pooled_rms": pooled, "iae_worst": worst,
                          "smooth_settled_vp_sd": [min(smooth), max(smooth)],
                          "robust_settled_vp_sd": [min(robust), max(robust)], "logs": logs})  # fmt: skip
+    # left out: each experiment's loops choose the shake on the fold fitted without the other, judged on the other
+    folds = choose_and_judge(data, grid, fold_runs(args.frequency), key="amplitude_mNm")
     load_after = os.getloadavg()
     return {
         **run_record(load_before, load_after),
-        "settings": {"amplitudes": args.amplitudes, "frequency_rad_s": args.frequency, "yaw_ratio": YAW_RATIO},
+        "settings": {"amplitudes": args.amplitudes, "frequency_rad_s": args.frequency, "yaw_ratio": YAW_RATIO,
+                     "choose_pitch": args.choose_pitch, "choose_yaw": args.choose_yaw},
         "seconds": time.perf_counter() - t0,
         "fit": {"status": fit.status, "iterations": fit.fit["iterations"]},
         "rig_settled_vp_sd": rig_settled(rows[0]["logs"]),
         "rows": rows,
+        "folds": folds,
     }
 
 
@@ -162,6 +213,23 @@ def render(r: dict) -> str:
     for key in r["rows"][0]["logs"]:
         cells = [", ".join("—" if v is None else mrad(v) for v in row["logs"][key]["rms"]) for row in r["rows"]]
         lines.append(f"| {key} | " + " | ".join(cells) + " |")
+    for f in r.get("folds", []):
+        lines += ["", f"## Left out: {f['held_out']} (fit {f['fit_status']})", "",
+                  f"The member fitted on every log but {f['held_out']}'s; the shake chosen by the other experiment's "
+                  f"{len(f['chosen_on'])} closed loops (lowest geometric mean of the pooled RMS), then judged on the "
+                  "loops left out.", "",
+                  "| shake, pitch / yaw [mN·m] | chosen on: pooled RMS θ, φ [mrad] | worst IAE θ, φ |", "|---|---|---|"]
+        for g in f["grid"]:
+            a, p, w = g["amplitude_mNm"], g["pooled_rms"], g["iae_worst"]
+            mark = " **chosen**" if a == f["chosen"] else ""
+            lines.append(f"| {a[0]:g} / {a[1]:g}{mark} | {mrad(p[0])}, {mrad(p[1])} | "
+                         f"{100 * w[0]:.0f} %, {100 * w[1]:.0f} % |")  # fmt: skip
+        lines += ["", "| left out | shake, pitch / yaw [mN·m] | pooled RMS θ, φ [mrad] | worst IAE θ, φ |",
+                  "|---|---|---|---|"]  # fmt: skip
+        for label, j in f["left_out"].items():
+            a, p, w = j["amplitude_mNm"], j["pooled_rms"], j["iae_worst"]
+            lines.append(f"| {'none' if label == 'fit' else label} | {a[0]:g} / {a[1]:g} | {mrad(p[0])}, "
+                         f"{mrad(p[1])} | {100 * w[0]:.0f} %, {100 * w[1]:.0f} % |")  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
@@ -169,6 +237,10 @@ def add_arguments(ap) -> None:
     ap.add_argument("--data", help="the folder of Quanser Aero logs with log.toml manifests")
     ap.add_argument("--amplitudes", default="0,0;1,1;3,3;5,3",
                     help="pairs 'pitch,yaw' of the shake's amplitude, mN·m, separated by ';' (0,0: none)")  # fmt: skip
+    ap.add_argument("--choose-pitch", default="1,2,3",
+                    help="left out: the pitch shakes the folds choose from (beside 0), mN·m, separated by ','")
+    ap.add_argument("--choose-yaw", default="1,2,3,5",
+                    help="left out: the yaw shakes the folds choose from (beside 0), mN·m, separated by ','")
     ap.add_argument("--frequency", type=float, default=170.0,
                     help="the pitch shake's frequency, rad/s (default 170: a rotor at about 10 V)")  # fmt: skip
 

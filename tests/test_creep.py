@@ -222,3 +222,34 @@ def test_the_creep_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad):
     lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
     assert out.returncode == 2 and len(lines) == 1 and "creep dampings" in lines[0], out.stderr
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("bad", ["--choose-pitch=abc", "--choose-pitch=", "--choose-yaw=0", "--choose-yaw=1,1",
+                                 "--choose-pitch=inf", "--amplitudes=1"])  # fmt: skip
+def test_the_shake_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad):
+    """The shake study (benchmarks/dither_study.py) checks every amplitude it would try before it fits anything."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "dither_study.py"
+    out = subprocess.run([sys.executable, str(script), "--data", str(tmp_path), bad], capture_output=True, text=True,
+                         timeout=120)  # fmt: skip
+    lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
+    assert out.returncode == 2 and len(lines) == 1 and "mN·m" in lines[0], out.stderr
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("script", ["creep_study.py", "dither_study.py", "bench_real_rig.py"])
+def test_a_malformed_manifest_in_the_data_folder_is_one_line_and_exit_2(tmp_path, script):
+    """A log.toml the package refuses stops a real-rig study with the package's one line, not a traceback."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    (tmp_path / "log.toml").write_text('[signals]\nt = { file = "x.csv", column = 0 }\n', encoding="utf-8")
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / script
+    out = subprocess.run([sys.executable, str(path), "--data", str(tmp_path)], capture_output=True, text=True,
+                         timeout=120)  # fmt: skip
+    lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
+    assert out.returncode == 2 and len(lines) == 1 and "log.toml" in lines[0], out.stderr

@@ -1,0 +1,85 @@
+"""What the closed-loop choice studies share (``creep_study.py``, ``dither_study.py``): a candidate the fit's
+windows cannot see, chosen by one experiment's closed loops and judged on the other's.
+
+For each experiment of closed-loop logs (``closed-loop-nominal``, ``closed-loop-added-mass``) the member is
+fitted on every other log of the folder (``identify --rig aero``'s defaults, as ``bench_real_rig.py``'s folds).
+Each candidate of a grid then runs the other experiment's closed loops (each log's own controller); the one with
+the lowest geometric mean of the pooled pitch and yaw RMS is chosen and judged on the experiment left out, beside
+the grid's first candidate (the fit as it is). A run that diverges counts as an infinite error.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from bench_real_rig import CLOSED_LOOP, closed_loop_summary
+
+Runner = Callable[[list, object, Path, tuple], list]
+"""``run(logs, params, tmp, candidate)``: each ``(name, log)`` of ``logs`` in closed loop on the fitted ``params``
+with ``candidate``, as records ``{"log", "samples", "closed_loop": {"controller", "heli_mj"}}``."""
+
+
+def summary(runs: list[dict], logs: bool = False) -> dict:
+    """The pooled RMS and worst IAE of ``runs`` (and each log's RMS and IAE off the rig's, with ``logs``)."""
+    s = closed_loop_summary(runs, plants=("heli_mj",))["plants"]["heli_mj"]
+    diverged = [any(r["closed_loop"]["heli_mj"]["rms"][a] is None for r in runs) for a in range(2)]
+    out = {"pooled_rms": [math.inf if d else v for d, v in zip(diverged, s["rms"])], "iae_worst": s["iae_worst"]}
+    if logs:
+        out["logs"] = {}
+        for r in runs:
+            d = r["closed_loop"]["heli_mj"]
+            iae = [None if m is None else m / g - 1 for m, g in zip(d["iae_model"], d["iae_rig"])]
+            out["logs"][r["log"]] = {"rms": d["rms"], "iae": iae}
+    return out
+
+
+def experiments_of(data: Path) -> tuple[list[Path], dict, dict, list[str]]:
+    """The folder's manifests, their logs, each one's experiment (its folder in ``data``) and the closed-loop
+    experiments among them (both of :data:`bench_real_rig.CLOSED_LOOP`, or SystemExit)."""
+    from heli_mj.sysid.manifest import read_manifest
+
+    manifests = sorted(data.rglob("log.toml"))
+    logs = {p: read_manifest(p) for p in manifests}
+    experiment = {p: p.relative_to(data).parts[0] for p in manifests}
+    experiments = [e for e in CLOSED_LOOP if e in experiment.values()]
+    if len(experiments) < 2:
+        raise SystemExit(f"{data}: needs closed-loop logs of both {' and '.join(CLOSED_LOOP)}")
+    return manifests, logs, experiment, experiments
+
+
+def choose_and_judge(data: Path, grid: Sequence[tuple], run: Runner, *, key: str, extra=None) -> list[dict]:
+    """Per closed-loop experiment of ``data``: the fold's fit, every candidate of ``grid`` (the first: the fit as it
+    is) scored on the other experiment's loops, the chosen one and the first judged on the loops left out.
+
+    Each fold's record: ``held_out``, ``fit_status``, ``chosen_on``, ``grid`` (per candidate, under ``key``, its
+    pooled RMS, worst IAE and score), ``chosen``, ``left_out`` (``fit`` and ``chosen``: pooled and per log), and
+    what ``extra(fit)`` adds (a dict).
+    """
+    from heli_mj.model.mjcf import rig_mjcf
+    from heli_mj.sysid.member import identify_member
+
+    manifests, logs, experiment, experiments = experiments_of(data)
+    folds = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for held in experiments:
+            fit = identify_member([logs[p] for p in manifests if experiment[p] != held], rig_mjcf("aero"))
+            loops = [(str(p.parent.relative_to(data)), logs[p], experiment[p]) for p in manifests
+                     if experiment[p] in experiments]  # fmt: skip
+            choose = [(n, lg) for n, lg, e in loops if e != held]
+            judge = [(n, lg) for n, lg, e in loops if e == held]
+            rows = []
+            for candidate in grid:
+                s = summary(run(choose, fit.params, Path(tmp), candidate))
+                rows.append({key: list(candidate), **s, "score": math.sqrt(s["pooled_rms"][0] * s["pooled_rms"][1])})
+            best = min(rows, key=lambda r: r["score"])
+            judged = {}
+            for label, candidate in (("fit", tuple(grid[0])), ("chosen", tuple(best[key]))):
+                judged[label] = {key: list(candidate), **summary(run(judge, fit.params, Path(tmp), candidate),
+                                                                 logs=True)}  # fmt: skip
+            folds.append({"held_out": held, "fit_status": fit.status, **(extra(fit) if extra else {}),
+                          "chosen_on": [n for n, _ in choose], "grid": rows, "chosen": best[key],
+                          "left_out": judged})  # fmt: skip
+    return folds
