@@ -318,7 +318,8 @@ class Controller:
         self.nominal = nominal if nominal is not None else nominal_params()
         if isinstance(self.nominal, RigParams):  # a family member: its own rigid body, the yaw's cos θ included
             yaw_projection = True
-            self.model = RigTwin(self.nominal)
+            # the rotors' torque ripple is a shake about the mean, not a torque a model-based law should cancel
+            self.model = RigTwin(dataclasses.replace(self.nominal, ripple_p=0.0, ripple_y=0.0))
         else:
             self.model = AnalyticModel(self.nominal, yaw_projection=yaw_projection)
         self.yaw_projection = bool(yaw_projection)

@@ -309,9 +309,10 @@ def run_member(path, duration: float = 10.0, seed: int = 0, label: str = "member
         data = mujoco.MjData(model)
         full = np.zeros((model.nv, model.nv))
         err_m, err_h, err_a = np.zeros(2), np.zeros(2), np.zeros(2)
-        for _ in range(200):
+        for k in range(200):
             x = np.concatenate([rng.uniform([-1.5, -5, -np.pi, -5], [1.5, 5, np.pi, 5]), rng.uniform(-vmax, vmax)])
             v = rng.uniform(-vmax, vmax)
+            data.time = t = 0.0173 * k  # the rotors' torque ripple follows the time
             data.qpos[iq], data.qvel[iv] = x[0::2][:2], x[1::2][:2]
             for j, a in enumerate(acts):
                 if a >= 0:
@@ -321,11 +322,11 @@ def run_member(path, duration: float = 10.0, seed: int = 0, label: str = "member
             mujoco.mj_fullM(model, data, full)
             m_an = twin.mass_matrix(x[0])
             err_m = np.maximum(err_m, np.abs(full[np.ix_(iv, iv)] - m_an).max(axis=1) / np.abs(m_an).max())
-            h_an = twin.bias(x) + np.array([params.Bp * x[1], params.By * x[3]]) - twin.spin_torques(x, v)
+            h_an = twin.bias(x) + np.array([params.Bp * x[1], params.By * x[3]]) - twin.spin_torques(x, v, t)
             h_mj = data.qfrc_bias[iv] - data.qfrc_passive[iv]  # passive: damping and the rotors' spin reaction
             scale = max(np.abs(h_an).max(), params.m * params.g * max(abs(params.lx), abs(params.lz)), 1e-300)
             err_h = np.maximum(err_h, np.abs(h_mj - h_an) / scale)
-            acc = twin.derivative(x[None], v[None])[0][[1, 3]]
+            acc = twin.derivative(x[None], v[None], t)[0][[1, 3]]
             err_a = np.maximum(err_a, np.abs(data.qacc[iv] - acc) / max(np.abs(acc).max(), 1e-300))
         b = BOUNDS["terms"]
         for what, e in (("mass matrix", err_m), ("bias, damping, spin reaction", err_h),
@@ -340,7 +341,7 @@ def run_member(path, duration: float = 10.0, seed: int = 0, label: str = "member
         ref = np.empty_like(mj)
         ref[0] = x = x0
         for k in range(volts.shape[0]):
-            ref[k + 1] = x = twin.step(x, volts[k], dt)
+            ref[k + 1] = x = twin.step(x, volts[k], dt, t=k * dt)
         dev = np.abs(mj - ref).max(axis=0)
         bt = BOUNDS["trajectory"]
         for j, name in enumerate(names):
@@ -361,15 +362,15 @@ def _member_convergence(path, twin, vmax, label: str, duration: float = 0.5, dts
     # not be one; nor is a calibrated member's stiff friction constraint at steps of 8 ms)
     x0 = np.array([[0.3, -1.5, 0.5, 2.0, 0.0, 0.0]])
     v = np.array([[0.3, 0.8]]) * vmax
-    sol = solve_ivp(lambda _t, y: twin.derivative(y[None], v)[0], (0.0, duration), x0[0], method="DOP853",
+    sol = solve_ivp(lambda t, y: twin.derivative(y[None], v, t)[0], (0.0, duration), x0[0], method="DOP853",
                     rtol=1e-13, atol=1e-14)  # fmt: skip
     exact = sol.y[:, -1]
     errs = {f"{label}: the family's twin RK4": [], f"{label}: MuJoCo RK4": []}
     for dt in dts:
         n = int(round(duration / dt))
         x = x0
-        for _ in range(n):
-            x = twin.step(x, v, dt)
+        for k in range(n):
+            x = twin.step(x, v, dt, t=k * dt)
         model = load_rig(path, timestep=dt)
         xm = simulate_member(model, x0, np.repeat(v[None], n, 0))[-1, 0]
         errs[f"{label}: the family's twin RK4"].append(np.abs(x[0] - exact)[[0, 2]])

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +37,7 @@ _PROBE = (
     '<mujoco><worldbody><body><joint name="j"/><geom size="1"/><site name="s"/></body></worldbody>'
     '<actuator><general site="s" dyntype="filter" gainprm="1" ctrlrange="-1 1"/></actuator></mujoco>'
 )
+_PROBE_TIME = 1234.56789012345  # s: mjData.time is found where a probe's data holds it
 _NU_OFFSET = 16  # mjModel: mjtSize nq, nv, nu, … (mjmodel.h); checked against a probe below
 
 
@@ -46,12 +48,14 @@ class _Layout:
     Attributes:
       model: ``mjModel`` field name → offset of its pointer (``actuator_gainprm`` …).
       data: ``mjData`` field name → offset of its pointer (``act`` …).
+      time: offset of ``mjData.time`` (a value, not a pointer).
       user, filt: ``mjGAIN_USER`` and ``mjDYN_FILTER``.
       stride_dyn: ``dynprm`` values per actuator (mjNDYN).
     """
 
     model: dict[str, int]
     data: dict[str, int]
+    time: int
     user: int
     filt: int
     stride_dyn: int
@@ -73,8 +77,13 @@ def _struct_layout() -> _Layout:
         raise ModelFileError("cannot locate mjModel.nu in this MuJoCo: the rotor callbacks are unavailable")
     model = {f: _pointer_offset(mp, getattr(probe, f).ctypes.data, f"mjModel.{f}", 8192) for f in _MODEL_FIELDS}
     dat = {f: _pointer_offset(dp, getattr(data, f).ctypes.data, f"mjData.{f}", 1 << 17) for f in _DATA_FIELDS}
+    data.time = _PROBE_TIME  # a value no other word of a fresh mjData holds
+    time = _pointer_offset(dp, ctypes.c_uint64.from_buffer(ctypes.c_double(_PROBE_TIME)).value, "mjData.time", 1 << 17)
+    data.time = 2.0 * _PROBE_TIME
+    if ctypes.c_double.from_address(dp + time).value != 2.0 * _PROBE_TIME:
+        raise ModelFileError("cannot locate mjData.time in this MuJoCo: the rotors' torque ripple is unavailable")
     user, filt = int(mujoco.mjtGain.mjGAIN_USER), int(mujoco.mjtDyn.mjDYN_FILTER)
-    return _Layout(model, dat, user, filt, probe.actuator_dynprm.shape[1])
+    return _Layout(model, dat, time, user, filt, probe.actuator_dynprm.shape[1])
 
 
 def _apply_ft():
@@ -92,6 +101,7 @@ def _memory_reads():
     """Numba intrinsics that read MuJoCo's structs, each a few lines of LLVM IR.
 
     ``word(base, offset)``: the 64-bit word at byte ``offset`` of ``base`` (a struct's pointer field);
+    ``field64(base, offset)``: the double there (a struct's scalar field);
     ``f64``, ``i32``, ``u8`` (widened to int32): the value at an address; ``ptr``: an address as a pointer.
     """
     import llvmlite.ir as ir
@@ -105,6 +115,14 @@ def _memory_reads():
             return builder.load(builder.bitcast(ptr, ir.IntType(64).as_pointer()))
 
         return types.uint64(types.voidptr, types.int64), codegen
+
+    @intrinsic
+    def _field64(typingctx, base, offset):
+        def codegen(context, builder, signature, args):
+            ptr = builder.gep(builder.bitcast(args[0], ir.IntType(8).as_pointer()), [args[1]])
+            return builder.load(builder.bitcast(ptr, ir.DoubleType().as_pointer()))
+
+        return types.float64(types.voidptr, types.int64), codegen
 
     @intrinsic
     def _f64(typingctx, address):
@@ -134,7 +152,7 @@ def _memory_reads():
 
         return types.voidptr(types.uint64), codegen
 
-    return _word, _f64, _i32, _u8, _ptr
+    return _word, _f64, _i32, _u8, _ptr, _field64
 
 
 def _gain_callback(layout: _Layout, reads):
@@ -143,7 +161,7 @@ def _gain_callback(layout: _Layout, reads):
     import numba
     from numba import types
 
-    _word, _f64, _i32, _, _ = reads
+    _word, _f64, _i32, _, _, _ = reads
     off_gain, off_adr = layout.model["actuator_gainprm"], layout.model["actuator_actadr"]
     off_act = layout.data["act"]
 
@@ -166,20 +184,22 @@ def _spin_callback(layout: _Layout, reads, apply_ft_fn):
     import numba
     from numba import types
 
-    _word, _f64, _i32, _u8, _ptr = reads
+    _word, _f64, _i32, _u8, _ptr, _field64 = reads
     mo, do = layout.model, layout.data
     off_gain, off_adr, off_gtype = mo["actuator_gainprm"], mo["actuator_actadr"], mo["actuator_gaintype"]
     off_dtype, off_dyn, off_trn = mo["actuator_dyntype"], mo["actuator_dynprm"], mo["actuator_trnid"]
     off_range, off_lim, off_sbody = mo["actuator_ctrlrange"], mo["actuator_ctrllimited"], mo["site_bodyid"]
     off_act, off_ctrl, off_sxpos, off_sxmat = do["act"], do["ctrl"], do["site_xpos"], do["site_xmat"]
     off_passive, off_cvel = do["qfrc_passive"], do["cvel"]
-    user, filt, stride_dyn = layout.user, layout.filt, layout.stride_dyn
+    user, filt, stride_dyn, off_time = layout.user, layout.filt, layout.stride_dyn, layout.time
 
     @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
     def spin_reaction(m, d):
         # a signed-square rotor with gainprm[1] = w: a torque w·ȧ about its site's z axis n, ȧ = (u − a)/τ,
-        # and the gyroscopic w·a·(ω × n) of the beam's rotation ω
+        # and the gyroscopic w·a·(ω × n) of the beam's rotation ω; with gainprm[3:6] = (r, Ω, φ) its torque
+        # ripple r·a·|a|·sin(Ω·t + φ) about n too
         nu = numba.int64(_word(m, _NU_OFFSET))
+        t = _field64(d, off_time)
         buf = np.zeros(9)
         for i in range(nu):
             if _i32(_word(m, off_gtype) + numba.uint64(i * 4)) != user:
@@ -187,8 +207,9 @@ def _spin_callback(layout: _Layout, reads, apply_ft_fn):
             if _i32(_word(m, off_dtype) + numba.uint64(i * 4)) != filt:
                 continue
             w = _f64(_word(m, off_gain) + numba.uint64((i * _GAIN_STRIDE + 1) * 8))
+            r = _f64(_word(m, off_gain) + numba.uint64((i * _GAIN_STRIDE + 3) * 8))
             tau = _f64(_word(m, off_dyn) + numba.uint64(i * stride_dyn * 8))
-            if w == 0.0 or tau <= 0.0:
+            if (w == 0.0 and r == 0.0) or tau <= 0.0:
                 continue
             u = _f64(_word(d, off_ctrl) + numba.uint64(i * 8))
             if _u8(_word(m, off_lim) + numba.uint64(i)) != 0:
@@ -198,6 +219,10 @@ def _spin_callback(layout: _Layout, reads, apply_ft_fn):
             adr = _i32(_word(m, off_adr) + numba.uint64(i * 4))
             a = _f64(_word(d, off_act) + numba.uint64(adr * 8))
             torque = w * (u - a) / tau
+            if r != 0.0:
+                big_w = _f64(_word(m, off_gain) + numba.uint64((i * _GAIN_STRIDE + 4) * 8))
+                phase = _f64(_word(m, off_gain) + numba.uint64((i * _GAIN_STRIDE + 5) * 8))
+                torque += r * a * abs(a) * math.sin(big_w * t + phase)
             site = _i32(_word(m, off_trn) + numba.uint64(i * 8))
             body = _i32(_word(m, off_sbody) + numba.uint64(site * 4))
             xmat = _word(d, off_sxmat) + numba.uint64(site * 72)

@@ -51,7 +51,7 @@ from heli_mj.model.params import P_N, RigParams
 (Q_MPP, Q_JY, Q_JC, Q_M, Q_LX, Q_LZ, Q_G, Q_BP, Q_BY, Q_FP, Q_FY, Q_RP, Q_RY, Q_BREFP, Q_BREFY,
  Q_KPP, Q_KYP, Q_KPY, Q_KYY, Q_GP, Q_GY, Q_TP, Q_TY, Q_SP, Q_SY, Q_VP, Q_VY,
  Q_WP, Q_WY, Q_SPP, Q_SYP, Q_SPY, Q_SYY, Q_GYP, Q_GYY, Q_REVP, Q_REVY, Q_CT, Q_ST,
- Q_HELDP, Q_HELDY) = range(P_N)  # fmt: skip
+ Q_RIPP, Q_RIPY, Q_RIPWP, Q_RIPWY, Q_RIPPHP, Q_RIPPHY, Q_HELDP, Q_HELDY) = range(P_N)  # fmt: skip
 
 
 def _deriv():
@@ -75,7 +75,13 @@ def _deriv():
         return a0 + f / mass
 
     @numba.njit(cache=True, inline="always")
-    def deriv(x0, x1, x3, x4, x5, u0, u1, P, p):
+    def ripple(a, amp, w, phase, t):
+        if amp == 0.0:
+            return 0.0
+        return amp * a * abs(a) * math.sin(w * t + phase)
+
+    @numba.njit(cache=True, inline="always")
+    def deriv(x0, x1, x3, x4, x5, u0, u1, P, p, t):
         c, s = math.cos(x0), math.sin(x0)
         ci = c * P[p, Q_CT] - s * P[p, Q_ST]  # cos and sin of θ + tilt: the beam's principal axes
         si = s * P[p, Q_CT] + c * P[p, Q_ST]
@@ -88,7 +94,9 @@ def _deriv():
         fy = force(x5, u1, P[p, Q_GY], P[p, Q_TY], P[p, Q_SY], P[p, Q_REVY])
         da4 = (u0 - x4) / P[p, Q_TP] if P[p, Q_TP] > 0.0 else 0.0
         da5 = (u1 - x5) / P[p, Q_TY] if P[p, Q_TY] > 0.0 else 0.0
-        wp, wy = P[p, Q_WP] * da4, P[p, Q_WY] * da5  # the rotors' spin reaction torques
+        wp, wy = P[p, Q_WP] * da4, P[p, Q_WY] * da5  # the rotors' spin reaction torques, with their ripple
+        wp += ripple(x4, P[p, Q_RIPP], P[p, Q_RIPWP], P[p, Q_RIPPHP], t)
+        wy += ripple(x5, P[p, Q_RIPY], P[p, Q_RIPWY], P[p, Q_RIPPHY], t)
         tp = P[p, Q_KPP] * fp + P[p, Q_KPY] * fy + P[p, Q_SPP] * wp + P[p, Q_SPY] * wy
         ty = c * (P[p, Q_KYP] * fp + P[p, Q_KYY] * fy + P[p, Q_SYP] * wp + P[p, Q_SYY] * wy)
         gyro = s * (P[p, Q_WP] * x4 * P[p, Q_GYP] + P[p, Q_WY] * x5 * P[p, Q_GYY])  # the rotors' angular momentum
@@ -115,8 +123,9 @@ def _kernels():
     deriv = _deriv()
 
     @numba.njit(**KERNEL)
-    def rk4(x, v, P, dt, nstep, out):
-        """``nstep`` RK4 steps of states ``x`` ``(N, 6)`` (θ, θ̇, φ, φ̇, a_p, a_y), volts ``(N, 2)`` clipped."""
+    def rk4(x, v, P, dt, nstep, out, t0):
+        """``nstep`` RK4 steps of states ``x`` ``(N, 6)`` (θ, θ̇, φ, φ̇, a_p, a_y), volts ``(N, 2)`` clipped, from
+        the time ``t0`` s."""
         shared = P.shape[0] == 1
         h2 = 0.5 * dt
         for i in range(x.shape[0]):
@@ -124,14 +133,15 @@ def _kernels():
             u0 = min(max(v[i, 0], -P[p, Q_VP]), P[p, Q_VP])
             u1 = min(max(v[i, 1], -P[p, Q_VY]), P[p, Q_VY])
             y0, y1, y2, y3, y4, y5 = x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5]
-            for _ in range(nstep):
-                k1 = deriv(y0, y1, y3, y4, y5, u0, u1, P, p)
+            for j in range(nstep):
+                t = t0 + j * dt  # MuJoCo's RK4 stages see t, t + dt/2 (twice) and t + dt
+                k1 = deriv(y0, y1, y3, y4, y5, u0, u1, P, p, t)
                 z1, z3 = y1 + h2 * k1[0], y3 + h2 * k1[1]
-                k2 = deriv(y0 + h2 * y1, z1, z3, y4 + h2 * k1[2], y5 + h2 * k1[3], u0, u1, P, p)
+                k2 = deriv(y0 + h2 * y1, z1, z3, y4 + h2 * k1[2], y5 + h2 * k1[3], u0, u1, P, p, t + h2)
                 w1, w3 = y1 + h2 * k2[0], y3 + h2 * k2[1]
-                k3 = deriv(y0 + h2 * z1, w1, w3, y4 + h2 * k2[2], y5 + h2 * k2[3], u0, u1, P, p)
+                k3 = deriv(y0 + h2 * z1, w1, w3, y4 + h2 * k2[2], y5 + h2 * k2[3], u0, u1, P, p, t + h2)
                 e1, e3 = y1 + dt * k3[0], y3 + dt * k3[1]
-                k4 = deriv(y0 + dt * w1, e1, e3, y4 + dt * k3[2], y5 + dt * k3[3], u0, u1, P, p)
+                k4 = deriv(y0 + dt * w1, e1, e3, y4 + dt * k3[2], y5 + dt * k3[3], u0, u1, P, p, t + dt)
                 sixth = dt / 6.0
                 y0 = y0 + sixth * (y1 + 2.0 * z1 + 2.0 * w1 + e1)
                 y2 = y2 + sixth * (y3 + 2.0 * z3 + 2.0 * w3 + e3)
@@ -142,26 +152,26 @@ def _kernels():
             out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4], out[i, 5] = y0, y1, y2, y3, y4, y5
 
     @numba.njit(**KERNEL)
-    def derivative(x, v, P, out):
+    def derivative(x, v, P, out, t):
         shared = P.shape[0] == 1
         for i in range(x.shape[0]):
             p = 0 if shared else i
             u0 = min(max(v[i, 0], -P[p, Q_VP]), P[p, Q_VP])
             u1 = min(max(v[i, 1], -P[p, Q_VY]), P[p, Q_VY])
-            a = deriv(x[i, 0], x[i, 1], x[i, 3], x[i, 4], x[i, 5], u0, u1, P, p)
+            a = deriv(x[i, 0], x[i, 1], x[i, 3], x[i, 4], x[i, 5], u0, u1, P, p, t)
             out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4], out[i, 5] = x[i, 1], a[0], x[i, 3], a[1], a[2], a[3]
 
     @numba.njit(**dict(KERNEL, nogil=True))
     def replay(x, volts, P, dt, nstep, out, scratch):
         """States ``x`` ``(N, 6)`` through ``volts`` ``(L, N, 2)`` (each held a sample: ``nstep`` RK4 steps of
-        ``dt``): the angles at every sample into ``out`` ``(L, N, 2)``; ``x`` ends at the last sample
-        (``scratch``: ``(N, 6)``). Releases the GIL: chunks of environments may run on threads."""
+        ``dt``), each from the time 0: the angles at every sample into ``out`` ``(L, N, 2)``; ``x`` ends at the last
+        sample (``scratch``: ``(N, 6)``). Releases the GIL: chunks of environments may run on threads."""
         for i in range(x.shape[0]):
             row = P[i : i + 1] if P.shape[0] > 1 else P
             a, b = x[i : i + 1], scratch[i : i + 1]
             out[0, i, 0], out[0, i, 1] = a[0, 0], a[0, 2]
             for k in range(volts.shape[0] - 1):
-                rk4(a, volts[k, i : i + 1], row, dt, nstep, b)
+                rk4(a, volts[k, i : i + 1], row, dt, nstep, b, k * nstep * dt)
                 for j in range(6):
                     a[0, j] = b[0, j]
                 out[k + 1, i, 0], out[k + 1, i, 1] = a[0, 0], a[0, 2]
@@ -175,6 +185,14 @@ def kernels():
     return _kernels()
 
 
+def _time(t: float) -> float:
+    """``t`` as the kernels' time, s (finite)."""
+    t = float(t)
+    if not math.isfinite(t):
+        raise InputError(f"the time must be finite, got {t}")
+    return t
+
+
 class RigTwin:
     """The family's analytic model of one member, batched: states ``(N, 6)`` = θ, θ̇, φ, φ̇, a_p, a_y.
 
@@ -185,35 +203,38 @@ class RigTwin:
         self.params = params
         self.table = np.ascontiguousarray(params.table())
 
-    def step(self, x: np.ndarray, volts: np.ndarray, dt: float, nstep: int = 1) -> np.ndarray:
-        """``nstep`` RK4 steps of ``dt`` s with the volts held (clipped to the limits)."""
+    def step(self, x: np.ndarray, volts: np.ndarray, dt: float, nstep: int = 1, t: float = 0.0) -> np.ndarray:
+        """``nstep`` RK4 steps of ``dt`` s with the volts held (clipped to the limits), from the time ``t`` s (the
+        rotors' torque ripple, :attr:`~heli_mj.model.params.RigParams.ripple_p`, follows it)."""
         x = np.ascontiguousarray(x, dtype=float)
         v = np.ascontiguousarray(volts, dtype=float)
         if x.ndim != 2 or x.shape[1] != 6 or v.shape != (x.shape[0], 2):
             raise InputError(f"states must be (N, 6) and volts (N, 2), got {x.shape} and {v.shape}")
         out = np.empty_like(x)
-        kernels()[0](x, v, self.table, float(dt), int(nstep), out)
+        kernels()[0](x, v, self.table, float(dt), int(nstep), out, _time(t))
         return out
 
-    def derivative(self, x: np.ndarray, volts: np.ndarray) -> np.ndarray:
-        """``ẋ`` ``(N, 6)``."""
+    def derivative(self, x: np.ndarray, volts: np.ndarray, t: float = 0.0) -> np.ndarray:
+        """``ẋ`` ``(N, 6)`` at the time ``t`` s."""
         x = np.ascontiguousarray(x, dtype=float)
         out = np.empty_like(x)
-        kernels()[1](x, np.ascontiguousarray(volts, dtype=float), self.table, out)
+        kernels()[1](x, np.ascontiguousarray(volts, dtype=float), self.table, out, _time(t))
         return out
 
     def mass_matrix(self, theta: float) -> np.ndarray:
         """``diag(Mpp, Jy + Jc·cos²(θ + tilt) + m·d²)``, kg·m²."""
         return np.diag([self.params.Mpp, self.params.yaw_inertia(theta)])
 
-    def spin_torques(self, x: np.ndarray, volts: np.ndarray) -> np.ndarray:
-        """The rotors' spin reaction ``[pitch, yaw]`` torques, N·m, at state ``x`` ``(6,)`` and ``volts`` ``(2,)``
-        (clipped): ``spin·ȧ`` about each rotor's axis and the gyroscopic torque of its angular momentum (MuJoCo
-        applies both as a passive force)."""
+    def spin_torques(self, x: np.ndarray, volts: np.ndarray, t: float = 0.0) -> np.ndarray:
+        """The rotors' spin reaction ``[pitch, yaw]`` torques, N·m, at state ``x`` ``(6,)``, ``volts`` ``(2,)``
+        (clipped) and time ``t``: ``spin·ȧ`` and the torque ripple about each rotor's axis, and the gyroscopic torque
+        of its angular momentum (MuJoCo applies them as a passive force)."""
         p = self.params
         u = np.clip(volts, [-p.Vp_max, -p.Vy_max], [p.Vp_max, p.Vy_max])
         wp = p.spin_p * (u[0] - x[4]) / p.tau_p if p.tau_p > 0 else 0.0
         wy = p.spin_y * (u[1] - x[5]) / p.tau_y if p.tau_y > 0 else 0.0
+        wp += p.ripple_p * x[4] * abs(x[4]) * math.sin(p.ripple_w_p * t + p.ripple_phase_p)
+        wy += p.ripple_y * x[5] * abs(x[5]) * math.sin(p.ripple_w_y * t + p.ripple_phase_y)
         gyro = math.sin(x[0]) * (p.spin_p * x[4] * p.Gp + p.spin_y * x[5] * p.Gy)
         yaw = math.cos(x[0]) * (p.Syp * wp + p.Syy * wy) - gyro * x[1]
         return np.array([p.Spp * wp + p.Spy * wy + gyro * x[3], yaw])

@@ -420,6 +420,10 @@ def _rig_writes(model: mujoco.MjModel, p: "RigParams") -> Iterator[FieldWrite]:
             if not rev > 0:
                 raise ParameterError(f"actuator {name!r}: the reverse thrust ratio must be > 0, got {rev}")
             yield "actuator_gainprm", (act, 2), rev
+            for k, v in enumerate(ripple_of(p, col)):  # the rotor's torque ripple (gainprm[3:6])
+                yield "actuator_gainprm", (act, 3 + k), v
+        elif (p.ripple_p, p.ripple_y)[col] != 0.0:
+            raise ParameterError(f"actuator {name!r}: a torque ripple needs a signed-square rotor (gaintype user)")
         if tau != tau_old:
             if tau_old == 0.0 or tau == 0.0:
                 raise ParameterError(f"actuator {name!r}: a motor lag is the model's structure (dyntype), not writable")
@@ -455,7 +459,8 @@ LINEAR, SIGNED_SQUARE = "linear", "signed-square"
 _COLUMNS = {name: i for i, name in enumerate(
     ("Mpp", "Jy", "Jc", "m", "lx", "lz", "g", "Bp", "By", "Fp", "Fy", "Rp", "Ry", "bp", "by",
      "Kpp", "Kyp", "Kpy", "Kyy", "gain_p", "gain_y", "tau_p", "tau_y", "map_p", "map_y", "Vp_max", "Vy_max",
-     "spin_p", "spin_y", "Spp", "Syp", "Spy", "Syy", "Gp", "Gy", "rev_p", "rev_y", "cos_tilt", "sin_tilt")
+     "spin_p", "spin_y", "Spp", "Syp", "Spy", "Syy", "Gp", "Gy", "rev_p", "rev_y", "cos_tilt", "sin_tilt",
+     "ripple_p", "ripple_y", "ripple_w_p", "ripple_w_y", "ripple_phase_p", "ripple_phase_y")
 )}  # fmt: skip
 HELD_COLUMNS = (len(_COLUMNS), len(_COLUMNS) + 1)
 """The twin's table columns past the parameters: an axis (pitch, yaw) held still from outside in the replayed log
@@ -497,6 +502,15 @@ class RigParams:
         level at θ = 0, the encoders' zero, while its axis of least inertia is level at θ = −tilt. ``Jy`` and
         ``Jc`` are then of the principal inertias and ``cos²θ`` of the yaw inertia is ``cos²(θ + tilt)``;
         gravity and the rotors stay in the beam frame. 0: aligned.
+      ripple_p, ripple_y: the ripple of a signed-square rotor's torque about its own axis, N·m per V² of its speed
+        state: ``ripple·a·|a|·sin(ripple_w·t + ripple_phase)`` on the beam (``t`` the simulation's time, from 0 at
+        its first state), which the joints feel as the spin reaction's torque (:attr:`Spp` …). A rotor's drag and
+        its motor's torque are not smooth; the spinning rotors shake the rig, and a shake larger than a joint's
+        Coulomb level keeps it from sticking (``mjcf/README.md``, "The rotors' torque ripple"). MJCF: the
+        actuator's ``gainprm[3]``; 0: none.
+      ripple_w_p, ripple_w_y: the ripple's angular frequency, rad/s (``gainprm[4]``; the family's rotors near
+        hover turn at about 170 rad/s, the ripple's frequency is held there rather than following the speed).
+      ripple_phase_p, ripple_phase_y: its phase at ``t = 0``, rad (``gainprm[5]``).
     """
 
     Mpp: float
@@ -537,6 +551,12 @@ class RigParams:
     rev_p: float = 1.0
     rev_y: float = 1.0
     tilt: float = 0.0
+    ripple_p: float = 0.0
+    ripple_y: float = 0.0
+    ripple_w_p: float = 0.0
+    ripple_w_y: float = 0.0
+    ripple_phase_p: float = 0.0
+    ripple_phase_y: float = 0.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -712,6 +732,12 @@ def rig_params(model) -> RigParams:
     if any(r < 0 for r in revs):
         raise ModelFileError(f"a rotor's reverse thrust ratio (its third gainprm) must be >= 0 (0: 1), got {revs}")
     revs = [r if r > 0 else 1.0 for r in revs]
+    ripples = [tuple(float(v) for v in model.actuator_gainprm[ids[n], 3:6]) if mp == SIGNED_SQUARE else (0.0,) * 3
+               for n, mp in zip(("Vp", "Vy"), maps)]  # fmt: skip
+    for name, r in zip(("Vp", "Vy"), ripples):
+        why = ripple_problem(*r)
+        if why is not None:
+            raise ModelFileError(f"actuator {name!r}: {why}")
     k0, s0 = _moments(model, ids, 0.0), _spin_moments(model, ids, 0.0)
     gyro = _gyro_factors(model, ids)
     # the family's geometry: the pitch torques do not depend on θ, the yaw torques go as cos θ
@@ -740,7 +766,36 @@ def rig_params(model) -> RigParams:
         spin_p=spins[0], spin_y=spins[1],
         Spp=float(s0[0, 0]), Syp=float(s0[1, 0]), Spy=float(s0[0, 1]), Syy=float(s0[1, 1]),
         Gp=gyro[0], Gy=gyro[1], rev_p=revs[0], rev_y=revs[1], tilt=tilt,
+        ripple_p=ripples[0][0], ripple_y=ripples[1][0], ripple_w_p=ripples[0][1], ripple_w_y=ripples[1][1],
+        ripple_phase_p=ripples[0][2], ripple_phase_y=ripples[1][2],
     )  # fmt: skip
+
+
+RIPPLES = ("ripple_p", "ripple_y")
+"""The rotors' torque ripple amplitudes (:attr:`RigParams.ripple_p`), pitch rotor then yaw rotor."""
+
+
+def ripple_of(p: RigParams, rotor: int) -> tuple[float, float, float]:
+    """Rotor ``rotor``'s (0: pitch, 1: yaw) torque ripple ``(amplitude, frequency, phase)``, as its ``gainprm[3:6]``
+    (ParameterError where it is none a rotor can have: :func:`ripple_problem`)."""
+    r = ((p.ripple_p, p.ripple_w_p, p.ripple_phase_p), (p.ripple_y, p.ripple_w_y, p.ripple_phase_y))[rotor]
+    why = ripple_problem(*r)
+    if why is not None:
+        raise ParameterError(f"{('Vp', 'Vy')[rotor]}: {why}")
+    return r
+
+
+def ripple_problem(amplitude: float, frequency: float, phase: float) -> str | None:
+    """Why a torque ripple is none the family's rotors can have (None: it can): every value finite, the amplitude
+    (N·m/V²) ≥ 0, and a frequency > 0 rad/s wherever the amplitude is not 0."""
+    if not all(math.isfinite(v) for v in (amplitude, frequency, phase)):
+        return (f"the torque ripple (gainprm[3:6]: amplitude, rad/s, phase) must be finite, got "
+                f"{amplitude:g}, {frequency:g}, {phase:g}")
+    if amplitude < 0:
+        return f"the torque ripple's amplitude (gainprm[3]) must be >= 0 N·m/V², got {amplitude:g}"
+    if amplitude > 0 and not frequency > 0:
+        return f"a torque ripple needs a frequency (gainprm[4]) > 0 rad/s, got {frequency:g}"
+    return None
 
 
 MJ_MINVAL = 1e-15

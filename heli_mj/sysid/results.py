@@ -522,7 +522,7 @@ def member_xml(params: RigParams, base_path: str | os.PathLike) -> str:
       ModelFileError: a named element that is not in the base file itself.
       ParameterError: parameters that are no physical member's (:func:`not_rigid`).
     """
-    from heli_mj.model.params import impedance_changed
+    from heli_mj.model.params import impedance_changed, ripple_of
 
     a_x, quat, solimp = _beam_base(base_path)
     doc = _BaseMjcf(Path(base_path))
@@ -548,15 +548,22 @@ def member_xml(params: RigParams, base_path: str | os.PathLike) -> str:
     for axis, joint in enumerate(("pitch", "yaw")):  # a friction that creeps more or less than the base's
         if impedance_changed(p, solimp[axis, 0], axis):
             doc.named("joint", joint).set("solimpfriction", _vec([p.impedance(axis), *solimp[axis, 1:]]))
-    for act, gain, tau, k_own, k_cross, spin, sq, rev in (
+    for rotor, (act, gain, tau, k_own, k_cross, spin, sq, rev) in enumerate((
         ("Vp", p.gain_p, p.tau_p, p.Kpp, p.Kyp, p.spin_p, p.map_p == "signed-square", p.rev_p),
         ("Vy", p.gain_y, p.tau_y, p.Kyy, p.Kpy, p.spin_y, p.map_y == "signed-square", p.rev_y),
-    ):
+    )):
         el = doc.named("general", act)
         site = doc.named("site", "pitch_rotor" if act == "Vp" else "yaw_rotor")
         arm = abs(float(site.get("pos").split()[0]))
         own = _num(gain * k_own / arm)
-        el.set("gainprm", (f"{own} {_num(spin)}" + (f" {_num(rev)}" if rev != 1.0 else "")) if sq else own)
+        if sq:
+            ripple = ripple_of(p, rotor)  # the torque ripple, gainprm[3:6] (after the reverse ratio)
+            tail = [rev, *ripple] if ripple[0] else ([rev] if rev != 1.0 else [])
+            el.set("gainprm", " ".join([own, _num(spin), *map(_num, tail)]))
+        elif (p.ripple_p, p.ripple_y)[rotor]:
+            raise ParameterError(f"actuator {act!r}: a torque ripple needs a signed-square rotor (gaintype user)")
+        else:
+            el.set("gainprm", own)
         el.set("gear", f"0 0 1 0 0 {_num(k_cross / k_own * arm)}")
         el.set("dynprm", _num(tau))
     return doc.text() + "\n"

@@ -1,0 +1,183 @@
+"""An experiment on the Aero's closed loops: the rotors' torque ripple, chosen by the loops and judged left out.
+
+``python benchmarks/ripple_study.py --data DIR [--pitch-rotor "1,2,3"] [--yaw-rotor "0.5,1,2"] [--out JSON]
+[--md FILE]``
+
+A rotor's drag and its motor's torque are not smooth: about its own axis each rotor torques the beam by
+``r·a·|a|·sin(Ω·t + φ)`` (``heli_mj.model.params.RigParams.ripple_p``, ``ripple_y``; ``a`` its speed state in
+volts). The main (pitch) rotor's axis is the beam's normal, so its ripple shakes the yaw; the tail (yaw) rotor's is
+the pitch axis, so its ripple shakes the pitch. A shake larger than a joint's Coulomb level keeps it from sticking
+(``benchmarks/dither_study.md``: a sine torque added to the model's closed loops, judged left out, helps both
+experiments). A ripple of 1e-5 N·m/V² at hover moves the beam by about 1e-5 rad, far under an encoder count: the
+fit's windows cannot see it, so here the closed loops choose it, by ``_choice.choose_and_judge`` (the protocol of
+``creep_study.py``): per closed-loop experiment, the member fitted on every other log; every pair of ripples
+(``--pitch-rotor`` × ``--yaw-rotor``, ×1e-5 N·m/V², and 0) runs the other experiment's closed loops (each log's own
+controller); the pair with the lowest geometric mean of the pooled RMS is judged on the loops left out. Each
+ripple turns at its rotor's speed near hover, held there (:data:`OMEGA`), the two out of step (:data:`PHASE`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from _choice import choose_and_judge, experiments_of  # noqa: E402
+from _report import load_note, report_main, run_record  # noqa: E402
+from bench_real_rig import COUNTS, EXAMPLE  # noqa: E402
+
+SCALE = 1e-5  # N·m/V²: the grid's unit
+K_OMEGA = 17.38  # rad/s per V: the Aero's rotor speed per volt (the shared logs' README, the author's K_ω)
+HOVER_V = (10.0, 12.0)  # V: the pitch and yaw rotors' volts at rest on the closed loops' reference (real_rig.md)
+OMEGA = tuple(K_OMEGA * v for v in HOVER_V)
+"""rad/s: each ripple's frequency, its rotor's speed at rest on the reference (held there)."""
+PHASE = (0.0, 1.0)
+"""rad: the ripples' phases at t = 0 (the two rotors out of step)."""
+
+
+def levels(spec: str, what: str) -> list[float]:
+    """``"1,2"`` → ``[1.0, 2.0]`` (×:data:`SCALE` N·m/V²): one or more, each > 0, finite and once."""
+    out = []
+    for v in spec.split(","):
+        try:
+            x = float(v)
+        except ValueError:
+            x = math.nan
+        if not (0 < x < math.inf) or x in out:
+            raise SystemExit(f"--{what} {spec!r}: one or more ripples in 1e-5 N·m/V², each > 0 and once, separated "
+                             "by ','")  # fmt: skip
+        out.append(x)
+    return out
+
+
+def rippled(params, ripple: tuple):
+    """``params`` with the rotors' ripple ``ripple`` (pitch rotor, yaw rotor; ×:data:`SCALE` N·m/V²)."""
+    import dataclasses
+
+    return dataclasses.replace(params, ripple_p=SCALE * ripple[0], ripple_y=SCALE * ripple[1],
+                               ripple_w_p=OMEGA[0], ripple_w_y=OMEGA[1],
+                               ripple_phase_p=PHASE[0], ripple_phase_y=PHASE[1])  # fmt: skip
+
+
+def closed_loops(logs: list, params, tmp: Path, ripple: tuple) -> list[dict]:
+    """Each closed-loop log's own controller on ``params`` with the ripple ``ripple``, as
+    :func:`_choice.summary` takes them."""
+    from heli_mj.model.mjcf import rig_mjcf
+    from heli_mj.sysid.closed_loop import predict_closed_loop
+    from heli_mj.sysid.results import member_xml
+
+    mjcf = tmp / "member.xml"
+    mjcf.write_text(member_xml(rippled(params, ripple), rig_mjcf("aero")), encoding="utf-8")
+    out = []
+    for name, lg in logs:
+        controller = Path(name).name
+        cl = predict_closed_loop(lg, f"{EXAMPLE}:{controller.upper()}", mjcf=mjcf, encoder_counts=COUNTS)
+        out.append({"log": name, "samples": lg.n, "closed_loop": {"controller": controller, "heli_mj": cl.as_dict()}})
+    return out
+
+
+def windows(logs: dict, params, ripple: tuple) -> dict:
+    """The 1-s windows' RMS pooled over every log (pitch, yaw; rates where a log gives its axis by its rate alone
+    are left out), without and with ``ripple``, on ``params``: what the fit's windows see of it."""
+    import numpy as np
+
+    from heli_mj.sysid.member import predict_twin
+
+    out = {}
+    for label, p in (("none", params), ("chosen", rippled(params, ripple))):
+        num, den = np.zeros(2), np.zeros(2)
+        for lg in logs.values():
+            r = predict_twin(lg, p, 1.0)
+            for a in range(2):
+                if r["window_rms"][a] is not None and not lg.rate_only[a]:
+                    num[a] += lg.n * r["window_rms"][a] ** 2
+                    den[a] += lg.n
+        out[label] = [float(math.sqrt(n / d)) if d else None for n, d in zip(num, den)]
+    return out
+
+
+def measure(args) -> dict:
+    from heli_mj.model.mjcf import rig_mjcf
+    from heli_mj.sysid.member import identify_member
+
+    if not args.data:
+        raise SystemExit("--data DIR is required (the folder of log.toml manifests)")
+    data = Path(args.data)
+    pitch, yaw = levels(args.pitch_rotor, "pitch-rotor"), levels(args.yaw_rotor, "yaw-rotor")
+    grid = [(0.0, 0.0)] + [(a, b) for a in [0.0, *pitch] for b in [0.0, *yaw] if (a, b) != (0.0, 0.0)]
+    load_before = os.getloadavg()
+    t0 = time.perf_counter()
+    folds = choose_and_judge(data, grid, closed_loops, key="ripple")
+    logs = experiments_of(data)[1]
+    whole = identify_member(list(logs.values()), rig_mjcf("aero"))
+    chosen = [tuple(f["chosen"]) for f in folds]
+    mean = tuple(sum(c[a] for c in chosen) / len(chosen) for a in range(2))
+    load_after = os.getloadavg()
+    return {
+        **run_record(load_before, load_after),
+        "settings": {"pitch_rotor": args.pitch_rotor, "yaw_rotor": args.yaw_rotor, "scale_Nm_per_V2": SCALE,
+                     "omega_rad_s": list(OMEGA), "phase_rad": list(PHASE)},
+        "seconds": time.perf_counter() - t0,
+        "folds": folds,
+        "windows": {"fit": whole.status, "ripple": list(mean), **windows(logs, whole.params, mean)},
+    }
+
+
+def render(r: dict) -> str:
+    def mrad(v):
+        return "∞" if v == math.inf else f"{1e3 * v:.3g}"
+
+    s = r["settings"]
+    lines = [
+        "# The Aero's closed loops with the rotors' torque ripple (an experiment)",
+        "",
+        f"`python benchmarks/ripple_study.py --data DIR --pitch-rotor {s['pitch_rotor']!r} --yaw-rotor "
+        f"{s['yaw_rotor']!r}` ({r['date']}, commit {r['commit']}, {r['machine']['cpu']}, {r['machine']['cpus']} CPUs, "
+        f"MuJoCo {r['machine']['mujoco']}; {r['seconds']:.0f} s). Per experiment of closed loops: the member fitted "
+        "on every other log; the ripples of the pitch and yaw rotors (×1e-5 N·m/V²; at "
+        f"{s['omega_rad_s'][0]:.0f} and {s['omega_rad_s'][1]:.0f} rad/s) chosen by the other experiment's closed "
+        "loops (lowest geometric mean of the pooled RMS), then judged on the loops left out. The pitch rotor's "
+        "ripple shakes the yaw, the yaw rotor's the pitch.",
+        "",
+        load_note(r),
+        "",
+    ]
+    w = r["windows"]
+    lines += [f"On the member fitted on every log ({w['fit']}), the folds' mean ripple ({w['ripple'][0]:g} / "
+              f"{w['ripple'][1]:g}) moves the 1-s windows pooled over every log from {mrad(w['none'][0])} / "
+              f"{mrad(w['none'][1])} to {mrad(w['chosen'][0])} / {mrad(w['chosen'][1])} mrad: the windows do not "
+              "see it.", ""]  # fmt: skip
+    for f in r["folds"]:
+        lines += [f"## Left out: {f['held_out']} (fit {f['fit_status']})", "",
+                  "| ripple, pitch / yaw rotor [1e-5 N·m/V²] | chosen on: pooled RMS θ, φ [mrad] | worst IAE θ, φ |",
+                  "|---|---|---|"]
+        for g in f["grid"]:
+            mark = " **chosen**" if g["ripple"] == f["chosen"] else ""
+            p, iae = g["pooled_rms"], g["iae_worst"]
+            lines.append(f"| {g['ripple'][0]:g} / {g['ripple'][1]:g}{mark} | {mrad(p[0])}, {mrad(p[1])} | "
+                         f"{100 * iae[0]:.0f} %, {100 * iae[1]:.0f} % |")  # fmt: skip
+        lines += ["", "| left out | ripple [1e-5 N·m/V²] | pooled RMS θ, φ [mrad] | worst IAE θ, φ |",
+                  "|---|---|---|---|"]
+        for label, j in f["left_out"].items():
+            p, iae = j["pooled_rms"], j["iae_worst"]
+            lines.append(f"| {'none' if label == 'fit' else label} | {j['ripple'][0]:g} / {j['ripple'][1]:g} | "
+                         f"{mrad(p[0])}, {mrad(p[1])} | {100 * iae[0]:.0f} %, {100 * iae[1]:.0f} % |")  # fmt: skip
+        lines.append("")
+    return "\n".join(lines)
+
+
+def add_arguments(ap) -> None:
+    ap.add_argument("--data", help="the folder of Quanser Aero logs with log.toml manifests")
+    ap.add_argument("--pitch-rotor", default="1,2,3",
+                    help="the pitch rotor's ripples to try (beside 0), 1e-5 N·m/V², separated by ','")  # fmt: skip
+    ap.add_argument("--yaw-rotor", default="0.5,1,2",
+                    help="the yaw rotor's ripples to try (beside 0), 1e-5 N·m/V², separated by ','")  # fmt: skip
+
+
+if __name__ == "__main__":
+    sys.exit(report_main(sys.argv[1:], __doc__.splitlines()[0], measure, render, add_arguments))

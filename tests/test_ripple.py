@@ -1,0 +1,116 @@
+"""The rotors' torque ripple (``RigParams.ripple_p``, ``ripple_y``): a torque about each rotor's axis of
+``r·a·|a|·sin(Ω·t + φ)``, in the MJCF (the passive-force callback, ``gainprm[3:6]``) and the twin alike."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from heli_mj.apps import validate
+from heli_mj.errors import ModelFileError, ParameterError
+from heli_mj.model.kernels import RigTwin
+from heli_mj.model.mjcf import load_rig, rig_mjcf
+from heli_mj.model.params import apply_params, rig_params
+from heli_mj.sysid.member import with_inertias
+from heli_mj.sysid.results import member_xml
+
+RIPPLE = {"ripple_p": 2e-5, "ripple_w_p": 170.0, "ripple_phase_p": 0.0,
+          "ripple_y": 1e-5, "ripple_w_y": 192.0, "ripple_phase_y": 1.0}  # fmt: skip
+
+
+def _member(tmp_path, name: str, **changes):
+    p = with_inertias(rig_params(load_rig(rig_mjcf("aero"))), **changes)
+    path = tmp_path / f"{name}.xml"
+    path.write_text(member_xml(p, rig_mjcf("aero")))
+    return path, p
+
+
+def _runs(path, p, x0, volts, dt):
+    """MuJoCo's and the twin's states under ``volts`` ``(T, 1, 2)`` from ``x0`` ``(1, 6)``, each from t = 0."""
+    mj = validate.simulate_member(load_rig(path), x0, volts)
+    twin, x = RigTwin(p), x0
+    ref = [x0]
+    for k in range(volts.shape[0]):
+        x = twin.step(x, volts[k], dt, t=k * dt)
+        ref.append(x)
+    return mj, np.array(ref)
+
+
+def test_the_ripple_is_written_read_and_applied_alike(tmp_path):
+    """A member with a ripple on both rotors and sticking friction on both joints: the file reads back the same
+    ripple; MuJoCo and the twin agree to round-off over 2 s at hover; and the ripple moves both (so neither side can
+    leave it out and pass)."""
+    path, p = _member(tmp_path, "ripple", Fp=1.3e-3, Fy=4e-3, **RIPPLE)
+    back = rig_params(load_rig(path))
+    for n, v in RIPPLE.items():
+        assert getattr(back, n) == pytest.approx(v, rel=1e-12), n
+    assert "gainprm=" in path.read_text() and " 170" in path.read_text()
+    x0 = np.array([[0.3, 0.0, 0.0, 0.0, 10.0, 12.0]])
+    volts = np.tile([[[10.0, 12.0]]], (2000, 1, 1))
+    mj, twin = _runs(path, p, x0, volts, 1e-3)
+    assert np.abs(mj - twin).max() < 1e-11
+    calm, _ = _member(tmp_path, "calm", Fp=1.3e-3, Fy=4e-3)
+    mj0, _ = _runs(calm, dataclasses.replace(p, ripple_p=0.0, ripple_y=0.0), x0, volts, 1e-3)
+    moved = np.abs(mj - mj0).max(axis=(0, 1))
+    assert moved[0] > 1e-5 and moved[2] > 1e-5  # both joints
+
+
+def test_validate_passes_on_a_member_with_a_ripple(tmp_path):
+    """``heli-mj validate --mjcf``'s member checks (terms at random states and times, trajectories, RK4's order) on
+    a rippling member."""
+    path, _ = _member(tmp_path, "ripple", Fp=1.3e-3, Fy=4e-3, **RIPPLE)
+    report = validate.run_member(path, duration=2.0)
+    assert all(r.ok for r in report.rows), [r for r in report.rows if not r.ok]
+
+
+def test_the_ripple_goes_through_apply_params_too(tmp_path):
+    """A compiled model takes a ripple (``apply_params``) and reads it back; the preset's file says nothing of one."""
+    model = load_rig(rig_mjcf("aero"))
+    p = dataclasses.replace(rig_params(model), **RIPPLE)
+    apply_params(model, p)
+    back = rig_params(model)
+    for n, v in RIPPLE.items():
+        assert getattr(back, n) == pytest.approx(v, rel=1e-12), n
+    preset = rig_params(load_rig(rig_mjcf("aero")))
+    assert preset.ripple_p == preset.ripple_y == 0.0
+    path, _ = _member(tmp_path, "plain", Fp=1e-3)
+    assert rig_params(load_rig(path)).ripple_p == 0.0
+
+
+@pytest.mark.parametrize("bad, match", [
+    ({"ripple_p": -1e-5, "ripple_w_p": 170.0}, ">= 0"),
+    ({"ripple_y": 1e-5, "ripple_w_y": 0.0}, "frequency"),
+    ({"ripple_p": 1e-5, "ripple_w_p": float("inf")}, "finite"),
+])  # fmt: skip
+def test_a_ripple_no_rotor_can_have_is_refused_in_one_line(tmp_path, bad, match):
+    p = dataclasses.replace(rig_params(load_rig(rig_mjcf("aero"))), **bad)
+    with pytest.raises(ParameterError, match=match):
+        member_xml(p, rig_mjcf("aero"))
+    with pytest.raises(ParameterError, match=match):
+        apply_params(load_rig(rig_mjcf("aero")), p)
+    text = rig_mjcf("aero").read_text()
+    odd = tmp_path / "odd.xml"
+    odd.write_text(text.replace('gainprm="0.00038060114399999996 -0.00043450000000000004"',
+                                'gainprm="0.00038060114399999996 -0.00043450000000000004 1 -1e-5 170 0"'))  # fmt: skip
+    with pytest.raises(ModelFileError, match=">= 0"):
+        rig_params(load_rig(odd))
+
+
+def test_a_controllers_own_model_leaves_the_ripple_out():
+    """A zero-mean shake is no torque for a model-based law to cancel: a controller given a rippling member's record
+    computes the same volts as with the record without it, and its model has no ripple."""
+    import controllers
+
+    p = rig_params(load_rig(rig_mjcf("aero")))
+    q = np.array([[0.4, 0.1]])
+    outs = []
+    for nominal in (p, dataclasses.replace(p, **RIPPLE)):
+        for name in ("pid", "smc"):
+            ctrl = controllers.make_controller(name, nominal=nominal)
+            ctrl.reset(1)
+            outs.append(ctrl(0.3, q, np.zeros((1, 2)), q + 0.05, np.zeros(2), np.zeros(2)))
+            assert ctrl.model.params.ripple_p == 0.0 and ctrl.model.params.ripple_y == 0.0
+    np.testing.assert_array_equal(outs[0], outs[2])
+    np.testing.assert_array_equal(outs[1], outs[3])
