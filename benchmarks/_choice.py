@@ -50,6 +50,17 @@ def experiments_of(data: Path) -> tuple[list[Path], dict, dict, list[str]]:
     return manifests, logs, experiment, experiments
 
 
+def choose(logs: list, params, tmp: Path, grid: Sequence[tuple], run: Runner, key: str) -> tuple[list[dict], list]:
+    """Every candidate of ``grid`` on the closed loops ``logs`` (``(name, log)``) of the fitted ``params``: per
+    candidate, under ``key``, its pooled RMS, worst IAE and score (the geometric mean of the pooled RMS); and the
+    candidate with the lowest score (the first of equals)."""
+    rows = []
+    for candidate in grid:
+        s = summary(run(logs, params, tmp, candidate))
+        rows.append({key: list(candidate), **s, "score": math.sqrt(s["pooled_rms"][0] * s["pooled_rms"][1])})
+    return rows, min(rows, key=lambda r: r["score"])[key]
+
+
 def choose_and_judge(data: Path, grid: Sequence[tuple], run: Runner, *, key: str, extra=None) -> list[dict]:
     """Per closed-loop experiment of ``data``: the fold's fit, every candidate of ``grid`` (the first: the fit as it
     is) scored on the other experiment's loops, the chosen one and the first judged on the loops left out.
@@ -68,18 +79,14 @@ def choose_and_judge(data: Path, grid: Sequence[tuple], run: Runner, *, key: str
             fit = identify_member([logs[p] for p in manifests if experiment[p] != held], rig_mjcf("aero"))
             loops = [(str(p.parent.relative_to(data)), logs[p], experiment[p]) for p in manifests
                      if experiment[p] in experiments]  # fmt: skip
-            choose = [(n, lg) for n, lg, e in loops if e != held]
+            choose_on = [(n, lg) for n, lg, e in loops if e != held]
             judge = [(n, lg) for n, lg, e in loops if e == held]
-            rows = []
-            for candidate in grid:
-                s = summary(run(choose, fit.params, Path(tmp), candidate))
-                rows.append({key: list(candidate), **s, "score": math.sqrt(s["pooled_rms"][0] * s["pooled_rms"][1])})
-            best = min(rows, key=lambda r: r["score"])
+            rows, best = choose(choose_on, fit.params, Path(tmp), grid, run, key)
             judged = {}
-            for label, candidate in (("fit", tuple(grid[0])), ("chosen", tuple(best[key]))):
+            for label, candidate in (("fit", tuple(grid[0])), ("chosen", tuple(best))):
                 judged[label] = {key: list(candidate), **summary(run(judge, fit.params, Path(tmp), candidate),
                                                                  logs=True)}  # fmt: skip
             folds.append({"held_out": held, "fit_status": fit.status, **(extra(fit) if extra else {}),
-                          "chosen_on": [n for n, _ in choose], "grid": rows, "chosen": best[key],
+                          "chosen_on": [n for n, _ in choose_on], "grid": rows, "chosen": best,
                           "left_out": judged})  # fmt: skip
     return folds

@@ -191,7 +191,7 @@ def render(r: dict) -> str:
         f"on every log ({r['fit']['status']}, {r['fit']['iterations']} iterations); each closed-loop log's own "
         f"controller with a sine torque of the amplitudes below on each axis, {r['settings']['frequency_rad_s']:g} "
         f"rad/s in pitch and {r['settings']['yaw_ratio']:g}× that in yaw, from the reference's first step. "
-        "In-sample, the shake not fitted: a lead, not a model.",
+        "In-sample, the shake not fitted; then judged on logs left out (below).",
         "",
         load_note(r),
         "",

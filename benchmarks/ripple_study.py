@@ -21,13 +21,14 @@ from __future__ import annotations
 import math
 import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from _choice import choose_and_judge, experiments_of  # noqa: E402
+from _choice import choose, choose_and_judge, experiments_of  # noqa: E402
 from _report import load_note, report_main, run_record  # noqa: E402
 from bench_real_rig import COUNTS, EXAMPLE  # noqa: E402
 
@@ -89,7 +90,7 @@ def windows(logs: dict, params, ripple: tuple) -> dict:
     from heli_mj.sysid.member import predict_twin
 
     out = {}
-    for label, p in (("none", params), ("chosen", rippled(params, ripple))):
+    for label, p in (("none", rippled(params, (0.0, 0.0))), ("chosen", rippled(params, ripple))):
         num, den = np.zeros(2), np.zeros(2)
         for lg in logs.values():
             r = predict_twin(lg, p, 1.0)
@@ -113,10 +114,12 @@ def measure(args) -> dict:
     load_before = os.getloadavg()
     t0 = time.perf_counter()
     folds = choose_and_judge(data, grid, closed_loops, key="ripple")
-    logs = experiments_of(data)[1]
+    manifests, logs, experiment, experiments = experiments_of(data)
+    # every log: the fit as `identify --rig aero` gives it, the ripple chosen by every closed loop (aero.xml's)
     whole = identify_member(list(logs.values()), rig_mjcf("aero"))
-    chosen = [tuple(f["chosen"]) for f in folds]
-    mean = tuple(sum(c[a] for c in chosen) / len(chosen) for a in range(2))
+    loops = [(str(p.parent.relative_to(data)), logs[p]) for p in manifests if experiment[p] in experiments]
+    with tempfile.TemporaryDirectory() as tmp:
+        rows, best = choose(loops, whole.params, Path(tmp), grid, closed_loops, "ripple")
     load_after = os.getloadavg()
     return {
         **run_record(load_before, load_after),
@@ -124,7 +127,8 @@ def measure(args) -> dict:
                      "omega_rad_s": list(OMEGA), "phase_rad": list(PHASE)},
         "seconds": time.perf_counter() - t0,
         "folds": folds,
-        "windows": {"fit": whole.status, "ripple": list(mean), **windows(logs, whole.params, mean)},
+        "every_log": {"fit": whole.status, "iterations": whole.fit["iterations"], "grid": rows, "chosen": best},
+        "windows": {"fit": whole.status, "ripple": best, **windows(logs, whole.params, tuple(best))},
     }
 
 
@@ -148,7 +152,17 @@ def render(r: dict) -> str:
         "",
     ]
     w = r["windows"]
-    lines += [f"On the member fitted on every log ({w['fit']}), the folds' mean ripple ({w['ripple'][0]:g} / "
+    e = r["every_log"]
+    lines += [f"## Every log: the ripple aero.xml takes ({e['fit']}, {e['iterations']} iterations)", "",
+              "The member fitted on every log; the ripple chosen by every closed loop.", "",
+              "| ripple, pitch / yaw rotor [1e-5 N·m/V²] | pooled RMS θ, φ [mrad] | worst IAE θ, φ |", "|---|---|---|"]
+    for g in e["grid"]:
+        mark = " **chosen**" if g["ripple"] == e["chosen"] else ""
+        p, iae = g["pooled_rms"], g["iae_worst"]
+        lines.append(f"| {g['ripple'][0]:g} / {g['ripple'][1]:g}{mark} | {mrad(p[0])}, {mrad(p[1])} | "
+                     f"{100 * iae[0]:.0f} %, {100 * iae[1]:.0f} % |")  # fmt: skip
+    lines.append("")
+    lines += [f"On that member, its ripple ({w['ripple'][0]:g} / "
               f"{w['ripple'][1]:g}) moves the 1-s windows pooled over every log from {mrad(w['none'][0])} / "
               f"{mrad(w['none'][1])} to {mrad(w['chosen'][0])} / {mrad(w['chosen'][1])} mrad: the windows do not "
               "see it.", ""]  # fmt: skip
