@@ -24,10 +24,12 @@ lower in yaw.
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import math
 import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -144,6 +146,21 @@ def author_closed_loop(lg, controller: str):
                       replay_volts(ctrl, lg, ref, t), "ok" if ok else "diverged", "" if ok else "not finite")
 
 
+def fold_ripple(params, loops: list) -> tuple:
+    """``params`` with the rotors' torque ripple chosen by the fold's own closed loops ``loops`` (``(name, log)``,
+    each log's own controller; ``ripple_study.py``'s grid and choice) and the record of that choice."""
+    import tempfile
+
+    from _choice import choose
+    from ripple_study import PITCH_ROTOR, SCALE, YAW_ROTOR, closed_loops, grid, levels, rippled
+
+    with tempfile.TemporaryDirectory() as tmp:
+        rows, best = choose(loops, params, Path(tmp), grid(levels(PITCH_ROTOR, "p"), levels(YAW_ROTOR, "y")),
+                            closed_loops, "ripple")  # fmt: skip
+    return rippled(params, tuple(best)), {"from": "the fold's closed loops", "chosen_on": [n for n, _ in loops],
+                                          "ripple": [SCALE * v for v in best], "grid": rows}  # fmt: skip
+
+
 def closed_loops(lg, path: Path, params, member: Path) -> dict:
     """The log's own controller (named by its folder: pd, pid, cft, rft, srft) in closed loop on the fold's
     calibration (``params``), the preset and the author's model: each :meth:`ClosedLoop.as_dict`."""
@@ -192,11 +209,14 @@ def volts_sd(volts: np.ndarray, k: np.ndarray) -> list[float | None]:
 
 
 def measure(args) -> dict:
+    from ripple_study import rippled
+
     from heli_mj import mjlog
     from heli_mj.model.mjcf import load_rig, rig_mjcf
-    from heli_mj.model.params import rig_params
+    from heli_mj.model.params import RIPPLE_FIELDS, rig_params
     from heli_mj.sysid.logs import read_log
     from heli_mj.sysid.member import FIT_WINDOW, MEMBER_DEFAULT, freed, identify_member, predict_twin
+    from heli_mj.sysid.results import member_xml
 
     if not args.data:
         raise SystemExit("--data DIR is required to measure (the folder of log.toml manifests)")
@@ -208,6 +228,7 @@ def measure(args) -> dict:
     groups: dict[str, list[Path]] = {}
     for p in manifests:
         groups.setdefault(p.relative_to(data).parts[0], []).append(p)
+    groups_of = {p: p.relative_to(data).parts[0] for p in manifests}
     load_before = os.getloadavg()
     fit_window = args.fit_window or FIT_WINDOW
     names = freed(args.params, MEMBER_DEFAULT)  # heli_mj.sysid.member.freed: identify --rig's --params too
@@ -217,17 +238,28 @@ def measure(args) -> dict:
     folds = []
     per_log = []
     t_all = time.perf_counter()
+    scratch = tempfile.TemporaryDirectory()
+    fit_member = member
+    if args.ripple:  # the folds fit the member without its ripple (chosen by every closed loop, the left-out too)
+        fit_member = Path(scratch.name) / member.name
+        fit_member.write_text(member_xml(rippled(preset_params, (0.0, 0.0)), member), encoding="utf-8")
     for held, paths in groups.items():
         train = [logs[p] for p in manifests if p not in paths]
         t0 = time.perf_counter()
-        fit = identify_member(train, member, params=names, window=fit_window, max_iter=args.max_iter,
+        fit = identify_member(train, fit_member, params=names, window=fit_window, max_iter=args.max_iter,
                               states=args.window_states)  # fmt: skip
         elapsed = time.perf_counter() - t0
         params = fit.params  # a physical member's always (the last iterate when not converged)
+        ripple = {"from": "the member", "ripple": [preset_params.ripple_p, preset_params.ripple_y]}
+        if args.ripple and held in CLOSED_LOOP:  # the fold's own closed loops choose the rotors' ripple
+            params, ripple = fold_ripple(params, [(str(q.relative_to(data).parent), logs[q]) for q in manifests
+                                                  if q not in paths and groups_of[q] in CLOSED_LOOP])  # fmt: skip
+        elif args.ripple:  # the member's: it moves none of an open-loop experiment's logs (no shake they log)
+            params = dataclasses.replace(params, **{n: getattr(preset_params, n) for n in RIPPLE_FIELDS})
         folds.append({"held_out": held, "fit_status": fit.status, "fit_s": elapsed, "held": sorted(fit.held),
                       "iterations": fit.fit["iterations"],
                       "train_logs": len(train), "params": {n: float(getattr(params, n)) for n in fit.names},
-                      "fit_rms": fit.fit["rms"],
+                      "fit_rms": fit.fit["rms"], "ripple": ripple,
                       "not_identifiable": sorted(fit.not_identifiable)})  # fmt: skip
         for p in paths:
             lg = logs[p]
@@ -251,6 +283,7 @@ def measure(args) -> dict:
     fit_all = {"seconds": time.perf_counter() - t0, "logs": len(manifests), "threads": defaults["threads"],
                "iterations": whole.fit["iterations"], "fit_rms": whole.fit["rms"], "max_iter": defaults["max_iter"],
                "status": whole.status, "held": sorted(whole.held)}  # fmt: skip
+    scratch.cleanup()
     total = time.perf_counter() - t_all
 
     def pooled(who: str, key: str, axis: int, only=None) -> float | None:
@@ -289,7 +322,7 @@ def measure(args) -> dict:
         "data": {"folder": data.name, "source": "finnferdinand/orbital-stabilization-quanser-aero (Chapter 4)",
                  "logs": len(manifests)},  # fmt: skip
         "settings": {"window_s": args.window, "fit_window_s": fit_window, "params": list(names), "mjcf": member.name,
-                     "max_iter": args.max_iter, "window_states": args.window_states},
+                     "max_iter": args.max_iter, "window_states": args.window_states, "ripple": args.ripple},
         "seconds": total,
         "folds": folds,
         "fit_all": fit_all,
@@ -413,15 +446,21 @@ def render(r: dict) -> str:
         f"{r['settings'].get('window_states', 'auto')}), at most "
         f"{r['settings']['max_iter']} iterations, freeing "
         f"{', '.join(r['settings'].get('params') or ['the defaults'])}; "
-        f"predictions: windows of {r['settings']['window_s']:g} s.",
+        f"predictions: windows of {r['settings']['window_s']:g} s. "
+        + ("The rotors' torque ripple, which the windows do not see: a closed-loop fold's chosen by its own closed "
+           "loops (`ripple_study.py`'s grid), the others keep the member's (aero.xml's, chosen by every closed loop)."
+           if r["settings"].get("ripple") else "The rotors' torque ripple: the member's in every fold."),
         "",
-        "| experiment left out | fit | iterations | fit time [s] | in-sample residual θ, φ [mrad] |",
-        "|---|---|---:|---:|---|",
+        "| experiment left out | fit | iterations | fit time [s] | in-sample residual θ, φ [mrad] | rotors' ripple "
+        "[1e-5 N·m/V²] |",
+        "|---|---|---:|---:|---|---|",
     ]
     for f in r["folds"]:
         res = f.get("fit_rms", [None, None])
+        rip = f.get("ripple", {"from": "the member", "ripple": [0.0, 0.0]})
         lines.append(f"| {f['held_out']} | {f['fit_status']} | {f['iterations']} | {f['fit_s']:.1f} | "
-                     f"{mrad(res[0])}, {mrad(res[1])} |")  # fmt: skip
+                     f"{mrad(res[0])}, {mrad(res[1])} | {1e5 * rip['ripple'][0]:.3g} / {1e5 * rip['ripple'][1]:.3g} "
+                     f"({rip['from']}) |")  # fmt: skip
     met = lambda ok: "**met**" if ok else "**not met**"  # noqa: E731
     if "fit_all" in r:
         fa = r["fit_all"]
@@ -558,6 +597,9 @@ def repeat_lines(r: dict) -> list[str]:
 
 
 def add_arguments(ap) -> None:
+    ap.add_argument("--no-ripple", dest="ripple", action="store_false",
+                    help="keep the member's torque ripple in every fold (default: a closed-loop fold's own closed "
+                         "loops choose it, ripple_study.py's grid)")  # fmt: skip
     ap.add_argument("--data", required=False, help="the folder of Quanser Aero logs with log.toml manifests")
     ap.add_argument("--window", type=float, default=1.0, help="the predictions' window length, s (default 1)")
     ap.add_argument("--max-iter", type=int, default=60, help="largest number of fit iterations (default 60)")

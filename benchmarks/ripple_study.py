@@ -41,6 +41,15 @@ PHASE = (0.0, 1.0)
 """rad: the ripples' phases at t = 0 (the two rotors out of step)."""
 
 
+PITCH_ROTOR, YAW_ROTOR = "1,2,3", "0.5,1,2"
+"""The ripples tried beside 0 (×:data:`SCALE` N·m/V²), the defaults of ``--pitch-rotor`` and ``--yaw-rotor``."""
+
+
+def grid(pitch: list[float], yaw: list[float]) -> list[tuple[float, float]]:
+    """No ripple, then every pair of ``[0, *pitch]`` × ``[0, *yaw]``."""
+    return [(0.0, 0.0)] + [(a, b) for a in [0.0, *pitch] for b in [0.0, *yaw] if (a, b) != (0.0, 0.0)]
+
+
 def levels(spec: str, what: str) -> list[float]:
     """``"1,2"`` → ``[1.0, 2.0]`` (×:data:`SCALE` N·m/V²): one or more, each > 0, finite and once."""
     out = []
@@ -110,16 +119,16 @@ def measure(args) -> dict:
         raise SystemExit("--data DIR is required (the folder of log.toml manifests)")
     data = Path(args.data)
     pitch, yaw = levels(args.pitch_rotor, "pitch-rotor"), levels(args.yaw_rotor, "yaw-rotor")
-    grid = [(0.0, 0.0)] + [(a, b) for a in [0.0, *pitch] for b in [0.0, *yaw] if (a, b) != (0.0, 0.0)]
+    candidates = grid(pitch, yaw)
     load_before = os.getloadavg()
     t0 = time.perf_counter()
-    folds = choose_and_judge(data, grid, closed_loops, key="ripple")
+    folds = choose_and_judge(data, candidates, closed_loops, key="ripple")
     manifests, logs, experiment, experiments = experiments_of(data)
     # every log: the fit as `identify --rig aero` gives it, the ripple chosen by every closed loop (aero.xml's)
     whole = identify_member(list(logs.values()), rig_mjcf("aero"))
     loops = [(str(p.parent.relative_to(data)), logs[p]) for p in manifests if experiment[p] in experiments]
     with tempfile.TemporaryDirectory() as tmp:
-        rows, best = choose(loops, whole.params, Path(tmp), grid, closed_loops, "ripple")
+        rows, best = choose(loops, whole.params, Path(tmp), candidates, closed_loops, "ripple")
     load_after = os.getloadavg()
     return {
         **run_record(load_before, load_after),
@@ -187,9 +196,9 @@ def render(r: dict) -> str:
 
 def add_arguments(ap) -> None:
     ap.add_argument("--data", help="the folder of Quanser Aero logs with log.toml manifests")
-    ap.add_argument("--pitch-rotor", default="1,2,3",
+    ap.add_argument("--pitch-rotor", default=PITCH_ROTOR,
                     help="the pitch rotor's ripples to try (beside 0), 1e-5 N·m/V², separated by ','")  # fmt: skip
-    ap.add_argument("--yaw-rotor", default="0.5,1,2",
+    ap.add_argument("--yaw-rotor", default=YAW_ROTOR,
                     help="the yaw rotor's ripples to try (beside 0), 1e-5 N·m/V², separated by ','")  # fmt: skip
 
 

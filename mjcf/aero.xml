@@ -2,7 +2,8 @@
 two-rotor gimballed-beam family (heli2dof.xml is the thesis rig).
 
 Every number below is derived in mjcf/README.md ("The Quanser Aero") from the
-public parameters of the dataset author's model. Same element names as
+public parameters of the dataset author's model and the dataset's notes, but
+the rotors' torque ripple (below). Same element names as
 heli2dof.xml: joints yaw (outer) and pitch (inner, positive = main-rotor end
 up), bodies yaw_frame and beam, sites pitch_rotor (main rotor) and yaw_rotor
 (tail rotor), actuators Vp and Vy taking volts as ctrl.
@@ -17,6 +18,11 @@ callback; gainprm[1] = rotor inertia × rotor speed per volt, signed as the
 drag reaction torque). An optional gainprm[2] scales the thrust while the
 rotor turns backwards (act < 0): a fixed-pitch propeller's blades are shaped
 for one direction; absent or 0, the thrust is the same both ways (the preset).
+gainprm[3:6] = (r, Ω, φ): the rotor's torque ripple, r·act·|act|·sin(Ω·t + φ)
+about its axis, which shakes the beam (the main rotor's the yaw, the tail
+rotor's the pitch). The one number here not from the author's model: the
+shared closed loops choose it (benchmarks/ripple_study.md; mjcf/README.md,
+"Torque ripple").
 -->
 <mujoco model="aero">
   <compiler angle="radian" autolimits="true"/>
@@ -71,11 +77,12 @@ for one direction; absent or 0, the thrust is the same both ways (the preset).
   <actuator>
     <!-- act: rotor speed in volts (first-order lag 0.15 s); force = gainprm[0]·act·|act| along the rotor
          axis (site z), then the reaction torque about it, gear[5] N·m per N of thrust; and while the rotor
-         spins up or down, the beam's reaction to it, gainprm[1]·d(act)/dt N·m about the site's z axis -->
+         spins up or down, the beam's reaction to it, gainprm[1]·d(act)/dt N·m about the site's z axis; then
+         gainprm[2] = 1 (the thrust the same both ways) and the torque ripple gainprm[3:6] -->
     <general name="Vp" site="pitch_rotor" dyntype="filter" dynprm="0.15" gaintype="user"
-             gainprm="0.00038060114399999996 -0.00043450000000000004" gear="0 0 1 0 0 -0.13542857142857143" ctrlrange="-24 24"/>
+             gainprm="0.00038060114399999996 -0.00043450000000000004 1 3e-05 173.8 0" gear="0 0 1 0 0 -0.13542857142857143" ctrlrange="-24 24"/>
     <general name="Vy" site="yaw_rotor" dyntype="filter" dynprm="0.15" gaintype="user"
-             gainprm="0.00038060114399999996 0.00043450000000000004" gear="0 0 1 0 0 0.13542857142857143" ctrlrange="-24 24"/>
+             gainprm="0.00038060114399999996 0.00043450000000000004 1 1e-05 208.56 1" gear="0 0 1 0 0 0.13542857142857143" ctrlrange="-24 24"/>
   </actuator>
 
   <keyframe>

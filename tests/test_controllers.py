@@ -198,7 +198,8 @@ def _aero(**changes):
     from heli_mj.model.mjcf import load_rig, rig_mjcf
     from heli_mj.model.params import rig_params
 
-    return dataclasses.replace(rig_params(load_rig(rig_mjcf("aero"))), **changes)
+    # no torque ripple unless asked: no law models a shake about the mean (the twin's accelerations then hold at any t)
+    return dataclasses.replace(rig_params(load_rig(rig_mjcf("aero"))), **{"ripple_p": 0.0, "ripple_y": 0.0, **changes})
 
 
 @pytest.mark.parametrize("thrust_map", ["signed-square", "linear"])

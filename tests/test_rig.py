@@ -83,10 +83,15 @@ def test_the_rotors_spin_reaction_and_gyroscopic_torques_against_a_hand_computat
     data.qpos[ids["pitch_qpos"]], data.qvel[ids["pitch_dof"]], data.qvel[ids["yaw_dof"]] = theta, thd, phd
     data.act[model.actuator_actadr[ids["Vp"]]], data.act[model.actuator_actadr[ids["Vy"]]] = a_p, a_y
     data.ctrl[ids["Vp"]], data.ctrl[ids["Vy"]] = u_p, u_y
+    data.time = t = 0.37
     mujoco.mj_forward(model, data)
     # by hand: the tail rotor's axis is the pitch axis, the main rotor's the beam normal (cos θ on yaw); the
-    # main rotor's angular momentum −spin_p·a_p·n turned by the beam gives spin_p·a_p·sin θ·(ψ̇, −θ̇)
+    # main rotor's angular momentum −spin_p·a_p·n turned by the beam gives spin_p·a_p·sin θ·(ψ̇, −θ̇); each
+    # rotor's torque ripple r·a·|a|·sin(Ω·t + φ) about its axis beside its spin reaction
     w_p, w_y = p.spin_p * (min(u_p, p.Vp_max) - a_p) / p.tau_p, p.spin_y * (u_y - a_y) / p.tau_y
+    assert p.ripple_p > 0 and p.ripple_y > 0
+    w_p += p.ripple_p * a_p * abs(a_p) * math.sin(p.ripple_w_p * t + p.ripple_phase_p)
+    w_y += p.ripple_y * a_y * abs(a_y) * math.sin(p.ripple_w_y * t + p.ripple_phase_y)
     gyro = p.spin_p * a_p * math.sin(theta)
     want = [w_y + gyro * phd - p.Bp * thd, math.cos(theta) * w_p - gyro * thd - p.By * phd]
     got = data.qfrc_passive[[ids["pitch_dof"], ids["yaw_dof"]]]
@@ -121,8 +126,8 @@ def test_a_rotor_weaker_backwards_in_mujoco_the_twin_and_the_written_mjcf(tmp_pa
     assert traj and max(max(r.pitch, r.yaw) for r in traj) < 1e-12, report.table()
     # by hand: a rotor at rest with its lag's state at ±10 V gives gain·100 forwards, rev·gain·100 backwards
     twin = RigTwin(p)
-    ahead = twin.derivative(np.array([[0.0, 0.0, 0.0, 0.0, 10.0, 0.0]]), np.array([[10.0, 0.0]]))[0, 1]
-    back_acc = twin.derivative(np.array([[0.0, 0.0, 0.0, 0.0, -10.0, 0.0]]), np.array([[-10.0, 0.0]]))[0, 1]
+    ahead = twin.derivative(np.array([[0.0, 0.0, 0.0, 0.0, 10.0, 0.0]]), np.array([[10.0, 0.0]]), t=0.0)[0, 1]
+    back_acc = twin.derivative(np.array([[0.0, 0.0, 0.0, 0.0, -10.0, 0.0]]), np.array([[-10.0, 0.0]]), t=0.0)[0, 1]
     assert back_acc == pytest.approx(-0.7 * ahead, rel=1e-12)
     assert ahead == pytest.approx(p.Kpp * p.gain_p * 100.0 / p.Mpp, rel=1e-12)
     assert "rev_p" in not_rigid(dataclasses.replace(p, rev_p=0.0), 1e-6)
@@ -135,16 +140,16 @@ def test_the_twin_has_the_friction_and_the_lag():
     x = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]])
     v = np.array([[10.0, -10.0]])
     dt, n = 1e-3, 150
-    for _ in range(n):
-        x = twin.step(x, v, dt)
+    for k in range(n):
+        x = twin.step(x, v, dt, t=k * dt)
     assert x[0, 4] == pytest.approx(10.0 * (1 - math.exp(-n * dt / p.tau_p)), rel=1e-9)
     assert x[0, 5] == pytest.approx(-10.0 * (1 - math.exp(-n * dt / p.tau_y)), rel=1e-9)
     # yaw spinning fast, no volts, level: Myy·φ̈ = −By·φ̇ − Fy (the friction saturated)
     x = np.array([[0.0, 0.0, 0.0, 3.0, 0.0, 0.0]])
-    acc = twin.derivative(x, np.zeros((1, 2)))[0, 3]
+    acc = twin.derivative(x, np.zeros((1, 2)), t=0.0)[0, 3]
     assert acc == pytest.approx(-(p.By * 3.0 + p.Fy) / (p.Jy + p.Jc), rel=1e-12)
     # at rest it stays: the soft friction only opposes what would move it
-    assert twin.derivative(np.zeros((1, 6)), np.zeros((1, 2)))[0, 3] == 0.0
+    assert twin.derivative(np.zeros((1, 6)), np.zeros((1, 2)), t=0.0)[0, 3] == 0.0
 
 
 def test_the_thesis_rig_is_the_family_member_with_nothing_added():
@@ -207,7 +212,7 @@ def aero_session(truth, seed: int, duration: float = 16.0, noise: float = 0.0, r
     angles, qd = np.empty((n, 2)), np.empty((n, 2))
     for k in range(n):
         angles[k], qd[k] = x[0, [0, 2]], x[0, [1, 3]]
-        x = twin.step(x, v[k : k + 1], period / 2, 2)
+        x = twin.step(x, v[k : k + 1], period / 2, 2, t=k * period)
     angles += noise * rng.standard_normal(angles.shape)
     return RigLog(f"aero-session-{seed}", "csv", np.arange(n) * period, v, angles, rates=qd if rates else None)
 
@@ -530,7 +535,7 @@ def test_the_replays_rates_come_with_the_same_angles_to_the_bit():
     np.testing.assert_array_equal(rates[0, 0, 0], win.x0[0, [1, 3]])
     twin, x = RigTwin(truth), np.concatenate([win.x0[:1], replay.rotor_starts(truth)[:1]], axis=1)
     for k in range(1, 5):
-        x = twin.step(x, lg.volts[k - 1 : k], lg.period / 2, 2)
+        x = twin.step(x, lg.volts[k - 1 : k], lg.period / 2, 2, t=(k - 1) * lg.period)
         np.testing.assert_allclose(rates[0, 0, k], x[0, [1, 3]], rtol=1e-12, atol=1e-15)
     thesis = RigLog("t", "csv", lg.t, np.clip(lg.volts, -10, 10), lg.angles * 0.1, lg.rates * 0.1)
     win = cut([thesis], 0.25, thesis.period)

@@ -66,17 +66,16 @@ def test_validate_passes_on_a_member_with_a_ripple(tmp_path):
 
 
 def test_the_ripple_goes_through_apply_params_too(tmp_path):
-    """A compiled model takes a ripple (``apply_params``) and reads it back; the preset's file says nothing of one."""
+    """A compiled model takes a ripple (``apply_params``) and reads it back; a member written without one has none."""
     model = load_rig(rig_mjcf("aero"))
     p = dataclasses.replace(rig_params(model), **RIPPLE)
     apply_params(model, p)
     back = rig_params(model)
     for n, v in RIPPLE.items():
         assert getattr(back, n) == pytest.approx(v, rel=1e-12), n
-    preset = rig_params(load_rig(rig_mjcf("aero")))
-    assert preset.ripple_p == preset.ripple_y == 0.0
-    path, _ = _member(tmp_path, "plain", Fp=1e-3)
-    assert rig_params(load_rig(path)).ripple_p == 0.0
+    path, _ = _member(tmp_path, "plain", Fp=1e-3, ripple_p=0.0, ripple_y=0.0)
+    calm = rig_params(load_rig(path))
+    assert calm.ripple_p == calm.ripple_y == 0.0
 
 
 @pytest.mark.parametrize("bad, match", [
@@ -92,7 +91,7 @@ def test_a_ripple_no_rotor_can_have_is_refused_in_one_line(tmp_path, bad, match)
         apply_params(load_rig(rig_mjcf("aero")), p)
     text = rig_mjcf("aero").read_text()
     odd = tmp_path / "odd.xml"
-    odd.write_text(text.replace('gainprm="0.00038060114399999996 -0.00043450000000000004"',
+    odd.write_text(text.replace('gainprm="0.00038060114399999996 -0.00043450000000000004 1 3e-05 173.8 0"',
                                 'gainprm="0.00038060114399999996 -0.00043450000000000004 1 -1e-5 170 0"'))  # fmt: skip
     with pytest.raises(ModelFileError, match=">= 0"):
         rig_params(load_rig(odd))
@@ -114,3 +113,63 @@ def test_a_controllers_own_model_leaves_the_ripple_out():
             assert ctrl.model.params.ripple_p == 0.0 and ctrl.model.params.ripple_y == 0.0
     np.testing.assert_array_equal(outs[0], outs[2])
     np.testing.assert_array_equal(outs[1], outs[3])
+
+
+def test_the_presets_ripple_is_the_one_the_shared_closed_loops_choose():
+    """aero.xml's ripple is the ripple study's choice on every shared closed loop (benchmarks/ripple_study.json),
+    at the study's frequencies and phases; the windows do not see it, and a fit holds it, saying why."""
+    import json
+    import sys
+    from pathlib import Path
+
+    from heli_mj.sysid.member import MEMBER_DEFAULT, MEMBER_FREE, WHY_FIXED
+
+    root = Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(root / "benchmarks"))
+    import ripple_study
+
+    study = json.loads((root / "benchmarks" / "ripple_study.json").read_text(encoding="utf-8"))
+    p = rig_params(load_rig(rig_mjcf("aero")))
+    chosen = study["every_log"]["chosen"]
+    assert [p.ripple_p, p.ripple_y] == pytest.approx([ripple_study.SCALE * v for v in chosen], rel=1e-12)
+    assert [p.ripple_w_p, p.ripple_w_y] == pytest.approx(study["settings"]["omega_rad_s"], rel=1e-12)
+    assert [p.ripple_phase_p, p.ripple_phase_y] == pytest.approx(study["settings"]["phase_rad"], abs=0)
+    assert list(ripple_study.OMEGA) == pytest.approx(study["settings"]["omega_rad_s"], rel=1e-12)
+    w = study["windows"]
+    assert all(abs(a - b) < 0.05 * b for a, b in zip(w["chosen"], w["none"]))  # the windows do not see it
+    for f in study["folds"]:  # judged left out, the choice predicts both axes better in both folds
+        lo = f["left_out"]
+        assert all(a < b for a, b in zip(lo["chosen"]["pooled_rms"], lo["fit"]["pooled_rms"])), f["held_out"]
+    for n in ("ripple_p", "ripple_y"):
+        assert n in MEMBER_FREE and n not in MEMBER_DEFAULT and "ripple_study" in WHY_FIXED[n]
+
+
+def test_a_logs_windows_run_on_its_clock_so_a_log_of_the_rippling_model_is_its_own_prediction(tmp_path):
+    """The ripple follows the time, so every simulation of a log runs on the log's clock (0 at its first sample):
+    each window from its start's time, in the fit's twin and in ``predict`` on the member's MJCF alike. On a log of
+    the rippling member itself (its exact states and rates, the rotors held at hover volts so the ripple is large)
+    both predictions are the log to the integrator's round-off, windows and free run; with the windows' clocks
+    from 0 instead, the twin's windows would be off."""
+    from heli_mj.sysid.logs import RigLog
+    from heli_mj.sysid.member import predict_twin
+    from heli_mj.sysid.predict import predict
+
+    path, p = _member(tmp_path, "ripple", Fp=1.3e-3, Fy=4e-3, ripple_p=3e-4, ripple_y=2e-4, ripple_w_p=170.0,
+                      ripple_w_y=190.0, ripple_phase_p=0.0, ripple_phase_y=1.0)  # fmt: skip
+    period, n = 0.002, 1500
+    rng = np.random.default_rng(4)
+    volts = np.repeat(rng.uniform(6, 14, (n // 250 + 1, 2)), 250, axis=0)[:n]
+    twin, x = RigTwin(p), np.zeros((1, 6))
+    x[0, 4:] = volts[0]  # the rotors already at the first volts, as the replays start them from rest at those
+    angles, rates = np.empty((n, 2)), np.empty((n, 2))
+    for k in range(n):
+        angles[k], rates[k] = x[0, [0, 2]], x[0, [1, 3]]
+        x = twin.step(x, volts[k : k + 1], period / 2, 2, t=k * period)
+    lg = RigLog("rippling", "csv", np.arange(n) * period + 7.0, volts, angles, rates=rates)
+    (mj,) = predict([lg], mjcf=path, window=0.5)
+    ours = predict_twin(lg, p, 0.5, mjcf=path)
+    for window, free in ((mj.window_rms, mj.free_run_rms), (ours["window_rms"], ours["free_run_rms"])):
+        assert max(window) < 1e-10 and max(free) < 1e-10, (window, free)
+    # the same log with the ripple off in the prediction: the ripple moves it well above that
+    calm = predict_twin(lg, dataclasses.replace(p, ripple_p=0.0, ripple_y=0.0), 0.5, mjcf=path)
+    assert max(calm["free_run_rms"]) > 1e-6

@@ -149,7 +149,7 @@ def _locked_log(truth, held: bool = True):
     x, angles = np.array([[0.0, 0.0, 0.0, 4.0, 0.0, 0.0]]), np.empty((n, 2))
     for k in range(n):
         angles[k] = x[0, [0, 2]]
-        x = twin.step(x, np.zeros((1, 2)), period / 2, 2)
+        x = twin.step(x, np.zeros((1, 2)), period / 2, 2, t=k * period)
     return RigLog("locked", "csv", np.arange(n) * period, np.zeros((n, 2)), angles)
 
 

@@ -63,7 +63,7 @@ def fit() -> None:
     v = np.repeat(np.random.default_rng(0).uniform(-18, 18, (n // 200 + 1, 2)), 200, axis=0)[:n]
     at_rest = RigLog("warm", "csv", np.arange(n) * period, v, np.zeros((n, 2)))
     angles = predict_twin(at_rest, p)["free_run"]  # the twin's own response to these volts, in one compiled call
-    RigTwin(p).derivative(np.zeros((2, 6)), np.zeros((2, 2)))
+    RigTwin(p).derivative(np.zeros((2, 6)), np.zeros((2, 2)), t=0.0)
     log = RigLog("warm", "csv", at_rest.t, v, angles)
     identify_member([log], rig_mjcf("aero"), max_iter=1)
     predict([log], mjcf=rig_mjcf("aero"))

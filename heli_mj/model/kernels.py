@@ -162,16 +162,17 @@ def _kernels():
             out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4], out[i, 5] = x[i, 1], a[0], x[i, 3], a[1], a[2], a[3]
 
     @numba.njit(**dict(KERNEL, nogil=True))
-    def replay(x, volts, P, dt, nstep, out, scratch):
+    def replay(x, volts, P, dt, nstep, out, scratch, t0):
         """States ``x`` ``(N, 6)`` through ``volts`` ``(L, N, 2)`` (each held a sample: ``nstep`` RK4 steps of
-        ``dt``), each from the time 0: the angles at every sample into ``out`` ``(L, N, 2)``; ``x`` ends at the last
-        sample (``scratch``: ``(N, 6)``). Releases the GIL: chunks of environments may run on threads."""
+        ``dt``), each from its time ``t0`` ``(N,)`` s: the angles at every sample into ``out`` ``(L, N, 2)``; ``x``
+        ends at the last sample (``scratch``: ``(N, 6)``). Releases the GIL: chunks of environments may run on
+        threads."""
         for i in range(x.shape[0]):
             row = P[i : i + 1] if P.shape[0] > 1 else P
             a, b = x[i : i + 1], scratch[i : i + 1]
             out[0, i, 0], out[0, i, 1] = a[0, 0], a[0, 2]
             for k in range(volts.shape[0] - 1):
-                rk4(a, volts[k, i : i + 1], row, dt, nstep, b, k * nstep * dt)
+                rk4(a, volts[k, i : i + 1], row, dt, nstep, b, t0[i] + k * nstep * dt)
                 for j in range(6):
                     a[0, j] = b[0, j]
                 out[k + 1, i, 0], out[k + 1, i, 1] = a[0, 0], a[0, 2]
@@ -185,14 +186,6 @@ def kernels():
     return _kernels()
 
 
-def _time(t: float) -> float:
-    """``t`` as the kernels' time, s (finite)."""
-    t = float(t)
-    if not math.isfinite(t):
-        raise InputError(f"the time must be finite, got {t}")
-    return t
-
-
 class RigTwin:
     """The family's analytic model of one member, batched: states ``(N, 6)`` = θ, θ̇, φ, φ̇, a_p, a_y.
 
@@ -203,23 +196,35 @@ class RigTwin:
         self.params = params
         self.table = np.ascontiguousarray(params.table())
 
-    def step(self, x: np.ndarray, volts: np.ndarray, dt: float, nstep: int = 1, t: float = 0.0) -> np.ndarray:
-        """``nstep`` RK4 steps of ``dt`` s with the volts held (clipped to the limits), from the time ``t`` s (the
-        rotors' torque ripple, :attr:`~heli_mj.model.params.RigParams.ripple_p`, follows it)."""
+    def step(self, x: np.ndarray, volts: np.ndarray, dt: float, nstep: int = 1, t: float | None = None) -> np.ndarray:
+        """``nstep`` RK4 steps of ``dt`` s with the volts held (clipped to the limits), from the time ``t`` s: the
+        rotors' torque ripple (:attr:`~heli_mj.model.params.RigParams.ripple_p`) follows it, so a member with one
+        needs it (None: 0, for a member without)."""
         x = np.ascontiguousarray(x, dtype=float)
         v = np.ascontiguousarray(volts, dtype=float)
         if x.ndim != 2 or x.shape[1] != 6 or v.shape != (x.shape[0], 2):
             raise InputError(f"states must be (N, 6) and volts (N, 2), got {x.shape} and {v.shape}")
         out = np.empty_like(x)
-        kernels()[0](x, v, self.table, float(dt), int(nstep), out, _time(t))
+        kernels()[0](x, v, self.table, float(dt), int(nstep), out, self._time(t))
         return out
 
-    def derivative(self, x: np.ndarray, volts: np.ndarray, t: float = 0.0) -> np.ndarray:
-        """``ẋ`` ``(N, 6)`` at the time ``t`` s."""
+    def derivative(self, x: np.ndarray, volts: np.ndarray, t: float | None = None) -> np.ndarray:
+        """``ẋ`` ``(N, 6)`` at the time ``t`` s (needed for a member with a torque ripple, as :meth:`step`)."""
         x = np.ascontiguousarray(x, dtype=float)
         out = np.empty_like(x)
-        kernels()[1](x, np.ascontiguousarray(volts, dtype=float), self.table, out, _time(t))
+        kernels()[1](x, np.ascontiguousarray(volts, dtype=float), self.table, out, self._time(t))
         return out
+
+    def _time(self, t: float | None) -> float:
+        """``t`` as the kernels' time, s: finite, and given wherever a rotor has a torque ripple."""
+        if t is None:
+            if self.params.ripple_p or self.params.ripple_y:
+                raise InputError("this member's rotors have a torque ripple, which follows the time: give t (s)")
+            return 0.0
+        t = float(t)
+        if not math.isfinite(t):
+            raise InputError(f"the time must be finite, got {t}")
+        return t
 
     def mass_matrix(self, theta: float) -> np.ndarray:
         """``diag(Mpp, Jy + Jc·cos²(θ + tilt) + m·d²)``, kg·m²."""

@@ -773,6 +773,8 @@ def rig_params(model) -> RigParams:
 
 RIPPLES = ("ripple_p", "ripple_y")
 """The rotors' torque ripple amplitudes (:attr:`RigParams.ripple_p`), pitch rotor then yaw rotor."""
+RIPPLE_FIELDS = (*RIPPLES, "ripple_w_p", "ripple_w_y", "ripple_phase_p", "ripple_phase_y")
+"""Every field of the rotors' torque ripple: amplitudes, frequencies, phases."""
 
 
 def ripple_of(p: RigParams, rotor: int) -> tuple[float, float, float]:

@@ -140,6 +140,8 @@ class TwinReplay:
         out = np.empty((n_l, n_s * w, 2))
         out_d = np.empty((n_l, n_s * w, 2)) if with_rates else None
         scratch = np.empty_like(x)
+        # each window on its log's clock (0 at the log's first sample): the rotors' torque ripple follows it
+        t0 = np.tile(self.win.start * (self.dt * self.n_sub), n_s).astype(float)
         volts = self.volts[:, : n_s * w]
         parts = max(1, min(self.threads, n_s * w))  # no empty part: one environment is one part, on 2 threads too
         edges = np.linspace(0, n_s * w, parts + 1).round().astype(int)
@@ -148,13 +150,14 @@ class TwinReplay:
             lo, hi = edges[c], edges[c + 1]
             if not with_rates:
                 replay(x[lo:hi], np.ascontiguousarray(volts[:, lo:hi]), table[lo:hi], self.dt, self.n_sub,
-                       out[:, lo:hi], scratch[lo:hi])  # fmt: skip
+                       out[:, lo:hi], scratch[lo:hi], t0[lo:hi])  # fmt: skip
                 return
             xs, vs = np.ascontiguousarray(x[lo:hi]), np.ascontiguousarray(volts[:, lo:hi])
             pair = np.empty((2, hi - lo, 2))
             out[0, lo:hi], out_d[0, lo:hi] = xs[:, [0, 2]], xs[:, [1, 3]]
             for k in range(n_l - 1):  # one sample a call: xs ends each call at the next sample
-                replay(xs, vs[k : k + 2], table[lo:hi], self.dt, self.n_sub, pair, scratch[lo:hi])
+                replay(xs, vs[k : k + 2], table[lo:hi], self.dt, self.n_sub, pair, scratch[lo:hi],
+                       t0[lo:hi] + k * self.dt * self.n_sub)  # fmt: skip
                 out[k + 1, lo:hi], out_d[k + 1, lo:hi] = pair[1], xs[:, [1, 3]]
 
         if parts > 1:

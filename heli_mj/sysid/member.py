@@ -71,7 +71,7 @@ __all__ = ["FIT_WINDOW", "MAX_ITER", "MAX_LOG", "MEMBER_DEFAULT", "MEMBER_FREE",
 
 MEMBER_FREE: tuple[str, ...] = ("Mpp", "Jy", "Jc", "Bp", "By", "Fp", "Fy", "gain_p", "gain_y", "Kpy", "Kyp", "tau_p",
                                 "tau_y", "lz", "lx", "Kpp", "Kyy", "m", "g", "spin_p", "spin_y", "rev_p",
-                                "rev_y", "tilt", "creep_p", "creep_y")  # fmt: skip
+                                "rev_y", "tilt", "creep_p", "creep_y", "ripple_p", "ripple_y")  # fmt: skip
 """Parameters ``--params`` may free for a member."""
 MEMBER_DEFAULT: tuple[str, ...] = ("Mpp", "Bp", "By", "Fp", "Fy", "gain_p", "gain_y", "Kpy", "Kyp", "tau_p", "tau_y",
                                    "spin_p", "spin_y")  # fmt: skip
@@ -109,6 +109,9 @@ WHY_FIXED = {
     "creeps at rest, and chosen by one experiment's closed loops a creeping pitch helps the other's in one fold of "
     "two (benchmarks/creep_study.md)",
     "creep_y": "the preset's impedance (a friction that sticks; benchmarks/creep_study.md)",
+    "ripple_p": "the member's: a shake of about 1e-5 rad, far under an encoder count, which the windows do not see; "
+    "aero.xml's is the one the shared closed loops choose (benchmarks/ripple_study.md)",
+    "ripple_y": "the member's (benchmarks/ripple_study.md: the windows do not see it, the closed loops choose it)",
     "tilt": "the preset's (0): only a large pitch swing with the yaw turning shows it, and closed loops alone "
     "take it the wrong way (benchmarks/real_rig_tilt.md); free it where the logs have such a swing",
 }

@@ -251,6 +251,7 @@ def _simulate_member(lg, starts, lengths, model, n_sub: int, rest, rotors, assem
     data = mujoco.MjData(model)
     for w in range(win.n):
         mujoco.mj_resetData(model, data)
+        data.time = int(starts[w]) * lg.period  # the log's clock, 0 at its first sample: the ripple follows it
         x0 = win.x0[w]
         data.qpos[iq], data.qvel[iv] = x0[[0, 2]], x0[[1, 3]]
         for j, a in enumerate(acts):
