@@ -15,11 +15,25 @@ import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from bench_real_rig import CLOSED_LOOP, closed_loop_summary
+from bench_real_rig import CLOSED_LOOP, COUNTS, EXAMPLE, closed_loop_summary
 
 Runner = Callable[[list, object, Path, tuple], list]
 """``run(logs, params, tmp, candidate)``: each ``(name, log)`` of ``logs`` in closed loop on the fitted ``params``
 with ``candidate``, as records ``{"log", "samples", "closed_loop": {"controller", "heli_mj"}}``."""
+
+
+def own_controllers(logs: list, mjcf: Path, **options) -> list[dict]:
+    """Each ``(name, log)`` of ``logs`` in closed loop with its own controller (named by its folder,
+    ``examples/aero_double_integrator.py``) on the model ``mjcf``, through the Aero's encoders (``options``: more of
+    :func:`~heli_mj.sysid.closed_loop.predict_closed_loop`'s), as the records :func:`summary` takes."""
+    from heli_mj.sysid.closed_loop import predict_closed_loop
+
+    out = []
+    for name, lg in logs:
+        controller = Path(name).name
+        cl = predict_closed_loop(lg, f"{EXAMPLE}:{controller.upper()}", mjcf=mjcf, encoder_counts=COUNTS, **options)
+        out.append({"log": name, "samples": lg.n, "closed_loop": {"controller": controller, "heli_mj": cl.as_dict()}})
+    return out
 
 
 def summary(runs: list[dict], logs: bool = False) -> dict:
@@ -90,3 +104,38 @@ def choose_and_judge(data: Path, grid: Sequence[tuple], run: Runner, *, key: str
                           "chosen_on": [n for n, _ in choose_on], "grid": rows, "chosen": best,
                           "left_out": judged})  # fmt: skip
     return folds
+
+
+def numbers(spec: str, what: str, unit: str, allowed: tuple[float, float] = (0.0, math.inf)) -> list[float]:
+    """``"1,2"`` → ``[1.0, 2.0]``: one or more numbers, each once, each strictly inside ``allowed`` where a bound is
+    0 or infinite and within it otherwise (SystemExit, one line naming ``--what`` and ``unit``, for any other)."""
+    lo, hi = allowed
+    out = []
+    for v in spec.split(","):
+        try:
+            x = float(v)
+        except ValueError:
+            x = math.nan
+        inside = (lo < x if lo == 0 else lo <= x) and (x < hi if hi == math.inf else x <= hi)
+        if not inside or x in out:
+            where = "each > 0" if allowed == (0.0, math.inf) else f"each within {lo:.3g}..{hi:.3g}"
+            raise SystemExit(f"--{what} {spec!r}: one or more {unit}, each once, separated by ',', {where}")
+        out.append(x)
+    return out
+
+
+def fold_lines(f: dict, key: str, header: str, cell, mrad, first: str = "fit") -> list[str]:
+    """A fold's Markdown: its grid (``cell(candidate)`` under ``header``, the chosen one marked) and the loops left
+    out, with the choice and with the grid's first candidate (named ``first``)."""
+    lines = [f"## Left out: {f['held_out']} (fit {f['fit_status']})", "",
+             f"| {header} | chosen on: pooled RMS θ, φ [mrad] | worst IAE θ, φ |", "|---|---|---|"]  # fmt: skip
+    for g in f["grid"]:
+        mark = " **chosen**" if g[key] == f["chosen"] else ""
+        p, w = g["pooled_rms"], g["iae_worst"]
+        lines.append(f"| {cell(g[key])}{mark} | {mrad(p[0])}, {mrad(p[1])} | {100 * w[0]:.0f} %, {100 * w[1]:.0f} % |")
+    lines += ["", f"| left out | {header} | pooled RMS θ, φ [mrad] | worst IAE θ, φ |", "|---|---|---|---|"]
+    for label, j in f["left_out"].items():
+        p, w = j["pooled_rms"], j["iae_worst"]
+        lines.append(f"| {first if label == 'fit' else label} | {cell(j[key])} | {mrad(p[0])}, {mrad(p[1])} | "
+                     f"{100 * w[0]:.0f} %, {100 * w[1]:.0f} % |")  # fmt: skip
+    return lines + [""]

@@ -146,6 +146,20 @@ def author_closed_loop(lg, controller: str):
                       replay_volts(ctrl, lg, ref, t), "ok" if ok else "diverged", "" if ok else "not finite")
 
 
+def without_ripple(member: Path, out: Path) -> Path:
+    """``member``'s MJCF as it is but for its rotors' torque ripple (each actuator's ``gainprm`` cut after its third
+    value), written to ``out``: the same model to the bit otherwise, so a fit of it is the fit of the member."""
+    import xml.etree.ElementTree as ET
+
+    tree = ET.parse(member)
+    for el in tree.getroot().iter("general"):
+        values = el.get("gainprm", "").split()
+        if len(values) > 3:
+            el.set("gainprm", " ".join(values[:3]))
+    tree.write(out, encoding="unicode")
+    return out
+
+
 def fold_ripple(params, loops: list) -> tuple:
     """``params`` with the rotors' torque ripple chosen by the fold's own closed loops ``loops`` (``(name, log)``,
     each log's own controller; ``ripple_study.py``'s grid and choice) and the record of that choice."""
@@ -209,14 +223,11 @@ def volts_sd(volts: np.ndarray, k: np.ndarray) -> list[float | None]:
 
 
 def measure(args) -> dict:
-    from ripple_study import rippled
-
     from heli_mj import mjlog
     from heli_mj.model.mjcf import load_rig, rig_mjcf
     from heli_mj.model.params import RIPPLE_FIELDS, rig_params
     from heli_mj.sysid.logs import read_log
     from heli_mj.sysid.member import FIT_WINDOW, MEMBER_DEFAULT, freed, identify_member, predict_twin
-    from heli_mj.sysid.results import member_xml
 
     if not args.data:
         raise SystemExit("--data DIR is required to measure (the folder of log.toml manifests)")
@@ -241,8 +252,7 @@ def measure(args) -> dict:
     scratch = tempfile.TemporaryDirectory()
     fit_member = member
     if args.ripple:  # the folds fit the member without its ripple (chosen by every closed loop, the left-out too)
-        fit_member = Path(scratch.name) / member.name
-        fit_member.write_text(member_xml(rippled(preset_params, (0.0, 0.0)), member), encoding="utf-8")
+        fit_member = without_ripple(member, Path(scratch.name) / member.name)
     for held, paths in groups.items():
         train = [logs[p] for p in manifests if p not in paths]
         t0 = time.perf_counter()

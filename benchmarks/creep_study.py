@@ -28,9 +28,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from _choice import choose_and_judge, experiments_of  # noqa: E402
+from _choice import choose_and_judge, experiments_of, fold_lines, numbers, own_controllers  # noqa: E402
 from _report import load_note, report_main, run_record  # noqa: E402
-from bench_real_rig import COUNTS, EXAMPLE  # noqa: E402
 
 FIT = "fit"  # the grid's name for the fitted member's own creep (the preset's impedance)
 
@@ -38,17 +37,7 @@ FIT = "fit"  # the grid's name for the fitted member's own creep (the preset's i
 def dampings(spec: str, what: str, allowed: tuple[float, float]) -> list[float]:
     """``"2,0.5"`` → ``[2.0, 0.5]`` N·m·s: one or more, each once, each within ``allowed`` (what MuJoCo's friction
     can be on that joint of the preset, :meth:`~heli_mj.model.params.RigParams.creep_range`)."""
-    out = []
-    for v in spec.split(","):
-        try:
-            x = float(v)
-        except ValueError:
-            x = math.nan
-        if not (allowed[0] <= x <= allowed[1]) or x in out:
-            raise SystemExit(f"--{what} {spec!r}: one or more creep dampings in N·m·s, each once, separated by ',', "
-                             f"each within {allowed[0]:.3g}..{allowed[1]:.3g}")  # fmt: skip
-        out.append(x)
-    return out
+    return numbers(spec, what, "creep dampings in N·m·s", allowed)
 
 
 def closed_loops(logs: list, params, tmp: Path, creep: tuple) -> list[dict]:
@@ -57,7 +46,6 @@ def closed_loops(logs: list, params, tmp: Path, creep: tuple) -> list[dict]:
     from heli_mj.errors import ParameterError
     from heli_mj.model.mjcf import rig_mjcf
     from heli_mj.model.params import CREEPS
-    from heli_mj.sysid.closed_loop import predict_closed_loop
     from heli_mj.sysid.member import with_inertias
     from heli_mj.sysid.results import member_xml
 
@@ -67,12 +55,7 @@ def closed_loops(logs: list, params, tmp: Path, creep: tuple) -> list[dict]:
         mjcf.write_text(member_xml(with_inertias(params, **changes), rig_mjcf("aero")), encoding="utf-8")
     except ParameterError as exc:  # a creep the fitted inertias cannot hold
         raise SystemExit(f"creep dampings {list(creep)}: {exc}") from None
-    out = []
-    for name, lg in logs:
-        controller = Path(name).name
-        cl = predict_closed_loop(lg, f"{EXAMPLE}:{controller.upper()}", mjcf=mjcf, encoder_counts=COUNTS)
-        out.append({"log": name, "samples": lg.n, "closed_loop": {"controller": controller, "heli_mj": cl.as_dict()}})
-    return out
+    return own_controllers(logs, mjcf)
 
 
 def measure(args) -> dict:
@@ -138,22 +121,7 @@ def render(r: dict) -> str:
               f"(95 %: {w['ci95'][0][0]:.3g}..{w['ci95'][0][1]:.3g} and {w['ci95'][1][0]:.3g}..{w['ci95'][1][1]:.3g}; "
               f"weakly determined: {', '.join(w['weakly_determined']) or 'none'}).", ""]  # fmt: skip
     for f in r["folds"]:
-        own = f["fit_creep"]
-        lines += [f"## Left out: {f['held_out']} (fit {f['fit_status']})", "",
-                  "| creep, pitch / yaw [N·m·s] | chosen on: pooled RMS θ, φ [mrad] | worst IAE θ, φ |",
-                  "|---|---|---|"]
-        for g in f["grid"]:
-            mark = " **chosen**" if g["creep"] == f["chosen"] else ""
-            p, w = g["pooled_rms"], g["iae_worst"]
-            lines.append(f"| {creep(g['creep'], own)}{mark} | {mrad(p[0])}, {mrad(p[1])} | "
-                         f"{100 * w[0]:.0f} %, {100 * w[1]:.0f} % |")  # fmt: skip
-        lines += ["", "| left out | creep, pitch / yaw [N·m·s] | pooled RMS θ, φ [mrad] | worst IAE θ, φ |",
-                  "|---|---|---|---|"]  # fmt: skip
-        for label, j in f["left_out"].items():
-            p, w = j["pooled_rms"], j["iae_worst"]
-            lines.append(f"| {label} | {creep(j['creep'], own)} | {mrad(p[0])}, {mrad(p[1])} | "
-                         f"{100 * w[0]:.0f} %, {100 * w[1]:.0f} % |")  # fmt: skip
-        lines.append("")
+        lines += fold_lines(f, "creep", "creep, pitch / yaw [N·m·s]", lambda c, own=f["fit_creep"]: creep(c, own), mrad)
     return "\n".join(lines)
 
 

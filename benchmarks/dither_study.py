@@ -32,7 +32,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from _choice import choose_and_judge  # noqa: E402
+from _choice import choose_and_judge, fold_lines, numbers  # noqa: E402
 from _report import load_note, report_main, run_record  # noqa: E402
 from bench_real_rig import COUNTS, EXAMPLE, reference_moves, settled, volts_sd  # noqa: E402
 
@@ -56,17 +56,7 @@ def amplitudes(spec: str) -> list[tuple[float, float]]:
 
 def levels(spec: str, what: str) -> list[float]:
     """``"1,2,3"`` → ``[1.0, 2.0, 3.0]`` mN·m: one or more shake amplitudes, each > 0 and once."""
-    out = []
-    for v in spec.split(","):
-        try:
-            x = float(v)
-        except ValueError:
-            x = math.nan
-        if not (0 < x < math.inf) or x in out:
-            raise SystemExit(f"--{what} {spec!r}: one or more shake amplitudes in mN·m, each > 0 and once, "
-                             "separated by ','")  # fmt: skip
-        out.append(x)
-    return out
+    return numbers(spec, what, "shake amplitudes in mN·m")
 
 
 def _err(v) -> float:
@@ -214,22 +204,8 @@ def render(r: dict) -> str:
         cells = [", ".join("—" if v is None else mrad(v) for v in row["logs"][key]["rms"]) for row in r["rows"]]
         lines.append(f"| {key} | " + " | ".join(cells) + " |")
     for f in r.get("folds", []):
-        lines += ["", f"## Left out: {f['held_out']} (fit {f['fit_status']})", "",
-                  f"The member fitted on every log but {f['held_out']}'s; the shake chosen by the other experiment's "
-                  f"{len(f['chosen_on'])} closed loops (lowest geometric mean of the pooled RMS), then judged on the "
-                  "loops left out.", "",
-                  "| shake, pitch / yaw [mN·m] | chosen on: pooled RMS θ, φ [mrad] | worst IAE θ, φ |", "|---|---|---|"]
-        for g in f["grid"]:
-            a, p, w = g["amplitude_mNm"], g["pooled_rms"], g["iae_worst"]
-            mark = " **chosen**" if a == f["chosen"] else ""
-            lines.append(f"| {a[0]:g} / {a[1]:g}{mark} | {mrad(p[0])}, {mrad(p[1])} | "
-                         f"{100 * w[0]:.0f} %, {100 * w[1]:.0f} % |")  # fmt: skip
-        lines += ["", "| left out | shake, pitch / yaw [mN·m] | pooled RMS θ, φ [mrad] | worst IAE θ, φ |",
-                  "|---|---|---|---|"]  # fmt: skip
-        for label, j in f["left_out"].items():
-            a, p, w = j["amplitude_mNm"], j["pooled_rms"], j["iae_worst"]
-            lines.append(f"| {'none' if label == 'fit' else label} | {a[0]:g} / {a[1]:g} | {mrad(p[0])}, "
-                         f"{mrad(p[1])} | {100 * w[0]:.0f} %, {100 * w[1]:.0f} % |")  # fmt: skip
+        lines += ["", *fold_lines(f, "amplitude_mNm", "shake, pitch / yaw [mN·m]", lambda c: f"{c[0]:g} / {c[1]:g}",
+                                  mrad, first="none")[:-1]]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 

@@ -28,9 +28,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from _choice import choose, choose_and_judge, experiments_of  # noqa: E402
+from _choice import choose, choose_and_judge, experiments_of, fold_lines, numbers, own_controllers  # noqa: E402
 from _report import load_note, report_main, run_record  # noqa: E402
-from bench_real_rig import COUNTS, EXAMPLE  # noqa: E402
 
 SCALE = 1e-5  # N·m/V²: the grid's unit
 K_OMEGA = 17.38  # rad/s per V: the Aero's rotor speed per volt (the shared logs' README, the author's K_ω)
@@ -52,17 +51,7 @@ def grid(pitch: list[float], yaw: list[float]) -> list[tuple[float, float]]:
 
 def levels(spec: str, what: str) -> list[float]:
     """``"1,2"`` → ``[1.0, 2.0]`` (×:data:`SCALE` N·m/V²): one or more, each > 0, finite and once."""
-    out = []
-    for v in spec.split(","):
-        try:
-            x = float(v)
-        except ValueError:
-            x = math.nan
-        if not (0 < x < math.inf) or x in out:
-            raise SystemExit(f"--{what} {spec!r}: one or more ripples in 1e-5 N·m/V², each > 0 and once, separated "
-                             "by ','")  # fmt: skip
-        out.append(x)
-    return out
+    return numbers(spec, what, "ripples in 1e-5 N·m/V²")
 
 
 def rippled(params, ripple: tuple):
@@ -78,17 +67,11 @@ def closed_loops(logs: list, params, tmp: Path, ripple: tuple) -> list[dict]:
     """Each closed-loop log's own controller on ``params`` with the ripple ``ripple``, as
     :func:`_choice.summary` takes them."""
     from heli_mj.model.mjcf import rig_mjcf
-    from heli_mj.sysid.closed_loop import predict_closed_loop
     from heli_mj.sysid.results import member_xml
 
     mjcf = tmp / "member.xml"
     mjcf.write_text(member_xml(rippled(params, ripple), rig_mjcf("aero")), encoding="utf-8")
-    out = []
-    for name, lg in logs:
-        controller = Path(name).name
-        cl = predict_closed_loop(lg, f"{EXAMPLE}:{controller.upper()}", mjcf=mjcf, encoder_counts=COUNTS)
-        out.append({"log": name, "samples": lg.n, "closed_loop": {"controller": controller, "heli_mj": cl.as_dict()}})
-    return out
+    return own_controllers(logs, mjcf)
 
 
 def windows(logs: dict, params, ripple: tuple) -> dict:
@@ -176,21 +159,8 @@ def render(r: dict) -> str:
               f"{mrad(w['none'][1])} to {mrad(w['chosen'][0])} / {mrad(w['chosen'][1])} mrad: the windows do not "
               "see it.", ""]  # fmt: skip
     for f in r["folds"]:
-        lines += [f"## Left out: {f['held_out']} (fit {f['fit_status']})", "",
-                  "| ripple, pitch / yaw rotor [1e-5 N·m/V²] | chosen on: pooled RMS θ, φ [mrad] | worst IAE θ, φ |",
-                  "|---|---|---|"]
-        for g in f["grid"]:
-            mark = " **chosen**" if g["ripple"] == f["chosen"] else ""
-            p, iae = g["pooled_rms"], g["iae_worst"]
-            lines.append(f"| {g['ripple'][0]:g} / {g['ripple'][1]:g}{mark} | {mrad(p[0])}, {mrad(p[1])} | "
-                         f"{100 * iae[0]:.0f} %, {100 * iae[1]:.0f} % |")  # fmt: skip
-        lines += ["", "| left out | ripple [1e-5 N·m/V²] | pooled RMS θ, φ [mrad] | worst IAE θ, φ |",
-                  "|---|---|---|---|"]
-        for label, j in f["left_out"].items():
-            p, iae = j["pooled_rms"], j["iae_worst"]
-            lines.append(f"| {'none' if label == 'fit' else label} | {j['ripple'][0]:g} / {j['ripple'][1]:g} | "
-                         f"{mrad(p[0])}, {mrad(p[1])} | {100 * iae[0]:.0f} %, {100 * iae[1]:.0f} % |")  # fmt: skip
-        lines.append("")
+        lines += fold_lines(f, "ripple", "ripple, pitch / yaw rotor [1e-5 N·m/V²]", lambda c: f"{c[0]:g} / {c[1]:g}",
+                            mrad, first="none")  # fmt: skip
     return "\n".join(lines)
 
 

@@ -208,19 +208,25 @@ def test_the_friction_is_read_as_mujoco_applies_it_where_it_clamps_the_time_cons
         rig_params(load_rig(flat))
 
 
-@pytest.mark.parametrize("bad", ["--pitch=abc", "--pitch=", "--yaw=0", "--pitch=1,1", "--pitch=1e-5"])
-def test_the_creep_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad):
-    """Every creep the study would try is checked before it fits anything: one or more, each once, each one
-    MuJoCo's friction can be on the preset."""
+def _one_line_exit_2(script: str, *args: str) -> str:
+    """Run ``benchmarks/script`` with ``args``: it must exit 2 with one line on stderr, which is returned."""
     import subprocess
     import sys
     from pathlib import Path
 
-    script = Path(__file__).resolve().parents[1] / "benchmarks" / "creep_study.py"
-    out = subprocess.run([sys.executable, str(script), "--data", str(tmp_path), bad], capture_output=True, text=True,
-                         timeout=120)  # fmt: skip
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / script
+    out = subprocess.run([sys.executable, str(path), *args], capture_output=True, text=True, timeout=120)
     lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
-    assert out.returncode == 2 and len(lines) == 1 and "creep dampings" in lines[0], out.stderr
+    assert out.returncode == 2 and len(lines) == 1, out.stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize("bad", ["--pitch=abc", "--pitch=", "--yaw=0", "--pitch=1,1", "--pitch=1e-5"])
+def test_the_creep_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad):
+    """Every creep the study would try is checked before it fits anything: one or more, each once, each one
+    MuJoCo's friction can be on the preset."""
+    line = _one_line_exit_2("creep_study.py", "--data", str(tmp_path), bad)
+    assert "creep dampings" in line
     assert not list(tmp_path.iterdir())
 
 
@@ -228,28 +234,20 @@ def test_the_creep_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad):
                                  "--choose-pitch=inf", "--amplitudes=1"])  # fmt: skip
 def test_the_shake_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad):
     """The shake study (benchmarks/dither_study.py) checks every amplitude it would try before it fits anything."""
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    script = Path(__file__).resolve().parents[1] / "benchmarks" / "dither_study.py"
-    out = subprocess.run([sys.executable, str(script), "--data", str(tmp_path), bad], capture_output=True, text=True,
-                         timeout=120)  # fmt: skip
-    lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
-    assert out.returncode == 2 and len(lines) == 1 and "mN·m" in lines[0], out.stderr
+    assert "mN·m" in _one_line_exit_2("dither_study.py", "--data", str(tmp_path), bad)
     assert not list(tmp_path.iterdir())
 
 
-@pytest.mark.parametrize("script", ["creep_study.py", "dither_study.py", "bench_real_rig.py"])
+@pytest.mark.parametrize("script", ["creep_study.py", "dither_study.py", "ripple_study.py", "bench_real_rig.py"])
 def test_a_malformed_manifest_in_the_data_folder_is_one_line_and_exit_2(tmp_path, script):
     """A log.toml the package refuses stops a real-rig study with the package's one line, not a traceback."""
-    import subprocess
-    import sys
-    from pathlib import Path
-
     (tmp_path / "log.toml").write_text('[signals]\nt = { file = "x.csv", column = 0 }\n', encoding="utf-8")
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / script
-    out = subprocess.run([sys.executable, str(path), "--data", str(tmp_path)], capture_output=True, text=True,
-                         timeout=120)  # fmt: skip
-    lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
-    assert out.returncode == 2 and len(lines) == 1 and "log.toml" in lines[0], out.stderr
+    assert "log.toml" in _one_line_exit_2(script, "--data", str(tmp_path))
+
+
+@pytest.mark.parametrize("bad", ["--pitch-rotor=abc", "--yaw-rotor=", "--yaw-rotor=0", "--pitch-rotor=1,1",
+                                 "--pitch-rotor=-1"])  # fmt: skip
+def test_the_ripple_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad):
+    """The ripple study checks every ripple it would try before it fits anything."""
+    assert "1e-5 N·m/V²" in _one_line_exit_2("ripple_study.py", "--data", str(tmp_path), bad)
+    assert not list(tmp_path.iterdir())

@@ -215,6 +215,45 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert f"(5 / 3 mN·m: {mrad(more['pooled_rms'][0])} / {mrad(more['pooled_rms'][1])} mrad)" in docs
     assert more["pooled_rms"][0] < some["pooled_rms"][0] and more["pooled_rms"][1] > some["pooled_rms"][1]
 
+    # the shake judged left out: each experiment's loops choose it, the other's judge it
+    sf = {f["held_out"]: f for f in shake["folds"]}
+    nom, add = sf["closed-loop-nominal"], sf["closed-loop-added-mass"]
+    for f in (nom, add):
+        assert all(a < b for a, b in zip(f["left_out"]["chosen"]["pooled_rms"], f["left_out"]["fit"]["pooled_rms"]))
+    ch, fit = nom["left_out"]["chosen"], nom["left_out"]["fit"]
+    assert (f"the added-mass loops choose {nom['chosen'][0]:g} / {nom['chosen'][1]:g} mN·m, and with it the left-out "
+            f"nominal\nloops come out {mrad(ch['pooled_rms'][0])} / {mrad(ch['pooled_rms'][1])} mrad against "
+            f"{mrad(fit['pooled_rms'][0])} / {mrad(fit['pooled_rms'][1])}").replace("\n", " ") in " ".join(docs.split())
+    ch, fit = add["left_out"]["chosen"], add["left_out"]["fit"]
+    assert (f"the nominal loops choose {add['chosen'][0]:g} / {add['chosen'][1]:g} mN·m, and the left-out added-mass "
+            f"loops come out {mrad(ch['pooled_rms'][0])} / {mrad(ch['pooled_rms'][1])} against "
+            f"{mrad(fit['pooled_rms'][0])} / {mrad(fit['pooled_rms'][1])}") in " ".join(docs.split())  # fmt: skip
+
+    # the rotors' torque ripple (benchmarks/ripple_study.py): judged left out, then aero.xml's on every closed loop
+    rs = json.loads((ROOT / "benchmarks" / "ripple_study.json").read_text(encoding="utf-8"))
+    flat = " ".join(docs.split())
+    rf = {f["held_out"]: f for f in rs["folds"]}
+    def judged(f, unit: str) -> str:
+        ch, fit = f["left_out"]["chosen"], f["left_out"]["fit"]
+        assert all(a < b for a, b in zip(ch["pooled_rms"], fit["pooled_rms"])), f["held_out"]
+        return (f"come out {mrad(ch['pooled_rms'][0])} / {mrad(ch['pooled_rms'][1])}{unit} against "
+                f"{mrad(fit['pooled_rms'][0])} / {mrad(fit['pooled_rms'][1])}, worst IAE "
+                f"{100 * ch['iae_worst'][0]:.0f} % / {100 * ch['iae_worst'][1]:.0f} % against "
+                f"{100 * fit['iae_worst'][0]:.0f} % / {100 * fit['iae_worst'][1]:.0f} %")
+
+    n_f, a_f = rf["closed-loop-nominal"], rf["closed-loop-added-mass"]
+    assert (f"The added-mass loops choose {n_f['chosen'][0]:g} / {n_f['chosen'][1]:g}, and the left-out nominal loops "
+            f"{judged(n_f, ' mrad')}; the nominal loops choose {a_f['chosen'][0]:g} / {a_f['chosen'][1]:g}, and the "
+            f"left-out added-mass loops {judged(a_f, '')}.") in flat  # fmt: skip
+    rw, every = rs["windows"], rs["every_log"]
+    assert (f"moves the 1-s windows pooled over every log from {mrad(rw['none'][0])} / {mrad(rw['none'][1])} to "
+            f"{mrad(rw['chosen'][0])} / {mrad(rw['chosen'][1])} mrad") in flat  # fmt: skip
+    eg = {tuple(g["ripple"]): g["pooled_rms"] for g in every["grid"]}
+    best, none = eg[tuple(every["chosen"])], eg[(0.0, 0.0)]
+    assert (f"every closed loop chooses {every['chosen'][0]:g} / {every['chosen'][1]:g} (pooled {mrad(best[0])} / "
+            f"{mrad(best[1])} mrad against {mrad(none[0])} / {mrad(none[1])} without") in flat  # fmt: skip
+    assert f"from a grid of {len(every['grid'])} pairs" in flat
+
     # the rig against itself (bench_real_rig.rig_repeats): two runs of one controller, and the model beside them
     reps = r["closed_loop"]["repeats"]
     assert len(reps) == 4
