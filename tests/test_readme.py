@@ -9,6 +9,7 @@ The markers of every page's blocks and the ``run`` blocks are ``tests/test_docs.
 from __future__ import annotations
 
 import json
+import math
 import re
 import shlex
 import subprocess
@@ -159,9 +160,8 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert (f"free run ({mrad(pulse['heli_mj']['free_run_rms'][1])} mrad, the thesis' model "
             f"{mrad(pulse['author']['free_run_rms'][1])})") in docs  # fmt: skip
     worse = r["worse_than_preset"]  # where the preset predicts a left-out log better
-    assert worse == ["closed-loop-nominal/cft: closed loop φ", "closed-loop-nominal/pid: closed loop θ",
-                     "closed-loop-nominal/rft: closed loop θ", "closed-loop-nominal/rft: closed loop φ",
-                     "coupling-free-pitch: windows θ"]  # fmt: skip
+    assert worse == ["closed-loop-nominal/pid: closed loop θ", "closed-loop-nominal/rft: closed loop θ",
+                     "closed-loop-nominal/rft: closed loop φ", "coupling-free-pitch: windows θ"]  # fmt: skip
     lost = [(logs[w.split(":")[0]]["closed_loop"], "θφ".index(w[-1])) for w in worse if "closed loop" in w]
     assert ("but for `coupling-free-pitch`'s pitch windows and "
             f"{('one', 'two', 'three', 'four', 'five', 'six')[len(lost) - 1]} closed-loop figures" in docs
@@ -175,8 +175,20 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     cl = ", ".join(f"{mrad(v)}" for v in plants["heli_mj"]["rms"]).replace(", ", " mrad in pitch and ", 1)
     assert f"trajectory RMS is {cl} in yaw, against" in docs
     worst = plants["heli_mj"]["iae_worst"]
-    assert (f"within {100 * worst[0]:.0f} % of the rig's in pitch on every log, but up to {100 * worst[1]:.0f} % "
-            "off in yaw") in docs  # fmt: skip
+    assert f"within {100 * worst[0]:.0f} % of the rig's in pitch and {100 * worst[1]:.0f} % in yaw on every log" in docs
+    # the folds' fits alone, without the ripple (the ripple study's folds are the benchmark's: bit for bit)
+    rs = json.loads((ROOT / "benchmarks" / "ripple_study.json").read_text(encoding="utf-8"))
+    calm = {k: v for f in rs["folds"] for k, v in f["left_out"]["fit"]["logs"].items()}
+    n = {g["log"]: g["samples"] for g in closed}
+    calm_rms = [math.sqrt(sum(n[k] * v["rms"][a] ** 2 for k, v in calm.items()) / sum(n[k] for k in calm))
+                for a in range(2)]  # fmt: skip
+    calm_iae = [max(abs(v["iae"][a]) for v in calm.values()) for a in range(2)]
+    assert (f"Without the ripple (the folds' fits alone, `benchmarks/ripple_study.md`) the loops came out "
+            f"{mrad(calm_rms[0])} / {mrad(calm_rms[1])} mrad, worst IAE {100 * calm_iae[0]:.0f} % / "
+            f"{100 * calm_iae[1]:.0f} %") in docs  # fmt: skip
+    chosen = {f["held_out"]: f["ripple"] for f in r["folds"]}
+    for held, f in ((f["held_out"], f) for f in rs["folds"]):  # the benchmark's folds chose as the study's did
+        assert [v / 1e-5 for v in chosen[held]["ripple"]] == pytest.approx(f["chosen"], rel=1e-12), held
 
     # at rest on the reference (bench_real_rig.settled): the rig works on, the model's continuous laws stick
     settle = re.search(r"From (\S+) s after the reference's last step", (ROOT / "benchmarks" / "real_rig.md").read_text(
@@ -279,10 +291,10 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert jy["settings"]["params"] == [*MEMBER_DEFAULT, "Jy"] and "Jy" not in MEMBER_DEFAULT
     j_cl, j_free = jy["closed_loop"]["plants"]["heli_mj"]["rms"], jy["summary"]["free_run_open_loop"]["heli_mj"]
     o_free = s["free_run_open_loop"]["heli_mj"]
-    assert (f"closed loops {mrad(j_cl[0])} / {mrad(j_cl[1])} mrad against {mrad(plants['heli_mj']['rms'][0])} / "
-            f"{mrad(plants['heli_mj']['rms'][1])}, free runs {mrad(j_free[0])} / {mrad(j_free[1])} against "
-            f"{mrad(o_free[0])} / {mrad(o_free[1])}") in docs  # fmt: skip
-    assert all(a > b for a, b in zip([*j_cl, *j_free], [*plants["heli_mj"]["rms"], *o_free]))
+    assert (f"closed loops {mrad(j_cl[0])} / {mrad(j_cl[1])} mrad against {mrad(calm_rms[0])} / "
+            f"{mrad(calm_rms[1])} (the defaults without the ripple), free runs {mrad(j_free[0])} / {mrad(j_free[1])} "
+            f"against {mrad(o_free[0])} / {mrad(o_free[1])}") in docs  # fmt: skip
+    assert all(a > b for a, b in zip([*j_cl, *j_free], [*calm_rms, *o_free]))
     locked = [next(g for g in x["logs"] if g["log"] == "coupling-locked-pitch")["heli_mj"]["window_rms"][1]
               for x in (jy, r)]  # fmt: skip
     assert f"yaw windows improve ({mrad(locked[0])} mrad against {mrad(locked[1])})" in docs and locked[0] < locked[1]
@@ -302,8 +314,8 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert (f"far worse (windows {mrad(cfp[0][0])} / {mrad(cfp[0][1])} mrad against {mrad(cfp[1][0])} / "
             f"{mrad(cfp[1][1])} with the defaults)") in docs  # fmt: skip
     t_cl = tl["closed_loop"]["plants"]["heli_mj"]["rms"]
-    assert (f"closed loops come out {mrad(t_cl[0])} / {mrad(t_cl[1])} mrad against {mrad(plants['heli_mj']['rms'][0])}"
-            f" / {mrad(plants['heli_mj']['rms'][1])}") in docs  # fmt: skip
+    assert (f"closed loops come out {mrad(t_cl[0])} / {mrad(t_cl[1])} mrad against {mrad(calm_rms[0])} / "
+            f"{mrad(calm_rms[1])} (without the ripple)") in docs  # fmt: skip
 
     # a friction that creeps (benchmarks/creep_study.py): chosen by one experiment's closed loops, judged on the other
     cs = {f["held_out"]: f for f in json.loads((ROOT / "benchmarks" / "creep_study.json").read_text(
@@ -317,10 +329,9 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert (f"left-out nominal loops come out {mrad(lo['chosen'][0])} / {mrad(lo['chosen'][1])} mrad (pooled pitch / "
             f"yaw) against {mrad(lo['fit'][0])} / {mrad(lo['fit'][1])}") in docs  # fmt: skip
     assert all(a < b for a, b in zip(lo["chosen"], lo["fit"]))
-    bench = {g["log"]: g["closed_loop"]["heli_mj"]["rms"] for g in r["logs"] if "closed_loop" in g}
-    for fold in cs.values():  # the study's folds are the benchmark's: the fit's own friction gives its figures
+    for fold in cs.values():  # the study's folds are the benchmark's (the ripple study's, without the ripple)
         for log, one in fold["left_out"]["fit"]["logs"].items():
-            assert one["rms"] == pytest.approx(bench[log], rel=1e-9), log
+            assert one["rms"] == pytest.approx(calm[log]["rms"], rel=1e-9), log
     assert added["chosen"] == ["fit", "fit"]
     kept = added["left_out"]["fit"]["pooled_rms"]
     assert f"left-out added-mass loops stay at {mrad(kept[0])} / {mrad(kept[1])}" in docs
@@ -364,8 +375,7 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
             f"{rows[4.0]['score']:.2f})") in docs  # fmt: skip
     # the study's default row is the benchmark run at the study's commit; the committed run, since (a held axis
     # held in the replays), is within a few per cent of it
-    assert rows[FIT_WINDOW]["errors_mrad"]["closed loop θ"] == pytest.approx(1e3 * plants["heli_mj"]["rms"][0],
-                                                                             rel=0.03)  # fmt: skip
+    assert rows[FIT_WINDOW]["errors_mrad"]["closed loop θ"] == pytest.approx(1e3 * calm_rms[0], rel=0.03)
     # the closed-loop fit's experiment (benchmarks/closed_loop_fit.py)
     c = json.loads((ROOT / "benchmarks" / "closed_loop_fit.json").read_text(encoding="utf-8"))
     ratio = {n: v["value"] / v["preset"] for n, v in c["params"].items()}
