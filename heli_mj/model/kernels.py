@@ -34,7 +34,11 @@ spinning it up torques the beam by ``wᵢ·ȧᵢ`` about the rotor's axis ``nᵢ
 and the beam's rotation ``ω`` turns the rotor's angular momentum ``−wᵢ·aᵢ·nᵢ``,
 a torque ``wᵢ·aᵢ·(ω × nᵢ)``. On the joints these are ``[S_p·wᵢ·ȧᵢ + G·s·φ̇,
 c·S_y·wᵢ·ȧᵢ − G·s·θ̇]`` (``G = Σ Gᵢ·wᵢ·aᵢ``, the ``S`` and ``G`` read from the
-geometry): the transient couplings a thrust site alone cannot give.
+geometry): the transient couplings a thrust site alone cannot give. A
+signed-square rotor may have a torque ripple too, ``rᵢ·aᵢ·|aᵢ|·sin(Ωᵢ·t + φᵢ)``
+about its axis (``gainprm[3:6]``), added to ``wᵢ·ȧᵢ`` on the joints: it
+follows the simulation's time ``t`` (0 at its first state; a log's replay runs
+on the log's clock), which the kernels take.
 ``heli-mj validate --rig aero`` checks MuJoCo against this to round-off.
 """
 
