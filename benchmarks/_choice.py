@@ -50,6 +50,21 @@ def summary(runs: list[dict], logs: bool = False) -> dict:
     return out
 
 
+def without_ripple(member: Path, out: Path) -> Path:
+    """``member``'s MJCF as it is but for its rotors' torque ripple (each actuator's ``gainprm`` cut after its third
+    value), written to ``out``: the same model to the bit otherwise, so a fit of it is the fit of the member. The
+    folds fit it: aero.xml's ripple was chosen by every closed loop, the ones a fold leaves out too."""
+    import xml.etree.ElementTree as ET
+
+    tree = ET.parse(member)
+    for el in tree.getroot().iter("general"):
+        values = el.get("gainprm", "").split()
+        if len(values) > 3:
+            el.set("gainprm", " ".join(values[:3]))
+    tree.write(out, encoding="unicode")
+    return out
+
+
 def experiments_of(data: Path) -> tuple[list[Path], dict, dict, list[str]]:
     """The folder's manifests, their logs, each one's experiment (its folder in ``data``) and the closed-loop
     experiments among them (both of :data:`bench_real_rig.CLOSED_LOOP`, or SystemExit)."""
@@ -79,9 +94,9 @@ def choose_and_judge(data: Path, grid: Sequence[tuple], run: Runner, *, key: str
     """Per closed-loop experiment of ``data``: the fold's fit, every candidate of ``grid`` (the first: the fit as it
     is) scored on the other experiment's loops, the chosen one and the first judged on the loops left out.
 
-    Each fold's record: ``held_out``, ``fit_status``, ``chosen_on``, ``grid`` (per candidate, under ``key``, its
-    pooled RMS, worst IAE and score), ``chosen``, ``left_out`` (``fit`` and ``chosen``: pooled and per log), and
-    what ``extra(fit)`` adds (a dict).
+    The folds fit aero.xml less its ripple (:func:`without_ripple`). Each fold's record: ``held_out``,
+    ``fit_status``, ``chosen_on``, ``grid`` (per candidate, under ``key``, its pooled RMS, worst IAE and score),
+    ``chosen``, ``left_out`` (``fit`` and ``chosen``: pooled and per log), and what ``extra(fit)`` adds (a dict).
     """
     from heli_mj.model.mjcf import rig_mjcf
     from heli_mj.sysid.member import identify_member
@@ -89,8 +104,9 @@ def choose_and_judge(data: Path, grid: Sequence[tuple], run: Runner, *, key: str
     manifests, logs, experiment, experiments = experiments_of(data)
     folds = []
     with tempfile.TemporaryDirectory() as tmp:
+        calm = without_ripple(rig_mjcf("aero"), Path(tmp) / "aero.xml")
         for held in experiments:
-            fit = identify_member([logs[p] for p in manifests if experiment[p] != held], rig_mjcf("aero"))
+            fit = identify_member([logs[p] for p in manifests if experiment[p] != held], calm)
             loops = [(str(p.parent.relative_to(data)), logs[p], experiment[p]) for p in manifests
                      if experiment[p] in experiments]  # fmt: skip
             choose_on = [(n, lg) for n, lg, e in loops if e != held]

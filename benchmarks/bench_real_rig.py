@@ -146,25 +146,9 @@ def author_closed_loop(lg, controller: str):
                       replay_volts(ctrl, lg, ref, t), "ok" if ok else "diverged", "" if ok else "not finite")
 
 
-def without_ripple(member: Path, out: Path) -> Path:
-    """``member``'s MJCF as it is but for its rotors' torque ripple (each actuator's ``gainprm`` cut after its third
-    value), written to ``out``: the same model to the bit otherwise, so a fit of it is the fit of the member."""
-    import xml.etree.ElementTree as ET
-
-    tree = ET.parse(member)
-    for el in tree.getroot().iter("general"):
-        values = el.get("gainprm", "").split()
-        if len(values) > 3:
-            el.set("gainprm", " ".join(values[:3]))
-    tree.write(out, encoding="unicode")
-    return out
-
-
 def fold_ripple(params, loops: list) -> tuple:
     """``params`` with the rotors' torque ripple chosen by the fold's own closed loops ``loops`` (``(name, log)``,
     each log's own controller; ``ripple_study.py``'s grid and choice) and the record of that choice."""
-    import tempfile
-
     from _choice import choose
     from ripple_study import PITCH_ROTOR, SCALE, YAW_ROTOR, closed_loops, grid, levels, rippled
 
@@ -252,6 +236,8 @@ def measure(args) -> dict:
     scratch = tempfile.TemporaryDirectory()
     fit_member = member
     if args.ripple:  # the folds fit the member without its ripple (chosen by every closed loop, the left-out too)
+        from _choice import without_ripple
+
         fit_member = without_ripple(member, Path(scratch.name) / member.name)
     for held, paths in groups.items():
         train = [logs[p] for p in manifests if p not in paths]

@@ -28,7 +28,15 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from _choice import choose, choose_and_judge, experiments_of, fold_lines, numbers, own_controllers  # noqa: E402
+from _choice import (  # noqa: E402
+    choose,
+    choose_and_judge,
+    experiments_of,
+    fold_lines,
+    numbers,
+    own_controllers,
+    without_ripple,
+)
 from _report import load_note, report_main, run_record  # noqa: E402
 
 SCALE = 1e-5  # N·m/V²: the grid's unit
@@ -108,9 +116,9 @@ def measure(args) -> dict:
     folds = choose_and_judge(data, candidates, closed_loops, key="ripple")
     manifests, logs, experiment, experiments = experiments_of(data)
     # every log: the fit as `identify --rig aero` gives it, the ripple chosen by every closed loop (aero.xml's)
-    whole = identify_member(list(logs.values()), rig_mjcf("aero"))
     loops = [(str(p.parent.relative_to(data)), logs[p]) for p in manifests if experiment[p] in experiments]
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp:  # the fit as identify gives it on aero.xml less its ripple
+        whole = identify_member(list(logs.values()), without_ripple(rig_mjcf("aero"), Path(tmp) / "aero.xml"))
         rows, best = choose(loops, whole.params, Path(tmp), candidates, closed_loops, "ripple")
     load_after = os.getloadavg()
     return {

@@ -20,8 +20,8 @@ rotor turns backwards (act < 0): a fixed-pitch propeller's blades are shaped
 for one direction; absent or 0, the thrust is the same both ways (the preset).
 gainprm[3:6] = (r, Ω, φ): the rotor's torque ripple, r·act·|act|·sin(Ω·t + φ)
 about its axis, which shakes the beam (the main rotor's the yaw, the tail
-rotor's the pitch). The one number here not from the author's model: the
-shared closed loops choose it (benchmarks/ripple_study.md; mjcf/README.md,
+rotor's the pitch). The values here not from the author's model: the
+shared closed loops choose them (benchmarks/ripple_study.md; mjcf/README.md,
 "Torque ripple").
 -->
 <mujoco model="aero">

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from heli_mj.apps import validate
-from heli_mj.errors import ModelFileError, ParameterError
+from heli_mj.errors import InputError, ModelFileError, ParameterError
 from heli_mj.model.kernels import RigTwin
 from heli_mj.model.mjcf import load_rig, rig_mjcf
 from heli_mj.model.params import apply_params, rig_params
@@ -99,20 +99,60 @@ def test_a_ripple_no_rotor_can_have_is_refused_in_one_line(tmp_path, bad, match)
 
 def test_a_controllers_own_model_leaves_the_ripple_out():
     """A zero-mean shake is no torque for a model-based law to cancel: a controller given a rippling member's record
-    computes the same volts as with the record without it, and its model has no ripple."""
+    keeps a model without it, which needs no time (a rippling twin refuses a step or derivative without one)."""
     import controllers
 
-    p = rig_params(load_rig(rig_mjcf("aero")))
-    q = np.array([[0.4, 0.1]])
-    outs = []
-    for nominal in (p, dataclasses.replace(p, **RIPPLE)):
-        for name in ("pid", "smc"):
-            ctrl = controllers.make_controller(name, nominal=nominal)
-            ctrl.reset(1)
-            outs.append(ctrl(0.3, q, np.zeros((1, 2)), q + 0.05, np.zeros(2), np.zeros(2)))
-            assert ctrl.model.params.ripple_p == 0.0 and ctrl.model.params.ripple_y == 0.0
-    np.testing.assert_array_equal(outs[0], outs[2])
-    np.testing.assert_array_equal(outs[1], outs[3])
+    p = dataclasses.replace(rig_params(load_rig(rig_mjcf("aero"))), **RIPPLE)
+    with pytest.raises(InputError, match="give t"):
+        RigTwin(p).derivative(np.zeros((1, 6)), np.zeros((1, 2)))
+    with pytest.raises(InputError, match="give t"):
+        RigTwin(p).spin_torques(np.zeros(6), np.zeros(2))
+    for name in ("pid", "smc"):
+        ctrl = controllers.make_controller(name, nominal=p)
+        assert ctrl.model.params.ripple_p == 0.0 and ctrl.model.params.ripple_y == 0.0
+        assert np.all(np.isfinite(ctrl.model.derivative(np.zeros((1, 6)), np.full((1, 2), 10.0))))
+        assert ctrl.nominal.ripple_p == RIPPLE["ripple_p"]  # the record itself is the member's
+
+
+def test_the_replays_rates_come_with_the_same_angles_to_the_bit_on_a_rippling_member(tmp_path):
+    """The fit's replay a sample at a time (with the rates) takes each sample's time as the whole replay does, for
+    any number of physics steps a sample (3 here: times that are no power of two apart)."""
+    from heli_mj.sysid._replay import TwinReplay
+    from heli_mj.sysid._windows import assemble_windows
+    from heli_mj.sysid.logs import RigLog
+
+    p = dataclasses.replace(rig_params(load_rig(rig_mjcf("aero"))), **RIPPLE, Fp=1.3e-3, Fy=4e-3)
+    period, n = 0.003, 600
+    rng = np.random.default_rng(2)
+    volts = np.repeat(rng.uniform(5, 15, (n // 100 + 1, 2)), 100, axis=0)[:n]
+    t = np.arange(n) * period
+    lg = RigLog("r", "csv", t, volts, np.column_stack([0.1 * np.sin(t), 0.2 * t]),
+                rates=np.column_stack([0.1 * np.cos(t), np.full(n, 0.2)]))  # fmt: skip
+    starts = np.arange(0, n, 150)
+    win = assemble_windows([lg], np.zeros(starts.size, dtype=int), starts, np.full(starts.size, 150), period,
+                           smooth_angles=False, rest=(0.0, 0.0))  # fmt: skip
+    replay = TwinReplay([lg], win, 1, period / 3, 3)
+    ang, ok = replay.run([p], win.x0[None])
+    ang2, _, ok2 = replay.run_states([p], win.x0[None])
+    assert ok and ok2 and np.array_equal(ang, ang2)
+
+
+def test_a_ripple_on_a_rotor_that_cannot_have_one_is_refused_in_the_mjcf(tmp_path):
+    """A linear rotor's gainprm[3:6] must be 0 (MuJoCo would apply nothing, the twin nothing: a file saying
+    otherwise is refused), and a signed-square rotor needs its lag (dynprm > 0)."""
+    aero = rig_mjcf("aero").read_text()
+    odd = tmp_path / "linear.xml"
+    odd.write_text(aero.replace('name="Vp" site="pitch_rotor" dyntype="filter" dynprm="0.15" gaintype="user"',
+                                'name="Vp" site="pitch_rotor" dyntype="filter" dynprm="0.15" gaintype="fixed"'))
+    assert odd.read_text() != aero
+    with pytest.raises(ModelFileError, match="signed-square"):
+        rig_params(load_rig(odd))
+    lagless = tmp_path / "lagless.xml"
+    lagless.write_text(aero.replace('name="Vp" site="pitch_rotor" dyntype="filter" dynprm="0.15"',
+                                    'name="Vp" site="pitch_rotor" dyntype="filter" dynprm="0"'))  # fmt: skip
+    assert lagless.read_text() != aero
+    with pytest.raises(ModelFileError, match="dynprm > 0"):
+        rig_params(load_rig(lagless))
 
 
 def test_the_presets_ripple_is_the_one_the_shared_closed_loops_choose():

@@ -234,11 +234,11 @@ class RigTwin:
         """``diag(Mpp, Jy + Jc·cos²(θ + tilt) + m·d²)``, kg·m²."""
         return np.diag([self.params.Mpp, self.params.yaw_inertia(theta)])
 
-    def spin_torques(self, x: np.ndarray, volts: np.ndarray, t: float = 0.0) -> np.ndarray:
+    def spin_torques(self, x: np.ndarray, volts: np.ndarray, t: float | None = None) -> np.ndarray:
         """The rotors' spin reaction ``[pitch, yaw]`` torques, N·m, at state ``x`` ``(6,)``, ``volts`` ``(2,)``
         (clipped) and time ``t``: ``spin·ȧ`` and the torque ripple about each rotor's axis, and the gyroscopic torque
         of its angular momentum (MuJoCo applies them as a passive force)."""
-        p = self.params
+        p, t = self.params, self._time(t)
         u = np.clip(volts, [-p.Vp_max, -p.Vy_max], [p.Vp_max, p.Vy_max])
         wp = p.spin_p * (u[0] - x[4]) / p.tau_p if p.tau_p > 0 else 0.0
         wy = p.spin_y * (u[1] - x[5]) / p.tau_y if p.tau_y > 0 else 0.0

@@ -422,8 +422,8 @@ def _rig_writes(model: mujoco.MjModel, p: "RigParams") -> Iterator[FieldWrite]:
             yield "actuator_gainprm", (act, 2), rev
             for k, v in enumerate(ripple_of(p, col)):  # the rotor's torque ripple (gainprm[3:6])
                 yield "actuator_gainprm", (act, 3 + k), v
-        elif (p.ripple_p, p.ripple_y)[col] != 0.0:
-            raise ParameterError(f"actuator {name!r}: a torque ripple needs a signed-square rotor (gaintype user)")
+        else:
+            ripple_of(p, col)  # a linear rotor has none
         if tau != tau_old:
             if tau_old == 0.0 or tau == 0.0:
                 raise ParameterError(f"actuator {name!r}: a motor lag is the model's structure (dyntype), not writable")
@@ -716,8 +716,9 @@ def rig_params(model) -> RigParams:
         if gain == mujoco.mjtGain.mjGAIN_FIXED:
             maps.append(LINEAR)
         elif gain == mujoco.mjtGain.mjGAIN_USER:
-            if dyn != mujoco.mjtDyn.mjDYN_FILTER:
-                raise ModelFileError(f"actuator {name!r}: a signed-square rotor needs its speed state (dyntype filter)")
+            if dyn != mujoco.mjtDyn.mjDYN_FILTER or not model.actuator_dynprm[a, 0] > 0:
+                raise ModelFileError(f"actuator {name!r}: a signed-square rotor needs its speed state (dyntype filter, "
+                                     "dynprm > 0: its lag, s)")  # fmt: skip
             maps.append(SIGNED_SQUARE)
         else:
             raise ModelFileError(f"actuator {name!r}: gain {mujoco.mjtGain(gain).name}; allowed: fixed, user")
@@ -732,10 +733,9 @@ def rig_params(model) -> RigParams:
     if any(r < 0 for r in revs):
         raise ModelFileError(f"a rotor's reverse thrust ratio (its third gainprm) must be >= 0 (0: 1), got {revs}")
     revs = [r if r > 0 else 1.0 for r in revs]
-    ripples = [tuple(float(v) for v in model.actuator_gainprm[ids[n], 3:6]) if mp == SIGNED_SQUARE else (0.0,) * 3
-               for n, mp in zip(("Vp", "Vy"), maps)]  # fmt: skip
-    for name, r in zip(("Vp", "Vy"), ripples):
-        why = ripple_problem(*r)
+    ripples = [tuple(float(v) for v in model.actuator_gainprm[ids[n], 3:6]) for n in ("Vp", "Vy")]
+    for name, r, mp in zip(("Vp", "Vy"), ripples, maps):
+        why = ripple_problem(*r, signed_square=mp == SIGNED_SQUARE)
         if why is not None:
             raise ModelFileError(f"actuator {name!r}: {why}")
     k0, s0 = _moments(model, ids, 0.0), _spin_moments(model, ids, 0.0)
@@ -779,17 +779,23 @@ RIPPLE_FIELDS = (*RIPPLES, "ripple_w_p", "ripple_w_y", "ripple_phase_p", "ripple
 
 def ripple_of(p: RigParams, rotor: int) -> tuple[float, float, float]:
     """Rotor ``rotor``'s (0: pitch, 1: yaw) torque ripple ``(amplitude, frequency, phase)``, as its ``gainprm[3:6]``
-    (ParameterError where it is none a rotor can have: :func:`ripple_problem`)."""
+    (ParameterError where it is none that rotor can have: :func:`ripple_problem`)."""
     r = ((p.ripple_p, p.ripple_w_p, p.ripple_phase_p), (p.ripple_y, p.ripple_w_y, p.ripple_phase_y))[rotor]
-    why = ripple_problem(*r)
+    why = ripple_problem(*r, signed_square=(p.map_p, p.map_y)[rotor] == SIGNED_SQUARE)
     if why is not None:
-        raise ParameterError(f"{('Vp', 'Vy')[rotor]}: {why}")
+        raise ParameterError(f"actuator {('Vp', 'Vy')[rotor]!r}: {why}")
     return r
 
 
-def ripple_problem(amplitude: float, frequency: float, phase: float) -> str | None:
+def ripple_problem(amplitude: float, frequency: float, phase: float, *, signed_square: bool = True) -> str | None:
     """Why a torque ripple is none the family's rotors can have (None: it can): every value finite, the amplitude
-    (N·m/V²) ≥ 0, and a frequency > 0 rad/s wherever the amplitude is not 0."""
+    (N·m/V²) ≥ 0, and a frequency > 0 rad/s wherever the amplitude is not 0; a rotor that is not a signed square
+    has none (its ``gainprm[3:6]`` all 0)."""
+    if not signed_square:
+        if any(v != 0.0 for v in (amplitude, frequency, phase)):
+            return (f"a torque ripple (gainprm[3:6]) needs a signed-square rotor (gaintype user), got "
+                    f"{amplitude:g}, {frequency:g}, {phase:g}")  # fmt: skip
+        return None
     if not all(math.isfinite(v) for v in (amplitude, frequency, phase)):
         return (f"the torque ripple (gainprm[3:6]: amplitude, rad/s, phase) must be finite, got "
                 f"{amplitude:g}, {frequency:g}, {phase:g}")

@@ -157,7 +157,7 @@ class TwinReplay:
             out[0, lo:hi], out_d[0, lo:hi] = xs[:, [0, 2]], xs[:, [1, 3]]
             for k in range(n_l - 1):  # one sample a call: xs ends each call at the next sample
                 replay(xs, vs[k : k + 2], table[lo:hi], self.dt, self.n_sub, pair, scratch[lo:hi],
-                       t0[lo:hi] + k * self.dt * self.n_sub)  # fmt: skip
+                       t0[lo:hi] + k * self.n_sub * self.dt)  # fmt: skip  (the replay's k·nstep·dt: bit for bit)
                 out[k + 1, lo:hi], out_d[k + 1, lo:hi] = pair[1], xs[:, [1, 3]]
 
         if parts > 1:

@@ -556,12 +556,10 @@ def member_xml(params: RigParams, base_path: str | os.PathLike) -> str:
         site = doc.named("site", "pitch_rotor" if act == "Vp" else "yaw_rotor")
         arm = abs(float(site.get("pos").split()[0]))
         own = _num(gain * k_own / arm)
+        ripple = ripple_of(p, rotor)  # the torque ripple, gainprm[3:6] after the reverse ratio (a linear rotor: none)
         if sq:
-            ripple = ripple_of(p, rotor)  # the torque ripple, gainprm[3:6] (after the reverse ratio)
             tail = [rev, *ripple] if ripple[0] else ([rev] if rev != 1.0 else [])
             el.set("gainprm", " ".join([own, _num(spin), *map(_num, tail)]))
-        elif (p.ripple_p, p.ripple_y)[rotor]:
-            raise ParameterError(f"actuator {act!r}: a torque ripple needs a signed-square rotor (gaintype user)")
         else:
             el.set("gainprm", own)
         el.set("gear", f"0 0 1 0 0 {_num(k_cross / k_own * arm)}")
