@@ -51,16 +51,17 @@ def summary(runs: list[dict], logs: bool = False) -> dict:
 
 
 def without_ripple(member: Path, out: Path) -> Path:
-    """``member``'s MJCF as it is but for its rotors' torque ripple (each actuator's ``gainprm`` cut after its third
-    value), written to ``out``: the same model to the bit otherwise, so a fit of it is the fit of the member. The
-    folds fit it: aero.xml's ripple was chosen by every closed loop, the ones a fold leaves out too."""
+    """``member``'s MJCF as it is but for its rotors' torque ripple amplitudes (each actuator's ``gainprm[3]`` set to
+    0; the frequencies and phases kept), written to ``out``: the same model to the bit otherwise, so a fit of it is
+    the fit of the member. The folds fit it: aero.xml's ripple was chosen by every closed loop, the ones a fold leaves
+    out too."""
     import xml.etree.ElementTree as ET
 
     tree = ET.parse(member)
     for el in tree.getroot().iter("general"):
         values = el.get("gainprm", "").split()
         if len(values) > 3:
-            el.set("gainprm", " ".join(values[:3]))
+            el.set("gainprm", " ".join([*values[:3], "0", *values[4:]]))
     tree.write(out, encoding="unicode")
     return out
 
@@ -140,15 +141,22 @@ def numbers(spec: str, what: str, unit: str, allowed: tuple[float, float] = (0.0
     return out
 
 
-def fold_lines(f: dict, key: str, header: str, cell, mrad, first: str = "fit") -> list[str]:
-    """A fold's Markdown: its grid (``cell(candidate)`` under ``header``, the chosen one marked) and the loops left
-    out, with the choice and with the grid's first candidate (named ``first``)."""
-    lines = [f"## Left out: {f['held_out']} (fit {f['fit_status']})", "",
-             f"| {header} | chosen on: pooled RMS θ, φ [mrad] | worst IAE θ, φ |", "|---|---|---|"]  # fmt: skip
-    for g in f["grid"]:
-        mark = " **chosen**" if g[key] == f["chosen"] else ""
+def grid_lines(grid: list[dict], chosen, key: str, header: str, cell, mrad, on: str) -> list[str]:
+    """A grid's Markdown table: each candidate (``cell(candidate)`` under ``header``, the ``chosen`` one marked), its
+    pooled RMS (under ``on``) and worst IAE."""
+    lines = [f"| {header} | {on} | worst IAE θ, φ |", "|---|---|---|"]
+    for g in grid:
+        mark = " **chosen**" if g[key] == chosen else ""
         p, w = g["pooled_rms"], g["iae_worst"]
         lines.append(f"| {cell(g[key])}{mark} | {mrad(p[0])}, {mrad(p[1])} | {100 * w[0]:.0f} %, {100 * w[1]:.0f} % |")
+    return lines
+
+
+def fold_lines(f: dict, key: str, header: str, cell, mrad, first: str = "fit") -> list[str]:
+    """A fold's Markdown: its grid (:func:`grid_lines`) and the loops left out, with the choice and with the grid's
+    first candidate (named ``first``)."""
+    lines = [f"## Left out: {f['held_out']} (fit {f['fit_status']})", "",
+             *grid_lines(f["grid"], f["chosen"], key, header, cell, mrad, "chosen on: pooled RMS θ, φ [mrad]")]
     lines += ["", f"| left out | {header} | pooled RMS θ, φ [mrad] | worst IAE θ, φ |", "|---|---|---|---|"]
     for label, j in f["left_out"].items():
         p, w = j["pooled_rms"], j["iae_worst"]

@@ -8,12 +8,13 @@ A rotor's drag and its motor's torque are not smooth: about its own axis each ro
 volts). The main (pitch) rotor's axis is the beam's normal, so its ripple shakes the yaw; the tail (yaw) rotor's is
 the pitch axis, so its ripple shakes the pitch. A shake larger than a joint's Coulomb level keeps it from sticking
 (``benchmarks/dither_study.md``: a sine torque added to the model's closed loops, judged left out, helps both
-experiments). A ripple of 1e-5 N·m/V² at hover moves the beam by about 1e-5 rad, far under an encoder count: the
+experiments). A ripple of 1e-5 N·m/V² at hover moves the beam by a few µrad, far under an encoder count: the
 fit's windows cannot see it, so here the closed loops choose it, by ``_choice.choose_and_judge`` (the protocol of
 ``creep_study.py``): per closed-loop experiment, the member fitted on every other log; every pair of ripples
 (``--pitch-rotor`` × ``--yaw-rotor``, ×1e-5 N·m/V², and 0) runs the other experiment's closed loops (each log's own
 controller); the pair with the lowest geometric mean of the pooled RMS is judged on the loops left out. Each
-ripple turns at its rotor's speed near hover, held there (:data:`OMEGA`), the two out of step (:data:`PHASE`).
+ripple turns at the frequency and phase aero.xml gives it (its rotor's speed at rest on the reference, held there;
+``mjcf/README.md``, "Torque ripple"): only the amplitudes are chosen.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from _choice import (  # noqa: E402
     choose_and_judge,
     experiments_of,
     fold_lines,
+    grid_lines,
     numbers,
     own_controllers,
     without_ripple,
@@ -40,13 +42,6 @@ from _choice import (  # noqa: E402
 from _report import load_note, report_main, run_record  # noqa: E402
 
 SCALE = 1e-5  # N·m/V²: the grid's unit
-K_OMEGA = 17.38  # rad/s per V: the Aero's rotor speed per volt (the shared logs' README, the author's K_ω)
-HOVER_V = (10.0, 12.0)  # V: the pitch and yaw rotors' volts at rest on the closed loops' reference (real_rig.md)
-OMEGA = tuple(K_OMEGA * v for v in HOVER_V)
-"""rad/s: each ripple's frequency, its rotor's speed at rest on the reference (held there)."""
-PHASE = (0.0, 1.0)
-"""rad: the ripples' phases at t = 0 (the two rotors out of step)."""
-
 
 PITCH_ROTOR, YAW_ROTOR = "1,2,3", "0.5,1,2"
 """The ripples tried beside 0 (×:data:`SCALE` N·m/V²), the defaults of ``--pitch-rotor`` and ``--yaw-rotor``."""
@@ -63,12 +58,11 @@ def levels(spec: str, what: str) -> list[float]:
 
 
 def rippled(params, ripple: tuple):
-    """``params`` with the rotors' ripple ``ripple`` (pitch rotor, yaw rotor; ×:data:`SCALE` N·m/V²)."""
+    """``params`` with the rotors' ripple amplitudes ``ripple`` (pitch rotor, yaw rotor; ×:data:`SCALE` N·m/V²), at
+    the frequencies and phases ``params`` has (aero.xml's: :func:`_choice.without_ripple` keeps them)."""
     import dataclasses
 
-    return dataclasses.replace(params, ripple_p=SCALE * ripple[0], ripple_y=SCALE * ripple[1],
-                               ripple_w_p=OMEGA[0], ripple_w_y=OMEGA[1],
-                               ripple_phase_p=PHASE[0], ripple_phase_y=PHASE[1])  # fmt: skip
+    return dataclasses.replace(params, ripple_p=SCALE * ripple[0], ripple_y=SCALE * ripple[1])
 
 
 def closed_loops(logs: list, params, tmp: Path, ripple: tuple) -> list[dict]:
@@ -124,12 +118,20 @@ def measure(args) -> dict:
     return {
         **run_record(load_before, load_after),
         "settings": {"pitch_rotor": args.pitch_rotor, "yaw_rotor": args.yaw_rotor, "scale_Nm_per_V2": SCALE,
-                     "omega_rad_s": list(OMEGA), "phase_rad": list(PHASE)},
+                     "omega_rad_s": [whole.params.ripple_w_p, whole.params.ripple_w_y],
+                     "phase_rad": [whole.params.ripple_phase_p, whole.params.ripple_phase_y]},
         "seconds": time.perf_counter() - t0,
         "folds": folds,
         "every_log": {"fit": whole.status, "iterations": whole.fit["iterations"], "grid": rows, "chosen": best},
         "windows": {"fit": whole.status, "ripple": best, **windows(logs, whole.params, tuple(best))},
     }
+
+
+HEADER = "ripple, pitch / yaw rotor [1e-5 N·m/V²]"
+
+
+def pair(c) -> str:
+    return f"{c[0]:g} / {c[1]:g}"
 
 
 def render(r: dict) -> str:
@@ -155,20 +157,13 @@ def render(r: dict) -> str:
     e = r["every_log"]
     lines += [f"## Every log: the ripple aero.xml takes ({e['fit']}, {e['iterations']} iterations)", "",
               "The member fitted on every log; the ripple chosen by every closed loop.", "",
-              "| ripple, pitch / yaw rotor [1e-5 N·m/V²] | pooled RMS θ, φ [mrad] | worst IAE θ, φ |", "|---|---|---|"]
-    for g in e["grid"]:
-        mark = " **chosen**" if g["ripple"] == e["chosen"] else ""
-        p, iae = g["pooled_rms"], g["iae_worst"]
-        lines.append(f"| {g['ripple'][0]:g} / {g['ripple'][1]:g}{mark} | {mrad(p[0])}, {mrad(p[1])} | "
-                     f"{100 * iae[0]:.0f} %, {100 * iae[1]:.0f} % |")  # fmt: skip
-    lines.append("")
+              *grid_lines(e["grid"], e["chosen"], "ripple", HEADER, pair, mrad, on="pooled RMS θ, φ [mrad]"), ""]
     lines += [f"On that member, its ripple ({w['ripple'][0]:g} / "
               f"{w['ripple'][1]:g}) moves the 1-s windows pooled over every log from {mrad(w['none'][0])} / "
               f"{mrad(w['none'][1])} to {mrad(w['chosen'][0])} / {mrad(w['chosen'][1])} mrad: the windows do not "
               "see it.", ""]  # fmt: skip
     for f in r["folds"]:
-        lines += fold_lines(f, "ripple", "ripple, pitch / yaw rotor [1e-5 N·m/V²]", lambda c: f"{c[0]:g} / {c[1]:g}",
-                            mrad, first="none")  # fmt: skip
+        lines += fold_lines(f, "ripple", HEADER, pair, mrad, first="none")
     return "\n".join(lines)
 
 

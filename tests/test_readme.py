@@ -234,15 +234,14 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
         assert all(a < b for a, b in zip(f["left_out"]["chosen"]["pooled_rms"], f["left_out"]["fit"]["pooled_rms"]))
     ch, fit = nom["left_out"]["chosen"], nom["left_out"]["fit"]
     assert (f"the added-mass loops choose {nom['chosen'][0]:g} / {nom['chosen'][1]:g} mN·m, and with it the left-out "
-            f"nominal\nloops come out {mrad(ch['pooled_rms'][0])} / {mrad(ch['pooled_rms'][1])} mrad against "
-            f"{mrad(fit['pooled_rms'][0])} / {mrad(fit['pooled_rms'][1])}").replace("\n", " ") in " ".join(docs.split())
+            f"nominal loops come out {mrad(ch['pooled_rms'][0])} / {mrad(ch['pooled_rms'][1])} mrad against "
+            f"{mrad(fit['pooled_rms'][0])} / {mrad(fit['pooled_rms'][1])}") in docs  # fmt: skip
     ch, fit = add["left_out"]["chosen"], add["left_out"]["fit"]
     assert (f"the nominal loops choose {add['chosen'][0]:g} / {add['chosen'][1]:g} mN·m, and the left-out added-mass "
             f"loops come out {mrad(ch['pooled_rms'][0])} / {mrad(ch['pooled_rms'][1])} against "
-            f"{mrad(fit['pooled_rms'][0])} / {mrad(fit['pooled_rms'][1])}") in " ".join(docs.split())  # fmt: skip
+            f"{mrad(fit['pooled_rms'][0])} / {mrad(fit['pooled_rms'][1])}") in docs  # fmt: skip
 
     # the rotors' torque ripple (benchmarks/ripple_study.py): judged left out, then aero.xml's on every closed loop
-    rs = json.loads((ROOT / "benchmarks" / "ripple_study.json").read_text(encoding="utf-8"))
     flat = " ".join(docs.split())
     rf = {f["held_out"]: f for f in rs["folds"]}
     def judged(f, unit: str) -> str:

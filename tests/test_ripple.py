@@ -174,7 +174,6 @@ def test_the_presets_ripple_is_the_one_the_shared_closed_loops_choose():
     assert [p.ripple_p, p.ripple_y] == pytest.approx([ripple_study.SCALE * v for v in chosen], rel=1e-12)
     assert [p.ripple_w_p, p.ripple_w_y] == pytest.approx(study["settings"]["omega_rad_s"], rel=1e-12)
     assert [p.ripple_phase_p, p.ripple_phase_y] == pytest.approx(study["settings"]["phase_rad"], abs=0)
-    assert list(ripple_study.OMEGA) == pytest.approx(study["settings"]["omega_rad_s"], rel=1e-12)
     w = study["windows"]
     assert all(abs(a - b) < 0.05 * b for a, b in zip(w["chosen"], w["none"]))  # the windows do not see it
     for f in study["folds"]:  # judged left out, the choice predicts both axes better in both folds

@@ -30,7 +30,7 @@ def _pointer_offset(struct_address: int, target: int, what: str, limit: int) -> 
     for i in range(limit):
         if words(struct_address + 8 * i)[0] == target:
             return 8 * i
-    raise ModelFileError(f"cannot locate {what} in this MuJoCo's structs: the signed-square rotor gain is unavailable")
+    raise ModelFileError(f"cannot locate {what} in this MuJoCo's structs: the rotors' callbacks are unavailable")
 
 
 _PROBE = (

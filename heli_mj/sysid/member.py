@@ -109,7 +109,7 @@ WHY_FIXED = {
     "creeps at rest, and chosen by one experiment's closed loops a creeping pitch helps the other's in one fold of "
     "two (benchmarks/creep_study.md)",
     "creep_y": "the preset's impedance (a friction that sticks; benchmarks/creep_study.md)",
-    "ripple_p": "the member's: a shake of about 1e-5 rad, far under an encoder count, which the windows do not see; "
+    "ripple_p": "the member's: a shake of a few µrad, far under an encoder count, which the windows do not see; "
     "aero.xml's is the one the shared closed loops choose (benchmarks/ripple_study.md)",
     "ripple_y": "the member's (benchmarks/ripple_study.md: the windows do not see it, the closed loops choose it)",
     "tilt": "the preset's (0): only a large pitch swing with the yaw turning shows it, and closed loops alone "
