@@ -1,6 +1,6 @@
 """An experiment on the Aero's closed loops: the rotors' torque ripple, chosen by the loops and judged left out.
 
-``python benchmarks/ripple_study.py --data DIR [--pitch-rotor "1,2,3"] [--yaw-rotor "0.5,1,2"] [--out JSON]
+``python benchmarks/ripple_study.py --data DIR [--pitch-rotor "1,2,3,4,5"] [--yaw-rotor "0.5,1,2"] [--out JSON]
 [--md FILE]``
 
 A rotor's drag and its motor's torque are not smooth: about its own axis each rotor torques the beam by
@@ -43,7 +43,7 @@ from _report import load_note, report_main, run_record  # noqa: E402
 
 SCALE = 1e-5  # N·m/V²: the grid's unit
 
-PITCH_ROTOR, YAW_ROTOR = "1,2,3", "0.5,1,2"
+PITCH_ROTOR, YAW_ROTOR = "1,2,3,4,5", "0.5,1,2"
 """The ripples tried beside 0 (×:data:`SCALE` N·m/V²), the defaults of ``--pitch-rotor`` and ``--yaw-rotor``."""
 
 
