@@ -264,6 +264,11 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert (f"every closed loop chooses {every['chosen'][0]:g} / {every['chosen'][1]:g} (pooled {mrad(best[0])} / "
             f"{mrad(best[1])} mrad against {mrad(none[0])} / {mrad(none[1])} without") in flat  # fmt: skip
     assert f"from a grid of {len(every['grid'])} pairs" in flat
+    # "a larger main-rotor ripple, 4e-5 or 5e-5, predicts worse on both folds' loops and on every loop together"
+    assert "A larger main-rotor ripple, 4e-5 or 5e-5, predicts worse" in flat
+    for grid, chosen in [(f["grid"], f["chosen"]) for f in rs["folds"]] + [(every["grid"], every["chosen"])]:
+        best = min(g["score"] for g in grid)
+        assert chosen[0] < 4 and all(g["score"] > best for g in grid if g["ripple"][0] >= 4)
 
     # the rig against itself (bench_real_rig.rig_repeats): two runs of one controller, and the model beside them
     reps = r["closed_loop"]["repeats"]
