@@ -322,8 +322,9 @@ def run_member(path, duration: float = 10.0, seed: int = 0, label: str = "member
             mujoco.mj_fullM(model, data, full)
             m_an = twin.mass_matrix(x[0])
             err_m = np.maximum(err_m, np.abs(full[np.ix_(iv, iv)] - m_an).max(axis=1) / np.abs(m_an).max())
-            h_an = twin.bias(x) + np.array([params.Bp * x[1], params.By * x[3]]) - twin.spin_torques(x, v, t)
-            h_mj = data.qfrc_bias[iv] - data.qfrc_passive[iv]  # passive: damping and the rotors' spin reaction
+            h_an = (twin.bias(x) + np.array([params.Bp * x[1], params.By * x[3]]) - twin.spin_torques(x, v, t)
+                    - twin.slip_torques(x))  # fmt: skip
+            h_mj = data.qfrc_bias[iv] - data.qfrc_passive[iv]  # passive: damping, the rotors' spin reaction, the slip
             scale = max(np.abs(h_an).max(), params.m * params.g * max(abs(params.lx), abs(params.lz)), 1e-300)
             err_h = np.maximum(err_h, np.abs(h_mj - h_an) / scale)
             acc = twin.derivative(x[None], v[None], t)[0][[1, 3]]

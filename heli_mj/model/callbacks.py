@@ -34,11 +34,17 @@ def _pointer_offset(struct_address: int, target: int, what: str, limit: int) -> 
 
 
 _PROBE = (
-    '<mujoco><worldbody><body><joint name="j"/><geom size="1"/><site name="s"/></body></worldbody>'
-    '<actuator><general site="s" dyntype="filter" gainprm="1" ctrlrange="-1 1"/></actuator></mujoco>'
+    '<mujoco><size nuser_jnt="3"/><worldbody><body><joint name="j" user="1 2 3"/><geom size="1"/><site name="s"/>'
+    '</body></worldbody><actuator><general site="s" dyntype="filter" gainprm="1" ctrlrange="-1 1"/></actuator>'
+    '</mujoco>'
+)
+_PROBE_B = (  # another joint and two more user values: where nv and nuser_jnt sit
+    '<mujoco><size nuser_jnt="5"/><worldbody><body><joint name="j"/><geom size="1"/><body><joint name="k"/>'
+    '<geom size="1"/></body></body></worldbody></mujoco>'
 )
 _PROBE_TIME = 1234.56789012345  # s: mjData.time is found where a probe's data holds it
 _NU_OFFSET = 16  # mjModel: mjtSize nq, nv, nu, … (mjmodel.h); checked against a probe below
+_NV_OFFSET = 8
 
 
 @dataclass(frozen=True)
@@ -49,6 +55,7 @@ class _Layout:
       model: ``mjModel`` field name → offset of its pointer (``actuator_gainprm`` …).
       data: ``mjData`` field name → offset of its pointer (``act`` …).
       time: offset of ``mjData.time`` (a value, not a pointer).
+      nuser_jnt: offset of ``mjModel.nuser_jnt`` (a value).
       user, filt: ``mjGAIN_USER`` and ``mjDYN_FILTER``.
       stride_dyn: ``dynprm`` values per actuator (mjNDYN).
     """
@@ -56,25 +63,34 @@ class _Layout:
     model: dict[str, int]
     data: dict[str, int]
     time: int
+    nuser_jnt: int
     user: int
     filt: int
     stride_dyn: int
 
 
 _MODEL_FIELDS = ("actuator_gainprm", "actuator_actadr", "actuator_gaintype", "actuator_dyntype", "actuator_dynprm",
-                 "actuator_trnid", "actuator_ctrlrange", "actuator_ctrllimited", "site_bodyid")  # fmt: skip
-_DATA_FIELDS = ("act", "ctrl", "site_xpos", "site_xmat", "qfrc_passive", "cvel")
+                 "actuator_trnid", "actuator_ctrlrange", "actuator_ctrllimited", "site_bodyid", "dof_jntid",
+                 "jnt_user")  # fmt: skip
+_DATA_FIELDS = ("act", "ctrl", "site_xpos", "site_xmat", "qfrc_passive", "cvel", "qvel")
 
 
 def _struct_layout() -> _Layout:
     """Locate the callbacks' fields in this MuJoCo's structs, on a one-actuator probe model."""
     import mujoco
 
-    probe = mujoco.MjModel.from_xml_string(_PROBE)
+    probe, other = mujoco.MjModel.from_xml_string(_PROBE), mujoco.MjModel.from_xml_string(_PROBE_B)
     data = mujoco.MjData(probe)
     mp, dp = probe._address, data._address
     if ctypes.c_int64.from_address(mp + _NU_OFFSET).value != probe.nu or probe.nu != 1:
         raise ModelFileError("cannot locate mjModel.nu in this MuJoCo: the rotor callbacks are unavailable")
+    sizes = [(ctypes.c_int64.from_address(mp + 8 * i).value, ctypes.c_int64.from_address(other._address + 8 * i).value)
+             for i in range(256)]  # fmt: skip
+    if sizes[_NV_OFFSET // 8] != (probe.nv, other.nv) or (probe.nv, other.nv) != (1, 2):
+        raise ModelFileError("cannot locate mjModel.nv in this MuJoCo: the joints' stiction is unavailable")
+    at = [i for i, pair in enumerate(sizes) if pair == (probe.nuser_jnt, other.nuser_jnt)]
+    if (probe.nuser_jnt, other.nuser_jnt) != (3, 5) or len(at) != 1:
+        raise ModelFileError("cannot locate mjModel.nuser_jnt in this MuJoCo: the joints' stiction is unavailable")
     model = {f: _pointer_offset(mp, getattr(probe, f).ctypes.data, f"mjModel.{f}", 8192) for f in _MODEL_FIELDS}
     dat = {f: _pointer_offset(dp, getattr(data, f).ctypes.data, f"mjData.{f}", 1 << 17) for f in _DATA_FIELDS}
     data.time = _PROBE_TIME  # a value no other word of a fresh mjData holds
@@ -83,7 +99,7 @@ def _struct_layout() -> _Layout:
     if ctypes.c_double.from_address(dp + time).value != 2.0 * _PROBE_TIME:
         raise ModelFileError("cannot locate mjData.time in this MuJoCo: the rotors' torque ripple is unavailable")
     user, filt = int(mujoco.mjtGain.mjGAIN_USER), int(mujoco.mjtDyn.mjDYN_FILTER)
-    return _Layout(model, dat, time, user, filt, probe.actuator_dynprm.shape[1])
+    return _Layout(model, dat, time, 8 * at[0], user, filt, probe.actuator_dynprm.shape[1])
 
 
 def _apply_ft():
@@ -102,7 +118,8 @@ def _memory_reads():
 
     ``word(base, offset)``: the 64-bit word at byte ``offset`` of ``base`` (a struct's pointer field);
     ``field64(base, offset)``: the double there (a struct's scalar field);
-    ``f64``, ``i32``, ``u8`` (widened to int32): the value at an address; ``ptr``: an address as a pointer.
+    ``f64``, ``i32``, ``u8`` (widened to int32): the value at an address; ``ptr``: an address as a pointer;
+    ``set64(address, value)``: write a double there.
     """
     import llvmlite.ir as ir
     from numba import types
@@ -146,13 +163,20 @@ def _memory_reads():
         return types.int32(types.uint64), codegen
 
     @intrinsic
+    def _set64(typingctx, address, value):
+        def codegen(context, builder, signature, args):
+            builder.store(args[1], builder.inttoptr(args[0], ir.DoubleType().as_pointer()))
+
+        return types.void(types.uint64, types.float64), codegen
+
+    @intrinsic
     def _ptr(typingctx, address):
         def codegen(context, builder, signature, args):
             return builder.inttoptr(args[0], ir.IntType(8).as_pointer())
 
         return types.voidptr(types.uint64), codegen
 
-    return _word, _f64, _i32, _u8, _ptr, _field64
+    return _word, _f64, _i32, _u8, _ptr, _field64, _set64
 
 
 def _gain_callback(layout: _Layout, reads):
@@ -161,7 +185,7 @@ def _gain_callback(layout: _Layout, reads):
     import numba
     from numba import types
 
-    _word, _f64, _i32, _, _, _ = reads
+    _word, _f64, _i32 = reads[:3]
     off_gain, off_adr = layout.model["actuator_gainprm"], layout.model["actuator_actadr"]
     off_act = layout.data["act"]
 
@@ -184,13 +208,14 @@ def _spin_callback(layout: _Layout, reads, apply_ft_fn):
     import numba
     from numba import types
 
-    _word, _f64, _i32, _u8, _ptr, _field64 = reads
+    _word, _f64, _i32, _u8, _ptr, _field64, _set64 = reads
     mo, do = layout.model, layout.data
     off_gain, off_adr, off_gtype = mo["actuator_gainprm"], mo["actuator_actadr"], mo["actuator_gaintype"]
     off_dtype, off_dyn, off_trn = mo["actuator_dyntype"], mo["actuator_dynprm"], mo["actuator_trnid"]
     off_range, off_lim, off_sbody = mo["actuator_ctrlrange"], mo["actuator_ctrllimited"], mo["site_bodyid"]
     off_act, off_ctrl, off_sxpos, off_sxmat = do["act"], do["ctrl"], do["site_xpos"], do["site_xmat"]
-    off_passive, off_cvel = do["qfrc_passive"], do["cvel"]
+    off_passive, off_cvel, off_qvel = do["qfrc_passive"], do["cvel"], do["qvel"]
+    off_jntid, off_juser, off_nuser = mo["dof_jntid"], mo["jnt_user"], layout.nuser_jnt
     user, filt, stride_dyn, off_time = layout.user, layout.filt, layout.stride_dyn, layout.time
 
     @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
@@ -240,6 +265,21 @@ def _spin_callback(layout: _Layout, reads, apply_ft_fn):
             base = buf.ctypes.data
             apply_ft_fn(m, d, _ptr(numba.uint64(base)), _ptr(numba.uint64(base + 24)), _ptr(numba.uint64(base + 48)),
                         body, _ptr(_word(d, off_passive)))  # fmt: skip
+        # a joint whose user data is (s, v_s), s > 0: its friction gives back s·(1 − exp(−(q̇/v_s)²)) as it slides
+        nuser = numba.int64(_word(m, off_nuser))
+        if nuser == 2:  # JOINT_USER (heli_mj.model.params)
+            for k in range(numba.int64(_word(m, _NV_OFFSET))):
+                j = _i32(_word(m, off_jntid) + numba.uint64(k * 4))
+                st = _f64(_word(m, off_juser) + numba.uint64((j * nuser) * 8))
+                if st <= 0.0:
+                    continue
+                speed = _f64(_word(m, off_juser) + numba.uint64((j * nuser + 1) * 8))
+                if not speed > 0.0:  # none the family's joints can have (rig_params refuses it): no torque
+                    continue
+                v = _f64(_word(d, off_qvel) + numba.uint64(k * 8))
+                g = st * (1.0 - math.exp(-(v / speed) * (v / speed)))
+                adr = _word(d, off_passive) + numba.uint64(k * 8)
+                _set64(adr, _f64(adr) + (g if v > 0.0 else -g))
 
     return spin_reaction
 
@@ -280,3 +320,9 @@ def needs_signed_square(model) -> bool:
     import mujoco
 
     return bool(np.any(model.actuator_gaintype == mujoco.mjtGain.mjGAIN_USER))
+
+
+def needs_callbacks(model) -> bool:
+    """Whether a compiled model needs :func:`install_signed_square`'s callbacks: a signed-square rotor, or a joint
+    with stiction (``nuser_jnt`` 2, a first ``user`` value > 0)."""
+    return needs_signed_square(model) or bool(model.nuser_jnt == 2 and np.any(model.jnt_user[:, 0] > 0))

@@ -55,7 +55,8 @@ from heli_mj.model.params import P_N, RigParams
 (Q_MPP, Q_JY, Q_JC, Q_M, Q_LX, Q_LZ, Q_G, Q_BP, Q_BY, Q_FP, Q_FY, Q_RP, Q_RY, Q_BREFP, Q_BREFY,
  Q_KPP, Q_KYP, Q_KPY, Q_KYY, Q_GP, Q_GY, Q_TP, Q_TY, Q_SP, Q_SY, Q_VP, Q_VY,
  Q_WP, Q_WY, Q_SPP, Q_SYP, Q_SPY, Q_SYY, Q_GYP, Q_GYY, Q_REVP, Q_REVY, Q_CT, Q_ST,
- Q_RIPP, Q_RIPY, Q_RIPWP, Q_RIPWY, Q_RIPPHP, Q_RIPPHY, Q_HELDP, Q_HELDY) = range(P_N)  # fmt: skip
+ Q_RIPP, Q_RIPY, Q_RIPWP, Q_RIPWY, Q_RIPPHP, Q_RIPPHY, Q_STP, Q_STY, Q_SVP, Q_SVY,
+ Q_HELDP, Q_HELDY) = range(P_N)  # fmt: skip
 
 
 def _deriv():
@@ -77,6 +78,14 @@ def _deriv():
         f = -(a0 + bref * v) / (reg + 1.0 / mass)
         f = -fmax if f < -fmax else (fmax if f > fmax else f)
         return a0 + f / mass
+
+    @numba.njit(cache=True, inline="always")
+    def slip(v, stiction, speed):
+        if stiction == 0.0:
+            return 0.0
+        r = v / speed
+        g = stiction * (1.0 - math.exp(-r * r))  # the Stribeck curve: what a sliding joint's friction gives back
+        return g if v > 0.0 else -g
 
     @numba.njit(cache=True, inline="always")
     def ripple(a, amp, w, phase, t):
@@ -106,10 +115,12 @@ def _deriv():
         gyro = s * (P[p, Q_WP] * x4 * P[p, Q_GYP] + P[p, Q_WY] * x5 * P[p, Q_GYY])  # the rotors' angular momentum
         tp += gyro * x3
         ty -= gyro * x1
+        tp += slip(x1, P[p, Q_STP], P[p, Q_SVP])
+        ty += slip(x3, P[p, Q_STY], P[p, Q_SVY])
         a_p = (tp - P[p, Q_BP] * x1 - m * P[p, Q_G] * d - q * x3 * x3) / P[p, Q_MPP]
         a_y = (ty - P[p, Q_BY] * x3 + 2.0 * q * x1 * x3) / myy
-        a_p = friction(a_p, x1, P[p, Q_FP], P[p, Q_RP], P[p, Q_BREFP], P[p, Q_MPP])
-        a_y = friction(a_y, x3, P[p, Q_FY], P[p, Q_RY], P[p, Q_BREFY], myy)
+        a_p = friction(a_p, x1, P[p, Q_FP] + P[p, Q_STP], P[p, Q_RP], P[p, Q_BREFP], P[p, Q_MPP])
+        a_y = friction(a_y, x3, P[p, Q_FY] + P[p, Q_STY], P[p, Q_RY], P[p, Q_BREFY], myy)
         if P[p, Q_HELDP] > 0.0:  # an axis held still from outside in the replayed log
             a_p = 0.0
         if P[p, Q_HELDY] > 0.0:
@@ -247,6 +258,17 @@ class RigTwin:
         gyro = math.sin(x[0]) * (p.spin_p * x[4] * p.Gp + p.spin_y * x[5] * p.Gy)
         yaw = math.cos(x[0]) * (p.Syp * wp + p.Syy * wy) - gyro * x[1]
         return np.array([p.Spp * wp + p.Spy * wy + gyro * x[3], yaw])
+
+    def slip_torques(self, x: np.ndarray) -> np.ndarray:
+        """What the joints' friction gives back as they slide, ``[pitch, yaw]`` N·m at state ``x`` ``(6,)``:
+        ``stiction·(1 − exp(−(q̇/v_s)²))·sign q̇`` (MuJoCo applies it as a passive force; :attr:`~heli_mj.model.params.
+        RigParams.stiction_p`)."""
+        p = self.params
+        out = np.zeros(2)
+        for k, (st, speed, v) in enumerate(((p.stiction_p, p.stribeck_p, x[1]), (p.stiction_y, p.stribeck_y, x[3]))):
+            if st:
+                out[k] = math.copysign(st * (1.0 - math.exp(-((v / speed) ** 2))), v) if v else 0.0
+        return out
 
     def bias(self, x: np.ndarray) -> np.ndarray:
         """Gravity, centrifugal and Coriolis torques ``[m·g·d + q·φ̇², −2·q·θ̇·φ̇]`` (MuJoCo's ``qfrc_bias``)."""

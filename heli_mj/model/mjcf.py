@@ -23,7 +23,7 @@ from typing import Literal
 import mujoco
 
 from heli_mj.errors import MissingFileError, ModelFileError, ParameterError
-from heli_mj.model.callbacks import install_signed_square, needs_signed_square
+from heli_mj.model.callbacks import install_signed_square, needs_callbacks
 from heli_mj.model.params import (
     ACTUATORS,
     PITCH,
@@ -171,7 +171,7 @@ def load_model(
     model = _compile(spec, where)
     model_ids(model)
 
-    if needs_signed_square(model):  # a rotor whose thrust is a signed square of its speed (mjcf/aero.xml)
+    if needs_callbacks(model):  # a rotor whose thrust is a signed square of its speed (mjcf/aero.xml), stiction
         install_signed_square()
     if params is not None:
         apply_params(model, params)

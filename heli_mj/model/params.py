@@ -393,11 +393,23 @@ def _rig_writes(model: mujoco.MjModel, p: "RigParams") -> Iterator[FieldWrite]:
     yield "body_inertia", (yawb,), yaw_inertia
     yield "dof_damping", (ids["pitch_dof"],), p.Bp
     yield "dof_damping", (ids["yaw_dof"],), p.By
-    for dof, f, f_old in ((ids["pitch_dof"], p.Fp, old.Fp), (ids["yaw_dof"], p.Fy, old.Fy)):
+    for dof, joint, axis in ((ids["pitch_dof"], ids["pitch_joint"], 0), (ids["yaw_dof"], ids["yaw_joint"], 1)):
+        f = (p.Fp + p.stiction_p, p.Fy + p.stiction_y)[axis]  # the level at rest: MuJoCo's frictionloss
+        f_old = (old.Fp + old.stiction_p, old.Fy + old.stiction_y)[axis]
         if f != f_old:
             if f_old == 0.0:
                 raise ParameterError("Coulomb friction on a joint without it in this model (constraint solver off)")
             yield "dof_frictionloss", (dof,), f
+        st, speed = (p.stiction_p, p.stribeck_p) if axis == 0 else (p.stiction_y, p.stribeck_y)
+        why = stiction_problem(st, speed, f)
+        if why is not None:
+            raise ParameterError(why)
+        if model.nuser_jnt == JOINT_USER:
+            yield "jnt_user", (joint, 0), st
+            yield "jnt_user", (joint, 1), speed
+        elif st != 0.0:
+            raise ParameterError(f"a stiction needs the joints' user data (<size nuser_jnt=\"{JOINT_USER}\"/>), "
+                                 "which this model has not")  # fmt: skip
     for axis, dof in enumerate((ids["pitch_dof"], ids["yaw_dof"])):
         if impedance_changed(p, float(model.dof_solimp[dof, 0]), axis):
             why = creep_problem(p, axis)
@@ -460,7 +472,8 @@ _COLUMNS = {name: i for i, name in enumerate(
     ("Mpp", "Jy", "Jc", "m", "lx", "lz", "g", "Bp", "By", "Fp", "Fy", "Rp", "Ry", "bp", "by",
      "Kpp", "Kyp", "Kpy", "Kyy", "gain_p", "gain_y", "tau_p", "tau_y", "map_p", "map_y", "Vp_max", "Vy_max",
      "spin_p", "spin_y", "Spp", "Syp", "Spy", "Syy", "Gp", "Gy", "rev_p", "rev_y", "cos_tilt", "sin_tilt",
-     "ripple_p", "ripple_y", "ripple_w_p", "ripple_w_y", "ripple_phase_p", "ripple_phase_y")
+     "ripple_p", "ripple_y", "ripple_w_p", "ripple_w_y", "ripple_phase_p", "ripple_phase_y",
+     "stiction_p", "stiction_y", "stribeck_p", "stribeck_y")
 )}  # fmt: skip
 HELD_COLUMNS = (len(_COLUMNS), len(_COLUMNS) + 1)
 """The twin's table columns past the parameters: an axis (pitch, yaw) held still from outside in the replayed log
@@ -511,6 +524,13 @@ class RigParams:
       ripple_w_p, ripple_w_y: the ripple's angular frequency, rad/s (``gainprm[4]``; the family's rotors near
         hover turn at about 170 rad/s, the ripple's frequency is held there rather than following the speed).
       ripple_phase_p, ripple_phase_y: its phase at ``t = 0``, rad (``gainprm[5]``).
+      stiction_p, stiction_y: how much more than its sliding friction (``Fp``, ``Fy``) a joint at rest holds, N·m
+        (static friction above the kinetic): MuJoCo's ``frictionloss`` is ``Fp + stiction_p``, the level the friction
+        constraint holds up to, and a passive torque ``stiction·(1 − exp(−(θ̇/v_s)²))·sign θ̇`` gives back the
+        excess as the joint slides (the Stribeck curve: ``Fp + stiction`` at rest, ``Fp`` at speeds well above
+        ``v_s``). MJCF: the joint's ``user`` data (``<size nuser_jnt="2"/>``), ``stiction v_s``; 0: none.
+      stribeck_p, stribeck_y: that Stribeck speed ``v_s``, rad/s (the joint's second ``user`` value; > 0 wherever
+        the stiction is not 0).
     """
 
     Mpp: float
@@ -557,6 +577,10 @@ class RigParams:
     ripple_w_y: float = 0.0
     ripple_phase_p: float = 0.0
     ripple_phase_y: float = 0.0
+    stiction_p: float = 0.0
+    stiction_y: float = 0.0
+    stribeck_p: float = 0.0
+    stribeck_y: float = 0.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -738,6 +762,7 @@ def rig_params(model) -> RigParams:
         why = ripple_problem(*r, signed_square=mp == SIGNED_SQUARE)
         if why is not None:
             raise ModelFileError(f"actuator {name!r}: {why}")
+    sticks = [_stiction(model, ids[j], fr[key][0], friction) for j, key in (("pitch_joint", "p"), ("yaw_joint", "y"))]
     k0, s0 = _moments(model, ids, 0.0), _spin_moments(model, ids, 0.0)
     gyro = _gyro_factors(model, ids)
     # the family's geometry: the pitch torques do not depend on θ, the yaw torques go as cos θ
@@ -759,7 +784,8 @@ def rig_params(model) -> RigParams:
         g=float(-model.opt.gravity[2]),
         Bp=float(model.dof_damping[pd]),
         By=float(model.dof_damping[yd]),
-        Fp=fr["p"][0], Fy=fr["y"][0], Rp=float(fr["p"][1]), Ry=float(fr["y"][1]), bp=fr["p"][2], by=fr["y"][2],
+        Fp=fr["p"][0] - sticks[0][0], Fy=fr["y"][0] - sticks[1][0],
+        Rp=float(fr["p"][1]), Ry=float(fr["y"][1]), bp=fr["p"][2], by=fr["y"][2],
         Kpp=float(k0[0, 0]), Kyp=float(k0[1, 0]), Kpy=float(k0[0, 1]), Kyy=float(k0[1, 1]),
         gain_p=gains[0], gain_y=gains[1], tau_p=lags[0], tau_y=lags[1], map_p=maps[0], map_y=maps[1],
         Vp_max=float(model.actuator_ctrlrange[ids["Vp"], 1]), Vy_max=float(model.actuator_ctrlrange[ids["Vy"], 1]),
@@ -768,6 +794,7 @@ def rig_params(model) -> RigParams:
         Gp=gyro[0], Gy=gyro[1], rev_p=revs[0], rev_y=revs[1], tilt=tilt,
         ripple_p=ripples[0][0], ripple_y=ripples[1][0], ripple_w_p=ripples[0][1], ripple_w_y=ripples[1][1],
         ripple_phase_p=ripples[0][2], ripple_phase_y=ripples[1][2],
+        stiction_p=sticks[0][0], stiction_y=sticks[1][0], stribeck_p=sticks[0][1], stribeck_y=sticks[1][1],
     )  # fmt: skip
 
 
@@ -804,6 +831,46 @@ def ripple_problem(amplitude: float, frequency: float, phase: float, *, signed_s
     if amplitude > 0 and not frequency > 0:
         return f"a torque ripple needs a frequency (gainprm[4]) > 0 rad/s, got {frequency:g}"
     return None
+
+
+STICTIONS = ("stiction_p", "stiction_y")
+"""The joints' static friction above the sliding (:attr:`RigParams.stiction_p`), pitch then yaw."""
+JOINT_USER = 2  # the passive callback reads it (heli_mj.model.callbacks)
+"""``nuser_jnt`` of a member with stiction: each joint's ``user`` data is ``stiction v_s``."""
+
+
+def stiction_problem(stiction: float, speed: float, level: float) -> str | None:
+    """Why a joint's stiction (N·m above its sliding friction, its Stribeck speed ``speed`` rad/s, of a
+    ``frictionloss`` of ``level`` N·m) is none the family's joints can have (None: it can): finite, ``>= 0``, within
+    the level it lifts (the sliding friction ``level − stiction >= 0``), and a speed ``> 0`` wherever it is not 0."""
+    if not (math.isfinite(stiction) and math.isfinite(speed)):
+        return f"a joint's stiction and Stribeck speed (its user data) must be finite, got {stiction:g}, {speed:g}"
+    if stiction < 0 or speed < 0:
+        return f"a joint's stiction (N·m) and Stribeck speed (rad/s) must be >= 0, got {stiction:g}, {speed:g}"
+    if stiction > 0 and not speed > 0:
+        return f"a joint's stiction needs a Stribeck speed > 0 rad/s (its second user value), got {speed:g}"
+    if stiction > level:
+        return (f"a joint's stiction ({stiction:g} N·m) is the part of its frictionloss ({level:g} N·m) above the "
+                "sliding friction: at most the frictionloss")  # fmt: skip
+    return None
+
+
+def _stiction(model, joint: int, level: float, friction: bool) -> tuple[float, float]:
+    """A joint's ``(stiction, Stribeck speed)`` from its ``user`` data (``(0, 0)`` where the model has none).
+
+    Raises:
+      ModelFileError: a stiction none of the family's joints can have (:func:`stiction_problem`), or one on a
+        model without friction.
+    """
+    if model.nuser_jnt != JOINT_USER:
+        return 0.0, 0.0
+    st, speed = (float(v) for v in model.jnt_user[joint, :JOINT_USER])
+    why = stiction_problem(st, speed, level)
+    if why is None and st > 0 and not friction:
+        why = "a joint's stiction needs the friction constraint (frictionloss on, constraints enabled)"
+    if why is not None:
+        raise ModelFileError(f"joint {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, joint)!r}: {why}")
+    return st, speed
 
 
 MJ_MINVAL = 1e-15

@@ -71,7 +71,8 @@ __all__ = ["FIT_WINDOW", "MAX_ITER", "MAX_LOG", "MEMBER_DEFAULT", "MEMBER_FREE",
 
 MEMBER_FREE: tuple[str, ...] = ("Mpp", "Jy", "Jc", "Bp", "By", "Fp", "Fy", "gain_p", "gain_y", "Kpy", "Kyp", "tau_p",
                                 "tau_y", "lz", "lx", "Kpp", "Kyy", "m", "g", "spin_p", "spin_y", "rev_p",
-                                "rev_y", "tilt", "creep_p", "creep_y", "ripple_p", "ripple_y")  # fmt: skip
+                                "rev_y", "tilt", "creep_p", "creep_y", "ripple_p", "ripple_y", "stiction_p",
+                                "stiction_y")  # fmt: skip
 """Parameters ``--params`` may free for a member."""
 MEMBER_DEFAULT: tuple[str, ...] = ("Mpp", "Bp", "By", "Fp", "Fy", "gain_p", "gain_y", "Kpy", "Kyp", "tau_p", "tau_y",
                                    "spin_p", "spin_y")  # fmt: skip
@@ -123,7 +124,7 @@ PLANAR = 1e-3
 """A member's beam is planar when twice its axial inertia is below this share of its pitch inertia about its centre
 of mass: a rigid beam then keeps ``Jc`` within that much of ``Mpp − m·r²``, and ``--params`` refuses to free it
 alone (it follows ``Mpp``)."""
-ZERO_START = {"Fp": 1e-4, "Fy": 1e-4}
+ZERO_START = {"Fp": 1e-4, "Fy": 1e-4, "stiction_p": 1e-4, "stiction_y": 1e-4}
 """Start values (N·m) of parameters that are 0 in the member's MJCF: a log scale needs a non-zero start."""
 def offsets() -> dict[str, float]:
     """Parameters of either sign fitted as ``value + offset`` on the relative log scale: the beam's ``tilt`` (rad)
@@ -233,6 +234,10 @@ class MemberRig(Rig):
         self.offsets = off = offsets()
         self.start_values = {n: (getattr(base, n) + off[n] if n in off else getattr(base, n) or
                                  ZERO_START.get(n, 0.0)) for n in names}  # fmt: skip
+        for n, speed, joint in (("stiction_p", base.stribeck_p, "pitch"), ("stiction_y", base.stribeck_y, "yaw")):
+            if n in names and not speed > 0:
+                raise ParameterError(f"--params {n}: give the {joint} joint its Stribeck speed in the MJCF first "
+                                     '(<size nuser_jnt="2"/>, the joint\'s user="0 v_s", v_s in rad/s)')  # fmt: skip
         zero = [n for n in names if self.start_values[n] == 0.0]
         if zero:
             raise ParameterError(f"{zero[0]} is 0 in the member's MJCF: give it a non-zero start value there")

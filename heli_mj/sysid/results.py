@@ -317,6 +317,18 @@ class _BaseMjcf:
             raise ModelFileError(f"{self.src}: no <{tag} name={name!r}> in the file itself (in an included file?)")
         return el
 
+    def joint_user(self, n: int) -> None:
+        """Give the file ``<size nuser_jnt=n>`` (a ModelFileError where it has another)."""
+        import xml.etree.ElementTree as ET
+
+        size = self.root.find("size")
+        if size is None:
+            size = ET.Element("size")
+            self.root.insert(0, size)
+        if size.get("nuser_jnt", str(n)) != str(n):
+            raise ModelFileError(f"{self.src}: <size nuser_jnt={size.get('nuser_jnt')!r}>: a stiction needs {n}")
+        size.set("nuser_jnt", str(n))
+
     def text(self) -> str:
         """The tree as MJCF text."""
         import xml.etree.ElementTree as ET
@@ -522,7 +534,7 @@ def member_xml(params: RigParams, base_path: str | os.PathLike) -> str:
       ModelFileError: a named element that is not in the base file itself.
       ParameterError: parameters that are no physical member's (:func:`not_rigid`).
     """
-    from heli_mj.model.params import impedance_changed, ripple_of
+    from heli_mj.model.params import JOINT_USER, impedance_changed, ripple_of
 
     a_x, quat, solimp = _beam_base(base_path)
     doc = _BaseMjcf(Path(base_path))
@@ -541,10 +553,15 @@ def member_xml(params: RigParams, base_path: str | os.PathLike) -> str:
     if p.tilt:  # the principal axes turned about the pitch axis
         beam.set("quat", _vec(quat(p.tilt)))
     doc.named("body", "yaw_frame").find("inertial").set("diaginertia", " ".join([_num(p.Jy - a_x)] * 3))
-    doc.named("joint", "pitch").set("damping", _num(p.Bp))
-    doc.named("joint", "pitch").set("frictionloss", _num(p.Fp))
-    doc.named("joint", "yaw").set("damping", _num(p.By))
-    doc.named("joint", "yaw").set("frictionloss", _num(p.Fy))
+    for joint, damping, sliding, stiction, speed in (("pitch", p.Bp, p.Fp, p.stiction_p, p.stribeck_p),
+                                                     ("yaw", p.By, p.Fy, p.stiction_y, p.stribeck_y)):  # fmt: skip
+        el = doc.named("joint", joint)
+        el.set("damping", _num(damping))
+        el.set("frictionloss", _num(sliding + stiction))  # the level at rest; sliding, the stiction given back
+        if stiction or el.get("user") is not None:
+            el.set("user", f"{_num(stiction)} {_num(speed)}")
+    if p.stiction_p or p.stiction_y:
+        doc.joint_user(JOINT_USER)
     for axis, joint in enumerate(("pitch", "yaw")):  # a friction that creeps more or less than the base's
         if impedance_changed(p, solimp[axis, 0], axis):
             doc.named("joint", joint).set("solimpfriction", _vec([p.impedance(axis), *solimp[axis, 1:]]))
