@@ -238,7 +238,8 @@ def test_the_shake_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad):
     assert not list(tmp_path.iterdir())
 
 
-@pytest.mark.parametrize("script", ["creep_study.py", "dither_study.py", "ripple_study.py", "bench_real_rig.py"])
+@pytest.mark.parametrize("script", ["creep_study.py", "dither_study.py", "ripple_study.py", "stiction_study.py",
+                                    "bench_real_rig.py"])  # fmt: skip
 def test_a_malformed_manifest_in_the_data_folder_is_one_line_and_exit_2(tmp_path, script):
     """A log.toml the package refuses stops a real-rig study with the package's one line, not a traceback."""
     (tmp_path / "log.toml").write_text('[signals]\nt = { file = "x.csv", column = 0 }\n', encoding="utf-8")
@@ -250,4 +251,13 @@ def test_a_malformed_manifest_in_the_data_folder_is_one_line_and_exit_2(tmp_path
 def test_the_ripple_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad):
     """The ripple study checks every ripple it would try before it fits anything."""
     assert "1e-5 N·m/V²" in _one_line_exit_2("ripple_study.py", "--data", str(tmp_path), bad)
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("bad, says", [("--pitch=1.5", "shares"), ("--yaw=0", "shares"), ("--pitch=abc", "shares"),
+                                       ("--yaw=0.5,0.5", "shares"), ("--speed=0", "Stribeck"),
+                                       ("--speed=nan", "Stribeck")])  # fmt: skip
+def test_the_stiction_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad, says):
+    """The stiction study checks every share it would try, and its Stribeck speed, before it fits anything."""
+    assert says in _one_line_exit_2("stiction_study.py", "--data", str(tmp_path), bad)
     assert not list(tmp_path.iterdir())

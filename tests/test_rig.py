@@ -232,6 +232,13 @@ def test_the_aero_round_trip_every_parameter_within_3_percent_and_covered():
         assert lo <= t <= hi, (n, lo, t, hi)
     assert res.fit["rms"][0] < 1e-3 < res.fit["rms_base"][0]
     assert "Jc" in res.fixed and "lz" in res.fixed
+    # each log's residuals: one entry a log, together the pooled figure (same-length logs: the mean of squares)
+    per = res.fit["logs"]
+    assert sorted(e["source"] for e in per) == sorted(lg.source for lg in logs)
+    for key in ("rms", "rms_base"):
+        for a in range(2):
+            pooled = math.sqrt(sum(e[key][a] ** 2 for e in per) / len(per))
+            assert pooled == pytest.approx(res.fit[key][a], rel=1e-9), (key, a)
 
 
 def test_identify_rig_aero_on_the_command_line_writes_a_member_mjcf_that_reads_back(tmp_path):
@@ -374,8 +381,9 @@ def test_identify_rig_writes_its_folder_whole_with_the_status_first_and_exits_by
     assert out.returncode == 1, out.stdout + out.stderr
     assert sorted(p.name for p in (tmp_path / "cal").iterdir()) == ["aero_identified.xml", "params.json",
                                                                       "report.md"]  # fmt: skip
-    first = (tmp_path / "cal" / "report.md").read_text(encoding="utf-8").splitlines()[0]
-    assert first.startswith("# System identification: NOT CONVERGED in ")
+    report = (tmp_path / "cal" / "report.md").read_text(encoding="utf-8")
+    assert report.splitlines()[0].startswith("# System identification: NOT CONVERGED in ")
+    assert "residual RMS θ, φ [mrad]: fit | base model |" in report  # which logs the model meets worst
     rig_params(load_rig(tmp_path / "cal" / "aero_identified.xml"))  # a model MuJoCo loads
     assert json.loads((tmp_path / "cal" / "params.json").read_text())["status"] == "not converged"
     (tmp_path / "mine").mkdir()

@@ -20,7 +20,9 @@ axis from the beam frame (its ``<inertial quat>``; 0: aligned, ``cᵢ = c``),
 and ``f`` the joints' Coulomb friction as
 MuJoCo applies it (``frictionloss``, a soft constraint: per joint
 ``f = clip(−(a₀ + b·q̇)/(R + 1/M), −F, F)``, ``a₀`` the acceleration without
-it, ``R`` and ``b`` from the joint's ``solimpfriction``/``solreffriction``).
+it, ``R`` and ``b`` from the joint's ``solimpfriction``/``solreffriction``;
+a joint with stiction ``s`` holds ``F + s`` there and ``a₀`` has the torque
+``s·(1 − exp(−(q̇/v_s)²))·sign q̇`` that gives it back as the joint slides).
 The rotors: rotor ``i`` has a state ``aᵢ`` (its speed in volts) with
 ``ȧᵢ = (Vᵢ − aᵢ)/τᵢ`` when it has a motor lag (``dyntype="filter"``), else
 ``aᵢ = Vᵢ``; its force is ``gᵢ·aᵢ`` (a linear map, the thesis rig) or

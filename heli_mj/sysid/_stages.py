@@ -508,6 +508,20 @@ def axis_rms(r: np.ndarray, prob: Problem, rates: bool = False) -> list[float | 
     return [float(math.sqrt(np.sum(r3[..., a] ** 2) / count[a])) if count[a] else None for a in range(2)]
 
 
+def log_rms(r: np.ndarray, prob: Problem) -> list[list[float | None]]:
+    """Per log ``[θ, φ]`` the RMS of its windows' residuals ``r`` ``(W, 2L)`` (rad, or rad/s on an axis the log
+    gives by its rate alone); None for an axis the log does not measure: which logs the model meets worst."""
+    win = prob.win
+    r3 = r.reshape(win.n, -1, 2)
+    out = []
+    for i in range(len(prob.logs)):
+        sel = np.asarray(win.log) == i
+        count = prob.weight[sel].sum(axis=(0, 1))
+        total = np.sum(r3[sel] ** 2, axis=(0, 1))
+        out.append([float(math.sqrt(total[a] / count[a])) if count[a] else None for a in range(2)])
+    return out
+
+
 def rate_summary(prob: Problem, r: np.ndarray, r_base: np.ndarray) -> dict:
     """Where some log gives an axis by its rate alone: ``rate_only`` ``[θ, φ]`` (which axes), ``rms_rate`` and
     ``rms_rate_base`` (:func:`axis_rms` of the rates, rad/s, of ``r`` and ``r_base``); ``rms`` then covers the

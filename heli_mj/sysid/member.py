@@ -54,6 +54,7 @@ from heli_mj.sysid._stages import (
     axis_rms,
     content_order,
     fit_logs,
+    log_rms,
     prepare_logs,
     rate_summary,
 )
@@ -399,6 +400,8 @@ def _member_fit(out: Outcome, t0: float, held: dict[str, str], iterations: int) 
         "prior": {"share": PRIOR, "final": fit.prior},
         "held_axes": {lg.source: [a for a, h in zip(("pitch", "yaw"), lg.held) if h]
                       for lg in prob.logs if any(lg.held)},  # RigLog.held: held still in the replays
+        "logs": [{"source": lg.source, "rms": got, "rms_base": base}
+                 for lg, got, base in zip(prob.logs, log_rms(fit.r, prob), log_rms(out.r_base, prob))],
     } | rate_summary(prob, fit.r, out.r_base)  # fmt: skip
     fixed = {n: WHY_FIXED.get(n, "the preset's") for n in MEMBER_FREE if n not in names and n not in held}
     ident = prob.at(fit.z)  # inside the physical members: the fit never leaves them

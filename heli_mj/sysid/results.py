@@ -672,8 +672,19 @@ def _member_report(res: MemberFit, base_path: str | os.PathLike, logs: Sequence[
     lines.append(f"Base model `{Path(base_path).name}`; calibrated model `{member_files(Path(base_path).stem)[0]}` "
                  "beside this file (every number not listed here is the base file's).")  # fmt: skip
     if logs:
-        lines += ["", "| log | samples | duration [s] | rate [Hz] |", "|---|---:|---:|---:|"]
-        lines += [f"| `{lg.source}` | {lg.n} | {lg.duration:.4g} | {1 / lg.period:.5g} |" for lg in logs]
+        per_log = {e["source"]: e for e in res.fit.get("logs", [])}
+
+        def residuals(lg, key: str) -> str:
+            e = per_log.get(lg.source)
+            if e is None:
+                return "—"
+            return ", ".join("—" if v is None else f"{1e3 * v:.3g}{'/s' if lg.rate_only[a] else ''}"
+                             for a, v in enumerate(e[key]))  # fmt: skip
+
+        lines += ["", "| log | samples | duration [s] | rate [Hz] | residual RMS θ, φ [mrad]: fit | base model |",
+                  "|---|---:|---:|---:|---|---|"]  # fmt: skip
+        lines += [f"| `{lg.source}` | {lg.n} | {lg.duration:.4g} | {1 / lg.period:.5g} | {residuals(lg, 'rms')} | "
+                  f"{residuals(lg, 'rms_base')} |" for lg in logs]  # fmt: skip
     lines += ["", "```", res.table(), "```", ""]
     return "\n".join(lines)
 
