@@ -114,6 +114,10 @@ WHY_FIXED = {
     "ripple_p": "the member's: a shake of a few µrad, far under an encoder count, which the windows do not see; "
     "aero.xml's is the one the shared closed loops choose (benchmarks/ripple_study.md)",
     "ripple_y": "the member's (benchmarks/ripple_study.md: the windows do not see it, the closed loops choose it)",
+    "stiction_p": "none (the preset's): chosen by one experiment's closed loops, stiction predicts the other's no "
+    "better in either fold (benchmarks/stiction_study.md); free it where the member's joint has a Stribeck speed",
+    "stiction_y": "none (the preset's; benchmarks/stiction_study.md: a sliding yaw friction under its level at rest "
+    "predicts every closed loop's yaw worse)",
     "tilt": "the preset's (0): only a large pitch swing with the yaw turning shows it, and closed loops alone "
     "take it the wrong way (benchmarks/real_rig_tilt.md); free it where the logs have such a swing",
 }
