@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from heli_mj.errors import ModelFileError
+from heli_mj.model.params import JOINT_USER
 
 # ------------------------------------------------------- the signed square
 _GAIN_STRIDE = 10  # mjNGAIN: gainprm values per actuator
@@ -217,6 +218,7 @@ def _spin_callback(layout: _Layout, reads, apply_ft_fn):
     off_passive, off_cvel, off_qvel = do["qfrc_passive"], do["cvel"], do["qvel"]
     off_jntid, off_juser, off_nuser = mo["dof_jntid"], mo["jnt_user"], layout.nuser_jnt
     user, filt, stride_dyn, off_time = layout.user, layout.filt, layout.stride_dyn, layout.time
+    joint_user = JOINT_USER
 
     @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
     def spin_reaction(m, d):
@@ -267,7 +269,7 @@ def _spin_callback(layout: _Layout, reads, apply_ft_fn):
                         body, _ptr(_word(d, off_passive)))  # fmt: skip
         # a joint whose user data is (s, v_s), s > 0: its friction gives back s·(1 − exp(−(q̇/v_s)²)) as it slides
         nuser = numba.int64(_word(m, off_nuser))
-        if nuser == 2:  # JOINT_USER (heli_mj.model.params)
+        if nuser == joint_user:
             for k in range(numba.int64(_word(m, _NV_OFFSET))):
                 j = _i32(_word(m, off_jntid) + numba.uint64(k * 4))
                 st = _f64(_word(m, off_juser) + numba.uint64((j * nuser) * 8))
@@ -325,4 +327,4 @@ def needs_signed_square(model) -> bool:
 def needs_callbacks(model) -> bool:
     """Whether a compiled model needs :func:`install_signed_square`'s callbacks: a signed-square rotor, or a joint
     with stiction (``nuser_jnt`` 2, a first ``user`` value > 0)."""
-    return needs_signed_square(model) or bool(model.nuser_jnt == 2 and np.any(model.jnt_user[:, 0] > 0))
+    return needs_signed_square(model) or bool(model.nuser_jnt == JOINT_USER and np.any(model.jnt_user[:, 0] > 0))

@@ -833,10 +833,9 @@ def ripple_problem(amplitude: float, frequency: float, phase: float, *, signed_s
     return None
 
 
-STICTIONS = ("stiction_p", "stiction_y")
-"""The joints' static friction above the sliding (:attr:`RigParams.stiction_p`), pitch then yaw."""
-JOINT_USER = 2  # the passive callback reads it (heli_mj.model.callbacks)
-"""``nuser_jnt`` of a member with stiction: each joint's ``user`` data is ``stiction v_s``."""
+JOINT_USER = 2
+"""``nuser_jnt`` of a member with stiction: each joint's ``user`` data is ``stiction v_s`` (the passive-force
+callback, :mod:`heli_mj.model.callbacks`, reads it there)."""
 
 
 def stiction_problem(stiction: float, speed: float, level: float) -> str | None:
