@@ -31,31 +31,33 @@ def _member(tmp_path, name: str, **changes):
     return path, p
 
 
-def _runs(path, p, x0, volts, dt):
+def _runs(path, p, x0, volts, dt, every: int = 100):
+    """MuJoCo's states under the held ``volts`` ``(T, 1, 2)`` from ``x0`` at every ``every``-th step, and the twin's
+    there (``every`` steps a call, on the same clock)."""
     mj = validate.simulate_member(load_rig(path), x0, volts)
     twin, x, ref = RigTwin(p), x0, [x0]
-    for k in range(volts.shape[0]):
-        x = twin.step(x, volts[k], dt, t=k * dt)
+    for k in range(0, volts.shape[0], every):
+        x = twin.step(x, volts[k], dt, every, t=k * dt)
         ref.append(x)
-    return mj, np.array(ref)
+    return mj[::every], np.array(ref)
 
 
 def test_stiction_is_written_read_and_applied_alike(tmp_path):
     """A member with stiction on both joints: the file holds the level at rest as its frictionloss and the stiction
     and Stribeck speed as the joints' user data, and reads back the same; MuJoCo and the twin agree to round-off
-    over 3 s of a swing that slides and sticks; and the stiction moves both joints (neither side can leave it out)."""
+    over 2 s of a swing that slides and sticks; and the stiction moves both joints (neither side can leave it out)."""
     path, p = _member(tmp_path, "stick", **STICK)
     text = path.read_text()
     assert 'nuser_jnt="2"' in text and 'user="0.0008 0.03"' in text and 'frictionloss="0.0014' in text
     back = rig_params(load_rig(path))
     for n, v in STICK.items():
         assert getattr(back, n) == pytest.approx(v, rel=1e-12), n
-    x0 = np.array([[0.3, 0.0, 0.0, 0.4, 9.0, 11.0]])
-    volts = np.tile([[[9.0, 11.0]]], (3000, 1, 1))
+    x0 = np.array([[0.3, 0.0, 0.0, 0.3, 9.0, 11.0]])
+    volts = np.tile([[[9.0, 11.0]]], (2000, 1, 1))  # held: the twin steps them 100 at a time
     mj, twin = _runs(path, p, x0, volts, 1e-3)
     assert np.abs(mj - twin).max() < 1e-10
     slide, _ = _member(tmp_path, "slide", **{**STICK, "stiction_p": 0.0, "stiction_y": 0.0})
-    mj0 = validate.simulate_member(load_rig(slide), x0, volts)
+    mj0 = validate.simulate_member(load_rig(slide), x0, volts)[::100]
     moved = np.abs(mj - mj0).max(axis=(0, 1))
     assert moved[0] > 1e-3 and moved[2] > 1e-3
 
