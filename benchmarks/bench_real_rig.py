@@ -209,7 +209,8 @@ def volts_sd(volts: np.ndarray, k: np.ndarray) -> list[float | None]:
 def measure(args) -> dict:
     from heli_mj import mjlog
     from heli_mj.model.mjcf import load_rig, rig_mjcf
-    from heli_mj.model.params import RIPPLE_FIELDS, rig_params
+    from heli_mj.model.params import rig_params
+    from heli_mj.model.terms import RIPPLE_FIELDS
     from heli_mj.sysid.logs import read_log
     from heli_mj.sysid.member import FIT_WINDOW, MEMBER_DEFAULT, freed, identify_member, predict_twin
 

@@ -45,7 +45,7 @@ def closed_loops(logs: list, params, tmp: Path, creep: tuple) -> list[dict]:
     member's own), as :func:`bench_real_rig.closed_loop_summary` takes them."""
     from heli_mj.errors import ParameterError
     from heli_mj.model.mjcf import rig_mjcf
-    from heli_mj.model.params import CREEPS
+    from heli_mj.model.terms import CREEPS
     from heli_mj.sysid.member import with_inertias
     from heli_mj.sysid.results import member_xml
 
@@ -61,7 +61,8 @@ def closed_loops(logs: list, params, tmp: Path, creep: tuple) -> list[dict]:
 def measure(args) -> dict:
     from heli_mj import mjlog
     from heli_mj.model.mjcf import load_rig, rig_mjcf
-    from heli_mj.model.params import CREEPS, rig_params
+    from heli_mj.model.params import rig_params
+    from heli_mj.model.terms import CREEPS
     from heli_mj.sysid.member import freed, identify_member
 
     if not args.data:

@@ -49,7 +49,8 @@ def sticking(params, share: tuple, speed: float):
     import dataclasses
 
     from heli_mj.model.mjcf import load_rig, rig_mjcf
-    from heli_mj.model.params import RIPPLE_FIELDS, rig_params
+    from heli_mj.model.params import rig_params
+    from heli_mj.model.terms import RIPPLE_FIELDS
 
     shipped = rig_params(load_rig(rig_mjcf("aero")))
     return dataclasses.replace(

@@ -14,7 +14,8 @@ import pytest
 from heli_mj.apps import validate
 from heli_mj.errors import ModelFileError, ParameterError
 from heli_mj.model.mjcf import load_rig, rig_mjcf
-from heli_mj.model.params import IMPEDANCE, apply_params, model_ids, param_writes, rig_params
+from heli_mj.model.params import apply_params, model_ids, param_writes, rig_params
+from heli_mj.model.terms import IMPEDANCE
 from heli_mj.sysid.member import MEMBER_DEFAULT, WHY_FIXED, MemberRig, freed, with_inertias
 from heli_mj.sysid.results import member_xml, not_rigid
 

@@ -186,7 +186,7 @@ def test_a_step_past_the_principal_axes_bound_is_held_just_inside_it():
     beam's length, and a file written there reads back with the other sign), where the member is physical."""
     from types import SimpleNamespace
 
-    from heli_mj.model.params import TILT_MAX
+    from heli_mj.model.terms import TILT_MAX
     from heli_mj.sysid.member import MemberRig
 
     rig = MemberRig(rig_mjcf("aero"), ["Mpp", "tilt"])

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from heli_mj.errors import ModelFileError
-from heli_mj.model.params import JOINT_USER
+from heli_mj.model.terms import JOINT_USER
 
 # ------------------------------------------------------- the signed square
 _GAIN_STRIDE = 10  # mjNGAIN: gainprm values per actuator

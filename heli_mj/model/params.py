@@ -21,6 +21,17 @@ import mujoco
 import numpy as np
 
 from heli_mj.errors import ModelFileError, ParameterError
+from heli_mj.model.terms import (
+    CREEPS,
+    IMPEDANCE,
+    JOINT_USER,
+    MJ_MINVAL,
+    TILT_MAX,
+    TILT_ROUND_OFF,
+    joint_stiction,
+    ripple_problem,
+    stiction_problem,
+)
 
 # Names of the MJCF elements heli-mj relies on (checked in load_model).
 PITCH, YAW = "pitch", "yaw"
@@ -762,7 +773,8 @@ def rig_params(model) -> RigParams:
         why = ripple_problem(*r, signed_square=mp == SIGNED_SQUARE)
         if why is not None:
             raise ModelFileError(f"actuator {name!r}: {why}")
-    sticks = [_stiction(model, ids[j], fr[key][0], friction) for j, key in (("pitch_joint", "p"), ("yaw_joint", "y"))]
+    sticks = [joint_stiction(model, ids[j], fr[key][0], friction)
+              for j, key in (("pitch_joint", "p"), ("yaw_joint", "y"))]  # fmt: skip
     k0, s0 = _moments(model, ids, 0.0), _spin_moments(model, ids, 0.0)
     gyro = _gyro_factors(model, ids)
     # the family's geometry: the pitch torques do not depend on θ, the yaw torques go as cos θ
@@ -798,12 +810,6 @@ def rig_params(model) -> RigParams:
     )  # fmt: skip
 
 
-RIPPLES = ("ripple_p", "ripple_y")
-"""The rotors' torque ripple amplitudes (:attr:`RigParams.ripple_p`), pitch rotor then yaw rotor."""
-RIPPLE_FIELDS = (*RIPPLES, "ripple_w_p", "ripple_w_y", "ripple_phase_p", "ripple_phase_y")
-"""Every field of the rotors' torque ripple: amplitudes, frequencies, phases."""
-
-
 def ripple_of(p: RigParams, rotor: int) -> tuple[float, float, float]:
     """Rotor ``rotor``'s (0: pitch, 1: yaw) torque ripple ``(amplitude, frequency, phase)``, as its ``gainprm[3:6]``
     (ParameterError where it is none that rotor can have: :func:`ripple_problem`)."""
@@ -812,73 +818,6 @@ def ripple_of(p: RigParams, rotor: int) -> tuple[float, float, float]:
     if why is not None:
         raise ParameterError(f"actuator {('Vp', 'Vy')[rotor]!r}: {why}")
     return r
-
-
-def ripple_problem(amplitude: float, frequency: float, phase: float, *, signed_square: bool = True) -> str | None:
-    """Why a torque ripple is none the family's rotors can have (None: it can): every value finite, the amplitude
-    (N·m/V²) ≥ 0, and a frequency > 0 rad/s wherever the amplitude is not 0; a rotor that is not a signed square
-    has none (its ``gainprm[3:6]`` all 0)."""
-    if not signed_square:
-        if any(v != 0.0 for v in (amplitude, frequency, phase)):
-            return (f"a torque ripple (gainprm[3:6]) needs a signed-square rotor (gaintype user), got "
-                    f"{amplitude:g}, {frequency:g}, {phase:g}")  # fmt: skip
-        return None
-    if not all(math.isfinite(v) for v in (amplitude, frequency, phase)):
-        return (f"the torque ripple (gainprm[3:6]: amplitude, rad/s, phase) must be finite, got "
-                f"{amplitude:g}, {frequency:g}, {phase:g}")
-    if amplitude < 0:
-        return f"the torque ripple's amplitude (gainprm[3]) must be >= 0 N·m/V², got {amplitude:g}"
-    if amplitude > 0 and not frequency > 0:
-        return f"a torque ripple needs a frequency (gainprm[4]) > 0 rad/s, got {frequency:g}"
-    return None
-
-
-JOINT_USER = 2
-"""``nuser_jnt`` of a member with stiction: each joint's ``user`` data is ``stiction v_s`` (the passive-force
-callback, :mod:`heli_mj.model.callbacks`, reads it there)."""
-
-
-def stiction_problem(stiction: float, speed: float, level: float) -> str | None:
-    """Why a joint's stiction (N·m above its sliding friction, its Stribeck speed ``speed`` rad/s, of a
-    ``frictionloss`` of ``level`` N·m) is none the family's joints can have (None: it can): finite, ``>= 0``, within
-    the level it lifts (the sliding friction ``level − stiction >= 0``), and a speed ``> 0`` wherever it is not 0."""
-    if not (math.isfinite(stiction) and math.isfinite(speed)):
-        return f"a joint's stiction and Stribeck speed (its user data) must be finite, got {stiction:g}, {speed:g}"
-    if stiction < 0 or speed < 0:
-        return f"a joint's stiction (N·m) and Stribeck speed (rad/s) must be >= 0, got {stiction:g}, {speed:g}"
-    if stiction > 0 and not speed > 0:
-        return f"a joint's stiction needs a Stribeck speed > 0 rad/s (its second user value), got {speed:g}"
-    if stiction > level:
-        return (f"a joint's stiction ({stiction:g} N·m) is the part of its frictionloss ({level:g} N·m) above the "
-                "sliding friction: at most the frictionloss")  # fmt: skip
-    return None
-
-
-def _stiction(model, joint: int, level: float, friction: bool) -> tuple[float, float]:
-    """A joint's ``(stiction, Stribeck speed)`` from its ``user`` data (``(0, 0)`` where the model has none).
-
-    Raises:
-      ModelFileError: a stiction none of the family's joints can have (:func:`stiction_problem`), or one on a
-        model without friction.
-    """
-    if model.nuser_jnt != JOINT_USER:
-        return 0.0, 0.0
-    st, speed = (float(v) for v in model.jnt_user[joint, :JOINT_USER])
-    why = stiction_problem(st, speed, level)
-    if why is None and st > 0 and not friction:
-        why = "a joint's stiction needs the friction constraint (frictionloss on, constraints enabled)"
-    if why is not None:
-        raise ModelFileError(f"joint {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, joint)!r}: {why}")
-    return st, speed
-
-
-MJ_MINVAL = 1e-15
-"""MuJoCo's ``mjMINVAL``: a ``solimp`` width at most this is none."""
-IMPEDANCE = (1e-4, 0.9999)
-"""MuJoCo's bounds on a constraint's impedance (``mjMINIMP``, ``mjMAXIMP``): it clamps ``solimp`` values outside,
-so a friction written as :attr:`RigParams.creep_p` stays where ``d₀`` is inside."""
-CREEPS = ("creep_p", "creep_y")
-"""The joints' creep dampings (:attr:`RigParams.creep_p`), pitch then yaw."""
 
 
 def creep_problem(p: RigParams, axis: int) -> str | None:
@@ -899,13 +838,6 @@ def impedance_changed(p: RigParams, d0: float, axis: int) -> bool:
     """Whether the friction on ``axis`` of ``p`` needs another impedance than ``d0`` (a relative 1e-12): its ``R``
     at its inertias is not that of ``d0``."""
     return not math.isclose(p.impedance(axis), d0, rel_tol=1e-12)
-
-
-TILT_ROUND_OFF = 1e-12
-"""rad: a beam's principal axes turned by less than this from its frame are read as aligned (``tilt`` 0)."""
-TILT_MAX = math.pi / 4
-"""rad: ``|tilt|`` stays below this: at 45° no principal axis is nearest the beam's length (a beam written there
-could read back with the other sign)."""
 
 
 def _pitch_axis(model, ids) -> np.ndarray:

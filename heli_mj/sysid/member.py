@@ -133,10 +133,10 @@ ZERO_START = {"Fp": 1e-4, "Fy": 1e-4, "stiction_p": 1e-4, "stiction_y": 1e-4}
 """Start values (N·m) of parameters that are 0 in the member's MJCF: a log scale needs a non-zero start."""
 def offsets() -> dict[str, float]:
     """Parameters of either sign fitted as ``value + offset`` on the relative log scale: the beam's ``tilt`` (rad)
-    inside ``±TILT_MAX`` as ``tilt + TILT_MAX`` (:data:`heli_mj.model.params.TILT_MAX`: 0 in the preset is then a
+    inside ``±TILT_MAX`` as ``tilt + TILT_MAX`` (:data:`heli_mj.model.terms.TILT_MAX`: 0 in the preset is then a
     start like any other, and the scale's bound is the principal axes'); their ``std_rel`` is of
     ``log(value + offset)``."""
-    from heli_mj.model.params import TILT_MAX
+    from heli_mj.model.terms import TILT_MAX
 
     return {"tilt": TILT_MAX}
 PRIOR = 0.01
@@ -167,7 +167,7 @@ def with_inertias(p: RigParams, **changes: float) -> RigParams:
     """``p`` with ``changes``: ``Jc`` follows ``Mpp`` unless given (``Jc − Mpp`` kept: a planar beam), and the
     friction regularisers follow the new level inertias as MuJoCo's do (``R = (1 − d₀)/d₀ / M(0)`` for a
     diagonal mass matrix), unless a creep damping is given (``creep_p``, ``creep_y``: ``R = b/creep``)."""
-    from heli_mj.model.params import CREEPS
+    from heli_mj.model.terms import CREEPS
 
     if "Mpp" in changes and "Jc" not in changes:
         changes = dict(changes, Jc=p.Jc + (changes["Mpp"] - p.Mpp))
@@ -284,7 +284,7 @@ class MemberRig(Rig):
         (:meth:`~heli_mj.model.params.RigParams.creep_range`; :func:`~heli_mj.sysid.results.not_rigid`). Where the
         preset's beam is planar (``a_x`` ≈ 0) the band is narrow: a step that moves ``Mpp`` takes ``Jc`` with it, as
         when ``Jc`` is not freed."""
-        from heli_mj.model.params import CREEPS
+        from heli_mj.model.terms import CREEPS
 
         names = prob.names
         if not {"Jc", "Jy", "tilt", *CREEPS} & set(names):

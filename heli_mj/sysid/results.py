@@ -484,7 +484,7 @@ def not_rigid(p: RigParams, a_x: float) -> str | None:
     "A + B >= C"); the yaw frame's ``Jy − a_x`` positive; the principal axes' ``tilt``
     inside ±π/4; a positive mass; dampings and frictions >= 0; motor lags
     and thrust gains > 0; each friction's impedance inside MuJoCo's bounds
-    (:data:`heli_mj.model.params.IMPEDANCE`; its creep damping, :attr:`RigParams.creep_p`). The fit keeps its
+    (:data:`heli_mj.model.terms.IMPEDANCE`; its creep damping, :attr:`RigParams.creep_p`). The fit keeps its
     iterates where this is None (its objective is not defined elsewhere).
     """
     vals = dataclasses.asdict(p)
@@ -502,7 +502,8 @@ def not_rigid(p: RigParams, a_x: float) -> str | None:
                 "body's: each must be positive and no larger than the other two together")  # fmt: skip
     if not p.Jy - a_x > 0:
         return f"Jy = {p.Jy:.6g} must exceed the beam's axial inertia {a_x:.6g} kg·m² (the yaw frame's own)"
-    from heli_mj.model.params import TILT_MAX, creep_problem
+    from heli_mj.model.params import creep_problem
+    from heli_mj.model.terms import TILT_MAX
 
     if not abs(p.tilt) < TILT_MAX:
         return (f"tilt = {p.tilt:.6g} rad must be inside ±π/4 (the principal axis nearest the beam's length; at "
@@ -534,7 +535,8 @@ def member_xml(params: RigParams, base_path: str | os.PathLike) -> str:
       ModelFileError: a named element that is not in the base file itself.
       ParameterError: parameters that are no physical member's (:func:`not_rigid`).
     """
-    from heli_mj.model.params import JOINT_USER, impedance_changed, ripple_of
+    from heli_mj.model.params import impedance_changed, ripple_of
+    from heli_mj.model.terms import JOINT_USER
 
     a_x, quat, solimp = _beam_base(base_path)
     doc = _BaseMjcf(Path(base_path))
