@@ -454,8 +454,10 @@ class Controller:
             out.append(f"rotor lag ({', '.join(f'{t:g}' for t in lags)} s)")
         if nominal.spin_p or nominal.spin_y:
             out.append("rotor inertia (spin-up and gyroscopic torques)")
-        if nominal.Fp > 0 or nominal.Fy > 0:
+        if nominal.friction_at_rest(0) > 0 or nominal.friction_at_rest(1) > 0:
             out.append("Coulomb friction")
+        if nominal.stiction_p or nominal.stiction_y:
+            out.append("stiction")
         return tuple(out)
 
     def inverse_dynamics(self, q: np.ndarray, q_dot: np.ndarray, qdd: np.ndarray) -> np.ndarray:

@@ -264,8 +264,8 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert (f"every closed loop chooses {every['chosen'][0]:g} / {every['chosen'][1]:g} (pooled {mrad(best[0])} / "
             f"{mrad(best[1])} mrad against {mrad(none[0])} / {mrad(none[1])} without") in flat  # fmt: skip
     assert f"from a grid of {len(every['grid'])} pairs" in flat
-    # "a larger main-rotor ripple, 4e-5 or 5e-5, predicts worse on both folds' loops and on every loop together"
-    assert "A larger main-rotor ripple, 4e-5 or 5e-5, predicts worse" in flat
+    # "a larger main-rotor ripple, 4e-5 or 5e-5, scores worse … on both folds' loops and on every loop together"
+    assert "A larger main-rotor ripple, 4e-5 or 5e-5, scores worse (the geometric mean of the pooled" in flat
     for grid, chosen in [(f["grid"], f["chosen"]) for f in rs["folds"]] + [(every["grid"], every["chosen"])]:
         best = min(g["score"] for g in grid)
         assert chosen[0] < 4 and all(g["score"] > best for g in grid if g["ripple"][0] >= 4)
@@ -392,3 +392,24 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert f"to {span(unseen, 1e3, '.2g')} mrad in pitch" in docs
     imp = c["calibrated"]["pitch-impulse"]["window_rms"][0], c["preset"]["pitch-impulse"]["window_rms"][0]
     assert f"(windows {mrad(imp[0])} mrad against {mrad(imp[1])})" in docs
+
+
+def test_the_stiction_figures_in_the_docs_are_the_committed_study():
+    """docs/identification.md's "Stiction" paragraph against benchmarks/stiction_study.json."""
+    flat = " ".join((ROOT / "docs" / "identification.md").read_text(encoding="utf-8").split())
+    study = json.loads((ROOT / "benchmarks" / "stiction_study.json").read_text(encoding="utf-8"))
+    folds = {f["held_out"]: f for f in study["folds"]}
+    nominal, added = folds["closed-loop-nominal"], folds["closed-loop-added-mass"]
+    assert nominal["chosen"] == [0.0, 0.0] and "The added-mass loops choose none." in flat
+    assert added["chosen"][1] == 0.0
+    chosen, fit = (added["left_out"][k]["pooled_rms"] for k in ("chosen", "fit"))
+    assert (f"The nominal loops choose {added['chosen'][0]:g} of the pitch's, and the left-out added-mass loops then "
+            f"come out {1e3 * chosen[0]:.3g} / {1e3 * chosen[1]:.3g} mrad against {1e3 * fit[0]:.3g} / "
+            f"{1e3 * fit[1]:.3g} without it: the pitch worse, the yaw better.") in flat  # fmt: skip
+    assert chosen[0] > fit[0] and chosen[1] < fit[1]
+    rows = [g for f in study["folds"] for g in f["grid"]]
+    sliding = [g["pooled_rms"][1] for g in rows if g["share"][1] > 0]
+    sticking = [g["pooled_rms"][1] for g in rows if g["share"][1] == 0]
+    assert min(sliding) > max(sticking)  # every set's yaw worse once the yaw slides under its level at rest
+    assert (f"({1e3 * min(sliding):.2g}–{1e3 * max(sliding):.3g} mrad pooled against {1e3 * min(sticking):.3g}–"
+            f"{1e3 * max(sticking):.3g})") in flat

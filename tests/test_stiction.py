@@ -14,7 +14,6 @@ import pytest
 
 from heli_mj.apps import validate
 from heli_mj.errors import ModelFileError, ParameterError
-from heli_mj.model.callbacks import needs_callbacks
 from heli_mj.model.kernels import RigTwin
 from heli_mj.model.mjcf import load_rig, rig_mjcf
 from heli_mj.model.params import apply_params, model_ids, rig_params
@@ -79,7 +78,10 @@ def test_the_slip_torque_is_the_stribeck_curve_by_hand(tmp_path):
         got = data.qfrc_passive[ids["pitch_dof"]] + p.Bp * v
         assert got == pytest.approx(want, rel=1e-9, abs=1e-15)
         assert RigTwin(p).slip_torques(np.array([0.0, v, 0.0, 0.0, 0.0, 0.0]))[0] == pytest.approx(want, rel=1e-12)
-    assert want == pytest.approx(0.8e-3) and 0.8e-3 * (1 - math.exp(-1.0)) == pytest.approx(0.506e-3, rel=1e-3)
+    data.qvel[:] = 0.0
+    data.qvel[ids["yaw_dof"]] = -0.05  # the yaw at minus its Stribeck speed: −2e-3 × (1 − 1/e) = −1.264 mN·m
+    mujoco.mj_forward(model, data)
+    assert data.qfrc_passive[ids["yaw_dof"]] - p.By * 0.05 == pytest.approx(-1.2642e-3, rel=1e-4)
 
 
 def test_a_joint_at_rest_holds_its_level_and_slides_at_its_sliding_friction(tmp_path):
@@ -114,9 +116,51 @@ def test_validate_passes_on_a_member_with_stiction(tmp_path):
     assert all(row.ok for row in report.rows)
 
 
+LINEAR_MEMBER = """
+import dataclasses, sys
+import mujoco, numpy as np
+from heli_mj.model.callbacks import needs_callbacks
+from heli_mj.model.kernels import RigTwin
+from heli_mj.model.mjcf import load_rig
+from heli_mj.model.params import apply_params, model_ids, rig_params
+m = load_rig(sys.argv[1])
+assert not needs_callbacks(m)  # linear rotors, a stiction of 0: no callback installed in this fresh process
+q = dataclasses.replace(rig_params(m), Fp=1e-3, stiction_p=2e-3)
+apply_params(m, q)
+d = mujoco.MjData(m)
+pd = model_ids(m)["pitch_dof"]
+d.qvel[pd] = 0.03
+mujoco.mj_forward(m, d)
+x = np.zeros(6)
+x[1] = 0.03
+print(d.qfrc_passive[pd] + q.Bp * 0.03, RigTwin(q).slip_torques(x)[0])
+"""
+
+
+def test_a_stiction_written_onto_a_loaded_model_is_applied_by_mujoco(tmp_path):
+    """A member whose file has no stiction loads without the callbacks (a linear-rotor member needs none); writing a
+    stiction onto it installs them, and MuJoCo then gives the torque the twin does (a fresh process: no other test
+    has installed them)."""
+    import subprocess
+    import sys
+
+    text = rig_mjcf("thesis").read_text(encoding="utf-8")
+    compiler = '<compiler angle="radian" autolimits="true"/>'
+    pitch = '<joint name="pitch" type="hinge" axis="0 -1 0" damping="0.8"'
+    text = text.replace('constraint="disable"', 'constraint="enable"')
+    text = text.replace(compiler, compiler + '<size nuser_jnt="2"/>')
+    text = text.replace(pitch + "/>", pitch + ' frictionloss="0.003" user="0 0.03"/>')
+    assert text.count('user="0 0.03"') == 1
+    path = tmp_path / "linear.xml"
+    path.write_text(text, encoding="utf-8")
+    out = subprocess.run([sys.executable, "-c", LINEAR_MEMBER, str(path)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    mj, twin = (float(v) for v in out.stdout.split())
+    assert mj == pytest.approx(twin, rel=1e-9) and twin == pytest.approx(2e-3 * (1 - math.exp(-1.0)), rel=1e-12)
+
+
 def test_stiction_needs_the_callbacks_and_a_model_with_joint_user_data(tmp_path):
     path, p = _member(tmp_path, "stick", **STICK)
-    assert needs_callbacks(load_rig(path))
     plain_path, _ = _member(tmp_path, "plain", Fp=STICK["Fp"], Fy=STICK["Fy"])  # friction, no joint user data
     assert "nuser_jnt" not in plain_path.read_text()
     plain = load_rig(plain_path)

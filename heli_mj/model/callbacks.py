@@ -88,10 +88,12 @@ def _struct_layout() -> _Layout:
     sizes = [(ctypes.c_int64.from_address(mp + 8 * i).value, ctypes.c_int64.from_address(other._address + 8 * i).value)
              for i in range(256)]  # fmt: skip
     if sizes[_NV_OFFSET // 8] != (probe.nv, other.nv) or (probe.nv, other.nv) != (1, 2):
-        raise ModelFileError("cannot locate mjModel.nv in this MuJoCo: the joints' stiction is unavailable")
+        raise ModelFileError("cannot locate mjModel.nv in this MuJoCo: the rotors' and joints' callbacks are "
+                             "unavailable")  # fmt: skip
     at = [i for i, pair in enumerate(sizes) if pair == (probe.nuser_jnt, other.nuser_jnt)]
     if (probe.nuser_jnt, other.nuser_jnt) != (3, 5) or len(at) != 1:
-        raise ModelFileError("cannot locate mjModel.nuser_jnt in this MuJoCo: the joints' stiction is unavailable")
+        raise ModelFileError("cannot locate mjModel.nuser_jnt in this MuJoCo: the rotors' and joints' callbacks are "
+                             "unavailable")  # fmt: skip
     model = {f: _pointer_offset(mp, getattr(probe, f).ctypes.data, f"mjModel.{f}", 8192) for f in _MODEL_FIELDS}
     dat = {f: _pointer_offset(dp, getattr(data, f).ctypes.data, f"mjData.{f}", 1 << 17) for f in _DATA_FIELDS}
     data.time = _PROBE_TIME  # a value no other word of a fresh mjData holds

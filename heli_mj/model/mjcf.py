@@ -250,7 +250,8 @@ def thesis_expressible(path: str | os.PathLike) -> bool:
     from heli_mj.model.params import HeliParams
 
     p = rig_params(load_rig(path))
-    if p.lags or p.Fp or p.Fy or p.lz or p.Jc or p.tilt or p.spin_p or p.spin_y or SIGNED_SQUARE in (p.map_p, p.map_y):
+    if (p.lags or p.Fp or p.Fy or p.stiction_p or p.stiction_y or p.lz or p.Jc or p.tilt or p.spin_p or p.spin_y
+            or SIGNED_SQUARE in (p.map_p, p.map_y)):  # fmt: skip
         return False
     HeliParams.from_model(load_rig(path))  # its own checks, with their messages
     return True

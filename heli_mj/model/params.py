@@ -405,8 +405,7 @@ def _rig_writes(model: mujoco.MjModel, p: "RigParams") -> Iterator[FieldWrite]:
     yield "dof_damping", (ids["pitch_dof"],), p.Bp
     yield "dof_damping", (ids["yaw_dof"],), p.By
     for dof, joint, axis in ((ids["pitch_dof"], ids["pitch_joint"], 0), (ids["yaw_dof"], ids["yaw_joint"], 1)):
-        f = (p.Fp + p.stiction_p, p.Fy + p.stiction_y)[axis]  # the level at rest: MuJoCo's frictionloss
-        f_old = (old.Fp + old.stiction_p, old.Fy + old.stiction_y)[axis]
+        f, f_old = p.friction_at_rest(axis), old.friction_at_rest(axis)  # MuJoCo's frictionloss
         if f != f_old:
             if f_old == 0.0:
                 raise ParameterError("Coulomb friction on a joint without it in this model (constraint solver off)")
@@ -467,11 +466,16 @@ def _scaled(value, old: float, new: float, name: str):
 
 
 def apply_params(model: mujoco.MjModel, params: "HeliParams | RigParams") -> mujoco.MjModel:
-    """Write ``params`` into ``model`` in place (and recompute its constants)."""
+    """Write ``params`` into ``model`` in place (and recompute its constants). A stiction written where the file had
+    none needs the passive-force callback: it is installed then (:func:`heli_mj.model.callbacks.needs_callbacks`)."""
+    from heli_mj.model.callbacks import install_signed_square, needs_callbacks
+
     for field, index, value in list(param_writes(model, params)):
         target = model.opt if field.startswith("opt.") else model
         arr = getattr(target, field.removeprefix("opt."))
         arr[index] = value
+    if needs_callbacks(model):
+        install_signed_square()
     mujoco.mj_setConst(model, mujoco.MjData(model))
     return model
 
@@ -505,7 +509,8 @@ class RigParams:
       lx, lz: the beam's centre of mass along the beam and along its normal, m.
       g: gravitational acceleration, m/s².
       Bp, By: viscous damping, N·m·s/rad.
-      Fp, Fy: Coulomb friction (MuJoCo ``frictionloss``), N·m; 0: none.
+      Fp, Fy: Coulomb friction while the joint slides, N·m; 0: none (MuJoCo's ``frictionloss`` is ``Fp + stiction_p``,
+        :meth:`friction_at_rest`).
       Rp, Ry: the friction constraint's regulariser ``R``, (rad/s²)/(N·m): MuJoCo's ``(1 − d₀)/d₀`` over the joint's
         inertia at ``qpos0`` (``d₀`` the first ``solimpfriction`` value); :attr:`creep_p` gives its meaning.
       bp, by: its reference-acceleration damping ``b``, 1/s.
@@ -614,16 +619,21 @@ class RigParams:
 
     @property
     def creep_p(self) -> float:
-        """The pitch friction's creep damping ``bp/Rp``, N·m·s/rad: below its Coulomb level ``Fp`` MuJoCo's soft
-        friction constraint holds the joint as a damper of this much (a steady torque ``τ < Fp`` turns it at
-        ``τ/(creep_p + Bp)``) rather than sticking outright; above, it slides at ``Fp`` (``mjcf/README.md``,
-        "Friction that creeps"). Large: a joint that sticks."""
+        """The pitch friction's creep damping ``bp/Rp``, N·m·s/rad: below its level at rest (``Fp + stiction_p``,
+        :meth:`friction_at_rest`) MuJoCo's soft friction constraint holds the joint as a damper of this much (a steady
+        torque ``τ`` under it turns it at ``τ/(creep_p + Bp)``) rather than sticking outright; above, it slides
+        (``mjcf/README.md``, "Friction that creeps"). Large: a joint that sticks."""
         return self.bp / self.Rp
 
     @property
     def creep_y(self) -> float:
         """The yaw friction's creep damping ``by/Ry``, N·m·s/rad (:attr:`creep_p`)."""
         return self.by / self.Ry
+
+    def friction_at_rest(self, axis: int) -> float:
+        """The level the joint's friction holds up to at rest, ``Fp + stiction_p`` (0, pitch) or ``Fy + stiction_y``
+        (1, yaw), N·m: MuJoCo's ``frictionloss`` (the twin's kernels inline it)."""
+        return self.Fp + self.stiction_p if axis == 0 else self.Fy + self.stiction_y
 
     def level_inertia(self, axis: int) -> float:
         """The joint's inertia at ``qpos0`` (θ = 0), kg·m²: ``Mpp`` (0, pitch) or ``yaw_inertia(0)`` (1, yaw); its

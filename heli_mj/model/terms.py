@@ -60,7 +60,8 @@ def stiction_problem(stiction: float, speed: float, level: float) -> str | None:
 
 
 def joint_stiction(model, joint: int, level: float, friction: bool) -> tuple[float, float]:
-    """A joint's ``(stiction, Stribeck speed)`` from its ``user`` data (``(0, 0)`` where the model has none).
+    """A joint's ``(stiction, Stribeck speed)`` from its ``user`` data (``(0, 0)`` where the model has none: a file
+    whose joints carry other user data, ``nuser_jnt`` not :data:`JOINT_USER`, has no stiction).
 
     Raises:
       ModelFileError: a stiction none of the family's joints can have (:func:`stiction_problem`), or one on a
@@ -69,9 +70,10 @@ def joint_stiction(model, joint: int, level: float, friction: bool) -> tuple[flo
     if model.nuser_jnt != JOINT_USER:
         return 0.0, 0.0
     st, speed = (float(v) for v in model.jnt_user[joint, :JOINT_USER])
-    why = stiction_problem(st, speed, level)
-    if why is None and st > 0 and not friction:
+    if st > 0 and not friction:
         why = "a joint's stiction needs the friction constraint (frictionloss on, constraints enabled)"
+    else:
+        why = stiction_problem(st, speed, level)
     if why is not None:
         raise ModelFileError(f"joint {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, joint)!r}: {why}")
     return st, speed

@@ -114,10 +114,11 @@ WHY_FIXED = {
     "ripple_p": "the member's: a shake of a few µrad, far under an encoder count, which the windows do not see; "
     "aero.xml's is the one the shared closed loops choose (benchmarks/ripple_study.md)",
     "ripple_y": "the member's (benchmarks/ripple_study.md: the windows do not see it, the closed loops choose it)",
-    "stiction_p": "none (the preset's): chosen by one experiment's closed loops, stiction predicts the other's no "
-    "better in either fold (benchmarks/stiction_study.md); free it where the member's joint has a Stribeck speed",
+    "stiction_p": "none (the preset's): chosen by one experiment's closed loops, stiction scores no better on the "
+    "other's in either fold (benchmarks/stiction_study.md: the pitch worse, the yaw better in one); free it where the "
+    "member's joint has a Stribeck speed",
     "stiction_y": "none (the preset's; benchmarks/stiction_study.md: a sliding yaw friction under its level at rest "
-    "predicts every closed loop's yaw worse)",
+    "predicts each set of closed loops' pooled yaw worse)",
     "tilt": "the preset's (0): only a large pitch swing with the yaw turning shows it, and closed loops alone "
     "take it the wrong way (benchmarks/real_rig_tilt.md); free it where the logs have such a swing",
 }
@@ -222,6 +223,7 @@ class MemberRig(Rig):
         from heli_mj import mjlog
         from heli_mj.model.mjcf import load_rig
         from heli_mj.model.params import beam_principal, model_ids, rig_params
+        from heli_mj.model.terms import JOINT_USER
 
         names = tuple(n.strip() for n in (names.split(",") if isinstance(names, str) else names) if n.strip())
         for n in names:
@@ -242,7 +244,8 @@ class MemberRig(Rig):
         for n, speed, joint in (("stiction_p", base.stribeck_p, "pitch"), ("stiction_y", base.stribeck_y, "yaw")):
             if n in names and not speed > 0:
                 raise ParameterError(f"--params {n}: give the {joint} joint its Stribeck speed in the MJCF first "
-                                     '(<size nuser_jnt="2"/>, the joint\'s user="0 v_s", v_s in rad/s)')  # fmt: skip
+                                     f'(<size nuser_jnt="{JOINT_USER}"/>, the joint\'s user="0 v_s", v_s in '
+                                     "rad/s)")  # fmt: skip
         zero = [n for n in names if self.start_values[n] == 0.0]
         if zero:
             raise ParameterError(f"{zero[0]} is 0 in the member's MJCF: give it a non-zero start value there")

@@ -555,15 +555,17 @@ def member_xml(params: RigParams, base_path: str | os.PathLike) -> str:
     if p.tilt:  # the principal axes turned about the pitch axis
         beam.set("quat", _vec(quat(p.tilt)))
     doc.named("body", "yaw_frame").find("inertial").set("diaginertia", " ".join([_num(p.Jy - a_x)] * 3))
-    for joint, damping, sliding, stiction, speed in (("pitch", p.Bp, p.Fp, p.stiction_p, p.stribeck_p),
-                                                     ("yaw", p.By, p.Fy, p.stiction_y, p.stribeck_y)):  # fmt: skip
+    users = False
+    for axis, (joint, damping, stiction, speed) in enumerate((("pitch", p.Bp, p.stiction_p, p.stribeck_p),
+                                                              ("yaw", p.By, p.stiction_y, p.stribeck_y))):  # fmt: skip
         el = doc.named("joint", joint)
         el.set("damping", _num(damping))
-        el.set("frictionloss", _num(sliding + stiction))  # the level at rest; sliding, the stiction given back
-        if stiction or el.get("user") is not None:
+        el.set("frictionloss", _num(p.friction_at_rest(axis)))  # sliding, the stiction is given back
+        if stiction or speed or el.get("user") is not None:  # the joint's user data: stiction, Stribeck speed
             el.set("user", f"{_num(stiction)} {_num(speed)}")
-    if p.stiction_p or p.stiction_y:
-        doc.joint_user(JOINT_USER)
+            users = True
+    if users:
+        doc.joint_user(JOINT_USER)  # refused where the base's joints carry other user data
     for axis, joint in enumerate(("pitch", "yaw")):  # a friction that creeps more or less than the base's
         if impedance_changed(p, solimp[axis, 0], axis):
             doc.named("joint", joint).set("solimpfriction", _vec([p.impedance(axis), *solimp[axis, 1:]]))
