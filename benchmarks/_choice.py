@@ -141,6 +141,21 @@ def numbers(spec: str, what: str, unit: str, allowed: tuple[float, float] = (0.0
     return out
 
 
+def pair_grid(pitch: list[float], yaw: list[float]) -> list[tuple[float, float]]:
+    """A grid of pairs (pitch, yaw): none (0, 0) first, then every pair of ``[0, *pitch]`` × ``[0, *yaw]``."""
+    return [(0.0, 0.0)] + [(a, b) for a in [0.0, *pitch] for b in [0.0, *yaw] if (a, b) != (0.0, 0.0)]
+
+
+def pair(c) -> str:
+    """A pair candidate as a table cell: ``pitch / yaw``."""
+    return f"{c[0]:g} / {c[1]:g}"
+
+
+def mrad(v) -> str:
+    """An RMS in rad as a table's mrad (∞ for a run that diverged)."""
+    return "∞" if v == math.inf else f"{1e3 * v:.3g}"
+
+
 def grid_lines(grid: list[dict], chosen, key: str, header: str, cell, mrad, on: str) -> list[str]:
     """A grid's Markdown table: each candidate (``cell(candidate)`` under ``header``, the ``chosen`` one marked), its
     pooled RMS (under ``on``) and worst IAE."""

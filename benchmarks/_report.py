@@ -144,6 +144,20 @@ def loaded(load_1min: float, cpus: int | None) -> bool:
     return load_1min > LOADED_SHARE * (cpus or 1)
 
 
+def measured(result: dict) -> str:
+    """``(date, commit …, CPU, N CPUs, MuJoCo …; S s)``: where and when a study's result was measured, for its
+    heading."""
+    m = result["machine"]
+    return (f"({result['date']}, commit {result['commit']}, {m['cpu']}, {m['cpus']} CPUs, MuJoCo {m['mujoco']}; "
+            f"{result['seconds']:.0f} s)")  # fmt: skip
+
+
+def heading(title: str, command: str, result: dict, description: str) -> list[str]:
+    """A study report's first lines: ``# title``, the command with where it was measured (:func:`measured`), what
+    it does, and the load note (:func:`load_note`)."""
+    return [f"# {title}", "", f"`{command}` {measured(result)}. {description}", "", load_note(result), ""]
+
+
 def load_note(result: dict) -> str:
     """The report's sentence on the load average, saying when the figures are provisional (:func:`loaded`)."""
     (l1, l5, l15), after = result["load_average_before_after"]

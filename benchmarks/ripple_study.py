@@ -35,21 +35,20 @@ from _choice import (  # noqa: E402
     experiments_of,
     fold_lines,
     grid_lines,
+    mrad,
     numbers,
     own_controllers,
+    pair,
     without_ripple,
 )
-from _report import load_note, report_main, run_record  # noqa: E402
+from _choice import pair_grid as grid  # noqa: E402  (bench_real_rig takes the study's grid from here)
+from _report import heading, report_main, run_record  # noqa: E402
 
 SCALE = 1e-5  # N·m/V²: the grid's unit
 
 PITCH_ROTOR, YAW_ROTOR = "1,2,3,4,5", "0.5,1,2"
 """The ripples tried beside 0 (×:data:`SCALE` N·m/V²), the defaults of ``--pitch-rotor`` and ``--yaw-rotor``."""
 
-
-def grid(pitch: list[float], yaw: list[float]) -> list[tuple[float, float]]:
-    """No ripple, then every pair of ``[0, *pitch]`` × ``[0, *yaw]``."""
-    return [(0.0, 0.0)] + [(a, b) for a in [0.0, *pitch] for b in [0.0, *yaw] if (a, b) != (0.0, 0.0)]
 
 
 def levels(spec: str, what: str) -> list[float]:
@@ -130,29 +129,17 @@ def measure(args) -> dict:
 HEADER = "ripple, pitch / yaw rotor [1e-5 N·m/V²]"
 
 
-def pair(c) -> str:
-    return f"{c[0]:g} / {c[1]:g}"
-
-
 def render(r: dict) -> str:
-    def mrad(v):
-        return "∞" if v == math.inf else f"{1e3 * v:.3g}"
-
     s = r["settings"]
-    lines = [
-        "# The Aero's closed loops with the rotors' torque ripple (an experiment)",
-        "",
-        f"`python benchmarks/ripple_study.py --data DIR --pitch-rotor {s['pitch_rotor']!r} --yaw-rotor "
-        f"{s['yaw_rotor']!r}` ({r['date']}, commit {r['commit']}, {r['machine']['cpu']}, {r['machine']['cpus']} CPUs, "
-        f"MuJoCo {r['machine']['mujoco']}; {r['seconds']:.0f} s). Per experiment of closed loops: the member fitted "
-        "on every other log; the ripples of the pitch and yaw rotors (×1e-5 N·m/V²; at "
-        f"{s['omega_rad_s'][0]:.0f} and {s['omega_rad_s'][1]:.0f} rad/s) chosen by the other experiment's closed "
-        "loops (lowest geometric mean of the pooled RMS), then judged on the loops left out. The pitch rotor's "
-        "ripple shakes the yaw, the yaw rotor's the pitch.",
-        "",
-        load_note(r),
-        "",
-    ]
+    lines = heading(
+        "The Aero's closed loops with the rotors' torque ripple (an experiment)",
+        f"python benchmarks/ripple_study.py --data DIR --pitch-rotor {s['pitch_rotor']!r} --yaw-rotor "
+        f"{s['yaw_rotor']!r}", r,
+        "Per experiment of closed loops: the member fitted on every other log; the ripples of the pitch and yaw "
+        f"rotors (×1e-5 N·m/V²; at {s['omega_rad_s'][0]:.0f} and {s['omega_rad_s'][1]:.0f} rad/s) chosen by the other "
+        "experiment's closed loops (lowest geometric mean of the pooled RMS), then judged on the loops left out. The "
+        "pitch rotor's ripple shakes the yaw, the yaw rotor's the pitch.",
+    )  # fmt: skip
     w = r["windows"]
     e = r["every_log"]
     lines += [f"## Every log: the ripple aero.xml takes ({e['fit']}, {e['iterations']} iterations)", "",

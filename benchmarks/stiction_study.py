@@ -25,8 +25,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from _choice import choose_and_judge, fold_lines, numbers, own_controllers  # noqa: E402
-from _report import load_note, report_main, run_record  # noqa: E402
+from _choice import choose_and_judge, fold_lines, mrad, numbers, own_controllers, pair, pair_grid  # noqa: E402
+from _report import heading, report_main, run_record  # noqa: E402
 
 PITCH, YAW, SPEED = "0.25,0.5,0.75", "0.25,0.5,0.75", 0.02
 """The shares of each joint's fitted Coulomb level tried as stiction beside 0 (``--pitch``, ``--yaw``), and the
@@ -37,10 +37,6 @@ def shares(spec: str, what: str) -> list[float]:
     """``"0.25,0.5"`` → ``[0.25, 0.5]``: one or more shares, each once, each within 0..1 (1: no sliding friction)."""
     return numbers(spec, what, "shares of the fitted Coulomb level", (0.0, 1.0))
 
-
-def grid(pitch: list[float], yaw: list[float]) -> list[tuple[float, float]]:
-    """No stiction, then every pair of ``[0, *pitch]`` × ``[0, *yaw]``."""
-    return [(0.0, 0.0)] + [(a, b) for a in [0.0, *pitch] for b in [0.0, *yaw] if (a, b) != (0.0, 0.0)]
 
 
 def sticking(params, share: tuple, speed: float):
@@ -79,7 +75,7 @@ def measure(args) -> dict:
         raise SystemExit("--data DIR is required (the folder of log.toml manifests)")
     if not (math.isfinite(args.speed) and args.speed > 0):
         raise SystemExit(f"--speed {args.speed!r}: the Stribeck speed, rad/s, > 0")
-    candidates = grid(shares(args.pitch, "pitch"), shares(args.yaw, "yaw"))
+    candidates = pair_grid(shares(args.pitch, "pitch"), shares(args.yaw, "yaw"))
     load_before = os.getloadavg()
     t0 = time.perf_counter()
     folds = choose_and_judge(Path(args.data), candidates, runner(args.speed), key="share",
@@ -93,29 +89,17 @@ def measure(args) -> dict:
 HEADER = "stiction, share of the Coulomb level: pitch / yaw"
 
 
-def pair(c) -> str:
-    return f"{c[0]:g} / {c[1]:g}"
-
-
 def render(r: dict) -> str:
-    def mrad(v):
-        return "∞" if v == math.inf else f"{1e3 * v:.3g}"
-
     s = r["settings"]
-    lines = [
-        "# The Aero's closed loops with stiction (an experiment)",
-        "",
-        f"`python benchmarks/stiction_study.py --data DIR --pitch {s['pitch']!r} --yaw {s['yaw']!r} --speed "
-        f"{s['speed_rad_s']:g}` ({r['date']}, commit {r['commit']}, {r['machine']['cpu']}, {r['machine']['cpus']} "
-        f"CPUs, MuJoCo {r['machine']['mujoco']}; {r['seconds']:.0f} s). Per experiment of closed loops: the member "
-        "fitted on every other log; the share of each joint's fitted Coulomb level that is stiction (the level at "
-        "rest kept, the sliding friction the rest; Stribeck speed "
+    lines = heading(
+        "The Aero's closed loops with stiction (an experiment)",
+        f"python benchmarks/stiction_study.py --data DIR --pitch {s['pitch']!r} --yaw {s['yaw']!r} --speed "
+        f"{s['speed_rad_s']:g}", r,
+        "Per experiment of closed loops: the member fitted on every other log; the share of each joint's fitted "
+        "Coulomb level that is stiction (the level at rest kept, the sliding friction the rest; Stribeck speed "
         f"{s['speed_rad_s']:g} rad/s) chosen by the other experiment's closed loops (lowest geometric mean of the "
         "pooled RMS), then judged on the loops left out. Every loop runs with aero.xml's torque ripple.",
-        "",
-        load_note(r),
-        "",
-    ]
+    )  # fmt: skip
     for f in r["folds"]:
         c = f["coulomb"]
         lines += [f"The fold's Coulomb levels: pitch {1e3 * c[0]:.3g}, yaw {1e3 * c[1]:.3g} mN·m.", ""]
