@@ -19,7 +19,6 @@ left out, beside the fit's own. A run that diverges counts as an infinite error 
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 import time
@@ -28,7 +27,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from _choice import choose_and_judge, experiments_of, fold_lines, numbers, own_controllers  # noqa: E402
+from _choice import choose_and_judge, experiments_of, fold_lines, mrad, numbers, own_controllers  # noqa: E402
 from _report import load_note, report_main, run_record  # noqa: E402
 
 FIT = "fit"  # the grid's name for the fitted member's own creep (the preset's impedance)
@@ -96,9 +95,6 @@ def measure(args) -> dict:
 
 
 def render(r: dict) -> str:
-    def mrad(v):
-        return "∞" if v == math.inf else f"{1e3 * v:.3g}"
-
     def creep(c, own):
         return " / ".join(f"{own[a]:.3g} (the fit's)" if v == FIT else f"{v:g}" for a, v in enumerate(c))
 

@@ -32,7 +32,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from _choice import choose_and_judge, fold_lines, numbers  # noqa: E402
+from _choice import choose_and_judge, fold_lines, mrad, numbers  # noqa: E402
 from _report import load_note, report_main, run_record  # noqa: E402
 from bench_real_rig import COUNTS, EXAMPLE, reference_moves, settled, volts_sd  # noqa: E402
 
@@ -170,9 +170,6 @@ def measure(args) -> dict:
 
 
 def render(r: dict) -> str:
-    def mrad(v):
-        return f"{1e3 * v:.3g}"
-
     lines = [
         "# The Aero's closed loops with a shake the model lacks (an experiment)",
         "",

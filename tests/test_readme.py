@@ -400,6 +400,10 @@ def test_the_stiction_figures_in_the_docs_are_the_committed_study():
     study = json.loads((ROOT / "benchmarks" / "stiction_study.json").read_text(encoding="utf-8"))
     folds = {f["held_out"]: f for f in study["folds"]}
     nominal, added = folds["closed-loop-nominal"], folds["closed-loop-added-mass"]
+    s = study["settings"]
+    shares = [0.0, *map(float, s["pitch"].split(","))]
+    assert (f"(a share of {min(shares):g} to {max(shares):g} stiction, the level at rest kept, a Stribeck speed of "
+            f"{s['speed_rad_s']:g} rad/s)") in flat  # fmt: skip
     assert nominal["chosen"] == [0.0, 0.0] and "The added-mass loops choose none." in flat
     assert added["chosen"][1] == 0.0
     chosen, fit = (added["left_out"][k]["pooled_rms"] for k in ("chosen", "fit"))

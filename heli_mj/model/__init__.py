@@ -66,6 +66,7 @@ _EXPORTS = {
     "model_path": "heli_mj.model.rigopt",
     "model_record": "heli_mj.model.params",
     "model_timestep": "heli_mj.model.mjcf",
+    "needs_callbacks": "heli_mj.model.callbacks",
     "needs_signed_square": "heli_mj.model.callbacks",
     "nominal_params": "heli_mj.model.mjcf",
     "nose_position": "heli_mj.model.mjcf",
