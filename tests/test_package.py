@@ -1,5 +1,6 @@
 """Packaging and the public surface: one installed namespace, modules that import alone, the example controller."""
 
+import os
 import pkgutil
 import re
 import shutil
@@ -34,14 +35,55 @@ def test_the_public_modules_include_the_subpackages():
     assert {"heli_mj.controllers", "heli_mj.controllers.fuzzy", "heli_mj.tuning.core", "heli_mj.io"} <= set(names)
 
 
+# One interpreter loads the third-party libraries heli_mj's modules import at their top (none of them imports
+# heli_mj) and sets up numba's compiler, then forks a child a module: each child imports its module first, as a
+# fresh interpreter would, without paying numpy's, numba's and MuJoCo's import again, one child at a time (a hundred
+# interpreters at once would take the machine from the tests beside this one).
+_FORK_IMPORTS = r"""
+import os, sys
+for dep in ("numpy", "numba", "mujoco"):
+    __import__(dep)
+sys.modules["numba"].njit(lambda x: x + 1)(1)  # numba's compiler set up once, not in every child
+loaded = sorted(m for m in sys.modules if m == "heli_mj" or m.startswith("heli_mj."))
+if loaded:
+    sys.exit(f"the preloaded libraries imported {loaded}")
+for line in sys.stdin:
+    name = line.strip()
+    pid = os.fork()
+    if pid == 0:
+        try:
+            __import__(name)
+        except BaseException as exc:
+            print(name, 1, f"{type(exc).__name__}: {exc}".splitlines()[0], flush=True)
+            os._exit(1)
+        sys.stdout.flush()
+        os._exit(0)
+    code = os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
+    if code == 0:
+        print(name, 0, flush=True)
+    elif code != 1:
+        print(name, code, "ended by signal" if code < 0 else "exited", flush=True)
+"""
+
+
 def test_every_public_module_imports_first_in_a_fresh_interpreter(tmp_path):
-    procs = {
-        name: subprocess.Popen(
-            [sys.executable, "-c", f"import {name}"], cwd=tmp_path, stderr=subprocess.PIPE, text=True
-        )
-        for name in _public_modules()
-    }
-    failed = {name: p.communicate()[1].strip().splitlines()[-1:] for name, p in procs.items() if p.wait() != 0}
+    names = _public_modules()
+    if hasattr(os, "fork"):
+        done = subprocess.run([sys.executable, "-c", _FORK_IMPORTS], input="\n".join(names) + "\n", cwd=tmp_path,
+                              capture_output=True, text=True, timeout=600)  # fmt: skip
+        assert done.returncode == 0, done.stderr[-2000:]
+        results = {}
+        for line in done.stdout.splitlines():
+            name, code, *why = line.split(" ", 2)
+            results[name] = (int(code), why)
+        assert sorted(results) == names, done.stdout[-2000:]
+        failed = {name: why for name, (code, why) in results.items() if code != 0}
+    else:  # no fork: a fresh interpreter a module, one at a time
+        failed = {}
+        for name in names:
+            p = subprocess.run([sys.executable, "-c", f"import {name}"], cwd=tmp_path, capture_output=True, text=True)
+            if p.returncode != 0:
+                failed[name] = p.stderr.strip().splitlines()[-1:]
     assert not failed, failed
     assert list(tmp_path.iterdir()) == []  # importing writes nothing to the working directory
 
