@@ -240,7 +240,7 @@ def test_the_shake_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad):
 
 
 @pytest.mark.parametrize("script", ["creep_study.py", "dither_study.py", "ripple_study.py", "stiction_study.py",
-                                    "bench_real_rig.py"])  # fmt: skip
+                                    "friction_pull.py", "bench_real_rig.py"])  # fmt: skip
 def test_a_malformed_manifest_in_the_data_folder_is_one_line_and_exit_2(tmp_path, script):
     """A log.toml the package refuses stops a real-rig study with the package's one line, not a traceback."""
     (tmp_path / "log.toml").write_text('[signals]\nt = { file = "x.csv", column = 0 }\n', encoding="utf-8")
@@ -262,3 +262,34 @@ def test_the_stiction_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad, say
     """The stiction study checks every share it would try, and its Stribeck speed, before it fits anything."""
     assert says in _one_line_exit_2("stiction_study.py", "--data", str(tmp_path), bad)
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("bad", ["--split=0", "--split=nan", "--split=-3", "--split=inf"])
+def test_the_friction_pull_studys_bad_split_is_one_line_and_exit_2(tmp_path, bad):
+    """benchmarks/friction_pull.py checks where it would cut the closed loops before it reads or fits anything."""
+    assert "--split" in _one_line_exit_2("friction_pull.py", "--data", str(tmp_path), bad)
+    assert not list(tmp_path.iterdir())
+
+
+def test_the_friction_pull_study_cuts_a_log_keeping_its_clock_and_reference():
+    """The study's cut: the samples in [start, end) s, each signal alike, the log's own clock, named by the cut."""
+    import importlib.util
+    from pathlib import Path
+
+    import numpy as np
+
+    from heli_mj.sysid.riglog import RigLog
+
+    spec = importlib.util.spec_from_file_location(
+        "friction_pull", Path(__file__).resolve().parents[1] / "benchmarks" / "friction_pull.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    t = np.arange(100) * 0.01
+    ramp = np.stack([t, -t], axis=1)
+    lg = RigLog("s.csv", "csv", t, 2 * ramp, ramp, rates=ramp + 1, reference=ramp + 2)
+    part = study.cut(lg, 0.25, 0.5)
+    assert np.array_equal(part.t, t[25:50]) and part.source == "s.csv [0.25, 0.5) s"
+    for got, whole in ((part.volts, lg.volts), (part.angles, lg.angles), (part.rates, lg.rates),
+                       (part.reference, lg.reference)):  # fmt: skip
+        assert np.array_equal(got, whole[25:50])
+    assert part.disturbance is None and study.cut(lg, -np.inf, 0.25).t[-1] == t[24]

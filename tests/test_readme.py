@@ -417,3 +417,21 @@ def test_the_stiction_figures_in_the_docs_are_the_committed_study():
     assert min(sliding) > max(sticking)  # every set's yaw worse once the yaw slides under its level at rest
     assert (f"({1e3 * min(sliding):.2g}–{1e3 * max(sliding):.3g} mrad pooled against {1e3 * min(sticking):.3g}–"
             f"{1e3 * max(sticking):.3g})") in flat
+
+
+def test_the_friction_pull_figures_in_the_docs_are_the_committed_study():
+    """docs/identification.md's "One log pulls the pitch friction" paragraph against benchmarks/friction_pull.json:
+    the closed loops before the split pull the pitch friction up, their rest does not."""
+    flat = " ".join((ROOT / "docs" / "identification.md").read_text(encoding="utf-8").split())
+    study = json.loads((ROOT / "benchmarks" / "friction_pull.json").read_text(encoding="utf-8"))
+    fits = {f["set"]: f for f in study["fits"]}
+    split = study["settings"]["split_s"]
+    whole, before, after, alone = (fits[k] for k in ("whole", "before", "after", "impulse alone"))
+    assert all(f["fit_status"] == "identified" for f in fits.values())
+    assert (f"cut at {split:g} s (`python benchmarks/friction_pull.py --data DIR`, `benchmarks/friction_pull.md`), "
+            f"every log but `pitch-impulse` with the closed loops before {split:g} s alone takes "
+            f"{1e3 * before['Fp']:.3g} mN·m (whole: {1e3 * whole['Fp']:.3g}), with them from {split:g} s on alone "
+            f"{1e3 * after['Fp']:.3g}, and the free run comes out {1e3 * before['impulse_free_run']:.3g} and "
+            f"{1e3 * after['impulse_free_run']:.3g} mrad (whole: {1e3 * whole['impulse_free_run']:.3g}); "
+            f"`pitch-impulse` alone takes {1e3 * alone['Fp']:.3g}.") in flat  # fmt: skip
+    assert before["Fp"] > after["Fp"] > alone["Fp"] and after["impulse_free_run"] < whole["impulse_free_run"]

@@ -1,0 +1,132 @@
+"""Which samples of the Aero's closed loops set the fitted pitch friction (an experiment).
+
+``python benchmarks/friction_pull.py --data DIR [--split 14] [--out JSON] [--md FILE]``
+
+Fitted on every log, the member's pitch Coulomb friction is about twice what the free swing of ``pitch-impulse``
+takes alone, and that swing, predicted by the logs that leave it out, dies out too soon (``docs/identification.md``,
+"One log pulls the pitch friction"). Here the member (``mjcf/aero.xml`` and ``identify --rig aero``'s defaults) is
+fitted on every log but ``pitch-impulse`` three times: with each closed loop whole, with its samples before
+``--split`` s alone (the reference's steps and the settling after them), and with those from ``--split`` s on
+alone (at rest on the reference); and once on ``pitch-impulse`` alone. Per fit: its pitch friction and damping, its
+residual, and ``pitch-impulse``'s 1-s windows and free run as ``heli-mj predict`` gives them (left out by the first
+three, in sample for the last).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from _choice import experiments_of, mrad  # noqa: E402
+from _report import heading, report_main, run_record  # noqa: E402
+
+SPLIT = 14.0
+"""Where the closed loops are cut, s: their references step at 5 s, and by 14 s every one has settled."""
+
+IMPULSE = "pitch-impulse"
+SETS = ("whole", "before", "after", "impulse alone")
+"""The fits, in order: every log but the impulse with the closed loops whole, before the split only, after it only;
+the impulse alone."""
+
+
+def cut(lg, start: float, end: float):
+    """The samples of log ``lg`` at ``start <= t < end`` s as a log of their own (its clock kept, as a manifest's
+    ``range`` keeps it), named by the cut."""
+    import dataclasses
+
+    keep = (lg.t >= start) & (lg.t < end)
+
+    def part(a):
+        return None if a is None else a[keep]
+
+    return dataclasses.replace(lg, source=f"{lg.source} [{start:g}, {end:g}) s", t=lg.t[keep], volts=lg.volts[keep],
+                               angles=lg.angles[keep], rates=part(lg.rates), disturbance=part(lg.disturbance),
+                               reference=part(lg.reference))  # fmt: skip
+
+
+def fit_sets(logs: dict, experiment: dict, closed: list[str], split: float) -> dict:
+    """``{set name: [logs]}`` of :data:`SETS` (``logs``: manifest → log; ``closed``: the closed-loop experiments)."""
+    others = [lg for p, lg in logs.items() if experiment[p] != IMPULSE]
+    loops = {id(lg) for p, lg in logs.items() if experiment[p] in closed}
+    impulse = [lg for p, lg in logs.items() if experiment[p] == IMPULSE]
+    for lg in (lg for lg in others if id(lg) in loops):
+        if not lg.t[0] < split < lg.t[-1]:
+            raise SystemExit(f"--split {split:g} s: {lg.source} spans {lg.t[0]:g}–{lg.t[-1]:g} s; cut inside it")
+    return {
+        "whole": others,
+        "before": [cut(lg, -math.inf, split) if id(lg) in loops else lg for lg in others],
+        "after": [cut(lg, split, math.inf) if id(lg) in loops else lg for lg in others],
+        "impulse alone": impulse,
+    }
+
+
+def measure(args) -> dict:
+    if not args.data:
+        raise SystemExit("--data DIR is required (the folder of log.toml manifests)")
+    if not (math.isfinite(args.split) and args.split > 0):
+        raise SystemExit(f"--split {args.split!r}: where to cut the closed loops, s, > 0")
+    from heli_mj.model.mjcf import rig_mjcf
+    from heli_mj.sysid.member import identify_member, predict_twin
+
+    manifests, logs, experiment, closed = experiments_of(Path(args.data))
+    impulse = [logs[p] for p in manifests if experiment[p] == IMPULSE]
+    if len(impulse) != 1:
+        raise SystemExit(f"{args.data}: needs the one log of {IMPULSE} (its free swing is what this study predicts)")
+    sets = fit_sets(logs, experiment, closed, args.split)
+    load_before = os.getloadavg()
+    t0 = time.perf_counter()
+    member = rig_mjcf("aero")
+    rows = []
+    for name in SETS:
+        fit = identify_member(sets[name], member)
+        pred = predict_twin(impulse[0], fit.params, 1.0, mjcf=member)
+        rows.append({"set": name, "logs": len(sets[name]), "fit_status": fit.status,
+                     "iterations": fit.fit["iterations"], "Fp": fit.params.Fp, "Bp": fit.params.Bp,
+                     "residual": fit.fit["rms"], "impulse_windows": pred["window_rms"][0],
+                     "impulse_free_run": pred["free_run_rms"][0]})  # fmt: skip
+    load_after = os.getloadavg()
+    return {**run_record(load_before, load_after), "settings": {"split_s": args.split},
+            "seconds": time.perf_counter() - t0, "fits": rows}  # fmt: skip
+
+
+WHAT = {
+    "whole": "every log but pitch-impulse, the closed loops whole",
+    "before": "the same, the closed loops before the split",
+    "after": "the same, the closed loops from the split on",
+    "impulse alone": "pitch-impulse alone (in sample)",
+}
+
+
+def render(r: dict) -> str:
+    split = r["settings"]["split_s"]
+    lines = heading(
+        "Which samples of the Aero's closed loops set the fitted pitch friction (an experiment)",
+        f"python benchmarks/friction_pull.py --data DIR --split {split:g}", r,
+        f"The member (aero.xml, identify --rig aero's defaults) fitted on every log but pitch-impulse, its closed "
+        f"loops whole, before {split:g} s only (the steps and their settling), from {split:g} s on only (at rest); "
+        "and on pitch-impulse alone. Per fit: the pitch Coulomb friction and viscous damping, the residual, and "
+        "pitch-impulse's 1-s windows and free run (heli-mj predict's figures).",
+    )  # fmt: skip
+    lines += ["| fitted on | logs | fit | iterations | Fp [mN·m] | Bp [1e-3 N·m·s] | residual θ, φ [mrad] | "
+              "pitch-impulse: windows θ [mrad] | free run θ [mrad] |", "|---|---:|---|---:|---:|---:|---|---:|---:|"]
+    for f in r["fits"]:
+        res = ", ".join("—" if v is None else mrad(v) for v in f["residual"])  # no yaw in pitch-impulse
+        lines.append(f"| {WHAT[f['set']]} | {f['logs']} | {f['fit_status']} | {f['iterations']} | "
+                     f"{1e3 * f['Fp']:.3g} | {1e3 * f['Bp']:.3g} | {res} | {mrad(f['impulse_windows'])} | "
+                     f"{mrad(f['impulse_free_run'])} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def add_arguments(ap) -> None:
+    ap.add_argument("--data", help="the folder of Quanser Aero logs with log.toml manifests")
+    ap.add_argument("--split", type=float, default=SPLIT, help="where to cut the closed loops, s (default 14)")
+
+
+if __name__ == "__main__":
+    sys.exit(report_main(sys.argv[1:], __doc__.splitlines()[0], measure, render, add_arguments))
