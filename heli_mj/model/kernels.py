@@ -46,12 +46,13 @@ on the log's clock), which the kernels take.
 
 from __future__ import annotations
 
-import functools
 import math
 
+import numba
 import numpy as np
 
 from heli_mj.errors import InputError
+from heli_mj.jit import KERNEL
 from heli_mj.model.params import P_N, RigParams
 
 (Q_MPP, Q_JY, Q_JC, Q_M, Q_LX, Q_LZ, Q_G, Q_BP, Q_BY, Q_FP, Q_FY, Q_RP, Q_RY, Q_BREFP, Q_BREFY,
@@ -61,146 +62,133 @@ from heli_mj.model.params import P_N, RigParams
  Q_HELDP, Q_HELDY) = range(P_N)  # fmt: skip
 
 
-def _deriv():
-    """The compiled equations of motion ``deriv`` (the module docstring's), with their rotor force and friction."""
-    import numba
+# The compiled functions are at the module's level, as every other module's: numba keys a closure's cache entry on
+# the pickled contents of its cells (here the dispatchers it calls), which differ from process to process, so a
+# kernel made inside a function compiled again in every process and left a new cache entry behind each time.
+@numba.njit(cache=True, inline="always")
+def _force(a, u, gain, tau, sq, rev):
+    r = a if tau > 0.0 else u
+    if sq > 0.0:
+        g = gain if r >= 0.0 else gain * rev  # a propeller turning backwards gives rev of its forward thrust
+        return g * r * abs(r)
+    return gain * r
 
-    @numba.njit(cache=True, inline="always")
-    def force(a, u, gain, tau, sq, rev):
-        r = a if tau > 0.0 else u
-        if sq > 0.0:
-            g = gain if r >= 0.0 else gain * rev  # a propeller turning backwards gives rev of its forward thrust
-            return g * r * abs(r)
-        return gain * r
+@numba.njit(cache=True, inline="always")
+def _friction(a0, v, fmax, reg, bref, mass):
+    if fmax <= 0.0:
+        return a0
+    f = -(a0 + bref * v) / (reg + 1.0 / mass)
+    f = -fmax if f < -fmax else (fmax if f > fmax else f)
+    return a0 + f / mass
 
-    @numba.njit(cache=True, inline="always")
-    def friction(a0, v, fmax, reg, bref, mass):
-        if fmax <= 0.0:
-            return a0
-        f = -(a0 + bref * v) / (reg + 1.0 / mass)
-        f = -fmax if f < -fmax else (fmax if f > fmax else f)
-        return a0 + f / mass
+@numba.njit(cache=True, inline="always")
+def _slip(v, stiction, speed):
+    if stiction == 0.0:
+        return 0.0
+    r = v / speed
+    g = stiction * (1.0 - math.exp(-r * r))  # the Stribeck curve: what a sliding joint's friction gives back
+    return g if v > 0.0 else -g
 
-    @numba.njit(cache=True, inline="always")
-    def slip(v, stiction, speed):
-        if stiction == 0.0:
-            return 0.0
-        r = v / speed
-        g = stiction * (1.0 - math.exp(-r * r))  # the Stribeck curve: what a sliding joint's friction gives back
-        return g if v > 0.0 else -g
+@numba.njit(cache=True, inline="always")
+def _ripple(a, amp, w, phase, t):
+    if amp == 0.0:
+        return 0.0
+    return amp * a * abs(a) * math.sin(w * t + phase)
 
-    @numba.njit(cache=True, inline="always")
-    def ripple(a, amp, w, phase, t):
-        if amp == 0.0:
-            return 0.0
-        return amp * a * abs(a) * math.sin(w * t + phase)
-
-    @numba.njit(cache=True, inline="always")
-    def deriv(x0, x1, x3, x4, x5, u0, u1, P, p, t):
-        c, s = math.cos(x0), math.sin(x0)
-        ci = c * P[p, Q_CT] - s * P[p, Q_ST]  # cos and sin of θ + tilt: the beam's principal axes
-        si = s * P[p, Q_CT] + c * P[p, Q_ST]
-        m = P[p, Q_M]
-        d = P[p, Q_LX] * c - P[p, Q_LZ] * s
-        h = P[p, Q_LX] * s + P[p, Q_LZ] * c
-        q = P[p, Q_JC] * si * ci + m * d * h
-        myy = P[p, Q_JY] + P[p, Q_JC] * ci * ci + m * d * d
-        fp = force(x4, u0, P[p, Q_GP], P[p, Q_TP], P[p, Q_SP], P[p, Q_REVP])
-        fy = force(x5, u1, P[p, Q_GY], P[p, Q_TY], P[p, Q_SY], P[p, Q_REVY])
-        da4 = (u0 - x4) / P[p, Q_TP] if P[p, Q_TP] > 0.0 else 0.0
-        da5 = (u1 - x5) / P[p, Q_TY] if P[p, Q_TY] > 0.0 else 0.0
-        wp, wy = P[p, Q_WP] * da4, P[p, Q_WY] * da5  # the rotors' spin reaction torques, with their ripple
-        wp += ripple(x4, P[p, Q_RIPP], P[p, Q_RIPWP], P[p, Q_RIPPHP], t)
-        wy += ripple(x5, P[p, Q_RIPY], P[p, Q_RIPWY], P[p, Q_RIPPHY], t)
-        tp = P[p, Q_KPP] * fp + P[p, Q_KPY] * fy + P[p, Q_SPP] * wp + P[p, Q_SPY] * wy
-        ty = c * (P[p, Q_KYP] * fp + P[p, Q_KYY] * fy + P[p, Q_SYP] * wp + P[p, Q_SYY] * wy)
-        gyro = s * (P[p, Q_WP] * x4 * P[p, Q_GYP] + P[p, Q_WY] * x5 * P[p, Q_GYY])  # the rotors' angular momentum
-        tp += gyro * x3
-        ty -= gyro * x1
-        tp += slip(x1, P[p, Q_STP], P[p, Q_SVP])
-        ty += slip(x3, P[p, Q_STY], P[p, Q_SVY])
-        a_p = (tp - P[p, Q_BP] * x1 - m * P[p, Q_G] * d - q * x3 * x3) / P[p, Q_MPP]
-        a_y = (ty - P[p, Q_BY] * x3 + 2.0 * q * x1 * x3) / myy
-        a_p = friction(a_p, x1, P[p, Q_FP] + P[p, Q_STP], P[p, Q_RP], P[p, Q_BREFP], P[p, Q_MPP])
-        a_y = friction(a_y, x3, P[p, Q_FY] + P[p, Q_STY], P[p, Q_RY], P[p, Q_BREFY], myy)
-        if P[p, Q_HELDP] > 0.0:  # an axis held still from outside in the replayed log
-            a_p = 0.0
-        if P[p, Q_HELDY] > 0.0:
-            a_y = 0.0
-        return a_p, a_y, da4, da5
-
-    return deriv
+@numba.njit(cache=True, inline="always")
+def _deriv(x0, x1, x3, x4, x5, u0, u1, P, p, t):
+    c, s = math.cos(x0), math.sin(x0)
+    ci = c * P[p, Q_CT] - s * P[p, Q_ST]  # cos and sin of θ + tilt: the beam's principal axes
+    si = s * P[p, Q_CT] + c * P[p, Q_ST]
+    m = P[p, Q_M]
+    d = P[p, Q_LX] * c - P[p, Q_LZ] * s
+    h = P[p, Q_LX] * s + P[p, Q_LZ] * c
+    q = P[p, Q_JC] * si * ci + m * d * h
+    myy = P[p, Q_JY] + P[p, Q_JC] * ci * ci + m * d * d
+    fp = _force(x4, u0, P[p, Q_GP], P[p, Q_TP], P[p, Q_SP], P[p, Q_REVP])
+    fy = _force(x5, u1, P[p, Q_GY], P[p, Q_TY], P[p, Q_SY], P[p, Q_REVY])
+    da4 = (u0 - x4) / P[p, Q_TP] if P[p, Q_TP] > 0.0 else 0.0
+    da5 = (u1 - x5) / P[p, Q_TY] if P[p, Q_TY] > 0.0 else 0.0
+    wp, wy = P[p, Q_WP] * da4, P[p, Q_WY] * da5  # the rotors' spin reaction torques, with their ripple
+    wp += _ripple(x4, P[p, Q_RIPP], P[p, Q_RIPWP], P[p, Q_RIPPHP], t)
+    wy += _ripple(x5, P[p, Q_RIPY], P[p, Q_RIPWY], P[p, Q_RIPPHY], t)
+    tp = P[p, Q_KPP] * fp + P[p, Q_KPY] * fy + P[p, Q_SPP] * wp + P[p, Q_SPY] * wy
+    ty = c * (P[p, Q_KYP] * fp + P[p, Q_KYY] * fy + P[p, Q_SYP] * wp + P[p, Q_SYY] * wy)
+    gyro = s * (P[p, Q_WP] * x4 * P[p, Q_GYP] + P[p, Q_WY] * x5 * P[p, Q_GYY])  # the rotors' angular momentum
+    tp += gyro * x3
+    ty -= gyro * x1
+    tp += _slip(x1, P[p, Q_STP], P[p, Q_SVP])
+    ty += _slip(x3, P[p, Q_STY], P[p, Q_SVY])
+    a_p = (tp - P[p, Q_BP] * x1 - m * P[p, Q_G] * d - q * x3 * x3) / P[p, Q_MPP]
+    a_y = (ty - P[p, Q_BY] * x3 + 2.0 * q * x1 * x3) / myy
+    a_p = _friction(a_p, x1, P[p, Q_FP] + P[p, Q_STP], P[p, Q_RP], P[p, Q_BREFP], P[p, Q_MPP])
+    a_y = _friction(a_y, x3, P[p, Q_FY] + P[p, Q_STY], P[p, Q_RY], P[p, Q_BREFY], myy)
+    if P[p, Q_HELDP] > 0.0:  # an axis held still from outside in the replayed log
+        a_p = 0.0
+    if P[p, Q_HELDY] > 0.0:
+        a_y = 0.0
+    return a_p, a_y, da4, da5
 
 
-def _kernels():
-    import numba
+@numba.njit(**KERNEL)
+def _rk4(x, v, P, dt, nstep, out, t0):
+    """``nstep`` RK4 steps of states ``x`` ``(N, 6)`` (θ, θ̇, φ, φ̇, a_p, a_y), volts ``(N, 2)`` clipped, from
+    the time ``t0`` s."""
+    shared = P.shape[0] == 1
+    h2 = 0.5 * dt
+    for i in range(x.shape[0]):
+        p = 0 if shared else i
+        u0 = min(max(v[i, 0], -P[p, Q_VP]), P[p, Q_VP])
+        u1 = min(max(v[i, 1], -P[p, Q_VY]), P[p, Q_VY])
+        y0, y1, y2, y3, y4, y5 = x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5]
+        for j in range(nstep):
+            t = t0 + j * dt  # MuJoCo's RK4 stages see t, t + dt/2 (twice) and t + dt
+            k1 = _deriv(y0, y1, y3, y4, y5, u0, u1, P, p, t)
+            z1, z3 = y1 + h2 * k1[0], y3 + h2 * k1[1]
+            k2 = _deriv(y0 + h2 * y1, z1, z3, y4 + h2 * k1[2], y5 + h2 * k1[3], u0, u1, P, p, t + h2)
+            w1, w3 = y1 + h2 * k2[0], y3 + h2 * k2[1]
+            k3 = _deriv(y0 + h2 * z1, w1, w3, y4 + h2 * k2[2], y5 + h2 * k2[3], u0, u1, P, p, t + h2)
+            e1, e3 = y1 + dt * k3[0], y3 + dt * k3[1]
+            k4 = _deriv(y0 + dt * w1, e1, e3, y4 + dt * k3[2], y5 + dt * k3[3], u0, u1, P, p, t + dt)
+            sixth = dt / 6.0
+            y0 = y0 + sixth * (y1 + 2.0 * z1 + 2.0 * w1 + e1)
+            y2 = y2 + sixth * (y3 + 2.0 * z3 + 2.0 * w3 + e3)
+            y1 = y1 + sixth * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+            y3 = y3 + sixth * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+            y4 = y4 + sixth * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+            y5 = y5 + sixth * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4], out[i, 5] = y0, y1, y2, y3, y4, y5
 
-    from heli_mj.jit import KERNEL
+@numba.njit(**KERNEL)
+def _derivative(x, v, P, out, t):
+    shared = P.shape[0] == 1
+    for i in range(x.shape[0]):
+        p = 0 if shared else i
+        u0 = min(max(v[i, 0], -P[p, Q_VP]), P[p, Q_VP])
+        u1 = min(max(v[i, 1], -P[p, Q_VY]), P[p, Q_VY])
+        a = _deriv(x[i, 0], x[i, 1], x[i, 3], x[i, 4], x[i, 5], u0, u1, P, p, t)
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4], out[i, 5] = x[i, 1], a[0], x[i, 3], a[1], a[2], a[3]
 
-    deriv = _deriv()
-
-    @numba.njit(**KERNEL)
-    def rk4(x, v, P, dt, nstep, out, t0):
-        """``nstep`` RK4 steps of states ``x`` ``(N, 6)`` (θ, θ̇, φ, φ̇, a_p, a_y), volts ``(N, 2)`` clipped, from
-        the time ``t0`` s."""
-        shared = P.shape[0] == 1
-        h2 = 0.5 * dt
-        for i in range(x.shape[0]):
-            p = 0 if shared else i
-            u0 = min(max(v[i, 0], -P[p, Q_VP]), P[p, Q_VP])
-            u1 = min(max(v[i, 1], -P[p, Q_VY]), P[p, Q_VY])
-            y0, y1, y2, y3, y4, y5 = x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5]
-            for j in range(nstep):
-                t = t0 + j * dt  # MuJoCo's RK4 stages see t, t + dt/2 (twice) and t + dt
-                k1 = deriv(y0, y1, y3, y4, y5, u0, u1, P, p, t)
-                z1, z3 = y1 + h2 * k1[0], y3 + h2 * k1[1]
-                k2 = deriv(y0 + h2 * y1, z1, z3, y4 + h2 * k1[2], y5 + h2 * k1[3], u0, u1, P, p, t + h2)
-                w1, w3 = y1 + h2 * k2[0], y3 + h2 * k2[1]
-                k3 = deriv(y0 + h2 * z1, w1, w3, y4 + h2 * k2[2], y5 + h2 * k2[3], u0, u1, P, p, t + h2)
-                e1, e3 = y1 + dt * k3[0], y3 + dt * k3[1]
-                k4 = deriv(y0 + dt * w1, e1, e3, y4 + dt * k3[2], y5 + dt * k3[3], u0, u1, P, p, t + dt)
-                sixth = dt / 6.0
-                y0 = y0 + sixth * (y1 + 2.0 * z1 + 2.0 * w1 + e1)
-                y2 = y2 + sixth * (y3 + 2.0 * z3 + 2.0 * w3 + e3)
-                y1 = y1 + sixth * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-                y3 = y3 + sixth * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-                y4 = y4 + sixth * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
-                y5 = y5 + sixth * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
-            out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4], out[i, 5] = y0, y1, y2, y3, y4, y5
-
-    @numba.njit(**KERNEL)
-    def derivative(x, v, P, out, t):
-        shared = P.shape[0] == 1
-        for i in range(x.shape[0]):
-            p = 0 if shared else i
-            u0 = min(max(v[i, 0], -P[p, Q_VP]), P[p, Q_VP])
-            u1 = min(max(v[i, 1], -P[p, Q_VY]), P[p, Q_VY])
-            a = deriv(x[i, 0], x[i, 1], x[i, 3], x[i, 4], x[i, 5], u0, u1, P, p, t)
-            out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4], out[i, 5] = x[i, 1], a[0], x[i, 3], a[1], a[2], a[3]
-
-    @numba.njit(**dict(KERNEL, nogil=True))
-    def replay(x, volts, P, dt, nstep, out, scratch, t0):
-        """States ``x`` ``(N, 6)`` through ``volts`` ``(L, N, 2)`` (each held a sample: ``nstep`` RK4 steps of
-        ``dt``), each from its time ``t0`` ``(N,)`` s: the angles at every sample into ``out`` ``(L, N, 2)``; ``x``
-        ends at the last sample (``scratch``: ``(N, 6)``). Releases the GIL: chunks of environments may run on
-        threads."""
-        for i in range(x.shape[0]):
-            row = P[i : i + 1] if P.shape[0] > 1 else P
-            a, b = x[i : i + 1], scratch[i : i + 1]
-            out[0, i, 0], out[0, i, 1] = a[0, 0], a[0, 2]
-            for k in range(volts.shape[0] - 1):
-                rk4(a, volts[k, i : i + 1], row, dt, nstep, b, t0[i] + k * nstep * dt)
-                for j in range(6):
-                    a[0, j] = b[0, j]
-                out[k + 1, i, 0], out[k + 1, i, 1] = a[0, 0], a[0, 2]
-
-    return rk4, derivative, replay
+@numba.njit(**dict(KERNEL, nogil=True))
+def _replay(x, volts, P, dt, nstep, out, scratch, t0):
+    """States ``x`` ``(N, 6)`` through ``volts`` ``(L, N, 2)`` (each held a sample: ``nstep`` RK4 steps of
+    ``dt``), each from its time ``t0`` ``(N,)`` s: the angles at every sample into ``out`` ``(L, N, 2)``; ``x``
+    ends at the last sample (``scratch``: ``(N, 6)``). Releases the GIL: chunks of environments may run on
+    threads."""
+    for i in range(x.shape[0]):
+        row = P[i : i + 1] if P.shape[0] > 1 else P
+        a, b = x[i : i + 1], scratch[i : i + 1]
+        out[0, i, 0], out[0, i, 1] = a[0, 0], a[0, 2]
+        for k in range(volts.shape[0] - 1):
+            _rk4(a, volts[k, i : i + 1], row, dt, nstep, b, t0[i] + k * nstep * dt)
+            for j in range(6):
+                a[0, j] = b[0, j]
+            out[k + 1, i, 0], out[k + 1, i, 1] = a[0, 0], a[0, 2]
 
 
-@functools.lru_cache(maxsize=1)
 def kernels():
     """The twin's compiled ``(rk4, derivative, replay)``."""
-    return _kernels()
+    return _rk4, _derivative, _replay
 
 
 class RigTwin:
