@@ -6,10 +6,13 @@ Fitted on every log, the member's pitch Coulomb friction is about twice what the
 takes alone, and that swing, predicted by the logs that leave it out, dies out too soon (``docs/identification.md``,
 "One log pulls the pitch friction"). Here the member (``mjcf/aero.xml`` and ``identify --rig aero``'s defaults) is
 fitted on every log but ``pitch-impulse`` three times: with each closed loop whole, with its samples before
-``--split`` s alone (the reference's steps and the settling after them), and with those from ``--split`` s on
+``--split`` s alone (at rest until the reference steps at 5 s, the steps and the settling after them), and with
+those from ``--split`` s on
 alone (at rest on the reference); and once on ``pitch-impulse`` alone. Per fit: its pitch friction and damping, its
 residual, and ``pitch-impulse``'s 1-s windows and free run as ``heli-mj predict`` gives them (left out by the first
-three, in sample for the last).
+three, in sample for the last). A cut part is a log of its own, as a manifest's ``range`` makes one: its samples
+keep their times, but its rotor states start at its first volts and its windows' clock (the rotors' torque ripple
+follows it) at 0.
 """
 
 from __future__ import annotations
@@ -29,6 +32,9 @@ from _report import heading, report_main, run_record  # noqa: E402
 SPLIT = 14.0
 """Where the closed loops are cut, s: their references step at 5 s, and by 14 s every one has settled."""
 
+MIN_PART = 1.0
+"""The least of a closed loop each side of the cut keeps, s: a fit window and more."""
+
 IMPULSE = "pitch-impulse"
 SETS = ("whole", "before", "after", "impulse alone")
 """The fits, in order: every log but the impulse with the closed loops whole, before the split only, after it only;
@@ -36,8 +42,9 @@ the impulse alone."""
 
 
 def cut(lg, start: float, end: float):
-    """The samples of log ``lg`` at ``start <= t < end`` s as a log of their own (its clock kept, as a manifest's
-    ``range`` keeps it), named by the cut."""
+    """The samples of log ``lg`` at ``start <= t < end`` s as a log of their own, named by the cut (their times kept,
+    as a manifest's ``range`` keeps them; the fit starts the part's rotors and ripple afresh, as it does a
+    manifest's)."""
     import dataclasses
 
     keep = (lg.t >= start) & (lg.t < end)
@@ -55,13 +62,26 @@ def fit_sets(logs: dict, experiment: dict, closed: list[str], split: float) -> d
     others = [lg for p, lg in logs.items() if experiment[p] != IMPULSE]
     loops = {id(lg) for p, lg in logs.items() if experiment[p] in closed}
     impulse = [lg for p, lg in logs.items() if experiment[p] == IMPULSE]
-    for lg in (lg for lg in others if id(lg) in loops):
-        if not lg.t[0] < split < lg.t[-1]:
-            raise SystemExit(f"--split {split:g} s: {lg.source} spans {lg.t[0]:g}–{lg.t[-1]:g} s; cut inside it")
+    parts = {"before": [], "after": []}
+    for lg in others:
+        if id(lg) not in loops:
+            parts["before"].append(lg)
+            parts["after"].append(lg)
+            continue
+        for key, (start, end) in (("before", (-math.inf, split)), ("after", (split, math.inf))):
+            kept = lg.t[(lg.t >= start) & (lg.t < end)]
+            if kept.size < 2 or kept[-1] - kept[0] < MIN_PART:
+                raise SystemExit(f"--split {split:g} s leaves under {MIN_PART:g} s of {lg.source} {key} it; cut "
+                                 f"{MIN_PART:g} s or more inside {lg.t[0]:g}–{lg.t[-1]:g} s")  # fmt: skip
+            part = cut(lg, start, end)
+            if part.held != lg.held:  # a part at rest would be replayed with the pitch held still: not this study
+                raise SystemExit(f"--split {split:g} s: {lg.source} {key} it never moves on an axis the whole log "
+                                 "moves on; cut elsewhere")  # fmt: skip
+            parts[key].append(part)
     return {
         "whole": others,
-        "before": [cut(lg, -math.inf, split) if id(lg) in loops else lg for lg in others],
-        "after": [cut(lg, split, math.inf) if id(lg) in loops else lg for lg in others],
+        "before": parts["before"],
+        "after": parts["after"],
         "impulse alone": impulse,
     }
 
@@ -69,8 +89,12 @@ def fit_sets(logs: dict, experiment: dict, closed: list[str], split: float) -> d
 def measure(args) -> dict:
     if not args.data:
         raise SystemExit("--data DIR is required (the folder of log.toml manifests)")
-    if not (math.isfinite(args.split) and args.split > 0):
-        raise SystemExit(f"--split {args.split!r}: where to cut the closed loops, s, > 0")
+    try:
+        split = float(args.split)
+    except ValueError:
+        split = math.nan
+    if not (math.isfinite(split) and split > 0):
+        raise SystemExit(f"--split {args.split!r}: where to cut the closed loops, a number of seconds > 0")
     from heli_mj.model.mjcf import rig_mjcf
     from heli_mj.sysid.member import identify_member, predict_twin
 
@@ -78,7 +102,7 @@ def measure(args) -> dict:
     impulse = [logs[p] for p in manifests if experiment[p] == IMPULSE]
     if len(impulse) != 1:
         raise SystemExit(f"{args.data}: needs the one log of {IMPULSE} (its free swing is what this study predicts)")
-    sets = fit_sets(logs, experiment, closed, args.split)
+    sets = fit_sets(logs, experiment, closed, split)
     load_before = os.getloadavg()
     t0 = time.perf_counter()
     member = rig_mjcf("aero")
@@ -91,7 +115,7 @@ def measure(args) -> dict:
                      "residual": fit.fit["rms"], "impulse_windows": pred["window_rms"][0],
                      "impulse_free_run": pred["free_run_rms"][0]})  # fmt: skip
     load_after = os.getloadavg()
-    return {**run_record(load_before, load_after), "settings": {"split_s": args.split},
+    return {**run_record(load_before, load_after), "settings": {"split_s": split},
             "seconds": time.perf_counter() - t0, "fits": rows}  # fmt: skip
 
 
@@ -109,7 +133,8 @@ def render(r: dict) -> str:
         "Which samples of the Aero's closed loops set the fitted pitch friction (an experiment)",
         f"python benchmarks/friction_pull.py --data DIR --split {split:g}", r,
         f"The member (aero.xml, identify --rig aero's defaults) fitted on every log but pitch-impulse, its closed "
-        f"loops whole, before {split:g} s only (the steps and their settling), from {split:g} s on only (at rest); "
+        f"loops whole, before {split:g} s only (at rest until the steps at 5 s, the steps and their settling), from "
+        f"{split:g} s on only (at rest); "
         "and on pitch-impulse alone. Per fit: the pitch Coulomb friction and viscous damping, the residual, and "
         "pitch-impulse's 1-s windows and free run (heli-mj predict's figures).",
     )  # fmt: skip
@@ -125,7 +150,7 @@ def render(r: dict) -> str:
 
 def add_arguments(ap) -> None:
     ap.add_argument("--data", help="the folder of Quanser Aero logs with log.toml manifests")
-    ap.add_argument("--split", type=float, default=SPLIT, help="where to cut the closed loops, s (default 14)")
+    ap.add_argument("--split", default=str(SPLIT), help="where to cut the closed loops, s (default 14)")
 
 
 if __name__ == "__main__":

@@ -264,7 +264,7 @@ def test_the_stiction_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad, say
     assert not list(tmp_path.iterdir())
 
 
-@pytest.mark.parametrize("bad", ["--split=0", "--split=nan", "--split=-3", "--split=inf"])
+@pytest.mark.parametrize("bad", ["--split=0", "--split=nan", "--split=-3", "--split=inf", "--split=abc"])
 def test_the_friction_pull_studys_bad_split_is_one_line_and_exit_2(tmp_path, bad):
     """benchmarks/friction_pull.py checks where it would cut the closed loops before it reads or fits anything."""
     assert "--split" in _one_line_exit_2("friction_pull.py", "--data", str(tmp_path), bad)
@@ -274,16 +274,25 @@ def test_the_friction_pull_studys_bad_split_is_one_line_and_exit_2(tmp_path, bad
 def test_the_friction_pull_study_cuts_a_log_keeping_its_clock_and_reference():
     """The study's cut: the samples in [start, end) s, each signal alike, the log's own clock, named by the cut."""
     import importlib.util
+    import sys
     from pathlib import Path
 
     import numpy as np
 
     from heli_mj.sysid.riglog import RigLog
 
-    spec = importlib.util.spec_from_file_location(
-        "friction_pull", Path(__file__).resolve().parents[1] / "benchmarks" / "friction_pull.py")
-    study = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(study)
+    here = Path(__file__).resolve().parents[1] / "benchmarks"
+    path, modules, dont_write = list(sys.path), set(sys.modules), sys.dont_write_bytecode
+    sys.dont_write_bytecode = True
+    try:  # the script puts benchmarks/ on the path and imports its helpers: leave neither behind
+        spec = importlib.util.spec_from_file_location("friction_pull", here / "friction_pull.py")
+        study = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(study)
+    finally:
+        sys.path[:] = path
+        for name in set(sys.modules) - modules:
+            del sys.modules[name]
+        sys.dont_write_bytecode = dont_write
     t = np.arange(100) * 0.01
     ramp = np.stack([t, -t], axis=1)
     lg = RigLog("s.csv", "csv", t, 2 * ramp, ramp, rates=ramp + 1, reference=ramp + 2)

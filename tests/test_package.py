@@ -35,12 +35,16 @@ def test_the_public_modules_include_the_subpackages():
     assert {"heli_mj.controllers", "heli_mj.controllers.fuzzy", "heli_mj.tuning.core", "heli_mj.io"} <= set(names)
 
 
-# One interpreter loads the third-party libraries heli_mj's modules import at their top (none of them imports
-# heli_mj) and sets up numba's compiler, then forks a child a module: each child imports its module first, as a
-# fresh interpreter would, without paying numpy's, numba's and MuJoCo's import again, one child at a time (a hundred
-# interpreters at once would take the machine from the tests beside this one).
+# One interpreter loads numpy, numba and MuJoCo (with what they import themselves, some two hundred modules of the
+# standard library and theirs; none of them imports heli_mj, which it checks) and sets up numba's compiler, then
+# forks a child a module: each child imports its module first, as a fresh interpreter would, without paying those
+# imports again, one child at a time (a hundred interpreters at once would take the machine from the tests beside
+# this one). A module that leans on one of those being imported already would pass here: the fresh interpreters of
+# HELI_MJ_FRESH_IMPORTS=1 (and of a platform without fork) would catch it. A child's stdout is its stderr, so that a
+# module printing at import cannot garble the results; it reports on a descriptor of its own, runs the exit handlers
+# a fresh interpreter would run, and is ended by an alarm if its import hangs.
 _FORK_IMPORTS = r"""
-import os, sys
+import atexit, os, signal, sys, traceback
 for dep in ("numpy", "numba", "mujoco"):
     __import__(dep)
 sys.modules["numba"].njit(lambda x: x + 1)(1)  # numba's compiler set up once, not in every child
@@ -49,42 +53,53 @@ if loaded:
     sys.exit(f"the preloaded libraries imported {loaded}")
 for line in sys.stdin:
     name = line.strip()
+    sys.stdout.flush()
     pid = os.fork()
     if pid == 0:
+        report = os.fdopen(os.dup(1), "w", encoding="ascii", errors="backslashreplace")
+        os.dup2(2, 1)
+        signal.alarm(120)
         try:
             __import__(name)
+            atexit._run_exitfuncs()
         except BaseException as exc:
-            print(name, 1, f"{type(exc).__name__}: {exc}".splitlines()[0], flush=True)
+            traceback.print_exc()
+            why = f"{type(exc).__name__}: {exc}".splitlines()[0] if str(exc) else type(exc).__name__
+            report.write(f"{name} 1 {why}\n")
+            report.flush()
             os._exit(1)
         sys.stdout.flush()
+        sys.stderr.flush()
         os._exit(0)
     code = os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
     if code == 0:
         print(name, 0, flush=True)
     elif code != 1:
-        print(name, code, "ended by signal" if code < 0 else "exited", flush=True)
+        print(name, code, "ended by signal " + str(-code) if code < 0 else "exited", flush=True)
 """
 
 
 def test_every_public_module_imports_first_in_a_fresh_interpreter(tmp_path):
     names = _public_modules()
-    if hasattr(os, "fork"):
+    if sys.platform.startswith("linux") and not os.environ.get("HELI_MJ_FRESH_IMPORTS"):
         done = subprocess.run([sys.executable, "-c", _FORK_IMPORTS], input="\n".join(names) + "\n", cwd=tmp_path,
-                              capture_output=True, text=True, timeout=600)  # fmt: skip
+                              capture_output=True, text=True, errors="backslashreplace", timeout=900)  # fmt: skip
         assert done.returncode == 0, done.stderr[-2000:]
         results = {}
         for line in done.stdout.splitlines():
             name, code, *why = line.split(" ", 2)
             results[name] = (int(code), why)
-        assert sorted(results) == names, done.stdout[-2000:]
+        assert sorted(results) == names, (done.stdout[-2000:], done.stderr[-2000:])
         failed = {name: why for name, (code, why) in results.items() if code != 0}
-    else:  # no fork: a fresh interpreter a module, one at a time
+        assert not failed, (failed, done.stderr[-4000:])
+    else:  # a fresh interpreter a module, one at a time
         failed = {}
         for name in names:
-            p = subprocess.run([sys.executable, "-c", f"import {name}"], cwd=tmp_path, capture_output=True, text=True)
+            p = subprocess.run([sys.executable, "-c", f"import {name}"], cwd=tmp_path, capture_output=True, text=True,
+                               errors="backslashreplace")  # fmt: skip
             if p.returncode != 0:
                 failed[name] = p.stderr.strip().splitlines()[-1:]
-    assert not failed, failed
+        assert not failed, failed
     assert list(tmp_path.iterdir()) == []  # importing writes nothing to the working directory
 
 

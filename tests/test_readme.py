@@ -428,10 +428,14 @@ def test_the_friction_pull_figures_in_the_docs_are_the_committed_study():
     split = study["settings"]["split_s"]
     whole, before, after, alone = (fits[k] for k in ("whole", "before", "after", "impulse alone"))
     assert all(f["fit_status"] == "identified" for f in fits.values())
-    assert (f"cut at {split:g} s (`python benchmarks/friction_pull.py --data DIR`, `benchmarks/friction_pull.md`), "
-            f"every log but `pitch-impulse` with the closed loops before {split:g} s alone takes "
-            f"{1e3 * before['Fp']:.3g} mN·m (whole: {1e3 * whole['Fp']:.3g}), with them from {split:g} s on alone "
-            f"{1e3 * after['Fp']:.3g}, and the free run comes out {1e3 * before['impulse_free_run']:.3g} and "
-            f"{1e3 * after['impulse_free_run']:.3g} mrad (whole: {1e3 * whole['impulse_free_run']:.3g}); "
-            f"`pitch-impulse` alone takes {1e3 * alone['Fp']:.3g}.") in flat  # fmt: skip
+    assert (f"cut at {split:g} s (`python benchmarks/friction_pull.py --data DIR`, `benchmarks/friction_pull.md`; "
+            "each part a log of its own, as a manifest's `range` makes one), every log but `pitch-impulse` with the "
+            f"closed loops before {split:g} s alone takes {1e3 * before['Fp']:#.3g} mN·m (whole: "
+            f"{1e3 * whole['Fp']:#.3g}), with them from {split:g} s on alone {1e3 * after['Fp']:#.3g}, and the free "
+            f"run comes out {1e3 * before['impulse_free_run']:#.3g} and {1e3 * after['impulse_free_run']:#.3g} mrad "
+            f"(whole: {1e3 * whole['impulse_free_run']:#.3g}); `pitch-impulse` alone, with the defaults (which hold "
+            f"the tail rotor's parameters it does not drive), takes {1e3 * alone['Fp']:#.3g}.") in flat  # fmt: skip
+    assert f"It is the closed loops' first {split:g} s" in flat and f"cut at {split:g} s" in flat
+    # the part before the cut pulls as the whole does; the part after takes near the free swing's friction
+    assert abs(before["Fp"] - whole["Fp"]) < abs(after["Fp"] - whole["Fp"])
     assert before["Fp"] > after["Fp"] > alone["Fp"] and after["impulse_free_run"] < whole["impulse_free_run"]
