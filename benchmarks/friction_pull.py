@@ -6,7 +6,7 @@ Fitted on every log, the member's pitch Coulomb friction is about twice what the
 takes alone, and that swing, predicted by the logs that leave it out, dies out too soon (``docs/identification.md``,
 "One log pulls the pitch friction"). Here the member (``mjcf/aero.xml`` and ``identify --rig aero``'s defaults) is
 fitted on every log but ``pitch-impulse`` three times: with each closed loop whole, with its samples before
-``--split`` s alone (at rest until the reference steps at 5 s, the steps and the settling after them), and with
+``--split`` s alone (at rest until the reference steps, the steps and the settling after them), and with
 those from ``--split`` s on
 alone (at rest on the reference); and once on ``pitch-impulse`` alone. Per fit: its pitch friction and damping, its
 residual, and ``pitch-impulse``'s 1-s windows and free run as ``heli-mj predict`` gives them (left out by the first
@@ -30,7 +30,8 @@ from _choice import experiments_of, mrad  # noqa: E402
 from _report import heading, report_main, run_record  # noqa: E402
 
 SPLIT = 14.0
-"""Where the closed loops are cut, s: their references step at 5 s, and by 14 s every one has settled."""
+"""Where the closed loops are cut by default, s: nine seconds after the shared logs' references step (the result
+records when they do, :func:`step_times`)."""
 
 MIN_PART = 1.0
 """The least of a closed loop each side of the cut keeps, s: a fit window and more."""
@@ -55,6 +56,20 @@ def cut(lg, start: float, end: float):
     return dataclasses.replace(lg, source=f"{lg.source} [{start:g}, {end:g}) s", t=lg.t[keep], volts=lg.volts[keep],
                                angles=lg.angles[keep], rates=part(lg.rates), disturbance=part(lg.disturbance),
                                reference=part(lg.reference))  # fmt: skip
+
+
+def step_times(loops) -> list[float]:
+    """The earliest and latest time, s, at which a closed loop's reference first leaves its first value."""
+    import numpy as np
+
+    times = []
+    for lg in loops:
+        moved = np.flatnonzero(np.any(lg.reference != lg.reference[0], axis=1))
+        if moved.size:
+            times.append(float(lg.t[moved[0]]))
+    if not times:
+        raise SystemExit("the closed-loop logs' references never step: nothing to cut before and after")
+    return [min(times), max(times)]
 
 
 def fit_sets(logs: dict, experiment: dict, closed: list[str], split: float) -> dict:
@@ -103,6 +118,7 @@ def measure(args) -> dict:
     if len(impulse) != 1:
         raise SystemExit(f"{args.data}: needs the one log of {IMPULSE} (its free swing is what this study predicts)")
     sets = fit_sets(logs, experiment, closed, split)
+    steps = step_times([logs[p] for p in manifests if experiment[p] in closed])
     load_before = os.getloadavg()
     t0 = time.perf_counter()
     member = rig_mjcf("aero")
@@ -115,7 +131,7 @@ def measure(args) -> dict:
                      "residual": fit.fit["rms"], "impulse_windows": pred["window_rms"][0],
                      "impulse_free_run": pred["free_run_rms"][0]})  # fmt: skip
     load_after = os.getloadavg()
-    return {**run_record(load_before, load_after), "settings": {"split_s": split},
+    return {**run_record(load_before, load_after), "settings": {"split_s": split}, "steps_s": steps,
             "seconds": time.perf_counter() - t0, "fits": rows}  # fmt: skip
 
 
@@ -127,13 +143,19 @@ WHAT = {
 }
 
 
+def steps_text(steps: list[float]) -> str:
+    """When the references step, as the report and the docs say it: ``5 s`` or ``5–5.5 s``."""
+    return f"{steps[0]:g} s" if steps[0] == steps[1] else f"{steps[0]:g}–{steps[1]:g} s"
+
+
 def render(r: dict) -> str:
     split = r["settings"]["split_s"]
     lines = heading(
         "Which samples of the Aero's closed loops set the fitted pitch friction (an experiment)",
         f"python benchmarks/friction_pull.py --data DIR --split {split:g}", r,
         f"The member (aero.xml, identify --rig aero's defaults) fitted on every log but pitch-impulse, its closed "
-        f"loops whole, before {split:g} s only (at rest until the steps at 5 s, the steps and their settling), from "
+        f"loops whole, before {split:g} s only (at rest until the steps at {steps_text(r['steps_s'])}, the steps and "
+        f"their settling), from "
         f"{split:g} s on only (at rest); "
         "and on pitch-impulse alone. Per fit: the pitch Coulomb friction and viscous damping, the residual, and "
         "pitch-impulse's 1-s windows and free run (heli-mj predict's figures).",

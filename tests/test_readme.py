@@ -435,7 +435,10 @@ def test_the_friction_pull_figures_in_the_docs_are_the_committed_study():
             f"run comes out {1e3 * before['impulse_free_run']:#.3g} and {1e3 * after['impulse_free_run']:#.3g} mrad "
             f"(whole: {1e3 * whole['impulse_free_run']:#.3g}); `pitch-impulse` alone, with the defaults (which hold "
             f"the tail rotor's parameters it does not drive), takes {1e3 * alone['Fp']:#.3g}.") in flat  # fmt: skip
-    assert f"It is the closed loops' first {split:g} s" in flat and f"cut at {split:g} s" in flat
+    steps = study["steps_s"]
+    when = f"{steps[0]:g} s" if steps[0] == steps[1] else f"{steps[0]:g}–{steps[1]:g} s"
+    assert f"It is the closed loops' first {split:g} s (at rest until the steps at {when}, the steps and their " \
+           "settling)" in flat
     # the part before the cut pulls as the whole does; the part after takes near the free swing's friction
     assert abs(before["Fp"] - whole["Fp"]) < abs(after["Fp"] - whole["Fp"])
     assert before["Fp"] > after["Fp"] > alone["Fp"] and after["impulse_free_run"] < whole["impulse_free_run"]
