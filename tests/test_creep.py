@@ -304,7 +304,8 @@ def test_the_friction_pull_study_cuts_a_log_keeping_its_clock_and_reference():
     assert part.disturbance is None and study.cut(lg, -np.inf, 0.25).t[-1] == t[24]
     # when the references step: the first sample off the first value, the earliest and latest over the loops
     step = np.where(t[:, None] >= t[30], [0.5, 0.8], 0.0)
-    later = RigLog("s2.csv", "csv", t, 2 * ramp, ramp, rates=ramp, reference=np.where(t[:, None] >= t[42], [1.0, 0.0], 0.0))
+    late = np.where(t[:, None] >= t[42], [1.0, 0.0], 0.0)
+    later = RigLog("s2.csv", "csv", t, 2 * ramp, ramp, rates=ramp, reference=late)
     stepped = RigLog("s1.csv", "csv", t, 2 * ramp, ramp, rates=ramp, reference=step)
     assert study.step_times([stepped, later]) == [t[30], t[42]]
     assert study.step_times([stepped]) == [t[30], t[30]] and study.steps_text([5.0, 5.0]) == "5 s"
