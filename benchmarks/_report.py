@@ -170,10 +170,18 @@ def load_note(result: dict) -> str:
     )
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (``SCRIPT: error: …``, exit 2) instead of the usage and the error: every
+    benchmark's parser, so a word where a number belongs is one line, as in ``heli-mj``."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def report_main(argv, description: str, measure, render, add_arguments=None) -> int:
     """``--out JSON`` / ``--md FILE`` / ``--render JSON``: measure (``measure(args)`` → a JSON-able dict) or read a
     result again, print its Markdown (``render(result)``) and write both atomically where asked."""
-    ap = argparse.ArgumentParser(description=description)
+    ap = Parser(description=description)
     ap.add_argument("--out", help="write the results as JSON here")
     ap.add_argument("--md", help="write the Markdown report here")
     ap.add_argument("--render", metavar="JSON", help="only write the Markdown again from a result JSON of this script")

@@ -125,7 +125,9 @@ def render(r: dict) -> str:
 
 def main(argv=None) -> int:
     def repeats(ap):
-        ap.add_argument("--repeats", type=int, default=5)
+        from heli_mj.argtypes import positive_int
+
+        ap.add_argument("--repeats", type=positive_int, default=5)
 
     return report_main(argv, __doc__.splitlines()[0], lambda args: measure(max(1, args.repeats)), render, repeats)
 

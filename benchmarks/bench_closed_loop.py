@@ -26,7 +26,6 @@ what the closed loop adds to MuJoCo's own step of that model
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
@@ -36,7 +35,7 @@ import time
 import mujoco
 import mujoco.batch
 import numpy as np
-from _report import load_note, provenance, write_result  # benchmarks/: the script's own folder
+from _report import Parser, load_note, provenance, write_result  # benchmarks/: the script's own folder
 
 import heli_mj
 import heli_mj.sim.plant
@@ -105,7 +104,7 @@ def measure(name: str, plant: str, n: int, nthread: int, ticks: int, repeats: in
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", help="write the results as JSON here")
     ap.add_argument("--md", help="write the Markdown report (benchmarks/closed_loop.md) here")
     ap.add_argument("--quick", action="store_true", help="fewer ticks and repeats (a smoke run)")

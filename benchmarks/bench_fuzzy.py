@@ -25,7 +25,6 @@ the numbers depend on the machine.
 
 from __future__ import annotations
 
-import argparse
 import os
 import platform
 import sys
@@ -35,7 +34,7 @@ from pathlib import Path
 
 import numba
 import numpy as np
-from _report import write_result  # benchmarks/: the script's own folder
+from _report import Parser, write_result  # benchmarks/: the script's own folder
 
 from heli_mj.controllers import fuzzy
 from heli_mj.controllers.fuzzy_pd import FuzzyPD, _fuzzy_pd_kernel, bilinear, default_system, surface
@@ -149,7 +148,7 @@ def accuracy(mode: str) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = Parser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=str(Path(__file__).with_name("fuzzy.json")), help="JSON file to write")
     ap.add_argument("--quick", action="store_true", help="fewer steps and repeats (a smoke run)")
     args = ap.parse_args(argv)

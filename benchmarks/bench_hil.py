@@ -403,9 +403,11 @@ def render(result: dict) -> str:
 
 def main(argv=None) -> int:
     def extra(ap):
-        ap.add_argument("--timing-s", type=float, default=None,
+        from heli_mj.argtypes import seconds
+
+        ap.add_argument("--timing-s", type=seconds, default=None,
                         help="seconds of each timing session (default: the whole thesis_sine, 15 s)")  # fmt: skip
-        ap.add_argument("--link-s", type=float, default=5.0, help="seconds of each link session (default 5)")
+        ap.add_argument("--link-s", type=seconds, default=5.0, help="seconds of each link session (default 5)")
         ap.add_argument("--controllers", default="", help="comma list (default: every built-in controller)")
 
     return report_main(argv, __doc__.splitlines()[0], measure, render, extra)

@@ -22,7 +22,6 @@ Writes JSON and a Markdown summary; not a test.
 
 from __future__ import annotations
 
-import argparse
 import datetime as dt
 import json
 import math
@@ -36,7 +35,7 @@ from pathlib import Path
 import mujoco
 import mujoco.batch
 import numpy as np
-from _report import commit, loaded, write_result  # benchmarks/: the script's own folder
+from _report import Parser, commit, loaded, write_result  # benchmarks/: the script's own folder
 
 from heli_mj import controllers
 from heli_mj.io import atomic_write_text
@@ -108,12 +107,14 @@ def one(duration: float, seed: int, threads: int) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from heli_mj.argtypes import positive_int, seconds
+
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(HERE / "identify.json"))
     ap.add_argument("--md", default=str(HERE / "identify.md"))
-    ap.add_argument("--duration", type=float, default=60.0)
-    ap.add_argument("--seeds", type=int, default=1, help="round trips with seeds 0..K-1 (timing: seed 0)")
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--duration", type=seconds, default=60.0)
+    ap.add_argument("--seeds", type=positive_int, default=1, help="round trips with seeds 0..K-1 (timing: seed 0)")
+    ap.add_argument("--threads", type=positive_int, default=2)
     ap.add_argument("--render", metavar="JSON", help="only write the Markdown again from a result JSON of this script")
     args = ap.parse_args(argv)
     if args.render:

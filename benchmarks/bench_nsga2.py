@@ -19,7 +19,6 @@ provisional. Not a test.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import os
 import sys
@@ -31,7 +30,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
 
-from _report import loaded, write_result  # noqa: E402
+from _report import Parser, loaded, write_result  # noqa: E402
 from bench_closed_loop import floor_us  # noqa: E402
 
 from heli_mj.io import atomic_write_text  # noqa: E402
@@ -53,12 +52,14 @@ def thrust_generation_s(cfg: TuneConfig, generations: int) -> tuple[float, int]:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from heli_mj.argtypes import positive_int
+
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--controller", default="fsmc")
-    ap.add_argument("--particles", type=int, default=50)
-    ap.add_argument("--iters", type=int, default=100)
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--thrust-generations", type=int, default=2, help="generations timed on MuJoCo thrust")
+    ap.add_argument("--particles", type=positive_int, default=50)
+    ap.add_argument("--iters", type=positive_int, default=100)
+    ap.add_argument("--threads", type=positive_int, default=2)
+    ap.add_argument("--thrust-generations", type=positive_int, default=2, help="generations timed on MuJoCo thrust")
     ap.add_argument("--keep", metavar="DIR", help="keep the run's folder (pareto.csv, …) here")
     ap.add_argument("--out", help="write the figures as JSON here")
     ap.add_argument("--md", help="write the Markdown page here")

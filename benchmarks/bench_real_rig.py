@@ -594,13 +594,15 @@ def repeat_lines(r: dict) -> list[str]:
 
 
 def add_arguments(ap) -> None:
+    from heli_mj.argtypes import positive_int, seconds
+
     ap.add_argument("--no-ripple", dest="ripple", action="store_false",
                     help="keep the member's torque ripple in every fold (default: a closed-loop fold's own closed "
                          "loops choose it, ripple_study.py's grid)")  # fmt: skip
     ap.add_argument("--data", required=False, help="the folder of Quanser Aero logs with log.toml manifests")
-    ap.add_argument("--window", type=float, default=1.0, help="the predictions' window length, s (default 1)")
-    ap.add_argument("--max-iter", type=int, default=60, help="largest number of fit iterations (default 60)")
-    ap.add_argument("--fit-window", type=float, default=None,
+    ap.add_argument("--window", type=seconds, default=1.0, help="the predictions' window length, s (default 1)")
+    ap.add_argument("--max-iter", type=positive_int, default=60, help="largest number of fit iterations (default 60)")
+    ap.add_argument("--fit-window", type=seconds, default=None,
                     help="the fit's window, s (default: identify --rig's, heli_mj.sysid.member.FIT_WINDOW)")
     ap.add_argument("--mjcf", default=None, help="the member MJCF the folds calibrate (default mjcf/aero.xml)")
     ap.add_argument("--params", default=None,

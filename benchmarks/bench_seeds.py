@@ -11,11 +11,10 @@ seed in every chunk (the old way) would cost over the whole campaign.
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
-from _report import write_result  # benchmarks/: the script's own folder
+from _report import Parser, write_result  # benchmarks/: the script's own folder
 
 from heli_mj.apps.montecarlo import env_seeds
 
@@ -30,9 +29,11 @@ def _best(fn, repeat: int = 3) -> float:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, default=1_000_000)
-    ap.add_argument("--chunk", type=int, default=500)
+    from heli_mj.argtypes import positive_int
+
+    ap = Parser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=positive_int, default=1_000_000)
+    ap.add_argument("--chunk", type=positive_int, default=500)
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     n, chunk = a.n, a.chunk

@@ -19,7 +19,6 @@ an earlier full-evaluation run. Not a test.
 
 from __future__ import annotations
 
-import argparse
 import datetime
 import json
 import os
@@ -29,7 +28,7 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(__file__))
 
-from _report import GOAL_MACHINE_FLOOR_US, GOALS, emit, load_note, write_result  # noqa: E402
+from _report import GOAL_MACHINE_FLOOR_US, GOALS, Parser, emit, load_note, write_result  # noqa: E402
 from bench_closed_loop import floor_us  # noqa: E402
 
 from heli_mj.sim.plant import ANALYTIC_PLANTS, PLANTS  # noqa: E402
@@ -145,15 +144,17 @@ def render(result: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from heli_mj.argtypes import positive_int
+
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--suite", action="store_true", help="the three runs of benchmarks/tune.md")
     ap.add_argument("--render", metavar="JSON", help="only write the Markdown again from a --suite result")
     ap.add_argument("--md", help="with --suite or --render: write the Markdown report here")
-    ap.add_argument("--iters", type=int, default=200)
-    ap.add_argument("--particles", type=int, default=50)
+    ap.add_argument("--iters", type=positive_int, default=200)
+    ap.add_argument("--particles", type=positive_int, default=50)
     ap.add_argument("--controller", default="fsmc")
     ap.add_argument("--plant", default="thrust", choices=PLANTS)
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--threads", type=positive_int, default=2)
     ap.add_argument("--no-early-stop", action="store_true")
     ap.add_argument("--out", help="write the figures as JSON here")
     ap.add_argument("--keep", metavar="DIR", help="keep the tuning results (best_gains.json, history.csv, …) here")

@@ -154,11 +154,13 @@ def render(r: dict) -> str:
 
 
 def add_arguments(ap) -> None:
+    from heli_mj.argtypes import positive_int
+
     ap.add_argument("--data", help="the folder of Quanser Aero logs with log.toml manifests")
     ap.add_argument("--logs", default="closed-loop-nominal/pd,closed-loop-nominal/pid",
                     help="the closed-loop logs fitted (folders under --data)")  # fmt: skip
     ap.add_argument("--params", default="Mpp,Bp,gain_p,tau_p,By,Fy,gain_y", help="the parameters freed")
-    ap.add_argument("--max-nfev", type=int, default=100, help="largest number of closed-loop evaluations")
+    ap.add_argument("--max-nfev", type=positive_int, default=100, help="largest number of closed-loop evaluations")
 
 
 if __name__ == "__main__":

@@ -207,6 +207,8 @@ def render(r: dict) -> str:
 
 
 def add_arguments(ap) -> None:
+    from heli_mj.argtypes import finite_positive
+
     ap.add_argument("--data", help="the folder of Quanser Aero logs with log.toml manifests")
     ap.add_argument("--amplitudes", default="0,0;1,1;3,3;5,3",
                     help="pairs 'pitch,yaw' of the shake's amplitude, mN·m, separated by ';' (0,0: none)")  # fmt: skip
@@ -214,7 +216,7 @@ def add_arguments(ap) -> None:
                     help="left out: the pitch shakes the folds choose from (beside 0), mN·m, separated by ','")
     ap.add_argument("--choose-yaw", default="1,2,3,5",
                     help="left out: the yaw shakes the folds choose from (beside 0), mN·m, separated by ','")
-    ap.add_argument("--frequency", type=float, default=170.0,
+    ap.add_argument("--frequency", type=finite_positive("a finite frequency (rad/s)"), default=170.0,
                     help="the pitch shake's frequency, rad/s (default 170: a rotor at about 10 V)")  # fmt: skip
 
 

@@ -15,7 +15,6 @@ The predictions are deterministic (independent of threads and load); the fit tim
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -93,7 +92,9 @@ def render(g: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from _report import Parser  # benchmarks/: the script's own folder
+
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("results", nargs="+", help="bench_real_rig.py result JSONs")
     ap.add_argument("--out", help="write the table as JSON here")
     ap.add_argument("--md", help="write the Markdown here")

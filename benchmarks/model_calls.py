@@ -10,7 +10,6 @@ another file, by caller and function. Run it on an older checkout with
 
 from __future__ import annotations
 
-import argparse
 import collections
 import sys
 
@@ -63,7 +62,9 @@ def count(rig: str) -> tuple[collections.Counter, collections.Counter]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from _report import Parser  # benchmarks/: the script's own folder
+
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--rig", default="thesis", choices=("thesis", "aero"))
     args = ap.parse_args()
     entries, pairs = count(args.rig)

@@ -23,7 +23,6 @@ gains to ``docs/tuned/<controller>_nsga2/`` and ``docs/tuned/<controller>_robust
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import io
 import json
@@ -224,13 +223,17 @@ def figures(fr: dict, runs: list[tuple[str, str, Path]], img: Path) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from _report import Parser  # benchmarks/: the script's own folder
+
+    from heli_mj.argtypes import positive_int
+
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", default="results/pareto", type=Path)
-    ap.add_argument("--particles", type=int, default=50)
-    ap.add_argument("--iters", type=int, default=100)
+    ap.add_argument("--particles", type=positive_int, default=50)
+    ap.add_argument("--iters", type=positive_int, default=100)
     ap.add_argument("--robust", default="8,0.2")
-    ap.add_argument("--campaign-n", type=int, default=1000)
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--campaign-n", type=positive_int, default=1000)
+    ap.add_argument("--threads", type=positive_int, default=2)
     ap.add_argument("--docs", action="store_true", help="write docs/img/pareto_*.png and docs/tuned/*_nsga2|_robust")
     ap.add_argument("--docs-dir", type=Path, default=REPO / "docs", help="the docs folder --docs writes into")
     args = ap.parse_args(argv)

@@ -15,7 +15,6 @@ benchmarks' fixed set-up: ``thesis_sine`` (15 s), at 1 kHz with one physics step
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import statistics
@@ -25,7 +24,7 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(__file__))
 
-from _report import GOAL_MACHINE_FLOOR_US, GOALS, loaded, stale  # noqa: E402
+from _report import GOAL_MACHINE_FLOOR_US, GOALS, Parser, loaded, stale  # noqa: E402
 
 from heli_mj.sim.plant import ANALYTIC_PLANTS, PLANTS  # noqa: E402
 
@@ -342,7 +341,7 @@ def replaced(text: str, block: str, begin: str = BEGIN, end: str = END, where: P
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true",
                     help="exit 1 if README.md's or docs/performance.md's figures differ from the results")  # fmt: skip
     args = ap.parse_args(argv)

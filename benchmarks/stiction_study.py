@@ -108,10 +108,13 @@ def render(r: dict) -> str:
 
 
 def add_arguments(ap) -> None:
+    from heli_mj.argtypes import finite_positive
+
     ap.add_argument("--data", help="the folder of Quanser Aero logs with log.toml manifests")
     ap.add_argument("--pitch", default=PITCH, help="the pitch friction's stiction shares to try (beside 0), ','")
     ap.add_argument("--yaw", default=YAW, help="the yaw friction's stiction shares to try (beside 0), ','")
-    ap.add_argument("--speed", type=float, default=SPEED, help="the Stribeck speed, rad/s (default 0.02)")
+    ap.add_argument("--speed", type=finite_positive("a finite Stribeck speed (rad/s)"), default=SPEED,
+                    help="the Stribeck speed, rad/s (default 0.02)")  # fmt: skip
 
 
 if __name__ == "__main__":

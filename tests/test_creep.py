@@ -257,10 +257,21 @@ def test_the_ripple_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad):
 
 @pytest.mark.parametrize("bad, says", [("--pitch=1.5", "shares"), ("--yaw=0", "shares"), ("--pitch=abc", "shares"),
                                        ("--yaw=0.5,0.5", "shares"), ("--speed=0", "Stribeck"),
-                                       ("--speed=nan", "Stribeck")])  # fmt: skip
+                                       ("--speed=nan", "Stribeck"), ("--speed=abc", "Stribeck")])  # fmt: skip
 def test_the_stiction_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad, says):
     """The stiction study checks every share it would try, and its Stribeck speed, before it fits anything."""
     assert says in _one_line_exit_2("stiction_study.py", "--data", str(tmp_path), bad)
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("script, bad, says", [("bench_real_rig.py", "--window=abc", "--window"),
+                                               ("bench_real_rig.py", "--fit-window=nan", "--fit-window"),
+                                               ("bench_real_rig.py", "--max-iter=1.5", "whole number"),
+                                               ("closed_loop_fit.py", "--max-nfev=0", "whole number")])  # fmt: skip
+def test_a_benchmarks_number_given_a_word_is_one_line_and_exit_2(tmp_path, script, bad, says):
+    """Every benchmark's parser (``_report.Parser``) gives argparse's errors in one line, and its numbers are the
+    package's kinds (``heli_mj.argtypes``): a word, NaN or a fraction where a count belongs is refused by name."""
+    assert says in _one_line_exit_2(script, "--data", str(tmp_path), bad)
     assert not list(tmp_path.iterdir())
 
 
