@@ -129,7 +129,7 @@ def main(argv=None) -> int:
 
         ap.add_argument("--repeats", type=positive_int, default=5)
 
-    return report_main(argv, __doc__.splitlines()[0], lambda args: measure(max(1, args.repeats)), render, repeats)
+    return report_main(argv, __doc__.splitlines()[0], lambda args: measure(args.repeats), render, repeats)
 
 
 if __name__ == "__main__":
