@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import datetime
 import json
 import os
@@ -11,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from heli_mj.cli.parser import Parser
 from heli_mj.errors import InputError
 from heli_mj.io import atomic_write_json, atomic_write_text
 
@@ -168,14 +168,6 @@ def load_note(result: dict) -> str:
         + (" — the machine was loaded at the start: provisional figures." if is_loaded else ".")
         + (" " + provenance_note(result) if "provenance" in result else "")  # others name theirs in their heading
     )
-
-
-class Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (``SCRIPT: error: …``, exit 2) instead of the usage and the error: every
-    benchmark's parser, so a word where a number belongs is one line, as in ``heli-mj``."""
-
-    def error(self, message: str):
-        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def report_main(argv, description: str, measure, render, add_arguments=None) -> int:

@@ -35,11 +35,12 @@ import time
 import mujoco
 import mujoco.batch
 import numpy as np
-from _report import Parser, load_note, provenance, write_result  # benchmarks/: the script's own folder
+from _report import load_note, provenance, write_result  # benchmarks/: the script's own folder
 
 import heli_mj
 import heli_mj.sim.plant
 from heli_mj import controllers
+from heli_mj.cli.parser import Parser
 from heli_mj.io import atomic_write_text
 from heli_mj.model.mjcf import load_rig, rig_mjcf
 from heli_mj.model.params import rig_params

@@ -34,8 +34,9 @@ from pathlib import Path
 
 import numba
 import numpy as np
-from _report import Parser, write_result  # benchmarks/: the script's own folder
+from _report import write_result  # benchmarks/: the script's own folder
 
+from heli_mj.cli.parser import Parser
 from heli_mj.controllers import fuzzy
 from heli_mj.controllers.fuzzy_pd import FuzzyPD, _fuzzy_pd_kernel, bilinear, default_system, surface
 

@@ -35,9 +35,10 @@ from pathlib import Path
 import mujoco
 import mujoco.batch
 import numpy as np
-from _report import Parser, commit, loaded, write_result  # benchmarks/: the script's own folder
+from _report import commit, loaded, write_result  # benchmarks/: the script's own folder
 
 from heli_mj import controllers
+from heli_mj.cli.parser import Parser
 from heli_mj.io import atomic_write_text
 from heli_mj.model.mjcf import load_model, nominal_params
 from heli_mj.sim import runner

@@ -30,9 +30,10 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
 
-from _report import Parser, loaded, write_result  # noqa: E402
+from _report import loaded, write_result  # noqa: E402
 from bench_closed_loop import floor_us  # noqa: E402
 
+from heli_mj.cli.parser import Parser  # noqa: E402
 from heli_mj.io import atomic_write_text  # noqa: E402
 from heli_mj.tuning.core import TuneConfig, evaluate_objectives, on_thrust, tune  # noqa: E402
 

@@ -14,9 +14,10 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from _report import Parser, write_result  # benchmarks/: the script's own folder
+from _report import write_result  # benchmarks/: the script's own folder
 
 from heli_mj.apps.montecarlo import env_seeds
+from heli_mj.cli.parser import Parser
 
 
 def _best(fn, repeat: int = 3) -> float:

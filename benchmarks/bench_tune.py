@@ -28,9 +28,10 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(__file__))
 
-from _report import GOAL_MACHINE_FLOOR_US, GOALS, Parser, emit, load_note, write_result  # noqa: E402
+from _report import GOAL_MACHINE_FLOOR_US, GOALS, emit, load_note, write_result  # noqa: E402
 from bench_closed_loop import floor_us  # noqa: E402
 
+from heli_mj.cli.parser import Parser  # noqa: E402
 from heli_mj.sim.plant import ANALYTIC_PLANTS, PLANTS  # noqa: E402
 from heli_mj.tuning.core import TuneConfig, tune  # noqa: E402
 

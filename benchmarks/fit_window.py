@@ -92,7 +92,7 @@ def render(g: dict) -> str:
 
 
 def main(argv=None) -> int:
-    from _report import Parser  # benchmarks/: the script's own folder
+    from heli_mj.cli.parser import Parser
 
     ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("results", nargs="+", help="bench_real_rig.py result JSONs")

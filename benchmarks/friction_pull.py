@@ -28,13 +28,15 @@ sys.path.insert(0, str(HERE))
 
 from _choice import experiments_of, mrad  # noqa: E402
 from _report import heading, report_main, run_record  # noqa: E402
+from bench_real_rig import reference_moves  # noqa: E402
 
 SPLIT = 14.0
 """Where the closed loops are cut by default, s: nine seconds after the shared logs' references step (the result
 records when they do, :func:`step_times`)."""
 
 MIN_PART = 1.0
-"""The least of a closed loop each side of the cut keeps, s: a fit window and more."""
+"""The least of a closed loop each side of the cut keeps, s: one of the predictions' 1-s windows (shorter than a fit
+window, which then ends at the part's end)."""
 
 IMPULSE = "pitch-impulse"
 SETS = ("whole", "before", "after", "impulse alone")
@@ -59,12 +61,11 @@ def cut(lg, start: float, end: float):
 
 
 def step_times(loops) -> list[float]:
-    """The earliest and latest time, s, at which a closed loop's reference first leaves its first value."""
-    import numpy as np
-
+    """The earliest and latest time, s, at which a closed loop's reference first moves
+    (:func:`bench_real_rig.reference_moves`)."""
     times = []
     for lg in loops:
-        moved = np.flatnonzero(np.any(lg.reference != lg.reference[0], axis=1))
+        moved = reference_moves(lg.reference)
         if moved.size:
             times.append(float(lg.t[moved[0]]))
     if not times:
@@ -104,12 +105,7 @@ def fit_sets(logs: dict, experiment: dict, closed: list[str], split: float) -> d
 def measure(args) -> dict:
     if not args.data:
         raise SystemExit("--data DIR is required (the folder of log.toml manifests)")
-    try:
-        split = float(args.split)
-    except ValueError:
-        split = math.nan
-    if not (math.isfinite(split) and split > 0):
-        raise SystemExit(f"--split {args.split!r}: where to cut the closed loops, a number of seconds > 0")
+    split = args.split
     from heli_mj.model.mjcf import rig_mjcf
     from heli_mj.sysid.member import identify_member, predict_twin
 
@@ -171,8 +167,11 @@ def render(r: dict) -> str:
 
 
 def add_arguments(ap) -> None:
+    from heli_mj.argtypes import seconds
+
     ap.add_argument("--data", help="the folder of Quanser Aero logs with log.toml manifests")
-    ap.add_argument("--split", default=str(SPLIT), help="where to cut the closed loops, s (default 14)")
+    ap.add_argument("--split", type=seconds, default=SPLIT,
+                    help=f"where to cut the closed loops, s (default {SPLIT:g})")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -62,7 +62,7 @@ def count(rig: str) -> tuple[collections.Counter, collections.Counter]:
 
 
 def main() -> None:
-    from _report import Parser  # benchmarks/: the script's own folder
+    from heli_mj.cli.parser import Parser
 
     ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--rig", default="thesis", choices=("thesis", "aero"))

@@ -223,9 +223,8 @@ def figures(fr: dict, runs: list[tuple[str, str, Path]], img: Path) -> None:
 
 
 def main(argv=None) -> int:
-    from _report import Parser  # benchmarks/: the script's own folder
-
     from heli_mj.argtypes import positive_int
+    from heli_mj.cli.parser import Parser
 
     ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", default="results/pareto", type=Path)

@@ -24,8 +24,9 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(__file__))
 
-from _report import GOAL_MACHINE_FLOOR_US, GOALS, Parser, loaded, stale  # noqa: E402
+from _report import GOAL_MACHINE_FLOOR_US, GOALS, loaded, stale  # noqa: E402
 
+from heli_mj.cli.parser import Parser  # noqa: E402
 from heli_mj.sim.plant import ANALYTIC_PLANTS, PLANTS  # noqa: E402
 
 HERE = Path(__file__).resolve().parent

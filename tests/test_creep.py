@@ -218,7 +218,7 @@ def _one_line_exit_2(script: str, *args: str) -> str:
     path = Path(__file__).resolve().parents[1] / "benchmarks" / script
     out = subprocess.run([sys.executable, str(path), *args], capture_output=True, text=True, timeout=120)
     lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
-    assert out.returncode == 2 and len(lines) == 1, out.stderr
+    assert out.returncode == 2 and len(lines) == 1 and lines[0].startswith(f"{script}: "), out.stderr
     return lines[0]
 
 
@@ -269,8 +269,9 @@ def test_the_stiction_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad, say
                                                ("bench_real_rig.py", "--max-iter=1.5", "whole number"),
                                                ("closed_loop_fit.py", "--max-nfev=0", "whole number")])  # fmt: skip
 def test_a_benchmarks_number_given_a_word_is_one_line_and_exit_2(tmp_path, script, bad, says):
-    """Every benchmark's parser (``_report.Parser``) gives argparse's errors in one line, and its numbers are the
-    package's kinds (``heli_mj.argtypes``): a word, NaN or a fraction where a count belongs is refused by name."""
+    """Every benchmark's parser (``heli_mj.cli.parser.Parser``, named by the script) gives argparse's errors in one
+    line, and its numbers are the package's kinds (``heli_mj.argtypes``): a word, NaN or a fraction where a count
+    belongs is refused by name."""
     assert says in _one_line_exit_2(script, "--data", str(tmp_path), bad)
     assert not list(tmp_path.iterdir())
 

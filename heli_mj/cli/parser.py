@@ -28,11 +28,15 @@ COMMANDS = (
 
 
 class Parser(argparse.ArgumentParser):
-    """argparse with the project's one-line errors (``heli-mj: error: …``, exit 2) instead of usage + error."""
+    """argparse with the project's one-line errors instead of usage + error, exit 2: ``heli-mj: error: …`` for
+    ``heli-mj`` and its commands, ``PROG: error: …`` for another program built on it (the benchmarks' scripts)."""
 
     def error(self, message: str):
-        where = "" if self.prog == "heli-mj" else f"{self.prog.removeprefix('heli-mj ')}: "
-        self.exit(2, f"heli-mj: error: {where}{message} (see {self.prog} --help)\n")
+        prog = self.prog
+        if prog != "heli-mj" and not prog.startswith("heli-mj "):
+            self.exit(2, f"{prog}: error: {message} (see {prog} --help)\n")
+        where = "" if prog == "heli-mj" else f"{prog.removeprefix('heli-mj ')}: "
+        self.exit(2, f"heli-mj: error: {where}{message} (see {prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
