@@ -210,15 +210,27 @@ def test_the_friction_is_read_as_mujoco_applies_it_where_it_clamps_the_time_cons
 
 
 def _one_line_exit_2(script: str, *args: str) -> str:
-    """Run ``benchmarks/script`` with ``args``: it must exit 2 with one line on stderr, which is returned."""
-    import subprocess
+    """Run ``benchmarks/script`` with ``args`` as ``python script`` would (its ``__main__``, its folder first on
+    the path), in this process: it must exit 2 with one line on stderr, which is returned. (A process of its own
+    would cost an interpreter and MuJoCo's start for each of these cases and check nothing more: an exception that
+    escaped would end this test here as it would end that process with a traceback.)"""
+    import contextlib
+    import io
+    import runpy
     import sys
     from pathlib import Path
+    from unittest import mock
 
     path = Path(__file__).resolve().parents[1] / "benchmarks" / script
-    out = subprocess.run([sys.executable, str(path), *args], capture_output=True, text=True, timeout=120)
-    lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
-    assert out.returncode == 2 and len(lines) == 1 and lines[0].startswith(f"{script}: "), out.stderr
+    err = io.StringIO()
+    argv, search = [str(path), *args], [str(path.parent), *sys.path]
+    with mock.patch.object(sys, "argv", argv), mock.patch.object(sys, "path", search):
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()) as out:
+            with pytest.raises(SystemExit) as done:
+                runpy.run_path(str(path), run_name="__main__")
+    lines = [ln for ln in err.getvalue().splitlines() if ln.strip()]
+    assert done.value.code == 2 and len(lines) == 1 and lines[0].startswith(f"{script}: "), err.getvalue()
+    assert out.getvalue() == "", out.getvalue()
     return lines[0]
 
 

@@ -601,8 +601,10 @@ def test_a_signal_while_the_command_line_starts_is_one_line_and_a_library_import
     finally:
         p.kill()
     assert p.returncode == code and err == f"heli-mj: {word}\n" and out == "", (p.returncode, out, err)
-    library = ("import signal, heli_mj; print(signal.getsignal(signal.SIGINT) is signal.default_int_handler, "
-               "signal.getsignal(signal.SIGTERM) is signal.SIG_DFL)")  # fmt: skip
+    # what the process had before (a shell's background job starts with SIGINT ignored), after the import
+    library = ("import signal; was = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM); "
+               "import heli_mj; print(signal.getsignal(signal.SIGINT) is was[0], "
+               "signal.getsignal(signal.SIGTERM) is was[1])")  # fmt: skip
     out = subprocess.run([sys.executable, "-c", library], capture_output=True, text=True, timeout=60)
     assert out.stdout.split() == ["True", "True"], out.stdout + out.stderr
 

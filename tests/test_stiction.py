@@ -195,3 +195,39 @@ def test_freeing_stiction_needs_a_stribeck_speed(tmp_path):
     path, _ = _member(tmp_path, "stick", **STICK)
     rig = MemberRig(path, "Fp,stiction_p,stiction_y")
     assert rig.start_values["stiction_p"] == pytest.approx(0.8e-3)
+
+
+CACHED_CALLBACKS = """
+import mujoco, numpy as np
+from heli_mj.model import callbacks
+from heli_mj.model.kernels import RigTwin
+from heli_mj.model.mjcf import load_rig, rig_mjcf
+from heli_mj.model.params import model_ids, rig_params
+m = load_rig(rig_mjcf("aero"))  # installs the callbacks: compiled, or loaded from numba's cache
+gain, spin = callbacks._callback_addresses.keep
+d, ids, twin = mujoco.MjData(m), model_ids(m), RigTwin(rig_params(m))
+x = np.array([0.3, 0.4, 0.0, -0.5, 6.0, -3.0])  # θ, θ̇, φ, φ̇, a_p, a_y
+d.qpos[[ids["pitch_qpos"], ids["yaw_qpos"]]] = x[0], x[2]
+d.qvel[[ids["pitch_dof"], ids["yaw_dof"]]] = x[1], x[3]
+d.act[:] = x[4:]
+d.ctrl[:] = [12.0, 9.0]
+mujoco.mj_forward(m, d)
+want = twin.spin_torques(x, d.ctrl, t=0.0) + [-twin.params.Bp * x[1], -twin.params.By * x[3]]
+got = d.qfrc_passive[[ids["pitch_dof"], ids["yaw_dof"]]]
+print(gain.cache_hits, spin.cache_hits, float(np.max(np.abs(got - want))))
+"""
+
+
+def test_a_second_process_loads_the_rotors_callbacks_from_the_cache_and_they_still_act():
+    """The rotors' callbacks bake in no address of the process that compiled them (MuJoCo's mj_applyFT is called by
+    name), so numba's cache holds them: a fresh process loads both instead of compiling them again (about 1.5 s of
+    every command on the Aero), and MuJoCo's passive torques are still the twin's spin reaction and damping."""
+    import subprocess
+    import sys
+
+    runs = [subprocess.run([sys.executable, "-c", CACHED_CALLBACKS], capture_output=True, text=True, timeout=300)
+            for _ in range(2)]  # fmt: skip
+    assert all(r.returncode == 0 for r in runs), [r.stderr for r in runs]
+    gain_hits, spin_hits, err = runs[1].stdout.split()
+    assert (gain_hits, spin_hits) == ("1", "1") and float(err) < 1e-12, runs[1].stdout
+    assert float(runs[0].stdout.split()[2]) < 1e-12

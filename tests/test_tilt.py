@@ -99,7 +99,8 @@ def test_a_beam_turned_off_its_pitch_axis_or_beyond_the_bound_is_refused(tmp_pat
 def test_the_fit_finds_a_tilt_the_preset_lacks():
     """The twin with the beam's principal axes tilted by 0.12 rad, swung hard by both rotors: fitted from the
     preset's 0 with the defaults and ``tilt``, it comes back within 5 mrad and inside its interval; the defaults
-    alone leave a residual several times larger."""
+    alone, given as many iterations as that fit took, leave a residual several times larger (they do not converge,
+    and 75 iterations move their residual by 0.03 %)."""
     from heli_mj.sysid.member import MEMBER_DEFAULT, identify_member
 
     truth = dataclasses.replace(aero_truth(), tilt=0.12)
@@ -108,7 +109,7 @@ def test_the_fit_finds_a_tilt_the_preset_lacks():
     assert res.ok, res.table()
     lo, hi = res.ci95["tilt"]
     assert abs(res.params.tilt - 0.12) < 5e-3 and lo <= 0.12 <= hi, (res.params.tilt, lo, hi)
-    without = identify_member(logs, rig_mjcf("aero"))
+    without = identify_member(logs, rig_mjcf("aero"), max_iter=res.fit["iterations"])
     assert without.fit["rms"][1] > 3 * res.fit["rms"][1], (without.fit["rms"], res.fit["rms"])
 
 
