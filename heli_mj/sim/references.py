@@ -68,24 +68,37 @@ def read_reference_csv(path: Path, axis: str) -> tuple[np.ndarray, np.ndarray]:
         line = raw.count(b"\n", 0, exc.start) + 1
         raise ScenarioError(f"{where}:{line}: not UTF-8 text (byte 0x{raw[exc.start]:02x}); save it as UTF-8") from None
     try:
-        rows = list(csv.DictReader(io.StringIO(text, newline="")))
+        rows = list(csv.reader(io.StringIO(text, newline="")))
     except csv.Error as exc:
         raise ScenarioError(f"{where}: not a readable CSV file ({exc})") from None
-    if not rows or "t" not in rows[0] or axis not in rows[0]:
+    header, rows = (rows[0], [row for row in rows[1:] if row]) if rows else ([], [])  # csv.DictReader's rows
+    if not rows or "t" not in header or axis not in header:
         raise ScenarioError(f"{where} needs a header with columns 't' and '{axis}'")
-    ts, ys = np.empty(len(rows)), np.empty(len(rows))
-    for i, r in enumerate(rows):
-        for col, out in (("t", ts), (axis, ys)):
-            try:
-                out[i] = float(r[col])
-            except (TypeError, ValueError, OverflowError):
-                got = "nothing" if r[col] is None else repr(r[col])
-                raise ScenarioError(f"{where}:{i + 2}: column {col!r} must be a number, got {got}") from None
+    ts, ys = _columns(rows, header, ("t", axis), where)
     if ts.size < 2 or not (np.all(np.isfinite(ts)) and np.all(np.diff(ts) > 0)):
         raise ScenarioError(f"{where}: needs two rows or more, and 't' must increase and be finite")
     if not np.all(np.abs(ys) <= REFERENCE_LIMIT):  # NaN too
         raise ScenarioError(f"{where}: column {axis!r} must be finite numbers within ±{REFERENCE_LIMIT:g} rad")
     return ts, ys
+
+
+def _columns(rows: list[list[str]], header: list[str], names: tuple[str, ...], where: str) -> list[np.ndarray]:
+    """The columns ``names`` of a CSV file's rows after its ``header`` (a name given twice: its last column), each
+    cell as Python's ``float`` reads it; the first cell it cannot read (or one a row lacks), row by row, is named
+    by its line."""
+    at = [len(header) - 1 - header[::-1].index(name) for name in names]
+    cells = [[row[k] if k < len(row) else None for row in rows] for k in at]
+    try:
+        return [np.fromiter(map(float, column), dtype=float, count=len(rows)) for column in cells]
+    except (TypeError, ValueError, OverflowError):
+        for i in range(len(rows)):
+            for name, column in zip(names, cells):
+                try:
+                    float(column[i])
+                except (TypeError, ValueError, OverflowError):
+                    got = "nothing" if column[i] is None else repr(column[i])
+                    raise ScenarioError(f"{where}:{i + 2}: column {name!r} must be a number, got {got}") from None
+        raise
 
 
 def disturbance_torques(d, t: np.ndarray) -> np.ndarray:

@@ -91,9 +91,11 @@ def _multisine(t: np.ndarray, duration: float, harmonics, rng) -> np.ndarray:
     k = np.array(sorted(harmonics), dtype=float)
     f = k / duration
     best, best_cf = None, math.inf
+    arg = 2 * np.pi * np.outer(t, f)
+    sin, cos = np.sin(arg), np.cos(arg)  # sin(a + φ) = sin a·cos φ + cos a·sin φ: each draw is two products
     for _ in range(32):
         ph = rng.uniform(0, 2 * np.pi, k.size)
-        y = np.sin(2 * np.pi * np.outer(t, f) + ph).sum(axis=1)
+        y = sin @ np.cos(ph) + cos @ np.sin(ph)
         cf = np.abs(y).max() / np.sqrt(np.mean(y * y))
         if cf < best_cf:
             best, best_cf = y, cf
