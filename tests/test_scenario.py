@@ -56,6 +56,25 @@ def test_square_and_file_references(tmp_path):
     np.testing.assert_allclose(qd, [[0.5, 1.0], [0.0, 1.0]], atol=1e-9)
 
 
+def test_a_reference_file_is_read_again_when_its_bytes_change(tmp_path):
+    """A reference file's columns are kept by its bytes (a scenario reads its file at load and on every time grid):
+    the same bytes give the same read-only arrays, a file rewritten at once (the same size, the same second) its new
+    values, and a copy elsewhere the same values."""
+    from heli_mj.sim.references import read_reference_csv
+
+    csv = tmp_path / "ref.csv"
+    csv.write_text("t,pitch\n0,1\n1,2\n")
+    first = read_reference_csv(csv, "pitch")
+    assert read_reference_csv(csv, "pitch")[1] is first[1] and not first[1].flags.writeable
+    csv.write_text("t,pitch\n0,1\n1,3\n")
+    np.testing.assert_array_equal(read_reference_csv(csv, "pitch")[1], [1.0, 3.0])
+    (tmp_path / "copy.csv").write_bytes(csv.read_bytes())
+    np.testing.assert_array_equal(read_reference_csv(tmp_path / "copy.csv", "pitch")[1], [1.0, 3.0])
+    csv.write_text("t,pitch\n0,1\n1,x\n")
+    with pytest.raises(ScenarioError, match="ref.csv:3: column 'pitch' must be a number, got 'x'"):
+        read_reference_csv(csv, "pitch")
+
+
 @pytest.mark.parametrize(
     "text, fragment",
     [

@@ -9,7 +9,10 @@ scenario's own dataclasses (:mod:`heli_mj.sim.scenario`).
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
+import threading
+from collections import OrderedDict
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +21,12 @@ from heli_mj.errors import MissingFileError, ScenarioError
 
 REFERENCE_LIMIT = 1e6
 """Largest magnitude of a reference's angles (rad), rates (rad/s) and phases: beyond it, its derivatives overflow."""
+_READ: OrderedDict[tuple[bytes, str], tuple[np.ndarray, np.ndarray]] = OrderedDict()
+"""The columns of the reference files read last, by their bytes' digest and the axis (a scenario's file is read at
+its load and again on every time grid it is resolved on): a file whose bytes changed is read again."""
+_READ_BYTES = 64 << 20
+"""At most this many bytes of columns are kept (the oldest go first; a larger file's are not kept)."""
+_READ_LOCK = threading.Lock()
 
 
 def axis_reference(r, t: np.ndarray, axis: str, base: Path | None):
@@ -57,11 +66,30 @@ def axis_reference(r, t: np.ndarray, axis: str, base: Path | None):
 
 
 def read_reference_csv(path: Path, axis: str) -> tuple[np.ndarray, np.ndarray]:
-    """The columns ``t`` (s) and ``axis`` (rad) of a reference CSV file, checked."""
+    """The columns ``t`` (s) and ``axis`` (rad) of a reference CSV file, checked: read-only arrays, the same ones
+    again while the file's bytes are the same."""
     if not path.is_file():
         raise MissingFileError(f"reference.{axis}.file: file not found: {path}")
     where = f"reference.{axis}.file: {path}"
     raw = path.read_bytes()
+    key = (hashlib.blake2b(raw, digest_size=16).digest(), axis)
+    with _READ_LOCK:
+        if key in _READ:
+            _READ.move_to_end(key)
+            return _READ[key]
+    columns = _read_columns(raw, axis, where)
+    for c in columns:
+        c.flags.writeable = False  # shared by every caller that reads these bytes
+    if 2 * columns[0].nbytes <= _READ_BYTES:
+        with _READ_LOCK:
+            _READ[key] = columns
+            while sum(2 * c[0].nbytes for c in _READ.values()) > _READ_BYTES:
+                _READ.popitem(last=False)
+    return columns
+
+
+def _read_columns(raw: bytes, axis: str, where: str) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`read_reference_csv` on a file's bytes ``raw``, named ``where`` in its messages."""
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
