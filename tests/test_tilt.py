@@ -100,7 +100,7 @@ def test_the_fit_finds_a_tilt_the_preset_lacks():
     """The twin with the beam's principal axes tilted by 0.12 rad, swung hard by both rotors: fitted from the
     preset's 0 with the defaults and ``tilt``, it comes back within 5 mrad and inside its interval; the defaults
     alone, given as many iterations as that fit took, leave a residual several times larger (they do not converge,
-    and 75 iterations move their residual by 0.03 %)."""
+    and further iterations hardly move it)."""
     from heli_mj.sysid.member import MEMBER_DEFAULT, identify_member
 
     truth = dataclasses.replace(aero_truth(), tilt=0.12)

@@ -26,6 +26,12 @@ NU_OFFSET = 16
 NV_OFFSET = 8
 """Byte offset of ``mjModel.nv``."""
 APPLY_FT = "mj_applyFT"
+MODEL_FIELDS = ("actuator_gainprm", "actuator_actadr", "actuator_gaintype", "actuator_dyntype", "actuator_dynprm",
+                "actuator_trnid", "actuator_ctrlrange", "actuator_ctrllimited", "site_bodyid", "dof_jntid",
+                "jnt_user")  # fmt: skip
+"""The ``mjModel`` pointer fields the callbacks read, in the order :func:`spin_callback` takes their offsets."""
+DATA_FIELDS = ("act", "ctrl", "site_xpos", "site_xmat", "qfrc_passive", "cvel", "qvel")
+"""The ``mjData`` pointer fields the callbacks read, in the order :func:`spin_callback` takes their offsets."""
 
 apply_ft = types.ExternalFunction(
     APPLY_FT, types.void(types.voidptr, types.voidptr, types.voidptr, types.voidptr, types.voidptr, types.int32,
@@ -122,11 +128,9 @@ def gain_callback(off_gain: int, off_adr: int, off_act: int):
 def spin_callback(mo: tuple[int, ...], do: tuple[int, ...], off_time: int, off_nuser: int, user: int, filt: int,
                   stride_dyn: int, joint_user: int):  # fmt: skip
     """The compiled ``mjcb_passive``: each signed-square rotor's spin reaction, through ``mj_applyFT``, and the
-    joints' stiction. ``mo``: the offsets of ``actuator_gainprm, actuator_actadr, actuator_gaintype,
-    actuator_dyntype, actuator_dynprm, actuator_trnid, actuator_ctrlrange, actuator_ctrllimited, site_bodyid,
-    dof_jntid, jnt_user`` (mjModel); ``do``: those of ``act, ctrl, site_xpos, site_xmat, qfrc_passive, cvel,
-    qvel`` (mjData); ``user``, ``filt``: ``mjGAIN_USER`` and ``mjDYN_FILTER``; ``stride_dyn``: mjNDYN;
-    ``joint_user``: the ``nuser_jnt`` of a member with stiction."""
+    joints' stiction. ``mo``, ``do``: the offsets of :data:`MODEL_FIELDS` and :data:`DATA_FIELDS`, in their order;
+    ``user``, ``filt``: ``mjGAIN_USER`` and ``mjDYN_FILTER``; ``stride_dyn``: mjNDYN; ``joint_user``: the
+    ``nuser_jnt`` of a member with stiction."""
     off_gain, off_adr, off_gtype, off_dtype, off_dyn, off_trn, off_range, off_lim, off_sbody, off_jntid, off_juser = mo
     off_act, off_ctrl, off_sxpos, off_sxmat, off_passive, off_cvel, off_qvel = do
 

@@ -65,17 +65,13 @@ class _Layout:
     stride_dyn: int
 
 
-_MODEL_FIELDS = ("actuator_gainprm", "actuator_actadr", "actuator_gaintype", "actuator_dyntype", "actuator_dynprm",
-                 "actuator_trnid", "actuator_ctrlrange", "actuator_ctrllimited", "site_bodyid", "dof_jntid",
-                 "jnt_user")  # fmt: skip
-_DATA_FIELDS = ("act", "ctrl", "site_xpos", "site_xmat", "qfrc_passive", "cvel", "qvel")
 
 
 def _struct_layout() -> _Layout:
     """Locate the callbacks' fields in this MuJoCo's structs, on a one-actuator probe model."""
     import mujoco
 
-    from heli_mj.model._rotor_code import NU_OFFSET, NV_OFFSET
+    from heli_mj.model._rotor_code import DATA_FIELDS, MODEL_FIELDS, NU_OFFSET, NV_OFFSET
 
     probe, other = mujoco.MjModel.from_xml_string(_PROBE), mujoco.MjModel.from_xml_string(_PROBE_B)
     data = mujoco.MjData(probe)
@@ -91,8 +87,8 @@ def _struct_layout() -> _Layout:
     if (probe.nuser_jnt, other.nuser_jnt) != (3, 5) or len(at) != 1:
         raise ModelFileError("cannot locate mjModel.nuser_jnt in this MuJoCo: the rotors' and joints' callbacks are "
                              "unavailable")  # fmt: skip
-    model = {f: _pointer_offset(mp, getattr(probe, f).ctypes.data, f"mjModel.{f}", 8192) for f in _MODEL_FIELDS}
-    dat = {f: _pointer_offset(dp, getattr(data, f).ctypes.data, f"mjData.{f}", 1 << 17) for f in _DATA_FIELDS}
+    model = {f: _pointer_offset(mp, getattr(probe, f).ctypes.data, f"mjModel.{f}", 8192) for f in MODEL_FIELDS}
+    dat = {f: _pointer_offset(dp, getattr(data, f).ctypes.data, f"mjData.{f}", 1 << 17) for f in DATA_FIELDS}
     data.time = _PROBE_TIME  # a value no other word of a fresh mjData holds
     time = _pointer_offset(dp, ctypes.c_uint64.from_buffer(ctypes.c_double(_PROBE_TIME)).value, "mjData.time", 1 << 17)
     data.time = 2.0 * _PROBE_TIME
@@ -122,8 +118,9 @@ def _callback_addresses() -> tuple[int, int]:
     code.link_mujoco(_apply_ft())
     mo, do = layout.model, layout.data
     gain = code.gain_callback(mo["actuator_gainprm"], mo["actuator_actadr"], do["act"])
-    spin = code.spin_callback(tuple(mo[f] for f in _MODEL_FIELDS), tuple(do[f] for f in _DATA_FIELDS), layout.time,
-                              layout.nuser_jnt, layout.user, layout.filt, layout.stride_dyn, JOINT_USER)  # fmt: skip
+    offsets = tuple(mo[f] for f in code.MODEL_FIELDS), tuple(do[f] for f in code.DATA_FIELDS)
+    spin = code.spin_callback(*offsets, layout.time, layout.nuser_jnt, layout.user, layout.filt, layout.stride_dyn,
+                              JOINT_USER)  # fmt: skip
     _callback_addresses.keep = (gain, spin)  # outlive every model using them
     return int(gain.address), int(spin.address)
 
