@@ -34,17 +34,96 @@ def write_scenario(directory, name: str = "short", base: str = "thesis_sine", **
     return str(path)
 
 
-def cli(*args, cwd=None, env=None, timeout: float = 600) -> subprocess.CompletedProcess:
-    """``heli-mj ARGS…`` in a child interpreter, output captured as text; a run past ``timeout`` s is a hang
-    (``subprocess.TimeoutExpired``), never a figure the test compares."""
-    return subprocess.run(
-        [sys.executable, "-m", "heli_mj.cli", *map(str, args)],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        env=env,
-        timeout=timeout,
-    )
+def cli(*args, cwd=None, env=None, timeout: float = 600, process: bool = False) -> subprocess.CompletedProcess:
+    """``heli-mj ARGS…`` with its exit code and output captured as text; a run past ``timeout`` s is a hang
+    (``subprocess.TimeoutExpired``), never a figure the test compares.
+
+    By default in this process, through :func:`heli_mj.cli.main`, the console script's entry point: the file
+    descriptors 1 and 2 captured (Python's output and a library's C output alike), the working directory
+    ``cwd``, Python's default warning filters (a warning the command lets through is on its stderr, as in a
+    shell), an argparse exit as its exit code. ``env`` or ``process=True``: ``python -m heli_mj.cli`` in a child
+    interpreter, for what only a fresh process shows (its environment, its first imports, its signals)."""
+    argv = [str(a) for a in args]
+    if env is not None or process:
+        return subprocess.run([sys.executable, "-m", "heli_mj.cli", *argv], capture_output=True, text=True,
+                              cwd=cwd, env=env, timeout=timeout)  # fmt: skip
+    return _in_process(argv, cwd, timeout)
+
+
+# Python's own filters (non-debug build), as a fresh ``heli-mj`` process starts with them
+_DEFAULT_WARNINGS = (("default", DeprecationWarning, "__main__"), ("ignore", DeprecationWarning, ""),
+                     ("ignore", PendingDeprecationWarning, ""), ("ignore", ImportWarning, ""),
+                     ("ignore", ResourceWarning, ""))  # fmt: skip
+
+
+def _in_process(argv: list[str], cwd, timeout: float) -> subprocess.CompletedProcess:
+    import _thread
+    import io
+    import os
+    import tempfile
+    import warnings
+
+    from heli_mj.cli import main
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+    finished, fired = threading.Event(), threading.Event()
+
+    def watchdog():
+        if not finished.wait(timeout):
+            fired.set()
+            _thread.interrupt_main()  # the command's Ctrl-C: it ends with 130, then this is a hang
+
+    here = os.getcwd()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    streams = sys.stdout, sys.stderr
+    saved = os.dup(1), os.dup(2)
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+        os.dup2(out.fileno(), 1)
+        os.dup2(err.fileno(), 2)
+        sys.stdout, sys.stderr = (io.TextIOWrapper(io.FileIO(fd, "w", closefd=False), encoding="utf-8",
+                                                   errors="backslashreplace" if fd == 2 else "strict",
+                                                   line_buffering=True, write_through=True)
+                                  for fd in (1, 2))  # fmt: skip
+        threading.Thread(target=watchdog, daemon=True).start()
+        try:
+            with warnings.catch_warnings():
+                warnings.resetwarnings()
+                for action, category, module in reversed(_DEFAULT_WARNINGS):
+                    warnings.filterwarnings(action, category=category, module=module)
+                warnings.showwarning = show
+                if cwd is not None:
+                    os.chdir(cwd)
+                try:
+                    code = main(argv)
+                except SystemExit as exc:  # argparse's own exit (--help, a usage error)
+                    code = exc.code
+                    if isinstance(code, str):
+                        print(code, file=sys.stderr)
+                        code = 1
+                finally:
+                    finished.set()
+        except KeyboardInterrupt:
+            if not fired.is_set():
+                raise
+            code = 130
+        finally:
+            os.chdir(here)
+            sys.stdout.flush()
+            sys.stderr.flush()
+            sys.stdout, sys.stderr = streams
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+        if fired.is_set():
+            raise subprocess.TimeoutExpired(["heli-mj", *argv], timeout)
+        out.seek(0)
+        err.seek(0)
+        return subprocess.CompletedProcess(["heli-mj", *argv], 0 if code is None else int(code),
+                                           out.read().decode(), err.read().decode())  # fmt: skip
 
 
 def within(timeout: float, fn, *args, **kwargs):

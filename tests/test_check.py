@@ -177,7 +177,7 @@ def test_bad_spec_in_a_child_process(folder):
     ):
         path = folder / "bad.toml"
         path.write_text(_case(body))
-        out = cli("check", path)
+        out = cli("check", path, process=True)
         assert out.returncode == 2 and out.stdout == "" and "Traceback" not in out.stderr
         assert out.stderr.count("\n") == 1 and out.stderr.startswith("heli-mj: error: ") and needle in out.stderr
 

@@ -1,5 +1,8 @@
-"""The command line, through a child interpreter as a user runs it (``python -m heli_mj.cli``)."""
+"""The command line as a user types it: most cases through ``main``, the console script's entry point, in this
+process (``helpers.cli``); the README's exit codes and one-line errors in a child interpreter too, as a user runs it
+(``python -m heli_mj.cli``)."""
 
+import argparse
 import json
 import subprocess
 import sys
@@ -99,13 +102,50 @@ def test_tune_writes_gains_that_run_and_montecarlo_accept(tmp_path):
     assert out.returncode == 2 and "for controller 'sta', not 'fsmc'" in out.stderr
 
 
+def test_the_suites_in_process_command_line_answers_as_the_child_interpreter_does(tmp_path):
+    """``helpers.cli`` runs most cases in the test's process: there a command answers as ``python -m heli_mj.cli``
+    does, exit code, stdout and stderr alike (a run's figures to the bit; only its wall time differs), and a
+    warning the command lets through reaches its stderr."""
+    scn = write_scenario(tmp_path, duration=0.3)
+    for argv in (("run", "--controller", "nope"), ("frobnicate",), ("run", "--no-such-option"), ("--help",),
+                 ("run", "--scenario", scn, "--controller", "pid", "--json")):  # fmt: skip
+        here, child = cli(*argv), cli(*argv, process=True)
+        assert (here.returncode, here.stderr) == (child.returncode, child.stderr), argv
+        if argv[-1] == "--json":
+            mine, theirs = json.loads(here.stdout), json.loads(child.stdout)
+            assert [e["iae"] for e in mine["envs"]] == [e["iae"] for e in theirs["envs"]]
+        else:
+            assert here.stdout == child.stdout, argv
+    import warnings
+
+    import heli_mj.cli as command_line
+
+    def warn(args):
+        warnings.warn("a warning the command lets through", UserWarning, stacklevel=1)
+        return 0
+
+    def warning_parser():
+        p = build_parser()
+        parse = p.parse_args
+        p.parse_args = lambda argv: argparse.Namespace(**{**vars(parse(argv)), "func": warn})
+        return p
+
+    build_parser, command_line.build_parser = command_line.build_parser, warning_parser
+    try:
+        out = cli("validate")
+    finally:
+        command_line.build_parser = build_parser
+    assert out.returncode == 0 and "UserWarning: a warning the command lets through" in out.stderr, out
+
+
 def test_errors_are_one_line_with_the_exit_codes_of_the_readme(tmp_path):
-    out = cli("run", "--controller", "nope")
+    """In a child interpreter, as a user runs it."""
+    out = cli("run", "--controller", "nope", process=True)
     assert out.returncode == 2 and out.stderr.count("\n") == 1 and out.stderr.startswith("heli-mj: error: run: ")
-    out = cli("frobnicate")
+    out = cli("frobnicate", process=True)
     assert out.returncode == 2 and out.stderr.count("\n") == 1 and "invalid choice" in out.stderr
     (tmp_path / "file").write_text("x")
-    out = cli("run", "--scenario", "step", "--out", tmp_path / "file" / "sub")
+    out = cli("run", "--scenario", "step", "--out", tmp_path / "file" / "sub", process=True)
     assert out.returncode == 2 and out.stderr.count("\n") == 1 and "file" in out.stderr
     assert "Traceback" not in out.stderr
 

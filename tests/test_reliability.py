@@ -161,7 +161,7 @@ def test_missing_folders_of_a_target_are_made_by_the_command(ws, tmp_path):
 def test_an_hour_of_flight_into_an_impossible_target_ends_at_once(ws):
     """As a user runs it: an hour of simulated flight (minutes of work) into a path under a file: one line, exit 2,
     and the process ends before the hang the timeout stands for."""
-    out = cli("run", "--scenario", ws / "long.toml", "--out", ws / "afile" / "sub", timeout=120)
+    out = cli("run", "--scenario", ws / "long.toml", "--out", ws / "afile" / "sub", timeout=120, process=True)
     assert out.returncode == 2 and "afile" in one_error_line(out.stderr)
 
 
