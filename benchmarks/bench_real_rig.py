@@ -180,6 +180,8 @@ def closed_loops(lg, path: Path, params, member: Path) -> dict:
     out["settled_from_s"] = float(ours.t[k][0]) if k.any() else None
     out["settled_volts_sd"] = {"rig": volts_sd(ours.volts_log, k),
                                **{who: volts_sd(cl.volts_model, k) for who, cl in runs.items()}}  # fmt: skip
+    out["settled_volts_mean"] = {"rig": volts_mean(ours.volts_log, k),
+                                 **{who: volts_mean(cl.volts_model, k) for who, cl in runs.items()}}  # fmt: skip
     return out
 
 
@@ -204,6 +206,13 @@ def volts_sd(volts: np.ndarray, k: np.ndarray) -> list[float | None]:
     reference still works (None: no samples, or a run that diverged)."""
     v = volts[k]
     return [float(np.std(v[:, a])) if len(v) and np.all(np.isfinite(v[:, a])) else None for a in range(2)]
+
+
+def volts_mean(volts: np.ndarray, k: np.ndarray) -> list[float | None]:
+    """The mean of each axis' volts over the samples ``k`` (V): where in its joints' friction a loop at rest on its
+    reference holds the beam (None: no samples, or a run that diverged)."""
+    v = volts[k]
+    return [float(np.mean(v[:, a])) if len(v) and np.all(np.isfinite(v[:, a])) else None for a in range(2)]
 
 
 def measure(args) -> dict:
@@ -553,11 +562,15 @@ def settled_lines(r: dict) -> list[str]:
 
     lines = ["", "## At rest on the reference", "",
              f"From {SETTLE_S:g} s after the reference's last step to the log's end: the standard deviation of the "
-             "volts (Vp, Vy) of the rig and of each plant's closed loop.", "",
-             "| log | rig [V] | calibrated [V] | preset [V] | author [V] |", "|---|---|---|---|---|"]  # fmt: skip
+             "volts (Vp, Vy) of the rig and of each plant's closed loop, and their mean (where the loop holds the "
+             "beam: one pair of angles is held by any volts whose torques the joints' friction takes up).", "",
+             "| log | rig [V] | calibrated [V] | preset [V] | author [V] | mean: rig [V] | calibrated [V] | preset [V] "
+             "| author [V] |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    plants = ("rig", "heli_mj", "preset", "author")
     for log, c in rows:
-        sd = c["settled_volts_sd"]
-        lines.append(f"| {log} | " + " | ".join(pair(sd[w]) for w in ("rig", "heli_mj", "preset", "author")) + " |")
+        sd, mean = c["settled_volts_sd"], c.get("settled_volts_mean")
+        cells = [pair(sd[w]) for w in plants] + [pair(mean[w]) if mean else "—" for w in plants]
+        lines.append(f"| {log} | " + " | ".join(cells) + " |")
     return lines
 
 

@@ -335,3 +335,40 @@ def test_the_friction_pull_study_cuts_a_log_keeping_its_clock_and_reference():
     assert study.step_times([stepped]) == [t[30], t[30]] and study.steps_text([5.0, 5.0]) == "5 s"
     with pytest.raises(SystemExit, match="never step"):
         study.step_times([RigLog("s3.csv", "csv", t, 2 * ramp, ramp, rates=ramp, reference=np.zeros((100, 2)))])
+
+
+def test_the_real_rig_benchmark_measures_a_loop_at_rest_from_its_references_last_step():
+    """``bench_real_rig``'s "At rest" table: the samples from ``SETTLE_S`` after the reference last changed, and
+    over them each axis' volts' standard deviation and mean, against a hand computation; a diverged run is None."""
+    import importlib.util
+    import sys
+    import types
+    from pathlib import Path
+
+    import numpy as np
+
+    here = Path(__file__).resolve().parents[1] / "benchmarks"
+    path, modules, dont_write = list(sys.path), set(sys.modules), sys.dont_write_bytecode
+    sys.dont_write_bytecode = True
+    try:  # the script puts benchmarks/ on the path and imports its helpers: leave neither behind
+        spec = importlib.util.spec_from_file_location("bench_real_rig", here / "bench_real_rig.py")
+        bench = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(bench)
+    finally:
+        sys.path[:] = path
+        for name in set(sys.modules) - modules:
+            del sys.modules[name]
+        sys.dont_write_bytecode = dont_write
+    t = np.arange(3000) * 0.01  # 30 s; the yaw reference steps at 3 s, the pitch's at 5 s
+    reference = np.stack([np.where(t >= 5.0, 0.5, 0.0), np.where(t >= 3.0, 0.8, 0.0)], axis=1)
+    loop = types.SimpleNamespace(t=t, reference=reference)
+    k = bench.settled(loop)
+    assert np.array_equal(k, t >= 5.0 + bench.SETTLE_S) and k.sum() == 3000 - 1500
+    volts = np.stack([10.0 + np.sin(t), np.where(np.arange(3000) % 2 == 0, 7.0, 9.0)], axis=1)
+    mean, sd = bench.volts_mean(volts, k), bench.volts_sd(volts, k)
+    assert mean[0] == np.mean(10.0 + np.sin(t[1500:])) and mean[1] == 8.0
+    assert abs(sd[0] - np.std(np.sin(t[1500:]))) < 1e-12  # the mean's 10 V taken off
+    assert sd[1] == 1.0
+    volts[-1, 1] = np.nan  # a run that diverged
+    assert bench.volts_mean(volts, k)[1] is None and bench.volts_sd(volts, k)[1] is None
+    assert bench.volts_mean(volts, np.zeros(3000, bool)) == [None, None]
