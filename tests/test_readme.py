@@ -205,6 +205,28 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     less = sum(v["heli_mj"][0] < v["rig"][0] for k, v in sd.items() if k.rsplit("/", 1)[1] in ("pd", "pid", "cft"))
     assert f"less than the rig's on {less} logs of {len(smooth)}" in docs and 2 * less > len(smooth)
     assert min(robust) > max(robust_rig)
+    # where they come to rest (bench_real_rig.volts_mean): the preset's one pair, the rig's two, the model's
+    mean = {g["log"]: g["closed_loop"]["settled_volts_mean"] for g in closed}
+    law = {k: k.rsplit("/", 1)[1] for k in mean}
+
+    def volts(plant, axis, laws):
+        return [v[plant][axis] for k, v in mean.items() if law[k] in laws]
+
+    every, pid, others = set(law.values()), {"pid"}, set(law.values()) - {"pid"}
+    assert (f"(Vp {span(volts('preset', 0, every), 1, '.2f')} V, Vy {span(volts('preset', 1, every), 1, '.2f')} V)"
+            in docs)  # fmt: skip
+    assert (f"under the PID Vp {span(volts('rig', 0, pid), 1, '.2f')} V and Vy {span(volts('rig', 1, pid), 1, '.2f')}"
+            f" V, under every other law {span(volts('rig', 0, others), 1, '.2f')} V and "
+            f"{span(volts('rig', 1, others), 1, '.2f')} V") in docs  # fmt: skip
+    smooth_laws, robust_laws = {"pd", "pid", "cft"}, {"rft", "srft"}
+    near = max(abs(v["heli_mj"][a] - v["rig"][a]) for k, v in mean.items() if law[k] in smooth_laws for a in (0, 1))
+    assert f"Its PD, PID and CFT rest where the rig's do, within {near:.2f} V" in docs
+    up = [v["heli_mj"][0] - v["rig"][0] for k, v in mean.items() if law[k] in robust_laws]
+    down = [v["rig"][1] - v["heli_mj"][1] for k, v in mean.items() if law[k] in robust_laws]
+    assert (f"rest at Vp {span(volts('heli_mj', 0, robust_laws), 1, '.2f')} V and Vy "
+            f"{span(volts('heli_mj', 1, robust_laws), 1, '.2f')} V: {span(up, 1, '.2f')} V above the rig's pitch volts "
+            f"and {span(down, 1, '.2f')} V below its yaw volts") in docs  # fmt: skip
+    assert max(volts("rig", 1, pid)) < min(volts("rig", 1, others)) and min(up) > 0 and min(down) > 0
 
     # a shake the model lacks (benchmarks/dither_study.py): in-sample, the closed loops with a sine torque added
     shake = json.loads((ROOT / "benchmarks" / "dither_study.json").read_text(encoding="utf-8"))
