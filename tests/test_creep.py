@@ -209,6 +209,28 @@ def test_the_friction_is_read_as_mujoco_applies_it_where_it_clamps_the_time_cons
         rig_params(load_rig(flat))
 
 
+def _benchmark_module(name: str):
+    """``benchmarks/NAME.py`` imported as a module, its main not run. The script puts ``benchmarks/`` on the path
+    and imports its helpers, and Python would write their bytecode there: none of it is left behind."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path, modules, dont_write = list(sys.path), set(sys.modules), sys.dont_write_bytecode
+    sys.dont_write_bytecode = True
+    try:
+        here = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
+        spec = importlib.util.spec_from_file_location(name, here)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module
+    finally:
+        sys.path[:] = path
+        for loaded in set(sys.modules) - modules:
+            del sys.modules[loaded]
+        sys.dont_write_bytecode = dont_write
+
+
 def _one_line_exit_2(script: str, *args: str) -> str:
     """Run ``benchmarks/script`` with ``args`` as ``python script`` would (its ``__main__``, its folder first on
     the path), in this process: it must exit 2 with one line on stderr, which is returned. (A process of its own
@@ -297,26 +319,9 @@ def test_the_friction_pull_studys_bad_split_is_one_line_and_exit_2(tmp_path, bad
 
 def test_the_friction_pull_study_cuts_a_log_keeping_its_clock_and_reference():
     """The study's cut: the samples in [start, end) s, each signal alike, the log's own clock, named by the cut."""
-    import importlib.util
-    import sys
-    from pathlib import Path
-
-    import numpy as np
-
     from heli_mj.sysid.riglog import RigLog
 
-    here = Path(__file__).resolve().parents[1] / "benchmarks"
-    path, modules, dont_write = list(sys.path), set(sys.modules), sys.dont_write_bytecode
-    sys.dont_write_bytecode = True
-    try:  # the script puts benchmarks/ on the path and imports its helpers: leave neither behind
-        spec = importlib.util.spec_from_file_location("friction_pull", here / "friction_pull.py")
-        study = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(study)
-    finally:
-        sys.path[:] = path
-        for name in set(sys.modules) - modules:
-            del sys.modules[name]
-        sys.dont_write_bytecode = dont_write
+    study = _benchmark_module("friction_pull")
     t = np.arange(100) * 0.01
     ramp = np.stack([t, -t], axis=1)
     lg = RigLog("s.csv", "csv", t, 2 * ramp, ramp, rates=ramp + 1, reference=ramp + 2)
@@ -340,25 +345,9 @@ def test_the_friction_pull_study_cuts_a_log_keeping_its_clock_and_reference():
 def test_the_real_rig_benchmark_measures_a_loop_at_rest_from_its_references_last_step():
     """``bench_real_rig``'s "At rest" table: the samples from ``SETTLE_S`` after the reference last changed, and
     over them each axis' volts' standard deviation and mean, against a hand computation; a diverged run is None."""
-    import importlib.util
-    import sys
     import types
-    from pathlib import Path
 
-    import numpy as np
-
-    here = Path(__file__).resolve().parents[1] / "benchmarks"
-    path, modules, dont_write = list(sys.path), set(sys.modules), sys.dont_write_bytecode
-    sys.dont_write_bytecode = True
-    try:  # the script puts benchmarks/ on the path and imports its helpers: leave neither behind
-        spec = importlib.util.spec_from_file_location("bench_real_rig", here / "bench_real_rig.py")
-        bench = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(bench)
-    finally:
-        sys.path[:] = path
-        for name in set(sys.modules) - modules:
-            del sys.modules[name]
-        sys.dont_write_bytecode = dont_write
+    bench = _benchmark_module("bench_real_rig")
     t = np.arange(3000) * 0.01  # 30 s; the yaw reference steps at 3 s, the pitch's at 5 s
     reference = np.stack([np.where(t >= 5.0, 0.5, 0.0), np.where(t >= 3.0, 0.8, 0.0)], axis=1)
     loop = types.SimpleNamespace(t=t, reference=reference)
