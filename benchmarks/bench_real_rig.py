@@ -143,7 +143,8 @@ def author_closed_loop(lg, controller: str):
     ok = bool(np.all(np.isfinite(pred)))
     logged = np.clip(lg.volts, -AUTHOR["v_max"], AUTHOR["v_max"])
     return ClosedLoop(lg.source, controller, lg.t.copy(), lg.angles.copy(), pred, ref[0], logged, volts,
-                      replay_volts(ctrl, lg, ref, t), "ok" if ok else "diverged", "" if ok else "not finite")
+                      replay_volts(ctrl, lg, ref, t), "ok" if ok else "diverged", "" if ok else "not finite",
+                      setup.scenario.sensors.encoder_counts)  # fmt: skip
 
 
 def fold_ripple(params, loops: list) -> tuple:

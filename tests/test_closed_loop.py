@@ -55,6 +55,7 @@ def test_another_plant_predicts_another_trajectory_and_the_encoders_count(sessio
     assert d["rms"][0] > 1e-3 and d["replay_volts_rms"] == [0.0, 0.0]  # the same controller, another plant
     d0 = predict_closed_loop(lg, PD, mjcf=rig_mjcf("aero"), encoder_counts=0).as_dict()
     assert 0 < max(d0["rms"]) < d["rms"][0]  # without the encoders' counts: near, not exact
+    assert d["encoder_counts"] == [2048, 4096] and d0["encoder_counts"] == [0, 0]  # the log's, and none
 
 
 def test_a_disturbance_on_the_model_shifts_the_pd_by_its_stiffness(session):
@@ -97,8 +98,14 @@ def test_predict_controller_on_the_command_line(session, tmp_path):
     assert set(entry["closed_loop"]) >= {"rms", "iae_model", "iae_rig", "volts_rms", "replay_volts_rms"}
     assert entry["closed_loop"]["rms"] == [0.0, 0.0] and "window_rms" in entry  # the open-loop figures stay
     assert sorted(p.name for p in (tmp_path / "p").iterdir()) == ["closed_loop.png", "predict.json", "predict.png"]
+    assert entry["closed_loop"]["encoder_counts"] == [2048, 4096]  # the manifest's [sensors] encoder_counts
     table = cli("predict", "--rig", "aero", session, "--controller", PID)
     assert table.returncode == 0 and "closed loop: " + PID in table.stdout and "replay" in table.stdout
+    assert "the controller saw the model's angles through encoders of 2048, 4096 counts a turn (θ, φ)" in table.stdout
+    # a loop the controller sees unquantised says so, and how to give it the rig's encoders
+    plain = cli("predict", "--rig", "aero", session, "--controller", PID, "--encoder-counts", "0")
+    assert plain.returncode == 0 and "the controller saw the model's angles unquantised" in plain.stdout
+    assert "--encoder-counts N,M" in plain.stdout
 
 
 def test_predict_controller_refuses_in_one_line(session, tmp_path):

@@ -59,6 +59,8 @@ class ClosedLoop:
       volts_replay: ``(n, 2)`` the controller's volts on the logged measurements, V.
       status: the model's run: ``ok`` or ``diverged`` (``reason`` says where).
       reason: why the run diverged ('' if it did not).
+      encoder_counts: ``(pitch, yaw)`` the encoders the controller saw the model through, counts a revolution
+        (0: not quantised).
     """
 
     source: str
@@ -72,6 +74,7 @@ class ClosedLoop:
     volts_replay: np.ndarray
     status: str
     reason: str
+    encoder_counts: tuple[int, int]
 
     @property
     def period(self) -> float:
@@ -79,7 +82,8 @@ class ClosedLoop:
 
     def as_dict(self) -> dict:
         """``{"rms", "iae_model", "iae_rig", "volts_rms", "replay_volts_rms"}``, each ``[θ or Vp, φ or Vy]``
-        (rad, rad·s, V), with the controller, the run's status and why it diverged."""
+        (rad, rad·s, V), with the controller, the encoders it saw the model through, the run's status and why it
+        diverged."""
         def rms(a: np.ndarray) -> list[float | None]:
             return [float(math.sqrt(np.mean(a[:, i] ** 2))) if np.all(np.isfinite(a[:, i])) else None
                     for i in range(2)]  # fmt: skip
@@ -90,6 +94,7 @@ class ClosedLoop:
 
         return {
             "controller": self.controller,
+            "encoder_counts": [int(c) for c in self.encoder_counts],
             "status": self.status,
             "reason": self.reason,
             "rms": rms(self.predicted - self.measured),
@@ -211,7 +216,8 @@ def predict_closed_loop(
     volts_log = np.clip(lg.volts, -setup.v_max, setup.v_max)
     replay = replay_volts(ctrl, lg, ref, setup.times())
     return ClosedLoop(lg.source, str(controller), lg.t.copy(), lg.angles.copy(), predicted, ref[0], volts_log,
-                      res.volts[:, 0, :], replay, res.status[0].value, res.fail_reason[0])  # fmt: skip
+                      res.volts[:, 0, :], replay, res.status[0].value, res.fail_reason[0],
+                      setup.scenario.sensors.encoder_counts)  # fmt: skip
 
 
 # ------------------------------------------------------------------ outputs
@@ -221,11 +227,12 @@ def closed_loop_table(preds) -> str:
     head = (f"{'log':<34} {'RMS θ, φ [mrad]':>17} {'IAE model / rig θ [rad·s]':>27} {'φ':>21} "
             f"{'volts RMS [V]':>14} {'replay [V]':>18}")  # fmt: skip
     lines = ["closed loop: " + ", ".join(sorted({p.controller for p in preds})), head, "-" * len(head)]
+    seen = [_seen_through(p.encoder_counts) for p in preds]
 
     def num(v, scale=1.0, fmt=".3g"):
         return "—" if v is None else f"{scale * v:{fmt}}"
 
-    for p in preds:
+    for p, angles in zip(preds, seen):
         d = p.as_dict()
         src = p.source if len(p.source) <= 34 else "…" + p.source[-33:]
         iae = []
@@ -237,9 +244,21 @@ def closed_loop_table(preds) -> str:
         volts = f"{num(d['volts_rms'][0])}, {num(d['volts_rms'][1])}"
         replay = f"{num(d['replay_volts_rms'][0], 1.0, '.2g')}, {num(d['replay_volts_rms'][1], 1.0, '.2g')}"
         lines.append(f"{src:<34} {rms:>17} {iae[0]:>27} {iae[1]:>21} {volts:>14} {replay:>18}")
+        if len(set(seen)) > 1:
+            lines.append(f"  the controller saw the model's angles {angles}")
         if p.status != "ok":
             lines.append(f"  the model's run {p.status}: {p.reason}")
+    if len(set(seen)) == 1:
+        lines.append(f"the controller saw the model's angles {seen[0]}")
     return "\n".join(lines)
+
+
+def _seen_through(counts: tuple[int, int]) -> str:
+    """How the controller saw the model's angles: through which encoders, or unquantised."""
+    if not any(counts):
+        return "unquantised (no encoders: the log's [sensors] encoder_counts or --encoder-counts N,M gives the rig's)"
+    return (f"through encoders of {counts[0]}, {counts[1]} counts a turn (θ, φ"
+            + ("; 0: not quantised)" if not all(counts) else ")"))  # fmt: skip
 
 
 def write_closed_loop_figure(preds, path) -> object:
