@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -11,7 +12,7 @@ from helpers import aero_closed_loop_log, cli
 
 from heli_mj.errors import InputError
 from heli_mj.model.mjcf import rig_mjcf
-from heli_mj.sysid.closed_loop import log_reference, predict_closed_loop
+from heli_mj.sysid.closed_loop import closed_loop_table, log_reference, predict_closed_loop
 from heli_mj.sysid.manifest import read_manifest
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "aero_double_integrator.py"
@@ -53,9 +54,18 @@ def test_another_plant_predicts_another_trajectory_and_the_encoders_count(sessio
     lg = read_manifest(session)
     d = predict_closed_loop(lg, PD, mjcf=heavier).as_dict()
     assert d["rms"][0] > 1e-3 and d["replay_volts_rms"] == [0.0, 0.0]  # the same controller, another plant
-    d0 = predict_closed_loop(lg, PD, mjcf=rig_mjcf("aero"), encoder_counts=0).as_dict()
+    plain = predict_closed_loop(lg, PD, mjcf=rig_mjcf("aero"), encoder_counts=0)
+    d0 = plain.as_dict()
     assert 0 < max(d0["rms"]) < d["rms"][0]  # without the encoders' counts: near, not exact
     assert d["encoder_counts"] == [2048, 4096] and d0["encoder_counts"] == [0, 0]  # the log's, and none
+    # loops seen through different encoders: the table says so under each; one axis' encoder alone, which is 0
+    pitch_only = dataclasses.replace(plain, source="pitch-only", encoder_counts=(2048, 0))
+    rows = closed_loop_table([plain, pitch_only]).splitlines()
+    assert rows[4] == "  the controller saw the model's angles unquantised (no encoders: the log's [sensors] " \
+                      "encoder_counts or --encoder-counts N,M gives the rig's)"  # fmt: skip
+    assert rows[6] == "  the controller saw the model's angles through encoders of 2048, 0 counts a turn (θ, φ; 0: " \
+                      "not quantised)"  # fmt: skip
+    assert len(rows) == 7 and rows[5].startswith("pitch-only")
 
 
 def test_a_disturbance_on_the_model_shifts_the_pd_by_its_stiffness(session):
