@@ -202,18 +202,22 @@ def settled(cl) -> np.ndarray:
     return cl.t >= start
 
 
+def _per_axis(stat, volts: np.ndarray, k: np.ndarray) -> list[float | None]:
+    """``stat`` of each axis' volts over the samples ``k`` (None: no samples, or a run that diverged)."""
+    v = volts[k]
+    return [float(stat(v[:, a])) if len(v) and np.all(np.isfinite(v[:, a])) else None for a in range(2)]
+
+
 def volts_sd(volts: np.ndarray, k: np.ndarray) -> list[float | None]:
     """The standard deviation of each axis' volts over the samples ``k`` (V): how much a loop at rest on its
     reference still works (None: no samples, or a run that diverged)."""
-    v = volts[k]
-    return [float(np.std(v[:, a])) if len(v) and np.all(np.isfinite(v[:, a])) else None for a in range(2)]
+    return _per_axis(np.std, volts, k)
 
 
 def volts_mean(volts: np.ndarray, k: np.ndarray) -> list[float | None]:
     """The mean of each axis' volts over the samples ``k`` (V): where in its joints' friction a loop at rest on its
     reference holds the beam (None: no samples, or a run that diverged)."""
-    v = volts[k]
-    return [float(np.mean(v[:, a])) if len(v) and np.all(np.isfinite(v[:, a])) else None for a in range(2)]
+    return _per_axis(np.mean, volts, k)
 
 
 def measure(args) -> dict:
@@ -569,8 +573,7 @@ def settled_lines(r: dict) -> list[str]:
              "| author [V] |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     plants = ("rig", "heli_mj", "preset", "author")
     for log, c in rows:
-        sd, mean = c["settled_volts_sd"], c.get("settled_volts_mean")
-        cells = [pair(sd[w]) for w in plants] + [pair(mean[w]) if mean else "—" for w in plants]
+        cells = [pair(c[stat][w]) for stat in ("settled_volts_sd", "settled_volts_mean") for w in plants]
         lines.append(f"| {log} | " + " | ".join(cells) + " |")
     return lines
 

@@ -102,7 +102,7 @@ def test_tune_writes_gains_that_run_and_montecarlo_accept(tmp_path):
     assert out.returncode == 2 and "for controller 'sta', not 'fsmc'" in out.stderr
 
 
-def test_the_suites_in_process_command_line_answers_as_the_child_interpreter_does(tmp_path):
+def test_the_suites_in_process_command_line_answers_as_the_child_interpreter_does(tmp_path, monkeypatch):
     """``helpers.cli`` runs most cases in the test's process: there a command answers as ``python -m heli_mj.cli``
     does, exit code, stdout and stderr alike (a run's figures to the bit; only its wall time differs), and a
     warning the command lets through reaches its stderr."""
@@ -124,17 +124,15 @@ def test_the_suites_in_process_command_line_answers_as_the_child_interpreter_doe
         warnings.warn("a warning the command lets through", UserWarning, stacklevel=1)
         return 0
 
-    def warning_parser():
+    build_parser = command_line.build_parser
+
+    def warning_parser():  # validate runs warn
         p = build_parser()
-        parse = p.parse_args
-        p.parse_args = lambda argv: argparse.Namespace(**{**vars(parse(argv)), "func": warn})
+        _command_parser(p, "validate").set_defaults(func=warn)
         return p
 
-    build_parser, command_line.build_parser = command_line.build_parser, warning_parser
-    try:
-        out = cli("validate")
-    finally:
-        command_line.build_parser = build_parser
+    monkeypatch.setattr(command_line, "build_parser", warning_parser)
+    out = cli("validate")
     assert out.returncode == 0 and "UserWarning: a warning the command lets through" in out.stderr, out
 
 
@@ -208,13 +206,15 @@ def _in_process(*argv) -> tuple[int, str, str]:
     return code, out.getvalue(), err.getvalue()
 
 
-def _actions(command: str) -> dict:
-    import argparse
+def _command_parser(parser: argparse.ArgumentParser, command: str) -> argparse.ArgumentParser:
+    """The sub-parser of ``heli-mj COMMAND`` in ``parser``."""
+    return next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices[command]
 
+
+def _actions(command: str) -> dict:
     from heli_mj.cli import build_parser
 
-    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    return {a.option_strings[0]: a for a in sub.choices[command]._actions if a.option_strings}
+    return {a.option_strings[0]: a for a in _command_parser(build_parser(), command)._actions if a.option_strings}
 
 
 def test_the_parser_is_each_command_modules_add_parser():

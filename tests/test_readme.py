@@ -195,38 +195,42 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
         encoding="utf-8"))  # fmt: skip
     assert settle and f"(from {settle.group(1)} s after the step" in docs
     sd = {g["log"]: g["closed_loop"]["settled_volts_sd"] for g in closed}
+    mean = {g["log"]: g["closed_loop"]["settled_volts_mean"] for g in closed}
+    law = {k: k.rsplit("/", 1)[1] for k in sd}  # the log's own controller
+    smooth_laws, robust_laws = {"pd", "pid", "cft"}, {"rft", "srft"}
+
+    def volts(table, plant, axis, laws):
+        return [v[plant][axis] for k, v in table.items() if law[k] in laws]
+
     rig = [[v["rig"][a] for v in sd.values()] for a in range(2)]
     assert f"by {span(rig[0], 1, '.2f')} V (Vp) and {span(rig[1], 1, '.2f')} V (Vy)" in docs
-    smooth = [v["heli_mj"][0] for k, v in sd.items() if k.rsplit("/", 1)[1] in ("pd", "pid", "cft")]  # Vp
-    robust = [v["heli_mj"][0] for k, v in sd.items() if k.rsplit("/", 1)[1] in ("rft", "srft")]
-    robust_rig = [v["rig"][0] for k, v in sd.items() if k.rsplit("/", 1)[1] in ("rft", "srft")]
+    smooth = volts(sd, "heli_mj", 0, smooth_laws)  # Vp
+    robust, robust_rig = volts(sd, "heli_mj", 0, robust_laws), volts(sd, "rig", 0, robust_laws)
     assert f"pitch volts vary by {span(smooth, 1, '.2f')} V" in docs
     assert f"hunts harder than the rig, {span(robust, 1, '.2f')} V against {span(robust_rig, 1, '.2f')}" in docs
-    less = sum(v["heli_mj"][0] < v["rig"][0] for k, v in sd.items() if k.rsplit("/", 1)[1] in ("pd", "pid", "cft"))
+    less = sum(v["heli_mj"][0] < v["rig"][0] for k, v in sd.items() if law[k] in smooth_laws)
     assert f"less than the rig's on {less} logs of {len(smooth)}" in docs and 2 * less > len(smooth)
     assert min(robust) > max(robust_rig)
     # where they come to rest (bench_real_rig.volts_mean): the preset's one pair, the rig's two, the model's
-    mean = {g["log"]: g["closed_loop"]["settled_volts_mean"] for g in closed}
-    law = {k: k.rsplit("/", 1)[1] for k in mean}
+    every, pid = set(law.values()), {"pid"}
+    others = every - pid
+    def mean_span(plant, axis, laws):
+        return span(volts(mean, plant, axis, laws), 1, ".2f")
 
-    def volts(plant, axis, laws):
-        return [v[plant][axis] for k, v in mean.items() if law[k] in laws]
-
-    every, pid, others = set(law.values()), {"pid"}, set(law.values()) - {"pid"}
-    assert (f"(Vp {span(volts('preset', 0, every), 1, '.2f')} V, Vy {span(volts('preset', 1, every), 1, '.2f')} V)"
-            in docs)  # fmt: skip
-    assert (f"under the PID Vp {span(volts('rig', 0, pid), 1, '.2f')} V and Vy {span(volts('rig', 1, pid), 1, '.2f')}"
-            f" V, under every other law {span(volts('rig', 0, others), 1, '.2f')} V and "
-            f"{span(volts('rig', 1, others), 1, '.2f')} V") in docs  # fmt: skip
-    smooth_laws, robust_laws = {"pd", "pid", "cft"}, {"rft", "srft"}
+    assert f"(Vp {mean_span('preset', 0, every)} V, Vy {mean_span('preset', 1, every)} V)" in docs
+    assert (f"under the PID Vp {mean_span('rig', 0, pid)} V and Vy {mean_span('rig', 1, pid)} V, under every other "
+            f"law {mean_span('rig', 0, others)} V and {mean_span('rig', 1, others)} V") in docs  # fmt: skip
     near = max(abs(v["heli_mj"][a] - v["rig"][a]) for k, v in mean.items() if law[k] in smooth_laws for a in (0, 1))
     assert f"Its PD, PID and CFT rest where the rig's do, within {near:.2f} V" in docs
     up = [v["heli_mj"][0] - v["rig"][0] for k, v in mean.items() if law[k] in robust_laws]
     down = [v["rig"][1] - v["heli_mj"][1] for k, v in mean.items() if law[k] in robust_laws]
-    assert (f"rest at Vp {span(volts('heli_mj', 0, robust_laws), 1, '.2f')} V and Vy "
-            f"{span(volts('heli_mj', 1, robust_laws), 1, '.2f')} V: {span(up, 1, '.2f')} V above the rig's pitch volts "
-            f"and {span(down, 1, '.2f')} V below its yaw volts") in docs  # fmt: skip
-    assert max(volts("rig", 1, pid)) < min(volts("rig", 1, others)) and min(up) > 0 and min(down) > 0
+    assert (f"rest at Vp {mean_span('heli_mj', 0, robust_laws)} V and Vy {mean_span('heli_mj', 1, robust_laws)} V: "
+            f"{span(up, 1, '.2f')} V above the rig's pitch volts and {span(down, 1, '.2f')} V below its yaw "
+            "volts") in docs  # fmt: skip
+    assert max(volts(mean, "rig", 1, pid)) < min(volts(mean, "rig", 1, others)) and min(up) > 0 and min(down) > 0
+    # "it predicts the nominal RFT's loop worse than the preset does"
+    assert "and it predicts the nominal RFT's loop worse than the preset does" in docs
+    assert any(w.startswith("closed-loop-nominal/rft: closed loop") for w in r["worse_than_preset"])
 
     # a shake the model lacks (benchmarks/dither_study.py): in-sample, the closed loops with a sine torque added
     shake = json.loads((ROOT / "benchmarks" / "dither_study.json").read_text(encoding="utf-8"))

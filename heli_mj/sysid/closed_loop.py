@@ -228,6 +228,7 @@ def closed_loop_table(preds) -> str:
             f"{'volts RMS [V]':>14} {'replay [V]':>18}")  # fmt: skip
     lines = ["closed loop: " + ", ".join(sorted({p.controller for p in preds})), head, "-" * len(head)]
     seen = [_seen_through(p.encoder_counts) for p in preds]
+    mixed = len(set(seen)) > 1  # a line under each loop; else one under the table
 
     def num(v, scale=1.0, fmt=".3g"):
         return "—" if v is None else f"{scale * v:{fmt}}"
@@ -244,11 +245,11 @@ def closed_loop_table(preds) -> str:
         volts = f"{num(d['volts_rms'][0])}, {num(d['volts_rms'][1])}"
         replay = f"{num(d['replay_volts_rms'][0], 1.0, '.2g')}, {num(d['replay_volts_rms'][1], 1.0, '.2g')}"
         lines.append(f"{src:<34} {rms:>17} {iae[0]:>27} {iae[1]:>21} {volts:>14} {replay:>18}")
-        if len(set(seen)) > 1:
+        if mixed:
             lines.append(f"  the controller saw the model's angles {angles}")
         if p.status != "ok":
             lines.append(f"  the model's run {p.status}: {p.reason}")
-    if len(set(seen)) == 1:
+    if seen and not mixed:
         lines.append(f"the controller saw the model's angles {seen[0]}")
     return "\n".join(lines)
 
