@@ -49,8 +49,9 @@ from heli_mj.model.params import SIGNED_SQUARE, HeliParams, RigParams
 # s·c and s² parts, the centrifugal coefficient's parts, and each rotor's thrust map. For the thesis rig they are
 # the zeros and ones that leave every operation's result as it was.
 (NOM_M00, NOM_JY, NOM_ML2, NOM_MGL, NOM_BP, NOM_BY, NOM_KPP, NOM_KPY, NOM_KYP, NOM_KYY, NOM_PROJ, NOM_VP, NOM_VY,
- NOM_MGZ, NOM_QSC, NOM_Q2, NOM_ISC, NOM_ISS, NOM_SQP, NOM_SQY, NOM_GP, NOM_GY) = range(22)  # fmt: skip
-NOMINAL_SIZE = 22
+ NOM_MGZ, NOM_QSC, NOM_Q2, NOM_ISC, NOM_ISS, NOM_SQP, NOM_SQY, NOM_GP, NOM_GY,
+ NOM_LINP, NOM_LINY) = range(24)  # fmt: skip
+NOMINAL_SIZE = 24
 """Length of the nominal vector."""
 
 
@@ -69,7 +70,8 @@ def nominal_vector(p: HeliParams | RigParams, yaw_projection: bool) -> np.ndarra
 
     with the yaw projection always on (a member's yaw torques carry ``cos θ``) and its thrust maps: a linear
     rotor's ``K`` column in N·m/V (its force per volt folded in), a signed-square rotor's in N·m/N with
-    ``SQ = 1`` and ``G`` its force per V². ``yaw_projection`` applies to the thesis record only.
+    ``SQ = 1``, ``G`` its force per V² and ``LIN`` its thrust's linear term (V; the force ``G·V·(|V| + LIN)``).
+    ``yaw_projection`` applies to the thesis record only.
     """
     if isinstance(p, RigParams):
         m, lx, lz = p.m, p.lx, p.lz
@@ -82,13 +84,13 @@ def nominal_vector(p: HeliParams | RigParams, yaw_projection: bool) -> np.ndarra
             p.Kpp * per[0], p.Kpy * per[1], p.Kyp * per[0], p.Kyy * per[1], 1.0, p.Vp_max, p.Vy_max,
             m * p.g * lz, p.Jc * (ct2 - st2) + m * lx * lx - m * lz * lz, m * lx * lz + 0.5 * p.Jc * s2t,
             -2.0 * m * lx * lz - p.Jc * s2t, m * lz * lz + p.Jc * st2,
-            sq[0], sq[1], p.gain_p if sq[0] else 1.0, p.gain_y if sq[1] else 1.0,
+            sq[0], sq[1], p.gain_p if sq[0] else 1.0, p.gain_y if sq[1] else 1.0, p.lin_p, p.lin_y,
         ])  # fmt: skip
     ml2 = p.m * p.l_cm**2
     mgl = p.m * p.g * p.l_cm
     proj = 1.0 if yaw_projection else 0.0
     return np.array([p.Jp + ml2, p.Jy, ml2, mgl, p.Bp, p.By, p.Kpp, p.Kpy, p.Kyp, p.Kyy, proj, p.Vp_max, p.Vy_max,
-                     0.0, ml2, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0])  # fmt: skip
+                     0.0, ml2, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0])  # fmt: skip
 
 
 def level_input_matrix(nom: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -97,18 +99,29 @@ def level_input_matrix(nom: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     k = np.array([[nom[NOM_KPP], nom[NOM_KPY]], [nom[NOM_KYP], nom[NOM_KYY]]])
     v = np.array([nom[NOM_VP], nom[NOM_VY]])
     sq = np.array([nom[NOM_SQP], nom[NOM_SQY]]) != 0
-    return k, np.where(sq, np.array([nom[NOM_GP], nom[NOM_GY]]) * v * v, v)
+    lin = np.array([nom[NOM_LINP], nom[NOM_LINY]])
+    return k, np.where(sq, np.array([nom[NOM_GP], nom[NOM_GY]]) * v * (v + lin), v)
 
 
 @numba.njit(cache=True, inline="always")
 def rotor_volts(f0, f1, nom):
     """The volts that give rotor forces ``(f0, f1)`` in the nominal thrust maps: a linear rotor's force is its
-    volts (``K`` carries the force per volt), a signed-square rotor's ``V = sign(F)·sqrt(|F|/G)``."""
+    volts (``K`` carries the force per volt), a signed-square rotor's ``V = sign(F)·sqrt(|F|/G)``, or with a
+    linear term ``c`` (``F = G·V·(|V| + c)``) ``V = sign(F)·2·(|F|/G)/(c + sqrt(c² + 4·|F|/G))`` (the root that
+    loses no digits to cancellation)."""
     if nom[NOM_SQP] != 0.0:
-        f0 = math.copysign(math.sqrt(abs(f0) / nom[NOM_GP]), f0)
+        f0 = _square_root_volts(f0, nom[NOM_GP], nom[NOM_LINP])
     if nom[NOM_SQY] != 0.0:
-        f1 = math.copysign(math.sqrt(abs(f1) / nom[NOM_GY]), f1)
+        f1 = _square_root_volts(f1, nom[NOM_GY], nom[NOM_LINY])
     return f0, f1
+
+
+@numba.njit(cache=True, inline="always")
+def _square_root_volts(f, g, c):
+    if c == 0.0:
+        return math.copysign(math.sqrt(abs(f) / g), f)
+    x = abs(f) / g
+    return math.copysign(2.0 * x / (c + math.sqrt(c * c + 4.0 * x)), f)
 
 
 @numba.njit(cache=True, inline="always")

@@ -10,14 +10,16 @@ up), bodies yaw_frame and beam, sites pitch_rotor (main rotor) and yaw_rotor
 
 The rotors' thrust is a signed square of their speed: each actuator's state
 (dyntype filter, the motor lag) is the rotor speed in volts, and its gain is
-user-defined (gaintype user, gainprm[0] = thrust per V²): heli_mj.rig installs
+user-defined (gaintype user, gainprm[0] = thrust per V²): heli_mj.model installs
 the callback gain = gainprm[0]·|act|, so force = gainprm[0]·act·|act|. The
 rotor's inertia gives the beam a reaction torque while the rotor accelerates,
-gainprm[1]·(ctrl − act)/τ about the rotor axis (heli_mj.rig's passive-force
+gainprm[1]·(ctrl − act)/τ about the rotor axis (heli_mj.model's passive-force
 callback; gainprm[1] = rotor inertia × rotor speed per volt, signed as the
 drag reaction torque). An optional gainprm[2] scales the thrust while the
 rotor turns backwards (act < 0): a fixed-pitch propeller's blades are shaped
 for one direction; absent or 0, the thrust is the same both ways (the preset).
+An optional gainprm[6] = c (V) adds a term linear in the rotor speed, force =
+gainprm[0]·act·(|act| + c); absent or 0, the signed square (the preset).
 gainprm[3:6] = (r, Ω, φ): the rotor's torque ripple, r·act·|act|·sin(Ω·t + φ)
 about its axis, which shakes the beam (the main rotor's the yaw, the tail
 rotor's the pitch). The values here not from the author's model: the

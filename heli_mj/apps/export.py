@@ -61,7 +61,7 @@ ALLOWED_HEADERS = ("math.h", "stddef.h", "stdint.h", "string.h")
 """The standard headers the exported C may include (besides its own ``heli_ctrl.h``)."""
 
 NOMINAL_LAYOUT = ("M00", "JY", "ML2", "MGL", "BP", "BY", "KPP", "KPY", "KYP", "KYY", "PROJ", "VP", "VY", "MGZ", "QSC",
-                  "Q2", "ISC", "ISS", "SQP", "SQY", "GP", "GY")  # fmt: skip
+                  "Q2", "ISC", "ISS", "SQP", "SQY", "GP", "GY", "LINP", "LINY")  # fmt: skip
 """The nominal-model vector (``heli_mj.controllers.base`` ``NOM_*``, in order) that :data:`INVERSE_DYNAMICS`
 holds the C of; a rig model whose controllers hold another vector adds its layout and C there."""
 
@@ -210,15 +210,27 @@ static void inverse_dynamics(double c, double s, double qd0, double qd1, double 
 """
 
 _ROTOR_VOLTS = """
+/* A signed-square rotor's volts for its force f: V = sign(f) sqrt(|f| / g), or with a linear term c
+ * (f = g V (|V| + c)) V = sign(f) 2 x / (c + sqrt(c^2 + 4 x)), x = |f| / g. */
+static double square_root_volts(double f, double g, double c)
+{
+    double x;
+    if (c == 0.0) {
+        return copysign(sqrt(fabs(f) / g), f);
+    }
+    x = fabs(f) / g;
+    return copysign(2.0 * x / (c + sqrt(c * c + 4.0 * x)), f);
+}
+
 /* The volts giving rotor forces (f0, f1) in the nominal thrust maps: a linear rotor's force is its volts,
- * a signed-square rotor's V = sign(F) sqrt(|F| / G) (heli_mj.controllers.base.rotor_volts). */
+ * a signed-square rotor's as square_root_volts inverts it (heli_mj.controllers.base.rotor_volts). */
 static void rotor_volts(double f0, double f1, double v[2])
 {
     if (NOM[NOM_SQP] != 0.0) {
-        f0 = copysign(sqrt(fabs(f0) / NOM[NOM_GP]), f0);
+        f0 = square_root_volts(f0, NOM[NOM_GP], NOM[NOM_LINP]);
     }
     if (NOM[NOM_SQY] != 0.0) {
-        f1 = copysign(sqrt(fabs(f1) / NOM[NOM_GY]), f1);
+        f1 = square_root_volts(f1, NOM[NOM_GY], NOM[NOM_LINY]);
     }
     v[0] = f0;
     v[1] = f1;
@@ -645,7 +657,8 @@ def generate(ctrl, provenance: Provenance) -> dict[str, str]:
         " * m l^2, m g l, Bp, By, Kpp, Kpy, Kyp, Kyy, yaw projection (1: the yaw column carries cos theta),\n"
         " * Vp_max, Vy_max; then what a rig of the family adds (gravity's sin theta part m g lz, the centrifugal\n"
         " * coefficient's s c and c^2 - s^2 parts, the yaw inertia's s c and s^2 parts, and per rotor a\n"
-        " * signed-square flag and its force per V^2; zeros and ones for the thesis rig) */\n"
+        " * signed-square flag, its force per V^2 and its linear term in V; zeros and ones for the thesis\n"
+        " * rig) */\n"
         + nom_enum
         + _array("NOM", nom, "the nominal model: " + ", ".join(f"{k} = {float(v)!r}" for k, v in zip(layout, nom)))
         + "\n"

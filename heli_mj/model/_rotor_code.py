@@ -107,7 +107,8 @@ def ptr(typingctx, address):
 
 
 def gain_callback(off_gain: int, off_adr: int, off_act: int):
-    """The compiled ``mjcb_act_gain``: ``gain = gainprm[0]·|act|``, times ``gainprm[2]`` (when > 0) while the
+    """The compiled ``mjcb_act_gain``: ``gain = gainprm[0]·(|act| + gainprm[6])`` (``gainprm[6]``: the thrust's
+    linear term, V; 0: a signed square), times ``gainprm[2]`` (when > 0) while the
     rotor turns backwards (``act < 0``); the offsets are ``actuator_gainprm``'s, ``actuator_actadr``'s (mjModel)
     and ``act``'s (mjData)."""
 
@@ -120,7 +121,8 @@ def gain_callback(off_gain: int, off_adr: int, off_act: int):
             rev = f64(word(m, off_gain) + numba.uint64((i * GAIN_STRIDE + 2) * 8))
             if rev > 0.0:
                 k = k * rev
-        return k * abs(a)
+        lin = f64(word(m, off_gain) + numba.uint64((i * GAIN_STRIDE + 6) * 8))  # the thrust's linear term, V
+        return k * (abs(a) + lin)
 
     return signed_square_gain
 

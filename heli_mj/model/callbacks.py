@@ -3,7 +3,7 @@
 MuJoCo computes a signed square through its global actuator-gain callback,
 and the rotor inertia through its passive-force callback:
 :func:`install_signed_square` sets both, in the MuJoCo library itself, to
-compiled functions (``gain = gainprm[0]·|act|``; the torques above through
+compiled functions (``gain = gainprm[0]·(|act| + gainprm[6])``; the torques above through
 ``mj_applyFT`` at the rotor's site), so they hold for ``mj_step``,
 ``mujoco.batch`` and the compiled loop alike, on any thread. Only actuators
 with ``gaintype="user"`` and ``dyntype="filter"`` are affected.
@@ -128,7 +128,9 @@ def _callback_addresses() -> tuple[int, int]:
 def install_signed_square() -> None:
     """Point MuJoCo's actuator-gain callback at the signed-square gain and its passive-force callback at the
     rotors' spin reaction (idempotent; process-wide). Only actuators with ``gaintype="user"`` and
-    ``dyntype="filter"`` are affected: ``gain = gainprm[0]·|act|``; a torque ``gainprm[1]·(ctrl − act)/τ``
+    ``dyntype="filter"`` are affected: ``gain = gainprm[0]·(|act| + gainprm[6])`` (the force ``gain·act``, a
+    signed square with a linear term), times ``gainprm[2]`` while the rotor turns backwards; a torque
+    ``gainprm[1]·(ctrl − act)/τ``
     about the actuator's site z axis ``n`` (the beam's reaction to the rotor spinning up, ``τ = dynprm[0]``),
     plus ``gainprm[1]·act·(ω × n)`` (the rotor's angular momentum carried by the beam turning at ``ω``)."""
     from heli_mj.mjlog import library_symbol

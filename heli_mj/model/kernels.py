@@ -26,8 +26,9 @@ a joint with stiction ``s`` holds ``F + s`` there and ``a₀`` has the torque
 The rotors: rotor ``i`` has a state ``aᵢ`` (its speed in volts) with
 ``ȧᵢ = (Vᵢ − aᵢ)/τᵢ`` when it has a motor lag (``dyntype="filter"``), else
 ``aᵢ = Vᵢ``; its force is ``gᵢ·aᵢ`` (a linear map, the thesis rig) or
-``gᵢ·aᵢ·|aᵢ|`` (a signed square of the rotor speed, ``gaintype="user"``, the
-Aero); and ``[τθ, τφ] = [Kpp·f_p + Kpy·f_y, c·(Kyp·f_p + Kyy·f_y)]`` with the
+``gᵢ·aᵢ·(|aᵢ| + cᵢ)`` (a signed square of the rotor speed, ``gaintype="user"``, the
+Aero, with ``cᵢ ≥ 0`` a linear term, ``gainprm[6]``, 0 in the shipped rigs);
+and ``[τθ, τφ] = [Kpp·f_p + Kpy·f_y, c·(Kyp·f_p + Kyy·f_y)]`` with the
 ``K`` the joint torques per unit rotor force at level, read from MuJoCo's
 actuator moments (the geometry of the thrust sites and the reaction torques
 gives the couplings and their signs). A signed-square rotor may also have an
@@ -59,18 +60,18 @@ from heli_mj.model.params import P_N, RigParams
  Q_KPP, Q_KYP, Q_KPY, Q_KYY, Q_GP, Q_GY, Q_TP, Q_TY, Q_SP, Q_SY, Q_VP, Q_VY,
  Q_WP, Q_WY, Q_SPP, Q_SYP, Q_SPY, Q_SYY, Q_GYP, Q_GYY, Q_REVP, Q_REVY, Q_CT, Q_ST,
  Q_RIPP, Q_RIPY, Q_RIPWP, Q_RIPWY, Q_RIPPHP, Q_RIPPHY, Q_STP, Q_STY, Q_SVP, Q_SVY,
- Q_HELDP, Q_HELDY) = range(P_N)  # fmt: skip
+ Q_LINP, Q_LINY, Q_HELDP, Q_HELDY) = range(P_N)  # fmt: skip
 
 
 # The compiled functions are at the module's level, as every other module's: numba keys a closure's cache entry on
 # the pickled contents of its cells (here the dispatchers it calls), which differ from process to process, so a
 # kernel made inside a function compiled again in every process and left a new cache entry behind each time.
 @numba.njit(cache=True, inline="always")
-def _force(a, u, gain, tau, sq, rev):
+def _force(a, u, gain, tau, sq, rev, lin):
     r = a if tau > 0.0 else u
     if sq > 0.0:
         g = gain if r >= 0.0 else gain * rev  # a propeller turning backwards gives rev of its forward thrust
-        return g * r * abs(r)
+        return g * r * (abs(r) + lin)
     return gain * r
 
 @numba.njit(cache=True, inline="always")
@@ -105,8 +106,8 @@ def _deriv(x0, x1, x3, x4, x5, u0, u1, P, p, t):
     h = P[p, Q_LX] * s + P[p, Q_LZ] * c
     q = P[p, Q_JC] * si * ci + m * d * h
     myy = P[p, Q_JY] + P[p, Q_JC] * ci * ci + m * d * d
-    fp = _force(x4, u0, P[p, Q_GP], P[p, Q_TP], P[p, Q_SP], P[p, Q_REVP])
-    fy = _force(x5, u1, P[p, Q_GY], P[p, Q_TY], P[p, Q_SY], P[p, Q_REVY])
+    fp = _force(x4, u0, P[p, Q_GP], P[p, Q_TP], P[p, Q_SP], P[p, Q_REVP], P[p, Q_LINP])
+    fy = _force(x5, u1, P[p, Q_GY], P[p, Q_TY], P[p, Q_SY], P[p, Q_REVY], P[p, Q_LINY])
     da4 = (u0 - x4) / P[p, Q_TP] if P[p, Q_TP] > 0.0 else 0.0
     da5 = (u1 - x5) / P[p, Q_TY] if P[p, Q_TY] > 0.0 else 0.0
     wp, wy = P[p, Q_WP] * da4, P[p, Q_WY] * da5  # the rotors' spin reaction torques, with their ripple

@@ -442,10 +442,18 @@ def _rig_writes(model: mujoco.MjModel, p: "RigParams") -> Iterator[FieldWrite]:
             if not rev > 0:
                 raise ParameterError(f"actuator {name!r}: the reverse thrust ratio must be > 0, got {rev}")
             yield "actuator_gainprm", (act, 2), rev
+            lin = p.lin_p if col == 0 else p.lin_y
+            if not 0.0 <= lin < math.inf:
+                raise ParameterError(f"actuator {name!r}: the thrust's linear term (lin) must be finite and >= 0 V, "
+                                     f"got {lin}")  # fmt: skip
+            yield "actuator_gainprm", (act, 6), lin
             for k, v in enumerate(ripple_of(p, col)):  # the rotor's torque ripple (gainprm[3:6])
                 yield "actuator_gainprm", (act, 3 + k), v
         else:
             ripple_of(p, col)  # a linear rotor has none
+            if (p.lin_p if col == 0 else p.lin_y) != 0.0:
+                raise ParameterError(f"actuator {name!r}: a linear term of the thrust (lin) needs a signed-square "
+                                     "rotor (gaintype user); a linear rotor's force is gain·V")  # fmt: skip
         if tau != tau_old:
             if tau_old == 0.0 or tau == 0.0:
                 raise ParameterError(f"actuator {name!r}: a motor lag is the model's structure (dyntype), not writable")
@@ -488,7 +496,7 @@ _COLUMNS = {name: i for i, name in enumerate(
      "Kpp", "Kyp", "Kpy", "Kyy", "gain_p", "gain_y", "tau_p", "tau_y", "map_p", "map_y", "Vp_max", "Vy_max",
      "spin_p", "spin_y", "Spp", "Syp", "Spy", "Syy", "Gp", "Gy", "rev_p", "rev_y", "cos_tilt", "sin_tilt",
      "ripple_p", "ripple_y", "ripple_w_p", "ripple_w_y", "ripple_phase_p", "ripple_phase_y",
-     "stiction_p", "stiction_y", "stribeck_p", "stribeck_y")
+     "stiction_p", "stiction_y", "stribeck_p", "stribeck_y", "lin_p", "lin_y")
 )}  # fmt: skip
 HELD_COLUMNS = (len(_COLUMNS), len(_COLUMNS) + 1)
 """The twin's table columns past the parameters: an axis (pitch, yaw) held still from outside in the replayed log
@@ -547,6 +555,10 @@ class RigParams:
         ``v_s``). MJCF: the joint's ``user`` data (``<size nuser_jnt="2"/>``), ``stiction v_s``; 0: none.
       stribeck_p, stribeck_y: that Stribeck speed ``v_s``, rad/s (the joint's second ``user`` value; > 0 wherever
         the stiction is not 0).
+      lin_p, lin_y: a signed-square rotor's thrust as a quadratic in its speed state ``a``,
+        ``gain·a·(|a| + lin)`` (a propeller's thrust has a term linear in its speed besides the square, and its
+        motor's speed follows the volts less than proportionally), V, >= 0 (MJCF: the actuator's ``gainprm[6]``);
+        0: the signed square. A share ``lin/(|a| + lin)`` of the force at ``a`` is then the linear term's.
     """
 
     Mpp: float
@@ -597,6 +609,8 @@ class RigParams:
     stiction_y: float = 0.0
     stribeck_p: float = 0.0
     stribeck_y: float = 0.0
+    lin_p: float = 0.0
+    lin_y: float = 0.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -778,6 +792,11 @@ def rig_params(model) -> RigParams:
     if any(r < 0 for r in revs):
         raise ModelFileError(f"a rotor's reverse thrust ratio (its third gainprm) must be >= 0 (0: 1), got {revs}")
     revs = [r if r > 0 else 1.0 for r in revs]
+    lins = [float(model.actuator_gainprm[ids[n], 6]) if mp == SIGNED_SQUARE else 0.0
+            for n, mp in zip(("Vp", "Vy"), maps)]  # fmt: skip
+    if not all(0.0 <= v < math.inf for v in lins):
+        raise ModelFileError(f"a rotor's thrust linear term (its seventh gainprm) must be finite and >= 0 V, got "
+                             f"{lins}")  # fmt: skip
     ripples = [tuple(float(v) for v in model.actuator_gainprm[ids[n], 3:6]) for n in ("Vp", "Vy")]
     for name, r, mp in zip(("Vp", "Vy"), ripples, maps):
         why = ripple_problem(*r, signed_square=mp == SIGNED_SQUARE)
@@ -817,6 +836,7 @@ def rig_params(model) -> RigParams:
         ripple_p=ripples[0][0], ripple_y=ripples[1][0], ripple_w_p=ripples[0][1], ripple_w_y=ripples[1][1],
         ripple_phase_p=ripples[0][2], ripple_phase_y=ripples[1][2],
         stiction_p=sticks[0][0], stiction_y=sticks[1][0], stribeck_p=sticks[0][1], stribeck_y=sticks[1][1],
+        lin_p=lins[0], lin_y=lins[1],
     )  # fmt: skip
 
 

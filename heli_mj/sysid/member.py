@@ -73,7 +73,7 @@ __all__ = ["FIT_WINDOW", "MAX_ITER", "MAX_LOG", "MEMBER_DEFAULT", "MEMBER_FREE",
 MEMBER_FREE: tuple[str, ...] = ("Mpp", "Jy", "Jc", "Bp", "By", "Fp", "Fy", "gain_p", "gain_y", "Kpy", "Kyp", "tau_p",
                                 "tau_y", "lz", "lx", "Kpp", "Kyy", "m", "g", "spin_p", "spin_y", "rev_p",
                                 "rev_y", "tilt", "creep_p", "creep_y", "ripple_p", "ripple_y", "stiction_p",
-                                "stiction_y")  # fmt: skip
+                                "stiction_y", "lin_p", "lin_y")  # fmt: skip
 """Parameters ``--params`` may free for a member."""
 MEMBER_DEFAULT: tuple[str, ...] = ("Mpp", "Bp", "By", "Fp", "Fy", "gain_p", "gain_y", "Kpy", "Kyp", "tau_p", "tau_y",
                                    "spin_p", "spin_y")  # fmt: skip
@@ -119,6 +119,10 @@ WHY_FIXED = {
     "member's joint has a Stribeck speed",
     "stiction_y": "none (the preset's; benchmarks/stiction_study.md: a sliding yaw friction under its level at rest "
     "predicts each set of closed loops' pooled yaw worse)",
+    "lin_p": "the preset's (0: the signed square): freed beside the defaults, the folds of the public Aero logs "
+    "take a linear term of a few volts and predict the left-out closed loops and free runs worse "
+    "(benchmarks/real_rig_thrust.md)",
+    "lin_y": "the preset's (0: the signed square; benchmarks/real_rig_thrust.md)",
     "tilt": "the preset's (0): only a large pitch swing with the yaw turning shows it, and closed loops alone "
     "take it the wrong way (benchmarks/real_rig_tilt.md); free it where the logs have such a swing",
 }
@@ -130,8 +134,9 @@ PLANAR = 1e-3
 """A member's beam is planar when twice its axial inertia is below this share of its pitch inertia about its centre
 of mass: a rigid beam then keeps ``Jc`` within that much of ``Mpp − m·r²``, and ``--params`` refuses to free it
 alone (it follows ``Mpp``)."""
-ZERO_START = {"Fp": 1e-4, "Fy": 1e-4, "stiction_p": 1e-4, "stiction_y": 1e-4}
-"""Start values (N·m) of parameters that are 0 in the member's MJCF: a log scale needs a non-zero start."""
+ZERO_START = {"Fp": 1e-4, "Fy": 1e-4, "stiction_p": 1e-4, "stiction_y": 1e-4, "lin_p": 1.0, "lin_y": 1.0}
+"""Start values of parameters that are 0 in the member's MJCF (frictions N·m, the thrusts' linear terms V): a log
+scale needs a non-zero start."""
 def offsets() -> dict[str, float]:
     """Parameters of either sign fitted as ``value + offset`` on the relative log scale: the beam's ``tilt`` (rad)
     inside ``±TILT_MAX`` as ``tilt + TILT_MAX`` (:data:`heli_mj.model.terms.TILT_MAX`: 0 in the preset is then a
