@@ -445,6 +445,45 @@ def test_the_stiction_figures_in_the_docs_are_the_committed_study():
             f"{1e3 * max(sticking):.3g})") in flat
 
 
+def test_the_thrust_term_figures_in_the_docs_are_the_committed_run():
+    """docs/identification.md's "A thrust with a linear term" against benchmarks/real_rig_thrust.json (the benchmark
+    with lin_p, lin_y freed beside the defaults) and the defaults' benchmarks/real_rig.json."""
+    from heli_mj.sysid.member import MEMBER_DEFAULT
+
+    flat = " ".join((ROOT / "docs" / "identification.md").read_text(encoding="utf-8").split())
+    lin, r = (json.loads((ROOT / "benchmarks" / f).read_text(encoding="utf-8"))
+              for f in ("real_rig_thrust.json", "real_rig.json"))  # fmt: skip
+    assert lin["settings"]["params"] == [*MEMBER_DEFAULT, "lin_p", "lin_y"] and "lin_p" not in MEMBER_DEFAULT
+    assert not lin["provisional"] and not lin["provenance"]["code_differs_from_commit"]
+
+    def span(values, fmt: str) -> str:
+        return f"{min(values):{fmt}}–{max(values):{fmt}}"
+
+    def mrad(v: float) -> str:
+        return f"{v * 1e3:.3g}"
+
+    took = [[f["params"][n] for f in lin["folds"]] for n in ("lin_p", "lin_y")]
+    assert f"the folds take {span(took[0], '.3g')} V on the main rotor and {span(took[1], '.3g')} V on the tail" in flat
+    rest = [g["closed_loop"]["settled_volts_mean"]["heli_mj"] for g in lin["logs"]
+            if g["log"].endswith(("/rft", "/srft"))]  # fmt: skip
+    rig = [g["closed_loop"]["settled_volts_mean"]["rig"] for g in lin["logs"] if g["log"].endswith(("/rft", "/srft"))]
+    assert (f"still rest at Vp {span([v[0] for v in rest], '.2f')} V and Vy {span([v[1] for v in rest], '.2f')} V"
+            in flat)  # fmt: skip
+    assert all(m[0] - w[0] > 1.0 and w[1] - m[1] > 1.5 for m, w in zip(rest, rig))  # still off the rig's pair
+    ours, base = (x["closed_loop"]["plants"]["heli_mj"] for x in (lin, r))
+    free, base_free = (x["summary"]["free_run_open_loop"]["heli_mj"] for x in (lin, r))
+    assert (f"left-out closed loops come out {mrad(ours['rms'][0])} / {mrad(ours['rms'][1])} mrad against "
+            f"{mrad(base['rms'][0])} / {mrad(base['rms'][1])} with the defaults (worst IAE "
+            f"{100 * ours['iae_worst'][0]:.0f} % / {100 * ours['iae_worst'][1]:.0f} % against "
+            f"{100 * base['iae_worst'][0]:.0f} % / {100 * base['iae_worst'][1]:.0f} %), the free runs "
+            f"{mrad(free[0])} / {mrad(free[1])} mrad against {mrad(base_free[0])} / {mrad(base_free[1])}") in flat
+    assert all(a > b for a, b in zip([*ours["rms"], *ours["iae_worst"], *free],
+                                     [*base["rms"], *base["iae_worst"], *base_free]))  # fmt: skip
+    pulse = [next(g for g in x["logs"] if g["log"] == "yaw-pulse")["heli_mj"]["window_rms"][1] for x in (lin, r)]
+    assert f"yaw pulse's windows improve ({mrad(pulse[0])} mrad against {mrad(pulse[1])})" in flat
+    assert pulse[0] < pulse[1]
+
+
 def test_the_friction_pull_figures_in_the_docs_are_the_committed_study():
     """docs/identification.md's "One log pulls the pitch friction" paragraph against benchmarks/friction_pull.json:
     the closed loops before the split pull the pitch friction up, their rest does not."""

@@ -785,18 +785,7 @@ def rig_params(model) -> RigParams:
         lo, hi = model.actuator_ctrlrange[a]
         if lo != -hi or not model.actuator_ctrllimited[a]:
             raise ModelFileError(f"actuator {name!r}: ctrlrange must be symmetric (-V_max V_max)")
-    spins = [float(model.actuator_gainprm[ids[n], 1]) if mp == SIGNED_SQUARE else 0.0
-             for n, mp in zip(("Vp", "Vy"), maps)]  # fmt: skip
-    revs = [float(model.actuator_gainprm[ids[n], 2]) if mp == SIGNED_SQUARE else 0.0
-            for n, mp in zip(("Vp", "Vy"), maps)]  # fmt: skip
-    if any(r < 0 for r in revs):
-        raise ModelFileError(f"a rotor's reverse thrust ratio (its third gainprm) must be >= 0 (0: 1), got {revs}")
-    revs = [r if r > 0 else 1.0 for r in revs]
-    lins = [float(model.actuator_gainprm[ids[n], 6]) if mp == SIGNED_SQUARE else 0.0
-            for n, mp in zip(("Vp", "Vy"), maps)]  # fmt: skip
-    if not all(0.0 <= v < math.inf for v in lins):
-        raise ModelFileError(f"a rotor's thrust linear term (its seventh gainprm) must be finite and >= 0 V, got "
-                             f"{lins}")  # fmt: skip
+    spins, revs, lins = _square_terms(model, ids, maps)
     ripples = [tuple(float(v) for v in model.actuator_gainprm[ids[n], 3:6]) for n in ("Vp", "Vy")]
     for name, r, mp in zip(("Vp", "Vy"), ripples, maps):
         why = ripple_problem(*r, signed_square=mp == SIGNED_SQUARE)
@@ -838,6 +827,23 @@ def rig_params(model) -> RigParams:
         stiction_p=sticks[0][0], stiction_y=sticks[1][0], stribeck_p=sticks[0][1], stribeck_y=sticks[1][1],
         lin_p=lins[0], lin_y=lins[1],
     )  # fmt: skip
+
+
+def _square_terms(model, ids, maps) -> tuple[list[float], list[float], list[float]]:
+    """Per rotor (pitch, yaw), what a signed-square rotor's ``gainprm`` holds besides its gain: the spin reaction
+    (``[1]``), the reverse thrust ratio (``[2]``; 0 read as 1) and the thrust's linear term (``[6]``); a linear
+    rotor's are 0, 1 and 0."""
+    sq = [mp == SIGNED_SQUARE for mp in maps]
+    gp = [model.actuator_gainprm[ids[n]] for n in ("Vp", "Vy")]
+    spins = [float(g[1]) if s else 0.0 for g, s in zip(gp, sq)]
+    revs = [float(g[2]) if s else 0.0 for g, s in zip(gp, sq)]
+    if any(r < 0 for r in revs):
+        raise ModelFileError(f"a rotor's reverse thrust ratio (its third gainprm) must be >= 0 (0: 1), got {revs}")
+    lins = [float(g[6]) if s else 0.0 for g, s in zip(gp, sq)]
+    if not all(0.0 <= v < math.inf for v in lins):
+        raise ModelFileError(f"a rotor's thrust linear term (its seventh gainprm) must be finite and >= 0 V, got "
+                             f"{lins}")  # fmt: skip
+    return spins, [r if r > 0 else 1.0 for r in revs], lins
 
 
 def ripple_of(p: RigParams, rotor: int) -> tuple[float, float, float]:

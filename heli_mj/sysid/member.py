@@ -120,8 +120,8 @@ WHY_FIXED = {
     "stiction_y": "none (the preset's; benchmarks/stiction_study.md: a sliding yaw friction under its level at rest "
     "predicts each set of closed loops' pooled yaw worse)",
     "lin_p": "the preset's (0: the signed square): freed beside the defaults, the folds of the public Aero logs "
-    "take a linear term of a few volts and predict the left-out closed loops and free runs worse "
-    "(benchmarks/real_rig_thrust.md)",
+    "disagree on it from fold to fold and predict the left-out closed loops and free runs worse "
+    "(benchmarks/real_rig_thrust.md); free it where your rotors' thrust is not a square of their speed",
     "lin_y": "the preset's (0: the signed square; benchmarks/real_rig_thrust.md)",
     "tilt": "the preset's (0): only a large pitch swing with the yaw turning shows it, and closed loops alone "
     "take it the wrong way (benchmarks/real_rig_tilt.md); free it where the logs have such a swing",

@@ -492,8 +492,8 @@ def not_rigid(p: RigParams, a_x: float) -> str | None:
         if not vals[n] > 0:
             return f"{n} = {vals[n]:.6g} must be > 0"
     for n in ("Bp", "By", "Fp", "Fy", "lin_p", "lin_y"):
-        if not vals[n] >= 0:
-            return f"{n} = {vals[n]:.6g} must be >= 0"
+        if not 0 <= vals[n] < math.inf:
+            return f"{n} = {vals[n]:.6g} must be finite and >= 0"
     jp = p.Jp_cm
     a_z = a_x + p.Jc
     tol = 1 - 1e-12

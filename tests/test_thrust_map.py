@@ -1,0 +1,162 @@
+"""A signed-square rotor's thrust with a linear term, ``gain·a·(|a| + c)``: MuJoCo, the twin, the written MJCF,
+the fit, and the model-based controllers' inversion of it (Python and the exported C)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from helpers import cli
+from test_export import assert_bit_equal, replay
+from test_rig import aero_session, aero_truth
+
+from heli_mj import controllers
+from heli_mj.apps import export as ex
+from heli_mj.apps import validate
+from heli_mj.errors import ModelFileError, ParameterError
+from heli_mj.model.kernels import RigTwin
+from heli_mj.model.mjcf import load_rig, rig_mjcf
+from heli_mj.model.params import apply_params, model_ids, rig_params
+from heli_mj.sim import runner
+from heli_mj.sim.scenario import resolve
+from heli_mj.sysid.results import member_xml, not_rigid
+
+
+def _member(tmp_path, name: str = "linear_term.xml", **changes):
+    p = dataclasses.replace(rig_params(load_rig(rig_mjcf("aero"))), **changes)
+    path = tmp_path / name
+    path.write_text(member_xml(p, rig_mjcf("aero")), encoding="utf-8")
+    return p, path
+
+
+def test_a_linear_term_in_mujoco_the_twin_and_the_written_mjcf(tmp_path):
+    """The written MJCF reads the terms back; MuJoCo's gain callback and the twin give the same motion
+    (``validate`` to round-off, its integration order kept: the map is as smooth as the signed square); and by
+    hand, a rotor's state at ±10 V gives ``gain·10·(10 + c)`` forwards and ``rev`` of it backwards."""
+    p, path = _member(tmp_path, lin_p=2.5, lin_y=6.0, rev_p=0.7)
+    back = rig_params(load_rig(path))
+    assert (back.lin_p, back.lin_y, back.rev_p) == (2.5, 6.0, 0.7)
+    report = validate.run_member(path, duration=1.0, label="linear term")
+    assert report.ok, report.table()
+    traj = [r for r in report.rows if "twin" in r.check and "order" not in r.check]
+    assert traj and max(max(r.pitch, r.yaw) for r in traj) < 1e-12, report.table()
+
+    twin = RigTwin(dataclasses.replace(p, ripple_p=0.0, ripple_y=0.0))  # the preset's ripple aside
+
+    def pitch_acc(a_p, a_y):
+        x = np.array([[0.0, 0.0, 0.0, 0.0, a_p, a_y]])
+        return twin.derivative(x, np.array([[a_p, a_y]]), t=0.0)[0, 1]  # volts at the state: no spin reaction
+
+    ahead, behind = pitch_acc(10.0, 0.0), pitch_acc(-10.0, 0.0)
+    assert ahead == pytest.approx(p.Kpp * p.gain_p * 10.0 * 12.5 / p.Mpp, rel=1e-12)
+    assert behind == pytest.approx(-0.7 * ahead, rel=1e-12)
+    assert pitch_acc(0.0, 4.0) == pytest.approx(p.Kpy * p.gain_y * 4.0 * 10.0 / p.Mpp, rel=1e-12)
+
+    # MuJoCo's actuator force itself: gainprm[0]·act·(|act| + gainprm[6])
+    model = load_rig(path)
+    data = mujoco.MjData(model)
+    ids = model_ids(model)
+    data.act[model.actuator_actadr[ids["Vp"]]] = 3.0
+    data.act[model.actuator_actadr[ids["Vy"]]] = -2.0
+    mujoco.mj_forward(model, data)
+    g = model.actuator_gainprm
+    assert data.actuator_force[ids["Vp"]] == pytest.approx(g[ids["Vp"], 0] * 3.0 * 5.5, rel=1e-14)
+    assert data.actuator_force[ids["Vy"]] == pytest.approx(-g[ids["Vy"], 0] * 2.0 * 8.0, rel=1e-14)
+
+
+def test_without_it_the_member_and_its_file_are_the_signed_squares():
+    """0, the preset's: nothing is written for it and the twin's force is the signed square's to the bit."""
+    base = rig_params(load_rig(rig_mjcf("aero")))
+    assert (base.lin_p, base.lin_y) == (0.0, 0.0)
+    text = member_xml(base, rig_mjcf("aero"))
+    gains = [ln.split('gainprm="')[1].split('"')[0].split() for ln in text.splitlines() if 'gainprm="' in ln]
+    assert [len(g) for g in gains] == [6, 6]  # the gain, the spin, the reverse ratio and the ripple: no seventh
+    x = np.array([[0.1, 0.2, 0.3, 0.4, 7.3, -5.1]])
+    u = np.array([[9.0, -3.0]])
+    one = RigTwin(base).derivative(x, u, t=0.5)
+    two = RigTwin(dataclasses.replace(base, lin_p=0.0, lin_y=-0.0)).derivative(x, u, t=0.5)
+    assert np.array_equal(one, two)
+
+
+@pytest.mark.parametrize("bad", [-0.5, math.inf, math.nan])
+def test_a_term_no_rotor_can_have_is_refused_in_one_line(tmp_path, bad):
+    """Negative, infinite or NaN: refused where it is written into a model and where a file holds it, named, and
+    outside what the fit may try."""
+    base = rig_params(load_rig(rig_mjcf("aero")))
+    with pytest.raises(ParameterError, match=r"'Vy'.*linear term \(lin\) must be finite and >= 0 V"):
+        apply_params(load_rig(rig_mjcf("aero")), dataclasses.replace(base, lin_y=bad))
+    assert "lin_p" in (not_rigid(dataclasses.replace(base, lin_p=bad), 1e-6) or "")
+    text = rig_mjcf("aero").read_text(encoding="utf-8")
+    old = 'gainprm="0.00038060114399999996 0.00043450000000000004 1 1e-05 208.56 1"'
+    assert text.count(old) == 1
+    path = tmp_path / "bad.xml"
+    path.write_text(text.replace(old, old[:-1] + f' {bad}"'), encoding="utf-8")
+    with pytest.raises(ModelFileError, match="seventh gainprm"):
+        rig_params(load_rig(path))
+
+
+def test_a_linear_rotor_has_no_such_term():
+    thesis = rig_params(load_rig(rig_mjcf("thesis")))
+    with pytest.raises(ParameterError, match="needs a signed-square rotor"):
+        apply_params(load_rig(rig_mjcf("thesis")), dataclasses.replace(thesis, lin_p=1.0))
+
+
+def test_the_fit_recovers_it_when_freed_and_holds_it_by_default():
+    """Noise-free sessions of a member with the terms: freed beside the defaults (from 1 V, the preset's 0 having
+    no log scale) the fit finds them and every default to 1e-6; not freed, the report says why it is held."""
+    from heli_mj.sysid.member import MEMBER_DEFAULT, identify_member
+
+    truth = dataclasses.replace(aero_truth(), lin_p=1.5, lin_y=4.0)
+    logs = [aero_session(truth, seed) for seed in (1, 2)]
+    res = identify_member(logs, rig_mjcf("aero"), params=(*MEMBER_DEFAULT, "lin_p", "lin_y"))
+    assert res.ok, res.table()
+    for n in (*MEMBER_DEFAULT, "lin_p", "lin_y"):
+        assert getattr(res.params, n) == pytest.approx(getattr(truth, n), rel=1e-6), n
+    held = identify_member(logs[:1], rig_mjcf("aero"), max_iter=1)
+    assert "lin_p" in held.fixed and "real_rig_thrust.md" in held.fixed["lin_p"]
+
+
+def test_the_controllers_invert_the_map():
+    """``rotor_volts`` undoes ``G·V·(|V| + c)`` to round-off over six decades of force either way, and at c = 0
+    gives the signed square's ``sign(F)·sqrt(|F|/G)`` to the bit."""
+    from heli_mj.controllers.base import nominal_vector, rotor_volts
+
+    base = rig_params(load_rig(rig_mjcf("aero")))
+    p = dataclasses.replace(base, lin_p=2.5, lin_y=6.0)
+    nom, nom0 = nominal_vector(p, True), nominal_vector(base, True)
+    for f in (*np.geomspace(1e-9, 1e-3, 13), 0.0):
+        for sign in (1.0, -1.0):
+            v0, v1 = rotor_volts(sign * f, -sign * f, nom)
+            assert p.gain_p * v0 * (abs(v0) + 2.5) == pytest.approx(sign * f, rel=1e-13, abs=1e-300)
+            assert p.gain_y * v1 * (abs(v1) + 6.0) == pytest.approx(-sign * f, rel=1e-13, abs=1e-300)
+            w0, _ = rotor_volts(sign * f, 0.0, nom0)
+            assert w0 == math.copysign(math.sqrt(f / base.gain_p), sign * f)
+
+
+@pytest.mark.parametrize("name", ["fsmc", "pid"])
+def test_the_exported_c_inverts_it_as_the_run_does(name, tmp_path):
+    """A member with the terms: the exported C holds them and gives the run's volts bit for bit."""
+    p, path = _member(tmp_path, lin_p=2.5, lin_y=6.0)
+    ex.export(name, tmp_path / "out", scenario="aero_sine", mjcf=path)
+    setup = resolve(resolve("aero_sine", mjcf=path).scenario.replace(duration=2.0))
+    assert (setup.nominal.lin_p, setup.nominal.lin_y) == (2.5, 6.0)
+    run = runner.run(setup, controllers.make_controller(name, scenario=setup))
+    assert np.abs(run.volts).max() > 1.0
+    assert_bit_equal(replay(tmp_path / "out", setup, run), run.volts[:, 0, :])
+    source = (tmp_path / "out" / "heli_ctrl.c").read_text(encoding="utf-8")
+    assert "NOM_LINY" in source and "square_root_volts" in source
+
+
+def test_identify_frees_it_on_the_command_line(tmp_path):
+    from heli_mj.sysid.logs import write_log
+
+    truth = dataclasses.replace(aero_truth(), lin_y=3.0)
+    write_log(tmp_path / "s.csv", aero_session(truth, 3, duration=8.0))
+    out = cli("identify", "--rig", "aero", tmp_path / "s.csv", "--params", "+lin_y", "--out", tmp_path / "cal",
+              "--quiet", cwd=tmp_path)  # fmt: skip
+    assert out.returncode == 0, out.stdout + out.stderr
+    back = rig_params(load_rig(tmp_path / "cal" / "aero_identified.xml"))
+    assert back.lin_y == pytest.approx(3.0, rel=1e-6) and back.lin_p == 0.0
