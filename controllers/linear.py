@@ -268,7 +268,8 @@ class LQR(Controller):
             return None
         if SIGNED_SQUARE in (nominal.map_p, nominal.map_y):
             return ("lqr cannot run on this rig: its gain comes from a linearisation about a trim at rest, where a "
-                    "signed-square rotor's thrust has no slope (the linear model has no input)")  # fmt: skip
+                    "signed-square rotor's thrust has no slope (the linear model has no input; with a linear term "
+                    "it has, but the linearisation writes the thesis record, which has no such rotor)")  # fmt: skip
         return "lqr takes the thesis rig's model for now: its linearisation writes the thesis record into the MJCF"
 
     @classmethod

@@ -464,6 +464,11 @@ def test_the_thrust_term_figures_in_the_docs_are_the_committed_run():
 
     took = [[f["params"][n] for f in lin["folds"]] for n in ("lin_p", "lin_y")]
     assert f"the folds take {span(took[0], '.3g')} V on the main rotor and {span(took[1], '.3g')} V on the tail" in flat
+    pairs = ((lin, "lin_p"), (lin, "lin_y"), (lin, "gain_p"), (r, "gain_p"))
+    weak = [sum(n in f["not_identifiable"] for f in x["folds"]) for x, n in pairs]
+    assert weak[:2] == [len(lin["folds"])] * 2 and weak[3] == 0
+    assert (f"weakly determined in all {weak[0]} folds (and with them the main rotor's thrust per V² in {weak[2]}, "
+            "which the defaults determine in every fold)") in flat  # fmt: skip
     rest = [g["closed_loop"]["settled_volts_mean"]["heli_mj"] for g in lin["logs"]
             if g["log"].endswith(("/rft", "/srft"))]  # fmt: skip
     rig = [g["closed_loop"]["settled_volts_mean"]["rig"] for g in lin["logs"] if g["log"].endswith(("/rft", "/srft"))]

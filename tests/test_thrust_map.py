@@ -68,17 +68,22 @@ def test_a_linear_term_in_mujoco_the_twin_and_the_written_mjcf(tmp_path):
 
 
 def test_without_it_the_member_and_its_file_are_the_signed_squares():
-    """0, the preset's: nothing is written for it and the twin's force is the signed square's to the bit."""
+    """0, the preset's: nothing is written for it, the twin's force is the signed square's (by hand), and the
+    controllers' nominal model ends in two zeros after the entries it had."""
+    from heli_mj.controllers.base import NOM_LINP, NOMINAL_SIZE, nominal_vector
+
     base = rig_params(load_rig(rig_mjcf("aero")))
     assert (base.lin_p, base.lin_y) == (0.0, 0.0)
     text = member_xml(base, rig_mjcf("aero"))
     gains = [ln.split('gainprm="')[1].split('"')[0].split() for ln in text.splitlines() if 'gainprm="' in ln]
     assert [len(g) for g in gains] == [6, 6]  # the gain, the spin, the reverse ratio and the ripple: no seventh
-    x = np.array([[0.1, 0.2, 0.3, 0.4, 7.3, -5.1]])
-    u = np.array([[9.0, -3.0]])
-    one = RigTwin(base).derivative(x, u, t=0.5)
-    two = RigTwin(dataclasses.replace(base, lin_p=0.0, lin_y=-0.0)).derivative(x, u, t=0.5)
-    assert np.array_equal(one, two)
+    calm = dataclasses.replace(base, ripple_p=0.0, ripple_y=0.0)
+    for a_p, a_y in ((7.3, 0.0), (-5.1, 0.0), (0.0, 6.2), (0.0, -4.4)):
+        acc = RigTwin(calm).derivative(np.array([[0.0, 0.0, 0.0, 0.0, a_p, a_y]]), np.array([[a_p, a_y]]), t=0.0)
+        want = (calm.Kpp * calm.gain_p * a_p * abs(a_p) + calm.Kpy * calm.gain_y * a_y * abs(a_y)) / calm.Mpp
+        assert acc[0, 1] == pytest.approx(want, rel=1e-14, abs=1e-300), (a_p, a_y)
+    nom = nominal_vector(base, True)
+    assert (NOM_LINP, NOMINAL_SIZE, len(nom)) == (22, 24, 24) and nom[22] == nom[23] == 0.0
 
 
 @pytest.mark.parametrize("bad", [-0.5, math.inf, math.nan])
@@ -122,18 +127,22 @@ def test_the_fit_recovers_it_when_freed_and_holds_it_by_default():
 def test_the_controllers_invert_the_map():
     """``rotor_volts`` undoes ``G·V·(|V| + c)`` to round-off over six decades of force either way, and at c = 0
     gives the signed square's ``sign(F)·sqrt(|F|/G)`` to the bit."""
-    from heli_mj.controllers.base import nominal_vector, rotor_volts
+    from heli_mj.controllers.base import level_input_matrix, nominal_vector, rotor_volts
 
     base = rig_params(load_rig(rig_mjcf("aero")))
     p = dataclasses.replace(base, lin_p=2.5, lin_y=6.0)
     nom, nom0 = nominal_vector(p, True), nominal_vector(base, True)
-    for f in (*np.geomspace(1e-9, 1e-3, 13), 0.0):
+    for f in (*np.geomspace(1e-12, 1e3, 31), 0.0):  # the Aero's rotors give about 0.24 N at 24 V
         for sign in (1.0, -1.0):
             v0, v1 = rotor_volts(sign * f, -sign * f, nom)
             assert p.gain_p * v0 * (abs(v0) + 2.5) == pytest.approx(sign * f, rel=1e-13, abs=1e-300)
             assert p.gain_y * v1 * (abs(v1) + 6.0) == pytest.approx(-sign * f, rel=1e-13, abs=1e-300)
             w0, _ = rotor_volts(sign * f, 0.0, nom0)
             assert w0 == math.copysign(math.sqrt(f / base.gain_p), sign * f)
+    # the force at full voltage (the PID's anti-windup clamp): G·V·(V + c)
+    _, f_max = level_input_matrix(nom)
+    assert f_max == pytest.approx([p.gain_p * 24.0 * 26.5, p.gain_y * 24.0 * 30.0], rel=1e-15)
+    assert level_input_matrix(nom0)[1] == pytest.approx([base.gain_p * 576.0, base.gain_y * 576.0], rel=1e-15)
 
 
 @pytest.mark.parametrize("name", ["fsmc", "pid"])
