@@ -169,3 +169,22 @@ def test_identify_frees_it_on_the_command_line(tmp_path):
     assert out.returncode == 0, out.stdout + out.stderr
     back = rig_params(load_rig(tmp_path / "cal" / "aero_identified.xml"))
     assert back.lin_y == pytest.approx(3.0, rel=1e-6) and back.lin_p == 0.0
+
+
+def test_a_monte_carlo_campaign_perturbs_the_terms_and_leaves_the_earlier_factors_as_they_were(monkeypatch):
+    """A member with the terms has them perturbed like its gains; the preset's 0 stays 0; and the two names,
+    appended to the perturbed parameters, are drawn after the others from each environment's stream, so every
+    earlier factor of a campaign is what it was before them."""
+    from heli_mj.apps import montecarlo as mc
+
+    base = rig_params(load_rig(rig_mjcf("aero")))
+    p = dataclasses.replace(base, lin_p=2.0, lin_y=5.0)
+    assert mc.RIG_PERTURBED[-2:] == ("lin_p", "lin_y")
+    factors, plants, _ = mc.perturb(p, 0.2, 3, 0, 6)
+    for f, q in zip(factors, plants):
+        assert (q.lin_p, q.lin_y) == pytest.approx((2.0 * f[-2], 5.0 * f[-1]), rel=1e-15)
+    assert len({q.lin_y for q in plants}) == 6 and np.all(np.abs(factors - 1) <= 0.2)
+    assert all((q.lin_p, q.lin_y) == (0.0, 0.0) for q in mc.perturb(base, 0.2, 3, 0, 6)[1])
+    monkeypatch.setattr(mc, "RIG_PERTURBED", mc.RIG_PERTURBED[:-2])
+    before, _, _ = mc.perturb(p, 0.2, 3, 0, 6)
+    assert np.array_equal(before, factors[:, :-2])

@@ -38,11 +38,13 @@ from heli_mj.sim.scenario import ResolvedScenario, Scenario, resolve
 PERTURBED = ("m", "l_cm", "Jp", "Jy", "Bp", "By", "Kpp", "Kyy", "Kpy", "Kyp")
 """The thesis record's perturbed parameters."""
 RIG_PERTURBED = ("m", "lz", "Mpp", "Jy", "Bp", "By", "Fp", "Fy", "Kpp", "Kyy", "Kpy", "Kyp", "gain_p", "gain_y",
-                 "tau_p", "tau_y", "spin_p", "spin_y")  # fmt: skip
-"""A family member's (:class:`~heli_mj.model.RigParams`): its rigid body, friction, torque map, thrust maps and rotor
-lags. ``Jc``, the beam's inertia about its normal less that about its axis, takes ``Mpp``'s factor (the beam's
-inertias about the pitch axis and its normal scale together, which keeps the inertia physical); a parameter
-that is 0 (``lx`` and ``Fp`` on the Aero) stays 0."""
+                 "tau_p", "tau_y", "spin_p", "spin_y", "lin_p", "lin_y")  # fmt: skip
+"""A family member's (:class:`~heli_mj.model.RigParams`): its rigid body, friction, torque map, thrust maps (their
+gains and linear terms) and rotor lags. ``Jc``, the beam's inertia about its normal less that about its axis, takes
+``Mpp``'s factor (the beam's inertias about the pitch axis and its normal scale together, which keeps the inertia
+physical); a parameter that is 0 (``lx`` and ``Fp`` on the Aero, the linear terms on the shipped rigs) stays 0.
+Each environment draws its factors in this order from its own stream, so the last two, added with the linear
+terms, left every earlier factor as it was."""
 
 
 def perturbed_names(base: HeliParams | RigParams) -> tuple[str, ...]:
