@@ -435,6 +435,29 @@ def closed_loop_summary(records: list[dict], plants: tuple[str, ...] = ("heli_mj
     return out
 
 
+def command(settings: dict) -> str:
+    """The command line that runs a result's ``settings`` again: the options that differ from their defaults."""
+    from heli_mj.sysid.member import FIT_WINDOW, MAX_ITER, MEMBER_DEFAULT, freed
+    from heli_mj.sysid.predict import WINDOW
+
+    words = ["python benchmarks/bench_real_rig.py --data DIR"]
+    params = tuple(settings.get("params") or MEMBER_DEFAULT)
+    if params != MEMBER_DEFAULT:  # the shortest of --params' forms that reads back to these
+        more = "+" + ",".join(n for n in params if n not in MEMBER_DEFAULT)
+        less = "-" + ",".join(n for n in MEMBER_DEFAULT if n not in params)
+        spec = next(s for s in (more, less, ",".join(params)) if freed(s) == params)
+        words.append(f"--params={spec}" if spec[0] == "-" else f"--params {spec}")
+    if settings.get("mjcf", "aero.xml") != "aero.xml":
+        words.append(f"--mjcf {settings['mjcf']}")
+    for option, key, default in (("--window", "window_s", WINDOW), ("--fit-window", "fit_window_s", FIT_WINDOW),
+                                 ("--max-iter", "max_iter", MAX_ITER), ("--window-states", "window_states", "auto")):
+        if settings.get(key, default) != default:
+            words.append(f"{option} {settings[key]:g}" if isinstance(default, float) else f"{option} {settings[key]}")
+    if settings.get("ripple") is False:
+        words.append("--no-ripple")
+    return " ".join(words)
+
+
 def render(r: dict) -> str:
     def mrad(v):
         return "—" if v is None else f"{1e3 * v:.3g}"
@@ -445,7 +468,7 @@ def render(r: dict) -> str:
     lines = [
         "# Prediction on a real rig's logs the fit never saw (Quanser Aero)",
         "",
-        f"`python benchmarks/bench_real_rig.py --data DIR` ({r['date']}, commit {r['commit']}, {r['machine']['cpu']}, "
+        f"`{command(r['settings'])}` ({r['date']}, commit {r['commit']}, {r['machine']['cpu']}, "
         f"{r['machine']['cpus']} CPUs, MuJoCo {r['machine']['mujoco']}; {r['seconds']:.0f} s in all). Data: "
         f"{r['data']['logs']} logs of a real Quanser Aero from `{r['data']['source']}` (no licence: read in place, "
         "not copied). Leave one experiment out: calibrate `mjcf/aero.xml` on the others, predict its logs; the "
@@ -612,13 +635,17 @@ def repeat_lines(r: dict) -> list[str]:
 
 def add_arguments(ap) -> None:
     from heli_mj.argtypes import positive_int, seconds
+    from heli_mj.sysid.member import MAX_ITER
+    from heli_mj.sysid.predict import WINDOW
 
     ap.add_argument("--no-ripple", dest="ripple", action="store_false",
                     help="keep the member's torque ripple in every fold (default: a closed-loop fold's own closed "
                          "loops choose it, ripple_study.py's grid)")  # fmt: skip
     ap.add_argument("--data", required=False, help="the folder of Quanser Aero logs with log.toml manifests")
-    ap.add_argument("--window", type=seconds, default=1.0, help="the predictions' window length, s (default 1)")
-    ap.add_argument("--max-iter", type=positive_int, default=60, help="largest number of fit iterations (default 60)")
+    ap.add_argument("--window", type=seconds, default=WINDOW,
+                    help=f"the predictions' window length, s (default {WINDOW:g})")
+    ap.add_argument("--max-iter", type=positive_int, default=MAX_ITER,
+                    help=f"largest number of fit iterations (default {MAX_ITER})")
     ap.add_argument("--fit-window", type=seconds, default=None,
                     help="the fit's window, s (default: identify --rig's, heli_mj.sysid.member.FIT_WINDOW)")
     ap.add_argument("--mjcf", default=None, help="the member MJCF the folds calibrate (default mjcf/aero.xml)")

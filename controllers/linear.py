@@ -267,9 +267,9 @@ class LQR(Controller):
         if not isinstance(nominal, RigParams):
             return None
         if SIGNED_SQUARE in (nominal.map_p, nominal.map_y):
-            return ("lqr cannot run on this rig: its gain comes from a linearisation about a trim at rest, where a "
-                    "signed-square rotor's thrust has no slope (the linear model has no input; with a linear term "
-                    "it has, but the linearisation writes the thesis record, which has no such rotor)")  # fmt: skip
+            return ("lqr cannot run on this rig: its gain comes from a linearisation about a trim at rest, which "
+                    "writes the thesis record, whose rotors are linear, into the MJCF (and a signed-square rotor's "
+                    "thrust has no slope at rest: the linear model would have no input)")  # fmt: skip
         return "lqr takes the thesis rig's model for now: its linearisation writes the thesis record into the MJCF"
 
     @classmethod

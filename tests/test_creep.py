@@ -361,3 +361,30 @@ def test_the_real_rig_benchmark_measures_a_loop_at_rest_from_its_references_last
     volts[-1, 1] = np.nan  # a run that diverged
     assert bench.volts_mean(volts, k)[1] is None and bench.volts_sd(volts, k)[1] is None
     assert bench.volts_mean(volts, np.zeros(3000, bool)) == [None, None]
+
+
+def test_the_real_rig_reports_command_runs_its_settings_again():
+    """``bench_real_rig.command``: the options a result's settings took besides the defaults, in the forms the
+    script's own parser reads back to the same settings; the committed results' reports begin with it."""
+    import json
+    from pathlib import Path
+
+    from heli_mj.sysid.member import MEMBER_DEFAULT, freed
+
+    bench = _benchmark_module("bench_real_rig")
+    assert bench.command({"params": list(MEMBER_DEFAULT), "mjcf": "aero.xml"}) == (
+        "python benchmarks/bench_real_rig.py --data DIR")
+    cases = {"--params +lin_p,lin_y": (*MEMBER_DEFAULT, "lin_p", "lin_y"),
+             "--params=-Kyp": tuple(n for n in MEMBER_DEFAULT if n != "Kyp"),
+             "--params Kyp,Mpp": ("Kyp", "Mpp")}  # fmt: skip
+    for words, params in cases.items():
+        line = bench.command({"params": list(params)})
+        assert line.endswith(words), line
+        assert freed(words.split("params", 1)[1].lstrip("= ")) == params  # the script's own reading of it
+    line = bench.command({"fit_window_s": 1.0, "max_iter": 25, "window_states": "free", "ripple": False,
+                          "mjcf": "other.xml", "window_s": 2.0})  # fmt: skip
+    assert line.endswith("--mjcf other.xml --window 2 --fit-window 1 --max-iter 25 --window-states free --no-ripple")
+    root = Path(__file__).resolve().parents[1] / "benchmarks"
+    for name in ("real_rig", "real_rig_thrust"):
+        result = json.loads((root / f"{name}.json").read_text(encoding="utf-8"))
+        assert f"`{bench.command(result['settings'])}` (" in (root / f"{name}.md").read_text(encoding="utf-8")

@@ -91,15 +91,15 @@ def test_a_term_no_rotor_can_have_is_refused_in_one_line(tmp_path, bad):
     """Negative, infinite or NaN: refused where it is written into a model and where a file holds it, named, and
     outside what the fit may try."""
     base = rig_params(load_rig(rig_mjcf("aero")))
-    with pytest.raises(ParameterError, match=r"'Vy'.*linear term \(lin\) must be finite and >= 0 V"):
+    with pytest.raises(ParameterError, match=r"'Vy' \(lin_y\): the thrust's linear term .* must be finite and >= 0 V"):
         apply_params(load_rig(rig_mjcf("aero")), dataclasses.replace(base, lin_y=bad))
     assert "lin_p" in (not_rigid(dataclasses.replace(base, lin_p=bad), 1e-6) or "")
-    text = rig_mjcf("aero").read_text(encoding="utf-8")
-    old = 'gainprm="0.00038060114399999996 0.00043450000000000004 1 1e-05 208.56 1"'
-    assert text.count(old) == 1
+    _, good = _member(tmp_path, lin_y=1.25)  # the written file's seventh gainprm value, then made bad
+    text = good.read_text(encoding="utf-8")
+    assert text.count(' 1.25"') == 1
     path = tmp_path / "bad.xml"
-    path.write_text(text.replace(old, old[:-1] + f' {bad}"'), encoding="utf-8")
-    with pytest.raises(ModelFileError, match="seventh gainprm"):
+    path.write_text(text.replace(' 1.25"', f' {bad}"'), encoding="utf-8")
+    with pytest.raises(ModelFileError, match=r"'Vy': the thrust's linear term \(gainprm\[6\]\)"):
         rig_params(load_rig(path))
 
 

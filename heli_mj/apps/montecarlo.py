@@ -43,8 +43,8 @@ RIG_PERTURBED = ("m", "lz", "Mpp", "Jy", "Bp", "By", "Fp", "Fy", "Kpp", "Kyy", "
 gains and linear terms) and rotor lags. ``Jc``, the beam's inertia about its normal less that about its axis, takes
 ``Mpp``'s factor (the beam's inertias about the pitch axis and its normal scale together, which keeps the inertia
 physical); a parameter that is 0 (``lx`` and ``Fp`` on the Aero, the linear terms on the shipped rigs) stays 0.
-Each environment draws its factors in this order from its own stream, so the last two, added with the linear
-terms, left every earlier factor as it was."""
+Each environment draws its factors in this order from its own stream: a name appended here leaves every earlier
+factor of a campaign as it was."""
 
 
 def perturbed_names(base: HeliParams | RigParams) -> tuple[str, ...]:

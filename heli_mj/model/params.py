@@ -29,6 +29,7 @@ from heli_mj.model.terms import (
     TILT_MAX,
     TILT_ROUND_OFF,
     joint_stiction,
+    linear_term_problem,
     ripple_problem,
     stiction_problem,
 )
@@ -442,18 +443,16 @@ def _rig_writes(model: mujoco.MjModel, p: "RigParams") -> Iterator[FieldWrite]:
             if not rev > 0:
                 raise ParameterError(f"actuator {name!r}: the reverse thrust ratio must be > 0, got {rev}")
             yield "actuator_gainprm", (act, 2), rev
-            lin = p.lin_p if col == 0 else p.lin_y
-            if not 0.0 <= lin < math.inf:
-                raise ParameterError(f"actuator {name!r}: the thrust's linear term (lin) must be finite and >= 0 V, "
-                                     f"got {lin}")  # fmt: skip
-            yield "actuator_gainprm", (act, 6), lin
             for k, v in enumerate(ripple_of(p, col)):  # the rotor's torque ripple (gainprm[3:6])
                 yield "actuator_gainprm", (act, 3 + k), v
         else:
             ripple_of(p, col)  # a linear rotor has none
-            if (p.lin_p if col == 0 else p.lin_y) != 0.0:
-                raise ParameterError(f"actuator {name!r}: a linear term of the thrust (lin) needs a signed-square "
-                                     "rotor (gaintype user); a linear rotor's force is gain·V")  # fmt: skip
+        lin = p.lin_p if col == 0 else p.lin_y
+        why = linear_term_problem(lin, signed_square=sq == SIGNED_SQUARE)
+        if why is not None:
+            raise ParameterError(f"actuator {name!r} (lin_{'py'[col]}): {why}")
+        if sq == SIGNED_SQUARE:
+            yield "actuator_gainprm", (act, 6), lin
         if tau != tau_old:
             if tau_old == 0.0 or tau == 0.0:
                 raise ParameterError(f"actuator {name!r}: a motor lag is the model's structure (dyntype), not writable")
@@ -840,9 +839,10 @@ def _square_terms(model, ids, maps) -> tuple[list[float], list[float], list[floa
     if any(r < 0 for r in revs):
         raise ModelFileError(f"a rotor's reverse thrust ratio (its third gainprm) must be >= 0 (0: 1), got {revs}")
     lins = [float(g[6]) if s else 0.0 for g, s in zip(gp, sq)]
-    if not all(0.0 <= v < math.inf for v in lins):
-        raise ModelFileError(f"a rotor's thrust linear term (its seventh gainprm) must be finite and >= 0 V, got "
-                             f"{lins}")  # fmt: skip
+    for name, c in zip(("Vp", "Vy"), lins):
+        why = linear_term_problem(c)
+        if why is not None:
+            raise ModelFileError(f"actuator {name!r}: {why}")
     return spins, [r if r > 0 else 1.0 for r in revs], lins
 
 

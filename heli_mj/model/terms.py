@@ -19,6 +19,16 @@ RIPPLE_FIELDS = (*RIPPLES, "ripple_w_p", "ripple_w_y", "ripple_phase_p", "ripple
 """Every field of the rotors' torque ripple: amplitudes, frequencies, phases."""
 
 
+def linear_term_problem(c: float, *, signed_square: bool = True) -> str | None:
+    """Why a thrust's linear term ``c`` (V, ``gainprm[6]``) is none the family's rotors can have (None: it can):
+    finite and >= 0 on a signed-square rotor, 0 on a linear one (its force is ``gain·V``)."""
+    if not signed_square:
+        return None if c == 0.0 else f"a linear term of the thrust (gainprm[6]) needs a signed-square rotor, got {c:g}"
+    if not 0.0 <= c < math.inf:
+        return f"the thrust's linear term (gainprm[6]) must be finite and >= 0 V, got {c:g}"
+    return None
+
+
 def ripple_problem(amplitude: float, frequency: float, phase: float, *, signed_square: bool = True) -> str | None:
     """Why a torque ripple is none the family's rotors can have (None: it can): every value finite, the amplitude
     (N·m/V²) ≥ 0, and a frequency > 0 rad/s wherever the amplitude is not 0; a rotor that is not a signed square
