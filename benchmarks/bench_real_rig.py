@@ -47,6 +47,7 @@ OPEN_LOOP = {"pitch-impulse": 0, "yaw-pulse": 1}  # experiment → the axis its 
 CLOSED_LOOP = ("closed-loop-nominal", "closed-loop-added-mass")  # experiments whose logs name their controller
 EXAMPLE = HERE.parent / "examples" / "aero_double_integrator.py"  # the logs' controllers, as heli-mj controllers
 COUNTS = (2048, 4096)  # the Aero's encoders, pitch and yaw (the data set's README: 2π/2048, 2π/4096 rad a count)
+ENSEMBLE = 16  # start states per closed loop: the log's first and 15 within half a count of it (--ensemble)
 
 
 def author_accel(x: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -115,36 +116,42 @@ def author_predict(lg, window: float) -> dict:
     return out
 
 
-def author_closed_loop(lg, controller: str):
+def author_closed_loop(lg, controller: str, ensemble: int = 1, seed: int = 0):
     """The log's own ``controller`` against the author's model (RK4 at 1 ms), with the closed-loop prediction's
-    reference, encoders, filter and limits (:func:`heli_mj.sysid.closed_loop.predict_closed_loop` on MuJoCo)."""
+    reference, encoders, filter, limits and ensemble of start states (:func:`heli_mj.sysid.closed_loop.
+    predict_closed_loop` on MuJoCo, :func:`heli_mj.sysid.closed_loop.ensemble_starts`)."""
     from heli_mj import controllers
     from heli_mj.model.mjcf import rig_mjcf
     from heli_mj.sim.sensors import Sensors
-    from heli_mj.sysid.closed_loop import ClosedLoop, closed_loop_setup, log_reference, replay_volts
+    from heli_mj.sysid.closed_loop import ClosedLoop, closed_loop_setup, ensemble_starts, log_reference, replay_volts
 
     setup = closed_loop_setup(lg, mjcf=rig_mjcf("aero"), encoder_counts=COUNTS)  # the controller's side only
     ctrl = controllers.make_controller(controller, scenario=setup)
-    ctrl.reset(1)
+    ctrl.reset(ensemble)
     ref = log_reference(lg)
-    sensors = Sensors(setup.scenario.sensors, 1, setup.control_dt)
-    x = np.array([setup.scenario.initial_state], dtype=float)
+    sensors = Sensors(setup.scenario.sensors, ensemble, setup.control_dt)
+    x = ensemble_starts(setup.scenario.initial_state, setup.scenario.sensors.counts, ensemble, seed)
     n_sub = max(1, math.ceil(lg.period / 1e-3 - 1e-9))
     h = lg.period / n_sub
     t = setup.times()
-    pred, volts = np.empty((lg.n, 2)), np.empty((lg.n, 2))
+    pred, volts = np.empty((lg.n, ensemble, 2)), np.empty((lg.n, ensemble, 2))
     with np.errstate(all="ignore"):
         for k in range(lg.n):
             q, qd = sensors.measure(x[:, 0::2], x[:, 1::2])
-            pred[k] = q[0]
+            pred[k] = q
             v = np.clip(ctrl(t[k], q, qd, ref[0][k], ref[1][k], ref[2][k]), -AUTHOR["v_max"], AUTHOR["v_max"])
-            volts[k] = v[0]
+            volts[k] = v
             x = author_steps(x, v, h, n_sub)
-    ok = bool(np.all(np.isfinite(pred)))
+    ok = np.all(np.isfinite(pred), axis=(0, 2))
     logged = np.clip(lg.volts, -AUTHOR["v_max"], AUTHOR["v_max"])
-    return ClosedLoop(lg.source, controller, lg.t.copy(), lg.angles.copy(), pred, ref[0], logged, volts,
-                      replay_volts(ctrl, lg, ref, t), "ok" if ok else "diverged", "" if ok else "not finite",
-                      setup.scenario.sensors.encoder_counts)  # fmt: skip
+    many = ensemble > 1
+    bad = np.flatnonzero(~ok)
+    reason = "" if not bad.size else (f"{bad.size} of {ensemble} members, the first (member {bad[0]}): not finite"
+                                      if many else "not finite")  # fmt: skip
+    return ClosedLoop(lg.source, controller, lg.t.copy(), lg.angles.copy(), pred[:, 0].copy(), ref[0], logged,
+                      volts[:, 0].copy(), replay_volts(ctrl, lg, ref, t), "diverged" if bad.size else "ok", reason,
+                      setup.scenario.sensors.encoder_counts, pred if many else None, volts if many else None, seed,
+                      tuple("" if g else "not finite" for g in ok) if many else None)  # fmt: skip
 
 
 def fold_ripple(params, loops: list) -> tuple:
@@ -160,9 +167,10 @@ def fold_ripple(params, loops: list) -> tuple:
                                           "ripple": [SCALE * v for v in best], "grid": rows}  # fmt: skip
 
 
-def closed_loops(lg, path: Path, params, member: Path) -> dict:
+def closed_loops(lg, path: Path, params, member: Path, ensemble: int = 1) -> dict:
     """The log's own controller (named by its folder: pd, pid, cft, rft, srft) in closed loop on the fold's
-    calibration (``params``), the preset and the author's model: each :meth:`ClosedLoop.as_dict`."""
+    calibration (``params``), the preset and the author's model, each over ``ensemble`` start states: each
+    :meth:`ClosedLoop.as_dict`, and the volts at rest (every member's)."""
     import tempfile
 
     from heli_mj.model.mjcf import rig_mjcf
@@ -173,16 +181,16 @@ def closed_loops(lg, path: Path, params, member: Path) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         fold = Path(tmp) / "aero_fold.xml"
         fold.write_text(member_xml(params, member), encoding="utf-8")
-        ours = predict_closed_loop(lg, controller, mjcf=fold, encoder_counts=COUNTS)
-    preset = predict_closed_loop(lg, controller, mjcf=rig_mjcf("aero"), encoder_counts=COUNTS)
-    runs = {"heli_mj": ours, "preset": preset, "author": author_closed_loop(lg, controller)}
+        ours = predict_closed_loop(lg, controller, mjcf=fold, encoder_counts=COUNTS, ensemble=ensemble)
+    preset = predict_closed_loop(lg, controller, mjcf=rig_mjcf("aero"), encoder_counts=COUNTS, ensemble=ensemble)
+    runs = {"heli_mj": ours, "preset": preset, "author": author_closed_loop(lg, controller, ensemble)}
     out = {"controller": path.parent.name, **{who: cl.as_dict() for who, cl in runs.items()}}
     k = settled(ours)
     out["settled_from_s"] = float(ours.t[k][0]) if k.any() else None
     out["settled_volts_sd"] = {"rig": volts_sd(ours.volts_log, k),
-                               **{who: volts_sd(cl.volts_model, k) for who, cl in runs.items()}}  # fmt: skip
+                               **{who: volts_sd(cl.member_volts(), k) for who, cl in runs.items()}}  # fmt: skip
     out["settled_volts_mean"] = {"rig": volts_mean(ours.volts_log, k),
-                                 **{who: volts_mean(cl.volts_model, k) for who, cl in runs.items()}}  # fmt: skip
+                                 **{who: volts_mean(cl.member_volts(), k) for who, cl in runs.items()}}  # fmt: skip
     return out
 
 
@@ -203,9 +211,11 @@ def settled(cl) -> np.ndarray:
 
 
 def _per_axis(stat, volts: np.ndarray, k: np.ndarray) -> list[float | None]:
-    """``stat`` of each axis' volts over the samples ``k`` (None: no samples, or a run that diverged)."""
-    v = volts[k]
-    return [float(stat(v[:, a])) if len(v) and np.all(np.isfinite(v[:, a])) else None for a in range(2)]
+    """``stat`` of each axis' volts over the samples ``k``; volts ``(n, 2)``, or ``(n, M, 2)`` an ensemble's:
+    the members' mean of each member's ``stat`` (None: no samples, or a run that diverged)."""
+    v = volts[k] if volts.ndim == 3 else volts[k][:, None, :]
+    return [float(np.mean([stat(v[:, m, a]) for m in range(v.shape[1])]))
+            if len(v) and np.all(np.isfinite(v[..., a])) else None for a in range(2)]  # fmt: skip
 
 
 def volts_sd(volts: np.ndarray, k: np.ndarray) -> list[float | None]:
@@ -284,7 +294,7 @@ def measure(args) -> dict:
                 "author": {"window_rms": theirs["window_rms"], "free_run_rms": theirs["free_run_rms"]},
             }  # fmt: skip
             if held in CLOSED_LOOP:  # the log's own controller in closed loop, on three plants
-                record["closed_loop"] = closed_loops(lg, p, params, member)
+                record["closed_loop"] = closed_loops(lg, p, params, member, args.ensemble)
             per_log.append(record)
     # every log together, as `heli-mj identify --rig aero` fits a folder: its defaults, on 2 threads
     defaults = {k: v.default for k, v in inspect.signature(identify_member).parameters.items()}
@@ -333,7 +343,8 @@ def measure(args) -> dict:
         "data": {"folder": data.name, "source": "finnferdinand/orbital-stabilization-quanser-aero (Chapter 4)",
                  "logs": len(manifests)},  # fmt: skip
         "settings": {"window_s": args.window, "fit_window_s": fit_window, "params": list(names), "mjcf": member.name,
-                     "max_iter": args.max_iter, "window_states": args.window_states, "ripple": args.ripple},
+                     "max_iter": args.max_iter, "window_states": args.window_states, "ripple": args.ripple,
+                     "ensemble": args.ensemble},
         "seconds": total,
         "folds": folds,
         "fit_all": fit_all,
@@ -455,6 +466,8 @@ def command(settings: dict) -> str:
             words.append(f"{option} {settings[key]:g}" if isinstance(default, float) else f"{option} {settings[key]}")
     if settings.get("ripple") is False:
         words.append("--no-ripple")
+    if settings.get("ensemble", 1) != ENSEMBLE:  # a result without it ran each closed loop from its first state
+        words.append(f"--ensemble {settings.get('ensemble', 1)}")
     return " ".join(words)
 
 
@@ -545,9 +558,14 @@ def closed_loop_lines(r: dict, met) -> list[str]:
         m, g = d["iae_model"][a], d["iae_rig"][a]
         return "—" if m is None or not g else f"{100 * (m / g - 1):+.0f} %"
 
+    members = r["settings"].get("ensemble", 1)
+    starts = ("from the log's first state" if members == 1 else
+              f"from {members} start states (the log's first, and {members - 1} within half an encoder count of it, "
+              "seed 0: no encoder tells them apart; the figures are over every member's samples, the IAE the "
+              "members' mean)")  # fmt: skip
     lines = ["", "## Closed loop: each log's own controller against the model", "",
-             "`examples/aero_double_integrator.py`'s controller named by the log's folder, from the log's first "
-             "state, with its reference, the Aero's encoders (2048, 4096 counts) and QUARC's filter, on three "
+             f"`examples/aero_double_integrator.py`'s controller named by the log's folder, {starts}, with its "
+             "reference, the Aero's encoders (2048, 4096 counts) and QUARC's filter, on three "
              "plants: the calibration of the fold that left the log's experiment out, the preset `aero.xml`, and "
              "the author's model. Trajectory RMS of the model's filtered angles against the rig's; IAE of the "
              "model against the rig's (relative difference); replay: the controller's volts on the logged "
@@ -576,11 +594,36 @@ def closed_loop_lines(r: dict, met) -> list[str]:
               f"{1e3 * GOALS['real_rig_closed_loop_pd_rms']:g} mrad on both axes: "
               f"{met(r['goals']['closed_loop_pd_rms_6mrad'])}; replay ≤ {GOALS['real_rig_replay_volts']:g} V "
               f"(worst {cl['replay_volts_worst']:.1e} V): {met(r['goals']['replay_volts_10mV'])}."]  # fmt: skip
-    return lines + settled_lines(r) + repeat_lines(r)
+    return lines + spread_lines(r) + settled_lines(r) + repeat_lines(r)
+
+
+def spread_lines(r: dict) -> list[str]:
+    """How far apart the members of each closed loop's ensemble come out (:func:`heli_mj.sysid.closed_loop.
+    ensemble_starts`): their trajectory RMS, lowest to highest, per plant."""
+    rows = [(g["log"], g["closed_loop"]) for g in r["logs"]
+            if "ensemble" in g.get("closed_loop", {}).get("heli_mj", {})]
+    if not rows:
+        return []
+
+    def span(e, a):
+        lo, hi = e["rms"]["min"][a], e["rms"]["max"][a]
+        return "—" if lo is None else f"{1e3 * lo:.3g}–{1e3 * hi:.3g}"
+
+    members = rows[0][1]["heli_mj"]["ensemble"]["members"]
+    lines = ["", "## The ensemble's spread", "",
+             f"Each member's trajectory RMS, lowest to highest over the {members} start states: where a law switches "
+             "or hunts over the counts at rest, starts no encoder tells apart part within seconds, and one run is "
+             "one draw of what the model predicts.", "",
+             "| log | members' RMS θ; φ [mrad]: calibrated | preset | author |", "|---|---|---|---|"]  # fmt: skip
+    for log, c in rows:
+        lines.append(f"| {log} | " + " | ".join(f"{span(c[w]['ensemble'], 0)}; {span(c[w]['ensemble'], 1)}"
+                                               for w in ("heli_mj", "preset", "author")) + " |")  # fmt: skip
+    return lines
 
 
 def settled_lines(r: dict) -> list[str]:
-    """The closed loops at rest on their reference: how much each still works (:func:`volts_sd`)."""
+    """The closed loops at rest on their reference: how much each still works (:func:`volts_sd`; an ensemble's:
+    its members' mean)."""
     rows = [(g["log"], g["closed_loop"]) for g in r["logs"] if g.get("closed_loop", {}).get("settled_volts_sd")]
     if not rows:
         return []
@@ -591,7 +634,9 @@ def settled_lines(r: dict) -> list[str]:
     lines = ["", "## At rest on the reference", "",
              f"From {SETTLE_S:g} s after the reference's last step to the log's end: the standard deviation of the "
              "volts (Vp, Vy) of the rig and of each plant's closed loop, and their mean (where the loop holds the "
-             "beam: one pair of angles is held by any volts whose torques the joints' friction takes up).", "",
+             "beam: one pair of angles is held by any volts whose torques the joints' friction takes up)"
+             + ("." if r["settings"].get("ensemble", 1) == 1 else "; each plant's the mean over its members."),
+             "",
              "| log | rig [V] | calibrated [V] | preset [V] | author [V] | mean: rig [V] | calibrated [V] | preset [V] "
              "| author [V] |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     plants = ("rig", "heli_mj", "preset", "author")
@@ -651,6 +696,9 @@ def add_arguments(ap) -> None:
     ap.add_argument("--mjcf", default=None, help="the member MJCF the folds calibrate (default mjcf/aero.xml)")
     ap.add_argument("--params", default=None,
                     help="the parameters freed: a list, +LIST (besides identify --rig's defaults) or -LIST (without)")
+    ap.add_argument("--ensemble", type=positive_int, default=ENSEMBLE,
+                    help=f"start states per closed loop, the log's first and others within half an encoder count "
+                         f"of it, on every plant (heli-mj predict --ensemble; default {ENSEMBLE})")  # fmt: skip
     ap.add_argument("--window-states", choices=("auto", "free", "measured"), default="auto",
                     help="the fit's window states (identify --window-states; default auto)")
 

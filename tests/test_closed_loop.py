@@ -132,3 +132,80 @@ def test_predict_controller_refuses_in_one_line(session, tmp_path):
         out = cli("predict", "--rig", "aero", *args, cwd=tmp_path)
         assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, (args, out.stderr)
         assert msg in out.stderr, (args, out.stderr)
+
+
+def test_an_ensemble_of_starts_within_a_count(session):
+    """predict_closed_loop(ensemble=M): member 0 is the run from the log's first state, to the bit; member k's
+    start is the log's first state with its angles moved by less than half a count, the same whatever M; the
+    figures are over every member's samples, checked here by hand from the members' trajectories."""
+    from heli_mj.sysid.closed_loop import ensemble_starts
+
+    lg = read_manifest(session)
+    one = predict_closed_loop(lg, PD, mjcf=rig_mjcf("aero"))
+    four = predict_closed_loop(lg, PD, mjcf=rig_mjcf("aero"), ensemble=4, seed=7)
+    six = predict_closed_loop(lg, PD, mjcf=rig_mjcf("aero"), ensemble=6, seed=7)
+    assert one.size == 1 and four.size == 4 and four.members.shape == (lg.n, 4, 2)
+    assert np.array_equal(four.predicted, one.predicted) and np.array_equal(four.volts_model, one.volts_model)
+    assert np.array_equal(four.members[:, 0], one.predicted)
+    assert np.array_equal(six.members[:, :4], four.members) and np.array_equal(six.members_volts[:, :4],
+                                                                               four.members_volts)  # fmt: skip
+    x0 = np.array([lg.angles[0, 0], lg.rates[0, 0], lg.angles[0, 1], lg.rates[0, 1]])
+    starts = ensemble_starts(x0, (2048, 4096), 6, seed=7)
+    assert np.array_equal(starts[0], x0) and np.array_equal(starts[:, 1::2], np.tile(x0[1::2], (6, 1)))
+    moved = np.abs(starts[1:, 0::2] - x0[0::2]) / (2 * np.pi / np.array([2048, 4096]))
+    assert np.all(moved <= 0.5) and np.all(moved > 0) and len({tuple(s) for s in starts}) == 6
+    assert np.array_equal(ensemble_starts(x0, (2048, 4096), 4, seed=7), starts[:4])
+    assert not np.array_equal(ensemble_starts(x0, (2048, 4096), 4, seed=8)[1:], starts[1:4])
+    assert np.array_equal(ensemble_starts(x0, (2048, 0), 3, seed=7)[:, 2], np.full(3, x0[2]))  # no yaw encoder
+    # each member's RMS and IAE by hand, then the ensemble's figures from them
+    d = four.as_dict()
+    err = four.members - lg.angles[:, None, :]
+    per = np.sqrt(np.mean(err**2, axis=0))
+    assert per[0].tolist() == [0.0, 0.0] and np.all(per[1:] > 0)  # the plant that made the log, then other starts
+    assert d["rms"] == pytest.approx(np.sqrt(np.mean(per**2, axis=0)).tolist(), rel=1e-12)
+    iae = np.array([[np.sum(np.abs(four.members[:, k, a] - one.reference[:, a])) * one.period for a in range(2)]
+                    for k in range(4)])  # fmt: skip
+    assert d["iae_model"] == pytest.approx(iae.mean(axis=0).tolist(), rel=1e-12)
+    assert d["iae_rig"] == pytest.approx(one.as_dict()["iae_rig"], rel=1e-12)
+    e = d["ensemble"]
+    assert e["members"] == 4 and e["seed"] == 7
+    assert e["rms"]["min"] == [0.0, 0.0] and e["rms"]["max"] == pytest.approx(per.max(axis=0).tolist(), rel=1e-12)
+    assert e["rms"]["sd"] == pytest.approx(per.std(axis=0).tolist(), rel=1e-9)
+    assert e["iae_model"]["min"] == pytest.approx(iae.min(axis=0).tolist(), rel=1e-12)
+    assert "ensemble" not in one.as_dict()
+    rows = closed_loop_table([four]).splitlines()
+    assert rows[4].startswith("  over 4 starts within half a count of the first (seed 7): the members' RMS θ 0–")
+
+
+def test_an_ensemble_is_refused_in_one_line(session):
+    from heli_mj.sysid.closed_loop import check_ensemble
+
+    lg = read_manifest(session)
+    for members, seed, msg in ((0, 0, "ensemble 0: a whole number >= 1"), (2.5, 0, "ensemble 2.5"),
+                               (True, 0, "ensemble True"), (2, -1, "seed -1: a whole number >= 0")):  # fmt: skip
+        with pytest.raises(InputError, match=msg):
+            check_ensemble(members, seed, (2048, 4096))
+    with pytest.raises(InputError, match="an ensemble of 3 start states needs an encoder on one angle at least"):
+        predict_closed_loop(lg, PD, mjcf=rig_mjcf("aero"), encoder_counts=0, ensemble=3)
+    check_ensemble(1, 0, (0, 0))  # one member needs no encoder
+
+
+def test_predict_ensemble_on_the_command_line(session, tmp_path):
+    out = cli("predict", "--rig", "aero", session, "--controller", PD, "--ensemble", "3", "--seed", "5", "--json",
+              "--out", tmp_path / "p")  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    (entry,) = json.loads(out.stdout)["logs"]
+    e = entry["closed_loop"]["ensemble"]
+    assert e["members"] == 3 and e["seed"] == 5 and e["rms"]["min"] == [0.0, 0.0] and max(e["rms"]["max"]) > 0
+    assert (tmp_path / "p" / "closed_loop.png").stat().st_size > 0
+    table = cli("predict", "--rig", "aero", session, "--controller", PD, "--ensemble", "3")
+    assert table.returncode == 0 and "  over 3 starts within half a count of the first (seed 0)" in table.stdout
+    for args, msg in ((("--ensemble", "2"), "give --controller"), (("--seed", "2"), "give --controller"),
+                      (("--controller", PD, "--ensemble", "0"), "--ensemble"),
+                      (("--controller", PD, "--ensemble", "x"), "--ensemble"),
+                      (("--controller", PD, "--seed", "-3"), "--seed"),
+                      (("--controller", PD, "--ensemble", "2", "--encoder-counts", "0"),
+                       "--ensemble 2: an ensemble of 2 start states needs an encoder")):  # fmt: skip
+        bad = cli("predict", "--rig", "aero", session, *args, cwd=tmp_path)
+        assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, (args, bad.stderr)
+        assert msg in bad.stderr, (args, bad.stderr)

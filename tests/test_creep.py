@@ -361,6 +361,35 @@ def test_the_real_rig_benchmark_measures_a_loop_at_rest_from_its_references_last
     volts[-1, 1] = np.nan  # a run that diverged
     assert bench.volts_mean(volts, k)[1] is None and bench.volts_sd(volts, k)[1] is None
     assert bench.volts_mean(volts, np.zeros(3000, bool)) == [None, None]
+    # an ensemble's volts (n, M, 2): each member's figure, then the members' mean
+    members = np.stack([volts, volts + 1.0, 2.0 * volts], axis=1)
+    members[-1, :, 1] = 1.0
+    sd = bench.volts_sd(members, k)
+    hand = [np.mean([np.std(members[k, m, a]) for m in range(3)]) for a in range(2)]
+    assert sd == pytest.approx(hand, rel=1e-12) and sd[0] == pytest.approx(np.std(np.sin(t[1500:])) * 4 / 3)
+    assert bench.volts_mean(members, k)[0] == pytest.approx(np.mean(10.0 + np.sin(t[1500:])) * 4 / 3 + 1 / 3)
+    members[-1, 2, 0] = np.inf  # one member that diverged
+    assert bench.volts_sd(members, k)[0] is None
+
+
+def test_the_real_rig_benchmarks_author_plant_runs_the_ensemble_of_the_closed_loop_prediction(tmp_path):
+    """``bench_real_rig.author_closed_loop(ensemble=M)``: the author's model from the same starts as
+    ``predict_closed_loop``'s ensemble (member 0 the run of one member, to the bit; member k the same whatever M)."""
+    from helpers import aero_closed_loop_log
+
+    from heli_mj.sysid.manifest import read_manifest
+
+    bench = _benchmark_module("bench_real_rig")
+    pd = f"{bench.EXAMPLE}:PD"
+    lg = read_manifest(aero_closed_loop_log(tmp_path, controller=pd, duration=2.0))
+    one, three, five = (bench.author_closed_loop(lg, pd, m) for m in (1, 3, 5))
+    assert one.size == 1 and three.members.shape == (lg.n, 3, 2)
+    assert np.array_equal(three.predicted, one.predicted) and np.array_equal(three.volts_model, one.volts_model)
+    assert np.array_equal(five.members[:, :3], three.members) and np.array_equal(five.members_volts[:, :3],
+                                                                                 three.members_volts)  # fmt: skip
+    d = three.as_dict()
+    assert d["status"] == "ok" and d["ensemble"]["members"] == 3
+    assert d["ensemble"]["rms"]["min"][0] < d["ensemble"]["rms"]["max"][0]  # the starts part the runs
 
 
 def test_the_real_rig_reports_command_runs_its_settings_again():
@@ -372,17 +401,20 @@ def test_the_real_rig_reports_command_runs_its_settings_again():
     from heli_mj.sysid.member import MEMBER_DEFAULT, freed
 
     bench = _benchmark_module("bench_real_rig")
-    assert bench.command({"params": list(MEMBER_DEFAULT), "mjcf": "aero.xml"}) == (
+    assert bench.command({"params": list(MEMBER_DEFAULT), "mjcf": "aero.xml", "ensemble": bench.ENSEMBLE}) == (
         "python benchmarks/bench_real_rig.py --data DIR")
+    # a result from before the ensembles ran each closed loop from its first state alone: one member
+    assert bench.command({"params": list(MEMBER_DEFAULT)}).endswith("--data DIR --ensemble 1")
+    assert bench.command({"ensemble": 4}).endswith("--data DIR --ensemble 4")
     cases = {"--params +lin_p,lin_y": (*MEMBER_DEFAULT, "lin_p", "lin_y"),
              "--params=-Kyp": tuple(n for n in MEMBER_DEFAULT if n != "Kyp"),
              "--params Kyp,Mpp": ("Kyp", "Mpp")}  # fmt: skip
     for words, params in cases.items():
-        line = bench.command({"params": list(params)})
+        line = bench.command({"params": list(params), "ensemble": bench.ENSEMBLE})
         assert line.endswith(words), line
         assert freed(words.split("params", 1)[1].lstrip("= ")) == params  # the script's own reading of it
     line = bench.command({"fit_window_s": 1.0, "max_iter": 25, "window_states": "free", "ripple": False,
-                          "mjcf": "other.xml", "window_s": 2.0})  # fmt: skip
+                          "mjcf": "other.xml", "window_s": 2.0, "ensemble": 16})  # fmt: skip
     assert line.endswith("--mjcf other.xml --window 2 --fit-window 1 --max-iter 25 --window-states free --no-ripple")
     root = Path(__file__).resolve().parents[1] / "benchmarks"
     for name in ("real_rig", "real_rig_thrust"):

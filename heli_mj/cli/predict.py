@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from heli_mj.argtypes import encoder_counts
+from heli_mj.argtypes import encoder_counts, positive_int, seed
 from heli_mj.errors import InputError
 from heli_mj.sysid.predict import WINDOW, predict, predictions_json, predictions_table, write_figure
 
@@ -23,8 +23,10 @@ def _cmd_predict(args: argparse.Namespace) -> int:
         check_result_folder(args.out, "--out", lambda p: p.name in PREDICT_FILES)
     check_distinct(args.logs)
     mjcf = args.mjcf if args.mjcf is not None else (None if args.rig in (None, "thesis") else rig_mjcf(args.rig))
-    if args.controller is None and (args.gains is not None or args.encoder_counts is not None):
-        raise InputError("--gains and --encoder-counts apply to a closed-loop prediction: give --controller")
+    if args.controller is None and any(v is not None for v in (args.gains, args.encoder_counts, args.ensemble,
+                                                                   args.seed)):
+        raise InputError("--gains, --encoder-counts, --ensemble and --seed apply to a closed-loop prediction: give "
+                         "--controller")  # fmt: skip
     gains = None
     if args.controller is not None:
         from heli_mj import controllers
@@ -36,12 +38,17 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     logs = [read_log(p) for p in args.logs]
     loops = []
     if args.controller is not None:
-        from heli_mj.sysid.closed_loop import check_closed_loop_log, predict_closed_loop
+        from heli_mj.sysid.closed_loop import check_closed_loop_log, check_ensemble, loop_counts, predict_closed_loop
 
+        members, seed_ = args.ensemble or 1, args.seed or 0
         for lg in logs:
             check_closed_loop_log(lg)  # every log before the first simulation
-        loops = [predict_closed_loop(lg, args.controller, mjcf=mjcf, gains=gains, encoder_counts=counts)
-                 for lg in logs]  # fmt: skip
+            try:
+                check_ensemble(members, seed_, loop_counts(lg, counts))
+            except InputError as e:
+                raise InputError(f"{lg.source}: --ensemble {members}: {e}") from None
+        loops = [predict_closed_loop(lg, args.controller, mjcf=mjcf, gains=gains, encoder_counts=counts,
+                                     ensemble=members, seed=seed_) for lg in logs]  # fmt: skip
     preds = predict(logs, mjcf=mjcf, plant=args.plant, window=args.window, nthread=args.threads)
     body = predictions_json(preds)
     for entry, cl in zip(body["logs"], loops):
@@ -100,4 +107,10 @@ def add_parser(sub) -> None:
     p.add_argument("--encoder-counts", metavar="N[,M]", type=encoder_counts, default=None,
                    help="with --controller: the rig's encoder counts per revolution, pitch,yaw (e.g. 2048,4096), in "
                    "place of the log's; 0: not quantised")  # fmt: skip
+    p.add_argument("--ensemble", metavar="M", type=positive_int, default=None,
+                   help="with --controller: run M start states, the log's first and M − 1 within half an encoder "
+                   "count of it, and give the figures over all of them with their spread (default 1; a loop "
+                   "that switches or hunts at rest is chaotic: docs/identification.md)")  # fmt: skip
+    p.add_argument("--seed", metavar="S", type=seed, default=None,
+                   help="with --ensemble: the seed of the members' starts (default 0)")
     p.set_defaults(func=_cmd_predict)

@@ -18,6 +18,17 @@ ones, and each trajectory's tracking error with the rig's: ``rms`` ``[θ, φ]`` 
 integral of absolute error ``∫|angle − reference| dt`` of the model (``iae_model``) and of the rig
 (``iae_rig``), rad·s, and ``volts_rms`` (V), the model's volts against the logged ones.
 
+**An ensemble of start states** (``ensemble`` M > 1, ``heli-mj predict --ensemble M``). The log's first
+state is known to one encoder count: every true angle within half a count of the first reading reads the same.
+A loop whose law switches (a robust finite-time controller's sign terms) or hunts over the counts at rest is
+chaotic there: starts a fraction of a count apart, or a parameter one unit in its last digit away, part within a
+few seconds and give trajectory RMS a few tenths of a mrad apart. One run from the first reading is then one draw
+of what the model predicts. Member 0 starts at the log's first state; member ``k`` >= 1 has its angles moved by
+``u·(one count)``, ``u`` uniform in [−½, ½) per quantised axis, drawn from its own stream (``seed``, ``k``), so
+a member's start does not depend on how many there are (:func:`ensemble_starts`). The figures are then over
+every member's samples: ``rms`` and ``volts_rms`` the root mean square over all of them, ``iae_model`` the
+members' mean, and ``ensemble`` gives each figure's spread over the members.
+
 ``replay_volts_rms`` answers a question before all of these: *is the controller under test the one the rig
 ran?* It feeds the controller the logged measurements and reference, tick by tick from the log's start (its
 integrators from 0), and compares its volts with the logged volts (both within the voltage limits). A few
@@ -29,14 +40,16 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from heli_mj.errors import InputError
 
-__all__ = ["STEP_SHARE", "ClosedLoop", "check_closed_loop_log", "closed_loop_setup", "closed_loop_table",
-           "log_reference", "predict_closed_loop", "replay_volts", "write_closed_loop_figure"]
+__all__ = ["STEP_SHARE", "ClosedLoop", "check_closed_loop_log", "check_ensemble", "closed_loop_setup",
+           "closed_loop_table", "ensemble_starts", "log_reference", "loop_counts", "predict_closed_loop",
+           "replay_volts", "write_closed_loop_figure"]
 
 STEP_SHARE = 0.01
 """A logged reference axis whose samples change at no more than this share of the sample steps is a sequence of
@@ -61,6 +74,11 @@ class ClosedLoop:
       reason: why the run diverged ('' if it did not).
       encoder_counts: ``(pitch, yaw)`` the encoders the controller saw the model through, counts a revolution
         (0: not quantised).
+      members: ``(n, M, 2)`` every ensemble member's angles as the log measures them, member 0 ``predicted``
+        (None: M = 1, ``predicted`` alone).
+      members_volts: ``(n, M, 2)`` every member's volts, member 0 ``volts_model`` (None: M = 1).
+      seed: the ensemble's seed (:func:`ensemble_starts`).
+      reasons: ``(M,)`` why each member diverged ('' where it did not; None: M = 1, ``reason``).
     """
 
     source: str
@@ -75,34 +93,66 @@ class ClosedLoop:
     status: str
     reason: str
     encoder_counts: tuple[int, int]
+    members: np.ndarray | None = None
+    members_volts: np.ndarray | None = None
+    seed: int = 0
+    reasons: tuple[str, ...] | None = None
 
     @property
     def period(self) -> float:
         return float(np.median(np.diff(self.t)))
 
+    @property
+    def size(self) -> int:
+        """The ensemble's members M (1: the run from the log's first state alone)."""
+        return 1 if self.members is None else int(self.members.shape[1])
+
+    def member_angles(self) -> np.ndarray:
+        """``(n, M, 2)`` every member's angles as the log measures them."""
+        return self.predicted[:, None, :] if self.members is None else self.members
+
+    def member_volts(self) -> np.ndarray:
+        """``(n, M, 2)`` every member's volts."""
+        return self.volts_model[:, None, :] if self.members_volts is None else self.members_volts
+
     def as_dict(self) -> dict:
         """``{"rms", "iae_model", "iae_rig", "volts_rms", "replay_volts_rms"}``, each ``[θ or Vp, φ or Vy]``
         (rad, rad·s, V), with the controller, the encoders it saw the model through, the run's status and why it
-        diverged."""
-        def rms(a: np.ndarray) -> list[float | None]:
-            return [float(math.sqrt(np.mean(a[:, i] ** 2))) if np.all(np.isfinite(a[:, i])) else None
+        diverged. Over an ensemble (M > 1) ``rms`` and ``volts_rms`` are over every member's samples, ``iae_model``
+        the members' mean, and ``ensemble`` gives ``members``, ``seed`` and per figure (``rms``, ``iae_model``) the
+        members' ``sd``, ``min`` and ``max``: each ``[θ, φ]``, None on an axis where a member is not finite."""
+        angles, volts = self.member_angles(), self.member_volts()
+
+        def rms(a: np.ndarray) -> list[float | None]:  # (n, M, 2): over every member's samples
+            return [float(math.sqrt(np.mean(a[..., i] ** 2))) if np.all(np.isfinite(a[..., i])) else None
                     for i in range(2)]  # fmt: skip
 
-        def iae(angles: np.ndarray) -> list[float | None]:
-            e = np.abs(angles - self.reference)
-            return [float(np.sum(e[:, i]) * self.period) if np.all(np.isfinite(e[:, i])) else None for i in range(2)]
+        def iae_members(a: np.ndarray) -> np.ndarray:  # (M, 2)
+            return np.sum(np.abs(a - self.reference[:, None, :]), axis=0) * self.period
 
-        return {
+        def stats(per: np.ndarray) -> dict:  # (M, 2) per member
+            ok = [bool(np.all(np.isfinite(per[:, i]))) for i in range(2)]
+            return {k: [float(f(per[:, i])) if ok[i] else None for i in range(2)]
+                    for k, f in (("sd", np.std), ("min", np.min), ("max", np.max))}  # fmt: skip
+
+        iae_m = iae_members(angles)
+        out = {
             "controller": self.controller,
             "encoder_counts": [int(c) for c in self.encoder_counts],
             "status": self.status,
             "reason": self.reason,
-            "rms": rms(self.predicted - self.measured),
-            "iae_model": iae(self.predicted),
-            "iae_rig": iae(self.measured),
-            "volts_rms": rms(self.volts_model - self.volts_log),
-            "replay_volts_rms": rms(self.volts_replay - self.volts_log),
+            "rms": rms(angles - self.measured[:, None, :]),
+            "iae_model": [float(np.mean(iae_m[:, i])) if np.all(np.isfinite(iae_m[:, i])) else None
+                          for i in range(2)],  # fmt: skip
+            "iae_rig": [float(v) if np.isfinite(v) else None for v in iae_members(self.measured[:, None, :])[0]],
+            "volts_rms": rms(volts - self.volts_log[:, None, :]),
+            "replay_volts_rms": rms((self.volts_replay - self.volts_log)[:, None, :]),
         }
+        if self.size > 1:
+            per_rms = np.sqrt(np.mean((angles - self.measured[:, None, :]) ** 2, axis=0))
+            out["ensemble"] = {"members": self.size, "seed": self.seed, "rms": stats(per_rms),
+                               "iae_model": stats(iae_m)}  # fmt: skip
+        return out
 
 
 def check_closed_loop_log(lg) -> None:
@@ -135,7 +185,7 @@ def log_reference(lg) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return r, rd, rdd
 
 
-def _counts(lg, counts) -> tuple[int, int]:
+def loop_counts(lg, counts) -> tuple[int, int]:
     """``counts`` (one whole number >= 0 or a pair) as ``(pitch, yaw)``; None: the log's."""
     if counts is None:
         return lg.encoder_counts
@@ -160,7 +210,7 @@ def closed_loop_setup(lg, *, mjcf: str | os.PathLike | None = None,
     f = lg.filter_of("theta")
     rate = 1.0 / lg.period
     x0 = (float(lg.angles[0, 0]), float(lg.rates[0, 0]), float(lg.angles[0, 1]), float(lg.rates[0, 1]))
-    sensors = SensorConfig(encoder_counts=_counts(lg, encoder_counts), estimator="lowpass2", omega=f.omega,
+    sensors = SensorConfig(encoder_counts=loop_counts(lg, encoder_counts), estimator="lowpass2", omega=f.omega,
                            zeta=f.zeta)  # fmt: skip
     scenario = Scenario(name=f"closed loop of {lg.source}", duration=lg.n / rate, control_rate=rate,
                         plant="thrust", initial_state=x0, sensors=sensors, limits=Limits(pitch=math.pi, rate=1e3),
@@ -185,6 +235,34 @@ def replay_volts(ctrl, lg, ref, t: np.ndarray) -> np.ndarray:
     return out
 
 
+def check_ensemble(members, seed, counts: tuple[int, int]) -> None:
+    """An ensemble's size and seed, refused in one line: ``members`` a whole number >= 1, ``seed`` one >= 0, and
+    more than one member only where an encoder quantises an angle (its starts differ within one count)."""
+    for name, v, low in (("ensemble", members, 1), ("seed", seed, 0)):
+        if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < low:
+            raise InputError(f"{name} {v!r}: a whole number >= {low}")
+    if members > 1 and not any(counts):
+        raise InputError(f"an ensemble of {members} start states needs an encoder on one angle at least (the "
+                         "log's [sensors] encoder_counts, or --encoder-counts N,M): its starts differ within one "
+                         "count")  # fmt: skip
+
+
+def ensemble_starts(x0, counts: tuple[int, int], members: int, seed: int = 0) -> np.ndarray:
+    """``(members, 4)`` start states ``[θ, θ̇, φ, φ̇]`` no encoder of ``counts`` ``(pitch, yaw)`` tells from
+    ``x0``: member 0 is ``x0``; member ``k`` >= 1 has each quantised angle moved by ``u`` counts, ``u`` uniform in
+    [−½, ½), drawn from its own stream ``SeedSequence(seed, spawn_key=(k,))`` (so member ``k``'s start is the
+    same whatever the ensemble's size); an axis without an encoder (0) and the rates are not moved."""
+    from heli_mj.sim.sensors import encoder_resolution
+
+    check_ensemble(members, seed, counts)
+    x = np.tile(np.asarray(x0, dtype=float), (members, 1))
+    step = np.array([encoder_resolution(int(c)) for c in counts])
+    for k in range(1, members):
+        u = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(k,))).uniform(-0.5, 0.5, 2)
+        x[k, 0::2] += u * step
+    return x
+
+
 def predict_closed_loop(
     lg,
     controller: str,
@@ -193,37 +271,51 @@ def predict_closed_loop(
     gains=None,
     encoder_counts: int | tuple[int, int] | None = None,
     disturbance=None,
+    ensemble: int = 1,
+    seed: int = 0,
 ) -> ClosedLoop:
     """The closed-loop prediction of log ``lg`` (see the module docstring) with ``controller`` (a name,
     ``module:Class`` or ``FILE.py:Class``) and its ``gains`` (a record, or None: its defaults) on the model
     ``mjcf`` (None: the shipped default). ``encoder_counts``: the rig's encoders ``(pitch, yaw)``, in place of
     the log's (0: not quantised). ``disturbance``: a torque on the model besides the volts
-    (:func:`closed_loop_setup`).
+    (:func:`closed_loop_setup`). ``ensemble``: how many start states, the log's first and others within half a
+    count of it (:func:`ensemble_starts`, from ``seed``), run as one batch.
 
     Raises:
-      InputError: a log without what the prediction needs (:func:`check_closed_loop_log`).
+      InputError: a log without what the prediction needs (:func:`check_closed_loop_log`), an ensemble
+        refused by :func:`check_ensemble`.
       UserCodeError: an error in a user's controller, naming its file and line.
     """
     from heli_mj import controllers, mjlog
     from heli_mj.sim.runner import run
 
     setup = closed_loop_setup(lg, mjcf=mjcf, encoder_counts=encoder_counts, disturbance=disturbance)
+    counts = setup.scenario.sensors.counts
+    x0 = ensemble_starts(setup.scenario.initial_state, counts, ensemble, seed)
     ctrl = controllers.make_controller(controller, gains, scenario=setup)
     ref = log_reference(lg)
     with mjlog.quiet():
-        res = run(setup, ctrl, 1, reference=ref, metrics=False)
-    predicted = res.signals["q_measured"][:, 0, :]
+        res = run(setup, ctrl, ensemble, reference=ref, metrics=False, x0=x0)
+    angles = res.signals["q_measured"]
     volts_log = np.clip(lg.volts, -setup.v_max, setup.v_max)
     replay = replay_volts(ctrl, lg, ref, setup.times())
-    return ClosedLoop(lg.source, str(controller), lg.t.copy(), lg.angles.copy(), predicted, ref[0], volts_log,
-                      res.volts[:, 0, :], replay, res.status[0].value, res.fail_reason[0],
-                      setup.scenario.sensors.encoder_counts)  # fmt: skip
+    reasons = tuple(str(r) for r in res.fail_reason)
+    bad = [k for k in range(ensemble) if res.status[k].value != "ok"]
+    status = "ok" if not bad else res.status[bad[0]].value
+    reason = "" if not bad else (reasons[0] if ensemble == 1 else
+                                 f"{len(bad)} of {ensemble} members, the first (member {bad[0]}): {reasons[bad[0]]}")
+    many = ensemble > 1
+    return ClosedLoop(lg.source, str(controller), lg.t.copy(), lg.angles.copy(), angles[:, 0, :], ref[0], volts_log,
+                      res.volts[:, 0, :], replay, status, reason, setup.scenario.sensors.encoder_counts,
+                      angles if many else None, res.volts if many else None, seed,
+                      reasons if many else None)  # fmt: skip
 
 
 # ------------------------------------------------------------------ outputs
 def closed_loop_table(preds) -> str:
     """The closed-loop figures of :class:`ClosedLoop` records as a table: trajectory RMS (mrad), IAE of model
-    and rig (rad·s, and the model's relative difference), the volts' RMS and the replay's (V)."""
+    and rig (rad·s, and the model's relative difference), the volts' RMS and the replay's (V); under an
+    ensemble's row, its members' spread."""
     head = (f"{'log':<34} {'RMS θ, φ [mrad]':>17} {'IAE model / rig θ [rad·s]':>27} {'φ':>21} "
             f"{'volts RMS [V]':>14} {'replay [V]':>18}")  # fmt: skip
     lines = ["closed loop: " + ", ".join(sorted({p.controller for p in preds})), head, "-" * len(head)]
@@ -245,6 +337,8 @@ def closed_loop_table(preds) -> str:
         volts = f"{num(d['volts_rms'][0])}, {num(d['volts_rms'][1])}"
         replay = f"{num(d['replay_volts_rms'][0], 1.0, '.2g')}, {num(d['replay_volts_rms'][1], 1.0, '.2g')}"
         lines.append(f"{src:<34} {rms:>17} {iae[0]:>27} {iae[1]:>21} {volts:>14} {replay:>18}")
+        if "ensemble" in d:
+            lines.append(_spread_line(d["ensemble"]))
         if mixed:
             lines.append(f"  the controller saw the model's angles {angles}")
         if p.status != "ok":
@@ -252,6 +346,18 @@ def closed_loop_table(preds) -> str:
     if seen and not mixed:
         lines.append(f"the controller saw the model's angles {seen[0]}")
     return "\n".join(lines)
+
+
+def _spread_line(e: dict) -> str:
+    """The line under an ensemble's row: its members' RMS and IAE, lowest to highest."""
+
+    def span(fig, a, scale):
+        lo, hi = e[fig]["min"][a], e[fig]["max"][a]
+        return "—" if lo is None else f"{scale * lo:.3g}–{scale * hi:.3g}"
+
+    return (f"  over {e['members']} starts within half a count of the first (seed {e['seed']}): the members' RMS "
+            f"θ {span('rms', 0, 1e3)}, φ {span('rms', 1, 1e3)} mrad, IAE θ {span('iae_model', 0, 1.0)}, "
+            f"φ {span('iae_model', 1, 1.0)} rad·s")  # fmt: skip
 
 
 def _seen_through(counts: tuple[int, int]) -> str:
@@ -276,6 +382,12 @@ def write_closed_loop_figure(preds, path) -> object:
             ax = axes[a]
             ax.plot(t, p.reference[:, a], color="0.6", lw=0.8, ls=":", label="reference" if first else None)
             ax.plot(t, p.measured[:, a], color="0.2", lw=1.0, label="rig" if first else None)
+            if p.size > 1:  # the ensemble's range behind the run from the log's first state
+                m = p.member_angles()[:, :, a]
+                with warnings.catch_warnings():  # a member that diverged: NaN from there on
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                    ax.fill_between(t, np.nanmin(m, axis=1), np.nanmax(m, axis=1), color="tab:blue", alpha=0.25,
+                                    lw=0, label=f"model, {p.size} starts within a count" if first else None)
             ax.plot(t, p.predicted[:, a], color="tab:blue", lw=0.9, label="model, closed loop" if first else None)
             ax.set_ylabel(label)
         for a, label in enumerate(("Vp [V]", "Vy [V]")):
