@@ -463,7 +463,8 @@ def test_the_thrust_term_figures_in_the_docs_are_the_committed_run():
         return f"{v * 1e3:.3g}"
 
     md = (ROOT / "benchmarks" / "real_rig_thrust.md").read_text(encoding="utf-8")
-    run = "`python benchmarks/bench_real_rig.py --data DIR --params +lin_p,lin_y`"
+    run = "`python benchmarks/bench_real_rig.py --data DIR --params +lin_p,lin_y" + (
+        "`" if lin["settings"].get("ensemble") == 16 else f" --ensemble {lin['settings'].get('ensemble', 1)}`")
     assert f"({run}," in flat and run + " (" in md  # the docs' command is the one the result reports
     took = [[f["params"][n] for f in lin["folds"]] for n in ("lin_p", "lin_y")]
     assert f"the folds take {span(took[0], '.3g')} V on the main rotor and {span(took[1], '.3g')} V on the tail" in flat
