@@ -161,13 +161,27 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
             f"{mrad(pulse['author']['free_run_rms'][1])})") in docs  # fmt: skip
     worse = r["worse_than_preset"]  # where the preset predicts a left-out log better
     assert worse == ["closed-loop-nominal/pid: closed loop θ", "closed-loop-nominal/rft: closed loop θ",
-                     "closed-loop-nominal/rft: closed loop φ", "coupling-free-pitch: windows θ"]  # fmt: skip
+                     "coupling-free-pitch: windows θ"]  # fmt: skip
     lost = [(logs[w.split(":")[0]]["closed_loop"], "θφ".index(w[-1])) for w in worse if "closed loop" in w]
     assert ("but for `coupling-free-pitch`'s pitch windows and "
             f"{('one', 'two', 'three', 'four', 'five', 'six')[len(lost) - 1]} closed-loop figures" in docs
             and f"({span([c['heli_mj']['rms'][a] for c, a in lost], 1e3, '.3g')} mrad against the preset's "
             f"{span([c['preset']['rms'][a] for c, a in lost], 1e3, '.3g')})" in docs)  # fmt: skip
     closed = [g for g in r["logs"] if g["experiment"].startswith("closed-loop")]
+    # every closed loop over an ensemble of starts (bench_real_rig.ENSEMBLE): the docs' spreads are its members'
+    members = r["settings"]["ensemble"]
+    assert members > 1 and all(g["closed_loop"][w]["ensemble"]["members"] == members for g in closed
+                               for w in ("heli_mj", "preset", "author"))  # fmt: skip
+    spread = {g["log"]: g["closed_loop"]["heli_mj"]["ensemble"]["rms"] for g in closed}
+    width = {k: [hi - lo for lo, hi in zip(e["min"], e["max"])] for k, e in spread.items()}
+    smooth_w = [w[0] for k, w in width.items() if k.rsplit("/", 1)[1] in ("pd", "pid", "cft")]
+    robust_w = [w[0] for k, w in width.items() if k.rsplit("/", 1)[1] in ("rft", "srft")]
+    assert (f"within {max(smooth_w) * 1e3:.2f} mrad of each other in pitch under the continuous laws (PD, PID, CFT), "
+            f"and {span(robust_w, 1e3, '.3g')} mrad apart under the robust finite-time laws") in docs  # fmt: skip
+    rft = spread["closed-loop-nominal/rft"]
+    assert (f"{members} such starts give the model calibrated without it a pitch trajectory RMS anywhere from "
+            f"{mrad(rft['min'][0])} to {mrad(rft['max'][0])} mrad") in docs  # fmt: skip
+    assert f"the spread of its {members} starts ({mrad(rft['min'][1])}–{mrad(rft['max'][1])} mrad)" in docs
     pitch, yaw = ([g[who]["window_rms"][a] for g in closed] for who, a in (("heli_mj", 0), ("heli_mj", 1)))
     author_pitch, author_yaw = ([g["author"]["window_rms"][a] for g in closed] for a in (0, 1))
     assert (f"the windows are {span(pitch, 1e3, '.2g')} mrad in pitch against {span(author_pitch, 1e3, '.2g')} for "
