@@ -609,15 +609,22 @@ def spread_lines(r: dict) -> list[str]:
         lo, hi = e["rms"]["min"][a], e["rms"]["max"][a]
         return "—" if lo is None else f"{1e3 * lo:.3g}–{1e3 * hi:.3g}"
 
+    def first(e):
+        v = e.get("first", {}).get("rms", [None, None])  # results from before member 0's own figures: —
+        return "; ".join("—" if x is None else f"{1e3 * x:.3g}" for x in v)
+
     members = rows[0][1]["heli_mj"]["ensemble"]["members"]
     lines = ["", "## The ensemble's spread", "",
              f"Each member's trajectory RMS, lowest to highest over the {members} start states: where a law switches "
              "or hunts over the counts at rest, starts no encoder tells apart part within seconds, and one run is "
-             "one draw of what the model predicts.", "",
-             "| log | members' RMS θ; φ [mrad]: calibrated | preset | author |", "|---|---|---|---|"]  # fmt: skip
+             "one draw of what the model predicts. Then member 0's own, the run from the log's first state alone "
+             "(`--ensemble 1`).", "",
+             "| log | members' RMS θ; φ [mrad]: calibrated | preset | author | member 0: calibrated | preset |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
     for log, c in rows:
         lines.append(f"| {log} | " + " | ".join(f"{span(c[w]['ensemble'], 0)}; {span(c[w]['ensemble'], 1)}"
-                                               for w in ("heli_mj", "preset", "author")) + " |")  # fmt: skip
+                                               for w in ("heli_mj", "preset", "author"))
+                     + " | " + " | ".join(first(c[w]["ensemble"]) for w in ("heli_mj", "preset")) + " |")  # fmt: skip
     return lines
 
 

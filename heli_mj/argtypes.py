@@ -23,6 +23,17 @@ def positive_int(text: str) -> int:
     return value
 
 
+def threads(text: str) -> int:
+    """A thread count: a whole number >= 0, 0 meaning every CPU."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0 (0: every CPU), got {text!r}")
+    return value
+
+
 def seed(text: str) -> int:
     """A seed every generator heli-mj seeds takes (numpy's legacy one included): a whole number in [0, 2**32)."""
     try:

@@ -152,7 +152,8 @@ def test_an_ensemble_of_starts_within_a_count(session):
     x0 = np.array([lg.angles[0, 0], lg.rates[0, 0], lg.angles[0, 1], lg.rates[0, 1]])
     starts = ensemble_starts(x0, (2048, 4096), 6, seed=7)
     assert np.array_equal(starts[0], x0) and np.array_equal(starts[:, 1::2], np.tile(x0[1::2], (6, 1)))
-    moved = np.abs(starts[1:, 0::2] - x0[0::2]) / (2 * np.pi / np.array([2048, 4096]))
+    step = 2 * np.pi / np.array([2048, 4096])
+    moved = np.abs(starts[1:, 0::2] - np.round(x0[0::2] / step) * step) / step  # from the count x0 reads
     assert np.all(moved <= 0.5) and np.all(moved > 0) and len({tuple(s) for s in starts}) == 6
     assert np.array_equal(ensemble_starts(x0, (2048, 4096), 4, seed=7), starts[:4])
     assert not np.array_equal(ensemble_starts(x0, (2048, 4096), 4, seed=8)[1:], starts[1:4])
@@ -168,13 +169,78 @@ def test_an_ensemble_of_starts_within_a_count(session):
     assert d["iae_model"] == pytest.approx(iae.mean(axis=0).tolist(), rel=1e-12)
     assert d["iae_rig"] == pytest.approx(one.as_dict()["iae_rig"], rel=1e-12)
     e = d["ensemble"]
-    assert e["members"] == 4 and e["seed"] == 7
+    assert e["members"] == 4 and e["seed"] == 7 and e["diverged"] == 0
+    # member 0's own figures are the single run's, to the bit
+    assert e["first"] == {"rms": one.as_dict()["rms"], "iae_model": one.as_dict()["iae_model"]}
     assert e["rms"]["min"] == [0.0, 0.0] and e["rms"]["max"] == pytest.approx(per.max(axis=0).tolist(), rel=1e-12)
     assert e["rms"]["sd"] == pytest.approx(per.std(axis=0).tolist(), rel=1e-9)
     assert e["iae_model"]["min"] == pytest.approx(iae.min(axis=0).tolist(), rel=1e-12)
     assert "ensemble" not in one.as_dict()
     rows = closed_loop_table([four]).splitlines()
     assert rows[4].startswith("  over 4 starts within half a count of the first (seed 7): the members' RMS θ 0–")
+
+
+def test_an_ensemble_starts_within_the_count_an_off_grid_first_state_reads():
+    """A first state between two counts: every member starts within half a count of the count it reads (an
+    encoder rounds to the nearest count), not of the angle itself, so every member reads what member 0 reads."""
+    from heli_mj.sim.sensors import quantise
+    from heli_mj.sysid.closed_loop import ensemble_starts
+
+    counts = (2048, 4096)
+    step = 2 * np.pi / np.array(counts)
+    x0 = np.array([(-97 + 0.45) * step[0], 0.2, (65 - 0.4) * step[1], -0.1])  # 0.45 and -0.4 of a count off the grid
+    read = quantise(x0[0::2], step)
+    assert np.all(np.abs(read - x0[0::2]) > 0.39 * step)
+    starts = ensemble_starts(x0, counts, 64, seed=3)
+    assert np.array_equal(starts[0], x0) and np.array_equal(starts[:, 1::2], np.tile(x0[1::2], (64, 1)))
+    assert np.all(np.abs(starts[1:, 0::2] - read) <= 0.5 * step)
+    assert np.array_equal(quantise(starts[:, 0::2], step), np.tile(read, (64, 1)))  # every member reads the same
+    # they fill the count: some on either side of x0's own angle by more than its offset from the grid
+    assert np.any(starts[1:, 0] < read[0] - 0.3 * step[0]) and np.any(starts[1:, 2] > read[1] + 0.3 * step[1])
+
+
+def test_an_ensemble_is_the_same_on_any_number_of_threads(session):
+    lg = read_manifest(session)
+    one = predict_closed_loop(lg, PD, mjcf=rig_mjcf("aero"), ensemble=3, seed=2)
+    two = predict_closed_loop(lg, PD, mjcf=rig_mjcf("aero"), ensemble=3, seed=2, nthread=2)
+    assert np.array_equal(one.members, two.members) and np.array_equal(one.members_volts, two.members_volts)
+
+
+def test_a_member_that_diverged_blanks_its_axis_and_is_counted(session):
+    """One member that diverged (NaN from there on) blanks the pooled figures and the spread of its axis, as a
+    single run that diverged does; ``diverged`` counts them, and the table says so."""
+    lg = read_manifest(session)
+    cl = predict_closed_loop(lg, PD, mjcf=rig_mjcf("aero"), ensemble=3, seed=2)
+    members = cl.members.copy()
+    members[lg.n // 2 :, 2, 0] = np.nan
+    gone = dataclasses.replace(cl, members=members, status="diverged", reasons=("", "", "pitch beyond pi rad"))
+    d = gone.as_dict()
+    assert d["rms"][0] is None and d["iae_model"][0] is None and d["rms"][1] == cl.as_dict()["rms"][1]
+    e = d["ensemble"]
+    assert e["diverged"] == 1 and e["rms"]["max"][0] is None and e["rms"]["max"][1] is not None
+    assert e["first"] == cl.as_dict()["ensemble"]["first"]  # member 0 ran through
+    assert "(seed 2; 1 diverged)" in closed_loop_table([gone])
+
+
+def test_a_single_run_sums_its_iae_as_one_axis_at_a_time(session):
+    """M = 1: the IAE is each axis's sum on its own (numpy's pairwise sum of one column), the figure predictions
+    gave before ensembles, to the bit."""
+    lg = read_manifest(session)
+    cl = predict_closed_loop(lg, "examples/aero_double_integrator.py:PID", mjcf=rig_mjcf("aero"))
+    e = np.abs(cl.predicted - cl.reference)
+    r = cl.predicted - cl.measured
+    d = cl.as_dict()
+    assert d["iae_model"] == [float(np.sum(e[:, i]) * cl.period) for i in range(2)]
+    assert d["rms"] == [float(np.sqrt(np.mean(r[:, i] ** 2))) for i in range(2)]
+
+
+def test_an_ensemble_too_large_for_memory_is_refused_before_it_is_drawn(session, tmp_path):
+    lg = read_manifest(session)
+    with pytest.raises(InputError, match="give a smaller --ensemble"):
+        predict_closed_loop(lg, PD, mjcf=rig_mjcf("aero"), ensemble=10**10)
+    out = cli("predict", "--rig", "aero", session, "--controller", PD, "--ensemble", str(10**10), cwd=tmp_path)
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, out.stderr
+    assert "give a smaller --ensemble" in out.stderr and "10000000000 start state(s)" in out.stderr
 
 
 def test_an_ensemble_is_refused_in_one_line(session):
@@ -204,6 +270,9 @@ def test_predict_ensemble_on_the_command_line(session, tmp_path):
                       (("--controller", PD, "--ensemble", "0"), "--ensemble"),
                       (("--controller", PD, "--ensemble", "x"), "--ensemble"),
                       (("--controller", PD, "--seed", "-3"), "--seed"),
+                      (("--controller", PD, "--seed", "3"), "--seed 3 draws the starts of an ensemble"),
+                      (("--controller", PD, "--ensemble", "1", "--seed", "3"), "give --ensemble M with M > 1"),
+                      (("--controller", PD, "--threads", "-1"), "--threads"),
                       (("--controller", PD, "--ensemble", "2", "--encoder-counts", "0"),
                        "--ensemble 2: an ensemble of 2 start states needs an encoder")):  # fmt: skip
         bad = cli("predict", "--rig", "aero", session, *args, cwd=tmp_path)

@@ -7,7 +7,7 @@ import json
 import os
 import sys
 
-from heli_mj.argtypes import encoder_counts
+from heli_mj.argtypes import encoder_counts, threads
 from heli_mj.errors import InputError, ParameterError
 from heli_mj.sysid.identify import DEFAULT_PARAMS, FREE, WINDOW, check_names, identify, write_results
 from heli_mj.sysid.logs import read_log
@@ -159,7 +159,7 @@ def add_parser(sub) -> None:
                    "_ skips a row)")  # fmt: skip
     p.add_argument("--variable", metavar="NAME", help="the matrix of a .mat file that holds several")
     p.add_argument("--env", type=int, default=None, metavar="I", help="environment of a heli-mj run of several")
-    p.add_argument("--threads", type=int, default=2, help="MuJoCo batch threads (default 2)")
+    p.add_argument("--threads", type=threads, default=2, help="MuJoCo batch threads (default 2)")
     p.add_argument("--max-iter", type=int, default=None,
                    help=f"largest number of Gauss-Newton iterations (default 30; with --rig {MAX_ITER})")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print params.json instead of the table")

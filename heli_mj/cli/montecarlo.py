@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 
-from heli_mj.argtypes import positive_int, seed
+from heli_mj.argtypes import positive_int, seed, threads
 from heli_mj.cli.options import add_gains, add_json, add_out, add_rrd, add_run_args
 from heli_mj.cli.runsetup import dask_session, set_up
 
@@ -78,7 +78,7 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--chunk", type=positive_int, default=250, help="environments per batched run / Dask task")
     add_gains(p)
-    p.add_argument("--threads", type=int, default=1, help="MuJoCo threads per chunk (default 1)")
+    p.add_argument("--threads", type=threads, default=1, help="MuJoCo threads per chunk (default 1)")
     p.add_argument("--dask", metavar="ADDRESS", help="run the chunks on a Dask cluster ('local': a LocalCluster here)")
     add_out(
         p,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from heli_mj.argtypes import encoder_counts, positive_int, seed
+from heli_mj.argtypes import encoder_counts, positive_int, seed, threads
 from heli_mj.errors import InputError
 from heli_mj.sysid.predict import WINDOW, predict, predictions_json, predictions_table, write_figure
 
@@ -27,6 +27,9 @@ def _cmd_predict(args: argparse.Namespace) -> int:
                                                                    args.seed)):
         raise InputError("--gains, --encoder-counts, --ensemble and --seed apply to a closed-loop prediction: give "
                          "--controller")  # fmt: skip
+    if args.seed is not None and (args.ensemble or 1) == 1:
+        raise InputError(f"--seed {args.seed} draws the starts of an ensemble: give --ensemble M with M > 1 (one run "
+                         "starts at the log's first state and draws nothing)")  # fmt: skip
     gains = None
     if args.controller is not None:
         from heli_mj import controllers
@@ -38,21 +41,23 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     logs = [read_log(p) for p in args.logs]
     loops = []
     if args.controller is not None:
-        from heli_mj.sysid.closed_loop import check_closed_loop_log, check_ensemble, loop_counts, predict_closed_loop
+        from heli_mj.sysid import closed_loop as cl
 
         members, seed_ = args.ensemble or 1, args.seed or 0
-        for lg in logs:
-            check_closed_loop_log(lg)  # every log before the first simulation
+        for lg in logs:  # every log before the first simulation
+            cl.check_closed_loop_log(lg)
             try:
-                check_ensemble(members, seed_, loop_counts(lg, counts))
+                cl.check_ensemble(members, seed_, cl.loop_counts(lg, counts))
             except InputError as e:
                 raise InputError(f"{lg.source}: --ensemble {members}: {e}") from None
-        loops = [predict_closed_loop(lg, args.controller, mjcf=mjcf, gains=gains, encoder_counts=counts,
-                                     ensemble=members, seed=seed_) for lg in logs]  # fmt: skip
+            cl.closed_loop_plan(lg, args.controller, mjcf=mjcf, gains=gains, encoder_counts=counts,
+                                ensemble=members, seed=seed_)  # its batch within the memory limit  # fmt: skip
+        loops = [cl.predict_closed_loop(lg, args.controller, mjcf=mjcf, gains=gains, encoder_counts=counts,
+                                        ensemble=members, seed=seed_, nthread=args.threads) for lg in logs]  # fmt: skip
     preds = predict(logs, mjcf=mjcf, plant=args.plant, window=args.window, nthread=args.threads)
     body = predictions_json(preds)
-    for entry, cl in zip(body["logs"], loops):
-        entry["closed_loop"] = cl.as_dict()
+    for entry, loop in zip(body["logs"], loops):
+        entry["closed_loop"] = loop.as_dict()
     if args.out:
         with result_folder(args.out) as out:  # whole, or the earlier result stays
             atomic_write_json(out / "predict.json", body)
@@ -95,7 +100,7 @@ def add_parser(sub) -> None:
                        help="a shipped member's model (default thesis: heli2dof.xml; aero: the Quanser Aero)")
     p.add_argument("--plant", choices=("thrust", "ideal"), default="thrust", help="MJCF mode (default thrust)")
     p.add_argument("--window", type=float, default=WINDOW, metavar="S", help=f"window length, s (default {WINDOW:g})")
-    p.add_argument("--threads", type=int, default=2, help="MuJoCo batch threads (default 2)")
+    p.add_argument("--threads", type=threads, default=2, help="MuJoCo batch threads (default 2)")
     p.add_argument("--json", action="store_true", help='print {"logs": [...]} instead of the table')
     p.add_argument("--out", metavar="DIR", help="write predict.json and predict.png (measured vs predicted; with "
                    "--controller also closed_loop.png) here: the folder is replaced whole")  # fmt: skip
@@ -112,5 +117,5 @@ def add_parser(sub) -> None:
                    "count of it, and give the figures over all of them with their spread (default 1; a loop "
                    "that switches or hunts at rest is chaotic: docs/identification.md)")  # fmt: skip
     p.add_argument("--seed", metavar="S", type=seed, default=None,
-                   help="with --ensemble: the seed of the members' starts (default 0)")
+                   help="with --ensemble M > 1: the seed of the members' starts (default 0)")
     p.set_defaults(func=_cmd_predict)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from heli_mj.argtypes import positive_int, seed
+from heli_mj.argtypes import positive_int, seed, threads
 from heli_mj.cli.options import add_json, add_out, add_rrd, add_run_args
 from heli_mj.cli.runsetup import dask_session, fis_option, note_nominal, resolved
 from heli_mj.errors import HeliMjError
@@ -242,7 +242,9 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--checkpoint-every", type=positive_int, default=5, metavar="K", help="checkpoint period (default 5)"
     )
-    p.add_argument("--threads", type=int, default=0, help="threads (default 0: all cores; results do not depend on it)")
+    p.add_argument(
+        "--threads", type=threads, default=0, help="threads (default 0: all cores; results do not depend on it)"
+    )
     p.add_argument(
         "--no-early-stop",
         action="store_true",

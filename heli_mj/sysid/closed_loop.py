@@ -22,12 +22,14 @@ integral of absolute error ``∫|angle − reference| dt`` of the model (``iae_m
 state is known to one encoder count: every true angle within half a count of the first reading reads the same.
 A loop whose law switches (a robust finite-time controller's sign terms) or hunts over the counts at rest is
 chaotic there: starts a fraction of a count apart, or a parameter one unit in its last digit away, part within a
-few seconds and give trajectory RMS a few tenths of a mrad apart. One run from the first reading is then one draw
-of what the model predicts. Member 0 starts at the log's first state; member ``k`` >= 1 has its angles moved by
-``u·(one count)``, ``u`` uniform in [−½, ½) per quantised axis, drawn from its own stream (``seed``, ``k``), so
-a member's start does not depend on how many there are (:func:`ensemble_starts`). The figures are then over
-every member's samples: ``rms`` and ``volts_rms`` the root mean square over all of them, ``iae_model`` the
-members' mean, and ``ensemble`` gives each figure's spread over the members.
+few seconds and give trajectory RMS up to about 1.7 mrad apart in pitch on the Aero's logs. One run from the
+first reading is then one draw of what the model predicts. Member 0 starts at the log's first state; member ``k``
+>= 1 at the count that state reads, its angles moved by ``u·(one count)``, ``u`` uniform in [−½, ½) per quantised
+axis, drawn from its own stream (``seed``, ``k``), so a member's start does not depend on how many there are
+(:func:`ensemble_starts`). The figures are then over every member's samples: ``rms`` and ``volts_rms`` the root
+mean square over all of them, ``iae_model`` the members' mean, and ``ensemble`` gives each figure's spread over
+the members and member 0's own. A member that diverged blanks the pooled figures of its axis (None), as a single
+run that diverged does: the ensemble is one prediction, and ``diverged`` counts them.
 
 ``replay_volts_rms`` answers a question before all of these: *is the controller under test the one the rig
 ran?* It feeds the controller the logged measurements and reference, tick by tick from the log's start (its
@@ -47,9 +49,9 @@ import numpy as np
 
 from heli_mj.errors import InputError
 
-__all__ = ["STEP_SHARE", "ClosedLoop", "check_closed_loop_log", "check_ensemble", "closed_loop_setup",
-           "closed_loop_table", "ensemble_starts", "log_reference", "loop_counts", "predict_closed_loop",
-           "replay_volts", "write_closed_loop_figure"]
+__all__ = ["STEP_SHARE", "ClosedLoop", "check_closed_loop_log", "check_ensemble", "closed_loop_plan",
+           "closed_loop_setup", "closed_loop_table", "ensemble_starts", "log_reference", "loop_counts",
+           "predict_closed_loop", "replay_volts", "write_closed_loop_figure"]
 
 STEP_SHARE = 0.01
 """A logged reference axis whose samples change at no more than this share of the sample steps is a sequence of
@@ -119,21 +121,29 @@ class ClosedLoop:
         """``{"rms", "iae_model", "iae_rig", "volts_rms", "replay_volts_rms"}``, each ``[θ or Vp, φ or Vy]``
         (rad, rad·s, V), with the controller, the encoders it saw the model through, the run's status and why it
         diverged. Over an ensemble (M > 1) ``rms`` and ``volts_rms`` are over every member's samples, ``iae_model``
-        the members' mean, and ``ensemble`` gives ``members``, ``seed`` and per figure (``rms``, ``iae_model``) the
-        members' ``sd``, ``min`` and ``max``: each ``[θ, φ]``, None on an axis where a member is not finite."""
+        the members' mean, and ``ensemble`` gives ``members``, ``seed``, how many ``diverged``, per figure (``rms``,
+        ``iae_model``) the members' ``sd`` (ddof 0), ``min`` and ``max``, and under ``first`` member 0's own (the
+        run from the log's first state): each ``[θ, φ]``, None on an axis where a member is not finite (one member
+        that diverged blanks that axis's spread and pooled figures: the ensemble is one prediction)."""
         angles, volts = self.member_angles(), self.member_volts()
 
         def rms(a: np.ndarray) -> list[float | None]:  # (n, M, 2): over every member's samples
-            return [float(math.sqrt(np.mean(a[..., i] ** 2))) if np.all(np.isfinite(a[..., i])) else None
+            return [float(math.sqrt(np.mean(np.ravel(a[..., i]) ** 2))) if np.all(np.isfinite(a[..., i])) else None
                     for i in range(2)]  # fmt: skip
 
+        def member_sums(a: np.ndarray) -> np.ndarray:  # (n, M, 2) -> (M, 2), each a sum over one member's axis
+            return np.array([[np.sum(a[:, k, i]) for i in range(2)] for k in range(a.shape[1])]).reshape(-1, 2)
+
         def iae_members(a: np.ndarray) -> np.ndarray:  # (M, 2)
-            return np.sum(np.abs(a - self.reference[:, None, :]), axis=0) * self.period
+            return member_sums(np.abs(a - self.reference[:, None, :])) * self.period
 
         def stats(per: np.ndarray) -> dict:  # (M, 2) per member
             ok = [bool(np.all(np.isfinite(per[:, i]))) for i in range(2)]
             return {k: [float(f(per[:, i])) if ok[i] else None for i in range(2)]
                     for k, f in (("sd", np.std), ("min", np.min), ("max", np.max))}  # fmt: skip
+
+        def first(per: np.ndarray) -> list[float | None]:
+            return [float(v) if np.isfinite(v) else None for v in per[0]]
 
         iae_m = iae_members(angles)
         out = {
@@ -149,9 +159,12 @@ class ClosedLoop:
             "replay_volts_rms": rms((self.volts_replay - self.volts_log)[:, None, :]),
         }
         if self.size > 1:
-            per_rms = np.sqrt(np.mean((angles - self.measured[:, None, :]) ** 2, axis=0))
-            out["ensemble"] = {"members": self.size, "seed": self.seed, "rms": stats(per_rms),
-                               "iae_model": stats(iae_m)}  # fmt: skip
+            err = angles - self.measured[:, None, :]
+            per_rms = np.sqrt(member_sums(err**2) / err.shape[0])
+            diverged = sum(bool(r) for r in self.reasons) if self.reasons is not None else 0
+            out["ensemble"] = {"members": self.size, "seed": self.seed, "diverged": diverged, "rms": stats(per_rms),
+                               "iae_model": stats(iae_m),
+                               "first": {"rms": first(per_rms), "iae_model": first(iae_m)}}  # fmt: skip
         return out
 
 
@@ -251,16 +264,38 @@ def ensemble_starts(x0, counts: tuple[int, int], members: int, seed: int = 0) ->
     """``(members, 4)`` start states ``[θ, θ̇, φ, φ̇]`` no encoder of ``counts`` ``(pitch, yaw)`` tells from
     ``x0``: member 0 is ``x0``; member ``k`` >= 1 has each quantised angle moved by ``u`` counts, ``u`` uniform in
     [−½, ½), drawn from its own stream ``SeedSequence(seed, spawn_key=(k,))`` (so member ``k``'s start is the
-    same whatever the ensemble's size); an axis without an encoder (0) and the rates are not moved."""
-    from heli_mj.sim.sensors import encoder_resolution
+    same whatever the ensemble's size); an axis without an encoder (0) and the rates are not moved. The move is
+    from the count ``x0`` reads (its angle rounded to the encoder's grid, :func:`heli_mj.sim.sensors.quantise`),
+    so every member starts within the count member 0 reads, wherever in that count ``x0`` lies."""
+    from heli_mj.sim.sensors import encoder_resolution, quantise
 
     check_ensemble(members, seed, counts)
     x = np.tile(np.asarray(x0, dtype=float), (members, 1))
     step = np.array([encoder_resolution(int(c)) for c in counts])
+    read = quantise(x[0, 0::2], step)
     for k in range(1, members):
         u = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(k,))).uniform(-0.5, 0.5, 2)
-        x[k, 0::2] += u * step
+        x[k, 0::2] = read + u * step
     return x
+
+
+def closed_loop_plan(lg, controller: str, *, mjcf: str | os.PathLike | None = None, gains=None,
+                     encoder_counts: int | tuple[int, int] | None = None, disturbance=None, ensemble: int = 1,
+                     seed: int = 0):  # fmt: skip
+    """``(setup, ctrl)``: the scenario of :func:`closed_loop_setup` and the controller built for it, once the
+    ensemble is refused or allowed (:func:`check_ensemble`) and its batch fits in memory
+    (:func:`heli_mj.sim.runner.check_memory`). Everything a closed-loop prediction checks before it simulates,
+    so a command checks every log before its first run."""
+    from heli_mj import controllers
+    from heli_mj.sim.runner import check_memory, run_memory
+
+    setup = closed_loop_setup(lg, mjcf=mjcf, encoder_counts=encoder_counts, disturbance=disturbance)
+    check_ensemble(ensemble, seed, setup.scenario.sensors.counts)
+    ctrl = controllers.make_controller(controller, gains, scenario=setup)
+    needed, how = run_memory(setup, int(ensemble), len(ctrl.signal_names), False)
+    check_memory(needed, f"{lg.source}: a closed loop of {ensemble} start state(s) ({how})",
+                 "give a smaller --ensemble, or a shorter log")  # fmt: skip
+    return setup, ctrl
 
 
 def predict_closed_loop(
@@ -273,29 +308,30 @@ def predict_closed_loop(
     disturbance=None,
     ensemble: int = 1,
     seed: int = 0,
+    nthread: int = 1,
 ) -> ClosedLoop:
     """The closed-loop prediction of log ``lg`` (see the module docstring) with ``controller`` (a name,
     ``module:Class`` or ``FILE.py:Class``) and its ``gains`` (a record, or None: its defaults) on the model
     ``mjcf`` (None: the shipped default). ``encoder_counts``: the rig's encoders ``(pitch, yaw)``, in place of
     the log's (0: not quantised). ``disturbance``: a torque on the model besides the volts
     (:func:`closed_loop_setup`). ``ensemble``: how many start states, the log's first and others within half a
-    count of it (:func:`ensemble_starts`, from ``seed``), run as one batch.
+    count of it (:func:`ensemble_starts`, from ``seed``), run as one batch on ``nthread`` threads (0: every CPU;
+    the figures do not depend on it).
 
     Raises:
       InputError: a log without what the prediction needs (:func:`check_closed_loop_log`), an ensemble
-        refused by :func:`check_ensemble`.
+        refused by :func:`check_ensemble` or too large for the memory limit (:func:`closed_loop_plan`).
       UserCodeError: an error in a user's controller, naming its file and line.
     """
-    from heli_mj import controllers, mjlog
+    from heli_mj import mjlog
     from heli_mj.sim.runner import run
 
-    setup = closed_loop_setup(lg, mjcf=mjcf, encoder_counts=encoder_counts, disturbance=disturbance)
-    counts = setup.scenario.sensors.counts
-    x0 = ensemble_starts(setup.scenario.initial_state, counts, ensemble, seed)
-    ctrl = controllers.make_controller(controller, gains, scenario=setup)
+    setup, ctrl = closed_loop_plan(lg, controller, mjcf=mjcf, gains=gains, encoder_counts=encoder_counts,
+                                   disturbance=disturbance, ensemble=ensemble, seed=seed)  # fmt: skip
+    x0 = ensemble_starts(setup.scenario.initial_state, setup.scenario.sensors.counts, ensemble, seed)
     ref = log_reference(lg)
     with mjlog.quiet():
-        res = run(setup, ctrl, ensemble, reference=ref, metrics=False, x0=x0)
+        res = run(setup, ctrl, ensemble, reference=ref, metrics=False, x0=x0, nthread=nthread)
     angles = res.signals["q_measured"]
     volts_log = np.clip(lg.volts, -setup.v_max, setup.v_max)
     replay = replay_volts(ctrl, lg, ref, setup.times())
@@ -351,13 +387,14 @@ def closed_loop_table(preds) -> str:
 def _spread_line(e: dict) -> str:
     """The line under an ensemble's row: its members' RMS and IAE, lowest to highest."""
 
-    def span(fig, a, scale):
+    def span(fig, a, scale, fmt):
         lo, hi = e[fig]["min"][a], e[fig]["max"][a]
-        return "—" if lo is None else f"{scale * lo:.3g}–{scale * hi:.3g}"
+        return "—" if lo is None else f"{scale * lo:{fmt}}–{scale * hi:{fmt}}"
 
-    return (f"  over {e['members']} starts within half a count of the first (seed {e['seed']}): the members' RMS "
-            f"θ {span('rms', 0, 1e3)}, φ {span('rms', 1, 1e3)} mrad, IAE θ {span('iae_model', 0, 1.0)}, "
-            f"φ {span('iae_model', 1, 1.0)} rad·s")  # fmt: skip
+    gone = f"; {e['diverged']} diverged" if e.get("diverged") else ""
+    return (f"  over {e['members']} starts within half a count of the first (seed {e['seed']}{gone}): the members' "
+            f"RMS θ {span('rms', 0, 1e3, '.3g')}, φ {span('rms', 1, 1e3, '.3g')} mrad, IAE θ "
+            f"{span('iae_model', 0, 1.0, '.4g')}, φ {span('iae_model', 1, 1.0, '.4g')} rad·s")  # fmt: skip
 
 
 def _seen_through(counts: tuple[int, int]) -> str:
@@ -387,7 +424,7 @@ def write_closed_loop_figure(preds, path) -> object:
                 with warnings.catch_warnings():  # a member that diverged: NaN from there on
                     warnings.simplefilter("ignore", RuntimeWarning)
                     ax.fill_between(t, np.nanmin(m, axis=1), np.nanmax(m, axis=1), color="tab:blue", alpha=0.25,
-                                    lw=0, label=f"model, {p.size} starts within a count" if first else None)
+                                    lw=0, label=f"model, {p.size} starts within half a count" if first else None)
             ax.plot(t, p.predicted[:, a], color="tab:blue", lw=0.9, label="model, closed loop" if first else None)
             ax.set_ylabel(label)
         for a, label in enumerate(("Vp [V]", "Vy [V]")):
