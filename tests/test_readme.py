@@ -178,10 +178,25 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     robust_w = [w[0] for k, w in width.items() if k.rsplit("/", 1)[1] in ("rft", "srft")]
     assert (f"within {max(smooth_w) * 1e3:.2f} mrad of each other in pitch under the continuous laws (PD, PID, CFT), "
             f"and {span(robust_w, 1e3, '.3g')} mrad apart under the robust finite-time laws") in docs  # fmt: skip
-    rft = spread["closed-loop-nominal/rft"]
+    smooth_yaw = [w[1] for k, w in width.items() if k.rsplit("/", 1)[1] in ("pd", "pid", "cft")]
+    assert (f"its starts come out within {max(smooth_w) * 1e3:.2f} mrad of each other in pitch, though its yaw, which "
+            f"dithers over the counts at rest, still spreads by up to {max(smooth_yaw) * 1e3:.2f} mrad") in docs
+    rft, srft = spread["closed-loop-nominal/rft"], spread["closed-loop-added-mass/srft"]
     assert (f"{members} such starts give the model calibrated without it a pitch trajectory RMS anywhere from "
-            f"{mrad(rft['min'][0])} to {mrad(rft['max'][0])} mrad") in docs  # fmt: skip
+            f"{mrad(rft['min'][0])} to {mrad(rft['max'][0])} mrad, and on the added-mass SRFT log a yaw RMS from "
+            f"{mrad(srft['min'][1])} to {mrad(srft['max'][1])} mrad") in docs  # fmt: skip
+    assert max(w[1] for k, w in width.items()) == srft["max"][1] - srft["min"][1]  # the widest of them
     assert f"the spread of its {members} starts ({mrad(rft['min'][1])}–{mrad(rft['max'][1])} mrad)" in docs
+    # one run from the log's first state (member 0, --ensemble 1) loses where the ensemble does, and on one more
+    first = {(g["log"], a): [g["closed_loop"][w]["ensemble"]["first"]["rms"][a] for w in ("heli_mj", "preset")]
+             for g in closed for a in range(2)}  # fmt: skip
+    lost_first = sorted(f"{k}: closed loop {'θφ'[a]}" for (k, a), (ours, pre) in first.items() if ours > pre)
+    assert sorted(set(lost_first) - set(worse)) == ["closed-loop-nominal/rft: closed loop φ"]
+    assert set(worse) - {"coupling-free-pitch: windows θ"} <= set(lost_first)
+    ours, pre = first[("closed-loop-nominal/rft", 1)]
+    assert (f"(`--ensemble 1`) also puts the nominal RFT's yaw on the preset's side ({mrad(ours)} against "
+            f"{mrad(pre)} mrad), a difference a tenth of the spread of its {members} starts") in docs  # fmt: skip
+    assert 0.05 <= (ours - pre) / (rft["max"][1] - rft["min"][1]) < 0.15
     pitch, yaw = ([g[who]["window_rms"][a] for g in closed] for who, a in (("heli_mj", 0), ("heli_mj", 1)))
     author_pitch, author_yaw = ([g["author"]["window_rms"][a] for g in closed] for a in (0, 1))
     assert (f"the windows are {span(pitch, 1e3, '.2g')} mrad in pitch against {span(author_pitch, 1e3, '.2g')} for "
