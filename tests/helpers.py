@@ -6,6 +6,8 @@ import subprocess
 import sys
 import threading
 
+import pytest
+
 from heli_mj.sim import scenario as S
 
 # Thesis Table 5-1 (and Appendix B for the voltage limits), typed here only as
@@ -190,3 +192,50 @@ def aero_closed_loop_log(folder, *, mjcf=None, controller: str = "examples/aero_
         f"encoder_counts = [{counts[0]}, {counts[1]}]\n"
         f'filter = {{ kind = "lowpass2", omega = 50.0, zeta = 0.8 }}\n', encoding="utf-8")  # fmt: skip
     return folder / "log.toml"
+
+
+def benchmark_module(name: str):
+    """``benchmarks/NAME.py`` imported as a module, its main not run. The script puts ``benchmarks/`` on the path
+    and imports its helpers, and Python would write their bytecode there: none of it is left behind."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path, modules, dont_write = list(sys.path), set(sys.modules), sys.dont_write_bytecode
+    sys.dont_write_bytecode = True
+    try:
+        here = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
+        spec = importlib.util.spec_from_file_location(name, here)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module
+    finally:
+        sys.path[:] = path
+        for loaded in set(sys.modules) - modules:
+            del sys.modules[loaded]
+        sys.dont_write_bytecode = dont_write
+
+
+def one_line_exit_2(script: str, *args: str) -> str:
+    """Run ``benchmarks/script`` with ``args`` as ``python script`` would (its ``__main__``, its folder first on
+    the path), in this process: it must exit 2 with one line on stderr, which is returned. (A process of its own
+    would cost an interpreter and MuJoCo's start for each of these cases and check nothing more: an exception that
+    escaped would end this test here as it would end that process with a traceback.)"""
+    import contextlib
+    import io
+    import runpy
+    import sys
+    from pathlib import Path
+    from unittest import mock
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / script
+    err = io.StringIO()
+    argv, search = [str(path), *args], [str(path.parent), *sys.path]
+    with mock.patch.object(sys, "argv", argv), mock.patch.object(sys, "path", search):
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()) as out:
+            with pytest.raises(SystemExit) as done:
+                runpy.run_path(str(path), run_name="__main__")
+    lines = [ln for ln in err.getvalue().splitlines() if ln.strip()]
+    assert done.value.code == 2 and len(lines) == 1 and lines[0].startswith(f"{script}: "), err.getvalue()
+    assert out.getvalue() == "", out.getvalue()
+    return lines[0]

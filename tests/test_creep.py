@@ -10,6 +10,7 @@ from types import SimpleNamespace
 import mujoco
 import numpy as np
 import pytest
+from helpers import benchmark_module, one_line_exit_2
 
 from heli_mj.apps import validate
 from heli_mj.errors import ModelFileError, ParameterError
@@ -209,58 +210,11 @@ def test_the_friction_is_read_as_mujoco_applies_it_where_it_clamps_the_time_cons
         rig_params(load_rig(flat))
 
 
-def _benchmark_module(name: str):
-    """``benchmarks/NAME.py`` imported as a module, its main not run. The script puts ``benchmarks/`` on the path
-    and imports its helpers, and Python would write their bytecode there: none of it is left behind."""
-    import importlib.util
-    import sys
-    from pathlib import Path
-
-    path, modules, dont_write = list(sys.path), set(sys.modules), sys.dont_write_bytecode
-    sys.dont_write_bytecode = True
-    try:
-        here = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
-        spec = importlib.util.spec_from_file_location(name, here)
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        return module
-    finally:
-        sys.path[:] = path
-        for loaded in set(sys.modules) - modules:
-            del sys.modules[loaded]
-        sys.dont_write_bytecode = dont_write
-
-
-def _one_line_exit_2(script: str, *args: str) -> str:
-    """Run ``benchmarks/script`` with ``args`` as ``python script`` would (its ``__main__``, its folder first on
-    the path), in this process: it must exit 2 with one line on stderr, which is returned. (A process of its own
-    would cost an interpreter and MuJoCo's start for each of these cases and check nothing more: an exception that
-    escaped would end this test here as it would end that process with a traceback.)"""
-    import contextlib
-    import io
-    import runpy
-    import sys
-    from pathlib import Path
-    from unittest import mock
-
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / script
-    err = io.StringIO()
-    argv, search = [str(path), *args], [str(path.parent), *sys.path]
-    with mock.patch.object(sys, "argv", argv), mock.patch.object(sys, "path", search):
-        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()) as out:
-            with pytest.raises(SystemExit) as done:
-                runpy.run_path(str(path), run_name="__main__")
-    lines = [ln for ln in err.getvalue().splitlines() if ln.strip()]
-    assert done.value.code == 2 and len(lines) == 1 and lines[0].startswith(f"{script}: "), err.getvalue()
-    assert out.getvalue() == "", out.getvalue()
-    return lines[0]
-
-
 @pytest.mark.parametrize("bad", ["--pitch=abc", "--pitch=", "--yaw=0", "--pitch=1,1", "--pitch=1e-5"])
 def test_the_creep_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad):
     """Every creep the study would try is checked before it fits anything: one or more, each once, each one
     MuJoCo's friction can be on the preset."""
-    line = _one_line_exit_2("creep_study.py", "--data", str(tmp_path), bad)
+    line = one_line_exit_2("creep_study.py", "--data", str(tmp_path), bad)
     assert "creep dampings" in line
     assert not list(tmp_path.iterdir())
 
@@ -269,7 +223,7 @@ def test_the_creep_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad):
                                  "--choose-pitch=inf", "--amplitudes=1"])  # fmt: skip
 def test_the_shake_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad):
     """The shake study (benchmarks/dither_study.py) checks every amplitude it would try before it fits anything."""
-    assert "mN·m" in _one_line_exit_2("dither_study.py", "--data", str(tmp_path), bad)
+    assert "mN·m" in one_line_exit_2("dither_study.py", "--data", str(tmp_path), bad)
     assert not list(tmp_path.iterdir())
 
 
@@ -278,14 +232,14 @@ def test_the_shake_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad):
 def test_a_malformed_manifest_in_the_data_folder_is_one_line_and_exit_2(tmp_path, script):
     """A log.toml the package refuses stops a real-rig study with the package's one line, not a traceback."""
     (tmp_path / "log.toml").write_text('[signals]\nt = { file = "x.csv", column = 0 }\n', encoding="utf-8")
-    assert "log.toml" in _one_line_exit_2(script, "--data", str(tmp_path))
+    assert "log.toml" in one_line_exit_2(script, "--data", str(tmp_path))
 
 
 @pytest.mark.parametrize("bad", ["--pitch-rotor=abc", "--yaw-rotor=", "--yaw-rotor=0", "--pitch-rotor=1,1",
                                  "--pitch-rotor=-1"])  # fmt: skip
 def test_the_ripple_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad):
     """The ripple study checks every ripple it would try before it fits anything."""
-    assert "1e-5 N·m/V²" in _one_line_exit_2("ripple_study.py", "--data", str(tmp_path), bad)
+    assert "1e-5 N·m/V²" in one_line_exit_2("ripple_study.py", "--data", str(tmp_path), bad)
     assert not list(tmp_path.iterdir())
 
 
@@ -294,7 +248,7 @@ def test_the_ripple_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad):
                                        ("--speed=nan", "Stribeck"), ("--speed=abc", "Stribeck")])  # fmt: skip
 def test_the_stiction_studys_bad_input_is_one_line_and_exit_2(tmp_path, bad, says):
     """The stiction study checks every share it would try, and its Stribeck speed, before it fits anything."""
-    assert says in _one_line_exit_2("stiction_study.py", "--data", str(tmp_path), bad)
+    assert says in one_line_exit_2("stiction_study.py", "--data", str(tmp_path), bad)
     assert not list(tmp_path.iterdir())
 
 
@@ -306,14 +260,14 @@ def test_a_benchmarks_number_given_a_word_is_one_line_and_exit_2(tmp_path, scrip
     """Every benchmark's parser (``heli_mj.cli.parser.Parser``, named by the script) gives argparse's errors in one
     line, and its numbers are the package's kinds (``heli_mj.argtypes``): a word, NaN or a fraction where a count
     belongs is refused by name."""
-    assert says in _one_line_exit_2(script, "--data", str(tmp_path), bad)
+    assert says in one_line_exit_2(script, "--data", str(tmp_path), bad)
     assert not list(tmp_path.iterdir())
 
 
 @pytest.mark.parametrize("bad", ["--split=0", "--split=nan", "--split=-3", "--split=inf", "--split=abc"])
 def test_the_friction_pull_studys_bad_split_is_one_line_and_exit_2(tmp_path, bad):
     """benchmarks/friction_pull.py checks where it would cut the closed loops before it reads or fits anything."""
-    assert "--split" in _one_line_exit_2("friction_pull.py", "--data", str(tmp_path), bad)
+    assert "--split" in one_line_exit_2("friction_pull.py", "--data", str(tmp_path), bad)
     assert not list(tmp_path.iterdir())
 
 
@@ -321,7 +275,7 @@ def test_the_friction_pull_study_cuts_a_log_keeping_its_clock_and_reference():
     """The study's cut: the samples in [start, end) s, each signal alike, the log's own clock, named by the cut."""
     from heli_mj.sysid.riglog import RigLog
 
-    study = _benchmark_module("friction_pull")
+    study = benchmark_module("friction_pull")
     t = np.arange(100) * 0.01
     ramp = np.stack([t, -t], axis=1)
     lg = RigLog("s.csv", "csv", t, 2 * ramp, ramp, rates=ramp + 1, reference=ramp + 2)
@@ -347,7 +301,7 @@ def test_the_real_rig_benchmark_measures_a_loop_at_rest_from_its_references_last
     over them each axis' volts' standard deviation and mean, against a hand computation; a diverged run is None."""
     import types
 
-    bench = _benchmark_module("bench_real_rig")
+    bench = benchmark_module("bench_real_rig")
     t = np.arange(3000) * 0.01  # 30 s; the yaw reference steps at 3 s, the pitch's at 5 s
     reference = np.stack([np.where(t >= 5.0, 0.5, 0.0), np.where(t >= 3.0, 0.8, 0.0)], axis=1)
     loop = types.SimpleNamespace(t=t, reference=reference)
@@ -379,7 +333,7 @@ def test_the_real_rig_benchmarks_author_plant_runs_the_ensemble_of_the_closed_lo
 
     from heli_mj.sysid.manifest import read_manifest
 
-    bench = _benchmark_module("bench_real_rig")
+    bench = benchmark_module("bench_real_rig")
     pd = f"{bench.EXAMPLE}:PD"
     lg = read_manifest(aero_closed_loop_log(tmp_path, controller=pd, duration=2.0))
     one, three, five = (bench.author_closed_loop(lg, pd, m) for m in (1, 3, 5))
@@ -400,7 +354,7 @@ def test_the_real_rig_reports_command_runs_its_settings_again():
 
     from heli_mj.sysid.member import MEMBER_DEFAULT, freed
 
-    bench = _benchmark_module("bench_real_rig")
+    bench = benchmark_module("bench_real_rig")
     assert bench.command({"params": list(MEMBER_DEFAULT), "mjcf": "aero.xml", "ensemble": bench.ENSEMBLE}) == (
         "python benchmarks/bench_real_rig.py --data DIR")
     # a result from before the ensembles ran each closed loop from its first state alone: one member
