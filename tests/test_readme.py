@@ -203,6 +203,23 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
             f"the thesis' model, {span(yaw, 1e3, '.2g')} in yaw against {span(author_yaw, 1e3, '.2g')}") in docs
     cl = ", ".join(f"{mrad(v)}" for v in plants["heli_mj"]["rms"]).replace(", ", " mrad in pitch and ", 1)
     assert f"trajectory RMS is {cl} in yaw, against" in docs
+    # the rig against itself (benchmarks/rig_repeat.py), beside the model on the same logs
+    rr = json.loads((ROOT / "benchmarks" / "rig_repeat.json").read_text(encoding="utf-8"))
+    pd = next(p for p in rr["pairs"] if p["controller"] == "pd")
+    assert (f"The PD's second run has a pitch IAE {-100 * pd['iae_diff'][0]:.1f} % below its first's, and rests "
+            f"{1e3 * pd['rest_offset'][1][0]:.1f} mrad above the reference against {1e3 * pd['rest_offset'][0][0]:.1f}"
+            ) in docs and pd["iae_diff"][0] < 0 < pd["rest_offset"][1][0]  # fmt: skip
+    twice = [name for p in rr["pairs"] for name in p["logs"]]
+    n_twice = sum(logs[k]["samples"] for k in twice)
+    model_twice = [math.sqrt(sum(logs[k]["samples"] * logs[k]["closed_loop"]["heli_mj"]["rms"][a] ** 2
+                                 for k in twice) / n_twice) for a in range(2)]  # fmt: skip
+    between = rr["rms_between_pooled"]
+    assert (f"Pooled over the {('', 'one', 'two', 'three', 'four', 'five')[len(rr['pairs'])]} controllers that ran "
+            f"twice, the two runs' trajectories are {mrad(between[0])} mrad apart in pitch and {mrad(between[1])} in "
+            f"yaw. On the same {('', 'two', 'four', 'six', 'eight', 'ten')[len(twice) // 2]} logs, the calibrated model is {mrad(model_twice[0])} and "
+            f"{mrad(model_twice[1])} mrad from each run") in docs  # fmt: skip
+    assert f"and its yaw {model_twice[1] / between[1]:.2f}× as far" in docs
+    assert abs(model_twice[0] / between[0] - 1) < 0.05  # "as closely as the rig's other run does"
     worst = plants["heli_mj"]["iae_worst"]
     assert f"within {100 * worst[0]:.0f} % of the rig's in pitch and {100 * worst[1]:.0f} % in yaw on every log" in docs
     # the folds' fits alone, without the ripple (the ripple study's folds are the benchmark's: bit for bit)
