@@ -214,10 +214,11 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     model_twice = [math.sqrt(sum(logs[k]["samples"] * logs[k]["closed_loop"]["heli_mj"]["rms"][a] ** 2
                                  for k in twice) / n_twice) for a in range(2)]  # fmt: skip
     between = rr["rms_between_pooled"]
-    assert (f"Pooled over the {('', 'one', 'two', 'three', 'four', 'five')[len(rr['pairs'])]} controllers that ran "
-            f"twice, the two runs' trajectories are {mrad(between[0])} mrad apart in pitch and {mrad(between[1])} in "
-            f"yaw. On the same {('', 'two', 'four', 'six', 'eight', 'ten')[len(twice) // 2]} logs, the calibrated model is {mrad(model_twice[0])} and "
-            f"{mrad(model_twice[1])} mrad from each run") in docs  # fmt: skip
+    words = ("zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten")
+    assert (f"Pooled over the {words[len(rr['pairs'])]} controllers that ran twice, the two runs' trajectories are "
+            f"{mrad(between[0])} mrad apart in pitch and {mrad(between[1])} in yaw. On the same {words[len(twice)]} "
+            f"logs, the calibrated model is {mrad(model_twice[0])} and {mrad(model_twice[1])} mrad from each "
+            "run") in docs  # fmt: skip
     assert f"and its yaw {model_twice[1] / between[1]:.2f}× as far" in docs
     assert abs(model_twice[0] / between[0] - 1) < 0.05  # "as closely as the rig's other run does"
     worst = plants["heli_mj"]["iae_worst"]
