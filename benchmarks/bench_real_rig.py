@@ -123,14 +123,14 @@ def author_closed_loop(lg, controller: str, ensemble: int = 1, seed: int = 0):
     from heli_mj import controllers
     from heli_mj.model.mjcf import rig_mjcf
     from heli_mj.sim.sensors import Sensors
-    from heli_mj.sysid.closed_loop import ClosedLoop, closed_loop_setup, ensemble_starts, log_reference, replay_volts
+    from heli_mj.sysid import closed_loop as cl
 
-    setup = closed_loop_setup(lg, mjcf=rig_mjcf("aero"), encoder_counts=COUNTS)  # the controller's side only
+    setup = cl.closed_loop_setup(lg, mjcf=rig_mjcf("aero"), encoder_counts=COUNTS)  # the controller's side only
     ctrl = controllers.make_controller(controller, scenario=setup)
     ctrl.reset(ensemble)
-    ref = log_reference(lg)
+    ref = cl.log_reference(lg)
     sensors = Sensors(setup.scenario.sensors, ensemble, setup.control_dt)
-    x = ensemble_starts(setup.scenario.initial_state, setup.scenario.sensors.counts, ensemble, seed)
+    x = cl.ensemble_starts(setup.scenario.initial_state, setup.scenario.sensors.counts, ensemble, seed)
     n_sub = max(1, math.ceil(lg.period / 1e-3 - 1e-9))
     h = lg.period / n_sub
     t = setup.times()
@@ -144,14 +144,9 @@ def author_closed_loop(lg, controller: str, ensemble: int = 1, seed: int = 0):
             x = author_steps(x, v, h, n_sub)
     ok = np.all(np.isfinite(pred), axis=(0, 2))
     logged = np.clip(lg.volts, -AUTHOR["v_max"], AUTHOR["v_max"])
-    many = ensemble > 1
-    bad = np.flatnonzero(~ok)
-    reason = "" if not bad.size else (f"{bad.size} of {ensemble} members, the first (member {bad[0]}): not finite"
-                                      if many else "not finite")  # fmt: skip
-    return ClosedLoop(lg.source, controller, lg.t.copy(), lg.angles.copy(), pred[:, 0].copy(), ref[0], logged,
-                      volts[:, 0].copy(), replay_volts(ctrl, lg, ref, t), "diverged" if bad.size else "ok", reason,
-                      setup.scenario.sensors.encoder_counts, pred if many else None, volts if many else None, seed,
-                      tuple("" if g else "not finite" for g in ok) if many else None)  # fmt: skip
+    return cl.ensemble_record(lg, controller, ref[0], logged, pred, volts, cl.replay_volts(ctrl, lg, ref, t),
+                              tuple("" if g else "not finite" for g in ok), setup.scenario.sensors.encoder_counts,
+                              seed)  # fmt: skip
 
 
 def fold_ripple(params, loops: list) -> tuple:
@@ -205,9 +200,13 @@ def reference_moves(reference: np.ndarray) -> np.ndarray:
 
 def settled(cl) -> np.ndarray:
     """The samples of a closed loop from :data:`SETTLE_S` after its reference last changed (bool ``(n,)``)."""
-    moved = reference_moves(cl.reference)
-    start = (cl.t[moved[-1]] if moved.size else cl.t[0]) + SETTLE_S
-    return cl.t >= start
+    return settled_samples(cl.t, cl.reference)
+
+
+def settled_samples(t: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """The samples of times ``t`` ``(n,)`` from :data:`SETTLE_S` after ``reference`` ``(n, 2)`` last changed."""
+    moved = reference_moves(reference)
+    return t >= (t[moved[-1]] if moved.size else t[0]) + SETTLE_S
 
 
 def _per_axis(stat, volts: np.ndarray, k: np.ndarray) -> list[float | None]:

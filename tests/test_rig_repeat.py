@@ -82,6 +82,34 @@ def test_the_same_run_twice_is_the_rig_repeating_itself_exactly(data, tmp_path):
     assert p["iae_diff"] == [0.0, 0.0] and p["rms_between"] == [0.0, 0.0] and p["iae"][0] == p["iae"][1]
 
 
+def test_beside_a_benchmark_result_pools_its_closed_loops_on_the_same_logs(data, tmp_path):
+    """--beside JSON: a bench_real_rig result's calibrated closed loops on the pairs' logs, pooled by hand."""
+    logs = [{"log": "closed-loop-nominal/pd", "samples": 100, "closed_loop": {"heli_mj": {
+                "rms": [3e-3, 1e-3], "iae_model": [1.1, 2.0], "iae_rig": [1.0, 2.5]}}},
+            {"log": "closed-loop-added-mass/pd", "samples": 300, "closed_loop": {"heli_mj": {
+                "rms": [5e-3, 2e-3], "iae_model": [0.9, 2.0], "iae_rig": [1.0, 2.0]}}},
+            {"log": "pitch-impulse", "samples": 50}]  # fmt: skip
+    (tmp_path / "bench.json").write_text(json.dumps({"commit": "abc1234", "logs": logs}), encoding="utf-8")
+    _run("--data", str(data), "--beside", str(tmp_path / "bench.json"), "--out", str(tmp_path / "r.json"),
+         "--md", str(tmp_path / "r.md"))  # fmt: skip
+    r = json.loads((tmp_path / "r.json").read_text(encoding="utf-8"))
+    m = r["beside"]
+    assert m["commit"] == "abc1234" and m["file"] == str(tmp_path / "bench.json")
+    assert m["rms_pooled"] == pytest.approx([math.sqrt((100 * 9e-6 + 300 * 25e-6) / 400),
+                                             math.sqrt((100 * 1e-6 + 300 * 4e-6) / 400)], rel=1e-12)  # fmt: skip
+    assert m["iae_diff"] == {"closed-loop-nominal/pd": pytest.approx([0.1, -0.2]),
+                             "closed-loop-added-mass/pd": pytest.approx([-0.1, 0.0])}  # fmt: skip
+    md = (tmp_path / "r.md").read_text(encoding="utf-8")
+    assert f"--beside {tmp_path / 'bench.json'}" in md.splitlines()[2]
+    ratio = m["rms_pooled"][0] / r["rms_between_pooled"][0]
+    assert f"{ratio:.2f}× and" in md and "closed-loop-nominal/pd +10 % / -20 %" in md
+    (tmp_path / "short.json").write_text(json.dumps({"commit": "x", "logs": logs[1:]}), encoding="utf-8")
+    line = one_line_exit_2("rig_repeat.py", "--data", str(data), "--beside", str(tmp_path / "short.json"))
+    assert "no closed loop of closed-loop-nominal/pd" in line
+    line = one_line_exit_2("rig_repeat.py", "--data", str(data), "--beside", str(tmp_path / "r.md"))
+    assert "not a result of bench_real_rig.py" in line
+
+
 def test_bad_data_is_one_line_and_exit_2(data, tmp_path):
     assert "--data DIR is required" in one_line_exit_2("rig_repeat.py")
     assert "not a folder" in one_line_exit_2("rig_repeat.py", "--data", str(tmp_path / "none"))
@@ -90,6 +118,12 @@ def test_bad_data_is_one_line_and_exit_2(data, tmp_path):
     aero_closed_loop_log(other / "closed-loop-nominal" / "pd", duration=2.0)
     aero_closed_loop_log(other / "closed-loop-added-mass" / "pd", duration=2.0, step=(0.3, 0.6))
     assert "no controller ran the same reference" in one_line_exit_2("rig_repeat.py", "--data", str(other))
+    bare = tmp_path / "bare"  # a log without a reference: no closed loop to compare
+    for e in ("closed-loop-nominal", "closed-loop-added-mass"):
+        src = aero_closed_loop_log(bare / e / "pd", duration=1.0)
+        src.write_text("\n".join(ln for ln in src.read_text(encoding="utf-8").splitlines() if "_ref" not in ln),
+                       encoding="utf-8")  # fmt: skip
+    assert "needs the log's reference" in one_line_exit_2("rig_repeat.py", "--data", str(bare))
 
 
 def test_the_committed_result_is_the_scripts_rendering():

@@ -50,8 +50,8 @@ import numpy as np
 from heli_mj.errors import InputError
 
 __all__ = ["STEP_SHARE", "ClosedLoop", "check_closed_loop_log", "check_ensemble", "closed_loop_plan",
-           "closed_loop_setup", "closed_loop_table", "ensemble_starts", "log_reference", "loop_counts",
-           "predict_closed_loop", "replay_volts", "write_closed_loop_figure"]
+           "closed_loop_setup", "closed_loop_table", "ensemble_record", "ensemble_starts", "log_reference",
+           "loop_counts", "predict_closed_loop", "replay_volts", "write_closed_loop_figure"]
 
 STEP_SHARE = 0.01
 """A logged reference axis whose samples change at no more than this share of the sample steps is a sequence of
@@ -332,18 +332,26 @@ def predict_closed_loop(
     ref = log_reference(lg)
     with mjlog.quiet():
         res = run(setup, ctrl, ensemble, reference=ref, metrics=False, x0=x0, nthread=nthread)
-    angles = res.signals["q_measured"]
     volts_log = np.clip(lg.volts, -setup.v_max, setup.v_max)
-    replay = replay_volts(ctrl, lg, ref, setup.times())
-    reasons = tuple(str(r) for r in res.fail_reason)
-    bad = [k for k in range(ensemble) if res.status[k].value != "ok"]
-    status = "ok" if not bad else res.status[bad[0]].value
-    reason = "" if not bad else (reasons[0] if ensemble == 1 else
-                                 f"{len(bad)} of {ensemble} members, the first (member {bad[0]}): {reasons[bad[0]]}")
-    many = ensemble > 1
-    return ClosedLoop(lg.source, str(controller), lg.t.copy(), lg.angles.copy(), angles[:, 0, :], ref[0], volts_log,
-                      res.volts[:, 0, :], replay, status, reason, setup.scenario.sensors.encoder_counts,
-                      angles if many else None, res.volts if many else None, seed,
+    return ensemble_record(lg, str(controller), ref[0], volts_log, res.signals["q_measured"], res.volts,
+                           replay_volts(ctrl, lg, ref, setup.times()), tuple(str(r) for r in res.fail_reason),
+                           setup.scenario.sensors.encoder_counts, seed)  # fmt: skip
+
+
+def ensemble_record(lg, controller: str, reference: np.ndarray, volts_log: np.ndarray, angles: np.ndarray,
+                    volts: np.ndarray, replay: np.ndarray, reasons: tuple[str, ...], encoder_counts: tuple[int, int],
+                    seed: int = 0) -> ClosedLoop:  # fmt: skip
+    """The :class:`ClosedLoop` of ``lg``'s closed loop run by any plant: every member's ``angles`` as the log
+    measures them and ``volts``, each ``(n, M, 2)``, and why each diverged (``reasons``, '' where it did not);
+    member 0's are the record's own, and the members' are kept where there are more than one."""
+    bad = [k for k, r in enumerate(reasons) if r]
+    m = len(reasons)
+    reason = "" if not bad else (reasons[0] if m == 1 else
+                                 f"{len(bad)} of {m} members, the first (member {bad[0]}): {reasons[bad[0]]}")
+    many = m > 1
+    return ClosedLoop(lg.source, controller, lg.t.copy(), lg.angles.copy(), angles[:, 0, :].copy(), reference,
+                      volts_log, volts[:, 0, :].copy(), replay, "diverged" if bad else "ok", reason, encoder_counts,
+                      angles if many else None, volts if many else None, seed,
                       reasons if many else None)  # fmt: skip
 
 
