@@ -214,6 +214,8 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     model_twice = [math.sqrt(sum(logs[k]["samples"] * logs[k]["closed_loop"]["heli_mj"]["rms"][a] ** 2
                                  for k in twice) / n_twice) for a in range(2)]  # fmt: skip
     between = rr["rms_between_pooled"]
+    assert rr["beside"]["commit"] == r["commit"]  # rig_repeat --beside ran on this very result
+    assert rr["beside"]["rms_pooled"] == pytest.approx(model_twice, rel=1e-12)
     words = ("zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten")
     assert (f"Pooled over the {words[len(rr['pairs'])]} controllers that ran twice, the two runs' trajectories are "
             f"{mrad(between[0])} mrad apart in pitch and {mrad(between[1])} in yaw. On the same {words[len(twice)]} "

@@ -45,13 +45,12 @@ def _cmd_predict(args: argparse.Namespace) -> int:
 
         members, seed_ = args.ensemble or 1, args.seed or 0
         for lg in logs:  # every log before the first simulation
-            cl.check_closed_loop_log(lg)
             try:
                 cl.check_ensemble(members, seed_, cl.loop_counts(lg, counts))
             except InputError as e:
                 raise InputError(f"{lg.source}: --ensemble {members}: {e}") from None
             cl.closed_loop_plan(lg, args.controller, mjcf=mjcf, gains=gains, encoder_counts=counts,
-                                ensemble=members, seed=seed_)  # its batch within the memory limit  # fmt: skip
+                                ensemble=members, seed=seed_)  # the log, controller, memory  # fmt: skip
         loops = [cl.predict_closed_loop(lg, args.controller, mjcf=mjcf, gains=gains, encoder_counts=counts,
                                         ensemble=members, seed=seed_, nthread=args.threads) for lg in logs]  # fmt: skip
     preds = predict(logs, mjcf=mjcf, plant=args.plant, window=args.window, nthread=args.threads)
