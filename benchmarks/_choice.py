@@ -15,7 +15,7 @@ import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from bench_real_rig import CLOSED_LOOP, COUNTS, EXAMPLE, closed_loop_summary
+from bench_real_rig import CLOSED_LOOP, COUNTS, EXAMPLE, closed_loop_summary, locked_logs
 
 Runner = Callable[[list, object, Path, tuple], list]
 """``run(logs, params, tmp, candidate)``: each ``(name, log)`` of ``logs`` in closed loop on the fitted ``params``
@@ -66,13 +66,16 @@ def without_ripple(member: Path, out: Path) -> Path:
     return out
 
 
-def experiments_of(data: Path) -> tuple[list[Path], dict, dict, list[str]]:
-    """The folder's manifests, their logs, each one's experiment (its folder in ``data``) and the closed-loop
+def experiments_of(data: Path, locked: tuple[str, ...] = ()) -> tuple[list[Path], dict, dict, list[str]]:
+    """The folder's manifests, their logs (those ``locked`` names, ``--locked``'s ``LOG:AXIS``, with that axis held
+    as :func:`bench_real_rig.measure` holds it), each one's experiment (its folder in ``data``) and the closed-loop
     experiments among them (both of :data:`bench_real_rig.CLOSED_LOOP`, or SystemExit)."""
     from heli_mj.sysid.manifest import read_manifest
 
     manifests = sorted(data.rglob("log.toml"))
     logs = {p: read_manifest(p) for p in manifests}
+    for p, axis in locked_logs(locked, data, manifests):
+        logs[p] = logs[p].locked(axis)
     experiment = {p: p.relative_to(data).parts[0] for p in manifests}
     experiments = [e for e in CLOSED_LOOP if e in experiment.values()]
     if len(experiments) < 2:
@@ -91,18 +94,20 @@ def choose(logs: list, params, tmp: Path, grid: Sequence[tuple], run: Runner, ke
     return rows, min(rows, key=lambda r: r["score"])[key]
 
 
-def choose_and_judge(data: Path, grid: Sequence[tuple], run: Runner, *, key: str, extra=None) -> list[dict]:
+def choose_and_judge(data: Path, grid: Sequence[tuple], run: Runner, *, key: str, extra=None,
+                     locked: tuple[str, ...] = ()) -> list[dict]:  # fmt: skip
     """Per closed-loop experiment of ``data``: the fold's fit, every candidate of ``grid`` (the first: the fit as it
     is) scored on the other experiment's loops, the chosen one and the first judged on the loops left out.
 
     The folds fit aero.xml less its ripple (:func:`without_ripple`). Each fold's record: ``held_out``,
     ``fit_status``, ``chosen_on``, ``grid`` (per candidate, under ``key``, its pooled RMS, worst IAE and score),
     ``chosen``, ``left_out`` (``fit`` and ``chosen``: pooled and per log), and what ``extra(fit)`` adds (a dict).
+    ``locked``: the logs replayed with an axis held (:func:`experiments_of`).
     """
     from heli_mj.model.mjcf import rig_mjcf
     from heli_mj.sysid.member import identify_member
 
-    manifests, logs, experiment, experiments = experiments_of(data)
+    manifests, logs, experiment, experiments = experiments_of(data, locked)
     folds = []
     with tempfile.TemporaryDirectory() as tmp:
         calm = without_ripple(rig_mjcf("aero"), Path(tmp) / "aero.xml")

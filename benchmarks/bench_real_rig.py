@@ -498,6 +498,21 @@ def locked_option(text: str) -> tuple[str, ...]:
     return items
 
 
+def locked_argument(ap) -> None:
+    """``--locked`` on ``ap``: this benchmark's and the closed-loop studies' (``_choice.py``), one option alike."""
+    ap.add_argument("--locked", type=locked_option, default=(),
+                    help=f"LOG:AXIS,…: logs whose manifest leaves out an axis that was locked, replayed with it held "
+                         f"(default none: every log as its manifest gives it; the shared Aero logs': "
+                         f"{','.join(LOCKED)}, bench_real_rig.LOCKED)")  # fmt: skip
+
+
+def locked_words(settings: dict) -> str:
+    """A result's ``--locked`` as its command line gives it (`` --locked LOG:AXIS,…``), or "" when it held none (a
+    result without the setting replayed every log as its manifest gives it)."""
+    locked = settings.get("locked")
+    return f" --locked {','.join(locked)}" if locked else ""
+
+
 def command(settings: dict) -> str:
     """The command line that runs a result's ``settings`` again: the options that differ from their defaults."""
     from heli_mj.sysid.member import FIT_WINDOW, MAX_ITER, MEMBER_DEFAULT, freed
@@ -520,10 +535,7 @@ def command(settings: dict) -> str:
         words.append("--no-ripple")
     if settings.get("ensemble", 1) != ENSEMBLE:  # a result without it ran each closed loop from its first state
         words.append(f"--ensemble {settings.get('ensemble', 1)}")
-    locked = settings.get("locked")  # a result without it replayed every log as its manifest gives it
-    if locked:
-        words.append(f"--locked {','.join(locked)}")
-    return " ".join(words)
+    return " ".join(words) + locked_words(settings)
 
 
 def render(r: dict) -> str:
@@ -767,10 +779,7 @@ def add_arguments(ap) -> None:
                          f"of it, on every plant (heli-mj predict --ensemble; default {ENSEMBLE})")  # fmt: skip
     ap.add_argument("--window-states", choices=("auto", "free", "measured"), default="auto",
                     help="the fit's window states (identify --window-states; default auto)")
-    ap.add_argument("--locked", type=locked_option, default=(),
-                    help=f"LOG:AXIS,…: logs whose manifest leaves out an axis that was locked, replayed with it held "
-                         f"(default none: every log as its manifest gives it; the shared Aero logs': "
-                         f"{','.join(LOCKED)}, bench_real_rig.LOCKED)")  # fmt: skip
+    locked_argument(ap)
 
 
 if __name__ == "__main__":

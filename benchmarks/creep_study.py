@@ -1,6 +1,7 @@
 """An experiment on the Aero's closed loops: a friction that creeps at rest, chosen by the loops and judged left out.
 
-``python benchmarks/creep_study.py --data DIR [--pitch "2,0.8,0.45,0.2,0.1"] [--yaw "2"] [--out JSON] [--md FILE]``
+``python benchmarks/creep_study.py --data DIR [--pitch "2,0.8,0.45,0.2,0.1"] [--yaw "2"] [--locked LOG:AXIS,…]
+[--out JSON] [--md FILE]``
 
 Below its Coulomb level a joint's friction is MuJoCo's soft constraint; its creep damping
 (``heli_mj.model.params.RigParams.creep_p``, ``creep_y``: N·m·s) says how fast a steady torque under that level
@@ -29,6 +30,7 @@ sys.path.insert(0, str(HERE))
 
 from _choice import choose_and_judge, experiments_of, fold_lines, mrad, numbers, own_controllers  # noqa: E402
 from _report import load_note, report_main, run_record  # noqa: E402
+from bench_real_rig import locked_argument, locked_words  # noqa: E402
 
 FIT = "fit"  # the grid's name for the fitted member's own creep (the preset's impedance)
 
@@ -75,8 +77,9 @@ def measure(args) -> dict:
     load_before = os.getloadavg()
     t0 = time.perf_counter()
     folds = choose_and_judge(data, grid, closed_loops, key="creep",
-                             extra=lambda fit: {"fit_creep": [fit.params.creep_p, fit.params.creep_y]})  # fmt: skip
-    logs = experiments_of(data)[1]
+                             extra=lambda fit: {"fit_creep": [fit.params.creep_p, fit.params.creep_y]},
+                             locked=args.locked)  # fmt: skip
+    logs = experiments_of(data, args.locked)[1]
     # what the windows say of the creep: both freed beside the defaults on every log
     freed_fit = identify_member(list(logs.values()), rig_mjcf("aero"), params=freed("+" + ",".join(CREEPS)))
     windows = {"status": freed_fit.status, "iterations": freed_fit.fit["iterations"],
@@ -87,7 +90,7 @@ def measure(args) -> dict:
     load_after = os.getloadavg()
     return {
         **run_record(load_before, load_after),
-        "settings": {"pitch": args.pitch, "yaw": args.yaw},
+        "settings": {"pitch": args.pitch, "yaw": args.yaw, "locked": list(args.locked)},
         "seconds": time.perf_counter() - t0,
         "folds": folds,
         "windows": windows,
@@ -102,7 +105,8 @@ def render(r: dict) -> str:
         "# The Aero's closed loops with a friction that creeps (an experiment)",
         "",
         f"`python benchmarks/creep_study.py --data DIR --pitch {r['settings']['pitch']!r} --yaw "
-        f"{r['settings']['yaw']!r}` ({r['date']}, commit {r['commit']}, {r['machine']['cpu']}, "
+        f"{r['settings']['yaw']!r}{locked_words(r['settings'])}` ({r['date']}, commit {r['commit']}, "
+        f"{r['machine']['cpu']}, "
         f"{r['machine']['cpus']} CPUs, MuJoCo {r['machine']['mujoco']}; {r['seconds']:.0f} s). Per experiment of "
         "closed loops: the member fitted on every other log; the creep dampings (pitch / yaw, N·m·s) chosen by the "
         "other experiment's closed loops (lowest geometric mean of the pooled RMS), then judged on the loops left "
@@ -127,6 +131,7 @@ def add_arguments(ap) -> None:
     ap.add_argument("--pitch", default="2,0.8,0.45,0.2,0.1",
                     help="the pitch friction's creep dampings to try, N·m·s, separated by ','")  # fmt: skip
     ap.add_argument("--yaw", default="2", help="the yaw friction's creep dampings to try, N·m·s, separated by ','")
+    locked_argument(ap)
 
 
 if __name__ == "__main__":

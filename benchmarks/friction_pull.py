@@ -1,6 +1,6 @@
 """Which samples of the Aero's closed loops set the fitted pitch friction (an experiment).
 
-``python benchmarks/friction_pull.py --data DIR [--split 14] [--out JSON] [--md FILE]``
+``python benchmarks/friction_pull.py --data DIR [--split 14] [--locked LOG:AXIS,…] [--out JSON] [--md FILE]``
 
 Fitted on every log, the member's pitch Coulomb friction is about twice what the free swing of ``pitch-impulse``
 takes alone, and that swing, predicted by the logs that leave it out, dies out too soon (``docs/identification.md``,
@@ -28,7 +28,7 @@ sys.path.insert(0, str(HERE))
 
 from _choice import experiments_of, mrad  # noqa: E402
 from _report import heading, report_main, run_record  # noqa: E402
-from bench_real_rig import reference_moves  # noqa: E402
+from bench_real_rig import locked_argument, locked_words, reference_moves  # noqa: E402
 
 SPLIT = 14.0
 """Where the closed loops are cut by default, s: nine seconds after the shared logs' references step (the result
@@ -109,7 +109,7 @@ def measure(args) -> dict:
     from heli_mj.model.mjcf import rig_mjcf
     from heli_mj.sysid.member import identify_member, predict_twin
 
-    manifests, logs, experiment, closed = experiments_of(Path(args.data))
+    manifests, logs, experiment, closed = experiments_of(Path(args.data), args.locked)
     impulse = [logs[p] for p in manifests if experiment[p] == IMPULSE]
     if len(impulse) != 1:
         raise SystemExit(f"{args.data}: needs the one log of {IMPULSE} (its free swing is what this study predicts)")
@@ -127,7 +127,8 @@ def measure(args) -> dict:
                      "residual": fit.fit["rms"], "impulse_windows": pred["window_rms"][0],
                      "impulse_free_run": pred["free_run_rms"][0]})  # fmt: skip
     load_after = os.getloadavg()
-    return {**run_record(load_before, load_after), "settings": {"split_s": split}, "steps_s": steps,
+    return {**run_record(load_before, load_after), "settings": {"split_s": split, "locked": list(args.locked)},
+            "steps_s": steps,
             "seconds": time.perf_counter() - t0, "fits": rows}  # fmt: skip
 
 
@@ -148,7 +149,7 @@ def render(r: dict) -> str:
     split = r["settings"]["split_s"]
     lines = heading(
         "Which samples of the Aero's closed loops set the fitted pitch friction (an experiment)",
-        f"python benchmarks/friction_pull.py --data DIR --split {split:g}", r,
+        f"python benchmarks/friction_pull.py --data DIR --split {split:g}{locked_words(r['settings'])}", r,
         f"The member (aero.xml, identify --rig aero's defaults) fitted on every log but pitch-impulse, its closed "
         f"loops whole, before {split:g} s only (at rest until the steps at {steps_text(r['steps_s'])}, the steps and "
         f"their settling), from "
@@ -172,6 +173,7 @@ def add_arguments(ap) -> None:
     ap.add_argument("--data", help="the folder of Quanser Aero logs with log.toml manifests")
     ap.add_argument("--split", type=seconds, default=SPLIT,
                     help=f"where to cut the closed loops, s (default {SPLIT:g})")  # fmt: skip
+    locked_argument(ap)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """Does the Aero ask for a damping that grows with its rotors' speed (an experiment)?
 
-``python benchmarks/inflow_study.py --data DIR [--levels 0,0.002,…] [--out JSON] [--md FILE]``
+``python benchmarks/inflow_study.py --data DIR [--levels 0,0.002,…] [--locked LOG:AXIS,…] [--out JSON]
+[--md FILE]``
 
 A propeller whose hub moves along its own axis meets the air coming at it and loses thrust in proportion to its
 speed and the hub's (``inflow_p``, ``inflow_y``: ``mjcf/README.md``, "Inflow damping"). With the rotors spinning
@@ -26,6 +27,7 @@ sys.path.insert(0, str(HERE))
 
 from _choice import experiments_of, mrad  # noqa: E402
 from _report import heading, report_main, run_record  # noqa: E402
+from bench_real_rig import locked_argument, locked_words  # noqa: E402
 
 LEVELS = (0.0, 2e-3, 5e-3, 1e-2, 2e-2)
 """The inflow dampings held, N·s/m per V (both rotors); the result gives the pitch damping each adds per volt of
@@ -57,7 +59,7 @@ def measure(args) -> dict:
     from heli_mj.model.params import rig_params
     from heli_mj.sysid.member import MEMBER_DEFAULT, ZERO_START, identify_member, predict_twin
 
-    manifests, logs, experiment, _ = experiments_of(Path(args.data))
+    manifests, logs, experiment, _ = experiments_of(Path(args.data), args.locked)
     impulse = [logs[p] for p in manifests if experiment[p] == IMPULSE]
     if len(impulse) != 1:
         raise SystemExit(f"{args.data}: needs the one log of {IMPULSE} (its free swing is what this study predicts)")
@@ -83,7 +85,8 @@ def measure(args) -> dict:
     arm = rig_params(load_rig(rig_mjcf("aero"))).Npp  # m: the main rotor's hub speed along its axis per rad/s
     for row in rows:
         row["pitch_damping_per_volt"] = row["level"] * arm * arm  # N·m·s per V of the main rotor's speed
-    return {**run_record(load_before, load_after), "settings": {"levels": list(args.levels)},
+    return {**run_record(load_before, load_after),
+            "settings": {"levels": list(args.levels), "locked": list(args.locked)},
             "seconds": time.perf_counter() - t0, "freed": freed, "held": rows}  # fmt: skip
 
 
@@ -91,7 +94,7 @@ def render(r: dict) -> str:
     levels = ",".join(f"{v:g}" for v in r["settings"]["levels"])
     lines = heading(
         "Does the Aero ask for a damping that grows with its rotors' speed (an experiment)?",
-        f"python benchmarks/inflow_study.py --data DIR --levels {levels}", r,
+        f"python benchmarks/inflow_study.py --data DIR --levels {levels}{locked_words(r['settings'])}", r,
         "The member (aero.xml, identify --rig aero's defaults) with both rotors' inflow damping freed beside the "
         "defaults on every log; then held at each level while every log but pitch-impulse is fitted: the pitch "
         "friction, its damping, the residual, and pitch-impulse's 1-s windows and free run (heli-mj predict's "
@@ -136,6 +139,7 @@ def add_arguments(ap) -> None:
     ap.add_argument("--data", help="the folder of Quanser Aero logs with log.toml manifests")
     ap.add_argument("--levels", type=levels, default=LEVELS,
                     help=f"inflow dampings to hold, N·s/m per V (default {','.join(f'{v:g}' for v in LEVELS)})")
+    locked_argument(ap)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """An experiment on the Aero's closed loops: the rotors' torque ripple, chosen by the loops and judged left out.
 
-``python benchmarks/ripple_study.py --data DIR [--pitch-rotor "1,2,3,4,5"] [--yaw-rotor "0.5,1,2"] [--out JSON]
-[--md FILE]``
+``python benchmarks/ripple_study.py --data DIR [--pitch-rotor "1,2,3,4,5"] [--yaw-rotor "0.5,1,2"]
+[--locked LOG:AXIS,…] [--out JSON] [--md FILE]``
 
 A rotor's drag and its motor's torque are not smooth: about its own axis each rotor torques the beam by
 ``r·a·|a|·sin(Ω·t + φ)`` (``heli_mj.model.params.RigParams.ripple_p``, ``ripple_y``; ``a`` its speed state in
@@ -43,6 +43,7 @@ from _choice import (  # noqa: E402
 )
 from _choice import pair_grid as grid  # noqa: E402  (bench_real_rig takes the study's grid from here)
 from _report import heading, report_main, run_record  # noqa: E402
+from bench_real_rig import locked_argument, locked_words  # noqa: E402
 
 SCALE = 1e-5  # N·m/V²: the grid's unit
 
@@ -106,8 +107,8 @@ def measure(args) -> dict:
     candidates = grid(pitch, yaw)
     load_before = os.getloadavg()
     t0 = time.perf_counter()
-    folds = choose_and_judge(data, candidates, closed_loops, key="ripple")
-    manifests, logs, experiment, experiments = experiments_of(data)
+    folds = choose_and_judge(data, candidates, closed_loops, key="ripple", locked=args.locked)
+    manifests, logs, experiment, experiments = experiments_of(data, args.locked)
     # every log: the fit as `identify --rig aero` gives it, the ripple chosen by every closed loop (aero.xml's)
     loops = [(str(p.parent.relative_to(data)), logs[p]) for p in manifests if experiment[p] in experiments]
     with tempfile.TemporaryDirectory() as tmp:  # the fit as identify gives it on aero.xml less its ripple
@@ -116,7 +117,8 @@ def measure(args) -> dict:
     load_after = os.getloadavg()
     return {
         **run_record(load_before, load_after),
-        "settings": {"pitch_rotor": args.pitch_rotor, "yaw_rotor": args.yaw_rotor, "scale_Nm_per_V2": SCALE,
+        "settings": {"pitch_rotor": args.pitch_rotor, "yaw_rotor": args.yaw_rotor, "locked": list(args.locked),
+                     "scale_Nm_per_V2": SCALE,
                      "omega_rad_s": [whole.params.ripple_w_p, whole.params.ripple_w_y],
                      "phase_rad": [whole.params.ripple_phase_p, whole.params.ripple_phase_y]},
         "seconds": time.perf_counter() - t0,
@@ -134,7 +136,7 @@ def render(r: dict) -> str:
     lines = heading(
         "The Aero's closed loops with the rotors' torque ripple (an experiment)",
         f"python benchmarks/ripple_study.py --data DIR --pitch-rotor {s['pitch_rotor']!r} --yaw-rotor "
-        f"{s['yaw_rotor']!r}", r,
+        f"{s['yaw_rotor']!r}{locked_words(s)}", r,
         "Per experiment of closed loops: the member fitted on every other log; the ripples of the pitch and yaw "
         f"rotors (×1e-5 N·m/V²; at {s['omega_rad_s'][0]:.0f} and {s['omega_rad_s'][1]:.0f} rad/s) chosen by the other "
         "experiment's closed loops (lowest geometric mean of the pooled RMS), then judged on the loops left out. The "
@@ -160,6 +162,7 @@ def add_arguments(ap) -> None:
                     help="the pitch rotor's ripples to try (beside 0), 1e-5 N·m/V², separated by ','")  # fmt: skip
     ap.add_argument("--yaw-rotor", default=YAW_ROTOR,
                     help="the yaw rotor's ripples to try (beside 0), 1e-5 N·m/V², separated by ','")  # fmt: skip
+    locked_argument(ap)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """An experiment on the Aero's closed loops: friction that holds more at rest than it takes sliding, judged left out.
 
 ``python benchmarks/stiction_study.py --data DIR [--pitch "0.25,0.5,0.75"] [--yaw "0.25,0.5,0.75"] [--speed 0.02]
-[--out JSON] [--md FILE]``
+[--locked LOG:AXIS,…] [--out JSON] [--md FILE]``
 
 A joint's friction may hold more at rest than it takes once it slides (``heli_mj.model.params.RigParams.stiction_p``,
 ``stiction_y``: MuJoCo's ``frictionloss`` is the level at rest, and a passive torque gives back the stiction along
@@ -27,6 +27,7 @@ sys.path.insert(0, str(HERE))
 
 from _choice import choose_and_judge, fold_lines, mrad, numbers, own_controllers, pair, pair_grid  # noqa: E402
 from _report import heading, report_main, run_record  # noqa: E402
+from bench_real_rig import locked_argument, locked_words  # noqa: E402
 
 PITCH, YAW, SPEED = "0.25,0.5,0.75", "0.25,0.5,0.75", 0.02
 """The shares of each joint's fitted Coulomb level tried as stiction beside 0 (``--pitch``, ``--yaw``), and the
@@ -79,10 +80,12 @@ def measure(args) -> dict:
     load_before = os.getloadavg()
     t0 = time.perf_counter()
     folds = choose_and_judge(Path(args.data), candidates, runner(args.speed), key="share",
-                             extra=lambda fit: {"coulomb": [fit.params.Fp, fit.params.Fy]})  # fmt: skip
+                             extra=lambda fit: {"coulomb": [fit.params.Fp, fit.params.Fy]},
+                             locked=args.locked)  # fmt: skip
     load_after = os.getloadavg()
     return {**run_record(load_before, load_after), "settings": {"pitch": args.pitch, "yaw": args.yaw,
-                                                                "speed_rad_s": args.speed},
+                                                                "speed_rad_s": args.speed,
+                                                                "locked": list(args.locked)},
             "seconds": time.perf_counter() - t0, "folds": folds}  # fmt: skip
 
 
@@ -94,7 +97,7 @@ def render(r: dict) -> str:
     lines = heading(
         "The Aero's closed loops with stiction (an experiment)",
         f"python benchmarks/stiction_study.py --data DIR --pitch {s['pitch']!r} --yaw {s['yaw']!r} --speed "
-        f"{s['speed_rad_s']:g}", r,
+        f"{s['speed_rad_s']:g}{locked_words(s)}", r,
         "Per experiment of closed loops: the member fitted on every other log; the share of each joint's fitted "
         "Coulomb level that is stiction (the level at rest kept, the sliding friction the rest; Stribeck speed "
         f"{s['speed_rad_s']:g} rad/s) chosen by the other experiment's closed loops (lowest geometric mean of the "
@@ -115,6 +118,7 @@ def add_arguments(ap) -> None:
     ap.add_argument("--yaw", default=YAW, help="the yaw friction's stiction shares to try (beside 0), ','")
     ap.add_argument("--speed", type=finite_positive("a finite Stribeck speed (rad/s)"), default=SPEED,
                     help="the Stribeck speed, rad/s (default 0.02)")  # fmt: skip
+    locked_argument(ap)
 
 
 if __name__ == "__main__":

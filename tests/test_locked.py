@@ -221,9 +221,9 @@ def test_the_committed_study_is_the_scripts_rendering():
         "locked_study").render(r)  # fmt: skip
 
 
-def test_the_study_refuses_an_impulse_without_volts_before_fitting(tmp_path):
-    """locked_study needs the impulse's volts to time the swing from: a folder whose pitch impulse has none is one
-    line and exit 2, before anything is fitted."""
+def _shared_layout(root: Path) -> None:
+    """The shared set's layout in ``root``, each log 200 samples of a slow sine at 0 V: both closed-loop
+    experiments (one PD each), a pitch impulse without its yaw and a yaw pulse without its pitch."""
     t = np.arange(200) * PERIOD
     wave = 0.1 * np.sin(t)
     rows = np.column_stack([t, np.zeros_like(t), np.zeros_like(t), wave, wave])
@@ -232,11 +232,40 @@ def test_the_study_refuses_an_impulse_without_volts_before_fitting(tmp_path):
     signals = {"closed-loop-nominal/pd": both, "closed-loop-added-mass/pd": both,
                "pitch-impulse": ("Vp", "Vy", "theta"), "yaw-pulse": ("Vp", "Vy", "phi")}  # fmt: skip
     for rel, names in signals.items():
-        folder = tmp_path / rel
+        folder = root / rel
         folder.mkdir(parents=True)
         np.savetxt(folder / "run.csv", rows, delimiter=",", header=head, comments="", fmt="%.17g")
         lines = ["[signals]", 't = { file = "run.csv", column = "t" }']
         lines += [f'{n} = {{ file = "run.csv", column = "{n}" }}' for n in names]
         (folder / "log.toml").write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def test_the_closed_loop_studies_hold_what_locked_names(tmp_path):
+    """The studies' ``--locked`` (``_choice.experiments_of``, which every closed-loop study reads the folder by)
+    holds the logs it names as the benchmark does, and leaves the others as their manifests give them; a malformed
+    entry is one line and exit 2 in every study."""
+    _shared_layout(tmp_path)
+    choice = benchmark_module("ripple_study")  # _choice.experiments_of, as the studies import it
+    manifests, logs, experiment, _ = choice.experiments_of(tmp_path, ("pitch-impulse:yaw",))
+    by = {experiment[p] if experiment[p] in ("pitch-impulse", "yaw-pulse") else str(p.parent.relative_to(tmp_path)):
+          logs[p] for p in manifests}  # fmt: skip
+    assert by["pitch-impulse"].held == (False, True) and by["pitch-impulse"].unlogged == (False, False)
+    assert by["yaw-pulse"].held == (False, False) and by["yaw-pulse"].unlogged == (True, False)
+    free = choice.experiments_of(tmp_path)[1]
+    imp = tmp_path / "pitch-impulse" / "log.toml"
+    assert free[imp].held == (False, False) and free[imp].unlogged == (False, True)
+    np.testing.assert_array_equal(free[imp].angles[:, 0], logs[imp].angles[:, 0])
+    bench = benchmark_module("bench_real_rig")
+    assert bench.locked_words({"locked": ["pitch-impulse:yaw"]}) == " --locked pitch-impulse:yaw"
+    assert bench.locked_words({}) == bench.locked_words({"locked": []}) == ""
+    for script in ("ripple_study.py", "creep_study.py", "stiction_study.py", "inflow_study.py", "friction_pull.py"):
+        assert "expected LOG:AXIS" in one_line_exit_2(script, "--data", str(tmp_path), "--locked", "pitch-impulse")
+        assert "is no log of" in one_line_exit_2(script, "--data", str(tmp_path), "--locked", "pitch-impuls:yaw")
+
+
+def test_the_study_refuses_an_impulse_without_volts_before_fitting(tmp_path):
+    """locked_study needs the impulse's volts to time the swing from: a folder whose pitch impulse has none is one
+    line and exit 2, before anything is fitted."""
+    _shared_layout(tmp_path)
     line = one_line_exit_2("locked_study.py", "--data", str(tmp_path))
     assert line.endswith("pitch-impulse has no volts on its main rotor: no impulse to time the swing from"), line
