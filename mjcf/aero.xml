@@ -82,9 +82,9 @@ shared closed loops choose them (benchmarks/ripple_study.md; mjcf/README.md,
          spins up or down, the beam's reaction to it, gainprm[1]·d(act)/dt N·m about the site's z axis; then
          gainprm[2] = 1 (the thrust the same both ways) and the torque ripple gainprm[3:6] -->
     <general name="Vp" site="pitch_rotor" dyntype="filter" dynprm="0.15" gaintype="user"
-             gainprm="0.00038060114399999996 -0.00043450000000000004 1 3e-05 173.8 0" gear="0 0 1 0 0 -0.13542857142857143" ctrlrange="-24 24"/>
+             gainprm="0.00038060114399999996 -0.00043450000000000004 1 2e-05 173.8 0" gear="0 0 1 0 0 -0.13542857142857143" ctrlrange="-24 24"/>
     <general name="Vy" site="yaw_rotor" dyntype="filter" dynprm="0.15" gaintype="user"
-             gainprm="0.00038060114399999996 0.00043450000000000004 1 1e-05 208.56 1" gear="0 0 1 0 0 0.13542857142857143" ctrlrange="-24 24"/>
+             gainprm="0.00038060114399999996 0.00043450000000000004 1 2e-05 208.56 1" gear="0 0 1 0 0 0.13542857142857143" ctrlrange="-24 24"/>
   </actuator>
 
   <keyframe>
