@@ -121,6 +121,12 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     the README's) quote ``benchmarks/real_rig.json``: after a re-run of ``benchmarks/bench_real_rig.py`` every
     figure they give must be its, or this fails."""
     r = json.loads((ROOT / "benchmarks" / "real_rig.json").read_text(encoding="utf-8"))
+    # the variants below (--params …) replayed every log as its manifest gives it: they are set beside the defaults'
+    # run of that replay (bench_real_rig.py without --locked), and of the ripple study's (its folds without the ripple)
+    m = json.loads((ROOT / "benchmarks" / "real_rig_manifests.json").read_text(encoding="utf-8"))
+    rs_m = json.loads((ROOT / "benchmarks" / "ripple_study_manifests.json").read_text(encoding="utf-8"))
+    assert r["settings"]["locked"] == ["pitch-impulse:yaw"] and not m["settings"].get("locked")
+    assert rs_m["settings"].get("locked") is None and m["settings"]["ensemble"] == r["settings"]["ensemble"]
     docs = _one_line((ROOT / "docs" / "identification.md").read_text(encoding="utf-8"))
     aero = _one_line((ROOT / AERO_PAGE).read_text(encoding="utf-8"))
 
@@ -145,6 +151,8 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     plants = r["closed_loop"]["plants"]
     gain = [a / b for a, b in zip(plants["author"]["rms"], plants["heli_mj"]["rms"])]
     assert f"own controller {gain[0]:.2f}× (pitch) and {gain[1]:.2f}× (yaw) closer" in aero
+    assert f"free runs of the open-loop logs {q['free_run_open_loop'][0]:.2f}× and {q['free_run_open_loop'][1]:.2f}×" \
+        in aero
 
     logs = {g["log"]: g for g in r["logs"]}
     impulse, pulse = logs["pitch-impulse"], logs["yaw-pulse"]
@@ -161,10 +169,12 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert (f"free run ({mrad(pulse['heli_mj']['free_run_rms'][1])} mrad, the thesis' model "
             f"{mrad(pulse['author']['free_run_rms'][1])})") in docs  # fmt: skip
     worse = r["worse_than_preset"]  # where the preset predicts a left-out log better
-    assert worse == ["closed-loop-nominal/pid: closed loop θ", "closed-loop-nominal/rft: closed loop θ",
-                     "coupling-free-pitch: windows θ"]  # fmt: skip
+    assert worse == ["closed-loop-added-mass/rft: closed loop θ", "closed-loop-nominal/cft: closed loop φ",
+                     "closed-loop-nominal/pid: closed loop θ", "closed-loop-nominal/rft: closed loop θ",
+                     "coupling-free-pitch: windows θ", "pitch-impulse: free run θ"]  # fmt: skip
     lost = [(logs[w.split(":")[0]]["closed_loop"], "θφ".index(w[-1])) for w in worse if "closed loop" in w]
-    assert ("but for `coupling-free-pitch`'s pitch windows and "
+    assert (f"but for the pitch impulse's free run ({mrad(impulse['heli_mj']['free_run_rms'][0])} mrad against the "
+            f"preset's {mrad(pre['pitch-impulse']['free_run_rms'][0])}), `coupling-free-pitch`'s pitch windows and "
             f"{('one', 'two', 'three', 'four', 'five', 'six')[len(lost) - 1]} closed-loop figures" in docs
             and f"({span([c['heli_mj']['rms'][a] for c, a in lost], 1e3, '.3g')} mrad against the preset's "
             f"{span([c['preset']['rms'][a] for c, a in lost], 1e3, '.3g')})" in docs)  # fmt: skip
@@ -193,11 +203,14 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
              for g in closed for a in range(2)}  # fmt: skip
     lost_first = sorted(f"{k}: closed loop {'θφ'[a]}" for (k, a), (ours, pre) in first.items() if ours > pre)
     assert sorted(set(lost_first) - set(worse)) == ["closed-loop-nominal/rft: closed loop φ"]
-    assert set(worse) - {"coupling-free-pitch: windows θ"} <= set(lost_first)
+    assert {w for w in worse if "closed loop" in w} <= set(lost_first)
     ours, pre = first[("closed-loop-nominal/rft", 1)]
+    part = (ours - pre) / (rft["max"][1] - rft["min"][1])  # "a fifth": the nearest of these
+    share = min(((1 / k, w) for k, w in ((10, "tenth"), (5, "fifth"), (4, "quarter"), (3, "third"), (2, "half"))),
+                key=lambda x: abs(x[0] - part))  # fmt: skip
     assert (f"(`--ensemble 1`) also puts the nominal RFT's yaw on the preset's side ({mrad(ours)} against "
-            f"{mrad(pre)} mrad), a difference a tenth of the spread of its {members} starts") in docs  # fmt: skip
-    assert 0.05 <= (ours - pre) / (rft["max"][1] - rft["min"][1]) < 0.15
+            f"{mrad(pre)} mrad), a difference a {share[1]} of the spread of its {members} starts") in docs  # fmt: skip
+    assert 0 < part < 0.6
     pitch, yaw = ([g[who]["window_rms"][a] for g in closed] for who, a in (("heli_mj", 0), ("heli_mj", 1)))
     author_pitch, author_yaw = ([g["author"]["window_rms"][a] for g in closed] for a in (0, 1))
     assert (f"the windows are {span(pitch, 1e3, '.2g')} mrad in pitch against {span(author_pitch, 1e3, '.2g')} for "
@@ -233,6 +246,9 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     calm_rms = [math.sqrt(sum(n[k] * v["rms"][a] ** 2 for k, v in calm.items()) / sum(n[k] for k in calm))
                 for a in range(2)]  # fmt: skip
     calm_iae = [max(abs(v["iae"][a]) for v in calm.values()) for a in range(2)]
+    calm_m = {k: v for f in rs_m["folds"] for k, v in f["left_out"]["fit"]["logs"].items()}  # the manifests' replay
+    calm_rms_m = [math.sqrt(sum(n[k] * v["rms"][a] ** 2 for k, v in calm_m.items()) / sum(n[k] for k in calm_m))
+                  for a in range(2)]  # fmt: skip
     assert (f"Without the ripple (the folds' fits alone, `benchmarks/ripple_study.md`) the loops came out "
             f"{mrad(calm_rms[0])} / {mrad(calm_rms[1])} mrad, worst IAE {100 * calm_iae[0]:.0f} % / "
             f"{100 * calm_iae[1]:.0f} %") in docs  # fmt: skip
@@ -322,7 +338,7 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     rf = {f["held_out"]: f for f in rs["folds"]}
     def judged(f, unit: str) -> str:
         ch, fit = f["left_out"]["chosen"], f["left_out"]["fit"]
-        assert all(a < b for a, b in zip(ch["pooled_rms"], fit["pooled_rms"])), f["held_out"]
+        assert math.prod(ch["pooled_rms"]) < math.prod(fit["pooled_rms"]), f["held_out"]  # the study's score
         return (f"come out {mrad(ch['pooled_rms'][0])} / {mrad(ch['pooled_rms'][1])}{unit} against "
                 f"{mrad(fit['pooled_rms'][0])} / {mrad(fit['pooled_rms'][1])}, worst IAE "
                 f"{100 * ch['iae_worst'][0]:.0f} % / {100 * ch['iae_worst'][1]:.0f} % against "
@@ -333,8 +349,9 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
             f"{judged(n_f, ' mrad')}; the nominal loops choose {a_f['chosen'][0]:g} / {a_f['chosen'][1]:g}, and the "
             f"left-out added-mass loops {judged(a_f, '')}.") in flat  # fmt: skip
     rw, every = rs["windows"], rs["every_log"]
-    assert (f"moves the 1-s windows pooled over every log from {mrad(rw['none'][0])} / {mrad(rw['none'][1])} to "
-            f"{mrad(rw['chosen'][0])} / {mrad(rw['chosen'][1])} mrad") in flat  # fmt: skip
+    before, after = (f"{mrad(rw[k][0])} / {mrad(rw[k][1])}" for k in ("none", "chosen"))
+    assert (f"leaves the 1-s windows pooled over every log at {after} mrad" if before == after else
+            f"moves the 1-s windows pooled over every log from {before} to {after} mrad") in flat  # fmt: skip
     eg = {tuple(g["ripple"]): g["pooled_rms"] for g in every["grid"]}
     best, none = eg[tuple(every["chosen"])], eg[(0.0, 0.0)]
     assert (f"every closed loop chooses {every['chosen'][0]:g} / {every['chosen'][1]:g} (pooled {mrad(best[0])} / "
@@ -370,13 +387,13 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
 
     assert jy["settings"]["params"] == [*MEMBER_DEFAULT, "Jy"] and "Jy" not in MEMBER_DEFAULT
     j_cl, j_free = jy["closed_loop"]["plants"]["heli_mj"]["rms"], jy["summary"]["free_run_open_loop"]["heli_mj"]
-    o_free = s["free_run_open_loop"]["heli_mj"]
-    assert (f"closed loops {mrad(j_cl[0])} / {mrad(j_cl[1])} mrad against {mrad(calm_rms[0])} / "
-            f"{mrad(calm_rms[1])} (the defaults without the ripple), free runs {mrad(j_free[0])} / {mrad(j_free[1])} "
-            f"against {mrad(o_free[0])} / {mrad(o_free[1])}") in docs  # fmt: skip
-    assert all(a > b for a, b in zip([*j_cl, *j_free], [*calm_rms, *o_free]))
+    o_free = m["summary"]["free_run_open_loop"]["heli_mj"]
+    assert (f"closed loops {mrad(j_cl[0])} / {mrad(j_cl[1])} mrad against {mrad(calm_rms_m[0])} / "
+            f"{mrad(calm_rms_m[1])} (the defaults without the ripple), free runs {mrad(j_free[0])} / "
+            f"{mrad(j_free[1])} against {mrad(o_free[0])} / {mrad(o_free[1])}") in docs  # fmt: skip
+    assert all(a > b for a, b in zip([*j_cl, *j_free], [*calm_rms_m, *o_free]))
     locked = [next(g for g in x["logs"] if g["log"] == "coupling-locked-pitch")["heli_mj"]["window_rms"][1]
-              for x in (jy, r)]  # fmt: skip
+              for x in (jy, m)]  # fmt: skip
     assert f"yaw windows improve ({mrad(locked[0])} mrad against {mrad(locked[1])})" in docs and locked[0] < locked[1]
 
     # the beam's principal axes freed beside the defaults (bench_real_rig.py --params +tilt): held by default
@@ -390,12 +407,12 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     ta = tl["fit_all"]
     assert (f"ends {ta['status']} in {ta['iterations']} iterations ({ta['seconds']:.1f} s) with a residual of "
             f"{mrad(ta['fit_rms'][0])} / {mrad(ta['fit_rms'][1])} mrad") in docs  # fmt: skip
-    cfp = [next(g for g in x["logs"] if g["log"] == "coupling-free-pitch")["heli_mj"]["window_rms"] for x in (tl, r)]
+    cfp = [next(g for g in x["logs"] if g["log"] == "coupling-free-pitch")["heli_mj"]["window_rms"] for x in (tl, m)]
     assert (f"far worse (windows {mrad(cfp[0][0])} / {mrad(cfp[0][1])} mrad against {mrad(cfp[1][0])} / "
             f"{mrad(cfp[1][1])} with the defaults)") in docs  # fmt: skip
     t_cl = tl["closed_loop"]["plants"]["heli_mj"]["rms"]
-    assert (f"closed loops come out {mrad(t_cl[0])} / {mrad(t_cl[1])} mrad against {mrad(calm_rms[0])} / "
-            f"{mrad(calm_rms[1])} (without the ripple)") in docs  # fmt: skip
+    assert (f"closed loops come out {mrad(t_cl[0])} / {mrad(t_cl[1])} mrad against {mrad(calm_rms_m[0])} / "
+            f"{mrad(calm_rms_m[1])} (without the ripple)") in docs  # fmt: skip
 
     # a damping that grows with the rotors' speed (benchmarks/inflow_study.py): the windows leave it where it starts
     st = json.loads((ROOT / "benchmarks" / "inflow_study.json").read_text(encoding="utf-8"))
@@ -405,6 +422,8 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert all(q["start"] == ZERO_START[n] == 1e-3 and q["weakly_determined"] for n, q in fr.items())
     moved = max(abs(q["value"] / q["start"] - 1) for q in fr.values())
     assert f"stay within {100 * moved:.0f} % of where they start (1e-3 N·s/m per V), weakly determined" in docs
+    locked = benchmark_module("bench_real_rig").locked_words(st["settings"])  # as the study ran
+    assert f"`python benchmarks/inflow_study.py --data DIR{locked}` (`benchmarks/inflow_study.md`)" in docs
     assert all(math.log10(q["ci95"][1] / q["ci95"][0]) >= 10 for q in fr.values())  # "ten decades wide"
     rows = {h["level"]: h for h in st["held"]}
     pull = next(f for f in json.loads((ROOT / "benchmarks" / "friction_pull.json").read_text(
@@ -424,13 +443,14 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert (f"yaw residual grows to {mrad(most['residual'][1])} mrad against {mrad(none['residual'][1])} at the "
             "largest") in docs  # fmt: skip
     best, worst = (f(h["impulse_free_run"] for h in some) / none["impulse_free_run"] for f in (min, max))
-    assert f"at best {100 * (1 - best):.0f} % better, and {100 * (worst - 1):.0f} % worse at the largest" in docs
+    assert (f"at best {100 * (1 - best):.0f} % better, and {100 * (worst - 1):.0f} % worse at the largest" if best < 1
+            else f"worse at every level, {100 * (worst - 1):.0f} % worse at the largest") in docs  # fmt: skip
     assert most["impulse_free_run"] == max(h["impulse_free_run"] for h in some) and best > 0.95
 
     # Jy and tilt freed together (bench_real_rig.py --params +Jy,tilt): every kind of left-out log worse, both held
     jt = json.loads((ROOT / "benchmarks" / "real_rig_jytilt.json").read_text(encoding="utf-8"))
     assert jt["settings"]["params"] == [*MEMBER_DEFAULT, "Jy", "tilt"]
-    assert jt["settings"]["ensemble"] == r["settings"]["ensemble"]  # judged as the defaults are
+    assert jt["settings"]["ensemble"] == m["settings"]["ensemble"]  # judged as the defaults are
     keep = [f["params"] for f in jt["folds"] if f["held_out"] != "coupling-free-pitch"]
     lone = next(f["params"] for f in jt["folds"] if f["held_out"] == "coupling-free-pitch")
     jys = [p["Jy"] * 1e3 for p in keep]
@@ -443,14 +463,14 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert f"tilt {span([p['tilt'] for p in keep], 1, '.3f')} rad" in docs
     assert f"takes the tilt the wrong way again ({lone['tilt']:.3f} rad)".replace("-", "−") in docs
     assert f"(Mpp {span([p['Mpp'] for p in keep], 1, '.3g')} in those folds" in docs
-    dflt = [f["params"]["Mpp"] for f in r["folds"] if f["held_out"] != "coupling-free-pitch"]
+    dflt = [f["params"]["Mpp"] for f in m["folds"] if f["held_out"] != "coupling-free-pitch"]
     assert f"{span(dflt, 1, '.3g')} with the defaults" in docs
-    ja, ra = jt["fit_all"]["fit_rms"], r["fit_all"]["fit_rms"]
+    ja, ra = jt["fit_all"]["fit_rms"], m["fit_all"]["fit_rms"]
     assert (f"residual of {mrad(ja[0])} / {mrad(ja[1])} mrad against {mrad(ra[0])} / {mrad(ra[1])}"
             in docs)  # fmt: skip
-    jcl, rcl = jt["closed_loop"]["plants"]["heli_mj"]["rms"], r["closed_loop"]["plants"]["heli_mj"]["rms"]
-    jw, rw = jt["summary"]["window_rms"]["heli_mj"], s["window_rms"]["heli_mj"]
-    jf, rf = jt["summary"]["free_run_open_loop"]["heli_mj"], s["free_run_open_loop"]["heli_mj"]
+    jcl, rcl = jt["closed_loop"]["plants"]["heli_mj"]["rms"], m["closed_loop"]["plants"]["heli_mj"]["rms"]
+    jw, rw = jt["summary"]["window_rms"]["heli_mj"], m["summary"]["window_rms"]["heli_mj"]
+    jf, rf = jt["summary"]["free_run_open_loop"]["heli_mj"], m["summary"]["free_run_open_loop"]["heli_mj"]
     assert (f"closed loops {mrad(jcl[0])} / {mrad(jcl[1])} mrad against {mrad(rcl[0])} / {mrad(rcl[1])}, the windows "
             f"pooled {mrad(jw[0])} / {mrad(jw[1])} against {mrad(rw[0])} / {mrad(rw[1])}, the free runs "
             f"{mrad(jf[0])} / {mrad(jf[1])} against {mrad(rf[0])} / {mrad(rf[1])}") in docs
@@ -472,7 +492,7 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     assert all(a < b for a, b in zip(lo["chosen"], lo["fit"]))
     for fold in cs.values():  # the study's folds are the benchmark's (the ripple study's, without the ripple)
         for log, one in fold["left_out"]["fit"]["logs"].items():
-            assert one["rms"] == pytest.approx(calm[log]["rms"], rel=1e-9), log
+            assert one["rms"] == pytest.approx(calm_m[log]["rms"], rel=1e-9), log
     assert added["chosen"] == ["fit", "fit"]
     kept = added["left_out"]["fit"]["pooled_rms"]
     assert f"left-out added-mass loops stay at {mrad(kept[0])} / {mrad(kept[1])}" in docs
@@ -489,7 +509,9 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
     by, fy = ([p[n] for p in folds.values()] for n in ("By", "Fy"))
     assert f"The folds take {span(by, 1e3, '.1f')}e-3 N·m·s of viscous and {span(fy, 1e3, '.1f')} mN·m" in docs
     fa = r["fit_all"]
-    assert f"took {fa['seconds']:.1f} s (goal 60 s), {fa['iterations']} iterations" in docs
+    assert f"took {fa['seconds']:.1f} s (goal 60 s), {fa['iterations']} iterations, and ended {fa['status']}" in docs
+    assert (f"the benchmark's took {m['fit_all']['iterations']} iterations ({m['fit_all']['seconds']:.1f} s, "
+            "`benchmarks/real_rig_manifests.md`)") in docs  # fmt: skip
     assert (f"with a residual of {fa['fit_rms'][0] * 1e3:.3g} (pitch) and {fa['fit_rms'][1] * 1e3:.3g} (yaw) "
             "mrad") in docs  # fmt: skip
     free = json.loads((ROOT / "benchmarks" / "real_rig_free_states.json").read_text(encoding="utf-8"))
@@ -516,7 +538,7 @@ def test_the_real_rig_figures_in_the_docs_are_the_committed_benchmark_result():
             f"{rows[4.0]['score']:.2f})") in docs  # fmt: skip
     # the study's default row is the benchmark run at the study's commit; the committed run, since (a held axis
     # held in the replays), is within a few per cent of it
-    assert rows[FIT_WINDOW]["errors_mrad"]["closed loop θ"] == pytest.approx(1e3 * calm_rms[0], rel=0.03)
+    assert rows[FIT_WINDOW]["errors_mrad"]["closed loop θ"] == pytest.approx(1e3 * calm_rms_m[0], rel=0.03)
     # the closed-loop fit's experiment (benchmarks/closed_loop_fit.py)
     c = json.loads((ROOT / "benchmarks" / "closed_loop_fit.json").read_text(encoding="utf-8"))
     ratio = {n: v["value"] / v["preset"] for n, v in c["params"].items()}
@@ -558,12 +580,13 @@ def test_the_stiction_figures_in_the_docs_are_the_committed_study():
 
 def test_the_thrust_term_figures_in_the_docs_are_the_committed_run():
     """docs/identification.md's "A thrust with a linear term" against benchmarks/real_rig_thrust.json (the benchmark
-    with lin_p, lin_y freed beside the defaults) and the defaults' benchmarks/real_rig.json."""
+    with lin_p, lin_y freed beside the defaults) and the defaults' run of the same replay (every log as its manifest
+    gives it), benchmarks/real_rig_manifests.json."""
     from heli_mj.sysid.member import MEMBER_DEFAULT
 
     flat = " ".join((ROOT / "docs" / "identification.md").read_text(encoding="utf-8").split())
     lin, r = (json.loads((ROOT / "benchmarks" / f).read_text(encoding="utf-8"))
-              for f in ("real_rig_thrust.json", "real_rig.json"))  # fmt: skip
+              for f in ("real_rig_thrust.json", "real_rig_manifests.json"))  # fmt: skip
     assert lin["settings"]["params"] == [*MEMBER_DEFAULT, "lin_p", "lin_y"] and "lin_p" not in MEMBER_DEFAULT
     assert not lin["provisional"] and not lin["provenance"]["code_differs_from_commit"]
 
@@ -613,7 +636,9 @@ def test_the_friction_pull_figures_in_the_docs_are_the_committed_study():
     split = study["settings"]["split_s"]
     whole, before, after, alone = (fits[k] for k in ("whole", "before", "after", "impulse alone"))
     assert all(f["fit_status"] == "identified" for f in fits.values())
-    assert (f"cut at {split:g} s (`python benchmarks/friction_pull.py --data DIR`, `benchmarks/friction_pull.md`; "
+    locked = benchmark_module("bench_real_rig").locked_words(study["settings"])  # as the study ran
+    assert (f"cut at {split:g} s (`python benchmarks/friction_pull.py --data DIR{locked}`, "
+            "`benchmarks/friction_pull.md`; "
             "each part a log of its own, as a manifest's `range` makes one), every log but `pitch-impulse` with the "
             f"closed loops before {split:g} s alone takes {1e3 * before['Fp']:#.3g} mN·m (whole: "
             f"{1e3 * whole['Fp']:#.3g}), with them from {split:g} s on alone {1e3 * after['Fp']:#.3g}, and the free "
@@ -676,16 +701,18 @@ def test_the_locked_yaw_figures_in_the_docs_are_the_committed_study():
 
 
 def test_the_locked_benchmark_figures_in_the_docs_are_the_committed_run():
-    """docs/identification.md's "A yaw locked in the pitch impulse" against benchmarks/real_rig_locked.json (the
-    benchmark with --locked pitch-impulse:yaw) and the main benchmark's figures it sets them beside."""
+    """docs/identification.md's "A yaw locked in the pitch impulse" against the main benchmark, which replays the
+    impulse with its yaw held (benchmarks/real_rig.json, --locked pitch-impulse:yaw), and the run before it that
+    replayed every log as its manifest gives it (benchmarks/real_rig_manifests.json)."""
     flat = _one_line((ROOT / "docs" / "identification.md").read_text(encoding="utf-8"))
-    lk = json.loads((ROOT / "benchmarks" / "real_rig_locked.json").read_text(encoding="utf-8"))
-    main = json.loads((ROOT / "benchmarks" / "real_rig.json").read_text(encoding="utf-8"))
+    lk = json.loads((ROOT / "benchmarks" / "real_rig.json").read_text(encoding="utf-8"))
+    main = json.loads((ROOT / "benchmarks" / "real_rig_manifests.json").read_text(encoding="utf-8"))
     assert lk["settings"]["locked"] == ["pitch-impulse:yaw"] and not main["settings"].get("locked")
     bench = benchmark_module("bench_real_rig")
     assert list(bench.LOCKED) == lk["settings"]["locked"]
-    assert f"`{bench.command(lk['settings'])}` (" in (ROOT / "benchmarks" / "real_rig_locked.md").read_text(
-        encoding="utf-8")  # fmt: skip
+    for x, md in ((lk, "real_rig.md"), (main, "real_rig_manifests.md")):  # each md names the command it ran
+        assert f"`{bench.command(x['settings'])}` (" in (ROOT / "benchmarks" / md).read_text(encoding="utf-8")
+    assert f"(`{bench.command(lk['settings'])}`, `benchmarks/real_rig.md`" in flat
 
     def mrad(v: float) -> str:
         return f"{v * 1e3:.3g}"
@@ -695,23 +722,17 @@ def test_the_locked_benchmark_figures_in_the_docs_are_the_committed_run():
     assert imp["held_axes"] == [False, True]
     assert (f"predicts the impulse's free run far better than with it free: {mrad(imp['author']['free_run_rms'][0])} "
             f"mrad against {mrad(imp_main['author']['free_run_rms'][0])}, where the fold without the impulse comes "
-            f"out {mrad(imp['heli_mj']['free_run_rms'][0])} and the preset {mrad(imp['preset']['free_run_rms'][0])}"
-            ) in flat  # fmt: skip
+            f"out {mrad(imp['heli_mj']['free_run_rms'][0])} (free: {mrad(imp_main['heli_mj']['free_run_rms'][0])}) "
+            f"and the preset {mrad(imp['preset']['free_run_rms'][0])}") in flat  # fmt: skip
     q, q_main = lk["ratios"], main["ratios"]
-    assert (f"The free-run ratio in pitch of the table above, {q_main['free_run_open_loop'][0]:.2f}×, owes itself to "
-            f"the free yaw: with the impulse replayed as it ran, it is {q['free_run_open_loop'][0]:.2f}×") in flat
-    assert f"the calibrated folds do ({q['free_run_open_loop'][0]:.2f}×)" in flat and q["free_run_open_loop"][0] < 1
-    cl = lk["closed_loop"]["plants"]["heli_mj"]
-    assert (f"The pooled windows come out {q['window_rms'][0]:.2f}× / {q['window_rms'][1]:.2f}×, the yaw pulse's "
-            f"free run {q['free_run_open_loop'][1]:.2f}×, the closed loops {mrad(cl['rms'][0])} / "
-            f"{mrad(cl['rms'][1])} mrad (worst IAE {100 * cl['iae_worst'][0]:.0f} % / "
-            f"{100 * cl['iae_worst'][1]:.0f} %)") in flat  # fmt: skip
+    assert (f"replayed with the yaw free, as the manifest gives it (`benchmarks/real_rig_manifests.md`), the pitch "
+            f"free-run ratio came out {q_main['free_run_open_loop'][0]:.2f}× against {q['free_run_open_loop'][0]:.2f}×"
+            ) in flat  # fmt: skip
+    cl_main = main["closed_loop"]["plants"]["heli_mj"]
+    assert (f"the closed loops {mrad(cl_main['rms'][0])} / {mrad(cl_main['rms'][1])} mrad (worst IAE "
+            f"{100 * cl_main['iae_worst'][0]:.0f} % / {100 * cl_main['iae_worst'][1]:.0f} %)") in flat
     rip = [{f["held_out"]: f["ripple"]["ripple"] for f in x["folds"]}["closed-loop-nominal"] for x in (lk, main)]
-    cft = [{r["log"]: r for r in x["logs"]}["closed-loop-nominal/cft"]["closed_loop"]["heli_mj"]["rms"][1]
-           for x in (lk, main)]  # fmt: skip
-    assert (f"the nominal fold's closed loops choose another torque ripple ({rip[0][0] / 1e-5:.2g} / "
-            f"{rip[0][1] / 1e-5:.2g} against {rip[1][0] / 1e-5:.2g} / {rip[1][1] / 1e-5:.2g}), and with it the "
-            f"nominal CFT's yaw comes out {mrad(cft[0])} mrad against {mrad(cft[1])}") in flat  # fmt: skip
-    assert (f"Beside the preset, that run is worse on {len(lk['worse_than_preset'])} figures against the table's "
-            f"{len(main['worse_than_preset'])}, the impulse's free run among them") in flat
-    assert "pitch-impulse: free run θ" in lk["worse_than_preset"]
+    assert (f"the nominal fold's closed loops chose another torque ripple there ({rip[1][0] / 1e-5:.2g} / "
+            f"{rip[1][1] / 1e-5:.2g} against {rip[0][0] / 1e-5:.2g} / {rip[0][1] / 1e-5:.2g})") in flat
+    assert (f"beside the preset, that run was worse on {len(main['worse_than_preset'])} figures against "
+            f"{len(lk['worse_than_preset'])}") in flat

@@ -125,7 +125,7 @@ WHY_FIXED = {
     "(benchmarks/real_rig_thrust.md); free it where your rotors' thrust is not a square of their speed",
     "lin_y": "the preset's (0: the signed square; benchmarks/real_rig_thrust.md)",
     "inflow_p": "none (the preset's): freed on the public Aero logs it stays near its start, weakly determined, and "
-    "held at up to 0.02 N·s/m per V the left-out pitch impulse's free run comes out at best 3 % better "
+    "held at any level up to 0.02 N·s/m per V the left-out pitch impulse's free run comes out worse "
     "(benchmarks/inflow_study.md); free it where your closed loops ask for a damping that grows with the rotors' "
     "speed",
     "inflow_y": "none (the preset's; benchmarks/inflow_study.md)",
