@@ -1,0 +1,90 @@
+"""benchmarks/rest_balance.py: the static torques that friction must take up where a closed loop rests."""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from helpers import benchmark_module, one_line_exit_2
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_rotor_speeds_are_the_lags_of_the_logged_volts():
+    """``rotor_speeds`` holds each volt over its period through the rotor's first-order lag, by hand for two
+    steps; a rotor without a lag follows its volts."""
+    rb = benchmark_module("rest_balance")
+    volts = np.array([[10.0, -4.0], [10.0, -4.0], [2.0, 6.0]])
+    a = rb.rotor_speeds(volts, 0.002, [0.15, 0.0])
+    e = 1 - math.exp(-0.002 / 0.15)
+    assert a[:, 0] == pytest.approx([0.0, 10 * e, 10 * e + e * (10 - 10 * e)], rel=1e-12)
+    np.testing.assert_array_equal(a[:, 1], volts[:, 1])
+
+
+def test_the_static_torques_add_up_and_gravity_is_the_beams():
+    """On the preset, the rotors' and gravity's pitch torques at rest add up to what MuJoCo gives with both rotors
+    on, gravity's is ``−m·g·(lx·cos θ − lz·sin θ)`` of the preset's beam, and a rotor at rest puts nothing on the
+    joints; friction, damping and the torque ripple are left out."""
+    import mujoco
+
+    from heli_mj.model.mjcf import load_rig, nominal_params, rig_mjcf
+
+    rb = benchmark_module("rest_balance")
+    path = rig_mjcf("aero")
+    p = nominal_params(path)
+    theta, phi = np.array([0.0, 0.3, 0.55]), np.array([0.0, 0.4, -0.8])
+    volts = np.array([[10.0, 11.0], [12.0, 7.0], [0.0, 0.0]])
+    speeds = np.array([[9.0, 11.5], [12.0, 7.0], [0.0, 0.0]])
+    model = load_rig(path)
+    st = rb.static_torques(model, theta, phi, volts, speeds)
+    assert not model.dof_frictionloss.any() and not model.dof_damping.any() and not model.actuator_gainprm[:, 3].any()
+    hand = -p.m * p.g * (p.lx * np.cos(theta) - p.lz * np.sin(theta))
+    assert st["pitch"][:, 2] == pytest.approx(hand, rel=1e-9, abs=1e-15)
+    assert st["pitch"][2, :2] == pytest.approx([0.0, 0.0], abs=1e-15) and st["yaw"][2] == pytest.approx(0, abs=1e-15)
+    both = load_rig(path)  # both rotors at once, as the rig runs them
+    both.dof_frictionloss[:], both.dof_damping[:], both.actuator_gainprm[:, 3] = 0.0, 0.0, 0.0
+    d = mujoco.MjData(both)
+    for k in range(2):
+        d.qpos[both.joint("pitch").qposadr[0]], d.qpos[both.joint("yaw").qposadr[0]] = theta[k], phi[k]
+        d.ctrl[:], d.act[:] = volts[k], speeds[k]
+        mujoco.mj_forward(both, d)
+        f = d.qfrc_actuator + d.qfrc_passive - d.qfrc_bias
+        assert st["pitch"][k].sum() == pytest.approx(f[both.joint("pitch").dofadr[0]], rel=1e-9)
+        assert st["yaw"][k] == pytest.approx(f[both.joint("yaw").dofadr[0]], rel=1e-9)
+    assert st["pitch"][0, 0] > 0 and st["pitch"][0, 1] != 0  # the main rotor lifts; the tail rotor's reaction
+
+
+def test_the_balance_scales_recover_the_torques_that_hold_every_rest():
+    """Rest states held exactly by a main rotor 1.1× and a tail rotor 0.8× as strong: the least-squares scales
+    are those, and leave nothing for friction to hold."""
+    rb = benchmark_module("rest_balance")
+    rng = np.random.default_rng(0)
+    main, tail = rng.uniform(5e-3, 15e-3, 8), rng.uniform(3e-3, 12e-3, 8)
+    parts = np.column_stack([main, tail, -(1.1 * main + 0.8 * tail)])
+    scales, left = rb.balance_scales(parts)
+    assert scales == pytest.approx([1.1, 0.8], rel=1e-9) and np.abs(left).max() < 1e-15
+
+
+def test_bad_input_is_one_line(tmp_path):
+    """Without --data, or closed loops without their reference, one line and exit 2, before anything is fitted."""
+    assert "--data DIR is required" in one_line_exit_2("rest_balance.py")
+    from test_locked import _shared_layout
+
+    _shared_layout(tmp_path)
+    assert "needs its reference" in one_line_exit_2("rest_balance.py", "--data", str(tmp_path))
+
+
+def test_the_committed_study_is_the_scripts_rendering():
+    """benchmarks/rest_balance.md is what the script renders from its committed JSON; each log's sum is its parts',
+    and the scaled sums are the scales' (as the docs quote them)."""
+    rb = benchmark_module("rest_balance")
+    r = json.loads((ROOT / "benchmarks" / "rest_balance.json").read_text(encoding="utf-8"))
+    assert (ROOT / "benchmarks" / "rest_balance.md").read_text(encoding="utf-8") == rb.render(r)
+    for p in r["plants"].values():
+        s = p["scales"]
+        for name, row in p["logs"].items():
+            parts = [row["pitch"][k] for k in rb.PARTS]
+            assert row["pitch_sum"] == pytest.approx(sum(parts), rel=1e-9)
+            assert p["scaled_sums"][name] == pytest.approx(s[0] * parts[0] + s[1] * parts[1] + parts[2], abs=1e-12)
+        assert p["pitch_band"] == max(abs(row["pitch_sum"]) for row in p["logs"].values())
