@@ -88,3 +88,27 @@ def test_the_committed_study_is_the_scripts_rendering():
             assert row["pitch_sum"] == pytest.approx(sum(parts), rel=1e-9)
             assert p["scaled_sums"][name] == pytest.approx(s[0] * parts[0] + s[1] * parts[1] + parts[2], abs=1e-12)
         assert p["pitch_band"] == max(abs(row["pitch_sum"]) for row in p["logs"].values())
+
+
+def test_the_docs_quote_the_committed_study():
+    """docs/identification.md's "What holds the beam at rest" gives the committed study's figures: the calibrated
+    member's sums and band, its fit's Coulomb level, the scales and what they leave, the preset's band, the yaw."""
+    r = json.loads((ROOT / "benchmarks" / "rest_balance.json").read_text(encoding="utf-8"))
+    flat = " ".join((ROOT / "docs" / "identification.md").read_text(encoding="utf-8").split())
+    cal, pre = r["plants"]["calibrated"], r["plants"]["preset"]
+    sums = [row["pitch_sum"] for row in cal["logs"].values()]
+
+    def signed(v: float) -> str:
+        return f"{1e3 * v:+.2f}".replace("-", "−")
+
+    locked = benchmark_module("bench_real_rig").locked_words(r["settings"])
+    assert f"`python benchmarks/rest_balance.py --data DIR{locked}` (`benchmarks/rest_balance.md`)" in flat
+    assert f"the sums lie between {signed(min(sums))} and {signed(max(sums))} mN·m" in flat
+    assert f"every rest is held by {1e3 * cal['pitch_band']:.3g} mN·m" in flat
+    assert f"where that member's fit takes {1e3 * cal['Fp']:.3g}" in flat
+    s = cal["scales"]
+    assert f"(× {s[0]:.3f} and × {s[1]:.3f} hold every rest within {1e3 * cal['scaled_band']:.3g} mN·m)" in flat
+    assert f"without friction, would need {1e3 * pre['pitch_band']:.3g}" in flat and pre["Fp"] == 0
+    assert (f"On the yaw the rests need {1e3 * cal['yaw_band']:.3g} mN·m" in flat
+            and f"within the fit's {1e3 * cal['Fy']:.3g}" in flat and cal["yaw_band"] < cal["Fy"])  # fmt: skip
+    assert cal["pitch_band"] < cal["Fp"]  # "the rests ask for no more friction than the free swing does"
