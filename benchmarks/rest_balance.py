@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -36,24 +35,13 @@ PARTS = ("main rotor", "tail rotor", "gravity")
 """The pitch torques at rest, in the order the result keeps them."""
 
 
-def rotor_speeds(volts: np.ndarray, dt: float, lags) -> np.ndarray:
-    """The rotors' speeds (in volts, as the member's actuators hold them) ``(n, 2)`` that the logged ``volts``
-    ``(n, 2)``, held over each period ``dt``, drive from rest through first-order lags ``lags`` (s, per rotor):
-    ``a[k+1] = a[k] + (1 − e^(−dt/τ))·(V[k] − a[k])``; a rotor without a lag (τ = 0) follows its volts."""
-    tau = np.asarray(lags, dtype=float)
-    keep = np.exp(-dt / np.where(tau > 0, tau, 1.0))
-    a = np.zeros_like(volts)
-    for k in range(1, len(volts)):
-        a[k] = keep * a[k - 1] + (1 - keep) * volts[k - 1]
-    return np.where(tau > 0, a, volts)  # a rotor without a lag: its force follows the volts
-
-
 def static_torques(model, theta: np.ndarray, phi: np.ndarray, volts: np.ndarray, speeds: np.ndarray) -> dict:
     """Per sample, the static torques on the joints of the compiled member ``model`` at angles ``theta``, ``phi``
-    (rad), at rest (no joint speed), with its rotors at ``speeds`` ``(n, 2)`` driven by ``volts`` ``(n, 2)`` (the
-    rotors' spin-up reaction follows from both): ``{"pitch": (n, 3)`` main rotor, tail rotor, gravity ``,
-    "yaw": (n,)`` their sum on the yaw ``}``, N·m. Friction and damping are left out (what friction must hold is the
-    question) and so is the rotors' torque ripple (a shake about 0 at the rotors' speed)."""
+    (rad), at rest (no joint speed), with its rotors at ``speeds`` ``(n, 2)`` (``heli_mj.model.rotor_states``)
+    driven by ``volts`` ``(n, 2)`` (the rotors' spin-up reaction follows from both): ``{"pitch": (n, 3)`` main
+    rotor, tail rotor, gravity ``, "yaw": (n,)`` their sum on the yaw ``}``, N·m. Friction and damping are left out
+    (what friction must hold is the question) and so is the rotors' torque ripple (a shake about 0 at the rotors'
+    speed). MuJoCo is the reference here, three forwards a sample (some 0.3 s for a log's 15 s at rest)."""
     import mujoco
 
     m = model
@@ -94,23 +82,19 @@ def balance_scales(parts: np.ndarray) -> tuple[list[float], np.ndarray]:
     return [float(v) for v in s], a @ s - b
 
 
-def member_model(params, base: Path):
-    """The compiled member of ``base`` with ``params`` written in (a temporary file, removed)."""
-    from heli_mj.model.mjcf import load_rig
-    from heli_mj.sysid.results import member_xml
+def plant_rows(model, loops: dict) -> dict:
+    """One plant's (a compiled member, its own parameters read back from it) rest balance over the closed loops
+    ``loops`` (name → log)."""
+    import math
 
-    with tempfile.TemporaryDirectory(prefix="heli-mj-rest-") as tmp:
-        path = Path(tmp) / base.name
-        path.write_text(member_xml(params, base), encoding="utf-8")
-        return load_rig(path)
+    from heli_mj.model.params import rig_params, rotor_states
 
-
-def plant_rows(model, params, loops: dict) -> dict:
-    """One plant's rest balance over the closed loops ``loops`` (name → log)."""
+    params = rig_params(model)  # before static_torques takes its friction out
     rows = {}
     for name, lg in loops.items():
         rest = settled_samples(lg.t, lg.reference)
-        speeds = rotor_speeds(lg.volts, float(lg.t[1] - lg.t[0]), [params.tau_p, params.tau_y])
+        n_sub = max(1, math.ceil(lg.period / float(model.opt.timestep) - 1e-9))  # MuJoCo's steps a sample
+        speeds = rotor_states(lg.volts, params, lg.period / n_sub, n_sub)  # as predict replays the log
         st = static_torques(model, lg.angles[rest, 0], lg.angles[rest, 1], lg.volts[rest], speeds[rest])
         mean = st["pitch"].mean(axis=0)
         rows[name] = {"samples": int(rest.sum()), "volts": lg.volts[rest].mean(axis=0).tolist(),
@@ -128,7 +112,8 @@ def plant_rows(model, params, loops: dict) -> dict:
 def measure(args) -> dict:
     if not args.data:
         raise SystemExit("--data DIR is required (the folder of log.toml manifests)")
-    from heli_mj.model.mjcf import load_rig, nominal_params, rig_mjcf
+    from heli_mj.model.mjcf import load_rig, rig_mjcf
+    from heli_mj.model.params import apply_params
     from heli_mj.sysid.member import identify_member
 
     manifests, logs, experiment, closed = experiments_of(Path(args.data), args.locked)
@@ -141,8 +126,8 @@ def measure(args) -> dict:
     t0 = time.perf_counter()
     member = rig_mjcf("aero")
     fit = identify_member([logs[p] for p in manifests], member)
-    plants = {"preset": plant_rows(load_rig(member), nominal_params(member), loops),
-              "calibrated": plant_rows(member_model(fit.params, member), fit.params, loops)}  # fmt: skip
+    plants = {"preset": plant_rows(load_rig(member), loops),
+              "calibrated": plant_rows(apply_params(load_rig(member), fit.params), loops)}  # fmt: skip
     load_after = os.getloadavg()
     return {**run_record(load_before, load_after), "settings": {"locked": list(args.locked), "settle_s": SETTLE_S},
             "seconds": time.perf_counter() - t0, "fit_status": fit.status, "plants": plants}  # fmt: skip

@@ -1,7 +1,6 @@
 """benchmarks/rest_balance.py: the static torques that friction must take up where a closed loop rests."""
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -9,17 +8,6 @@ import pytest
 from helpers import benchmark_module, one_line_exit_2
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def test_the_rotor_speeds_are_the_lags_of_the_logged_volts():
-    """``rotor_speeds`` holds each volt over its period through the rotor's first-order lag, by hand for two
-    steps; a rotor without a lag follows its volts."""
-    rb = benchmark_module("rest_balance")
-    volts = np.array([[10.0, -4.0], [10.0, -4.0], [2.0, 6.0]])
-    a = rb.rotor_speeds(volts, 0.002, [0.15, 0.0])
-    e = 1 - math.exp(-0.002 / 0.15)
-    assert a[:, 0] == pytest.approx([0.0, 10 * e, 10 * e + e * (10 - 10 * e)], rel=1e-12)
-    np.testing.assert_array_equal(a[:, 1], volts[:, 1])
 
 
 def test_the_static_torques_add_up_and_gravity_is_the_beams():
@@ -109,6 +97,8 @@ def test_the_docs_quote_the_committed_study():
     s = cal["scales"]
     assert f"(× {s[0]:.3f} and × {s[1]:.3f} hold every rest within {1e3 * cal['scaled_band']:.3g} mN·m)" in flat
     assert f"without friction, would need {1e3 * pre['pitch_band']:.3g}" in flat and pre["Fp"] == 0
+    assert f"over each closed loop's rest (from {r['settings']['settle_s']:g} s after its last step)" in flat
+    assert r["settings"]["settle_s"] == benchmark_module("bench_real_rig").SETTLE_S
     assert (f"On the yaw the rests need {1e3 * cal['yaw_band']:.3g} mN·m" in flat
             and f"within the fit's {1e3 * cal['Fy']:.3g}" in flat and cal["yaw_band"] < cal["Fy"])  # fmt: skip
     assert cal["pitch_band"] < cal["Fp"]  # "the rests ask for no more friction than the free swing does"

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -92,8 +93,11 @@ def test_a_ripple_no_rotor_can_have_is_refused_in_one_line(tmp_path, bad, match)
         apply_params(load_rig(rig_mjcf("aero")), p)
     text = rig_mjcf("aero").read_text()
     odd = tmp_path / "odd.xml"
-    odd.write_text(text.replace('gainprm="0.00038060114399999996 -0.00043450000000000004 1 2e-05 173.8 0"',
-                                'gainprm="0.00038060114399999996 -0.00043450000000000004 1 -1e-5 170 0"'))  # fmt: skip
+    # the main rotor's gainprm[3] (its ripple) made negative, whatever aero.xml's values are
+    head, gain, tail = re.match(r'(.*?name="Vp".*?gainprm=")([^"]*)(".*)', text, re.S).groups()
+    values = gain.split()
+    values[3] = "-1e-5"
+    odd.write_text(head + " ".join(values) + tail)
     with pytest.raises(ModelFileError, match=">= 0"):
         rig_params(load_rig(odd))
 
