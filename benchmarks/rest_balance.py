@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -82,6 +83,18 @@ def balance_scales(parts: np.ndarray) -> tuple[list[float], np.ndarray]:
     return [float(v) for v in s], a @ s - b
 
 
+def member_model(params, base: Path):
+    """The compiled member of ``base`` with ``params`` written into its file (``member_xml``, in a temporary folder
+    removed after): ``apply_params`` cannot give a friction to a joint the base compiled without."""
+    from heli_mj.model.mjcf import load_rig
+    from heli_mj.sysid.results import member_xml
+
+    with tempfile.TemporaryDirectory(prefix="heli-mj-rest-") as tmp:
+        path = Path(tmp) / base.name
+        path.write_text(member_xml(params, base), encoding="utf-8")
+        return load_rig(path)
+
+
 def plant_rows(model, loops: dict) -> dict:
     """One plant's (a compiled member, its own parameters read back from it) rest balance over the closed loops
     ``loops`` (name → log)."""
@@ -93,6 +106,8 @@ def plant_rows(model, loops: dict) -> dict:
     rows = {}
     for name, lg in loops.items():
         rest = settled_samples(lg.t, lg.reference)
+        if not rest.any():
+            raise SystemExit(f"{name}: ends before {SETTLE_S:g} s after its reference's last step: no rest to weigh")
         n_sub = max(1, math.ceil(lg.period / float(model.opt.timestep) - 1e-9))  # MuJoCo's steps a sample
         speeds = rotor_states(lg.volts, params, lg.period / n_sub, n_sub)  # as predict replays the log
         st = static_torques(model, lg.angles[rest, 0], lg.angles[rest, 1], lg.volts[rest], speeds[rest])
@@ -113,7 +128,6 @@ def measure(args) -> dict:
     if not args.data:
         raise SystemExit("--data DIR is required (the folder of log.toml manifests)")
     from heli_mj.model.mjcf import load_rig, rig_mjcf
-    from heli_mj.model.params import apply_params
     from heli_mj.sysid.member import identify_member
 
     manifests, logs, experiment, closed = experiments_of(Path(args.data), args.locked)
@@ -127,7 +141,7 @@ def measure(args) -> dict:
     member = rig_mjcf("aero")
     fit = identify_member([logs[p] for p in manifests], member)
     plants = {"preset": plant_rows(load_rig(member), loops),
-              "calibrated": plant_rows(apply_params(load_rig(member), fit.params), loops)}  # fmt: skip
+              "calibrated": plant_rows(member_model(fit.params, member), loops)}  # fmt: skip
     load_after = os.getloadavg()
     return {**run_record(load_before, load_after), "settings": {"locked": list(args.locked), "settle_s": SETTLE_S},
             "seconds": time.perf_counter() - t0, "fit_status": fit.status, "plants": plants}  # fmt: skip

@@ -2,6 +2,7 @@
 
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -41,6 +42,33 @@ def test_the_static_torques_add_up_and_gravity_is_the_beams():
         assert st["pitch"][k].sum() == pytest.approx(f[both.joint("pitch").dofadr[0]], rel=1e-9)
         assert st["yaw"][k] == pytest.approx(f[both.joint("yaw").dofadr[0]], rel=1e-9)
     assert st["pitch"][0, 0] > 0 and st["pitch"][0, 1] != 0  # the main rotor lifts; the tail rotor's reaction
+
+
+def test_the_calibrated_member_keeps_what_its_fit_gives_it():
+    """A fitted member with a friction the preset lacks is compiled with it, and a plant's parameters are read back
+    from its model before its friction is taken out (the figures a plant's rows carry)."""
+    import dataclasses
+
+    from heli_mj.model.mjcf import load_rig, rig_mjcf
+    from heli_mj.model.params import rig_params
+
+    rb = benchmark_module("rest_balance")
+    base = rig_mjcf("aero")
+    fitted = dataclasses.replace(rig_params(load_rig(base)), Fp=1.5e-3, Fy=4e-3, tau_y=0.05)
+    model = rb.member_model(fitted, base)
+    back = rig_params(model)
+    assert (back.Fp, back.Fy, back.tau_y) == pytest.approx((1.5e-3, 4e-3, 0.05), rel=1e-12)
+    def log(n: int, vy: float):
+        t = np.arange(n) * 0.002
+        return SimpleNamespace(t=t, period=0.002, reference=np.where(t[:, None] >= 1.0, [0.5, 0.7], 0.0),
+                               volts=np.full((n, 2), [10.0, vy]), angles=np.tile([0.5, 0.7], (n, 1)))  # fmt: skip
+
+    rows = rb.plant_rows(model, {"one": log(6000, 11.0), "two": log(6000, 8.0)})
+    assert (rows["Fp"], rows["Fy"]) == pytest.approx((1.5e-3, 4e-3), rel=1e-12)
+    assert rows["logs"]["one"]["samples"] == 500  # from SETTLE_S after the step on: 11–12 s
+    assert rows["logs"]["one"]["pitch"]["tail rotor"] > rows["logs"]["two"]["pitch"]["tail rotor"] > 0
+    with pytest.raises(SystemExit, match="no rest to weigh"):  # a log that ends before it rests
+        rb.plant_rows(model, {"short": log(3000, 11.0)})
 
 
 def test_the_balance_scales_recover_the_torques_that_hold_every_rest():
